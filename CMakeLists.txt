@@ -1,0 +1,44 @@
+cmake_minimum_required(VERSION 3.25)
+project(fvl VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(FVL_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(FVL_BUILD_TESTS "Build the unit tests" ON)
+option(FVL_BUILD_BENCH "Build the benchmarks" ON)
+
+add_compile_options(-Wall -Wextra)
+if(FVL_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Torch REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d features2d optflow dnn)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(fmt REQUIRED)
+# Debian's libzip CMake config wants the zipcmp tools installed; pkg-config needs only the library.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
+find_package(OpenMP REQUIRED)
+
+# Where the read-only shared data (KITTI tracks, the reference benchmark) lives.
+set(FVL_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH "Path of the shared data folder")
+
+add_subdirectory(src)
+add_subdirectory(apps)
+if(FVL_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(FVL_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,31 @@
+#pragma once
+// Subcommands register themselves here, one file each, so the command line grows without a
+// central list to edit. `order` sorts them in `fvl --help`.
+
+#include <functional>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+namespace fvl::cli {
+
+using CommandSetup = std::function<void(CLI::App& app)>;
+
+struct Registered {
+  int order;
+  CommandSetup setup;
+};
+std::vector<Registered>& registry();
+
+struct RegisterCommand {
+  RegisterCommand(int order, CommandSetup setup) { registry().push_back({order, std::move(setup)}); }
+};
+
+/// Options every subcommand shares, parsed before the subcommand runs.
+struct GlobalOptions {
+  int threads = 0;     ///< 0 = all cores
+  bool quiet = false;  ///< no progress bars
+};
+GlobalOptions& global_options();
+
+}  // namespace fvl::cli

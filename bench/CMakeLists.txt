@@ -1,0 +1,8 @@
+find_package(benchmark REQUIRED)
+file(GLOB FVL_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(src ${FVL_BENCH_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE fvl benchmark::benchmark)
+  target_precompile_headers(${name} REUSE_FROM fvl)
+endforeach()

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Installs the Debian 12 packages fvl needs. Idempotent: quiet and quick when all are present.
+set -euo pipefail
+packages=(
+  build-essential cmake pkg-config
+  libtorch-dev libopenblas0-pthread
+  libopencv-dev libopencv-contrib-dev
+  libeigen3-dev libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev libzip-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  python3-numpy
+)
+# The Python peer of the benchmarks (../shared/bench/reference_rnn_ed.py) needs python3-torch;
+# only `make bench` asks for it, through FVL_BENCH_DEPS=1.
+if [[ "${FVL_BENCH_DEPS:-0}" == 1 ]]; then packages+=(python3-torch); fi
+
+missing=()
+for p in "${packages[@]}"; do
+  status=$(dpkg-query -W -f='${Status}' "$p" 2>/dev/null || true)
+  [[ "$status" == "install ok installed" ]] || missing+=("$p")
+done
+[[ ${#missing[@]} -eq 0 ]] && exit 0
+
+echo "install-deps: installing ${missing[*]}" >&2
+sudo=""
+[[ $(id -u) -eq 0 ]] || sudo="sudo"
+export DEBIAN_FRONTEND=noninteractive
+$sudo apt-get update -qq
+$sudo apt-get install -y -qq "${missing[@]}" >/tmp/fvl-apt.log 2>&1 || {
+  echo "install-deps: apt-get failed; see /tmp/fvl-apt.log" >&2; tail -20 /tmp/fvl-apt.log >&2; exit 1; }
+echo "install-deps: done" >&2

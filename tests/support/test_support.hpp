@@ -1,0 +1,38 @@
+#pragma once
+// Shared helpers of the unit tests: scratch folders, the shared data, running the CLI.
+
+#include <filesystem>
+#include <string>
+
+namespace fvl::test {
+
+/// A fresh empty folder under the system temp dir, removed when the object dies.
+class TempDir {
+ public:
+  explicit TempDir(const std::string& tag = "fvl");
+  ~TempDir();
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const std::filesystem::path& path() const { return path_; }
+  std::filesystem::path operator/(const std::string& name) const { return path_ / name; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+/// ../shared of the source tree (KITTI data, the reference benchmark).
+std::filesystem::path shared_dir();
+/// ../shared/data/kitti-tracking; tests that need it skip when it is absent.
+std::filesystem::path kitti_dir();
+
+/// Writes text to a file (creating folders).
+void write_text(const std::filesystem::path& path, const std::string& text);
+
+struct CommandResult {
+  int exit_code = 0;
+  std::string output;  ///< stdout and stderr together
+};
+/// Runs the built `fvl` binary with `args` (a shell-quoted string) and captures its output.
+CommandResult run_cli(const std::string& args);
+
+}  // namespace fvl::test
