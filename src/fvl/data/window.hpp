@@ -32,7 +32,8 @@ std::vector<Window> make_windows(const std::vector<Track>& tracks, const WindowS
 struct WindowBatch {
   torch::Tensor past_boxes;    ///< X:  [B, tau, 4]   cx, cy, w, h in pixels
   torch::Tensor past_flow;     ///< O:  [B, tau, 50]  undefined unless every window has flow
-  torch::Tensor future_ego;    ///< E:  [B, delta, 3] yaw, x, z in the frame at t0; undefined unless every window has ego poses
+  torch::Tensor future_ego;    ///< E:  [B, delta, 3] yaw, x, z of the ego pose at t0+i in the frame at t0; undefined unless every window has ego poses
+  torch::Tensor past_ego;      ///<     [B, tau, 3] the same for the past frames t0-tau+1 .. t0 (the last row is zero); Conv1D's ego input
   torch::Tensor future_boxes;  ///< Y:  [B, delta, 4] pixels; ground truth
   torch::Tensor image_size;    ///< [B, 2] width, height in pixels
 

@@ -1,0 +1,71 @@
+#pragma once
+// Learned models: a torch module that maps a batch of windows (pixels) to the future box offsets
+// relative to the last observed box, normalised by the image size (the paper's
+// Y_{t0+i} - X_{t0} = phi_out(h_{t0+i}), "in normalised image units"). Normalisation lives inside
+// the model, so a checkpoint carries everything needed to use it.
+
+#include <memory>
+#include <string>
+
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include "fvl/data/window.hpp"
+#include "fvl/models/predictor.hpp"
+
+namespace fvl {
+
+/// Which input streams an RNN-ED uses: X boxes, O flow, E future ego-motion.
+enum class Variant { X, XE, XO, XOE };
+bool uses_flow(Variant v);
+bool uses_ego(Variant v);
+/// "x", "xe", "xo", "xoe" (any case) <-> Variant; errors name the bad value.
+Variant parse_variant(const std::string& s);
+std::string to_string(Variant v);
+
+struct ModelConfig {
+  std::string kind = "rnn_ed";  ///< "rnn_ed" or "conv1d"
+  Variant variant = Variant::XOE;  ///< for rnn_ed; conv1d uses X, O and the past ego-motion
+  int hidden = 512;                ///< GRU hidden size (rnn_ed) / channel width (conv1d)
+  int past = 10, future = 10;      ///< tau, delta
+
+  /// Table row name: "RNN-ED-XOE", "Conv1D".
+  std::string display_name() const;
+  /// "xoe", "conv1d": the name `--model` and `--models` take.
+  std::string cli_name() const;
+  /// Parses a --model name: x, xe, xo, xoe, conv1d.
+  static ModelConfig from_cli_name(const std::string& name, int hidden, int past, int future);
+  nlohmann::json to_json() const;
+  static ModelConfig from_json(const nlohmann::json& j, const std::string& where);
+};
+
+class FutureModel : public torch::nn::Module {
+ public:
+  /// Normalised offsets [B, delta, 4]: (Y - X_{t0}) / (W, H, W, H).
+  virtual torch::Tensor forward(const WindowBatch& batch) = 0;
+  virtual const ModelConfig& config() const = 0;
+};
+
+/// Builds an untrained model (weights from the current torch seed).
+std::shared_ptr<FutureModel> make_model(const ModelConfig& config);
+
+/// The training target: (Y - X_{t0}) / (W, H, W, H), [B, delta, 4].
+torch::Tensor target_offsets(const WindowBatch& batch);
+/// Normalised offsets back to boxes in pixels, [B, delta, 4].
+torch::Tensor offsets_to_boxes(const torch::Tensor& offsets, const WindowBatch& batch);
+
+/// A trained model as a row of Table II.
+class LearnedPredictor : public Predictor {
+ public:
+  explicit LearnedPredictor(std::shared_ptr<FutureModel> model);
+  std::string name() const override;
+  bool uses_flow() const override;
+  bool uses_ego() const override;
+  torch::Tensor predict(const WindowBatch& batch, int future) override;
+  const std::shared_ptr<FutureModel>& model() const { return model_; }
+
+ private:
+  std::shared_ptr<FutureModel> model_;
+};
+
+}  // namespace fvl

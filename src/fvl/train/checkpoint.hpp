@@ -1,0 +1,19 @@
+#pragma once
+// What evaluation needs from training runs: the best model of a run as a Predictor.
+// (The training issue owns the checkpoint format; this is its public face.)
+
+#include <filesystem>
+#include <memory>
+
+#include "fvl/models/predictor.hpp"
+
+namespace fvl {
+
+/// The file holding the best model of a training run folder (`fvl train --out DIR`).
+std::filesystem::path best_checkpoint(const std::filesystem::path& run_dir);
+
+/// Loads a checkpoint (a file, or a run folder: its best model) as a Predictor. A missing,
+/// truncated or foreign file is an InputError naming it.
+std::unique_ptr<Predictor> load_predictor(const std::filesystem::path& checkpoint);
+
+}  // namespace fvl
