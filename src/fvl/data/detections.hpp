@@ -1,0 +1,37 @@
+#pragma once
+// Per-frame object detections (or ground-truth boxes) in the text formats users hold:
+// - MOT Challenge: `frame,id,x,y,w,h,score,cls,vis[,...]`, comma separated, 1-based frames,
+//   (x, y) the top-left corner; detections have id -1, ground truth a track id.
+// - KITTI-style detector output as in ../shared/data/kitti-tracking/pointrcnn_car:
+//   `frame,type,x1,y1,x2,y2,score,h,w,l,X,Y,Z,rotation_y,alpha`, 0-based frames.
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "fvl/geometry/box.hpp"
+
+namespace fvl {
+
+struct Detection {
+  int frame = 0;           ///< frame number as in the file
+  int id = -1;             ///< track id (ground truth), -1 for a detection
+  Box box;                 ///< pixels
+  double score = 1.0;      ///< detector confidence
+  int class_id = -1;       ///< MOT class / KITTI type code, -1 unknown
+  double visibility = -1;  ///< visible fraction 0..1 (ground truth), -1 unknown
+};
+
+enum class DetectionFormat { Auto, Mot, KittiDetector };
+
+/// Reads a detection file; Auto picks the format from the first data line's field count.
+/// Empty lines and lines starting with '#' are skipped. A malformed line, NaN or a box of
+/// non-positive size is an InputError "<file>:<line>: ...".
+std::vector<Detection> read_detections(const std::filesystem::path& file,
+                                       DetectionFormat format = DetectionFormat::Auto);
+
+/// Writes MOT Challenge text atomically: `frame,id,x,y,w,h,score,class,visibility` per line,
+/// sorted by frame then id.
+void write_mot(const std::filesystem::path& file, std::vector<Detection> detections);
+
+}  // namespace fvl
