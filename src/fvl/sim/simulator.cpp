@@ -1,0 +1,416 @@
+#include "fvl/sim/simulator.hpp"
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <set>
+#include <thread>
+
+#include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+#include "fvl/core/progress.hpp"
+#include "fvl/data/store.hpp"
+#include "fvl/eval/dataset_stats.hpp"
+#include "fvl/sim/motion_field.hpp"
+#include "fvl/sim/render.hpp"
+
+namespace fvl::sim {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+std::string video_name(int index) { return fmt::format("sim{:04d}", index); }
+
+json SimSettings::to_json() const {
+  const CameraRigSpec& c = scenario.camera;
+  return {{"videos", videos},
+          {"seed", seed},
+          {"min_seconds", scenario.min_seconds},
+          {"max_seconds", scenario.max_seconds},
+          {"traffic_density", scenario.traffic_density},
+          {"parked_fraction", scenario.parked_fraction},
+          {"width", c.width},
+          {"height", c.height},
+          {"fps", c.fps},
+          {"horizontal_fov_deg", c.horizontal_fov_deg},
+          {"camera_height_m", c.height_m},
+          {"pitch_deg", c.pitch_deg},
+          {"brake_pitch_deg", c.brake_pitch_deg},
+          {"vibration_deg", c.vibration_deg},
+          {"min_box_width", visibility.min_width},
+          {"min_box_height", visibility.min_height},
+          {"min_visible", visibility.min_visible},
+          {"det_jitter", noise.jitter},
+          {"det_miss", noise.miss},
+          {"det_false_positives", noise.false_positives},
+          {"render", render},
+          {"write_motion", write_motion},
+          {"video", write_video},
+          {"train_fraction", train_fraction}};
+}
+
+void SimSettings::update_from_json(const json& j, const std::string& where) {
+  if (!j.is_object()) throw InputError(where, "expected a JSON object of settings");
+  CameraRigSpec& c = scenario.camera;
+  const std::map<std::string, std::function<void(const json&)>> setters{
+      {"videos", [&](const json& v) { videos = v.get<int>(); }},
+      {"seed", [&](const json& v) { seed = v.get<std::uint64_t>(); }},
+      {"min_seconds", [&](const json& v) { scenario.min_seconds = v.get<double>(); }},
+      {"max_seconds", [&](const json& v) { scenario.max_seconds = v.get<double>(); }},
+      {"traffic_density", [&](const json& v) { scenario.traffic_density = v.get<double>(); }},
+      {"parked_fraction", [&](const json& v) { scenario.parked_fraction = v.get<double>(); }},
+      {"width", [&](const json& v) { c.width = v.get<int>(); }},
+      {"height", [&](const json& v) { c.height = v.get<int>(); }},
+      {"fps", [&](const json& v) { c.fps = v.get<double>(); }},
+      {"horizontal_fov_deg", [&](const json& v) { c.horizontal_fov_deg = v.get<double>(); }},
+      {"camera_height_m", [&](const json& v) { c.height_m = v.get<double>(); }},
+      {"pitch_deg", [&](const json& v) { c.pitch_deg = v.get<double>(); }},
+      {"brake_pitch_deg", [&](const json& v) { c.brake_pitch_deg = v.get<double>(); }},
+      {"vibration_deg", [&](const json& v) { c.vibration_deg = v.get<double>(); }},
+      {"min_box_width", [&](const json& v) { visibility.min_width = v.get<double>(); }},
+      {"min_box_height", [&](const json& v) { visibility.min_height = v.get<double>(); }},
+      {"min_visible", [&](const json& v) { visibility.min_visible = v.get<double>(); }},
+      {"det_jitter", [&](const json& v) { noise.jitter = v.get<double>(); }},
+      {"det_miss", [&](const json& v) { noise.miss = v.get<double>(); }},
+      {"det_false_positives", [&](const json& v) { noise.false_positives = v.get<double>(); }},
+      {"render", [&](const json& v) { render = v.get<bool>(); }},
+      {"write_motion", [&](const json& v) { write_motion = v.get<bool>(); }},
+      {"video", [&](const json& v) { write_video = v.get<bool>(); }},
+      {"train_fraction", [&](const json& v) { train_fraction = v.get<double>(); }},
+  };
+  for (const auto& [key, value] : j.items()) {
+    const auto it = setters.find(key);
+    if (it == setters.end()) throw InputError(where + ":" + key, "unknown setting");
+    try {
+      it->second(value);
+    } catch (const json::exception& e) {
+      throw InputError(where + ":" + key, std::string("wrong type: ") + e.what());
+    }
+  }
+}
+
+void SimSettings::validate(const std::string& where) const {
+  auto fail = [&](const std::string& key, const std::string& msg) { throw InputError(where + ":" + key, msg); };
+  if (videos < 1) fail("videos", "must be at least 1");
+  if (!(scenario.min_seconds >= 2)) fail("min_seconds", "must be at least 2 s");
+  if (!(scenario.max_seconds >= scenario.min_seconds)) fail("max_seconds", "must be at least min_seconds");
+  if (scenario.max_seconds > 600) fail("max_seconds", "at most 600 s per video");
+  if (!(scenario.traffic_density >= 0 && scenario.traffic_density <= 5)) fail("traffic_density", "must be in [0, 5]");
+  if (!(scenario.parked_fraction >= 0 && scenario.parked_fraction <= 1)) fail("parked_fraction", "must be in [0, 1]");
+  const CameraRigSpec& c = scenario.camera;
+  if (c.width < 16 || c.height < 16 || c.width > 8192 || c.height > 8192) fail("width", "image size must be 16..8192");
+  if (!(c.fps > 0 && c.fps <= 100)) fail("fps", "must be in (0, 100]");
+  if (!(c.horizontal_fov_deg > 10 && c.horizontal_fov_deg < 150)) fail("horizontal_fov_deg", "must be in (10, 150)");
+  if (!(c.height_m > 0.3 && c.height_m < 5)) fail("camera_height_m", "must be in (0.3, 5) m");
+  if (!(std::abs(c.pitch_deg) < 30)) fail("pitch_deg", "must be within +-30 degrees");
+  if (!(visibility.min_width >= 1 && visibility.min_height >= 1)) fail("min_box_height", "must be at least 1 px");
+  if (!(visibility.min_visible >= 0 && visibility.min_visible <= 1)) fail("min_visible", "must be in [0, 1]");
+  if (!(train_fraction > 0 && train_fraction < 1)) fail("train_fraction", "must be in (0, 1)");
+  noise.validate(where);
+}
+
+namespace {
+
+using FrameHook = std::function<void(int k, const Scene& scene, const std::vector<Observation>& obs,
+                                     const Scene* next)>;
+
+std::vector<Track> process(const SimulatedVideo& video, const SimSettings& settings,
+                           std::vector<std::vector<Observation>>* observations, const FrameHook& hook) {
+  const CameraRigSpec& rig = settings.scenario.camera;
+  const PinholeCamera K = rig.intrinsics();
+  const std::string name = video_name(video.index);
+  const int n = static_cast<int>(video.frames.size());
+  auto scene_of = [&](int k) {
+    const FrameRecord& f = video.frames[static_cast<std::size_t>(k)];
+    return Scene::build(video.world, f.vehicles, video.ego_id, f.camera, K, f.time);
+  };
+  std::map<int, Track> tracks;
+  std::map<int, std::string> labels;
+  for (const FrameRecord& f : video.frames)
+    for (const VehicleSnapshot& v : f.vehicles) labels[v.id] = label_of(v.body.kind);
+  Scene prev, cur = scene_of(0), next;
+  for (int k = 0; k < n; ++k) {
+    const bool has_next = k + 1 < n;
+    if (has_next) next = scene_of(k + 1);
+    std::vector<Observation> obs = observe(cur, settings.visibility);
+    const Pose2 ego = video.frames[static_cast<std::size_t>(k)].camera.pose2();
+    for (const Observation& o : obs) {
+      if (!o.kept) continue;
+      Track& t = tracks[o.id];
+      if (t.frames.empty()) {
+        t.video = name;
+        t.id = o.id;
+        t.label = labels[o.id];
+        t.width = rig.width;
+        t.height = rig.height;
+        t.fps = rig.fps;
+      }
+      t.frames.push_back(k + 1);
+      t.boxes.push_back(o.box);
+      t.ego.push_back(ego);
+      // O_t: the pair (t, t+1) on frame t; the last frame reuses the pair (N-1, N).
+      t.flow.push_back(has_next ? flow_feature(cur, next, o.box) : flow_feature(prev, cur, o.box));
+    }
+    if (hook) hook(k, cur, obs, has_next ? &next : nullptr);
+    if (observations) {
+      std::erase_if(obs, [](const Observation& o) { return !o.kept; });
+      observations->push_back(std::move(obs));
+    }
+    prev = std::move(cur);
+    cur = std::move(next);
+  }
+  std::vector<Track> out;
+  for (auto& [id, t] : tracks) out.push_back(std::move(t));
+  return out;
+}
+
+void write_text_file(const fs::path& path, const std::string& text) {
+  std::ofstream f(path, std::ios::binary | std::ios::trunc);
+  f << text;
+  if (!f) throw InputError(path.string(), "cannot write (disk full?)");
+}
+
+}  // namespace
+
+std::vector<Track> tracks_of(const SimulatedVideo& video, const SimSettings& settings,
+                             std::vector<std::vector<Observation>>* observations) {
+  return process(video, settings, observations, nullptr);
+}
+
+VideoResult produce_video(const SimSettings& settings, int index, const fs::path& video_dir) {
+  const SimulatedVideo video = simulate_video(settings.scenario, settings.seed, index);
+  const CameraRigSpec& rig = settings.scenario.camera;
+  const PinholeCamera K = rig.intrinsics();
+  const bool files = settings.render && !video_dir.empty();
+  VideoResult result;
+  result.info.name = video_name(index);
+  result.info.width = rig.width;
+  result.info.height = rig.height;
+  result.info.fps = rig.fps;
+  result.info.source = "simulator";
+  result.frames = static_cast<std::int64_t>(video.frames.size());
+
+  fs::path staging;
+  std::vector<Detection> detections, truth;
+  Rng det_rng = Rng::stream(settings.seed, static_cast<std::uint64_t>(index), Stream::Detections);
+  cv::VideoWriter writer;
+  std::string video_file;
+  cv::Mat image;
+  FrameHook hook;
+  if (files) {
+    staging = video_dir.parent_path() / (".staging-" + video_dir.filename().string());
+    fs::remove_all(staging);
+    fs::create_directories(staging / "frames");
+    if (settings.write_motion) fs::create_directories(staging / "motion");
+    hook = [&](int k, const Scene& scene, const std::vector<Observation>& obs, const Scene* next) {
+      const int frame = k + 1;
+      const auto t0 = std::chrono::steady_clock::now();
+      render(video.world, scene, image);
+      std::vector<unsigned char> png;
+      cv::imencode(".png", image, png, {cv::IMWRITE_PNG_COMPRESSION, 1});
+      write_text_file(staging / "frames" / fmt::format("{:06d}.png", frame), std::string(png.begin(), png.end()));
+      if (settings.write_video) {
+        if (!writer.isOpened() && video_file.empty()) {
+          for (const auto& [codec, ext] : {std::pair{"mp4v", ".mp4"}, std::pair{"MJPG", ".avi"}}) {
+            const fs::path p = staging / (std::string("video") + ext);
+            if (writer.open(p.string(), cv::VideoWriter::fourcc(codec[0], codec[1], codec[2], codec[3]), rig.fps,
+                            image.size())) {
+              video_file = p.filename().string();
+              break;
+            }
+          }
+          if (video_file.empty()) video_file = "-";  // no codec: noted in the summary
+        }
+        if (writer.isOpened()) writer.write(image);
+      }
+      result.render_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      if (settings.write_motion && next) write_flo(staging / "motion" / fmt::format("{:06d}.flo", frame), dense_motion(scene, *next));
+      for (Detection& d : detect(obs, frame, K, settings.noise, det_rng)) detections.push_back(d);
+      for (const Observation& o : obs) {
+        if (!o.kept) continue;
+        Detection g;
+        g.frame = frame;
+        g.id = o.id;
+        g.box = o.box;
+        g.score = 1;
+        g.class_id = 3;
+        g.visibility = o.visible;
+        truth.push_back(g);
+      }
+    };
+  }
+  result.tracks = process(video, settings, nullptr, hook);
+
+  std::int64_t boxes = 0;
+  for (const Track& t : result.tracks) boxes += static_cast<std::int64_t>(t.size());
+  json summary{{"name", result.info.name},
+               {"frames", result.frames},
+               {"seconds", result.frames / rig.fps},
+               {"layout", to_string(video.world.layout)},
+               {"control", to_string(video.world.control)},
+               {"ego_plan", video.plan.describe()},
+               {"ego_turn", to_string(video.plan.turn)},
+               {"ego_stop", video.plan.stop},
+               {"ego_start_stopped", video.plan.start_stopped},
+               {"ego_yield", video.plan.yield},
+               {"ego_lead_vehicle", video.plan.lead},
+               {"ego_stopped_seconds", std::round(video.stopped_seconds * 10) / 10},
+               {"ego_yaw_change_deg", std::round(video.yaw_change * 1800 / 3.141592653589793) / 10},
+               {"tracks", result.tracks.size()},
+               {"boxes", boxes}};
+  std::set<int> seen;
+  for (const FrameRecord& f : video.frames)
+    for (const VehicleSnapshot& v : f.vehicles)
+      if (v.id != video.ego_id) seen.insert(v.id);
+  summary["vehicles_simulated"] = seen.size();
+  if (files && settings.write_video) summary["video_file"] = video_file == "-" ? json(nullptr) : json(video_file);
+  result.summary = summary;
+
+  if (files) {
+    if (writer.isOpened()) writer.release();
+    write_mot(staging / "detections.txt", detections);
+    write_mot(staging / "gt.txt", truth);
+    std::string poses = "# frame yaw x z: camera ground pose, paper convention (x forward, z right, yaw positive left), "
+                        "world frame centred on the junction\n";
+    std::string odometry;
+    const CameraPose& first = video.frames.front().camera;
+    for (std::size_t k = 0; k < video.frames.size(); ++k) {
+      const CameraPose& c = video.frames[k].camera;
+      const Pose2 p = c.pose2();
+      poses += fmt::format("{} {:.9g} {:.9g} {:.9g}\n", k + 1, p.yaw, p.x, p.z);
+      const auto m = odometry_matrix(first, c);
+      for (int i = 0; i < 12; ++i) odometry += fmt::format("{:.9g}{}", m[static_cast<std::size_t>(i)], i == 11 ? "\n" : " ");
+    }
+    write_text_file(staging / "ego_poses.txt", poses);
+    write_text_file(staging / "odometry.txt", odometry);
+    const json camera{{"fx", K.fx},
+                      {"fy", K.fy},
+                      {"cx", K.cx},
+                      {"cy", K.cy},
+                      {"width", K.width},
+                      {"height", K.height},
+                      {"fps", rig.fps},
+                      {"camera_height_m", rig.height_m},
+                      {"pitch_deg", rig.pitch_deg},
+                      {"horizontal_fov_deg", rig.horizontal_fov_deg}};
+    write_text_file(staging / "camera.json", camera.dump(2) + "\n");
+    fs::remove_all(video_dir);
+    fs::rename(staging, video_dir);
+  }
+  return result;
+}
+
+SimulationReport simulate_set(const SimSettings& settings, const fs::path& out) {
+  settings.validate("settings");
+  const auto start = std::chrono::steady_clock::now();
+  fs::create_directories(out);
+  // Splits first (they depend on the video list only), so each video knows its side.
+  TrackSet set;
+  for (int i = 0; i < settings.videos; ++i) {
+    VideoInfo info;
+    info.name = video_name(i);
+    info.width = settings.scenario.camera.width;
+    info.height = settings.scenario.camera.height;
+    info.fps = settings.scenario.camera.fps;
+    info.source = "simulator";
+    set.videos.push_back(info);
+  }
+  split_by_video(set, settings.train_fraction, static_cast<unsigned>(settings.seed));
+
+  std::int64_t total_frames = 0;
+  for (int i = 0; i < settings.videos; ++i) total_frames += video_frames(settings.scenario, settings.seed, i);
+  int jobs = settings.jobs > 0 ? settings.jobs : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  jobs = std::min(jobs, settings.videos);
+
+  std::vector<std::optional<VideoResult>> results(static_cast<std::size_t>(settings.videos));
+  std::atomic<int> next{0};
+  std::mutex mutex;
+  std::condition_variable cv;
+  int finished = 0;
+  std::exception_ptr error;
+  std::atomic<bool> stop{false};
+  auto worker = [&] {
+    for (;;) {
+      const int i = next++;
+      if (i >= settings.videos || stop) return;
+      try {
+        VideoResult r = produce_video(settings, i, settings.render ? out / "videos" / video_name(i) : fs::path());
+        std::lock_guard lock(mutex);
+        results[static_cast<std::size_t>(i)] = std::move(r);
+        ++finished;
+      } catch (...) {
+        std::lock_guard lock(mutex);
+        if (!error) error = std::current_exception();
+        stop = true;
+        ++finished;
+      }
+      cv.notify_all();
+    }
+  };
+  ProgressBar bar("simulate", total_frames, "frames");
+  std::vector<std::thread> threads;
+  for (int j = 0; j < jobs; ++j) threads.emplace_back(worker);
+  {
+    std::unique_lock lock(mutex);
+    int reported = 0;
+    std::int64_t frames_done = 0;
+    while (reported < settings.videos && !error) {
+      cv.wait(lock, [&] { return finished > reported || error; });
+      for (; reported < finished; ++reported) {}
+      std::int64_t now = 0;
+      int videos_done = 0;
+      for (const auto& r : results)
+        if (r) now += r->frames, ++videos_done;
+      bar.advance(now - frames_done, fmt::format("{}/{} videos", videos_done, settings.videos));
+      frames_done = now;
+    }
+  }
+  for (std::thread& t : threads) t.join();
+  if (error) std::rethrow_exception(error);
+  bar.finish();
+
+  SimulationReport report;
+  json videos = json::array();
+  for (std::size_t i = 0; i < results.size(); ++i) {
+    VideoResult& r = *results[i];
+    r.summary["split"] = to_string(set.videos[i].split);
+    videos.push_back(r.summary);
+    report.frames += r.frames;
+    report.render_seconds += r.render_seconds;
+    for (Track& t : r.tracks) {
+      report.boxes += static_cast<std::int64_t>(t.size());
+      set.tracks.push_back(std::move(t));
+    }
+  }
+  report.tracks = static_cast<std::int64_t>(set.tracks.size());
+  write_track_store(out / "store", set);
+  if (settings.stats) {
+    const DatasetStats stats = compute_dataset_stats(set);
+    stats.save(out / "stats");
+    std::fputs(stats.format_text().c_str(), stdout);
+  }
+  report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  json meta{{"format", "fvl-simulation"},
+            {"version", kSimulatorVersion},
+            {"seed", settings.seed},
+            {"settings", settings.to_json()},
+            {"totals",
+             {{"videos", settings.videos},
+              {"frames", report.frames},
+              {"tracks", report.tracks},
+              {"boxes", report.boxes}}},
+            {"timing", {{"seconds", report.seconds}, {"render_seconds", report.render_seconds}, {"jobs", jobs}}},
+            {"videos", videos}};
+  write_file_atomic(out / "simulation.json", meta.dump(2) + "\n");
+  return report;
+}
+
+}  // namespace fvl::sim
