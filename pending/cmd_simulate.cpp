@@ -1,0 +1,97 @@
+// fvl simulate: the built-in synthetic egocentric intersection world (sim/simulator.hpp).
+#include <cstdio>
+#include <memory>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "command.hpp"
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+#include "fvl/core/progress.hpp"
+#include "fvl/sim/simulator.hpp"
+
+namespace {
+
+struct Options {
+  fvl::sim::SimSettings settings;
+  std::string out, config;
+  bool no_render = false, no_stats = false, write_motion = false, video = false;
+};
+
+void run(const Options& o, const CLI::App& app) {
+  fvl::sim::SimSettings s;
+  if (!o.config.empty()) {
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(fvl::read_file(o.config));
+    } catch (const nlohmann::json::parse_error& e) {
+      throw fvl::InputError(o.config, std::string("not valid JSON: ") + e.what());
+    }
+    // simulation.json's "settings" block works as a config too.
+    if (j.contains("settings") && j.contains("format")) j = j["settings"];
+    s.update_from_json(j, o.config);
+  }
+  // Options given on the command line override the config file.
+  auto given = [&](const char* name) { return app.count(name) > 0; };
+  const fvl::sim::SimSettings& c = o.settings;
+  if (given("--videos")) s.videos = c.videos;
+  if (given("--seed")) s.seed = c.seed;
+  if (given("--min-seconds")) s.scenario.min_seconds = c.scenario.min_seconds;
+  if (given("--max-seconds")) s.scenario.max_seconds = c.scenario.max_seconds;
+  if (given("--traffic")) s.scenario.traffic_density = c.scenario.traffic_density;
+  if (given("--det-jitter")) s.noise.jitter = c.noise.jitter;
+  if (given("--det-miss")) s.noise.miss = c.noise.miss;
+  if (given("--det-false-positives")) s.noise.false_positives = c.noise.false_positives;
+  if (given("--min-box-height")) s.visibility.min_height = c.visibility.min_height;
+  if (given("--min-visible")) s.visibility.min_visible = c.visibility.min_visible;
+  if (given("--width")) s.scenario.camera.width = c.scenario.camera.width;
+  if (given("--height")) s.scenario.camera.height = c.scenario.camera.height;
+  if (o.no_render) s.render = false;
+  if (o.write_motion) s.write_motion = true;
+  if (o.video) s.write_video = true;
+  if (o.no_stats) s.stats = false;
+  s.jobs = c.jobs > 0 ? c.jobs : fvl::cli::global_options().threads;
+  s.validate(o.config.empty() ? "simulate" : o.config);
+  const auto report = fvl::sim::simulate_set(s, o.out);
+  std::printf("simulated %d videos, %lld frames, %lld tracks, %lld boxes in %.1f s (%.0f frames/s)%s\n", s.videos,
+              static_cast<long long>(report.frames), static_cast<long long>(report.tracks),
+              static_cast<long long>(report.boxes), report.seconds, report.frames / std::max(report.seconds, 1e-9),
+              s.render ? fmt::format("; rendering+encoding {:.1f} s ({:.1f} ms/frame, summed over jobs)",
+                                     report.render_seconds, 1000 * report.render_seconds / std::max<long long>(1, report.frames))
+                             .c_str()
+                       : "");
+  std::printf("wrote %s/store (track store), %s/simulation.json%s\n", o.out.c_str(), o.out.c_str(),
+              s.render ? (", " + o.out + "/videos/").c_str() : "");
+}
+
+fvl::cli::RegisterCommand reg(20, [](CLI::App& app) {
+  auto o = std::make_shared<Options>();
+  auto* cmd = app.add_subcommand("simulate",
+                                 "Generate HEV-I-like data: first-person videos of a car driving through road "
+                                 "intersections, with true boxes, ego-motion, flow features and noisy detections");
+  fvl::sim::SimSettings& s = o->settings;
+  cmd->add_option("--out", o->out, "Output folder (store/, videos/, stats/, simulation.json)")->required();
+  cmd->add_option("--videos", s.videos, "Number of videos (HEV-I has 230)")->check(CLI::PositiveNumber);
+  cmd->add_option("--seed", s.seed, "Random seed: the same seed gives the same data");
+  cmd->add_option("--min-seconds", s.scenario.min_seconds, "Shortest video, seconds");
+  cmd->add_option("--max-seconds", s.scenario.max_seconds, "Longest video, seconds");
+  cmd->add_option("--traffic", s.scenario.traffic_density, "Traffic density factor (1 = default)");
+  cmd->add_option("--det-jitter", s.noise.jitter, "Detection box noise, fraction of the box size (default 0.04)");
+  cmd->add_option("--det-miss", s.noise.miss, "Probability that a true box is not detected (default 0.08)");
+  cmd->add_option("--det-false-positives", s.noise.false_positives, "Mean false detections per frame (default 0.15)");
+  cmd->add_option("--min-box-height", s.visibility.min_height, "Drop boxes lower than this, pixels (default 16)");
+  cmd->add_option("--min-visible", s.visibility.min_visible, "Drop boxes less visible than this fraction (default 0.3)");
+  cmd->add_option("--width", s.scenario.camera.width, "Image width (default 1280)");
+  cmd->add_option("--height", s.scenario.camera.height, "Image height (default 640)");
+  cmd->add_option("--config", o->config, "JSON file of settings (keys as in simulation.json's \"settings\")");
+  cmd->add_flag("--no-render", o->no_render, "Only the track store (fast): no frames, detections or per-video files");
+  cmd->add_flag("--write-motion", o->write_motion, "Also write the true dense motion field per frame (.flo)");
+  cmd->add_flag("--video", o->video, "Also write each video as a video file");
+  cmd->add_flag("--no-stats", o->no_stats, "Skip the dataset statistics");
+  cmd->add_option("--jobs", s.jobs, "Videos simulated in parallel (default: --threads, or all cores)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->callback([o, cmd] { run(*o, *cmd); });
+}) ;
+
+}  // namespace

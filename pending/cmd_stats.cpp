@@ -1,0 +1,44 @@
+// fvl stats: dataset statistics like the paper's Fig. 2 for a track store or a KITTI folder.
+#include <cstdio>
+#include <memory>
+
+#include "command.hpp"
+#include "fvl/core/error.hpp"
+#include "fvl/data/kitti.hpp"
+#include "fvl/data/store.hpp"
+#include "fvl/eval/dataset_stats.hpp"
+
+namespace {
+
+struct Options {
+  std::string data, out;
+  int past = 10, future = 10;
+};
+
+fvl::TrackSet load(const std::string& path) {
+  if (fvl::is_track_store(path)) return fvl::read_track_store(path);
+  if (fvl::kitti::is_kitti_folder(path)) return fvl::kitti::load(path);
+  throw fvl::InputError(path, "neither a track store (store.json) nor a KITTI tracking folder (label_02/)");
+}
+
+fvl::cli::RegisterCommand reg(25, [](CLI::App& app) {
+  auto o = std::make_shared<Options>();
+  auto* cmd = app.add_subcommand("stats", "Dataset statistics (track lengths, ego yaw, trajectory lengths) as text and pictures");
+  cmd->add_option("--data", o->data, "Track store or KITTI tracking folder")->required();
+  cmd->add_option("--out", o->out, "Folder for the pictures and stats.json")->required();
+  cmd->add_option("--past", o->past, "Observed frames per window (tau)")->check(CLI::PositiveNumber);
+  cmd->add_option("--future", o->future, "Predicted frames per window (delta)")->check(CLI::PositiveNumber);
+  cmd->callback([o] {
+    const fvl::TrackSet set = load(o->data);
+    fvl::WindowSpec spec;
+    spec.past = o->past;
+    spec.future = o->future;
+    const fvl::DatasetStats stats = fvl::compute_dataset_stats(set, spec);
+    std::fputs(stats.format_text().c_str(), stdout);
+    stats.save(o->out);
+    std::printf("wrote %s/{track_lengths,ego_yaw,trajectory_train,trajectory_test}.{png,svg} and stats.json\n",
+                o->out.c_str());
+  });
+});
+
+}  // namespace

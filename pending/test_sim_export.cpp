@@ -1,0 +1,125 @@
+// `fvl simulate` end to end: the output contract, determinism per seed and across --jobs, the
+// track store loads, bad settings name the file and key.
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "fvl/core/io.hpp"
+#include "fvl/data/detections.hpp"
+#include "fvl/data/store.hpp"
+#include "fvl/sim/motion_field.hpp"
+#include "support/test_support.hpp"
+
+namespace fs = std::filesystem;
+using namespace fvl;
+
+namespace {
+std::string slurp_tree(const fs::path& dir) {
+  // Every file's relative path and bytes, in path order: equal strings mean byte-identical trees.
+  std::vector<fs::path> files;
+  for (const auto& e : fs::recursive_directory_iterator(dir))
+    if (e.is_regular_file()) files.push_back(fs::relative(e.path(), dir));
+  std::sort(files.begin(), files.end());
+  std::string all;
+  for (const auto& f : files) all += f.string() + "\n" + read_file(dir / f) + "\n";
+  return all;
+}
+}  // namespace
+
+TEST(SimExport, StoreOnlySetIsDeterministicAndLoads) {
+  test::TempDir a("sim-a"), b("sim-b"), c("sim-c");
+  const std::string args = " --videos 3 --min-seconds 4 --max-seconds 6 --seed 11 --no-render --no-stats";
+  auto r = test::run_cli("simulate --out '" + a.path().string() + "'" + args + " --jobs 1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = test::run_cli("simulate --out '" + b.path().string() + "'" + args + " --jobs 2");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(slurp_tree(a / "store"), slurp_tree(b / "store"));  // any --jobs, same bytes
+  r = test::run_cli("simulate --out '" + c.path().string() + "' --videos 3 --min-seconds 4 --max-seconds 6 --seed 12 --no-render --no-stats");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(slurp_tree(a / "store"), slurp_tree(c / "store"));
+
+  const TrackSet set = read_track_store(a / "store");
+  ASSERT_EQ(set.videos.size(), 3u);
+  EXPECT_EQ(set.videos[0].name, "sim0000");
+  std::size_t train = 0;
+  for (const VideoInfo& v : set.videos) {
+    EXPECT_EQ(v.source, "simulator");
+    EXPECT_EQ(v.width, 1280);
+    EXPECT_EQ(v.height, 640);
+    EXPECT_DOUBLE_EQ(v.fps, 10);
+    train += v.split == Split::Train;
+  }
+  EXPECT_EQ(train, 2u);  // 70% of 3, rounded
+  ASSERT_FALSE(set.tracks.empty());
+  for (const Track& t : set.tracks) {
+    EXPECT_TRUE(t.has_flow());
+    EXPECT_TRUE(t.has_ego());
+    EXPECT_GE(t.frames.front(), 1);
+    EXPECT_TRUE(t.label == "Car" || t.label == "Van" || t.label == "Truck");
+    for (const Box& box : t.boxes) {
+      EXPECT_GE(box.x1(), 0);
+      EXPECT_LE(box.x2(), 1280);
+      EXPECT_GE(box.h, 16);
+    }
+  }
+  const auto meta = nlohmann::json::parse(read_file(a / "simulation.json"));
+  EXPECT_EQ(meta["seed"], 11);
+  EXPECT_EQ(meta["videos"].size(), 3u);
+  EXPECT_TRUE(meta["videos"][0].contains("ego_plan"));
+}
+
+TEST(SimExport, RenderedVideoFiles) {
+  test::TempDir out("sim-render");
+  const auto r = test::run_cli("simulate --out '" + out.path().string() +
+                               "' --videos 1 --min-seconds 2 --max-seconds 2 --width 320 --height 160 --write-motion");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const fs::path v = out / "videos" / "sim0000";
+  EXPECT_TRUE(fs::exists(v / "frames" / "000001.png"));
+  EXPECT_TRUE(fs::exists(v / "frames" / "000020.png"));
+  EXPECT_FALSE(fs::exists(v / "frames" / "000021.png"));
+  EXPECT_TRUE(fs::exists(v / "motion" / "000019.flo"));
+  EXPECT_FALSE(fs::exists(v / "motion" / "000020.flo"));  // no frame 21 to move to
+  const cv::Mat flo = sim::read_flo(v / "motion" / "000001.flo");
+  EXPECT_EQ(flo.cols, 320);
+  const auto cam = nlohmann::json::parse(read_file(v / "camera.json"));
+  EXPECT_EQ(cam["width"], 320);
+  EXPECT_DOUBLE_EQ(cam["camera_height_m"].get<double>(), 1.4);
+  // ego_poses: a header, then one line per frame; odometry: 12 numbers per frame, identity first.
+  std::ifstream poses(v / "ego_poses.txt");
+  std::string line;
+  std::getline(poses, line);
+  EXPECT_EQ(line[0], '#');
+  int n = 0;
+  while (std::getline(poses, line)) ++n;
+  EXPECT_EQ(n, 20);
+  std::ifstream odo(v / "odometry.txt");
+  double m[12];
+  for (double& x : m) odo >> x;
+  EXPECT_NEAR(m[0], 1, 1e-9);
+  EXPECT_NEAR(m[3], 0, 1e-9);
+  // gt.txt and detections.txt are MOT files the detection reader takes.
+  const auto gt = read_detections(v / "gt.txt");
+  const auto det = read_detections(v / "detections.txt");
+  for (const Detection& d : det) EXPECT_EQ(d.id, -1);
+  for (const Detection& g : gt) {
+    EXPECT_GE(g.id, 1);
+    EXPECT_GE(g.visibility, 0.3);
+  }
+  EXPECT_FALSE(fs::exists(out / "videos" / ".staging-sim0000"));
+}
+
+TEST(SimExport, BadSettingsNameTheirPlace) {
+  test::TempDir out("sim-bad");
+  test::write_text(out / "config.json", R"({"det_miss": 0.1, "no_such_key": 3})");
+  auto r = test::run_cli("simulate --out '" + (out / "o").string() + "' --config '" + (out / "config.json").string() + "'");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.output.find("config.json:no_such_key"), std::string::npos) << r.output;
+  r = test::run_cli("simulate --out '" + (out / "o").string() + "' --det-miss 1.5 --no-render");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.output.find("det-miss"), std::string::npos) << r.output;
+  r = test::run_cli("simulate --out '" + (out / "o").string() + "' --min-seconds 20 --max-seconds 10 --no-render");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.output.find("max_seconds"), std::string::npos) << r.output;
+}
