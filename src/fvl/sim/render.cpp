@@ -426,7 +426,7 @@ void render(const World& world, const Scene& scene, cv::Mat& bgr) {
         int face;
         Vec3 local;
         if (!intersect(scene.boxes[i], C, dir_of(x, y), t, face, local)) continue;
-        if (t < depth[p]) depth[p] = static_cast<float>(t), owner[p] = static_cast<int>(i);
+        if (t < depth[p]) depth[p] = static_cast<float>(t), owner[p] = static_cast<int>(i) * 8 + face;
       }
   }
   // Shading pass.
@@ -438,11 +438,12 @@ void render(const World& world, const Scene& scene, cv::Mat& bgr) {
       const double len = std::sqrt(d.dot(d));
       Rgb c;
       if (owner[p] >= 0) {
-        const SceneBox& b = scene.boxes[static_cast<std::size_t>(owner[p])];
-        double t;
-        int face;
-        Vec3 local;
-        intersect(b, C, d, t, face, local);
+        // The depth pass kept the box and face; the hit point in the box frame follows from t.
+        const SceneBox& b = scene.boxes[static_cast<std::size_t>(owner[p] >> 3)];
+        const int face = owner[p] & 7;
+        const double t = depth[p];
+        const Vec3 w = C + d * t - b.center;
+        const Vec3 local{w.x * b.cos_theta + w.y * b.sin_theta, -w.x * b.sin_theta + w.y * b.cos_theta, w.z};
         // Footprint on a surface facing the camera: distance / focal length.
         c = shade.box(b, face, local, t * len / K.fx);
       } else if (d.z < -1e-9) {
