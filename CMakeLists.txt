@@ -19,7 +19,7 @@ if(FVL_SANITIZE)
 endif()
 
 find_package(Torch REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d features2d optflow dnn)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d features2d optflow dnn freetype)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)

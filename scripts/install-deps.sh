@@ -8,6 +8,7 @@ packages=(
   libeigen3-dev libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev libzip-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   python3-numpy
+  fonts-dejavu-core
 )
 # The Python peer of the benchmarks (../shared/bench/reference_rnn_ed.py) needs python3-torch;
 # only `make bench` asks for it, through FVL_BENCH_DEPS=1.
