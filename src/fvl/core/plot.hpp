@@ -16,6 +16,27 @@ using Color = std::array<unsigned char, 3>;
 /// A qualitative palette (distinct, colour-blind-safe order); index wraps.
 Color palette(std::size_t index);
 
+/// Axis ticks: the multiples of the smallest "nice" step (1, 2 or 5 times a power of ten) that
+/// put at most `max_ticks` (at least 2) ticks in [lo, hi], with their labels, as many decimals
+/// as the step needs ("0.02", "5", "-10"; scientific such as "2e6" for very large or small values).
+struct Ticks {
+  double step = 0;
+  std::vector<double> values;
+  std::vector<std::string> labels;
+};
+Ticks nice_ticks(double lo, double hi, int max_ticks);
+
+/// Where a figure draws its data: the axes rectangle in output pixels (y down) and the data
+/// ranges it spans. save() draws exactly this; tests and annotators use it to find the data.
+struct PlotArea {
+  double left = 0, top = 0, width = 0, height = 0;
+  double x_min = 0, x_max = 1, y_min = 0, y_max = 1;
+  bool log_y = false;
+  /// Pixel column of data x, pixel row of data y (log10 spacing when log_y).
+  double px(double x) const;
+  double py(double y) const;
+};
+
 class Figure {
  public:
   Figure(std::string title, std::string xlabel, std::string ylabel);
@@ -33,6 +54,9 @@ class Figure {
 
   /// Writes .png or .svg according to the extension (atomically); other extensions are an error.
   void save(const std::filesystem::path& path) const;
+
+  /// The axes rectangle and data ranges save() uses (computed from the series added so far).
+  PlotArea plot_area() const;
 
   struct Series {
     std::string label;
