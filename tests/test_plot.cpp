@@ -153,7 +153,7 @@ TEST(NiceTicks, LargeSmallAndDegenerate) {
   EXPECT_DOUBLE_EQ(t.step, 1e6);
   EXPECT_EQ(t.labels, (std::vector<std::string>{"0", "1e6", "2e6", "3e6", "4e6"}));
   t = nice_ticks(2.5e-5, 3.6e-5, 3);  // step 5e-6
-  EXPECT_EQ(t.labels, (std::vector<std::string>{"2.5e-5", "3.0e-5", "3.5e-5"}));
+  EXPECT_EQ(t.labels, (std::vector<std::string>{"2.5e-5", "3e-5", "3.5e-5"}));
   t = nice_ticks(1000, 5000, 5);
   EXPECT_EQ(t.labels, (std::vector<std::string>{"1000", "2000", "3000", "4000", "5000"}));
   t = nice_ticks(3, 3, 5);
@@ -165,6 +165,8 @@ TEST(NiceTicks, LargeSmallAndDegenerate) {
   EXPECT_GE(t.values.size(), 2u);
   EXPECT_LE(t.values.size(), 5u);
   for (double x : t.values) EXPECT_TRUE(std::isfinite(x));
+  EXPECT_EQ(t.labels.front(), "-1e308");
+  EXPECT_EQ(t.labels.back(), "1e308");
   // max_ticks below 2 counts as 2.
   EXPECT_LE(nice_ticks(0, 10, 0).values.size(), 2u);
 }

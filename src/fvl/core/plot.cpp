@@ -410,14 +410,17 @@ std::string format_tick(double v, double step) {
   const double a = std::abs(v);
   const int step_exp = static_cast<int>(std::floor(std::log10(std::abs(step)) + 1e-9));
   if (a >= 1e6 || a < 1e-4) {
-    // Scientific, with the digits the step needs: 2.5e6, -3e-5.
+    // Scientific with the digits the step needs, trailing zeros dropped: 2.5e6, 3e-5, -1e300.
     int e = static_cast<int>(std::floor(std::log10(a) + 1e-12));
-    double m = v / std::pow(10.0, e);
     const int digits = std::clamp(e - step_exp, 0, 15);
-    std::string ms = fmt::format("{:.{}f}", m, digits);
-    if (ms == "10" || ms == "-10" || ms.rfind("10.", 0) == 0 || ms.rfind("-10.", 0) == 0) {
-      ++e;  // rounding carried into the next power of ten
-      ms = fmt::format("{:.{}f}", v / std::pow(10.0, e), std::max(0, digits - 1));
+    std::string ms = fmt::format("{:.{}f}", v / std::pow(10.0, e), digits);
+    if (std::abs(std::strtod(ms.c_str(), nullptr)) >= 10) {
+      ++e;  // the mantissa rounded up to 10
+      ms = fmt::format("{:.{}f}", v / std::pow(10.0, e), digits);
+    }
+    if (ms.find('.') != std::string::npos) {
+      ms.erase(ms.find_last_not_of('0') + 1);
+      if (ms.back() == '.') ms.pop_back();
     }
     return ms + "e" + std::to_string(e);
   }
