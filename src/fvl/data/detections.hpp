@@ -24,9 +24,13 @@ struct Detection {
 
 enum class DetectionFormat { Auto, Mot, KittiDetector };
 
-/// Reads a detection file; Auto picks the format from the first data line's field count.
-/// Empty lines and lines starting with '#' are skipped. A malformed line, NaN or a box of
-/// non-positive size is an InputError "<file>:<line>: ...".
+/// Reads a detection file; Auto picks the format from the first data line's field count (6 to 10:
+/// MOT, 15: KITTI detector) and every later line must have as many. Empty lines and lines
+/// starting with '#' are skipped. A malformed line, NaN or a box of non-positive size is an
+/// InputError "<file>:<line>: ..." (and nothing is returned), with one exception: a KITTI-detector
+/// box of exactly zero width or height (x1 == x2 or y1 == y2, a 3-D box projected outside the
+/// image and clipped to its border, as on 5 PointRCNN lines) is skipped. The accepted MOT
+/// variants (6, 7, 9 and 10 fields, MOT15/16/17/20) are listed in detections.cpp.
 std::vector<Detection> read_detections(const std::filesystem::path& file,
                                        DetectionFormat format = DetectionFormat::Auto);
 
