@@ -360,6 +360,27 @@ TEST(Figure, DegenerateInputsGiveValidPictures) {
   }
 }
 
+TEST(Figure, LongLabelsAreCutToFit) {
+  test::TempDir tmp("plot");
+  Figure fig(std::string(300, 'W'), "short x", std::string(200, 'y'));
+  fig.line(std::string(150, 'L'), v({0, 1}), v({0, 1}));
+  fig.save(tmp / "long.svg");
+  const std::string s = read_file(tmp / "long.svg");
+  EXPECT_NE(s.find("W...</text>"), std::string::npos);
+  EXPECT_EQ(s.find(std::string(300, 'W')), std::string::npos);
+  EXPECT_NE(s.find("y...</text>"), std::string::npos);
+  EXPECT_NE(s.find("L...</text>"), std::string::npos);
+  EXPECT_NE(s.find(">short x</text>"), std::string::npos);  // what fits is kept whole
+  // A label of multi-byte characters is cut between characters: the SVG stays valid UTF-8.
+  Figure greek(std::string(), "", "");
+  std::string mus;
+  for (int i = 0; i < 200; ++i) mus += "\xce\xbc";
+  greek.line(mus, v({0, 1}), v({0, 1}));
+  greek.save(tmp / "greek.svg");
+  const std::string g = read_file(tmp / "greek.svg");
+  EXPECT_NE(g.find("\xce\xbc...</text>"), std::string::npos);
+}
+
 TEST(Figure, SinglePointAndConstantAreVisible) {
   test::TempDir tmp("plot");
   Figure one("one", "x", "y");

@@ -209,6 +209,28 @@ double text_width(const std::string& text, double size, bool bold = false) {
   return Typeface::instance().width(text, size, bold);
 }
 
+/// A label that fits `max_width`: shrunk by up to a quarter, then cut (at a UTF-8 character
+/// boundary) and ended with "...". Updates `size`.
+std::string fit_text(const std::string& text, double& size, bool bold, double max_width) {
+  if (text.empty() || max_width <= 0) return text;
+  const double w = text_width(text, size, bold);
+  if (w <= max_width) return text;
+  const double shrunk = std::max(size * 0.75, size * max_width / w);
+  size = shrunk;
+  if (text_width(text, size, bold) <= max_width) return text;
+  std::vector<std::size_t> starts;  // byte offsets of the characters
+  for (std::size_t i = 0; i < text.size(); ++i)
+    if ((static_cast<unsigned char>(text[i]) & 0xc0) != 0x80) starts.push_back(i);
+  auto prefix = [&](std::size_t k) { return text.substr(0, k < starts.size() ? starts[k] : text.size()) + "..."; };
+  std::size_t lo = 0, hi = starts.size();  // the most characters that fit
+  while (lo < hi) {
+    const std::size_t mid = (lo + hi + 1) / 2;
+    if (text_width(prefix(mid), size, bold) <= max_width) lo = mid;
+    else hi = mid - 1;
+  }
+  return prefix(lo);
+}
+
 // ---------------------------------------------------------------------------------------------
 // PNG back end
 // ---------------------------------------------------------------------------------------------
@@ -632,20 +654,25 @@ std::vector<std::vector<BarRect>> bar_rects(const FigureSpec& f, const PlotArea&
 }
 
 struct Legend {
-  double w = 0, h = 0, row, sample;
+  double w = 0, h = 0, row, sample, text_size;
   std::vector<std::size_t> entries;  // series indices
+  std::vector<std::string> texts;    // their labels, cut to at most 40% of the figure's width
 };
 
 Legend measure_legend(const FigureSpec& f, const Style& st) {
   Legend L;
   L.row = st.legend * 1.55;
   L.sample = 28 * st.s;
+  L.text_size = st.legend;
   double text = 0;
   for (std::size_t i = 0; i < f.series.size(); ++i) {
     if (f.series[i].label.empty()) continue;
     L.entries.push_back(i);
-    text = std::max(text, text_width(sanitize(f.series[i].label), st.legend));
+    double size = st.legend;
+    L.texts.push_back(fit_text(sanitize(f.series[i].label), size, false, std::max(80.0, 0.4 * f.width)));
+    L.text_size = std::min(L.text_size, size);
   }
+  for (const auto& t : L.texts) text = std::max(text, text_width(t, L.text_size));
   if (L.entries.empty()) return L;
   L.w = st.gap * 2 + L.sample + st.gap + text;
   L.h = st.gap * 1.4 + L.row * L.entries.size();
@@ -709,15 +736,11 @@ Layout layout_figure(const FigureSpec& f) {
   Layout out;
   PlotArea& a = out.area;
   data_ranges(f, a);
-  const std::string title = sanitize(f.title), xlabel = sanitize(f.xlabel), ylabel = sanitize(f.ylabel);
-
-  // Title shrinks to fit the width rather than being cut.
-  double title_size = st.title;
-  const double title_room = f.width - 2 * st.pad;
-  if (!title.empty()) {
-    const double w = text_width(title, title_size, true);
-    if (w > title_room) title_size = std::max(9.0, title_size * title_room / w);
-  }
+  // Labels too long for the figure shrink a little, then are cut with "...".
+  double title_size = st.title, xlabel_size = st.label, ylabel_size = st.label;
+  const std::string title = fit_text(sanitize(f.title), title_size, true, f.width - 2 * st.pad);
+  const std::string xlabel = fit_text(sanitize(f.xlabel), xlabel_size, false, f.width - 2 * st.pad);
+  std::string ylabel = sanitize(f.ylabel);
 
   // Vertical margins, then the y ticks (their labels' width sets the left margin).
   const double top = st.pad + (title.empty() ? 0.5 * st.tick : title_size * 1.25 + st.gap);
@@ -730,6 +753,7 @@ Layout layout_figure(const FigureSpec& f) {
   a.left = st.pad + (ylabel.empty() ? 0 : st.label * 1.2 + st.gap) + ylab_w + st.tick_len + st.gap * 0.8;
   double right = st.pad + st.tick;  // room for the last x tick label's overhang
   a.width = std::max(10.0, f.width - a.left - right);
+  ylabel = fit_text(ylabel, ylabel_size, false, a.height + bottom * 0.5);
 
   // Legend: inside, in the corner where it hides the least data; outside on the right when every
   // corner would hide some and the figure is wide enough.
@@ -844,9 +868,11 @@ Layout layout_figure(const FigureSpec& f) {
                              Anchor::Middle, false, false, kTickInk});
   }
   if (!xlabel.empty())
-    items.push_back(TextItem{xlabel, a.left + a.width / 2, f.height - st.pad - st.label * 0.2, st.label, Anchor::Middle});
+    items.push_back(TextItem{xlabel, std::clamp(a.left + a.width / 2, st.pad + text_width(xlabel, xlabel_size) / 2,
+                                                f.width - st.pad - text_width(xlabel, xlabel_size) / 2),
+                             f.height - st.pad - st.label * 0.2, xlabel_size, Anchor::Middle});
   if (!ylabel.empty())
-    items.push_back(TextItem{ylabel, st.pad + st.label * 0.95, a.top + a.height / 2, st.label, Anchor::Middle, false,
+    items.push_back(TextItem{ylabel, st.pad + st.label * 0.95, a.top + a.height / 2, ylabel_size, Anchor::Middle, false,
                              true});
   if (!title.empty()) {
     // Centred over the axes when it fits there, else over the figure.
@@ -870,7 +896,7 @@ Layout layout_figure(const FigureSpec& f) {
         items.push_back(PathItem{{{sx, cy}, {sx + L.sample, cy}}, s.color, st.line_width});
         if (s.markers) items.push_back(DotItem{sx + L.sample / 2, cy, st.marker, s.color, kBackground, 1.2 * st.s});
       }
-      items.push_back(TextItem{sanitize(s.label), sx + L.sample + st.gap, cy + st.legend * kCapHeight / 2, st.legend,
+      items.push_back(TextItem{L.texts[k], sx + L.sample + st.gap, cy + L.text_size * kCapHeight / 2, L.text_size,
                                Anchor::Start});
     }
   }
