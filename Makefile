@@ -5,8 +5,9 @@ CMAKE_FLAGS ?=
 
 .PHONY: demo test build deps bench asan clean
 
+# Until the built-in world lands: the baselines of Table II on the real KITTI validation tracks.
 demo: build
-	$(BUILD)/fvl demo $(DEMO_ARGS)
+	$(BUILD)/fvl eval --data ../shared/data/kitti-tracking --models linear,constaccel --json out/demo/eval.json
 
 test: build
 	cd $(BUILD) && ctest --output-on-failure -j$(JOBS) $(CTEST_ARGS)

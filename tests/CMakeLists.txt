@@ -1,5 +1,4 @@
 find_package(GTest REQUIRED)
-include(GoogleTest)
 # One executable per test file, so a crash in one concern does not hide the others.
 file(GLOB FVL_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 foreach(src ${FVL_TEST_SOURCES})
@@ -11,5 +10,7 @@ foreach(src ${FVL_TEST_SOURCES})
                                              FVL_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
   target_precompile_headers(${name} REUSE_FROM fvl)
   add_dependencies(${name} fvl_cli)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  # One CTest entry per executable: every process pays libtorch's start-up once, not per test.
+  add_test(NAME ${name} COMMAND ${name} --gtest_color=no)
+  set_tests_properties(${name} PROPERTIES TIMEOUT 900)
 endforeach()

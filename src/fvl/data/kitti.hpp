@@ -18,7 +18,7 @@ namespace fvl::kitti {
 struct Label {
   int frame = 0, track_id = -1;
   std::string type;
-  double truncated = 0;  ///< 0 (in image) .. 1 (leaving image); -1 for DontCare
+  double truncated = 0;  ///< tracking labels: 0 not, 1 partly, 2 heavily truncated (-1 DontCare)
   int occluded = 0;      ///< 0 visible, 1 partly, 2 largely occluded, 3 unknown
   double alpha = 0;
   Box box;               ///< from x1 y1 x2 y2
@@ -29,7 +29,7 @@ std::vector<Label> read_labels(const std::filesystem::path& file);
 
 struct LabelFilter {
   std::set<std::string> classes{"Car", "Van", "Truck"};
-  double max_truncation = 1.0;  ///< keep labels with truncated <= this
+  double max_truncation = 2.0;  ///< keep labels with truncated <= this (2 keeps all)
   int max_occlusion = 3;        ///< keep labels with occluded <= this
 };
 

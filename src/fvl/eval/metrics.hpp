@@ -20,7 +20,7 @@ struct WindowMetrics {
 /// Metrics of predicted against true future boxes, both [B, delta, 4] cx, cy, w, h pixels.
 WindowMetrics compute_metrics(const torch::Tensor& predicted, const torch::Tensor& truth);
 
-/// Means over the windows selected by `mask` (all when empty).
+/// Means over the windows selected by `mask` (all when empty); NaN when no window is selected.
 struct MetricSummary {
   double fde = 0, ade = 0, fiou = 0;
   std::vector<double> step_de, step_iou;  ///< mean error / IoU per horizon step

@@ -16,13 +16,18 @@ class LinearBaseline : public Predictor {
   torch::Tensor predict(const WindowBatch& batch, int future) override;
 };
 
-/// ConstAccel: constant second derivative of each coordinate in the image. Velocity v and
-/// acceleration a at t0 come from a least-squares quadratic c(s) = c0 + v s + a s^2 / 2 through
-/// the tau past values; the prediction starts from the last observation:
-///   Y_{t0+i} = X_{t0} + v i + a i^2 / 2.
-/// Why least squares: it is the minimum-variance unbiased estimate of v and a under independent
-/// box noise, where finite differences of the last frames amplify detector jitter; and
-/// anchoring at X_{t0} keeps the prediction continuous with what was last seen, as the learned
+/// ConstAccel: constant second derivative of each coordinate in the image, extrapolated from the
+/// last observation:
+///   Y_{t0+i} = X_{t0} + v i + a i^2 / 2,   i = 1..delta,
+/// with v the mean of the tau-1 first differences of the past values (the average velocity over
+/// the observed second) and a the mean of the tau-2 second differences, both per frame.
+/// v is the velocity of the window's middle, so under an exactly constant acceleration the
+/// prediction trails by a (tau-1)/2 i. This is the estimator of the authors' released code, kept
+/// because (1) the paper's easy/challenging split is defined by this baseline's FDE, and (2) on real
+/// boxes it is the most accurate of the variants measured (KITTI validation, Car/Van/Truck,
+/// tau = delta = 10, FDE / ADE px: this 29.4 / 14.0; v taken at t0 instead 31.9 / 13.9; a
+/// least-squares quadratic 34.6 / 15.2, whose acceleration amplifies box jitter).
+/// Starting from X_{t0} keeps the prediction continuous with what was last seen, as the learned
 /// models' offsets Y - X_{t0} are.
 class ConstAccelBaseline : public Predictor {
  public:

@@ -1,0 +1,47 @@
+#include "options.hpp"
+
+namespace fvl::cli {
+
+std::vector<std::string> split_list(const std::string& s) {
+  std::vector<std::string> out;
+  std::string item;
+  auto flush = [&] {
+    const auto b = item.find_first_not_of(" \t"), e = item.find_last_not_of(" \t");
+    if (b != std::string::npos) out.push_back(item.substr(b, e - b + 1));
+    item.clear();
+  };
+  for (char c : s) {
+    if (c == ',') flush();
+    else item += c;
+  }
+  flush();
+  return out;
+}
+
+DatasetOptions DataOptions::dataset() const {
+  DatasetOptions d;
+  d.kitti.filter.classes.clear();
+  for (const auto& c : split_list(classes)) d.kitti.filter.classes.insert(c);
+  d.kitti.filter.max_truncation = max_truncation;
+  d.kitti.filter.max_occlusion = max_occlusion;
+  d.kitti.sequences = split_list(sequences);
+  return d;
+}
+
+void add_data_options(CLI::App* cmd, DataOptions& o) {
+  cmd->add_option("--data", o.path, "A track store folder (store.json) or a KITTI tracking folder (label_02/)")->required();
+  cmd->add_option("--classes", o.classes, "KITTI: object classes to keep, comma separated")->capture_default_str();
+  cmd->add_option("--max-truncation", o.max_truncation, "KITTI: drop labels truncated more than this (0 not, 1 partly, 2 heavily truncated)")
+      ->check(CLI::Range(0.0, 2.0))->capture_default_str();
+  cmd->add_option("--max-occlusion", o.max_occlusion, "KITTI: drop labels occluded more than this (0 visible .. 3 unknown)")
+      ->check(CLI::Range(0, 3))->capture_default_str();
+  cmd->add_option("--sequences", o.sequences, "KITTI: sequences to read, comma separated (default: all in label_02/)");
+}
+
+void add_window_options(CLI::App* cmd, WindowSpec& spec) {
+  cmd->add_option("--past", spec.past, "Observed frames tau")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--future", spec.future, "Predicted frames delta")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--stride", spec.stride, "Frames between window starts")->check(CLI::PositiveNumber)->capture_default_str();
+}
+
+}  // namespace fvl::cli

@@ -1,0 +1,31 @@
+#include "fvl/data/dataset.hpp"
+
+#include "fvl/core/error.hpp"
+#include "fvl/data/store.hpp"
+
+namespace fvl {
+
+TrackSet load_dataset(const std::filesystem::path& path, const DatasetOptions& options) {
+  if (!std::filesystem::exists(path)) throw InputError(path.string(), "does not exist");
+  if (is_track_store(path)) return read_track_store(path);
+  if (kitti::is_kitti_folder(path)) return kitti::load(path, options.kitti);
+  throw InputError(path.string(), "is neither a track store (no store.json) nor a KITTI tracking folder (no label_02/)");
+}
+
+SplitSelection parse_split_selection(const std::string& s) {
+  if (s == "train") return SplitSelection::Train;
+  if (s == "test") return SplitSelection::Test;
+  if (s == "all") return SplitSelection::All;
+  throw InputError("--split", "expected train, test or all, got '" + s + "'");
+}
+
+TrackSet select_split(const TrackSet& set, SplitSelection which) {
+  switch (which) {
+    case SplitSelection::Train: return set.subset(Split::Train);
+    case SplitSelection::Test: return set.subset(Split::Test);
+    case SplitSelection::All: break;
+  }
+  return set;
+}
+
+}  // namespace fvl

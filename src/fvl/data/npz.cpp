@@ -1,0 +1,192 @@
+#include "fvl/data/npz.hpp"
+
+#include <zip.h>
+
+#include <cstring>
+#include <memory>
+#include <regex>
+
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+
+namespace fvl {
+namespace fs = std::filesystem;
+
+static_assert(std::endian::native == std::endian::little, "fvl's .npy I/O assumes a little-endian host");
+
+std::int64_t NpyArray::numel() const {
+  std::int64_t n = 1;
+  for (auto d : shape) n *= d;
+  return n;
+}
+
+std::size_t NpyArray::item_size() const {
+  if (dtype == "<f4" || dtype == "<i4") return 4;
+  if (dtype == "<f8" || dtype == "<i8") return 8;
+  if (dtype == "|u1" || dtype == "|b1") return 1;
+  return 0;
+}
+
+std::vector<double> NpyArray::to_doubles(const std::string& where) const {
+  const auto n = static_cast<std::size_t>(numel());
+  std::vector<double> out(n);
+  auto convert = [&](auto tag) {
+    using T = decltype(tag);
+    for (std::size_t i = 0; i < n; ++i) {
+      T v;
+      std::memcpy(&v, bytes.data() + i * sizeof(T), sizeof(T));
+      out[i] = static_cast<double>(v);
+    }
+  };
+  if (dtype == "<f4") convert(float{});
+  else if (dtype == "<f8") convert(double{});
+  else if (dtype == "<i4") convert(std::int32_t{});
+  else if (dtype == "<i8") convert(std::int64_t{});
+  else if (dtype == "|u1" || dtype == "|b1") convert(std::uint8_t{});
+  else throw InputError(where, "unsupported dtype '" + dtype + "'");
+  return out;
+}
+
+namespace {
+template <typename T>
+NpyArray make_array(const std::vector<T>& values, std::vector<std::int64_t> shape, const char* dtype) {
+  NpyArray a;
+  a.dtype = dtype;
+  a.shape = std::move(shape);
+  a.bytes.resize(values.size() * sizeof(T));
+  if (!values.empty()) std::memcpy(a.bytes.data(), values.data(), a.bytes.size());
+  return a;
+}
+}  // namespace
+
+NpyArray NpyArray::from_floats(const std::vector<float>& v, std::vector<std::int64_t> s) { return make_array(v, std::move(s), "<f4"); }
+NpyArray NpyArray::from_doubles(const std::vector<double>& v, std::vector<std::int64_t> s) { return make_array(v, std::move(s), "<f8"); }
+NpyArray NpyArray::from_int64(const std::vector<std::int64_t>& v, std::vector<std::int64_t> s) { return make_array(v, std::move(s), "<i8"); }
+
+std::string encode_npy(const NpyArray& a) {
+  // Python tuple syntax: "()", "(5,)", "(3, 4)".
+  std::string shape = "(";
+  for (std::size_t i = 0; i < a.shape.size(); ++i) shape += (i ? ", " : "") + std::to_string(a.shape[i]);
+  shape += a.shape.size() == 1 ? ",)" : ")";
+  std::string header = "{'descr': '" + a.dtype + "', 'fortran_order': False, 'shape': " + shape + ", }";
+  // Version 1.0: magic (6) + version (2) + header length (2) + header, padded to 64 bytes with '\n' last.
+  const std::size_t unpadded = 10 + header.size() + 1;
+  header += std::string((64 - unpadded % 64) % 64, ' ') + "\n";
+  std::string out = "\x93NUMPY";
+  out += '\x01';
+  out += '\x00';
+  const auto len = static_cast<std::uint16_t>(header.size());
+  out += static_cast<char>(len & 0xff);
+  out += static_cast<char>(len >> 8);
+  out += header;
+  out.append(a.bytes.data(), a.bytes.size());
+  return out;
+}
+
+NpyArray decode_npy(const std::string& b, const std::string& where) {
+  if (b.size() < 10 || b.compare(0, 6, "\x93NUMPY") != 0) throw InputError(where, "not a .npy array (bad magic)");
+  const int major = static_cast<unsigned char>(b[6]);
+  std::size_t header_len, offset;
+  if (major == 1) {
+    header_len = static_cast<unsigned char>(b[8]) | (static_cast<std::size_t>(static_cast<unsigned char>(b[9])) << 8);
+    offset = 10;
+  } else if (major == 2 || major == 3) {
+    if (b.size() < 12) throw InputError(where, "truncated .npy header");
+    header_len = 0;
+    for (int i = 0; i < 4; ++i) header_len |= static_cast<std::size_t>(static_cast<unsigned char>(b[8 + i])) << (8 * i);
+    offset = 12;
+  } else {
+    throw InputError(where, ".npy format version " + std::to_string(major) + " is not supported");
+  }
+  if (b.size() < offset + header_len) throw InputError(where, "truncated .npy header");
+  const std::string header = b.substr(offset, header_len);
+  static const std::regex descr_re(R"('descr'\s*:\s*'([^']*)')");
+  static const std::regex order_re(R"('fortran_order'\s*:\s*(True|False))");
+  static const std::regex shape_re(R"('shape'\s*:\s*\(([^)]*)\))");
+  std::smatch m;
+  NpyArray a;
+  if (!std::regex_search(header, m, descr_re)) throw InputError(where, "npy header has no 'descr'");
+  a.dtype = m[1];
+  if (a.dtype == "<u1") a.dtype = "|u1";
+  if (!std::regex_search(header, m, order_re)) throw InputError(where, "npy header has no 'fortran_order'");
+  if (m[1] == "True") throw InputError(where, "Fortran-order arrays are not supported; save with np.ascontiguousarray");
+  if (!std::regex_search(header, m, shape_re)) throw InputError(where, "npy header has no 'shape'");
+  const std::string dims = m[1];
+  static const std::regex num_re(R"(\d+)");
+  for (auto it = std::sregex_iterator(dims.begin(), dims.end(), num_re); it != std::sregex_iterator(); ++it)
+    a.shape.push_back(std::stoll(it->str()));
+  if (a.item_size() == 0) throw InputError(where, "unsupported dtype '" + a.dtype + "' (use float32, float64, int32, int64)");
+  const std::size_t need = static_cast<std::size_t>(a.numel()) * a.item_size();
+  const std::size_t data_at = offset + header_len;
+  if (b.size() - data_at < need)
+    throw InputError(where, "truncated array data: " + std::to_string(b.size() - data_at) + " of " + std::to_string(need) + " bytes");
+  a.bytes.assign(b.begin() + static_cast<std::ptrdiff_t>(data_at), b.begin() + static_cast<std::ptrdiff_t>(data_at + need));
+  return a;
+}
+
+namespace {
+std::string zip_error_text(int code) {
+  zip_error_t e;
+  zip_error_init_with_code(&e, code);
+  std::string s = zip_error_strerror(&e);
+  zip_error_fini(&e);
+  return s;
+}
+}  // namespace
+
+void write_npz(const fs::path& path, const NpzArchive& arrays) {
+  if (!path.parent_path().empty()) fs::create_directories(path.parent_path());
+  const fs::path temp = temp_path_beside(path);
+  int err = 0;
+  zip_t* z = zip_open(temp.c_str(), ZIP_CREATE | ZIP_TRUNCATE, &err);
+  if (!z) throw InputError(path.string(), "cannot create archive: " + zip_error_text(err));
+  // libzip reads the buffers when the archive is closed, so they must outlive zip_close.
+  std::vector<std::string> payloads;
+  payloads.reserve(arrays.size());
+  auto fail = [&](const std::string& msg) {
+    zip_discard(z);
+    std::error_code ec;
+    fs::remove(temp, ec);
+    throw InputError(path.string(), msg);
+  };
+  for (const auto& [key, array] : arrays) {
+    payloads.push_back(encode_npy(array));
+    zip_source_t* src = zip_source_buffer(z, payloads.back().data(), payloads.back().size(), 0);
+    if (!src) fail("cannot add '" + key + "': " + zip_strerror(z));
+    const zip_int64_t idx = zip_file_add(z, (key + ".npy").c_str(), src, ZIP_FL_OVERWRITE | ZIP_FL_ENC_UTF_8);
+    if (idx < 0) {
+      zip_source_free(src);
+      fail("cannot add '" + key + "': " + zip_strerror(z));
+    }
+    zip_set_file_compression(z, static_cast<zip_uint64_t>(idx), ZIP_CM_STORE, 0);
+  }
+  if (zip_close(z) != 0) fail(std::string("cannot write archive: ") + zip_strerror(z));
+  commit_file(temp, path);
+}
+
+NpzArchive read_npz(const fs::path& path) {
+  if (!fs::exists(path)) throw InputError(path.string(), "file does not exist");
+  int err = 0;
+  zip_t* z = zip_open(path.c_str(), ZIP_RDONLY | ZIP_CHECKCONS, &err);
+  if (!z) throw InputError(path.string(), "not a readable .npz archive (truncated or corrupt?): " + zip_error_text(err));
+  std::unique_ptr<zip_t, decltype(&zip_discard)> guard(z, &zip_discard);
+  NpzArchive out;
+  const zip_int64_t n = zip_get_num_entries(z, 0);
+  for (zip_int64_t i = 0; i < n; ++i) {
+    zip_stat_t st;
+    if (zip_stat_index(z, static_cast<zip_uint64_t>(i), 0, &st) != 0) throw InputError(path.string(), "corrupt archive entry");
+    std::string name = st.name;
+    const std::string where = path.string() + ":" + name;
+    zip_file_t* f = zip_fopen_index(z, static_cast<zip_uint64_t>(i), 0);
+    if (!f) throw InputError(where, std::string("cannot open entry: ") + zip_strerror(z));
+    std::string bytes(st.size, '\0');
+    const zip_int64_t got = zip_fread(f, bytes.data(), st.size);
+    zip_fclose(f);
+    if (got < 0 || static_cast<zip_uint64_t>(got) != st.size) throw InputError(where, "truncated archive entry");
+    if (name.size() > 4 && name.compare(name.size() - 4, 4, ".npy") == 0) name.resize(name.size() - 4);
+    out[name] = decode_npy(bytes, where);
+  }
+  return out;
+}
+
+}  // namespace fvl

@@ -1,0 +1,237 @@
+#include "fvl/data/store.hpp"
+
+#include <unistd.h>
+
+#include <cmath>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+
+namespace fvl {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+constexpr const char* kMetaFile = "store.json";
+constexpr const char* kFormat = "fvl-track-store";
+constexpr int kVersion = 1;
+
+json video_to_json(const VideoInfo& v) {
+  return {{"name", v.name}, {"width", v.width}, {"height", v.height}, {"fps", v.fps},
+          {"source", v.source}, {"split", to_string(v.split)}};
+}
+
+json track_entry(const Track& t) {
+  return {{"file", track_file_name(t)}, {"video", t.video}, {"id", t.id}, {"label", t.label},
+          {"frames", t.size()}, {"flow", t.has_flow()}, {"ego", t.has_ego()}};
+}
+
+json store_json(const TrackSet& set) {
+  json videos = json::array(), tracks = json::array();
+  for (const auto& v : set.videos) videos.push_back(video_to_json(v));
+  for (const auto& t : set.tracks) tracks.push_back(track_entry(t));
+  return {{"format", kFormat}, {"version", kVersion}, {"videos", videos}, {"tracks", tracks}};
+}
+
+template <typename T>
+T get(const json& j, const char* key, const std::string& where) {
+  if (!j.contains(key)) throw InputError(where, std::string("missing key '") + key + "'");
+  try {
+    return j.at(key).get<T>();
+  } catch (const json::exception&) {
+    throw InputError(where, std::string("key '") + key + "' has the wrong type");
+  }
+}
+
+TrackSet parse_meta(const fs::path& meta_path, std::vector<std::string>* files) {
+  const std::string where = meta_path.string();
+  json j;
+  try {
+    j = json::parse(read_file(meta_path));
+  } catch (const json::parse_error& e) {
+    throw InputError(where, std::string("not valid JSON: ") + e.what());
+  }
+  if (!j.is_object() || j.value("format", "") != kFormat) throw InputError(where, "not an fvl track store (format is not 'fvl-track-store')");
+  if (get<int>(j, "version", where) != kVersion)
+    throw InputError(where, "store version " + std::to_string(j["version"].get<int>()) + " is not supported (expected 1)");
+  TrackSet set;
+  for (const auto& v : get<json>(j, "videos", where)) {
+    VideoInfo info;
+    info.name = get<std::string>(v, "name", where + ": videos");
+    const std::string vw = where + ": video '" + info.name + "'";
+    info.width = get<int>(v, "width", vw);
+    info.height = get<int>(v, "height", vw);
+    info.fps = get<double>(v, "fps", vw);
+    info.source = v.value("source", "");
+    info.split = parse_split(v.value("split", "unassigned"), vw);
+    set.videos.push_back(info);
+  }
+  for (const auto& t : get<json>(j, "tracks", where)) {
+    Track track;
+    track.video = get<std::string>(t, "video", where + ": tracks");
+    track.id = get<int>(t, "id", where + ": tracks");
+    track.label = t.value("label", "");
+    track.frames.resize(get<std::size_t>(t, "frames", where + ": tracks"));  // expected length; replaced on load
+    files->push_back(get<std::string>(t, "file", where + ": tracks"));
+    set.tracks.push_back(std::move(track));
+  }
+  return set;
+}
+
+std::vector<double> column(const NpzArchive& a, const char* key, std::int64_t rows, std::int64_t cols, const std::string& where) {
+  const auto it = a.find(key);
+  if (it == a.end()) throw InputError(where, std::string("missing array '") + key + "'");
+  const NpyArray& arr = it->second;
+  std::int64_t expect = rows * cols;
+  if (arr.shape.empty() || arr.shape[0] != rows || arr.numel() != expect)
+    throw InputError(where + ":" + key, fmt::format("has {} elements in {} dimensions, expected {} rows of {}", arr.numel(), arr.shape.size(), rows, cols));
+  return arr.to_doubles(where + ":" + key);
+}
+}  // namespace
+
+std::string track_file_name(const Track& t) { return fmt::format("tracks/{}_{:06d}.npz", t.video, t.id); }
+
+NpzArchive track_to_npz(const Track& t) {
+  const auto n = static_cast<std::int64_t>(t.size());
+  NpzArchive a;
+  std::vector<std::int64_t> frames(t.frames.begin(), t.frames.end());
+  a["frame_id"] = NpyArray::from_int64(frames, {n});
+  std::vector<float> bbox;
+  bbox.reserve(t.size() * 4);
+  for (const Box& b : t.boxes) {
+    bbox.push_back(static_cast<float>(b.cx));
+    bbox.push_back(static_cast<float>(b.cy));
+    bbox.push_back(static_cast<float>(b.w));
+    bbox.push_back(static_cast<float>(b.h));
+  }
+  a["bbox"] = NpyArray::from_floats(bbox, {n, 4});
+  if (t.has_flow()) {
+    std::vector<float> flow;
+    flow.reserve(t.size() * kFlowDim);
+    for (const auto& f : t.flow) flow.insert(flow.end(), f.begin(), f.end());
+    a["flow"] = NpyArray::from_floats(flow, {n, kFlowGrid, kFlowGrid, 2});
+  }
+  if (t.has_ego()) {
+    std::vector<double> ego;
+    ego.reserve(t.size() * 3);
+    for (const Pose2& p : t.ego) {
+      ego.push_back(p.yaw);
+      ego.push_back(p.x);
+      ego.push_back(p.z);
+    }
+    a["ego_motion"] = NpyArray::from_doubles(ego, {n, 3});
+  }
+  return a;
+}
+
+Track track_from_npz(const NpzArchive& a, const std::string& where) {
+  Track t;
+  const auto fit = a.find("frame_id");
+  if (fit == a.end()) throw InputError(where, "missing array 'frame_id'");
+  const std::int64_t n = fit->second.numel();
+  if (n == 0) throw InputError(where, "empty track: 'frame_id' has no frames");
+  for (double f : fit->second.to_doubles(where + ":frame_id")) {
+    if (f != std::floor(f)) throw InputError(where + ":frame_id", "frame ids must be integers");
+    t.frames.push_back(static_cast<int>(f));
+  }
+  const auto bbox = column(a, "bbox", n, 4, where);
+  for (std::int64_t i = 0; i < n; ++i) t.boxes.push_back({bbox[i * 4], bbox[i * 4 + 1], bbox[i * 4 + 2], bbox[i * 4 + 3]});
+  if (a.count("flow")) {
+    const auto flow = column(a, "flow", n, kFlowDim, where);
+    t.flow.resize(static_cast<std::size_t>(n));
+    for (std::int64_t i = 0; i < n; ++i)
+      for (int k = 0; k < kFlowDim; ++k) t.flow[i][k] = static_cast<float>(flow[i * kFlowDim + k]);
+  }
+  if (a.count("ego_motion")) {
+    const auto ego = column(a, "ego_motion", n, 3, where);
+    for (std::int64_t i = 0; i < n; ++i) t.ego.push_back({ego[i * 3], ego[i * 3 + 1], ego[i * 3 + 2]});
+  }
+  return t;
+}
+
+bool is_track_store(const fs::path& dir) { return fs::is_regular_file(dir / kMetaFile); }
+
+TrackSet read_track_store(const fs::path& dir) {
+  if (!fs::is_directory(dir)) throw InputError(dir.string(), "track store folder does not exist");
+  const fs::path meta = dir / kMetaFile;
+  if (!fs::exists(meta)) throw InputError(dir.string(), "not a track store: no store.json");
+  std::vector<std::string> files;
+  TrackSet set = parse_meta(meta, &files);
+  for (std::size_t i = 0; i < set.tracks.size(); ++i) {
+    Track& entry = set.tracks[i];
+    const fs::path file = dir / files[i];
+    const std::string where = file.string();
+    Track t = track_from_npz(read_npz(file), where);
+    if (t.size() != entry.frames.size())
+      throw InputError(where, fmt::format("has {} frames but store.json lists {}", t.size(), entry.frames.size()));
+    t.video = entry.video;
+    t.id = entry.id;
+    t.label = entry.label;
+    const VideoInfo* v = set.find_video(t.video);
+    if (!v) throw InputError(meta.string(), "track file " + files[i] + " names unknown video '" + t.video + "'");
+    t.width = v->width;
+    t.height = v->height;
+    t.fps = v->fps;
+    t.validate(where);
+    entry = std::move(t);
+  }
+  set.validate(meta.string());
+  return set;
+}
+
+void write_track_store(const fs::path& dir, const TrackSet& set) {
+  set.validate("track store " + dir.string());
+  if (fs::exists(dir) && !is_track_store(dir) && !fs::is_empty(dir))
+    throw InputError(dir.string(), "exists and is not a track store; refusing to replace it");
+  const fs::path parent = dir.parent_path().empty() ? fs::path(".") : dir.parent_path();
+  fs::create_directories(parent);
+  const std::string tag = std::to_string(::getpid());
+  const fs::path staging = parent / ("." + dir.filename().string() + ".staging-" + tag);
+  const fs::path old = parent / ("." + dir.filename().string() + ".old-" + tag);
+  std::error_code ec;
+  fs::remove_all(staging, ec);
+  try {
+    for (const auto& t : set.tracks) write_npz(staging / track_file_name(t), track_to_npz(t));
+    write_file_atomic(staging / kMetaFile, store_json(set).dump(1));
+  } catch (...) {
+    fs::remove_all(staging, ec);
+    throw;
+  }
+  if (fs::exists(dir)) fs::rename(dir, old);
+  fs::rename(staging, dir);
+  fs::remove_all(old, ec);
+}
+
+TrackStoreWriter::TrackStoreWriter(fs::path dir) : dir_(std::move(dir)) {
+  if (is_track_store(dir_)) {
+    set_ = read_track_store(dir_);
+  } else if (fs::exists(dir_) && !fs::is_empty(dir_)) {
+    throw InputError(dir_.string(), "exists and is not a track store; refusing to write into it");
+  }
+}
+
+bool TrackStoreWriter::has_video(const std::string& name) const { return set_.find_video(name) != nullptr; }
+
+void TrackStoreWriter::add_video(const VideoInfo& video, const std::vector<Track>& tracks, bool replace) {
+  if (has_video(video.name) && !replace) throw InputError(dir_.string(), "video '" + video.name + "' is already in the store");
+  TrackSet next = set_;
+  std::erase_if(next.videos, [&](const VideoInfo& v) { return v.name == video.name; });
+  std::erase_if(next.tracks, [&](const Track& t) { return t.video == video.name; });
+  next.videos.push_back(video);
+  for (Track t : tracks) {
+    t.video = video.name;
+    t.width = video.width;
+    t.height = video.height;
+    t.fps = video.fps;
+    next.tracks.push_back(std::move(t));
+  }
+  next.validate("track store " + dir_.string());
+  for (const auto& t : next.tracks)
+    if (t.video == video.name) write_npz(dir_ / track_file_name(t), track_to_npz(t));
+  write_file_atomic(dir_ / kMetaFile, store_json(next).dump(1));
+  set_ = std::move(next);
+}
+
+}  // namespace fvl
