@@ -1,0 +1,164 @@
+#include "fvl/models/model.hpp"
+
+#include <algorithm>
+#include <cctype>
+
+#include <fmt/format.h>
+
+#include "fvl/core/error.hpp"
+#include "fvl/models/conv1d.hpp"
+#include "fvl/models/inputs.hpp"
+#include "fvl/models/rnn_ed.hpp"
+
+namespace fvl {
+
+namespace {
+
+std::string lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+  return s;
+}
+
+std::string upper(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::toupper(c); });
+  return s;
+}
+
+void check_sizes(int hidden, int past, int future, const std::string& where) {
+  if (hidden < 1) throw InputError(where, fmt::format("hidden size must be positive, got {}", hidden));
+  if (past < 1) throw InputError(where, fmt::format("past frames must be positive, got {}", past));
+  if (future < 1) throw InputError(where, fmt::format("future frames must be positive, got {}", future));
+}
+
+}  // namespace
+
+bool uses_flow(Variant v) { return v == Variant::XO || v == Variant::XOE; }
+bool uses_ego(Variant v) { return v == Variant::XE || v == Variant::XOE; }
+
+namespace {
+Variant parse_variant_at(const std::string& s, const std::string& where) {
+  const auto l = lower(s);
+  if (l == "x") return Variant::X;
+  if (l == "xe") return Variant::XE;
+  if (l == "xo") return Variant::XO;
+  if (l == "xoe") return Variant::XOE;
+  throw InputError(where, fmt::format("unknown RNN-ED variant '{}'; expected x, xe, xo or xoe", s));
+}
+}  // namespace
+
+Variant parse_variant(const std::string& s) { return parse_variant_at(s, "variant"); }
+
+std::string to_string(Variant v) {
+  switch (v) {
+    case Variant::X: return "x";
+    case Variant::XE: return "xe";
+    case Variant::XO: return "xo";
+    case Variant::XOE: return "xoe";
+  }
+  return "?";
+}
+
+std::string ModelConfig::display_name() const {
+  return kind == "conv1d" ? "Conv1D" : "RNN-ED-" + upper(to_string(variant));
+}
+
+std::string ModelConfig::cli_name() const { return kind == "conv1d" ? "conv1d" : to_string(variant); }
+
+ModelConfig ModelConfig::from_cli_name(const std::string& name, int hidden, int past, int future) {
+  ModelConfig c;
+  auto l = lower(name);
+  if (l.rfind("rnn-ed-", 0) == 0) l = l.substr(7);  // the table names work too
+  if (l == "conv1d") {
+    c.kind = "conv1d";
+  } else if (l == "x" || l == "xe" || l == "xo" || l == "xoe") {
+    c.kind = "rnn_ed";
+    c.variant = parse_variant(l);
+  } else {
+    throw InputError("--model", fmt::format("unknown model '{}'; expected x, xe, xo, xoe or conv1d", name));
+  }
+  check_sizes(hidden, past, future, "--model " + name);
+  c.hidden = hidden;
+  c.past = past;
+  c.future = future;
+  return c;
+}
+
+nlohmann::json ModelConfig::to_json() const {
+  nlohmann::json j = {{"kind", kind}, {"hidden", hidden}, {"past", past}, {"future", future}};
+  if (kind == "rnn_ed") j["variant"] = to_string(variant);
+  return j;
+}
+
+ModelConfig ModelConfig::from_json(const nlohmann::json& j, const std::string& where) {
+  if (!j.is_object()) throw InputError(where, "model config must be a JSON object");
+  auto get_int = [&](const char* key) {
+    if (!j.contains(key)) throw InputError(where + ":" + key, "missing");
+    const auto& v = j.at(key);
+    if (!v.is_number_integer()) throw InputError(where + ":" + key, "must be an integer, got " + v.dump());
+    return v.get<int>();
+  };
+  ModelConfig c;
+  if (!j.contains("kind") || !j.at("kind").is_string())
+    throw InputError(where + ":kind", "missing or not a string (\"rnn_ed\" or \"conv1d\")");
+  c.kind = j.at("kind").get<std::string>();
+  if (c.kind != "rnn_ed" && c.kind != "conv1d")
+    throw InputError(where + ":kind", fmt::format("unknown model kind '{}'; expected rnn_ed or conv1d", c.kind));
+  if (c.kind == "rnn_ed") {
+    if (!j.contains("variant") || !j.at("variant").is_string())
+      throw InputError(where + ":variant", "missing or not a string (x, xe, xo or xoe)");
+    c.variant = parse_variant_at(j.at("variant").get<std::string>(), where + ":variant");
+  }
+  c.hidden = get_int("hidden");
+  c.past = get_int("past");
+  c.future = get_int("future");
+  check_sizes(c.hidden, c.past, c.future, where);
+  return c;
+}
+
+std::shared_ptr<FutureModel> make_model(const ModelConfig& config) {
+  check_sizes(config.hidden, config.past, config.future, config.display_name());
+  if (config.kind == "rnn_ed") return std::make_shared<RnnEd>(config);
+  if (config.kind == "conv1d") return std::make_shared<Conv1D>(config);
+  throw InputError("model", fmt::format("unknown model kind '{}'; expected rnn_ed or conv1d", config.kind));
+}
+
+torch::Tensor target_offsets(const WindowBatch& batch) {
+  if (!batch.future_boxes.defined() || !batch.past_boxes.defined() || !batch.image_size.defined())
+    throw InputError("batch", "the training target needs past_boxes, future_boxes and image_size");
+  auto last = batch.past_boxes.select(1, -1).unsqueeze(1);
+  return (batch.future_boxes - last) / model_inputs::box_scale(batch.image_size);
+}
+
+torch::Tensor offsets_to_boxes(const torch::Tensor& offsets, const WindowBatch& batch) {
+  auto last = batch.past_boxes.select(1, -1).unsqueeze(1);
+  return offsets * model_inputs::box_scale(batch.image_size) + last;
+}
+
+LearnedPredictor::LearnedPredictor(std::shared_ptr<FutureModel> model) : model_(std::move(model)) {
+  if (!model_) throw std::invalid_argument("LearnedPredictor: null model");
+  model_->eval();  // batch normalisation (Conv1D) uses its running statistics from here on
+}
+
+std::string LearnedPredictor::name() const { return model_->config().display_name(); }
+
+bool LearnedPredictor::uses_flow() const {
+  const auto& c = model_->config();
+  return c.kind == "conv1d" || fvl::uses_flow(c.variant);
+}
+
+bool LearnedPredictor::uses_ego() const {
+  const auto& c = model_->config();
+  return c.kind == "conv1d" || fvl::uses_ego(c.variant);
+}
+
+torch::Tensor LearnedPredictor::predict(const WindowBatch& batch, int future) {
+  const auto& c = model_->config();
+  if (future != c.future)
+    throw InputError(c.display_name(), fmt::format("the model predicts {} future frames, asked for {}",
+                                                   c.future, future));
+  // NoGradGuard rather than InferenceMode: callers may modify the result in place.
+  torch::NoGradGuard no_grad;
+  return offsets_to_boxes(model_->forward(batch), batch);
+}
+
+}  // namespace fvl

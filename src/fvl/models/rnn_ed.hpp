@@ -1,0 +1,90 @@
+#pragma once
+// RNN-ED, the paper's multi-stream GRU encoder-decoder (Method, equations named as there):
+//
+//   encoders  h^X_t = GRU_X(phi_X(X_{t-1}), h^X_{t-1}),   h^O_t = GRU_O(phi_O(O_{t-1}), h^O_{t-1})
+//             over the tau observed frames t0-tau+1 .. t0 in order, from h_0 = 0;
+//   fusion    H = phi_H(Average(h^X_{t0}, h^O_{t0}))             (X-only: H = phi_H(h^X_{t0}))
+//   decoder   h^Y_{t0} = H,
+//             h^Y_{t0+i} = GRU_Y(f(h^Y_{t0+i-1}, E_{t0+i}), h^Y_{t0+i-1}),   i = 1 .. delta
+//             f(h, E)   = Average(phi_Y(h), phi_e(E))                  (without E: f = phi_Y(h))
+//   output    Y_{t0+i} - X_{t0} = phi_out(h^Y_{t0+i})   in normalised image units.
+//
+// Every phi is linear + ReLU ("linear projections with ReLU activations"), except phi_out, which
+// is linear: offsets are signed, and the paper is silent on its activation (the Python reference
+// bounds it with tanh; a linear output has no saturation and the same value near 0).
+// Decoder step i reads the ego pose at its target time t0+i (E_t, t > t0, "used as input to the
+// trajectory decoding model"). GRU cells are PyTorch's (gates r, z, n; reset applied after the
+// hidden projection, Keras's reset_after=True):
+//   r = s(W_ir x + b_ir + W_hr h + b_hr),  z = s(W_iz x + b_iz + W_hz h + b_hz)
+//   n = tanh(W_in x + b_in + r * (W_hn h + b_hn)),   h' = (1 - z) * n + z * h.
+// Inputs are normalised inside the model (inputs.hpp); the four variants X, XE, XO, XOE are one
+// implementation whose unused streams are simply not built.
+//
+// Parameters, H = hidden (hand-computed in tests/test_models_rnn_ed.cpp):
+//   phi_X 5H, phi_O 51H, each GRU 6H^2 + 6H, phi_H H^2 + H, phi_Y H^2 + H, phi_e 4H, phi_out 4H + 4
+//   X   14 H^2 + 23 H + 4   (H = 512: 3,681,796)     XE  14 H^2 + 27 H + 4  (3,683,844)
+//   XO  20 H^2 + 80 H + 4   (H = 512: 5,283,844)     XOE 20 H^2 + 84 H + 4  (5,285,892)
+//
+// Two paths compute the same function from the same parameters:
+//  - forward_reference(): plain libtorch modules (nn::GRUCell per step) and autograd; the
+//    definition the tests hold the fast path to.
+//  - forward(): the fast path (gru_kernels.hpp): the encoder input projections of all steps in
+//    one matrix product, fused gate arithmetic, the decoder's h @ [W_Y; W_hh]^T in one product,
+//    a hand-written backward that accumulates the weight gradients in one product over all steps,
+//    and the batch split across the compute threads.
+//
+// Online use (one encoder step per stream per frame from a kept hidden state, then the decoder),
+// batched over tracks: see encode_step(), fuse(), decode(). Call them under
+// torch::InferenceMode (or NoGradGuard): they then save nothing for backward.
+
+#include <mutex>
+
+#include "fvl/models/model.hpp"
+
+namespace fvl {
+
+class RnnEd : public FutureModel {
+ public:
+  enum class Stream { X, O };
+
+  explicit RnnEd(const ModelConfig& config);
+
+  /// Normalised offsets [B, delta, 4], fast path.
+  torch::Tensor forward(const WindowBatch& batch) override;
+  /// The same through plain libtorch modules and autograd.
+  torch::Tensor forward_reference(const WindowBatch& batch);
+  const ModelConfig& config() const override { return config_; }
+
+  // --- Stages on normalised inputs (inputs.hpp), batched over N windows or tracks ----------------
+  /// Both encoders over the past, x [N, tau, 4] and o [N, tau, 50] (undefined without O), to H.
+  torch::Tensor encode(const torch::Tensor& x, const torch::Tensor& o);
+  /// One encoder step h^S_t = GRU_S(phi_S(input), h^S_{t-1}): h [N, hidden] (zeros for a new
+  /// track), input [N, 4] (X) or [N, 50] (O); returns h^S_t [N, hidden].
+  torch::Tensor encode_step(Stream stream, const torch::Tensor& h, const torch::Tensor& input);
+  /// H = phi_H(Average(h^X, h^O)); h_o undefined for the variants without O.
+  torch::Tensor fuse(const torch::Tensor& h_x, const torch::Tensor& h_o);
+  /// The decoder from H [N, hidden] with the future ego-motion e [N, delta, 3] (undefined without
+  /// E): normalised offsets [N, delta, 4].
+  torch::Tensor decode(const torch::Tensor& H, const torch::Tensor& e);
+
+  /// Normalises the batch's inputs: X, O (or undefined), E (or undefined).
+  struct Inputs {
+    torch::Tensor x, o, e;
+  };
+  Inputs normalised_inputs(const WindowBatch& batch) const;
+
+  int hidden() const { return config_.hidden; }
+
+  // The paper's modules; the O and E ones are empty (nullptr) in the variants without them.
+  torch::nn::Linear phi_X{nullptr}, phi_O{nullptr}, phi_H{nullptr}, phi_Y{nullptr}, phi_e{nullptr},
+      phi_out{nullptr};
+  torch::nn::GRUCell gru_X{nullptr}, gru_O{nullptr}, gru_Y{nullptr};
+
+ private:
+  torch::Tensor decode_reference(const torch::Tensor& H, const torch::Tensor& e);
+  torch::Tensor encode_reference(const torch::Tensor& x, const torch::Tensor& o);
+
+  ModelConfig config_;
+};
+
+}  // namespace fvl

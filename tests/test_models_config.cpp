@@ -1,0 +1,125 @@
+// ModelConfig names and JSON, make_model, the training target and its inverse, LearnedPredictor.
+#include <gtest/gtest.h>
+
+#include "fvl/core/error.hpp"
+#include "fvl/models/model.hpp"
+
+using namespace fvl;
+
+namespace {
+
+template <class F>
+std::string input_error(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "(no InputError)";
+}
+
+WindowBatch two_windows() {
+  WindowBatch b;
+  b.past_boxes = torch::zeros({2, 3, 4});
+  b.past_boxes.select(1, 2).copy_(torch::tensor({{100.f, 50.f, 20.f, 10.f}, {10.f, 20.f, 4.f, 8.f}}));
+  b.future_boxes = torch::zeros({2, 2, 4});
+  b.future_boxes.select(0, 0).copy_(torch::tensor({{110.f, 50.f, 20.f, 10.f}, {120.f, 60.f, 40.f, 10.f}}));
+  b.future_boxes.select(0, 1).copy_(torch::tensor({{10.f, 20.f, 4.f, 8.f}, {0.f, 0.f, 0.f, 0.f}}));
+  b.image_size = torch::tensor({{200.f, 100.f}, {40.f, 80.f}});
+  return b;
+}
+
+}  // namespace
+
+TEST(ModelConfig, NamesOfAllLearnedRows) {
+  EXPECT_EQ(ModelConfig::from_cli_name("x", 8, 10, 10).display_name(), "RNN-ED-X");
+  EXPECT_EQ(ModelConfig::from_cli_name("XE", 8, 10, 10).display_name(), "RNN-ED-XE");
+  EXPECT_EQ(ModelConfig::from_cli_name("xo", 8, 10, 10).display_name(), "RNN-ED-XO");
+  EXPECT_EQ(ModelConfig::from_cli_name("RNN-ED-XOE", 8, 10, 10).display_name(), "RNN-ED-XOE");
+  auto c = ModelConfig::from_cli_name("Conv1D", 8, 10, 10);
+  EXPECT_EQ(c.kind, "conv1d");
+  EXPECT_EQ(c.display_name(), "Conv1D");
+  EXPECT_EQ(c.cli_name(), "conv1d");
+  EXPECT_EQ(ModelConfig::from_cli_name("xoe", 8, 10, 10).cli_name(), "xoe");
+  EXPECT_EQ(parse_variant("XoE"), Variant::XOE);
+  EXPECT_EQ(to_string(Variant::XO), "xo");
+  EXPECT_TRUE(uses_flow(Variant::XO));
+  EXPECT_FALSE(uses_flow(Variant::XE));
+  EXPECT_TRUE(uses_ego(Variant::XE));
+  EXPECT_FALSE(uses_ego(Variant::X));
+}
+
+TEST(ModelConfig, BadNamesAndSizesSayWhat) {
+  EXPECT_EQ(input_error([] { ModelConfig::from_cli_name("lstm", 8, 10, 10); }),
+            "--model: unknown model 'lstm'; expected x, xe, xo, xoe or conv1d");
+  EXPECT_EQ(input_error([] { parse_variant("xy"); }),
+            "variant: unknown RNN-ED variant 'xy'; expected x, xe, xo or xoe");
+  EXPECT_NE(input_error([] { ModelConfig::from_cli_name("x", 0, 10, 10); }).find("hidden size must be positive"),
+            std::string::npos);
+}
+
+TEST(ModelConfig, JsonRoundTripAndErrorsNameTheKey) {
+  auto c = ModelConfig::from_cli_name("xo", 16, 8, 6);
+  auto j = c.to_json();
+  EXPECT_EQ(j.dump(), R"({"future":6,"hidden":16,"kind":"rnn_ed","past":8,"variant":"xo"})");
+  auto d = ModelConfig::from_json(j, "ckpt/model.json");
+  EXPECT_EQ(d.kind, "rnn_ed");
+  EXPECT_EQ(d.variant, Variant::XO);
+  EXPECT_EQ(d.hidden, 16);
+  EXPECT_EQ(d.past, 8);
+  EXPECT_EQ(d.future, 6);
+  auto conv = ModelConfig::from_json(ModelConfig::from_cli_name("conv1d", 8, 10, 10).to_json(), "m");
+  EXPECT_EQ(conv.kind, "conv1d");
+
+  auto bad = j;
+  bad["variant"] = "xq";
+  EXPECT_EQ(input_error([&] { ModelConfig::from_json(bad, "ckpt/model.json"); }),
+            "ckpt/model.json:variant: unknown RNN-ED variant 'xq'; expected x, xe, xo or xoe");
+  bad = j;
+  bad.erase("hidden");
+  EXPECT_EQ(input_error([&] { ModelConfig::from_json(bad, "m.json"); }), "m.json:hidden: missing");
+  bad = j;
+  bad["past"] = "ten";
+  EXPECT_EQ(input_error([&] { ModelConfig::from_json(bad, "m.json"); }),
+            "m.json:past: must be an integer, got \"ten\"");
+  bad = j;
+  bad["kind"] = "transformer";
+  EXPECT_EQ(input_error([&] { ModelConfig::from_json(bad, "m.json"); }),
+            "m.json:kind: unknown model kind 'transformer'; expected rnn_ed or conv1d");
+  EXPECT_EQ(input_error([&] { ModelConfig::from_json(nlohmann::json::array(), "m.json"); }),
+            "m.json: model config must be a JSON object");
+}
+
+TEST(ModelTarget, OffsetsAreRelativeToTheLastBoxInImageUnits) {
+  auto b = two_windows();
+  auto t = target_offsets(b);
+  ASSERT_EQ(t.sizes(), (std::vector<int64_t>{2, 2, 4}));
+  // Window 0, image 200 x 100, X_t0 = (100, 50, 20, 10).
+  EXPECT_TRUE(torch::allclose(t[0][0], torch::tensor({10.f / 200, 0.f, 0.f, 0.f})));
+  EXPECT_TRUE(torch::allclose(t[0][1], torch::tensor({20.f / 200, 10.f / 100, 20.f / 200, 0.f})));
+  // Window 1, image 40 x 80, X_t0 = (10, 20, 4, 8).
+  EXPECT_TRUE(torch::allclose(t[1][0], torch::zeros({4})));
+  EXPECT_TRUE(torch::allclose(t[1][1], torch::tensor({-10.f / 40, -20.f / 80, -4.f / 40, -8.f / 80})));
+  EXPECT_TRUE(torch::allclose(offsets_to_boxes(t, b), b.future_boxes));
+  WindowBatch no_future = b;
+  no_future.future_boxes = torch::Tensor();
+  EXPECT_NE(input_error([&] { target_offsets(no_future); }).find("future_boxes"), std::string::npos);
+}
+
+TEST(LearnedPredictor, PredictsBoxesInPixelsAndChecksTheHorizon) {
+  torch::manual_seed(0);
+  auto model = make_model(ModelConfig::from_cli_name("x", 8, 3, 2));
+  LearnedPredictor p(model);
+  EXPECT_EQ(p.name(), "RNN-ED-X");
+  EXPECT_FALSE(p.uses_flow());
+  EXPECT_FALSE(p.uses_ego());
+  auto b = two_windows();
+  auto boxes = p.predict(b, 2);
+  torch::NoGradGuard g;
+  EXPECT_TRUE(torch::allclose(boxes, offsets_to_boxes(model->forward(b), b)));
+  EXPECT_EQ(input_error([&] { p.predict(b, 5); }), "RNN-ED-X: the model predicts 2 future frames, asked for 5");
+  LearnedPredictor conv(make_model(ModelConfig::from_cli_name("conv1d", 8, 10, 10)));
+  EXPECT_TRUE(conv.uses_flow());
+  EXPECT_TRUE(conv.uses_ego());
+  EXPECT_EQ(conv.name(), "Conv1D");
+}
