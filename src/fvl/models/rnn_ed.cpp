@@ -45,12 +45,16 @@ torch::Tensor RnnEd::forward(const WindowBatch& batch) {
   return decode(encode(in.x, in.o), in.e);
 }
 
+gru::Cell RnnEd::cell(const torch::nn::GRUCell& g) {
+  return {g->weight_ih, g->bias_ih, g->weight_hh, g->bias_hh};
+}
+
 torch::Tensor RnnEd::encode_reference(const torch::Tensor& x, const torch::Tensor& o) {
-  auto h_x = torch::zeros({x.size(0), hidden()});
+  auto h_x = torch::zeros({x.size(0), hidden()}, x.options());
   for (int64_t t = 0; t < x.size(1); ++t) h_x = gru_X(torch::relu(phi_X(x.select(1, t))), h_x);
   torch::Tensor h_o;
-  if (o.defined()) {
-    h_o = torch::zeros({o.size(0), hidden()});
+  if (gru_O) {
+    h_o = torch::zeros({o.size(0), hidden()}, o.options());
     for (int64_t t = 0; t < o.size(1); ++t) h_o = gru_O(torch::relu(phi_O(o.select(1, t))), h_o);
   }
   return fuse(h_x, h_o);
@@ -61,7 +65,7 @@ torch::Tensor RnnEd::decode_reference(const torch::Tensor& H, const torch::Tenso
   std::vector<torch::Tensor> out;
   for (int i = 0; i < config_.future; ++i) {
     auto f = torch::relu(phi_Y(h));
-    if (e.defined()) f = (f + torch::relu(phi_e(e.select(1, i)))) * 0.5;
+    if (phi_e) f = (f + torch::relu(phi_e(e.select(1, i)))) * 0.5;
     h = gru_Y(f, h);
     out.push_back(phi_out(h));
   }
@@ -69,13 +73,26 @@ torch::Tensor RnnEd::decode_reference(const torch::Tensor& H, const torch::Tenso
 }
 
 torch::Tensor RnnEd::encode(const torch::Tensor& x, const torch::Tensor& o) {
-  return encode_reference(x, o);
+  if (gru_O && !o.defined()) throw std::logic_error(config_.display_name() + ": encode needs O");
+  if (!fused_) return encode_reference(x, o);
+  // phi of all steps at once, then both GRU encoders in one fused call.
+  std::vector<torch::Tensor> u{torch::relu(phi_X(x))}, h0{torch::zeros({x.size(0), hidden()}, x.options())};
+  std::vector<gru::Cell> cells{cell(gru_X)};
+  if (gru_O) {
+    u.push_back(torch::relu(phi_O(o)));
+    h0.push_back(h0[0]);
+    cells.push_back(cell(gru_O));
+  }
+  auto h = gru::encoders(u, h0, cells, cache_.get());
+  return fuse(h[0], gru_O ? h[1] : torch::Tensor());
 }
 
 torch::Tensor RnnEd::encode_step(Stream stream, const torch::Tensor& h, const torch::Tensor& input) {
-  if (stream == Stream::X) return gru_X(torch::relu(phi_X(input)), h);
-  if (!gru_O) throw std::logic_error(config_.display_name() + " has no flow encoder");
-  return gru_O(torch::relu(phi_O(input)), h);
+  if (stream == Stream::O && !gru_O) throw std::logic_error(config_.display_name() + " has no flow encoder");
+  auto& phi = stream == Stream::X ? phi_X : phi_O;
+  auto& gru = stream == Stream::X ? gru_X : gru_O;
+  if (!fused_) return gru(torch::relu(phi(input)), h);
+  return gru::encoders({torch::relu(phi(input)).unsqueeze(1)}, {h}, {cell(gru)}, cache_.get())[0];
 }
 
 torch::Tensor RnnEd::fuse(const torch::Tensor& h_x, const torch::Tensor& h_o) {
@@ -85,7 +102,11 @@ torch::Tensor RnnEd::fuse(const torch::Tensor& h_x, const torch::Tensor& h_o) {
 }
 
 torch::Tensor RnnEd::decode(const torch::Tensor& H, const torch::Tensor& e) {
-  return decode_reference(H, e);
+  if (phi_e && !e.defined()) throw std::logic_error(config_.display_name() + ": decode needs E");
+  if (!fused_) return decode_reference(H, e);
+  torch::Tensor ue = phi_e ? torch::relu(phi_e(e)) : torch::Tensor();
+  auto hs = gru::decoder(H, ue, phi_Y->weight, phi_Y->bias, cell(gru_Y), config_.future, cache_.get());
+  return phi_out(hs);
 }
 
 }  // namespace fvl

@@ -37,8 +37,9 @@
 // batched over tracks: see encode_step(), fuse(), decode(). Call them under
 // torch::InferenceMode (or NoGradGuard): they then save nothing for backward.
 
-#include <mutex>
+#include <memory>
 
+#include "fvl/models/gru_kernels.hpp"
 #include "fvl/models/model.hpp"
 
 namespace fvl {
@@ -49,10 +50,14 @@ class RnnEd : public FutureModel {
 
   explicit RnnEd(const ModelConfig& config);
 
-  /// Normalised offsets [B, delta, 4], fast path.
+  /// Normalised offsets [B, delta, 4], fast path (unless set_fused(false)).
   torch::Tensor forward(const WindowBatch& batch) override;
   /// The same through plain libtorch modules and autograd.
   torch::Tensor forward_reference(const WindowBatch& batch);
+  /// Whether forward() and the stages below use the fused kernels (default) or the plain
+  /// libtorch modules (to compare them; same parameters, same function).
+  void set_fused(bool fused) { fused_ = fused; }
+  bool fused() const { return fused_; }
   const ModelConfig& config() const override { return config_; }
 
   // --- Stages on normalised inputs (inputs.hpp), batched over N windows or tracks ----------------
@@ -83,8 +88,12 @@ class RnnEd : public FutureModel {
  private:
   torch::Tensor decode_reference(const torch::Tensor& H, const torch::Tensor& e);
   torch::Tensor encode_reference(const torch::Tensor& x, const torch::Tensor& o);
+  static gru::Cell cell(const torch::nn::GRUCell& g);
 
   ModelConfig config_;
+  bool fused_ = true;
+  // Packed weights for the fused kernels, refreshed when the parameters change.
+  std::shared_ptr<gru::WeightCache> cache_ = std::make_shared<gru::WeightCache>();
 };
 
 }  // namespace fvl

@@ -1,0 +1,314 @@
+// `fvl bench train|predict|all`: training samples/s and prediction latency of RNN-ED at the
+// paper's shapes, beside the Python reference (../shared/bench/reference_rnn_ed.py) run in the
+// same invocation, as ratios. A benchmark, not a test: it prints figures.
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "command.hpp"
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+#include "fvl/core/progress.hpp"
+#include "fvl/core/threads.hpp"
+#include "fvl/models/gemm.hpp"
+#include "fvl/models/rnn_ed.hpp"
+
+namespace fvl::cli {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+using nlohmann::json;
+
+struct BenchOptions {
+  std::string variant = "xoe";
+  int hidden = 512, batch = 64, past = 10, future = 10;
+  int repeats = 10, rounds = 2;
+  bool reference = true, cells = true;
+  std::string reference_script = std::string(FVL_SHARED_DIR) + "/bench/reference_rnn_ed.py";
+  std::string json_path;
+};
+
+// Mean seconds per call over `repeats` calls after one warm-up call, as the reference measures.
+template <class F>
+double seconds(F&& f, int repeats) {
+  f();
+  const auto start = Clock::now();
+  for (int i = 0; i < repeats; ++i) f();
+  return std::chrono::duration<double>(Clock::now() - start).count() / repeats;
+}
+
+WindowBatch synthetic_batch(int64_t b, int past, int future) {
+  WindowBatch w;
+  w.image_size = torch::tensor({1242.f, 375.f}).repeat({b, 1});
+  w.past_boxes = torch::rand({b, past, 4}) * torch::tensor({1242.f, 375.f, 300.f, 150.f}) + 10;
+  w.past_flow = torch::randn({b, past, 50}) * 5;
+  w.future_ego = torch::randn({b, future, 3});
+  w.past_ego = torch::randn({b, past, 3});
+  w.future_boxes = w.past_boxes.select(1, -1).unsqueeze(1) + torch::randn({b, future, 4}) * 10;
+  return w;
+}
+
+WindowBatch first(const WindowBatch& w, int64_t n) {
+  WindowBatch s;
+  s.image_size = w.image_size.slice(0, 0, n);
+  s.past_boxes = w.past_boxes.slice(0, 0, n);
+  s.past_flow = w.past_flow.slice(0, 0, n);
+  s.future_ego = w.future_ego.slice(0, 0, n);
+  s.past_ego = w.past_ego.slice(0, 0, n);
+  s.future_boxes = w.future_boxes.slice(0, 0, n);
+  return s;
+}
+
+// Forward multiply-adds x 2 of one window, the paper's encoders and decoder (the embeddings of
+// 4, 50 and 3 inputs and phi_out are negligible and left out).
+double forward_flop(const ModelConfig& c) {
+  const double h = c.hidden, gru = 2 * (h * 3 * h + h * 3 * h);
+  const int streams = uses_flow(c.variant) ? 2 : 1;
+  return streams * c.past * gru + 2 * h * h + c.future * (2 * h * h + gru);
+}
+
+struct Measured {
+  double train_step_ms = 0, train_samples_per_s = 0;
+  std::vector<std::pair<int, double>> predict_ms, online_ms;
+};
+
+Measured measure(const BenchOptions& o, bool fused, bool do_train, bool do_predict, ProgressBar& bar) {
+  torch::manual_seed(0);
+  auto config = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
+  auto model = std::make_shared<RnnEd>(config);
+  model->set_fused(fused);
+  auto batch = synthetic_batch(std::max(o.batch, 20), o.past, o.future);
+  Measured m;
+  if (do_train) {
+    model->train();
+    auto b = first(batch, o.batch);
+    auto target = target_offsets(b);
+    torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(5e-4));
+    double best = 1e30;
+    for (int r = 0; r < o.rounds; ++r) {
+      best = std::min(best, seconds([&] {
+        auto loss = torch::sqrt((model->forward(b) - target).pow(2).mean());
+        opt.zero_grad();
+        loss.backward();
+        opt.step();
+      }, o.repeats));
+      bar.advance();
+    }
+    m.train_step_ms = best * 1e3;
+    m.train_samples_per_s = o.batch / best;
+  }
+  if (do_predict) {
+    model->eval();
+    torch::InferenceMode guard;
+    for (int n : {1, 10, 20}) {
+      auto b = first(batch, n);
+      double best = 1e30, best_online = 1e30;
+      // One frame of the online predictor: one encoder step per stream per track from kept
+      // hidden states, then the decoder.
+      auto in = model->normalised_inputs(b);
+      auto hx = torch::zeros({n, o.hidden}), ho = torch::zeros({n, o.hidden});
+      auto frame = [&] {
+        hx = model->encode_step(RnnEd::Stream::X, hx, in.x.select(1, 0));
+        torch::Tensor H;
+        if (in.o.defined()) {
+          ho = model->encode_step(RnnEd::Stream::O, ho, in.o.select(1, 0));
+          H = model->fuse(hx, ho);
+        } else {
+          H = model->fuse(hx, {});
+        }
+        return model->decode(H, in.e);
+      };
+      for (int r = 0; r < o.rounds; ++r) {
+        best = std::min(best, seconds([&] { model->forward(b); }, 3 * o.repeats));
+        best_online = std::min(best_online, seconds(frame, 3 * o.repeats));
+      }
+      m.predict_ms.push_back({n, best * 1e3});
+      m.online_ms.push_back({n, best_online * 1e3});
+      bar.advance();
+    }
+  }
+  return m;
+}
+
+json to_json(const Measured& m, bool train, bool predict) {
+  json j;
+  if (train) {
+    j["train_step_ms"] = m.train_step_ms;
+    j["train_samples_per_s"] = m.train_samples_per_s;
+  }
+  if (predict) {
+    for (auto [n, ms] : m.predict_ms) j[fmt::format("predict_{}_vehicles_ms", n)] = ms;
+    for (auto [n, ms] : m.online_ms) j[fmt::format("online_frame_{}_tracks_ms", n)] = ms;
+  }
+  return j;
+}
+
+// Runs the Python reference; nullopt with the reason when it cannot run.
+std::optional<json> run_reference(const BenchOptions& o, int threads, std::string& why) {
+  if (!fs::exists("/usr/bin/python3")) {
+    why = "/usr/bin/python3 not found";
+    return std::nullopt;
+  }
+  if (!fs::exists(o.reference_script)) {
+    why = o.reference_script + " not found";
+    return std::nullopt;
+  }
+  if (std::system("/usr/bin/python3 -c 'import torch' >/dev/null 2>&1") != 0) {
+    why = "python3-torch is not installed (scripts/install-deps.sh with FVL_BENCH_DEPS=1)";
+    return std::nullopt;
+  }
+  json best;
+  for (int r = 0; r < o.rounds; ++r) {
+    const auto cmd = fmt::format(
+        "OPENBLAS_NUM_THREADS=1 /usr/bin/python3 '{}' --threads {} --hidden {} --batch {} --past {} "
+        "--future {} --repeats {} 2>&1",
+        o.reference_script, threads, o.hidden, o.batch, o.past, o.future, o.repeats);
+    std::FILE* p = ::popen(cmd.c_str(), "r");
+    if (!p) {
+      why = "cannot start " + cmd;
+      return std::nullopt;
+    }
+    std::string out;
+    char buf[4096];
+    while (std::fgets(buf, sizeof buf, p)) out += buf;
+    const int rc = ::pclose(p);
+    const auto brace = out.rfind('{');
+    if (rc != 0 || brace == std::string::npos) {
+      why = fmt::format("the reference failed (exit {}): {}", rc, out.substr(0, 400));
+      return std::nullopt;
+    }
+    json j = json::parse(out.substr(brace), nullptr, false);
+    if (j.is_discarded()) {
+      why = "unreadable reference output: " + out.substr(0, 400);
+      return std::nullopt;
+    }
+    // Best of the rounds, per figure.
+    if (best.is_null()) {
+      best = j;
+    } else {
+      for (auto& [k, v] : j.items()) {
+        if (!v.is_number() || !best.contains(k)) continue;
+        const bool higher_better = k.find("per_s") != std::string::npos;
+        const double a = best[k].get<double>(), b = v.get<double>();
+        if (k.find("_ms") != std::string::npos || higher_better) best[k] = higher_better ? std::max(a, b) : std::min(a, b);
+      }
+    }
+  }
+  return best;
+}
+
+std::string cell(const json& j, const std::string& key, const char* format = "{:.1f}") {
+  if (!j.is_object() || !j.contains(key)) return "-";
+  return fmt::format(fmt::runtime(format), j[key].get<double>());
+}
+
+void run_bench(const BenchOptions& o, bool train, bool predict) {
+  const int threads = compute_threads();
+  const auto config = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
+  if (o.batch < 1) throw InputError("--batch", "must be positive");
+  if (o.repeats < 1 || o.rounds < 1) throw InputError("--repeats", "repeats and rounds must be positive");
+  std::printf("fvl bench: %s, hidden %d, batch %d, %d past, %d future frames, %d threads, %s\n",
+              config.display_name().c_str(), o.hidden, o.batch, o.past, o.future, threads,
+              kernels::avx512() ? "AVX-512 kernels" : "BLAS kernels (no AVX-512)");
+  std::fflush(stdout);
+
+  const int steps = (1 + (o.cells ? 1 : 0)) * ((train ? o.rounds : 0) + (predict ? 3 : 0)) + (o.reference ? o.rounds : 0);
+  ProgressBar bar("bench", steps, "parts");
+  json result;
+  result["config"] = {{"model", config.display_name()}, {"hidden", o.hidden}, {"batch", o.batch}, {"past", o.past},
+                      {"future", o.future}, {"threads", threads}, {"repeats", o.repeats}, {"rounds", o.rounds},
+                      {"avx512", kernels::avx512()}, {"forward_mflop_per_sample", forward_flop(config) / 1e6}};
+  bar.set_status("fvl fused");
+  result["fvl"] = to_json(measure(o, true, train, predict, bar), train, predict);
+  if (o.cells) {
+    bar.set_status("fvl libtorch cells");
+    result["fvl_libtorch_cells"] = to_json(measure(o, false, train, predict, bar), train, predict);
+  }
+  std::string why;
+  if (o.reference) {
+    bar.set_status("Python reference");
+    if (auto ref = run_reference(o, threads, why)) result["reference"] = *ref;
+    bar.advance(o.rounds);
+  } else {
+    why = "--no-reference";
+  }
+  bar.finish();
+
+  // Table: figure, fvl fused, fvl libtorch cells, reference, fused / reference.
+  const json& f = result["fvl"];
+  const json& c = result.contains("fvl_libtorch_cells") ? result["fvl_libtorch_cells"] : json();
+  const json& r = result.contains("reference") ? result["reference"] : json();
+  std::vector<std::tuple<std::string, std::string, bool>> rows;  // label, key, higher is better
+  if (train) {
+    rows.push_back({"train samples/s", "train_samples_per_s", true});
+    rows.push_back({"train step ms", "train_step_ms", false});
+  }
+  if (predict) {
+    for (int n : {1, 10, 20}) rows.push_back({fmt::format("predict {} vehicle{} ms", n, n > 1 ? "s" : ""), fmt::format("predict_{}_vehicles_ms", n), false});
+    for (int n : {1, 10, 20}) rows.push_back({fmt::format("online frame {} track{} ms", n, n > 1 ? "s" : ""), fmt::format("online_frame_{}_tracks_ms", n), false});
+  }
+  std::printf("\n%-26s %12s %16s %12s %18s\n", "", "fvl fused", "fvl GRUCell", "Python ref", "fused vs ref");
+  json ratios;
+  for (auto& [label, key, higher] : rows) {
+    std::string ratio = "-";
+    if (r.contains(key) && f.contains(key)) {
+      const double x = higher ? f[key].get<double>() / r[key].get<double>() : r[key].get<double>() / f[key].get<double>();
+      ratio = fmt::format("{:.2f}x {}", x, higher ? "more" : "faster");
+      ratios[key] = x;
+    }
+    std::printf("%-26s %12s %16s %12s %18s\n", label.c_str(), cell(f, key).c_str(), cell(c, key).c_str(),
+                cell(r, key).c_str(), ratio.c_str());
+  }
+  if (!ratios.is_null()) result["fused_vs_reference"] = ratios;
+  if (train) {
+    const double flop = 3 * forward_flop(config) * f["train_samples_per_s"].get<double>();
+    std::printf("\ntraining arithmetic: %.0f MFLOP forward per sample, x3 with backward: %.0f GFLOP/s sustained\n",
+                forward_flop(config) / 1e6, flop / 1e9);
+    result["fvl"]["train_gflop_per_s"] = flop / 1e9;
+  }
+  if (!r.is_object()) std::printf("Python reference not run: %s\n", why.c_str());
+  if (!o.json_path.empty()) {
+    write_file_atomic(o.json_path, result.dump(2) + "\n");
+    std::printf("wrote %s\n", o.json_path.c_str());
+  }
+}
+
+void add_options(CLI::App* sub, BenchOptions& o) {
+  sub->add_option("--variant", o.variant, "RNN-ED variant: x, xe, xo, xoe (the reference is xoe)");
+  sub->add_option("--hidden", o.hidden, "GRU hidden size")->check(CLI::PositiveNumber);
+  sub->add_option("--batch", o.batch, "Training batch size")->check(CLI::PositiveNumber);
+  sub->add_option("--past", o.past, "tau, observed frames")->check(CLI::PositiveNumber);
+  sub->add_option("--future", o.future, "delta, predicted frames")->check(CLI::PositiveNumber);
+  sub->add_option("--repeats", o.repeats, "Timed calls per measurement (mean, after one warm-up)")->check(CLI::PositiveNumber);
+  sub->add_option("--rounds", o.rounds, "Measurements per figure; the best is reported (the machine may be shared)")->check(CLI::PositiveNumber);
+  sub->add_flag("!--no-reference", o.reference, "Skip the Python reference");
+  sub->add_flag("!--no-cells", o.cells, "Skip the plain libtorch GRUCell path");
+  sub->add_option("--reference-script", o.reference_script, "The Python reference");
+  sub->add_option("--json", o.json_path, "Also write the figures as JSON");
+}
+
+RegisterCommand reg(90, [](CLI::App& app) {
+  auto* bench = app.add_subcommand("bench", "Speed of training and prediction beside the Python reference");
+  bench->require_subcommand(1);
+  static BenchOptions o;
+  struct Sub {
+    const char* name;
+    const char* help;
+    bool train, predict;
+  };
+  for (const Sub& s : {Sub{"train", "Training samples/s (hidden 512, batch 64, 10 + 10 frames, XOE)", true, false},
+                       Sub{"predict", "Prediction latency for 1, 10 and 20 vehicles", false, true},
+                       Sub{"all", "Both", true, true}}) {
+    auto* sub = bench->add_subcommand(s.name, s.help);
+    add_options(sub, o);
+    sub->callback([s] { run_bench(o, s.train, s.predict); });
+  }
+});
+
+}  // namespace
+}  // namespace fvl::cli

@@ -1,0 +1,250 @@
+#include "fvl/models/gemm.hpp"
+
+#include <immintrin.h>
+#include <omp.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdlib>
+#include <cstring>
+
+#include <ATen/Parallel.h>
+
+namespace fvl::kernels {
+
+bool avx512_supported() {
+  static const bool supported = [] {
+    __builtin_cpu_init();
+    return bool(__builtin_cpu_supports("avx512f")) && bool(__builtin_cpu_supports("avx512dq"));
+  }();
+  return supported;
+}
+
+namespace {
+std::atomic<bool>& avx512_flag() {
+  static std::atomic<bool> on = [] {
+    const char* off = std::getenv("FVL_NO_AVX512");
+    return avx512_supported() && !(off && off[0] == '1');
+  }();
+  return on;
+}
+}  // namespace
+
+bool avx512() { return avx512_flag().load(std::memory_order_relaxed); }
+
+void set_avx512(bool enabled) { avx512_flag() = enabled && avx512_supported(); }
+
+int kernel_threads() { return omp_in_parallel() ? 1 : std::max(1, at::get_num_threads()); }
+
+namespace {
+
+constexpr int64_t kRows = 8;     // rows of C per micro-kernel call
+constexpr int64_t kMBlock = 128; // rows of A kept in L2 across the panels of a large product
+
+int64_t panel_count(int64_t n) { return (n + kPanel - 1) / kPanel; }
+
+// --- AVX-512 micro-kernel: C[R, nv] = init + A[R, K] * panel[K, 32] -----------------------------
+// mode: 0 = zero, 1 = accumulate into C, 2 = bias row. AT: A is accessed transposed (ars == 1).
+template <int R, bool AT>
+__attribute__((target("avx512f"))) void micro(int64_t K, const float* a, int64_t ars, int64_t acs,
+                                               const float* bp, float* c, int64_t ldc, int nv,
+                                               int mode, const float* bias) {
+  const __mmask16 m0 = nv >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << nv) - 1);
+  const __mmask16 m1 = nv >= 32 ? __mmask16(0xFFFF) : nv > 16 ? __mmask16((1u << (nv - 16)) - 1) : __mmask16(0);
+  __m512 c0[R], c1[R];
+  if (mode == 1) {
+#pragma GCC unroll 8
+    for (int r = 0; r < R; ++r) {
+      c0[r] = _mm512_maskz_loadu_ps(m0, c + r * ldc);
+      c1[r] = _mm512_maskz_loadu_ps(m1, c + r * ldc + 16);
+    }
+  } else if (mode == 2) {
+    const __m512 b0 = _mm512_maskz_loadu_ps(m0, bias), b1 = _mm512_maskz_loadu_ps(m1, bias + 16);
+#pragma GCC unroll 8
+    for (int r = 0; r < R; ++r) c0[r] = b0, c1[r] = b1;
+  } else {
+#pragma GCC unroll 8
+    for (int r = 0; r < R; ++r) c0[r] = _mm512_setzero_ps(), c1[r] = _mm512_setzero_ps();
+  }
+  if constexpr (!AT) {
+    const float* ar[R];
+#pragma GCC unroll 8
+    for (int r = 0; r < R; ++r) ar[r] = a + r * ars;
+    for (int64_t k = 0; k < K; ++k) {
+      const __m512 b0 = _mm512_load_ps(bp + k * kPanel), b1 = _mm512_load_ps(bp + k * kPanel + 16);
+#pragma GCC unroll 8
+      for (int r = 0; r < R; ++r) {
+        const __m512 av = _mm512_set1_ps(ar[r][k]);
+        c0[r] = _mm512_fmadd_ps(av, b0, c0[r]);
+        c1[r] = _mm512_fmadd_ps(av, b1, c1[r]);
+      }
+    }
+  } else {
+    for (int64_t k = 0; k < K; ++k) {
+      const float* ak = a + k * acs;
+      const __m512 b0 = _mm512_load_ps(bp + k * kPanel), b1 = _mm512_load_ps(bp + k * kPanel + 16);
+#pragma GCC unroll 8
+      for (int r = 0; r < R; ++r) {
+        const __m512 av = _mm512_set1_ps(ak[r]);
+        c0[r] = _mm512_fmadd_ps(av, b0, c0[r]);
+        c1[r] = _mm512_fmadd_ps(av, b1, c1[r]);
+      }
+    }
+  }
+#pragma GCC unroll 8
+  for (int r = 0; r < R; ++r) {
+    _mm512_mask_storeu_ps(c + r * ldc, m0, c0[r]);
+    _mm512_mask_storeu_ps(c + r * ldc + 16, m1, c1[r]);
+  }
+}
+
+template <bool AT>
+void micro_any(int64_t rows, int64_t K, const float* a, int64_t ars, int64_t acs, const float* bp,
+               float* c, int64_t ldc, int nv, int mode, const float* bias) {
+  switch (rows) {
+    case 8: return micro<8, AT>(K, a, ars, acs, bp, c, ldc, nv, mode, bias);
+    case 7: return micro<7, AT>(K, a, ars, acs, bp, c, ldc, nv, mode, bias);
+    case 6: return micro<6, AT>(K, a, ars, acs, bp, c, ldc, nv, mode, bias);
+    case 5: return micro<5, AT>(K, a, ars, acs, bp, c, ldc, nv, mode, bias);
+    case 4: return micro<4, AT>(K, a, ars, acs, bp, c, ldc, nv, mode, bias);
+    case 3: return micro<3, AT>(K, a, ars, acs, bp, c, ldc, nv, mode, bias);
+    case 2: return micro<2, AT>(K, a, ars, acs, bp, c, ldc, nv, mode, bias);
+    default: return micro<1, AT>(K, a, ars, acs, bp, c, ldc, nv, mode, bias);
+  }
+}
+
+template <bool AT>
+void gemm_avx512(int64_t M, const float* a, int64_t ars, int64_t acs, const PackedB<float>& b,
+                 float* c, int64_t ldc, int mode, const float* bias, int64_t n0, int64_t n1) {
+  const int64_t K = b.K();
+  const float* panels = b.panels();
+  for (int64_t mb = 0; mb < M; mb += kMBlock) {
+    const int64_t me = std::min(M, mb + kMBlock);
+    for (int64_t p = n0 / kPanel; p * kPanel < n1; ++p) {
+      const int nv = int(std::min(kPanel, n1 - p * kPanel));
+      const float* bp = panels + p * K * kPanel;
+      const float* bias_p = bias ? bias + p * kPanel : nullptr;
+      for (int64_t m = mb; m < me; m += kRows) {
+        const float* am = a + m * ars;
+        micro_any<AT>(std::min(kRows, me - m), K, am, ars, acs, bp, c + m * ldc + p * kPanel, ldc, nv,
+                      mode, bias_p);
+      }
+    }
+  }
+}
+
+// Through torch's mm (and so its BLAS) on views of the raw buffers.
+template <class T>
+void gemm_blas(int64_t M, const T* a, int64_t ars, int64_t acs, const PackedB<T>& b, T* c,
+               int64_t ldc, bool accumulate, const T* bias, int64_t n0, int64_t n1) {
+  const int64_t K = b.K(), n = n1 - n0;
+  const auto opt = torch::TensorOptions().dtype(c10::CppTypeToScalarType<T>::value);
+  auto A = torch::from_blob(const_cast<T*>(a), {M, K}, {ars, acs}, opt);
+  auto B = b.blas_trans()
+               ? torch::from_blob(const_cast<T*>(b.blas()) + n0 * b.blas_ld(), {K, n}, {1, b.blas_ld()}, opt)
+               : torch::from_blob(const_cast<T*>(b.blas()) + n0, {K, n}, {b.blas_ld(), 1}, opt);
+  auto C = torch::from_blob(c + n0, {M, n}, {ldc, 1}, opt);
+  torch::NoGradGuard no_grad;
+  if (accumulate) {
+    C.addmm_(A, B);
+  } else if (bias) {
+    C.copy_(torch::from_blob(const_cast<T*>(bias) + n0, {1, n}, opt).expand({M, n}));
+    C.addmm_(A, B);
+  } else {
+    C.copy_(torch::mm(A, B));
+  }
+}
+
+template <class T>
+void pack_impl(torch::Tensor& buffer, const Rows<T>& rows, int64_t K, int64_t N, bool transposed,
+               int threads) {
+  buffer = torch::empty({panel_count(N) * K * kPanel}, c10::CppTypeToScalarType<T>::value);
+  T* out = buffer.data_ptr<T>();
+  const int64_t panels = panel_count(N);
+#pragma omp parallel for num_threads(std::max(1, threads)) schedule(static) if (threads > 1)
+  for (int64_t p = 0; p < panels; ++p) {
+    T* dst = out + p * K * kPanel;
+    const int64_t nv = std::min(kPanel, N - p * kPanel);
+    if (!transposed) {
+      for (int64_t k = 0; k < K; ++k) {
+        const T* src = rows.row(k) + p * kPanel;
+        std::memcpy(dst + k * kPanel, src, sizeof(T) * nv);
+        std::fill(dst + k * kPanel + nv, dst + (k + 1) * kPanel, T(0));
+      }
+    } else {
+      for (int64_t j = 0; j < kPanel; ++j) {
+        if (j < nv) {
+          const T* src = rows.row(p * kPanel + j);
+          for (int64_t k = 0; k < K; ++k) dst[k * kPanel + j] = src[k];
+        } else {
+          for (int64_t k = 0; k < K; ++k) dst[k * kPanel + j] = T(0);
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+
+template <class T>
+void PackedB<T>::pack_rows(const Rows<T>& rows, int64_t K, int64_t N, int threads) {
+  K_ = K;
+  N_ = N;
+  blas_trans_ = false;
+  packed_ = std::is_same_v<T, float> && avx512();
+  if (packed_) return pack_impl(buffer_, rows, K, N, false, threads);
+  if (rows.second == nullptr || rows.split >= K) {
+    blas_ = rows.first;
+    blas_ld_ = rows.ld;
+    return;
+  }
+  buffer_ = torch::empty({K, N}, c10::CppTypeToScalarType<T>::value);
+  T* out = buffer_.data_ptr<T>();
+  for (int64_t k = 0; k < K; ++k) std::memcpy(out + k * N, rows.row(k), sizeof(T) * N);
+  blas_ = out;
+  blas_ld_ = N;
+}
+
+template <class T>
+void PackedB<T>::pack_transposed(const Rows<T>& rows, int64_t K, int64_t N, int threads) {
+  K_ = K;
+  N_ = N;
+  blas_trans_ = true;
+  packed_ = std::is_same_v<T, float> && avx512();
+  if (packed_) return pack_impl(buffer_, rows, K, N, true, threads);
+  if (rows.second == nullptr || rows.split >= N) {
+    blas_ = rows.first;
+    blas_ld_ = rows.ld;
+    return;
+  }
+  buffer_ = torch::empty({N, K}, c10::CppTypeToScalarType<T>::value);
+  T* out = buffer_.data_ptr<T>();
+  for (int64_t n = 0; n < N; ++n) std::memcpy(out + n * K, rows.row(n), sizeof(T) * K);
+  blas_ = out;
+  blas_ld_ = K;
+}
+
+template <class T>
+void gemm(int64_t M, const T* a, int64_t ars, int64_t acs, const PackedB<T>& b, T* c, int64_t ldc,
+          bool accumulate, const T* bias, int64_t n0, int64_t n1) {
+  if (n1 < 0) n1 = b.N();
+  if (M <= 0 || n1 <= n0) return;
+  if constexpr (std::is_same_v<T, float>) {
+    if (b.packed()) {
+      const int mode = accumulate ? 1 : bias ? 2 : 0;
+      if (acs == 1)
+        return gemm_avx512<false>(M, a, ars, acs, b, c, ldc, mode, bias, n0, n1);
+      return gemm_avx512<true>(M, a, ars, acs, b, c, ldc, mode, bias, n0, n1);
+    }
+  }
+  gemm_blas(M, a, ars, acs, b, c, ldc, accumulate, bias, n0, n1);
+}
+
+template class PackedB<float>;
+template class PackedB<double>;
+template void gemm<float>(int64_t, const float*, int64_t, int64_t, const PackedB<float>&, float*,
+                          int64_t, bool, const float*, int64_t, int64_t);
+template void gemm<double>(int64_t, const double*, int64_t, int64_t, const PackedB<double>&,
+                           double*, int64_t, bool, const double*, int64_t, int64_t);
+
+}  // namespace fvl::kernels

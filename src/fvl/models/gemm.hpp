@@ -1,0 +1,91 @@
+#pragma once
+// The matrix products of the fused GRU kernels (gru_kernels.hpp): C = A B with B packed once and
+// reused for every time step.
+//
+// Why not BLAS: the machine this was tuned on (AMD EPYC, AVX-512) runs Debian's OpenBLAS 0.3.21
+// with its Haswell (AVX2) kernels, about 80-90 GFLOP/s per core at our shapes
+// (64 x 512 x 1536), half of what the core's AVX-512 units do. The micro-kernel here computes an
+// 8 x 32 block of C with 16 AVX-512 accumulators, broadcasting A and streaming B from panels of
+// 32 columns (contiguous, zero padded, so no cache-set conflicts for power-of-two leading
+// dimensions), and measured 180-210 GFLOP/s per core at the GRU shapes.
+// Without AVX-512 (checked at run time), or for double, the same calls go to the BLAS that torch
+// uses (torch::mm on views of the buffers), so results are correct everywhere and fast where it matters.
+//
+// All functions here are single-threaded; callers split work across threads (by rows of C for
+// the recurrences, by column panels for the large products).
+
+#include <cstdint>
+
+#include <torch/torch.h>
+
+namespace fvl::kernels {
+
+/// Whether the AVX-512 micro-kernels run on this CPU (FVL_NO_AVX512=1 in the environment turns
+/// them off, to compare with the BLAS path).
+bool avx512();
+/// Turns the AVX-512 path off (or back on where the CPU has it); for tests and benchmarks.
+/// Operands packed before keep the layout they were packed with.
+void set_avx512(bool enabled);
+/// Whether the CPU supports the AVX-512 path at all.
+bool avx512_supported();
+
+/// Columns of B per panel; splits of one product across threads happen at multiples of this.
+inline constexpr int64_t kPanel = 32;
+
+/// The source of a K x N operand B given as the rows of up to two stacked matrices (for
+/// [W_Y; W_hh] without concatenating them): row i < split is first + i * ld, else
+/// second + (i - split) * ld.
+template <class T>
+struct Rows {
+  const T* first = nullptr;
+  const T* second = nullptr;
+  int64_t split = INT64_MAX;
+  int64_t ld = 0;
+  const T* row(int64_t i) const { return i < split ? first + i * ld : second + (i - split) * ld; }
+};
+
+/// B packed for the micro-kernel (float with AVX-512) or kept as a BLAS operand (otherwise).
+/// The source must outlive the PackedB on the BLAS path (it is referenced, not copied, unless it
+/// is two stacked matrices).
+template <class T>
+class PackedB {
+ public:
+  /// B(k, n) = rows.row(k)[n]: B is the stacked matrices themselves (K rows of N).
+  void pack_rows(const Rows<T>& rows, int64_t K, int64_t N, int threads = 1);
+  /// B(k, n) = rows.row(n)[k]: B is the transpose of the stacked matrices (N rows of K), e.g.
+  /// W^T of a torch weight W [out, in] for x W^T.
+  void pack_transposed(const Rows<T>& rows, int64_t K, int64_t N, int threads = 1);
+
+  int64_t K() const { return K_; }
+  int64_t N() const { return N_; }
+  bool empty() const { return N_ == 0; }
+
+  // For gemm(): the panels, or the BLAS view.
+  bool packed() const { return packed_; }
+  const T* panels() const { return buffer_.template data_ptr<T>(); }
+  const T* blas() const { return blas_; }
+  int64_t blas_ld() const { return blas_ld_; }
+  bool blas_trans() const { return blas_trans_; }
+
+ private:
+  torch::Tensor buffer_;       // panels [ceil(N / kPanel)][K][kPanel], or the stacked copy
+  const T* blas_ = nullptr;    // BLAS path: B(k, n) = blas_[trans ? n * ld + k : k * ld + n]
+  int64_t blas_ld_ = 0;
+  bool blas_trans_ = false;
+  bool packed_ = false;
+  int64_t K_ = 0, N_ = 0;
+};
+
+/// C[M, n0:n1] = init + A B[:, n0:n1], with A(m, k) = a[m * ars + k * acs] (acs == 1: rows of A
+/// contiguous; otherwise ars must be 1), C row-major with leading dimension ldc, and init = C
+/// when accumulating, else the bias row broadcast (bias != nullptr, indexed by column) or 0.
+/// n0 is a multiple of kPanel; n1 = -1 means N.
+template <class T>
+void gemm(int64_t M, const T* a, int64_t ars, int64_t acs, const PackedB<T>& b, T* c, int64_t ldc,
+          bool accumulate, const T* bias = nullptr, int64_t n0 = 0, int64_t n1 = -1);
+
+/// The threads the kernels use: torch's intra-op count (fvl::configure_threads), 1 when called
+/// inside a parallel region.
+int kernel_threads();
+
+}  // namespace fvl::kernels

@@ -1,0 +1,303 @@
+// The fused kernels against libtorch: the packed GEMM against torch::matmul, the fast gate
+// functions against libm, the fused GRU forward against torch::nn::GRUCell, and the hand-written
+// backward against libtorch autograd of the plain implementation, in float (the fast path) and
+// in double (where the two must agree to rounding).
+#include <gtest/gtest.h>
+
+#include <ATen/Parallel.h>
+
+#include "fvl/models/fast_math.hpp"
+#include "fvl/models/gemm.hpp"
+#include "fvl/models/gru_kernels.hpp"
+#include "fvl/models/rnn_ed.hpp"
+
+using namespace fvl;
+using torch::Tensor;
+
+namespace {
+
+double max_rel_diff(const Tensor& a, const Tensor& b) {
+  const double scale = std::max(1e-30, b.abs().max().item<double>());
+  return (a - b).abs().max().item<double>() / scale;
+}
+
+// Runs `f` with the kernels on `threads` threads, restoring torch's setting.
+template <class F>
+auto with_threads(int threads, F&& f) {
+  const int old = at::get_num_threads();
+  at::set_num_threads(threads);
+  auto r = f();
+  at::set_num_threads(old);
+  return r;
+}
+
+template <class T>
+void check_gemm(int64_t M, int64_t N, int64_t K, bool a_transposed, bool b_transposed, bool stacked, int mode) {
+  const auto dtype = c10::CppTypeToScalarType<T>::value;
+  const auto opt = torch::TensorOptions().dtype(dtype);
+  Tensor A = torch::randn({M, K}, opt), Bm = torch::randn({K, N}, opt), bias = torch::randn({N}, opt);
+  Tensor C0 = torch::randn({M, N + 3}, opt);  // ldc > N: columns past N must stay untouched
+  // A as stored: [M, K] rows, or [K, M] (transposed access).
+  Tensor a_store = a_transposed ? A.t().contiguous() : A;
+  // B's source: rows of [K, N], or rows of [N, K] (transposed), optionally split in two stacked matrices.
+  Tensor src = b_transposed ? Bm.t().contiguous() : Bm;
+  const int64_t src_rows = src.size(0), split = stacked ? src_rows / 2 : src_rows;
+  Tensor top = src.slice(0, 0, split).contiguous(), bottom = src.slice(0, split).contiguous();
+  kernels::Rows<T> rows;
+  rows.first = top.data_ptr<T>();
+  rows.ld = src.size(1);
+  if (stacked) {
+    rows.second = bottom.data_ptr<T>();
+    rows.split = split;
+  }
+  kernels::PackedB<T> packed;
+  if (b_transposed)
+    packed.pack_transposed(rows, K, N, 2);
+  else
+    packed.pack_rows(rows, K, N, 2);
+  Tensor C = C0.clone();
+  const int64_t ars = a_transposed ? 1 : K, acs = a_transposed ? M : 1;
+  // Split the columns in two parts at a panel boundary, as the threads do.
+  const int64_t cut = std::min<int64_t>(N, kernels::kPanel);
+  for (auto [n0, n1] : {std::pair<int64_t, int64_t>{0, cut}, {cut, N}})
+    kernels::gemm<T>(M, a_store.data_ptr<T>(), ars, acs, packed, C.data_ptr<T>(), N + 3, mode == 1,
+                     mode == 2 ? bias.data_ptr<T>() : nullptr, n0, n1);
+  Tensor expect = torch::matmul(A, Bm);
+  if (mode == 1) expect += C0.slice(1, 0, N);
+  if (mode == 2) expect += bias;
+  const double tol = std::is_same_v<T, float> ? 1e-5 : 1e-12;
+  EXPECT_LT(max_rel_diff(C.slice(1, 0, N), expect), tol)
+      << "M " << M << " N " << N << " K " << K << " aT " << a_transposed << " bT " << b_transposed
+      << " stacked " << stacked << " mode " << mode;
+  EXPECT_TRUE(torch::equal(C.slice(1, N), C0.slice(1, N)));
+}
+
+// The plain implementation: a loop of torch::nn::GRUCell.
+Tensor reference_encoder(torch::nn::GRUCell cell, const Tensor& u, const Tensor& h0) {
+  Tensor h = h0;
+  for (int64_t t = 0; t < u.size(1); ++t) h = cell(u.select(1, t), h);
+  return h;
+}
+
+Tensor reference_decoder(const Tensor& H, const Tensor& ue, torch::nn::Linear phi_Y,
+                         torch::nn::GRUCell cell, int64_t steps) {
+  Tensor h = H;
+  std::vector<Tensor> out;
+  for (int64_t i = 0; i < steps; ++i) {
+    Tensor f = torch::relu(phi_Y(h));
+    if (ue.defined()) f = (f + ue.select(1, i)) * 0.5;
+    h = cell(f, h);
+    out.push_back(h);
+  }
+  return torch::stack(out, 1);
+}
+
+std::vector<Tensor> grads_of(const Tensor& loss, const std::vector<Tensor>& wrt) {
+  std::vector<Tensor> g = torch::autograd::grad({loss}, wrt, {}, /*retain_graph=*/true, false, /*allow_unused=*/true);
+  return g;
+}
+
+// Forward and every gradient of the fused encoders against the GRUCell loop.
+void check_encoders(torch::Dtype dtype, int streams, int64_t B, int64_t Tn, int64_t I, int64_t H, int threads) {
+  torch::manual_seed(11);
+  const auto opt = torch::TensorOptions().dtype(dtype);
+  std::vector<torch::nn::GRUCell> cells;
+  std::vector<Tensor> u, h0;
+  for (int s = 0; s < streams; ++s) {
+    cells.emplace_back(torch::nn::GRUCell(I, H));
+    cells.back()->to(dtype);
+    u.push_back(torch::randn({B, Tn, I}, opt).requires_grad_());
+    h0.push_back((torch::randn({B, H}, opt) * 0.5).requires_grad_());
+  }
+  std::vector<gru::Cell> views;
+  std::vector<Tensor> wrt;
+  for (int s = 0; s < streams; ++s) {
+    views.push_back({cells[s]->weight_ih, cells[s]->bias_ih, cells[s]->weight_hh, cells[s]->bias_hh});
+    for (const Tensor& t : {u[s], h0[s], cells[s]->weight_ih, cells[s]->bias_ih, cells[s]->weight_hh, cells[s]->bias_hh})
+      wrt.push_back(t);
+  }
+  gru::WeightCache cache;
+  auto fused = with_threads(threads, [&] { return gru::encoders(u, h0, views, &cache); });
+  Tensor loss_f = torch::zeros({}, opt), loss_r = torch::zeros({}, opt);
+  const double tol_fwd = dtype == torch::kFloat ? 2e-6 : 1e-13, tol_grad = dtype == torch::kFloat ? 5e-5 : 1e-11;
+  for (int s = 0; s < streams; ++s) {
+    Tensor ref = reference_encoder(cells[s], u[s], h0[s]);
+    EXPECT_LT((fused[s] - ref).abs().max().item<double>(), tol_fwd) << "stream " << s;
+    Tensor w = torch::randn({B, H}, opt);
+    loss_f = loss_f + (fused[s] * w).sum();
+    loss_r = loss_r + (ref * w).sum();
+  }
+  auto gf = with_threads(threads, [&] { return grads_of(loss_f, wrt); });
+  auto gr = grads_of(loss_r, wrt);
+  for (size_t i = 0; i < wrt.size(); ++i)
+    EXPECT_LT(max_rel_diff(gf[i], gr[i]), tol_grad) << "input " << i << " (stream " << i / 6 << ", u h0 w_ih b_ih w_hh b_hh)";
+}
+
+void check_decoder(torch::Dtype dtype, bool with_e, int64_t B, int64_t H, int64_t steps, int threads) {
+  torch::manual_seed(12);
+  const auto opt = torch::TensorOptions().dtype(dtype);
+  torch::nn::GRUCell cell(H, H);
+  torch::nn::Linear phi_Y(H, H);
+  cell->to(dtype);
+  phi_Y->to(dtype);
+  Tensor Hh = torch::randn({B, H}, opt).requires_grad_();
+  Tensor ue = with_e ? torch::rand({B, steps, H}, opt).requires_grad_() : Tensor();
+  gru::Cell view{cell->weight_ih, cell->bias_ih, cell->weight_hh, cell->bias_hh};
+  gru::WeightCache cache;
+  Tensor fused = with_threads(threads, [&] { return gru::decoder(Hh, ue, phi_Y->weight, phi_Y->bias, view, steps, &cache); });
+  Tensor ref = reference_decoder(Hh, ue, phi_Y, cell, steps);
+  ASSERT_EQ(fused.sizes(), ref.sizes());
+  EXPECT_LT((fused - ref).abs().max().item<double>(), dtype == torch::kFloat ? 2e-6 : 1e-13);
+  Tensor w = torch::randn(ref.sizes(), opt);
+  std::vector<Tensor> wrt{Hh, phi_Y->weight, phi_Y->bias, cell->weight_ih, cell->bias_ih, cell->weight_hh, cell->bias_hh};
+  if (with_e) wrt.push_back(ue);
+  auto gf = with_threads(threads, [&] { return grads_of((fused * w).sum(), wrt); });
+  auto gr = grads_of((ref * w).sum(), wrt);
+  const double tol = dtype == torch::kFloat ? 5e-5 : 1e-11;
+  for (size_t i = 0; i < wrt.size(); ++i)
+    EXPECT_LT(max_rel_diff(gf[i], gr[i]), tol) << "input " << i << " (H W_Y b_Y w_ih b_ih w_hh b_hh ue)";
+}
+
+}  // namespace
+
+TEST(Gemm, MatchesMatmulForOddShapesLayoutsAndModes) {
+  if (!kernels::avx512_supported()) std::printf("note: no AVX-512 here; the BLAS path is tested twice\n");
+  torch::manual_seed(5);
+  for (bool avx : {true, false}) {
+    kernels::set_avx512(avx);
+    for (auto [M, N, K] : {std::tuple<int64_t, int64_t, int64_t>{1, 1, 1}, {3, 5, 7}, {8, 32, 16}, {13, 33, 9},
+                           {9, 70, 64}, {64, 96, 40}})
+      for (bool at : {false, true})
+        for (bool bt : {false, true})
+          for (bool st : {false, true})
+            for (int mode : {0, 1, 2}) {
+              check_gemm<float>(M, N, K, at, bt, st && (bt ? N : K) >= 2, mode);
+              if (avx) check_gemm<double>(M, N, K, at, bt, st && (bt ? N : K) >= 2, mode);
+            }
+  }
+  kernels::set_avx512(true);
+}
+
+TEST(FastMath, GateFunctionsMatchLibm) {
+  double worst_sig = 0, worst_tanh = 0, worst_exp = 0;
+  for (double x = -100; x <= 100; x += 0.01) {
+    const float xf = float(x);
+    worst_sig = std::max(worst_sig, std::abs(fast::sigmoid(xf) - 1 / (1 + std::exp(-double(xf)))));
+    const double t = std::tanh(double(xf));
+    worst_tanh = std::max(worst_tanh, std::abs(fast::tanh(xf) - t) / std::max(std::abs(t), 1e-30));
+    if (std::abs(x) < 80) {
+      const double e = std::exp(double(xf));
+      worst_exp = std::max(worst_exp, std::abs(fast::exp(xf) - e) / e);
+    }
+  }
+  EXPECT_LT(worst_sig, 2e-7);   // absolute, values in (0, 1)
+  EXPECT_LT(worst_tanh, 5e-7);  // relative, also near 0
+  EXPECT_LT(worst_exp, 5e-7);   // relative
+  EXPECT_FLOAT_EQ(fast::tanh(1e-5f), 1e-5f);
+  EXPECT_GE(fast::sigmoid(-1000.f), 0.f);
+  EXPECT_LT(fast::sigmoid(-1000.f), 1e-37f);
+  EXPECT_EQ(fast::sigmoid(1000.f), 1.f);
+  EXPECT_EQ(fast::tanh(50.f), 1.f);
+  EXPECT_EQ(fast::tanh(-50.f), -1.f);
+}
+
+TEST(GruKernels, EncodersMatchGruCellAndAutogradInDouble) {
+  check_encoders(torch::kDouble, 1, 5, 4, 3, 6, 1);
+  check_encoders(torch::kDouble, 2, 5, 4, 3, 6, 2);
+  check_encoders(torch::kDouble, 1, 7, 3, 5, 4, 2);  // one stream split over two threads
+}
+
+TEST(GruKernels, EncodersMatchGruCellAndAutogradInFloat) {
+  for (bool avx : {true, false}) {  // the micro-kernels (where the CPU has AVX-512) and BLAS
+    kernels::set_avx512(avx);
+    check_encoders(torch::kFloat, 2, 9, 5, 7, 40, 2);
+    check_encoders(torch::kFloat, 1, 19, 3, 50, 33, 2);
+    check_encoders(torch::kFloat, 2, 1, 2, 4, 8, 1);
+  }
+  kernels::set_avx512(true);
+}
+
+TEST(GruKernels, DecoderMatchesGruCellAndAutogradInDouble) {
+  check_decoder(torch::kDouble, true, 5, 6, 4, 1);
+  check_decoder(torch::kDouble, false, 5, 6, 4, 2);
+  check_decoder(torch::kDouble, true, 3, 5, 1, 2);
+}
+
+TEST(GruKernels, DecoderMatchesGruCellAndAutogradInFloat) {
+  for (bool avx : {true, false}) {
+    kernels::set_avx512(avx);
+    check_decoder(torch::kFloat, true, 17, 40, 5, 2);
+    check_decoder(torch::kFloat, false, 9, 33, 3, 1);
+    check_decoder(torch::kFloat, true, 1, 8, 3, 2);
+  }
+  kernels::set_avx512(true);
+}
+
+TEST(GruKernels, WithoutGradModeNothingIsRecordedAndResultsAgree) {
+  torch::manual_seed(4);
+  torch::nn::GRUCell cell(8, 8);
+  gru::Cell view{cell->weight_ih, cell->bias_ih, cell->weight_hh, cell->bias_hh};
+  Tensor u = torch::randn({3, 4, 8}), h0 = torch::zeros({3, 8});
+  Tensor with_grad = gru::encoders({u}, {h0}, {view})[0];
+  EXPECT_TRUE(with_grad.requires_grad());
+  torch::InferenceMode guard;
+  Tensor inference = gru::encoders({u}, {h0}, {view})[0];
+  EXPECT_FALSE(inference.requires_grad());
+  EXPECT_TRUE(torch::allclose(inference, with_grad.detach(), 0, 0));
+}
+
+TEST(GruKernels, CacheFollowsParameterUpdates) {
+  torch::manual_seed(6);
+  torch::nn::GRUCell cell(8, 8);
+  gru::Cell view{cell->weight_ih, cell->bias_ih, cell->weight_hh, cell->bias_hh};
+  gru::WeightCache cache;
+  Tensor u = torch::randn({2, 3, 8}), h0 = torch::zeros({2, 8});
+  torch::NoGradGuard g;
+  Tensor before = gru::encoders({u}, {h0}, {view}, &cache)[0];
+  EXPECT_TRUE(torch::allclose(gru::encoders({u}, {h0}, {view}, &cache)[0], before, 0, 0));
+  cell->weight_hh.mul_(0.5);  // an optimizer step: in place, bumps the version
+  Tensor after = gru::encoders({u}, {h0}, {view}, &cache)[0];
+  EXPECT_LT((after - reference_encoder(cell, u, h0)).abs().max().item<double>(), 2e-6);
+  EXPECT_GT((after - before).abs().max().item<double>(), 1e-4);
+}
+
+// The whole model: fused forward() against forward_reference(), and all parameter gradients.
+TEST(RnnEdFused, EveryVariantMatchesTheReferencePath) {
+  for (const char* v : {"x", "xe", "xo", "xoe"}) {
+    torch::manual_seed(21);
+    auto m = std::make_shared<RnnEd>(ModelConfig::from_cli_name(v, 24, 5, 4));
+    WindowBatch b;
+    const int64_t B = 6;
+    b.image_size = torch::tensor({640.f, 360.f}).repeat({B, 1});
+    b.past_boxes = torch::rand({B, 5, 4}) * 300 + 10;
+    b.past_flow = torch::randn({B, 5, 50}) * 5;
+    b.future_ego = torch::randn({B, 4, 3});
+    b.past_ego = torch::randn({B, 5, 3});
+    Tensor fused = m->forward(b), ref = m->forward_reference(b);
+    EXPECT_LT((fused - ref).abs().max().item<double>(), 2e-6) << v;
+    Tensor w = torch::randn(ref.sizes());
+    auto params = m->parameters();
+    auto gf = grads_of((fused * w).sum(), params), gr = grads_of((ref * w).sum(), params);
+    auto named = m->named_parameters();
+    for (size_t i = 0; i < params.size(); ++i)
+      EXPECT_LT(max_rel_diff(gf[i], gr[i]), 5e-5) << v << " " << named[i].key();
+    m->set_fused(false);
+    EXPECT_TRUE(torch::allclose(m->forward(b), ref, 0, 0));
+  }
+}
+
+TEST(RnnEdFused, OnlineStepsEqualTheBatchForward) {
+  torch::manual_seed(22);
+  auto m = std::make_shared<RnnEd>(ModelConfig::from_cli_name("xoe", 16, 4, 3));
+  const int64_t N = 3;
+  Tensor x = torch::rand({N, 4, 4}), o = torch::randn({N, 4, 50}), e = torch::randn({N, 3, 3});
+  torch::InferenceMode guard;
+  Tensor H = m->encode(x, o);
+  Tensor hx = torch::zeros({N, 16}), ho = torch::zeros({N, 16});
+  for (int t = 0; t < 4; ++t) {
+    hx = m->encode_step(RnnEd::Stream::X, hx, x.select(1, t));
+    ho = m->encode_step(RnnEd::Stream::O, ho, o.select(1, t));
+  }
+  EXPECT_LT((m->fuse(hx, ho) - H).abs().max().item<double>(), 1e-6);
+  EXPECT_LT((m->decode(m->fuse(hx, ho), e) - m->decode(H, e)).abs().max().item<double>(), 1e-6);
+}
