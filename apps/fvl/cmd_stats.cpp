@@ -3,9 +3,7 @@
 #include <memory>
 
 #include "command.hpp"
-#include "fvl/core/error.hpp"
-#include "fvl/data/kitti.hpp"
-#include "fvl/data/store.hpp"
+#include "fvl/data/dataset.hpp"
 #include "fvl/eval/dataset_stats.hpp"
 
 namespace {
@@ -15,12 +13,6 @@ struct Options {
   int past = 10, future = 10;
 };
 
-fvl::TrackSet load(const std::string& path) {
-  if (fvl::is_track_store(path)) return fvl::read_track_store(path);
-  if (fvl::kitti::is_kitti_folder(path)) return fvl::kitti::load(path);
-  throw fvl::InputError(path, "neither a track store (store.json) nor a KITTI tracking folder (label_02/)");
-}
-
 fvl::cli::RegisterCommand reg(25, [](CLI::App& app) {
   auto o = std::make_shared<Options>();
   auto* cmd = app.add_subcommand("stats", "Dataset statistics (track lengths, ego yaw, trajectory lengths) as text and pictures");
@@ -29,7 +21,7 @@ fvl::cli::RegisterCommand reg(25, [](CLI::App& app) {
   cmd->add_option("--past", o->past, "Observed frames per window (tau)")->check(CLI::PositiveNumber);
   cmd->add_option("--future", o->future, "Predicted frames per window (delta)")->check(CLI::PositiveNumber);
   cmd->callback([o] {
-    const fvl::TrackSet set = load(o->data);
+    const fvl::TrackSet set = fvl::load_dataset(o->data);
     fvl::WindowSpec spec;
     spec.past = o->past;
     spec.future = o->future;
