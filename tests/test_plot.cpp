@@ -435,6 +435,17 @@ TEST(Figure, LogAxisSpacing) {
   EXPECT_GT(a.y_max, 100);
   EXPECT_NEAR(a.py(10), (a.py(1) + a.py(100)) / 2, 1e-9);
   EXPECT_TRUE(std::isnan(a.py(0)));
+
+  // A constant on a log axis spans half a decade either side (plus the 5% margin).
+  Figure c("c", "x", "y");
+  c.line("c", v({0, 1}), v({5, 5})).log_y();
+  EXPECT_NEAR(c.plot_area().y_min, 5 * std::pow(10.0, -0.55), 1e-9);
+  EXPECT_NEAR(c.plot_area().y_max, 5 * std::pow(10.0, 0.55), 1e-9);
+  // Log histograms rise from a count of 1.
+  Figure h("h", "x", "n");
+  h.histogram("h", v({2, 2, 2}), 5).log_y();
+  EXPECT_LT(h.plot_area().y_min, 1);
+  EXPECT_GT(h.plot_area().y_max, 3);
 }
 
 /// The figures of the README, kept when FVL_PLOT_DEMO_DIR is set.

@@ -586,7 +586,12 @@ void data_ranges(const FigureSpec& f, PlotArea& a) {
   } else {
     ylo = yr.lo;
     yhi = yr.hi;
-    widen(ylo, yhi, f.log_y ? 0.5 : 1);
+    if (bars && f.log_y) ylo = std::min(ylo, 0.0);  // log bars rise from a count of 1
+    if (f.log_y && !(yhi > ylo)) {  // a constant on a log axis: half a decade either side
+      ylo -= 0.5;
+      yhi += 0.5;
+    }
+    widen(ylo, yhi, 1);
     const double m = 0.05 * (yhi - ylo);
     const bool from_zero = bars && !f.log_y && ylo >= 0;
     ylo = from_zero ? 0 : ylo - m;
