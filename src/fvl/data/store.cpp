@@ -188,8 +188,8 @@ void write_track_store(const fs::path& dir, const TrackSet& set) {
   const fs::path parent = dir.parent_path().empty() ? fs::path(".") : dir.parent_path();
   fs::create_directories(parent);
   const std::string tag = std::to_string(::getpid());
-  const fs::path staging = parent / ("." + dir.filename().string() + ".staging-" + tag);
-  const fs::path old = parent / ("." + dir.filename().string() + ".old-" + tag);
+  const fs::path staging = parent / fmt::format(".{}.staging-{}", dir.filename().string(), tag);
+  const fs::path old = parent / fmt::format(".{}.old-{}", dir.filename().string(), tag);
   std::error_code ec;
   fs::remove_all(staging, ec);
   try {
