@@ -2,6 +2,7 @@
 // track store loads, bad settings name the file and key.
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -16,14 +17,22 @@ namespace fs = std::filesystem;
 using namespace fvl;
 
 namespace {
-std::string slurp_tree(const fs::path& dir) {
-  // Every file's relative path and bytes, in path order: equal strings mean byte-identical trees.
-  std::vector<fs::path> files;
-  for (const auto& e : fs::recursive_directory_iterator(dir))
-    if (e.is_regular_file()) files.push_back(fs::relative(e.path(), dir));
-  std::sort(files.begin(), files.end());
-  std::string all;
-  for (const auto& f : files) all += f.string() + "\n" + read_file(dir / f) + "\n";
+template <class T>
+void append_bytes(std::string& s, const std::vector<T>& v) {
+  s.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+}
+
+std::string slurp_store(const fs::path& dir) {
+  // store.json's bytes and every track's arrays, bit for bit (the .npz members carry the zip
+  // entries' write times, so the archives' own bytes differ from run to run).
+  std::string all = read_file(dir / "store.json");
+  for (const Track& t : read_track_store(dir).tracks) {
+    all += t.video + "/" + std::to_string(t.id) + "/" + t.label + "\n";
+    append_bytes(all, t.frames);
+    append_bytes(all, t.boxes);
+    append_bytes(all, t.flow);
+    append_bytes(all, t.ego);
+  }
   return all;
 }
 }  // namespace
@@ -35,10 +44,10 @@ TEST(SimExport, StoreOnlySetIsDeterministicAndLoads) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   r = test::run_cli("simulate --out '" + b.path().string() + "'" + args + " --jobs 2");
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_EQ(slurp_tree(a / "store"), slurp_tree(b / "store"));  // any --jobs, same bytes
+  EXPECT_EQ(slurp_store(a / "store"), slurp_store(b / "store"));  // any --jobs, same bytes
   r = test::run_cli("simulate --out '" + c.path().string() + "' --videos 3 --min-seconds 4 --max-seconds 6 --seed 12 --no-render --no-stats");
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_NE(slurp_tree(a / "store"), slurp_tree(c / "store"));
+  EXPECT_NE(slurp_store(a / "store"), slurp_store(c / "store"));
 
   const TrackSet set = read_track_store(a / "store");
   ASSERT_EQ(set.videos.size(), 3u);
@@ -59,8 +68,8 @@ TEST(SimExport, StoreOnlySetIsDeterministicAndLoads) {
     EXPECT_GE(t.frames.front(), 1);
     EXPECT_TRUE(t.label == "Car" || t.label == "Van" || t.label == "Truck");
     for (const Box& box : t.boxes) {
-      EXPECT_GE(box.x1(), 0);
-      EXPECT_LE(box.x2(), 1280);
+      EXPECT_GE(box.x1(), -1e-3);  // clipped to the image (cx +- w/2 rounds)
+      EXPECT_LE(box.x2(), 1280 + 1e-3);
       EXPECT_GE(box.h, 16);
     }
   }
@@ -73,7 +82,7 @@ TEST(SimExport, StoreOnlySetIsDeterministicAndLoads) {
 TEST(SimExport, RenderedVideoFiles) {
   test::TempDir out("sim-render");
   const auto r = test::run_cli("simulate --out '" + out.path().string() +
-                               "' --videos 1 --min-seconds 2 --max-seconds 2 --width 320 --height 160 --write-motion");
+                               "' --videos 2 --render-videos 1 --min-seconds 2 --max-seconds 2 --width 320 --height 160 --write-motion");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const fs::path v = out / "videos" / "sim0000";
   EXPECT_TRUE(fs::exists(v / "frames" / "000001.png"));
@@ -103,11 +112,25 @@ TEST(SimExport, RenderedVideoFiles) {
   const auto gt = read_detections(v / "gt.txt");
   const auto det = read_detections(v / "detections.txt");
   for (const Detection& d : det) EXPECT_EQ(d.id, -1);
+  // gt.txt's class is the kind the store labels the track with: 1 Car, 2 Van, 3 Truck.
+  const TrackSet set = read_track_store(out / "store");
+  ASSERT_EQ(set.videos.size(), 2u);  // the store has every video, rendered or not
+  std::map<int, std::string> label;
+  for (const Track& t : set.tracks)
+    if (t.video == "sim0000") label[t.id] = t.label;
+  ASSERT_FALSE(gt.empty());
   for (const Detection& g : gt) {
     EXPECT_GE(g.id, 1);
     EXPECT_GE(g.visibility, 0.3);
+    ASSERT_TRUE(label.count(g.id)) << g.id;
+    const std::string& l = label[g.id];
+    EXPECT_EQ(g.class_id, l == "Car" ? 1 : l == "Van" ? 2 : 3) << l;
   }
   EXPECT_FALSE(fs::exists(out / "videos" / ".staging-sim0000"));
+  EXPECT_FALSE(fs::exists(out / "videos" / "sim0001"));  // --render-videos 1
+  const auto meta = nlohmann::json::parse(read_file(out / "simulation.json"));
+  EXPECT_TRUE(meta["videos"][0]["rendered"].get<bool>());
+  EXPECT_FALSE(meta["videos"][1]["rendered"].get<bool>());
 }
 
 TEST(SimExport, BadSettingsNameTheirPlace) {

@@ -47,6 +47,7 @@ void run(const Options& o, const CLI::App& app) {
   if (given("--min-visible")) s.visibility.min_visible = c.visibility.min_visible;
   if (given("--width")) s.scenario.camera.width = c.scenario.camera.width;
   if (given("--height")) s.scenario.camera.height = c.scenario.camera.height;
+  if (given("--render-videos")) s.render_videos = c.render_videos;
   if (o.no_render) s.render = false;
   if (o.write_motion) s.write_motion = true;
   if (o.video) s.write_video = true;
@@ -57,12 +58,14 @@ void run(const Options& o, const CLI::App& app) {
   std::printf("simulated %d videos, %lld frames, %lld tracks, %lld boxes in %.1f s (%.0f frames/s)%s\n", s.videos,
               static_cast<long long>(report.frames), static_cast<long long>(report.tracks),
               static_cast<long long>(report.boxes), report.seconds, report.frames / std::max(report.seconds, 1e-9),
-              s.render ? fmt::format("; rendering+encoding {:.1f} s ({:.1f} ms/frame, summed over jobs)",
-                                     report.render_seconds, 1000 * report.render_seconds / std::max<long long>(1, report.frames))
+              report.rendered_frames > 0
+                  ? fmt::format("; rendering+encoding {} frames {:.1f} s ({:.1f} ms/frame, summed over jobs)",
+                                report.rendered_frames, report.render_seconds,
+                                1000 * report.render_seconds / static_cast<double>(report.rendered_frames))
                              .c_str()
                        : "");
   std::printf("wrote %s/store (track store), %s/simulation.json%s\n", o.out.c_str(), o.out.c_str(),
-              s.render ? (", " + o.out + "/videos/").c_str() : "");
+              report.rendered_frames > 0 ? (", " + o.out + "/videos/").c_str() : "");
 }
 
 fvl::cli::RegisterCommand reg(20, [](CLI::App& app) {
@@ -86,6 +89,9 @@ fvl::cli::RegisterCommand reg(20, [](CLI::App& app) {
   cmd->add_option("--height", s.scenario.camera.height, "Image height (default 640)");
   cmd->add_option("--config", o->config, "JSON file of settings (keys as in simulation.json's \"settings\")");
   cmd->add_flag("--no-render", o->no_render, "Only the track store (fast): no frames, detections or per-video files");
+  cmd->add_option("--render-videos", s.render_videos,
+                  "Render frames and per-video files for the first K videos only; the store has all (default: all)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--write-motion", o->write_motion, "Also write the true dense motion field per frame (.flo)");
   cmd->add_flag("--video", o->video, "Also write each video as a video file");
   cmd->add_flag("--no-stats", o->no_stats, "Skip the dataset statistics");

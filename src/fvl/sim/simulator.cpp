@@ -52,6 +52,7 @@ json SimSettings::to_json() const {
           {"det_miss", noise.miss},
           {"det_false_positives", noise.false_positives},
           {"render", render},
+          {"render_videos", render_videos},
           {"write_motion", write_motion},
           {"video", write_video},
           {"train_fraction", train_fraction}};
@@ -82,6 +83,7 @@ void SimSettings::update_from_json(const json& j, const std::string& where) {
       {"det_miss", [&](const json& v) { noise.miss = v.get<double>(); }},
       {"det_false_positives", [&](const json& v) { noise.false_positives = v.get<double>(); }},
       {"render", [&](const json& v) { render = v.get<bool>(); }},
+      {"render_videos", [&](const json& v) { render_videos = v.get<int>(); }},
       {"write_motion", [&](const json& v) { write_motion = v.get<bool>(); }},
       {"video", [&](const json& v) { write_video = v.get<bool>(); }},
       {"train_fraction", [&](const json& v) { train_fraction = v.get<double>(); }},
@@ -114,13 +116,14 @@ void SimSettings::validate(const std::string& where) const {
   if (!(visibility.min_width >= 1 && visibility.min_height >= 1)) fail("min_box_height", "must be at least 1 px");
   if (!(visibility.min_visible >= 0 && visibility.min_visible <= 1)) fail("min_visible", "must be in [0, 1]");
   if (!(train_fraction > 0 && train_fraction < 1)) fail("train_fraction", "must be in (0, 1)");
+  if (render_videos < -1) fail("render_videos", "must be -1 (all) or a number of videos");
   noise.validate(where);
 }
 
 namespace {
 
 using FrameHook = std::function<void(int k, const Scene& scene, const std::vector<Observation>& obs,
-                                     const Scene* next)>;
+                                     const Scene* next, const std::map<int, VehicleKind>& kinds)>;
 
 std::vector<Track> process(const SimulatedVideo& video, const SimSettings& settings,
                            std::vector<std::vector<Observation>>* observations, const FrameHook& hook) {
@@ -133,9 +136,9 @@ std::vector<Track> process(const SimulatedVideo& video, const SimSettings& setti
     return Scene::build(video.world, f.vehicles, video.ego_id, f.camera, K, f.time);
   };
   std::map<int, Track> tracks;
-  std::map<int, std::string> labels;
+  std::map<int, VehicleKind> kinds;
   for (const FrameRecord& f : video.frames)
-    for (const VehicleSnapshot& v : f.vehicles) labels[v.id] = label_of(v.body.kind);
+    for (const VehicleSnapshot& v : f.vehicles) kinds[v.id] = v.body.kind;
   Scene prev, cur = scene_of(0), next;
   for (int k = 0; k < n; ++k) {
     const bool has_next = k + 1 < n;
@@ -148,7 +151,7 @@ std::vector<Track> process(const SimulatedVideo& video, const SimSettings& setti
       if (t.frames.empty()) {
         t.video = name;
         t.id = o.id;
-        t.label = labels[o.id];
+        t.label = label_of(kinds[o.id]);
         t.width = rig.width;
         t.height = rig.height;
         t.fps = rig.fps;
@@ -159,7 +162,7 @@ std::vector<Track> process(const SimulatedVideo& video, const SimSettings& setti
       // O_t: the pair (t, t+1) on frame t; the last frame reuses the pair (N-1, N).
       t.flow.push_back(has_next ? flow_feature(cur, next, o.box) : flow_feature(prev, cur, o.box));
     }
-    if (hook) hook(k, cur, obs, has_next ? &next : nullptr);
+    if (hook) hook(k, cur, obs, has_next ? &next : nullptr, kinds);
     if (observations) {
       std::erase_if(obs, [](const Observation& o) { return !o.kept; });
       observations->push_back(std::move(obs));
@@ -210,7 +213,8 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
     fs::remove_all(staging);
     fs::create_directories(staging / "frames");
     if (settings.write_motion) fs::create_directories(staging / "motion");
-    hook = [&](int k, const Scene& scene, const std::vector<Observation>& obs, const Scene* next) {
+    hook = [&](int k, const Scene& scene, const std::vector<Observation>& obs, const Scene* next,
+               const std::map<int, VehicleKind>& kinds) {
       const int frame = k + 1;
       const auto t0 = std::chrono::steady_clock::now();
       render(video.world, scene, image);
@@ -243,7 +247,7 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
         g.id = o.id;
         g.box = o.box;
         g.score = 1;
-        g.class_id = 3;
+        g.class_id = class_code(kinds.at(o.id));
         g.visibility = o.visible;
         truth.push_back(g);
       }
@@ -273,6 +277,8 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
     for (const VehicleSnapshot& v : f.vehicles)
       if (v.id != video.ego_id) seen.insert(v.id);
   summary["vehicles_simulated"] = seen.size();
+  summary["rendered"] = files;
+  result.rendered = files;
   if (files && settings.write_video) summary["video_file"] = video_file == "-" ? json(nullptr) : json(video_file);
   result.summary = summary;
 
@@ -344,7 +350,8 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out) 
       const int i = next++;
       if (i >= settings.videos || stop) return;
       try {
-        VideoResult r = produce_video(settings, i, settings.render ? out / "videos" / video_name(i) : fs::path());
+        const bool files = settings.render && (settings.render_videos < 0 || i < settings.render_videos);
+        VideoResult r = produce_video(settings, i, files ? out / "videos" / video_name(i) : fs::path());
         std::lock_guard lock(mutex);
         results[static_cast<std::size_t>(i)] = std::move(r);
         ++finished;
@@ -387,6 +394,7 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out) 
     videos.push_back(r.summary);
     report.frames += r.frames;
     report.render_seconds += r.render_seconds;
+    if (r.rendered) report.rendered_frames += r.frames;
     for (Track& t : r.tracks) {
       report.boxes += static_cast<std::int64_t>(t.size());
       set.tracks.push_back(std::move(t));
@@ -409,7 +417,8 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out) 
               {"frames", report.frames},
               {"tracks", report.tracks},
               {"boxes", report.boxes}}},
-            {"timing", {{"seconds", report.seconds}, {"render_seconds", report.render_seconds}, {"jobs", jobs}}},
+            {"timing", {{"seconds", report.seconds}, {"render_seconds", report.render_seconds},
+                        {"rendered_frames", report.rendered_frames}, {"jobs", jobs}}},
             {"videos", videos}};
   write_file_atomic(out / "simulation.json", meta.dump(2) + "\n");
   return report;

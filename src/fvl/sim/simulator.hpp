@@ -21,7 +21,8 @@
 //                                          cell, (u, v) pixels per frame. Last video frame N: the
 //                                          field of the pair (N-1 -> N) sampled at X_N. A dense
 //                                          flow of the pair (t, t+1) on frame t gives the same.
-//   OUT/videos/<video>/        unless --no-render (written whole: built in a hidden folder, then renamed):
+//   OUT/videos/<video>/        unless --no-render; with --render-videos K only for the first K videos
+//                              (sim0000 .. K-1). Written whole: built in a hidden folder, then renamed.
 //     frames/000001.png ...    rendered frames, 1-based, matching the MOT frame numbers
 //     detections.txt           noisy detections, MOT `frame,-1,x,y,w,h,score,-1,-1` (sim/detection_noise.hpp)
 //     gt.txt                   ground truth, MOT `frame,id,x,y,w,h,1,3,visibility` (3 = car for every
@@ -63,6 +64,7 @@ struct SimSettings {
   VisibilitySpec visibility;
   DetectionNoise noise;
   bool render = true;         ///< frames, detections, gt and the other per-video files
+  int render_videos = -1;     ///< with render: only videos 0 .. K-1 get their files (-1 = all); the store has all
   bool write_motion = false;  ///< dense true motion per frame (.flo)
   bool write_video = false;   ///< a video file of the frames
   bool stats = true;          ///< OUT/stats
@@ -83,6 +85,7 @@ struct VideoResult {
   nlohmann::json summary;
   std::int64_t frames = 0;
   double render_seconds = 0;  ///< time spent rendering and encoding frames
+  bool rendered = false;      ///< its per-video files were written
 };
 
 std::string video_name(int index);
@@ -98,6 +101,7 @@ std::vector<Track> tracks_of(const SimulatedVideo& video, const SimSettings& set
 
 struct SimulationReport {
   std::int64_t frames = 0, tracks = 0, boxes = 0;
+  std::int64_t rendered_frames = 0;  ///< frames of the videos that were rendered
   double seconds = 0, render_seconds = 0;
 };
 
