@@ -109,7 +109,8 @@ SimulatedVideo simulate_video(const ScenarioSpec& spec, std::uint64_t seed, int 
     if (world.find_route(plan.arm, t) >= 0) turns.push_back(t);
   {
     std::vector<double> w;
-    for (Turn t : turns) w.push_back(t == Turn::Straight ? 0.4 : t == Turn::Left ? 0.33 : 0.27);
+    // Mostly turns: the camera car's own turn is what makes its future motion worth knowing (XE).
+    for (Turn t : turns) w.push_back(t == Turn::Straight ? 0.22 : t == Turn::Left ? 0.42 : 0.36);
     double total = 0;
     for (double x : w) total += x;
     double u = turn_pick * total;
@@ -190,6 +191,33 @@ SimulatedVideo simulate_video(const ScenarioSpec& spec, std::uint64_t seed, int 
     traffic.add_parked(body, spot.p, spot.theta);
   }
 
+  // Other drivers change lanes on multi-lane streets: on the approach (from the neighbour lane
+  // into their route's, 40-150 m before the line, where the camera sees it) and beyond the
+  // junction. Their yaw shows in their flow before their box has moved much (XO).
+  auto other_lane_changes = [&](int id, int r, double s0, double v0) {
+    const Route& route = world.routes[static_cast<std::size_t>(r)];
+    const Arm& from = world.arms[static_cast<std::size_t>(route.from_arm)];
+    const Arm& to = world.arms[static_cast<std::size_t>(route.to_arm)];
+    double offset0 = 0;
+    std::vector<LateralMove> moves;
+    const double L_in = std::max(25.0, v0 * traffic_rng.uniform(3.0, 5.0));
+    const double at_in = route.s_stop - traffic_rng.uniform(40, 150) - L_in;
+    if (from.lanes_in > 1 && route.turn == Turn::Straight && traffic_rng.bernoulli(0.35) && at_in > s0 + 5) {
+      const int other = route.from_lane == 0 ? 1 : route.from_lane - 1;
+      const int r_other = world.find_route(route.from_arm, Turn::Straight, other);
+      if (r_other >= 0 && traffic.entry_free(r_other, s0 + 14)) {
+        offset0 = -(other - route.from_lane) * from.lane_width;
+        moves.push_back({at_in, at_in + L_in, -offset0});
+      }
+    }
+    const double L_out = std::max(25.0, v0 * traffic_rng.uniform(3.0, 5.0));
+    const double at_out = route.s_exit + traffic_rng.uniform(5, 40);
+    if (to.lanes_out > 1 && traffic_rng.bernoulli(0.3) && at_out + L_out < route.path.length() - 20) {
+      const int other = route.to_lane == 0 ? 1 : route.to_lane - 1;
+      moves.push_back({at_out, at_out + L_out, -(other - route.to_lane) * to.lane_width});
+    }
+    if (offset0 != 0 || !moves.empty()) traffic.set_lateral(id, offset0, std::move(moves));
+  };
   auto spawn = [&](double now) {
     for (LaneFlow& f : flows) {
       while (f.next <= now) {
@@ -198,8 +226,9 @@ SimulatedVideo simulate_video(const ScenarioSpec& spec, std::uint64_t seed, int 
         const double s0 = std::max(0.0, arm.length - 260);
         // Arrivals enter at most ~260 m out (side streets farther out are not modelled).
         if (traffic.entry_free(r, s0 + 14)) {
-          traffic.add(VehicleBody::random(traffic_rng), r, s0, traffic_rng.uniform(8, 11), role_of(world, plan.arm, r),
-                      traffic_rng);
+          const double v0 = traffic_rng.uniform(8, 11);
+          const int id = traffic.add(VehicleBody::random(traffic_rng), r, s0, v0, role_of(world, plan.arm, r), traffic_rng);
+          other_lane_changes(id, r, s0, v0);
         }
         f.next += traffic_rng.exponential(1.0 / f.rate);
       }
@@ -236,16 +265,57 @@ SimulatedVideo simulate_video(const ScenarioSpec& spec, std::uint64_t seed, int 
   {
     Vehicle& ego = traffic.vehicles().back();
     ego.v_desired = v;
-    ego.a_max = 2.0;
-    ego.b_comfort = 2.4;
+    ego.a_max = rng.uniform(2.0, 2.8);
+    ego.b_comfort = rng.uniform(2.4, 3.2);
     ego.headway = 1.4;
     ego.min_gap = 2.5;
     ego.lateral_accel = rng.uniform(2.0, 2.8);
   }
 
+  // The camera car's lane changes: on a multi-lane approach it often starts in the neighbour lane
+  // and moves into its manoeuvre's lane; on a multi-lane exit it often moves over. Each is a yaw
+  // of ~0.1 rad over a few seconds, begun at a random time.
+  double ego_offset0 = 0;
+  {
+    std::vector<LateralMove> moves;
+    const double L_in = std::max(25.0, std::max(ego_v, 6.0) * rng.uniform(3.0, 4.5));
+    const double at_in = ego_s + rng.uniform(5, 50);
+    if (ego_arm.lanes_in > 1 && !plan.start_stopped && rng.bernoulli(0.75) &&
+        at_in + L_in < ego_route.s_stop - front - 20) {
+      const int lane = ego_route.from_lane, other = lane == 0 ? 1 : lane - 1;
+      const int r_other = world.find_route(plan.arm, Turn::Straight, other);
+      if (r_other >= 0) {
+        traffic.clear_around(r_other, ego_s - 15, ego_s + front + 8 + 2.0 * ego_v, out.ego_id);
+        ego_offset0 = -(other - lane) * ego_arm.lane_width;
+        moves.push_back({at_in, at_in + L_in, -ego_offset0});
+      }
+    }
+    const Arm& exit_arm = world.arms[static_cast<std::size_t>(ego_route.to_arm)];
+    const double L_out = std::max(25.0, v * rng.uniform(3.0, 4.5));
+    const double at_out = ego_route.s_exit + rng.uniform(5, 35);
+    if (exit_arm.lanes_out > 1 && rng.bernoulli(0.7) && at_out + L_out < ego_route.path.length() - 20) {
+      const int lane = ego_route.to_lane, other = lane == 0 ? 1 : lane - 1;
+      moves.push_back({at_out, at_out + L_out, -(other - lane) * exit_arm.lane_width});
+    }
+    traffic.set_lateral(out.ego_id, ego_offset0, std::move(moves));
+  }
+  // Slow-downs away from the junction (a pedestrian stepping out, a cyclist, a car pulling out):
+  // the desired speed drops for a few seconds, then comes back.
+  {
+    Vehicle& ego = traffic.vehicles().back();
+    const double busy0 = plan.start_stopped ? -1e9 : arrival - 7, busy1 = arrival + wait + 8;
+    for (double t = rng.exponential(7.0); t < T; t += rng.uniform(3, 6) + rng.exponential(7.0)) {
+      const double dur = rng.uniform(1.5, 3.5), slow = rng.uniform(2.5, 6.0);
+      if (t + dur > busy0 && t < busy1) continue;
+      ego.speed_changes.push_back({t, slow});
+      ego.speed_changes.push_back({t + dur, v});
+      t += dur;
+    }
+  }
+
   // A leading vehicle in the same lane.
   const double ego_front_s = ego_s + front;
-  if (!plan.start_stopped && rng.bernoulli(0.5)) {
+  if (!plan.start_stopped && rng.bernoulli(0.6)) {
     const double gap = rng.uniform(12, 35);
     const double s_lead = ego_front_s + gap;
     // It goes straight where it can, so it does not hold the camera car up behind a turn of its own.
@@ -256,11 +326,16 @@ SimulatedVideo simulate_video(const ScenarioSpec& spec, std::uint64_t seed, int 
       const VehicleBody body = VehicleBody::random(traffic_rng);
       traffic.add(body, r, s_lead - body.center_offset() + body.length / 2, ego_v * rng.uniform(0.85, 1.05),
                   Role::Leading, traffic_rng);
+      // It changes speed now and then (looking for an address, traffic ahead): the camera car
+      // brakes and speeds up behind it.
+      Vehicle& lead = traffic.vehicles().back();
+      for (double t = rng.exponential(5.0); t < T; t += rng.uniform(3, 8))
+        lead.speed_changes.push_back({t, rng.bernoulli(0.5) ? rng.uniform(3, 7) : rng.uniform(9, 14)});
       plan.lead = true;
     }
   }
   // A faster vehicle overtaking in the next lane of a multi-lane approach.
-  if (ego_arm.lanes_in > 1 && !plan.start_stopped && rng.bernoulli(0.4)) {
+  if (ego_arm.lanes_in > 1 && !plan.start_stopped && ego_offset0 == 0 && rng.bernoulli(0.4)) {
     const int lane = ego_route.from_lane == 0 ? 1 : ego_route.from_lane - 1;
     const int r = world.find_route(plan.arm, Turn::Straight, lane);
     if (r >= 0) {

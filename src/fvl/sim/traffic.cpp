@@ -24,6 +24,8 @@ const char* label_of(VehicleKind k) {
   return "Car";
 }
 
+int class_code(VehicleKind k) { return static_cast<int>(k) + 1; }
+
 const char* to_string(Role r) {
   switch (r) {
     case Role::Ego: return "ego";
@@ -98,6 +100,28 @@ int Traffic::add(const VehicleBody& body, int route, double s, double v, Role ro
   a.lateral_accel = rng.uniform(1.8, 2.8);
   vehicles_.push_back(a);
   return a.id;
+}
+
+double Vehicle::offset_at(double s_) const {
+  double d = offset0;
+  for (const LateralMove& m : moves) {
+    const double u = std::clamp((s_ - m.s0) / std::max(m.s1 - m.s0, 1e-6), 0.0, 1.0);
+    d += m.delta * u * u * (3 - 2 * u);
+  }
+  return d;
+}
+
+void Traffic::set_lateral(int id, double offset0, std::vector<LateralMove> moves) {
+  for (Vehicle& a : vehicles_) {
+    if (a.id != id) continue;
+    const double before = a.offset_at(a.s);
+    a.offset0 = offset0;
+    a.moves = std::move(moves);
+    const double shift = a.offset_at(a.s) - before;
+    const Vec2 p = Vec2{a.x, a.y} + Vec2::heading(a.theta).left() * shift;
+    a.x = p.x;
+    a.y = p.y;
+  }
 }
 
 int Traffic::add_parked(const VehicleBody& body, Vec2 center, double theta) {
@@ -202,7 +226,8 @@ void Traffic::leader(const Vehicle& a, double& gap, double& lead_v) const {
     const double sb = path.project(cb, sc + along - 10, sc + along + 10);
     if (sb <= sc) continue;
     const PathPoint pp = path.at(sb);
-    const double lateral = (cb - pp.p).norm();
+    // Against the lane a is in (or moving into): its route's path shifted by its lateral offset.
+    const double lateral = (cb - (pp.p + Vec2::heading(pp.theta).left() * a.offset_at(sb - a.body.center_offset()))).norm();
     const double rel = std::abs(wrap(b.theta - pp.theta));
     // Extent of b along a's path: its length when aligned, its width when crossing.
     const double extent = 0.5 * (b.body.length * std::abs(std::cos(rel)) + b.body.width * std::abs(std::sin(rel)));
@@ -306,6 +331,13 @@ void Traffic::step(double dt) {
     double accel, steer;
   };
   std::vector<Command> cmd(vehicles_.size(), {0, 0});
+  for (Vehicle& a : vehicles_) {
+    auto& c = a.speed_changes;
+    while (!c.empty() && c.front().time <= time_) {
+      a.v_desired = c.front().v_desired;
+      c.erase(c.begin());
+    }
+  }
   for (std::size_t i = 0; i < vehicles_.size(); ++i) {
     Vehicle& a = vehicles_[i];
     if (a.route < 0 || a.done) continue;
@@ -331,7 +363,8 @@ void Traffic::step(double dt) {
     // Pure pursuit on the rear axle.
     const Path& path = world_.routes[static_cast<std::size_t>(a.route)].path;
     const double lookahead = std::clamp(2.5 + 0.45 * a.v, 3.5, 10.0);
-    const Vec2 target = path.at(a.s + lookahead).p;
+    const PathPoint tp = path.at(a.s + lookahead);
+    const Vec2 target = tp.p + Vec2::heading(tp.theta).left() * a.offset_at(a.s + lookahead);
     const Vec2 d = target - a.rear();
     const double alpha = wrap(std::atan2(d.y, d.x) - a.theta);
     double steer = std::atan2(2 * a.body.wheelbase * std::sin(alpha), lookahead);

@@ -19,6 +19,8 @@ namespace fvl::sim {
 enum class VehicleKind { Car, Van, Truck };
 /// Store label: "Car", "Van", "Truck".
 const char* label_of(VehicleKind k);
+/// Class code in gt.txt: 1 Car, 2 Van, 3 Truck (KITTI's order of these types).
+int class_code(VehicleKind k);
 
 struct VehicleBody {
   VehicleKind kind = VehicleKind::Car;
@@ -33,6 +35,20 @@ struct VehicleBody {
 /// What a vehicle does in the scene (for the summary and the statistics).
 enum class Role { Ego, Through, Leading, Oncoming, Crossing, Parked, Overtaking };
 const char* to_string(Role r);
+
+/// A sideways move relative to the route, driven on a straight part of it: the lateral offset
+/// (metres, positive = left of the driving direction) changes by `delta` while the rear axle goes
+/// from arc length s0 to s1, along a smoothstep (zero lateral speed at both ends). A lane change
+/// is a move of one lane width; a vehicle starting in another lane than its route's carries an
+/// initial offset that a move takes back to 0.
+struct LateralMove {
+  double s0 = 0, s1 = 1, delta = 0;
+};
+
+/// A change of a driver's desired speed at a time (a slow-down for something ahead, then back).
+struct SpeedChange {
+  double time = 0, v_desired = 0;
+};
 
 struct Vehicle {
   int id = 0;
@@ -51,6 +67,12 @@ struct Vehicle {
   int yellow_decision = 0;  ///< 0 undecided, +1 go, -1 stop
   double held_at = -1;      ///< current hold point (arc length of the front bumper), -1 none
   bool done = false;        ///< reached the end of its route
+  double offset0 = 0;       ///< lateral offset from the route at its start (another lane)
+  std::vector<LateralMove> moves;  ///< planned sideways moves, by s0
+  std::vector<SpeedChange> speed_changes;  ///< by time; applied as the clock passes them
+
+  /// Lateral offset from the route's path at rear-axle arc length s (see LateralMove).
+  double offset_at(double s) const;
 
   Vec2 rear() const { return {x, y}; }
   Vec2 center() const { return rear() + Vec2::heading(theta) * body.center_offset(); }
@@ -73,6 +95,9 @@ class Traffic {
 
   /// Adds a vehicle on `route` with its rear axle at arc length `s`; returns its id.
   int add(const VehicleBody& body, int route, double s, double v, Role role, Rng& rng);
+  /// Gives vehicle `id` an initial lateral offset (it starts in another lane than its route's)
+  /// and its planned moves; moves it sideways to its offset now.
+  void set_lateral(int id, double offset0, std::vector<LateralMove> moves);
   /// Adds a parked vehicle (never moves).
   int add_parked(const VehicleBody& body, Vec2 center, double theta);
   /// Removes vehicles on the same lane as `route` within [s_lo, s_hi] of arc length (to make room).
