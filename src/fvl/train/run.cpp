@@ -1,0 +1,326 @@
+#include "fvl/train/run.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <random>
+#include <set>
+
+#include <fmt/format.h>
+#include <torch/torch.h>
+
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+#include "fvl/train/checkpoint_file.hpp"
+
+namespace fvl {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// Seeded Fisher-Yates with an unbiased draw (the standard distributions differ between libraries).
+template <class T>
+void seeded_shuffle(std::vector<T>& v, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  for (std::size_t i = v.size(); i > 1; --i) {
+    const std::uint64_t n = i;
+    const std::uint64_t limit = std::numeric_limits<std::uint64_t>::max() - std::numeric_limits<std::uint64_t>::max() % n;
+    std::uint64_t x;
+    do x = rng();
+    while (x >= limit);
+    std::swap(v[i - 1], v[x % n]);
+  }
+}
+
+// Distinct streams of randomness for the validation split and the window sample.
+constexpr std::uint64_t kValSplitStream = 0x76616c5f73706c74ull;
+constexpr std::uint64_t kSampleStream = 0x73616d706c655f77ull;
+
+void hash_tensor(std::uint64_t& h, const torch::Tensor& t) {
+  if (!t.defined()) {
+    h = (h ^ 0xffu) * 0x100000001b3ull;
+    return;
+  }
+  const torch::Tensor c = t.contiguous();
+  const std::string_view bytes(static_cast<const char*>(c.data_ptr()), c.numel() * c.element_size());
+  h = (h ^ fnv1a64(bytes)) * 0x100000001b3ull;
+}
+
+void hash_batch(std::uint64_t& h, const WindowBatch& b) {
+  for (const auto* t : {&b.past_boxes, &b.past_flow, &b.future_ego, &b.past_ego, &b.future_boxes, &b.image_size})
+    hash_tensor(h, *t);
+}
+
+torch::Tensor cat_defined(const torch::Tensor& a, const torch::Tensor& b) {
+  return a.defined() && b.defined() ? torch::cat({a, b}) : torch::Tensor();
+}
+
+std::vector<Window> sample_windows(std::vector<Window> w, std::int64_t max, std::uint64_t seed) {
+  if (max <= 0 || static_cast<std::int64_t>(w.size()) <= max) return w;
+  seeded_shuffle(w, seed);
+  w.resize(static_cast<std::size_t>(max));
+  std::sort(w.begin(), w.end(), [](const Window& a, const Window& b) {
+    return a.track != b.track ? a.track < b.track : a.start < b.start;
+  });
+  return w;
+}
+
+}  // namespace
+
+json DataOptions::to_json() const {
+  return {{"past", spec.past},     {"future", spec.future},         {"stride", spec.stride},
+          {"val_fraction", val_fraction}, {"max_windows", max_windows}, {"flip", flip}};
+}
+
+DataOptions DataOptions::from_json(const json& j, const std::string& where) {
+  DataOptions o;
+  try {
+    o.spec.past = j.at("past").get<int>();
+    o.spec.future = j.at("future").get<int>();
+    o.spec.stride = j.at("stride").get<int>();
+    o.val_fraction = j.at("val_fraction").get<double>();
+    o.max_windows = j.at("max_windows").get<std::int64_t>();
+    o.flip = j.at("flip").get<bool>();
+  } catch (const json::exception& e) {
+    throw InputError(where, std::string("bad data options: ") + e.what());
+  }
+  return o;
+}
+
+json TrainingData::summary() const {
+  return {{"train_videos", train_videos}, {"val_videos", val_videos}, {"train_windows", train_windows},
+          {"val_windows", val_windows},   {"fingerprint", fingerprint}};
+}
+
+std::vector<std::string> choose_validation_videos(std::vector<std::string> videos, double fraction,
+                                                  std::uint64_t seed) {
+  std::sort(videos.begin(), videos.end());
+  videos.erase(std::unique(videos.begin(), videos.end()), videos.end());
+  const auto n = static_cast<std::int64_t>(videos.size());
+  if (fraction <= 0 || n < 2) return {};
+  const std::int64_t k = std::clamp<std::int64_t>(std::llround(fraction * static_cast<double>(n)), 1, n - 1);
+  seeded_shuffle(videos, seed ^ kValSplitStream);
+  videos.resize(static_cast<std::size_t>(k));
+  std::sort(videos.begin(), videos.end());
+  return videos;
+}
+
+WindowBatch flip_horizontal(const WindowBatch& b) {
+  WindowBatch f = b;
+  const torch::Tensor width = b.image_size.select(1, 0).to(torch::kFloat).view({-1, 1});
+  f.past_boxes = b.past_boxes.clone();
+  f.past_boxes.select(2, 0).copy_(width - b.past_boxes.select(2, 0));
+  f.future_boxes = b.future_boxes.clone();
+  f.future_boxes.select(2, 0).copy_(width - b.future_boxes.select(2, 0));
+  if (b.past_flow.defined()) {
+    // [B, tau, rows, cols, (u, v)]: mirror the columns, negate u.
+    const auto sizes = b.past_flow.sizes();
+    torch::Tensor flow = b.past_flow.reshape({sizes[0], sizes[1], kFlowGrid, kFlowGrid, 2}).flip({3});
+    flow.select(4, 0).neg_();
+    f.past_flow = flow.reshape(sizes);
+  }
+  const auto mirror_ego = [](const torch::Tensor& e) {
+    if (!e.defined()) return e;
+    torch::Tensor m = e.clone();
+    m.select(2, 0).neg_();  // yaw
+    m.select(2, 2).neg_();  // z
+    return m;
+  };
+  f.future_ego = mirror_ego(b.future_ego);
+  f.past_ego = mirror_ego(b.past_ego);
+  return f;
+}
+
+void check_model_inputs(const ModelConfig& config, const WindowBatch& batch, const std::string& where) {
+  const bool conv = config.kind == "conv1d";
+  const bool flow = conv || uses_flow(config.variant);
+  const bool ego = conv || uses_ego(config.variant);
+  const std::string name = config.display_name();
+  if (flow && !batch.has_flow())
+    throw InputError(where, name + " needs the flow feature O, but not every track here has flow (train RNN-ED-X or "
+                                   "RNN-ED-XE, or extract flow into a track store)");
+  if (ego && (!batch.has_ego() || (conv && !batch.past_ego.defined())))
+    throw InputError(where, name + " needs the ego-motion E, but not every track here has ego poses (train RNN-ED-X "
+                                   "or RNN-ED-XO, or use data with poses: KITTI with oxts, a track store with "
+                                   "ego_motion)");
+}
+
+TrainingData prepare_training_data(const TrackSet& set, const DataOptions& options, std::uint64_t seed,
+                                   const std::string& where) {
+  TrainingData data;
+  const TrackSet train_side = set.subset(Split::Train);
+  if (train_side.tracks.empty())
+    throw InputError(where, fmt::format("no tracks on the train side of the split ({} videos, {} tracks in all); "
+                                        "training uses the train videos only",
+                                        set.videos.size(), set.tracks.size()));
+  const std::vector<Window> windows = make_windows(train_side.tracks, options.spec);
+  std::vector<std::string> videos;
+  for (const Window& w : windows) videos.push_back(train_side.tracks[static_cast<std::size_t>(w.track)].video);
+  if (windows.empty())
+    throw InputError(where, fmt::format("the {} train tracks give no window of {} past + {} future consecutive frames",
+                                        train_side.tracks.size(), options.spec.past, options.spec.future));
+  data.val_videos = choose_validation_videos(videos, options.val_fraction, seed);
+  const std::set<std::string> val_set(data.val_videos.begin(), data.val_videos.end());
+  std::vector<Window> train_w, val_w;
+  std::set<std::string> train_videos;
+  for (const Window& w : windows) {
+    const std::string& video = train_side.tracks[static_cast<std::size_t>(w.track)].video;
+    if (val_set.count(video)) {
+      val_w.push_back(w);
+    } else {
+      train_w.push_back(w);
+      train_videos.insert(video);
+    }
+  }
+  data.train_videos.assign(train_videos.begin(), train_videos.end());
+  train_w = sample_windows(std::move(train_w), options.max_windows, seed ^ kSampleStream);
+  val_w = sample_windows(std::move(val_w), options.max_windows, (seed ^ kSampleStream) + 1);
+  data.train_windows = static_cast<std::int64_t>(train_w.size());
+  data.val_windows = static_cast<std::int64_t>(val_w.size());
+  data.train = make_batch(train_side.tracks, train_w, options.spec);
+  if (!val_w.empty()) data.val = make_batch(train_side.tracks, val_w, options.spec);
+  if (options.flip) {
+    const WindowBatch mirrored = flip_horizontal(data.train);
+    WindowBatch both;
+    both.past_boxes = cat_defined(data.train.past_boxes, mirrored.past_boxes);
+    both.past_flow = cat_defined(data.train.past_flow, mirrored.past_flow);
+    both.future_ego = cat_defined(data.train.future_ego, mirrored.future_ego);
+    both.past_ego = cat_defined(data.train.past_ego, mirrored.past_ego);
+    both.future_boxes = cat_defined(data.train.future_boxes, mirrored.future_boxes);
+    both.image_size = cat_defined(data.train.image_size, mirrored.image_size);
+    data.train = std::move(both);
+  }
+  std::uint64_t h = 0xcbf29ce484222325ull;
+  hash_batch(h, data.train);
+  hash_batch(h, data.val);
+  data.fingerprint = fmt::format("{:016x}", h);
+  return data;
+}
+
+json RunConfig::to_json() const {
+  return {{"format", "fvl-train-run"}, {"version", 1},
+          {"data", data},              {"model", model.to_json()},
+          {"train", train.to_json()},  {"windows", data_options.to_json()}};
+}
+
+RunConfig RunConfig::from_json(const json& j, const std::string& where) {
+  if (!j.is_object() || j.value("format", "") != "fvl-train-run")
+    throw InputError(where, "not an fvl training run configuration (format is not \"fvl-train-run\")");
+  RunConfig c;
+  try {
+    c.data = j.at("data").get<std::string>();
+    c.model = ModelConfig::from_json(j.at("model"), where + ":model");
+    c.train = TrainOptions::from_json(j.at("train"), where + ":train");
+    c.data_options = DataOptions::from_json(j.at("windows"), where + ":windows");
+  } catch (const json::exception& e) {
+    throw InputError(where, std::string("bad run configuration: ") + e.what());
+  }
+  return c;
+}
+
+RunConfig read_run_config(const fs::path& dir) {
+  const fs::path file = dir / "config.json";
+  if (!fs::exists(file))
+    throw InputError(dir.string(), "not a training run folder: it has no config.json (fvl train --out writes one)");
+  json j;
+  try {
+    j = json::parse(read_file(file));
+  } catch (const json::exception& e) {
+    throw InputError(file.string(), std::string("not valid JSON: ") + e.what());
+  }
+  return RunConfig::from_json(j, file.string());
+}
+
+namespace {
+
+json run_record(const RunConfig& config, const TrainingData& data) {
+  json j = config.to_json();
+  j["data_summary"] = data.summary();
+  return j;
+}
+
+// What a resumed run must share with the run that wrote the checkpoint: all but the epoch count.
+void check_same_run(const json& saved, const json& now, const fs::path& file) {
+  const auto strip = [](json j) {
+    if (j.contains("train")) j["train"].erase("epochs");
+    return j;
+  };
+  const json a = strip(saved), b = strip(now);
+  for (const char* key : {"data", "model", "train", "windows"}) {
+    if (a.value(key, json()) != b.value(key, json()))
+      throw InputError(file.string(), fmt::format("the run was started with {} {}, but {} was asked now; a resumed run "
+                                                  "keeps its settings",
+                                                  key, a.value(key, json()).dump(), b.value(key, json()).dump()));
+  }
+  const json& da = a.value("data_summary", json());
+  const json& db = b.value("data_summary", json());
+  if (da != db)
+    throw InputError(file.string(),
+                     fmt::format("the data changed since the run started ({} training windows of videos {} then, {} of "
+                                 "{} now, fingerprint {} then, {} now)",
+                                 da.value("train_windows", 0), da.value("train_videos", json::array()).dump(),
+                                 db.value("train_windows", 0), db.value("train_videos", json::array()).dump(),
+                                 da.value("fingerprint", ""), db.value("fingerprint", "")));
+}
+
+const char* const kRunFiles[] = {"last.pt", "best.pt", "config.json", "loss.csv", "loss.png", "val_error.png"};
+
+}  // namespace
+
+RunResult train_run(const fs::path& dir, const RunConfig& config, const TrainingData& data, const RunControl& control,
+                    const ModelFactory& factory) {
+  const fs::path last = dir / "last.pt", best = dir / "best.pt";
+  const json record = run_record(config, data);
+  // (A resumed run checks its model against the checkpoint first: that error says more.)
+  if (!control.resume) check_model_inputs(config.model, data.train, config.data);
+  fs::create_directories(dir);
+  if (!control.resume) {
+    if (fs::exists(last) || fs::exists(best)) {
+      if (!control.overwrite) {
+        std::string done;
+        try {
+          const json h = read_checkpoint_header(last);
+          done = fmt::format(" (epoch {} of {})", h.value("epoch", 0), h.value("train", json()).value("epochs", 0));
+        } catch (const InputError&) {
+        }
+        throw InputError(dir.string(), "already holds a training run" + done +
+                                           "; pass --resume to continue it or --overwrite to start over");
+      }
+      for (const char* f : kRunFiles) fs::remove(dir / f);
+    }
+  }
+  torch::manual_seed(config.train.seed);
+  std::shared_ptr<FutureModel> model = factory(config.model);
+  Trainer trainer(model, config.train, data.train, data.val);
+  RunResult result;
+  if (control.resume) {
+    if (!fs::exists(last))
+      throw InputError(last.string(), "nothing to resume: the folder has no last.pt (start the run without --resume)");
+    const json saved = trainer.restore_state(last);
+    check_same_run(saved, record, last);
+    check_model_inputs(config.model, data.train, config.data);
+    if (config.train.epochs < trainer.epoch())
+      throw InputError(last.string(), fmt::format("the run has done {} epochs already, more than --epochs {}",
+                                                  trainer.epoch(), config.train.epochs));
+    trainer.set_epochs(config.train.epochs);
+    result.resumed_from = trainer.epoch();
+  }
+  write_file_atomic(dir / "config.json", record.dump(2) + "\n");
+
+  int session_epochs = 0;
+  while (!trainer.finished() && (control.stop_after == 0 || session_epochs < control.stop_after)) {
+    trainer.run_epoch();
+    ++session_epochs;
+    if (trainer.improved()) trainer.save_model(best, record);
+    trainer.save_state(last, record);
+    write_loss_curve(dir, trainer.history(), config.model.display_name());
+  }
+  result.epochs = trainer.epoch();
+  result.best_epoch = trainer.best_epoch();
+  if (const EpochStats* b = trainer.best()) result.best = *b;
+  result.model = trainer.model_ptr();
+  return result;
+}
+
+}  // namespace fvl

@@ -1,0 +1,107 @@
+#pragma once
+// A training run: the data it learns from and the folder it writes (`fvl train --out DIR`).
+//
+//   DIR/config.json  the run's settings and data (written when the run starts)
+//   DIR/last.pt      the state after the latest epoch: resumes the run (written every epoch)
+//   DIR/best.pt      the model of the best validation epoch: what `fvl eval --checkpoints` loads
+//   DIR/loss.csv     epoch,train_rmse,val_rmse,val_ade_px,val_fde_px,seconds
+//   DIR/loss.png     train and validation RMSE per epoch; DIR/val_error.png ADE and FDE
+//
+// Every file is written atomically. last.pt is the commit point of an epoch: best.pt is written
+// before it, so a run killed between the two redoes that epoch on resume and rewrites the same
+// best.pt.
+//
+// Validation split: a seeded fraction of the TRAIN videos (by video, never by window, so no
+// vehicle is seen on both sides), carved out for model selection; the test videos stay untouched
+// for Table II.
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "fvl/data/track.hpp"
+#include "fvl/data/window.hpp"
+#include "fvl/models/model.hpp"
+#include "fvl/train/trainer.hpp"
+
+namespace fvl {
+
+struct DataOptions {
+  WindowSpec spec;
+  double val_fraction = 0.15;    ///< of the train videos, for model selection
+  std::int64_t max_windows = 0;  ///< cap on training (and on validation) windows, seeded sample; 0 = all
+  bool flip = false;             ///< add mirrored copies of the training windows (augmentation)
+
+  nlohmann::json to_json() const;
+  static DataOptions from_json(const nlohmann::json& j, const std::string& where);
+};
+
+struct TrainingData {
+  WindowBatch train, val;
+  std::vector<std::string> train_videos, val_videos;
+  std::int64_t train_windows = 0, val_windows = 0;  ///< before flipping
+  std::string fingerprint;  ///< checksum of the tensors: a resumed run must see the same data
+
+  nlohmann::json summary() const;
+};
+
+/// The Train side of `set`'s split, divided by video into training and validation windows.
+/// `where` (the data path) prefixes errors: no train videos, no windows.
+TrainingData prepare_training_data(const TrackSet& set, const DataOptions& options, std::uint64_t seed,
+                                   const std::string& where);
+
+/// The videos chosen for validation: round(fraction * n) of `videos` (at least one and at most
+/// n - 1 when fraction > 0 and n >= 2), a seeded shuffle, returned sorted.
+std::vector<std::string> choose_validation_videos(std::vector<std::string> videos, double fraction,
+                                                  std::uint64_t seed);
+
+/// The windows mirrored left-right: cx -> W - cx; flow cells mirrored by column with u negated;
+/// ego-motion yaw and z negated (x forward stays, z right flips).
+WindowBatch flip_horizontal(const WindowBatch& batch);
+
+/// Throws InputError (at `where`) when the model needs flow or ego-motion the batch lacks.
+void check_model_inputs(const ModelConfig& config, const WindowBatch& batch, const std::string& where);
+
+/// Everything a run is made of; config.json.
+struct RunConfig {
+  std::string data;  ///< the --data path (absolute)
+  ModelConfig model;
+  TrainOptions train;
+  DataOptions data_options;
+
+  nlohmann::json to_json() const;
+  static RunConfig from_json(const nlohmann::json& j, const std::string& where);
+};
+
+/// Reads DIR/config.json.
+RunConfig read_run_config(const std::filesystem::path& dir);
+
+using ModelFactory = std::function<std::shared_ptr<FutureModel>(const ModelConfig&)>;
+
+struct RunResult {
+  int epochs = 0;        ///< completed epochs
+  int resumed_from = 0;  ///< epoch the run continued from (0: a fresh run)
+  int best_epoch = 0;
+  EpochStats best;
+  std::shared_ptr<FutureModel> model;  ///< the model after the last epoch
+};
+
+struct RunControl {
+  bool resume = false;     ///< continue DIR/last.pt
+  bool overwrite = false;  ///< start over in a folder that holds a run
+  /// Stop after this many epochs of this session (0 = none): for tests of a killed run.
+  int stop_after = 0;
+};
+
+/// Trains in `dir`, or continues the run there. A fresh run refuses a folder that holds one
+/// (unless overwrite); a resumed run must have the same configuration (except epochs, which may
+/// grow) and the same data. Seeds torch with config.train.seed before building the model.
+RunResult train_run(const std::filesystem::path& dir, const RunConfig& config, const TrainingData& data,
+                    const RunControl& control, const ModelFactory& factory = make_model);
+
+}  // namespace fvl

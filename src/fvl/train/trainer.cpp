@@ -1,0 +1,310 @@
+#include "fvl/train/trainer.hpp"
+
+#include <cmath>
+#include <sstream>
+
+#include <ATen/CPUGeneratorImpl.h>
+#include <fmt/format.h>
+
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+#include "fvl/core/plot.hpp"
+#include "fvl/core/progress.hpp"
+#include "fvl/eval/metrics.hpp"
+#include "fvl/train/checkpoint_file.hpp"
+
+namespace fvl {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// JSON has no NaN: store null, read null back as NaN.
+json num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+double num(const json& j, const char* key) {
+  const auto it = j.find(key);
+  return it == j.end() || it->is_null() ? kNaN : it->get<double>();
+}
+
+// Unbiased integer in [0, n) (std::uniform_int_distribution differs between standard libraries,
+// and a checkpoint's shuffle must continue the same way wherever it is resumed).
+std::uint64_t uniform_below(std::mt19937_64& rng, std::uint64_t n) {
+  const std::uint64_t limit = std::numeric_limits<std::uint64_t>::max() - std::numeric_limits<std::uint64_t>::max() % n;
+  std::uint64_t x;
+  do x = rng();
+  while (x >= limit);
+  return x % n;
+}
+
+std::string fmt_num(double v, const char* spec) {
+  return std::isfinite(v) ? fmt::format(fmt::runtime(spec), v) : std::string("n/a");
+}
+}  // namespace
+
+Selection parse_selection(const std::string& s, const std::string& where) {
+  if (s == "rmse" || s == "val_rmse") return Selection::Rmse;
+  if (s == "ade" || s == "val_ade") return Selection::Ade;
+  if (s == "fde" || s == "val_fde") return Selection::Fde;
+  throw InputError(where, "unknown selection '" + s + "' (expected rmse, ade or fde)");
+}
+
+std::string to_string(Selection s) {
+  switch (s) {
+    case Selection::Rmse: return "rmse";
+    case Selection::Ade: return "ade";
+    case Selection::Fde: return "fde";
+  }
+  return "rmse";
+}
+
+json TrainOptions::to_json() const {
+  return {{"epochs", epochs}, {"batch", batch}, {"lr", lr}, {"seed", seed}, {"select", fvl::to_string(select)}};
+}
+
+TrainOptions TrainOptions::from_json(const json& j, const std::string& where) {
+  TrainOptions o;
+  try {
+    o.epochs = j.at("epochs").get<int>();
+    o.batch = j.at("batch").get<int>();
+    o.lr = j.at("lr").get<double>();
+    o.seed = j.at("seed").get<std::uint64_t>();
+    o.select = parse_selection(j.value("select", "rmse"), where + ":select");
+  } catch (const json::exception& e) {
+    throw InputError(where, std::string("bad training options: ") + e.what());
+  }
+  return o;
+}
+
+json EpochStats::to_json() const {
+  return {{"epoch", epoch},         {"train_rmse", num(train_rmse)}, {"val_rmse", num(val_rmse)},
+          {"val_ade_px", num(val_ade_px)}, {"val_fde_px", num(val_fde_px)}, {"seconds", seconds}};
+}
+
+EpochStats EpochStats::from_json(const json& j, const std::string& where) {
+  EpochStats s;
+  try {
+    s.epoch = j.at("epoch").get<int>();
+    s.train_rmse = num(j, "train_rmse");
+    s.val_rmse = num(j, "val_rmse");
+    s.val_ade_px = num(j, "val_ade_px");
+    s.val_fde_px = num(j, "val_fde_px");
+    s.seconds = j.value("seconds", 0.0);
+  } catch (const json::exception& e) {
+    throw InputError(where, std::string("bad loss history entry: ") + e.what());
+  }
+  return s;
+}
+
+Validation validate(FutureModel& model, const WindowBatch& batch, std::int64_t chunk) {
+  Validation v;
+  const std::int64_t n = batch.size();
+  if (n == 0) return v;
+  torch::NoGradGuard no_grad;
+  const bool was_training = model.is_training();
+  model.eval();
+  double squared = 0;
+  std::vector<torch::Tensor> boxes;
+  for (std::int64_t begin = 0; begin < n; begin += chunk) {
+    const WindowBatch part = batch.slice(begin, std::min(n, begin + chunk));
+    const torch::Tensor offsets = model.forward(part);
+    squared += (offsets - target_offsets(part)).square().sum().item<double>();
+    boxes.push_back(offsets_to_boxes(offsets, part));
+  }
+  model.train(was_training);
+  const auto& cfg = model.config();
+  v.rmse = std::sqrt(squared / static_cast<double>(n * cfg.future * 4));
+  const MetricSummary s = summarize(compute_metrics(torch::cat(boxes), batch.future_boxes));
+  v.ade_px = s.ade;
+  v.fde_px = s.fde;
+  return v;
+}
+
+Trainer::Trainer(std::shared_ptr<FutureModel> model, TrainOptions options, WindowBatch train, WindowBatch val)
+    : model_(std::move(model)), options_(options), train_(std::move(train)), val_(std::move(val)),
+      rng_(options.seed) {
+  if (!model_) throw std::invalid_argument("Trainer: no model");
+  if (train_.size() == 0) throw std::invalid_argument("Trainer: no training windows");
+  if (options_.batch < 1 || options_.epochs < 0 || !(options_.lr > 0))
+    throw std::invalid_argument("Trainer: batch must be >= 1, epochs >= 0 and lr > 0");
+  train_targets_ = target_offsets(train_);
+  optimizer_ = std::make_unique<torch::optim::Adam>(model_->parameters(), torch::optim::AdamOptions(options_.lr));
+}
+
+const EpochStats* Trainer::best() const {
+  return best_epoch_ > 0 ? &history_.at(static_cast<std::size_t>(best_epoch_ - 1)) : nullptr;
+}
+
+torch::Tensor Trainer::next_permutation() {
+  const std::int64_t n = train_.size();
+  torch::Tensor perm = torch::arange(n, torch::kLong);
+  auto* p = perm.data_ptr<std::int64_t>();
+  for (std::int64_t i = n - 1; i > 0; --i)
+    std::swap(p[i], p[uniform_below(rng_, static_cast<std::uint64_t>(i + 1))]);
+  return perm;
+}
+
+double Trainer::selection_value(const EpochStats& s) const {
+  switch (options_.select) {
+    case Selection::Rmse: return s.val_rmse;
+    case Selection::Ade: return s.val_ade_px;
+    case Selection::Fde: return s.val_fde_px;
+  }
+  return s.val_rmse;
+}
+
+EpochStats Trainer::run_epoch() {
+  const std::int64_t n = train_.size();
+  EpochStats stats;
+  stats.epoch = epoch_ + 1;
+  const torch::Tensor perm = next_permutation();
+  ProgressBar bar(fmt::format("epoch {}/{}", stats.epoch, options_.epochs), n, "samples");
+  model_->train();
+  double squared = 0;  // sum over batches of loss^2 * batch size: the epoch's RMSE at the end
+  for (std::int64_t begin = 0; begin < n; begin += options_.batch) {
+    const std::int64_t end = std::min(n, begin + options_.batch);
+    const torch::Tensor index = perm.slice(0, begin, end);
+    const WindowBatch mini = train_.select(index);
+    const torch::Tensor target = train_targets_.index_select(0, index);
+    optimizer_->zero_grad();
+    const torch::Tensor loss = torch::sqrt(torch::mse_loss(model_->forward(mini), target));
+    loss.backward();
+    optimizer_->step();
+    const double l = loss.item<double>();
+    if (!std::isfinite(l))
+      throw std::runtime_error(fmt::format("training diverged in epoch {} (loss {}); try a lower --lr", stats.epoch, l));
+    squared += l * l * static_cast<double>(end - begin);
+    bar.advance(end - begin, fmt::format("loss {:.4f}", std::sqrt(squared / static_cast<double>(end))));
+  }
+  stats.train_rmse = std::sqrt(squared / static_cast<double>(n));
+  const Validation v = validate(*model_, val_, options_.eval_chunk);
+  stats.val_rmse = v.rmse;
+  stats.val_ade_px = v.ade_px;
+  stats.val_fde_px = v.fde_px;
+  stats.seconds = bar.elapsed_seconds();
+
+  // Without validation figures the latest epoch is the best.
+  const double value = selection_value(stats);
+  const EpochStats* prev = best();
+  improved_ = !prev || !std::isfinite(value) || value < selection_value(*prev);
+  epoch_ = stats.epoch;
+  history_.push_back(stats);
+  if (improved_) best_epoch_ = epoch_;
+  bar.finish(fmt::format("loss {:.4f} | val {} ADE {} FDE {} px{}", stats.train_rmse, fmt_num(v.rmse, "{:.4f}"),
+                         fmt_num(v.ade_px, "{:.1f}"), fmt_num(v.fde_px, "{:.1f}"), improved_ ? " (best)" : ""));
+  return stats;
+}
+
+json Trainer::state_header() const {
+  json history = json::array();
+  for (const auto& s : history_) history.push_back(s.to_json());
+  std::ostringstream rng;
+  rng << rng_;
+  return {{"epoch", epoch_}, {"best_epoch", best_epoch_}, {"train", options_.to_json()},
+          {"history", history}, {"shuffle_rng", rng.str()}};
+}
+
+void Trainer::save_state(const fs::path& file, const json& extra) const {
+  json header = state_header();
+  header["kind"] = "state";
+  if (!extra.is_null()) header["run"] = extra;
+  torch::serialize::OutputArchive archive;
+  save_model_state(*model_, header, archive);
+  torch::serialize::OutputArchive optimizer_archive;
+  optimizer_->save(optimizer_archive);
+  archive.write("optimizer", optimizer_archive);
+  auto generator = at::detail::getDefaultCPUGenerator();
+  {
+    std::lock_guard<std::mutex> lock(generator.mutex());
+    archive.write("torch_rng", generator.get_state());
+  }
+  write_checkpoint(file, std::move(header), archive);
+}
+
+void Trainer::save_model(const fs::path& file, const json& extra) const {
+  json header;
+  header["kind"] = "model";
+  header["epoch"] = epoch_;
+  if (!history_.empty()) header["stats"] = history_.back().to_json();
+  header["train"] = options_.to_json();
+  if (!extra.is_null()) header["run"] = extra;
+  torch::serialize::OutputArchive archive;
+  save_model_state(*model_, header, archive);
+  write_checkpoint(file, std::move(header), archive);
+}
+
+json Trainer::restore_state(const fs::path& file) {
+  CheckpointFile ck = read_checkpoint(file);
+  const std::string where = file.string();
+  if (ck.header.value("kind", "") != "state")
+    throw InputError(where, "holds a model only, not a training state (resume from the run's last.pt)");
+  load_model_state(*model_, ck);
+  const TrainOptions saved = TrainOptions::from_json(ck.header.at("train"), where + ":train");
+  const auto differs = [&](const char* what, const std::string& then, const std::string& now) {
+    if (then != now)
+      throw InputError(where, fmt::format("the run was trained with {} {}, but {} was asked; a resumed run keeps its "
+                                          "settings",
+                                          what, then, now));
+  };
+  differs("--batch", std::to_string(saved.batch), std::to_string(options_.batch));
+  differs("--lr", fmt::format("{}", saved.lr), fmt::format("{}", options_.lr));
+  differs("--seed", std::to_string(saved.seed), std::to_string(options_.seed));
+  differs("--select", to_string(saved.select), to_string(options_.select));
+
+  try {
+    torch::serialize::InputArchive optimizer_archive;
+    ck.archive.read("optimizer", optimizer_archive);
+    optimizer_->load(optimizer_archive);
+    torch::Tensor rng_state;
+    ck.archive.read("torch_rng", rng_state);
+    auto generator = at::detail::getDefaultCPUGenerator();
+    std::lock_guard<std::mutex> lock(generator.mutex());
+    generator.set_state(rng_state);
+  } catch (const c10::Error& e) {
+    throw InputError(where, std::string("corrupt training state: ") + e.what_without_backtrace());
+  }
+  try {
+    std::istringstream rng(ck.header.at("shuffle_rng").get<std::string>());
+    rng >> rng_;
+    if (!rng) throw InputError(where + ":shuffle_rng", "corrupt shuffle state");
+    epoch_ = ck.header.at("epoch").get<int>();
+    best_epoch_ = ck.header.at("best_epoch").get<int>();
+    history_.clear();
+    for (const auto& s : ck.header.at("history")) history_.push_back(EpochStats::from_json(s, where + ":history"));
+  } catch (const json::exception& e) {
+    throw InputError(where, std::string("corrupt training state: ") + e.what());
+  }
+  if (static_cast<int>(history_.size()) != epoch_ || best_epoch_ < 0 || best_epoch_ > epoch_)
+    throw InputError(where, "corrupt training state: the loss history does not match the epoch");
+  improved_ = false;
+  return ck.header.value("run", json());
+}
+
+std::string loss_curve_csv(const std::vector<EpochStats>& history) {
+  std::string out = "epoch,train_rmse,val_rmse,val_ade_px,val_fde_px,seconds\n";
+  const auto f = [](double v) { return std::isfinite(v) ? fmt::format("{:.6g}", v) : std::string("nan"); };
+  for (const auto& s : history)
+    out += fmt::format("{},{},{},{},{},{:.2f}\n", s.epoch, f(s.train_rmse), f(s.val_rmse), f(s.val_ade_px),
+                       f(s.val_fde_px), s.seconds);
+  return out;
+}
+
+void write_loss_curve(const fs::path& dir, const std::vector<EpochStats>& history, const std::string& title) {
+  write_file_atomic(dir / "loss.csv", loss_curve_csv(history));
+  std::vector<double> epochs, train, val, ade, fde;
+  for (const auto& s : history) {
+    epochs.push_back(s.epoch);
+    train.push_back(s.train_rmse);
+    val.push_back(s.val_rmse);
+    ade.push_back(s.val_ade_px);
+    fde.push_back(s.val_fde_px);
+  }
+  plot::Figure loss(title + ": loss", "epoch", "RMSE of normalised offsets");
+  loss.line("train", epochs, train, std::nullopt, true).line("validation", epochs, val, std::nullopt, true);
+  loss.save(dir / "loss.png");
+  plot::Figure error(title + ": validation error", "epoch", "pixels");
+  error.line("ADE", epochs, ade, std::nullopt, true).line("FDE", epochs, fde, std::nullopt, true);
+  error.save(dir / "val_error.png");
+}
+
+}  // namespace fvl

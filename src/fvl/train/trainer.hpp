@@ -1,0 +1,133 @@
+#pragma once
+// The training loop of the paper (Implementation details): Adam, fixed learning rate 0.0005,
+// batch 64, 40 epochs, the best epoch on a validation split kept. The loss is the RMSE of the
+// normalised offsets, sqrt(mean((phi_out(h) - (Y - X_t0) / (W, H, W, H))^2)).
+//
+// All windows are one precomputed WindowBatch; each epoch draws a permutation from a seeded
+// std::mt19937_64 and takes consecutive mini-batches of it, so nothing is done per sample.
+// Everything a run depends on (model and Adam state incl. step counts, epoch, the shuffle RNG
+// and torch's CPU generator, best-so-far and the loss history) is saved by save_state(), so a
+// killed run resumed from its last checkpoint ends bit for bit where an uninterrupted run ends
+// (same machine, same thread count).
+
+#include <cstdint>
+#include <filesystem>
+#include <limits>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include "fvl/data/window.hpp"
+#include "fvl/models/model.hpp"
+
+namespace fvl {
+
+/// Which validation figure picks the best epoch.
+enum class Selection { Rmse, Ade, Fde };
+Selection parse_selection(const std::string& s, const std::string& where);
+std::string to_string(Selection s);
+
+struct TrainOptions {
+  int epochs = 40;
+  int batch = 64;
+  double lr = 0.0005;
+  std::uint64_t seed = 0;
+  Selection select = Selection::Rmse;  ///< validation figure that picks the best epoch
+  std::int64_t eval_chunk = 4096;      ///< windows per forward pass in validation
+
+  nlohmann::json to_json() const;
+  static TrainOptions from_json(const nlohmann::json& j, const std::string& where);
+};
+
+/// One line of the loss curve. Validation figures are NaN when there is no validation split.
+struct EpochStats {
+  int epoch = 0;  ///< 1-based
+  double train_rmse = std::numeric_limits<double>::quiet_NaN();  ///< over the epoch's mini-batches
+  double val_rmse = std::numeric_limits<double>::quiet_NaN();    ///< normalised offsets
+  double val_ade_px = std::numeric_limits<double>::quiet_NaN();
+  double val_fde_px = std::numeric_limits<double>::quiet_NaN();
+  double seconds = 0;  ///< wall time of the epoch (training and validation)
+
+  nlohmann::json to_json() const;
+  static EpochStats from_json(const nlohmann::json& j, const std::string& where);
+};
+
+/// Validation figures of a model on a batch.
+struct Validation {
+  double rmse = std::numeric_limits<double>::quiet_NaN();
+  double ade_px = std::numeric_limits<double>::quiet_NaN();
+  double fde_px = std::numeric_limits<double>::quiet_NaN();
+};
+
+/// RMSE of normalised offsets, ADE and FDE in pixels of `model` on `batch`, in chunks of `chunk`
+/// windows, without gradients, in eval mode (restores the module's training flag).
+Validation validate(FutureModel& model, const WindowBatch& batch, std::int64_t chunk = 4096);
+
+class Trainer {
+ public:
+  /// `train` must not be empty; `val` may be (then the last epoch is the best). Seeds the shuffle
+  /// RNG from options.seed; the model's initial weights are the caller's (seed torch before
+  /// make_model for reproducible runs).
+  Trainer(std::shared_ptr<FutureModel> model, TrainOptions options, WindowBatch train, WindowBatch val);
+
+  /// One pass over the training windows in shuffled mini-batches, then validation. Shows a
+  /// progress bar (samples/s, ETA, running loss). Returns the epoch's line of the loss curve.
+  EpochStats run_epoch();
+
+  /// Completed epochs.
+  int epoch() const { return epoch_; }
+  bool finished() const { return epoch_ >= options_.epochs; }
+  /// Whether the last run_epoch() gave a new best.
+  bool improved() const { return improved_; }
+  /// 0 before the first epoch.
+  int best_epoch() const { return best_epoch_; }
+  const EpochStats* best() const;
+  const std::vector<EpochStats>& history() const { return history_; }
+
+  const TrainOptions& options() const { return options_; }
+  /// The number of epochs may change between sessions (extend a finished run); nothing else.
+  void set_epochs(int epochs) { options_.epochs = epochs; }
+  FutureModel& model() { return *model_; }
+  const std::shared_ptr<FutureModel>& model_ptr() const { return model_; }
+
+  /// Writes a checkpoint that resumes training: model, Adam, epoch, RNGs, best-so-far and
+  /// history, plus `extra` (the run's configuration) under "run". Atomic.
+  void save_state(const std::filesystem::path& file, const nlohmann::json& extra = {}) const;
+  /// Writes the model alone (the best-model file), with the epoch's figures. Atomic.
+  void save_model(const std::filesystem::path& file, const nlohmann::json& extra = {}) const;
+  /// Restores everything save_state() wrote. The checkpoint must hold this trainer's model
+  /// configuration and batch/lr/seed; a mismatch is an InputError naming the file. Returns the
+  /// file's "run" entry.
+  nlohmann::json restore_state(const std::filesystem::path& file);
+
+  /// The shuffle of the next epoch (exposed for tests).
+  torch::Tensor next_permutation();
+
+ private:
+  nlohmann::json state_header() const;
+  double selection_value(const EpochStats& s) const;
+
+  std::shared_ptr<FutureModel> model_;
+  TrainOptions options_;
+  WindowBatch train_, val_;
+  torch::Tensor train_targets_;  // target_offsets(train_), computed once
+  std::unique_ptr<torch::optim::Adam> optimizer_;
+  std::mt19937_64 rng_;
+  int epoch_ = 0, best_epoch_ = 0;
+  bool improved_ = false;
+  std::vector<EpochStats> history_;
+};
+
+/// The figures of the loss curve as CSV: epoch,train_rmse,val_rmse,val_ade_px,val_fde_px,seconds.
+std::string loss_curve_csv(const std::vector<EpochStats>& history);
+
+/// Writes loss.csv and loss.png (train and validation RMSE per epoch) and val_error.png
+/// (validation ADE and FDE in pixels) into `dir`. Atomic per file.
+void write_loss_curve(const std::filesystem::path& dir, const std::vector<EpochStats>& history,
+                      const std::string& title);
+
+}  // namespace fvl
