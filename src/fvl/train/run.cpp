@@ -314,7 +314,7 @@ RunResult train_run(const fs::path& dir, const RunConfig& config, const Training
     ++session_epochs;
     if (trainer.improved()) trainer.save_model(best, record);
     trainer.save_state(last, record);
-    write_loss_curve(dir, trainer.history(), config.model.display_name());
+    write_loss_curve(dir, trainer.history(), config.model.display_name(), trainer.best_epoch());
   }
   result.epochs = trainer.epoch();
   result.best_epoch = trainer.best_epoch();

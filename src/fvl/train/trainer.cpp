@@ -289,7 +289,8 @@ std::string loss_curve_csv(const std::vector<EpochStats>& history) {
   return out;
 }
 
-void write_loss_curve(const fs::path& dir, const std::vector<EpochStats>& history, const std::string& title) {
+void write_loss_curve(const fs::path& dir, const std::vector<EpochStats>& history, const std::string& title,
+                      int best_epoch) {
   write_file_atomic(dir / "loss.csv", loss_curve_csv(history));
   std::vector<double> epochs, train, val, ade, fde;
   for (const auto& s : history) {
@@ -301,6 +302,11 @@ void write_loss_curve(const fs::path& dir, const std::vector<EpochStats>& histor
   }
   plot::Figure loss(title + ": loss", "epoch", "RMSE of normalised offsets");
   loss.line("train", epochs, train, std::nullopt, true).line("validation", epochs, val, std::nullopt, true);
+  if (best_epoch > 0 && best_epoch <= static_cast<int>(history.size())) {
+    const EpochStats& b = history[static_cast<std::size_t>(best_epoch - 1)];
+    const double y = std::isfinite(b.val_rmse) ? b.val_rmse : b.train_rmse;
+    loss.line(fmt::format("best (epoch {})", best_epoch), {double(best_epoch)}, {y}, plot::palette(3), true);
+  }
   loss.save(dir / "loss.png");
   plot::Figure error(title + ": validation error", "epoch", "pixels");
   error.line("ADE", epochs, ade, std::nullopt, true).line("FDE", epochs, fde, std::nullopt, true);

@@ -125,9 +125,9 @@ class Trainer {
 /// The figures of the loss curve as CSV: epoch,train_rmse,val_rmse,val_ade_px,val_fde_px,seconds.
 std::string loss_curve_csv(const std::vector<EpochStats>& history);
 
-/// Writes loss.csv and loss.png (train and validation RMSE per epoch) and val_error.png
-/// (validation ADE and FDE in pixels) into `dir`. Atomic per file.
+/// Writes loss.csv and loss.png (train and validation RMSE per epoch, the best epoch marked) and
+/// val_error.png (validation ADE and FDE in pixels) into `dir`. Atomic per file.
 void write_loss_curve(const std::filesystem::path& dir, const std::vector<EpochStats>& history,
-                      const std::string& title);
+                      const std::string& title, int best_epoch = 0);
 
 }  // namespace fvl
