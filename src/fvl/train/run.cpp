@@ -68,13 +68,13 @@ std::vector<Window> sample_windows(std::vector<Window> w, std::int64_t max, std:
 
 }  // namespace
 
-json DataOptions::to_json() const {
+json TrainDataOptions::to_json() const {
   return {{"past", spec.past},     {"future", spec.future},         {"stride", spec.stride},
           {"val_fraction", val_fraction}, {"max_windows", max_windows}, {"flip", flip}};
 }
 
-DataOptions DataOptions::from_json(const json& j, const std::string& where) {
-  DataOptions o;
+TrainDataOptions TrainDataOptions::from_json(const json& j, const std::string& where) {
+  TrainDataOptions o;
   try {
     o.spec.past = j.at("past").get<int>();
     o.spec.future = j.at("future").get<int>();
@@ -93,17 +93,35 @@ json TrainingData::summary() const {
           {"val_windows", val_windows},   {"fingerprint", fingerprint}};
 }
 
-std::vector<std::string> choose_validation_videos(std::vector<std::string> videos, double fraction,
+std::vector<std::string> choose_validation_videos(const std::vector<std::string>& window_videos, double fraction,
                                                   std::uint64_t seed) {
-  std::sort(videos.begin(), videos.end());
-  videos.erase(std::unique(videos.begin(), videos.end()), videos.end());
-  const auto n = static_cast<std::int64_t>(videos.size());
+  std::map<std::string, std::int64_t> count;
+  for (const auto& v : window_videos) ++count[v];
+  std::vector<std::string> names;
+  for (const auto& [name, n] : count) names.push_back(name);
+  const std::size_t n = names.size();
   if (fraction <= 0 || n < 2) return {};
-  const std::int64_t k = std::clamp<std::int64_t>(std::llround(fraction * static_cast<double>(n)), 1, n - 1);
-  seeded_shuffle(videos, seed ^ kValSplitStream);
-  videos.resize(static_cast<std::size_t>(k));
-  std::sort(videos.begin(), videos.end());
-  return videos;
+  // Videos differ wildly in length (KITTI: 40 to 4,000 windows), so the share is counted in
+  // windows: whole videos in a seeded order, each taken while the total stays within 1.5x the
+  // target share.
+  const double bound = 1.5 * fraction * static_cast<double>(window_videos.size());
+  seeded_shuffle(names, seed ^ kValSplitStream);
+  std::vector<std::string> chosen;
+  std::int64_t taken = 0;
+  for (const auto& name : names) {
+    if (chosen.size() + 1 >= n) break;
+    if (static_cast<double>(taken + count[name]) <= bound) {
+      chosen.push_back(name);
+      taken += count[name];
+    }
+  }
+  if (chosen.empty()) {  // every video is above the bound: the smallest one
+    chosen.push_back(*std::min_element(names.begin(), names.end(), [&](const auto& a, const auto& b) {
+      return count[a] != count[b] ? count[a] < count[b] : a < b;
+    }));
+  }
+  std::sort(chosen.begin(), chosen.end());
+  return chosen;
 }
 
 WindowBatch flip_horizontal(const WindowBatch& b) {
@@ -146,7 +164,7 @@ void check_model_inputs(const ModelConfig& config, const WindowBatch& batch, con
                                    "ego_motion)");
 }
 
-TrainingData prepare_training_data(const TrackSet& set, const DataOptions& options, std::uint64_t seed,
+TrainingData prepare_training_data(const TrackSet& set, const TrainDataOptions& options, std::uint64_t seed,
                                    const std::string& where) {
   TrainingData data;
   const TrackSet train_side = set.subset(Split::Train);
@@ -200,7 +218,7 @@ TrainingData prepare_training_data(const TrackSet& set, const DataOptions& optio
 
 json RunConfig::to_json() const {
   return {{"format", "fvl-train-run"}, {"version", 1},
-          {"data", data},              {"model", model.to_json()},
+          {"data", data},              {"data_filter", data_filter}, {"model", model.to_json()},
           {"train", train.to_json()},  {"windows", data_options.to_json()}};
 }
 
@@ -210,9 +228,10 @@ RunConfig RunConfig::from_json(const json& j, const std::string& where) {
   RunConfig c;
   try {
     c.data = j.at("data").get<std::string>();
+    c.data_filter = j.value("data_filter", json::object());
     c.model = ModelConfig::from_json(j.at("model"), where + ":model");
     c.train = TrainOptions::from_json(j.at("train"), where + ":train");
-    c.data_options = DataOptions::from_json(j.at("windows"), where + ":windows");
+    c.data_options = TrainDataOptions::from_json(j.at("windows"), where + ":windows");
   } catch (const json::exception& e) {
     throw InputError(where, std::string("bad run configuration: ") + e.what());
   }
@@ -247,7 +266,7 @@ void check_same_run(const json& saved, const json& now, const fs::path& file) {
     return j;
   };
   const json a = strip(saved), b = strip(now);
-  for (const char* key : {"data", "model", "train", "windows"}) {
+  for (const char* key : {"data", "data_filter", "model", "train", "windows"}) {
     if (a.value(key, json()) != b.value(key, json()))
       throw InputError(file.string(), fmt::format("the run was started with {} {}, but {} was asked now; a resumed run "
                                                   "keeps its settings",

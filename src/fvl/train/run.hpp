@@ -11,9 +11,9 @@
 // before it, so a run killed between the two redoes that epoch on resume and rewrites the same
 // best.pt.
 //
-// Validation split: a seeded fraction of the TRAIN videos (by video, never by window, so no
-// vehicle is seen on both sides), carved out for model selection; the test videos stay untouched
-// for Table II.
+// Validation split: whole TRAIN videos holding about --val-fraction of the training windows
+// (by video, never by window, so no vehicle is seen on both sides; seeded), carved out for model
+// selection; the test videos stay untouched for Table II.
 
 #include <cstdint>
 #include <filesystem>
@@ -31,14 +31,14 @@
 
 namespace fvl {
 
-struct DataOptions {
+struct TrainDataOptions {
   WindowSpec spec;
-  double val_fraction = 0.15;    ///< of the train videos, for model selection
+  double val_fraction = 0.15;    ///< share of the training windows held out (whole videos) for model selection
   std::int64_t max_windows = 0;  ///< cap on training (and on validation) windows, seeded sample; 0 = all
   bool flip = false;             ///< add mirrored copies of the training windows (augmentation)
 
   nlohmann::json to_json() const;
-  static DataOptions from_json(const nlohmann::json& j, const std::string& where);
+  static TrainDataOptions from_json(const nlohmann::json& j, const std::string& where);
 };
 
 struct TrainingData {
@@ -52,12 +52,14 @@ struct TrainingData {
 
 /// The Train side of `set`'s split, divided by video into training and validation windows.
 /// `where` (the data path) prefixes errors: no train videos, no windows.
-TrainingData prepare_training_data(const TrackSet& set, const DataOptions& options, std::uint64_t seed,
+TrainingData prepare_training_data(const TrackSet& set, const TrainDataOptions& options, std::uint64_t seed,
                                    const std::string& where);
 
-/// The videos chosen for validation: round(fraction * n) of `videos` (at least one and at most
-/// n - 1 when fraction > 0 and n >= 2), a seeded shuffle, returned sorted.
-std::vector<std::string> choose_validation_videos(std::vector<std::string> videos, double fraction,
+/// The videos held out for validation, given the video of every training window: whole videos in
+/// a seeded random order, each taken while the held-out windows stay within 1.5 x `fraction` of
+/// all windows; at least one video (the smallest, if none fits) and at most n - 1 when fraction > 0
+/// and there are n >= 2 videos; none otherwise. Returned sorted.
+std::vector<std::string> choose_validation_videos(const std::vector<std::string>& window_videos, double fraction,
                                                   std::uint64_t seed);
 
 /// The windows mirrored left-right: cx -> W - cx; flow cells mirrored by column with u negated;
@@ -70,9 +72,10 @@ void check_model_inputs(const ModelConfig& config, const WindowBatch& batch, con
 /// Everything a run is made of; config.json.
 struct RunConfig {
   std::string data;  ///< the --data path (absolute)
+  nlohmann::json data_filter = nlohmann::json::object();  ///< loader settings (KITTI classes, ...), as given
   ModelConfig model;
   TrainOptions train;
-  DataOptions data_options;
+  TrainDataOptions data_options;
 
   nlohmann::json to_json() const;
   static RunConfig from_json(const nlohmann::json& j, const std::string& where);

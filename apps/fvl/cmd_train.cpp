@@ -1,0 +1,177 @@
+// fvl train: trains a learned model (RNN-ED-X/XE/XO/XOE, Conv1D) on a track store or a KITTI
+// folder, writing a run folder that `fvl eval --checkpoints` reads and `--resume` continues.
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include <fmt/format.h>
+
+#include "command.hpp"
+#include "fvl/core/error.hpp"
+#include "fvl/core/threads.hpp"
+#include "fvl/data/dataset.hpp"
+#include "options.hpp"
+#include "fvl/train/run.hpp"
+
+namespace fvl::cli {
+namespace {
+namespace fs = std::filesystem;
+
+struct TrainArgs {
+  DataOptions data;
+  std::string model, out, select = "rmse";
+  int epochs = 40, batch = 64, hidden = 512, past = 10, future = 10, stride = 1;
+  double lr = 0.0005, val_fraction = 0.15;
+  std::uint64_t seed = 0;
+  std::int64_t max_windows = 0;
+  bool flip = false, resume = false, overwrite = false;
+};
+
+nlohmann::json filter_json(const DataOptions& d) {
+  return {{"classes", d.classes}, {"max_truncation", d.max_truncation}, {"max_occlusion", d.max_occlusion},
+          {"sequences", d.sequences}};
+}
+
+DataOptions filter_from_json(const nlohmann::json& j, const std::string& path) {
+  DataOptions d;
+  d.path = path;
+  d.classes = j.value("classes", d.classes);
+  d.max_truncation = j.value("max_truncation", d.max_truncation);
+  d.max_occlusion = j.value("max_occlusion", d.max_occlusion);
+  d.sequences = j.value("sequences", d.sequences);
+  return d;
+}
+
+std::string join(const std::vector<std::string>& v) {
+  if (v.empty()) return "none";
+  return fmt::format("{}", fmt::join(v, " "));
+}
+
+void run(const TrainArgs& a, const CLI::App& cmd) {
+  const fs::path out = a.out;
+  const auto given = [&cmd](const char* name) { return cmd.get_option(name)->count() > 0; };
+  RunConfig config;
+  if (a.resume) {
+    config = read_run_config(out);
+    // A resumed run keeps its settings; options given again must agree (checked against the
+    // checkpoint), except --epochs, which may extend a run.
+    if (given("--data")) config.data = fs::absolute(a.data.path).lexically_normal().string();
+    DataOptions filter = filter_from_json(config.data_filter, config.data);
+    if (given("--classes")) filter.classes = a.data.classes;
+    if (given("--max-truncation")) filter.max_truncation = a.data.max_truncation;
+    if (given("--max-occlusion")) filter.max_occlusion = a.data.max_occlusion;
+    if (given("--sequences")) filter.sequences = a.data.sequences;
+    config.data_filter = filter_json(filter);
+    if (given("--model") || given("--hidden") || given("--past") || given("--future"))
+      config.model = ModelConfig::from_cli_name(given("--model") ? a.model : config.model.cli_name(),
+                                                given("--hidden") ? a.hidden : config.model.hidden,
+                                                given("--past") ? a.past : config.model.past,
+                                                given("--future") ? a.future : config.model.future);
+    if (given("--epochs")) config.train.epochs = a.epochs;
+    if (given("--batch")) config.train.batch = a.batch;
+    if (given("--lr")) config.train.lr = a.lr;
+    if (given("--seed")) config.train.seed = a.seed;
+    if (given("--select")) config.train.select = parse_selection(a.select, "--select");
+    auto& d = config.data_options;
+    if (given("--past")) d.spec.past = a.past;
+    if (given("--future")) d.spec.future = a.future;
+    if (given("--stride")) d.spec.stride = a.stride;
+    if (given("--val-fraction")) d.val_fraction = a.val_fraction;
+    if (given("--max-windows")) d.max_windows = a.max_windows;
+    if (given("--flip")) d.flip = a.flip;
+  } else {
+    if (a.data.path.empty()) throw InputError("--data", "required: a track store or a KITTI tracking folder");
+    if (a.model.empty()) throw InputError("--model", "required: x, xe, xo, xoe or conv1d");
+    config.data = fs::absolute(a.data.path).lexically_normal().string();
+    config.data_filter = filter_json(a.data);
+    config.model = ModelConfig::from_cli_name(a.model, a.hidden, a.past, a.future);
+    config.train.epochs = a.epochs;
+    config.train.batch = a.batch;
+    config.train.lr = a.lr;
+    config.train.seed = a.seed;
+    config.train.select = parse_selection(a.select, "--select");
+    config.data_options.spec = WindowSpec{a.past, a.future, a.stride};
+    config.data_options.val_fraction = a.val_fraction;
+    config.data_options.max_windows = a.max_windows;
+    config.data_options.flip = a.flip;
+  }
+
+  const TrackSet set = load_dataset(config.data, filter_from_json(config.data_filter, config.data).dataset());
+  const TrainingData data = prepare_training_data(set, config.data_options, config.train.seed, config.data);
+  const std::string name = config.model.display_name();
+  std::printf("%s (hidden %d) on %s\n", name.c_str(), config.model.hidden, config.data.c_str());
+  std::printf("  train:      %lld windows%s of %zu videos: %s\n", static_cast<long long>(data.train_windows),
+              config.data_options.flip ? " (and their mirror images)" : "", data.train_videos.size(),
+              join(data.train_videos).c_str());
+  std::printf("  validation: %lld windows of %zu videos: %s\n", static_cast<long long>(data.val_windows),
+              data.val_videos.size(), join(data.val_videos).c_str());
+  std::printf("  Adam lr %g, batch %d, %d epochs, seed %llu, best epoch by validation %s, %d threads\n",
+              config.train.lr, config.train.batch, config.train.epochs,
+              static_cast<unsigned long long>(config.train.seed), to_string(config.train.select).c_str(),
+              compute_threads());
+  std::fflush(stdout);
+
+  RunControl control;
+  control.resume = a.resume;
+  control.overwrite = a.overwrite;
+  const RunResult r = train_run(out, config, data, control);
+  if (r.resumed_from > 0) std::printf("resumed after epoch %d\n", r.resumed_from);
+  if (r.best_epoch > 0) {
+    const EpochStats& b = r.best;
+    std::printf("best epoch %d of %d: validation RMSE %.5f, ADE %.2f px, FDE %.2f px (train RMSE %.5f)\n",
+                r.best_epoch, r.epochs, b.val_rmse, b.val_ade_px, b.val_fde_px, b.train_rmse);
+  }
+  const std::string dir = out.string();
+  std::printf("wrote %s/best.pt (best model), %s/last.pt (fvl train --resume --out %s), %s/loss.csv, %s/loss.png, "
+              "%s/val_error.png\n",
+              dir.c_str(), dir.c_str(), dir.c_str(), dir.c_str(), dir.c_str(), dir.c_str());
+  if (out.filename() == config.model.cli_name()) {
+    const std::string parent = out.parent_path().empty() ? "." : out.parent_path().string();
+    std::printf("evaluate: fvl eval --data %s --models linear,constaccel,%s --checkpoints %s\n", config.data.c_str(),
+                config.model.cli_name().c_str(), parent.c_str());
+  }
+}
+
+RegisterCommand reg(40, [](CLI::App& app) {
+  auto args = std::make_shared<TrainArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "train",
+      "Train a learned model (Adam, RMSE of normalised offsets, best validation epoch kept) into a run folder:\n"
+      "best.pt, last.pt (resume), config.json, loss.csv, loss.png. The validation split is a seeded share\n"
+      "of the TRAIN videos; test videos are never seen.");
+  add_data_options(cmd, args->data);
+  cmd->get_option("--data")->required(false);  // a resumed run knows its data
+  cmd->add_option("--model", args->model, "x, xe, xo, xoe (RNN-ED streams) or conv1d");
+  cmd->add_option("--out", args->out, "Run folder to write (eval: --checkpoints PARENT finds PARENT/<model>)")
+      ->required();
+  cmd->add_option("--epochs", args->epochs, "Epochs (the paper: 40)")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--batch", args->batch, "Mini-batch size")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--lr", args->lr, "Adam learning rate")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--hidden", args->hidden, "GRU hidden size / Conv1D width")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--past", args->past, "tau: observed frames")->capture_default_str()->check(CLI::Range(2, 1000));
+  cmd->add_option("--future", args->future, "delta: predicted frames")->capture_default_str()->check(CLI::Range(1, 1000));
+  cmd->add_option("--stride", args->stride, "Frames between consecutive windows")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--seed", args->seed, "Seed of the weights, the shuffle and the validation split")
+      ->capture_default_str();
+  cmd->add_option("--val-fraction", args->val_fraction, "Share of the train videos held out for model selection")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 0.9));
+  cmd->add_option("--max-windows", args->max_windows, "Use a seeded sample of at most N training (and validation) "
+                                                      "windows; 0 = all")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--select", args->select, "Validation figure that picks the best epoch: rmse, ade or fde")
+      ->capture_default_str();
+  cmd->add_flag("--flip", args->flip, "Augment: add the mirror image of every training window");
+  cmd->add_flag("--resume", args->resume, "Continue the run in --out from its last.pt, with its settings");
+  cmd->add_flag("--overwrite", args->overwrite, "Start over in an --out that holds a run");
+  cmd->callback([args, cmd] { run(*args, *cmd); });
+});
+
+}  // namespace
+}  // namespace fvl::cli

@@ -1,0 +1,206 @@
+// Checkpoint files: round trip, and every way a file can be wrong (another model, a changed hidden
+// size, truncated, corrupt, foreign, missing) gives an InputError naming the file and the fault.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+#include "fvl/train/checkpoint.hpp"
+#include "fvl/train/checkpoint_file.hpp"
+#include "support/test_support.hpp"
+#include "train_fixtures.hpp"
+
+namespace fvl {
+namespace {
+namespace fs = std::filesystem;
+using test::TempDir;
+using test::TinyModel;
+using test::tiny_config;
+
+fs::path save_tiny(const fs::path& file, const ModelConfig& c, unsigned seed = 3) {
+  torch::manual_seed(seed);
+  TinyModel model(c);
+  nlohmann::json header;
+  header["kind"] = "model";
+  torch::serialize::OutputArchive archive;
+  save_model_state(model, header, archive);
+  write_checkpoint(file, header, archive);
+  return file;
+}
+
+// The message of the InputError `f` throws ("" when it throws nothing or something else).
+template <class F>
+std::string input_error(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    return std::string("not an InputError: ") + e.what();
+  }
+  return "";
+}
+
+TEST(Checkpoint, RoundTripRestoresEveryTensor) {
+  TempDir dir("fvl-ckpt");
+  const ModelConfig c = tiny_config(Variant::XOE, 8);
+  const fs::path file = save_tiny(dir / "m.pt", c, 3);
+  torch::manual_seed(3);
+  TinyModel original(c);
+  torch::manual_seed(99);
+  TinyModel loaded(c);
+  ASSERT_GT(test::max_param_difference(original, loaded), 0.01);  // different before loading
+  CheckpointFile ck = read_checkpoint(file);
+  load_model_state(loaded, ck);
+  EXPECT_EQ(test::max_param_difference(original, loaded), 0.0);
+  EXPECT_EQ(ck.header.at("kind"), "model");
+  EXPECT_EQ(ck.header.at("version"), kCheckpointVersion);
+  EXPECT_EQ(ck.header.at("parameters").size(), 4u);  // in.weight, in.bias, out.weight, out.bias
+  EXPECT_EQ(ck.header.at("parameters")[0].at("name"), "in.weight");
+  EXPECT_EQ(ck.header.at("parameters")[0].at("shape"), nlohmann::json::array({8, 16}));
+  EXPECT_EQ(ck.header.at("buffers")[0].at("name"), "scale");
+  EXPECT_FALSE(ck.header.contains("payload_bytes"));
+  // The header alone reads the same model.
+  const ModelConfig back = checkpoint_model(read_checkpoint_header(file), file);
+  EXPECT_EQ(back.variant, Variant::XOE);
+  EXPECT_EQ(back.hidden, 8);
+  EXPECT_EQ(back.past, 4);
+  EXPECT_EQ(back.future, 3);
+}
+
+TEST(Checkpoint, WrongVariantNamesBothModels) {
+  TempDir dir("fvl-ckpt");
+  const fs::path file = save_tiny(dir / "best.pt", tiny_config(Variant::XOE, 8));
+  TinyModel other(tiny_config(Variant::XO, 8));
+  CheckpointFile ck = read_checkpoint(file);
+  const std::string msg = input_error([&] { load_model_state(other, ck); });
+  EXPECT_NE(msg.find(file.string()), std::string::npos) << msg;
+  EXPECT_NE(msg.find("RNN-ED-XOE hidden 8"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("RNN-ED-XO hidden 8 past 4 future 3 was asked"), std::string::npos) << msg;
+}
+
+TEST(Checkpoint, ChangedHiddenSizeIsAnError) {
+  TempDir dir("fvl-ckpt");
+  const fs::path file = save_tiny(dir / "best.pt", tiny_config(Variant::X, 8));
+  TinyModel other(tiny_config(Variant::X, 16));
+  CheckpointFile ck = read_checkpoint(file);
+  const std::string msg = input_error([&] { load_model_state(other, ck); });
+  EXPECT_NE(msg.find("RNN-ED-X hidden 8 past 4 future 3, but RNN-ED-X hidden 16 past 4 future 3 was asked"), std::string::npos) << msg;
+}
+
+TEST(Checkpoint, ChangedLayoutOfTheSameConfigIsAnError) {
+  // Same configuration, different tensors (e.g. written by another version of a model).
+  TempDir dir("fvl-ckpt");
+  const fs::path file = save_tiny(dir / "best.pt", tiny_config(Variant::X, 8));
+  TinyModel other(tiny_config(Variant::X, 8), /*extra_layer=*/true);
+  CheckpointFile ck = read_checkpoint(file);
+  const std::string msg = input_error([&] { load_model_state(other, ck); });
+  EXPECT_NE(msg.find("checkpoint has 4 parameter, the model 6"), std::string::npos) << msg;
+}
+
+TEST(Checkpoint, TamperedShapeIsCaughtBeforeCopying) {
+  // A header that claims a model the tensors do not match: the shapes are checked per tensor.
+  TempDir dir("fvl-ckpt");
+  torch::manual_seed(1);
+  TinyModel big(tiny_config(Variant::X, 12));
+  nlohmann::json header;
+  torch::serialize::OutputArchive archive;
+  save_model_state(big, header, archive);
+  header["model"] = tiny_config(Variant::X, 8).to_json();  // lie about the hidden size
+  for (auto& p : header["parameters"]) p["shape"] = nlohmann::json::array();
+  write_checkpoint(dir / "lie.pt", header, archive);
+  TinyModel small(tiny_config(Variant::X, 8));
+  CheckpointFile ck = read_checkpoint(dir / "lie.pt");
+  const std::string msg = input_error([&] { load_model_state(small, ck); });
+  EXPECT_NE(msg.find("parameter 'in.weight' is [12, 16] in the checkpoint but [8, 16] in the model"),
+            std::string::npos)
+      << msg;
+}
+
+TEST(Checkpoint, TruncatedFileIsAnErrorAtEveryLength) {
+  TempDir dir("fvl-ckpt");
+  const fs::path file = save_tiny(dir / "full.pt", tiny_config(Variant::X, 8));
+  const std::string bytes = read_file(file);
+  const std::size_t header_end = bytes.find('\n', bytes.find('\n') + 1) + 1;
+  std::vector<std::size_t> cuts = {0, 1, 10, 14, 15, 30, header_end - 1, header_end, header_end + 1,
+                                   header_end + 100, bytes.size() / 2, bytes.size() - 22, bytes.size() - 1};
+  for (std::size_t cut : cuts) {
+    const fs::path part = dir / "part.pt";
+    write_file_atomic(part, std::string_view(bytes).substr(0, cut));
+    const std::string msg = input_error([&] { read_checkpoint(part); });
+    EXPECT_NE(msg.find(part.string()), std::string::npos) << "cut at " << cut << ": " << msg;
+    EXPECT_EQ(msg.find("not an InputError"), std::string::npos) << "cut at " << cut << ": " << msg;
+  }
+  // Cut inside the tensors: the size check says so.
+  write_file_atomic(dir / "part.pt", std::string_view(bytes).substr(0, bytes.size() - 100));
+  EXPECT_NE(input_error([&] { read_checkpoint(dir / "part.pt"); }).find("truncated"), std::string::npos);
+}
+
+TEST(Checkpoint, FlippedByteInTheTensorsFailsTheChecksum) {
+  TempDir dir("fvl-ckpt");
+  const fs::path file = save_tiny(dir / "m.pt", tiny_config(Variant::X, 8));
+  std::string bytes = read_file(file);
+  bytes[bytes.size() - 200] ^= 0x10;
+  write_file_atomic(file, bytes);
+  const std::string msg = input_error([&] { read_checkpoint(file); });
+  EXPECT_NE(msg.find("checksum does not match"), std::string::npos) << msg;
+}
+
+TEST(Checkpoint, ForeignFilesAreNotCheckpoints) {
+  TempDir dir("fvl-ckpt");
+  // A plain torch archive (what torch::save writes), a text file, an empty file.
+  torch::save(torch::ones({3}), (dir / "torch.pt").string());
+  test::write_text(dir / "notes.txt", "hello\nworld\n");
+  test::write_text(dir / "empty.pt", "");
+  test::write_text(dir / "json.pt", "fvl-checkpoint\n{\"format\": \"something-else\"}\n");
+  test::write_text(dir / "newer.pt", "fvl-checkpoint\n{\"format\": \"fvl-checkpoint\", \"version\": 99}\n");
+  for (const char* name : {"torch.pt", "notes.txt", "empty.pt", "json.pt"}) {
+    const std::string msg = input_error([&] { read_checkpoint(dir / name); });
+    EXPECT_NE(msg.find("not an fvl checkpoint"), std::string::npos) << name << ": " << msg;
+    EXPECT_NE(msg.find(name), std::string::npos) << msg;
+  }
+  EXPECT_NE(input_error([&] { read_checkpoint(dir / "newer.pt"); }).find("version 99 is not supported"),
+            std::string::npos);
+  EXPECT_NE(input_error([&] { read_checkpoint(dir / "missing.pt"); }).find("no such checkpoint"), std::string::npos);
+  EXPECT_NE(input_error([&] { read_checkpoint_header(dir / "missing.pt"); }).find("no such checkpoint"),
+            std::string::npos);
+}
+
+TEST(Checkpoint, CorruptHeaderJsonIsAnError) {
+  TempDir dir("fvl-ckpt");
+  test::write_text(dir / "bad.pt", "fvl-checkpoint\n{\"format\": \"fvl-checkpoint\", \"vers\n");
+  EXPECT_NE(input_error([&] { read_checkpoint(dir / "bad.pt"); }).find("corrupt checkpoint header"),
+            std::string::npos);
+}
+
+TEST(Checkpoint, LoadPredictorNeedsARunFolderOrAFile) {
+  TempDir dir("fvl-ckpt");
+  fs::create_directories(dir / "empty-run");
+  std::string msg = input_error([&] { load_predictor(dir / "empty-run"); });
+  EXPECT_NE(msg.find("not a training run folder: it has no best.pt"), std::string::npos) << msg;
+  msg = input_error([&] { load_predictor(dir / "nowhere"); });
+  EXPECT_NE(msg.find("no such checkpoint or training run folder"), std::string::npos) << msg;
+  EXPECT_EQ(best_checkpoint(dir / "run"), dir / "run" / "best.pt");
+}
+
+TEST(Checkpoint, LoadPredictorChecksTheExpectedModel) {
+  TempDir dir("fvl-ckpt");
+  save_tiny(dir / "xoe" / "best.pt", tiny_config(Variant::XOE, 8));
+  const std::string msg = input_error([&] { load_predictor(dir / "xoe", "xo"); });
+  EXPECT_NE(msg.find("checkpoint is RNN-ED-XOE hidden 8 past 4 future 3, but --models xo was asked"),
+            std::string::npos)
+      << msg;
+  EXPECT_NE(msg.find((dir / "xoe" / "best.pt").string()), std::string::npos) << msg;
+}
+
+TEST(Checkpoint, Fnv1aKnownValues) {
+  // Published FNV-1a 64 test vectors.
+  EXPECT_EQ(fnv1a64(""), 0xcbf29ce484222325ull);
+  EXPECT_EQ(fnv1a64("a"), 0xaf63dc4c8601ec8cull);
+  EXPECT_EQ(fnv1a64("foobar"), 0x85944171f73967e8ull);
+}
+
+}  // namespace
+}  // namespace fvl

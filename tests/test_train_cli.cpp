@@ -1,0 +1,103 @@
+// `fvl train` end to end on a generated track store with the real RNN-ED-X (tiny hidden size):
+// the run folder, --resume, the refusals, and loading the run as a Predictor.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "fvl/core/io.hpp"
+#include "fvl/data/store.hpp"
+#include "fvl/train/checkpoint.hpp"
+#include "fvl/train/checkpoint_file.hpp"
+#include "support/test_support.hpp"
+#include "train_fixtures.hpp"
+
+namespace fvl {
+namespace {
+namespace fs = std::filesystem;
+using test::run_cli;
+using test::TempDir;
+
+std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+
+TrackSet store_tracks() {
+  TrackSet set = test::generated_tracks(6, 3, 30, 7, Split::Train, "train");
+  const TrackSet t = test::generated_tracks(2, 3, 30, 8, Split::Test, "test");
+  set.videos.insert(set.videos.end(), t.videos.begin(), t.videos.end());
+  set.tracks.insert(set.tracks.end(), t.tracks.begin(), t.tracks.end());
+  return set;
+}
+
+TEST(TrainCli, TrainsResumesAndLoads) {
+  TempDir dir("fvl-train-cli");
+  write_track_store(dir / "store", store_tracks());
+  const fs::path run = dir / "runs" / "x";
+  const std::string common = " --past 4 --future 3 --stride 3 --batch 16 --seed 1";
+  auto r = run_cli("train --data " + q(dir / "store") + " --model x --hidden 8 --epochs 2 --out " + q(run) + common);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("RNN-ED-X (hidden 8)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("validation: "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("best epoch "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("--models linear,constaccel,x --checkpoints"), std::string::npos) << r.output;
+  for (const char* f : {"best.pt", "last.pt", "config.json", "loss.csv", "loss.png", "val_error.png"})
+    EXPECT_TRUE(fs::exists(run / f)) << f;
+  EXPECT_EQ(read_checkpoint_header(run / "last.pt").at("epoch"), 2);
+
+  // Resume takes the settings from the run; --epochs extends it.
+  r = run_cli("train --resume --out " + q(run) + " --epochs 3");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("resumed after epoch 2"), std::string::npos) << r.output;
+  EXPECT_EQ(read_checkpoint_header(run / "last.pt").at("epoch"), 3);
+
+  // A changed hidden size on resume, a fresh run over the folder: refused, exit status 2.
+  r = run_cli("train --resume --out " + q(run) + " --epochs 4 --hidden 16");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("is RNN-ED-X hidden 8 past 4 future 3, but RNN-ED-X hidden 16"), std::string::npos)
+      << r.output;
+  r = run_cli("train --data " + q(dir / "store") + " --model x --hidden 8 --epochs 1 --out " + q(run) + common);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("already holds a training run (epoch 3 of 3)"), std::string::npos) << r.output;
+
+  // The run folder as a Predictor, and the same from the best file.
+  std::unique_ptr<Predictor> p = load_predictor(run);
+  EXPECT_EQ(p->name(), "RNN-ED-X");
+  EXPECT_FALSE(p->uses_flow());
+  EXPECT_FALSE(p->uses_ego());
+  const TrackSet set = store_tracks();
+  const WindowSpec spec{4, 3, 1};
+  const auto windows = make_windows(set.tracks, spec);
+  const WindowBatch batch = make_batch(set.tracks, std::span(windows).first(5), spec);
+  const torch::Tensor y = p->predict(batch, 3);
+  EXPECT_EQ(y.sizes(), (std::vector<std::int64_t>{5, 3, 4}));
+  EXPECT_TRUE(torch::equal(y, load_predictor(run / "best.pt", "x")->predict(batch, 3)));
+  EXPECT_TRUE(torch::isfinite(y).all().item<bool>());
+}
+
+TEST(TrainCli, BadInputIsExitStatusTwoNamingThePlace) {
+  TempDir dir("fvl-train-cli");
+  write_track_store(dir / "store", store_tracks());
+  auto r = run_cli("train --data " + q(dir / "nowhere") + " --model x --out " + q(dir / "run"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("nowhere: no such track store or KITTI folder"), std::string::npos) << r.output;
+
+  r = run_cli("train --data " + q(dir / "store") + " --model xoe --hidden 8 --out " + q(dir / "run") +
+              " --past 4 --future 3");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("RNN-ED-XOE needs the flow feature O"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "run" / "last.pt"));
+
+  r = run_cli("train --data " + q(dir / "store") + " --out " + q(dir / "run"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--model: required"), std::string::npos) << r.output;
+
+  r = run_cli("train --resume --out " + q(dir / "fresh"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("has no config.json"), std::string::npos) << r.output;
+
+  test::write_text(dir / "notastore" / "readme.txt", "hello");
+  r = run_cli("train --data " + q(dir / "notastore") + " --model x --out " + q(dir / "run"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("neither a track store"), std::string::npos) << r.output;
+}
+
+}  // namespace
+}  // namespace fvl

@@ -1,0 +1,394 @@
+// The training loop and the run folder: the loss goes down on data whose future follows from its
+// past; same seed -> same weights; a run stopped and resumed ends exactly where an uninterrupted
+// run ends; the validation split is by video; bad data and bad resumes are clear errors.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <set>
+
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+#include "fvl/core/progress.hpp"
+#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/train/run.hpp"
+#include "fvl/train/trainer.hpp"
+#include "support/test_support.hpp"
+#include "train_fixtures.hpp"
+
+namespace fvl {
+namespace {
+namespace fs = std::filesystem;
+using test::TempDir;
+using test::tiny_config;
+
+template <class F>
+std::string input_error(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    return std::string("not an InputError: ") + e.what();
+  }
+  return "";
+}
+
+class TrainLoop : public ::testing::Test {
+ protected:
+  void SetUp() override { ProgressBar::set_enabled(false); }
+
+  static TrainDataOptions data_options() {
+    TrainDataOptions d;
+    d.spec = WindowSpec{4, 3, 2};
+    d.val_fraction = 0.25;
+    return d;
+  }
+  static RunConfig run_config(int epochs, std::uint64_t seed = 5) {
+    RunConfig c;
+    c.data = "generated";
+    c.model = tiny_config(Variant::X, 8, 4, 3);
+    c.train.epochs = epochs;
+    c.train.batch = 16;
+    c.train.lr = 0.01;
+    c.train.seed = seed;
+    c.data_options = data_options();
+    return c;
+  }
+  static const TrainingData& data() {
+    static const TrainingData d = prepare_training_data(test::generated_tracks(8, 4, 30), data_options(), 5, "gen");
+    return d;
+  }
+};
+
+TEST_F(TrainLoop, LossGoesDown) {
+  torch::manual_seed(1);
+  auto model = test::make_tiny(tiny_config());
+  TrainOptions o;
+  o.epochs = 12;
+  o.batch = 16;
+  o.lr = 0.01;
+  Trainer trainer(model, o, data().train, data().val);
+  const Validation before = validate(*model, data().val);
+  while (!trainer.finished()) trainer.run_epoch();
+  const auto& h = trainer.history();
+  ASSERT_EQ(h.size(), 12u);
+  EXPECT_LT(h.back().train_rmse, 0.5 * h.front().train_rmse);
+  const EpochStats& best = *trainer.best();
+  EXPECT_LT(best.val_rmse, 0.3 * before.rmse);
+  EXPECT_LT(best.val_ade_px, 0.3 * before.ade_px);
+  // The best epoch is the one with the least validation RMSE.
+  for (const auto& s : h) EXPECT_LE(best.val_rmse, s.val_rmse);
+  EXPECT_EQ(trainer.best_epoch(), best.epoch);
+}
+
+TEST_F(TrainLoop, ValidationFiguresByHand) {
+  // A model that predicts zero offsets: ADE/FDE are the mean distances of the true future centres
+  // from the last observed centre.
+  WindowBatch b;
+  b.past_boxes = torch::zeros({2, 4, 4});
+  b.past_boxes.select(1, 3).copy_(torch::tensor({{100.f, 100.f, 10.f, 10.f}, {200.f, 50.f, 20.f, 20.f}}));
+  b.future_boxes = torch::zeros({2, 3, 4});
+  b.future_boxes.index_put_({0}, torch::tensor({{103.f, 104.f, 10.f, 10.f}, {106.f, 108.f, 10.f, 10.f},
+                                                {109.f, 112.f, 10.f, 10.f}}));
+  b.future_boxes.index_put_({1}, torch::tensor({{200.f, 50.f, 20.f, 20.f}, {200.f, 50.f, 20.f, 20.f},
+                                                {200.f, 50.f, 20.f, 20.f}}));
+  b.image_size = torch::tensor({{400.f, 200.f}, {400.f, 200.f}});
+  struct Zero : FutureModel {
+    ModelConfig c = tiny_config(Variant::X, 1, 4, 3);
+    torch::Tensor forward(const WindowBatch& w) override { return torch::zeros({w.size(), 3, 4}); }
+    const ModelConfig& config() const override { return c; }
+  } zero;
+  const Validation v = validate(zero, b, /*chunk=*/1);
+  // Window 0: displacements 5, 10, 15 px -> ADE 10, FDE 15; window 1: all 0.
+  EXPECT_NEAR(v.ade_px, 5.0, 1e-5);
+  EXPECT_NEAR(v.fde_px, 7.5, 1e-5);
+  // Normalised offsets of window 0: dx/400, dy/200 = (3,4),(6,8),(9,12) px; 24 entries in all.
+  const double sq = (9.0 + 36 + 81) / (400.0 * 400) + (16.0 + 64 + 144) / (200.0 * 200);
+  EXPECT_NEAR(v.rmse, std::sqrt(sq / 24), 1e-7);
+}
+
+TEST_F(TrainLoop, SameSeedSameWeightsOtherSeedOthers) {
+  const auto train = [&](std::uint64_t seed) {
+    torch::manual_seed(seed);
+    auto model = test::make_tiny(tiny_config());
+    TrainOptions o;
+    o.epochs = 2;
+    o.batch = 16;
+    o.lr = 0.01;
+    o.seed = seed;
+    Trainer t(model, o, data().train, data().val);
+    while (!t.finished()) t.run_epoch();
+    return model;
+  };
+  auto a = train(11), b = train(11), c = train(12);
+  EXPECT_EQ(test::max_param_difference(*a, *b), 0.0);
+  EXPECT_GT(test::max_param_difference(*a, *c), 1e-4);
+}
+
+TEST_F(TrainLoop, PermutationsArePermutationsAndDiffer) {
+  torch::manual_seed(1);
+  TrainOptions o;
+  Trainer t(test::make_tiny(tiny_config()), o, data().train, data().val);
+  const torch::Tensor p1 = t.next_permutation(), p2 = t.next_permutation();
+  const auto n = data().train.size();
+  EXPECT_TRUE(torch::equal(std::get<0>(p1.sort()), torch::arange(n, torch::kLong)));
+  EXPECT_TRUE(torch::equal(std::get<0>(p2.sort()), torch::arange(n, torch::kLong)));
+  EXPECT_FALSE(torch::equal(p1, p2));
+}
+
+TEST_F(TrainLoop, ResumeEndsWhereAnUninterruptedRunEnds) {
+  TempDir dir("fvl-train");
+  const RunConfig config = run_config(5);
+  const RunResult whole = train_run(dir / "whole", config, data(), {}, test::make_tiny);
+  ASSERT_EQ(whole.epochs, 5);
+
+  RunControl first;
+  first.stop_after = 2;  // "killed" after epoch 2
+  const RunResult part = train_run(dir / "split", config, data(), first, test::make_tiny);
+  ASSERT_EQ(part.epochs, 2);
+  torch::manual_seed(12345);  // whatever the process did in between
+  RunControl again;
+  again.resume = true;
+  const RunResult resumed = train_run(dir / "split", config, data(), again, test::make_tiny);
+  EXPECT_EQ(resumed.resumed_from, 2);
+  ASSERT_EQ(resumed.epochs, 5);
+  EXPECT_EQ(test::max_param_difference(*whole.model, *resumed.model), 0.0);
+  EXPECT_EQ(whole.best_epoch, resumed.best_epoch);
+  EXPECT_EQ(whole.best.val_rmse, resumed.best.val_rmse);
+
+  // The files agree too: best.pt holds the same weights, loss.csv the same figures.
+  for (const char* f : {"best.pt", "last.pt"}) {
+    auto a = test::make_tiny(config.model), b = test::make_tiny(config.model);
+    CheckpointFile ca = read_checkpoint(dir / "whole" / f), cb = read_checkpoint(dir / "split" / f);
+    load_model_state(*a, ca);
+    load_model_state(*b, cb);
+    EXPECT_EQ(test::max_param_difference(*a, *b), 0.0) << f;
+  }
+  const auto strip_seconds = [](const std::string& csv) {
+    std::string out;
+    std::istringstream in(csv);
+    for (std::string line; std::getline(in, line);) out += line.substr(0, line.rfind(',')) + "\n";
+    return out;
+  };
+  EXPECT_EQ(strip_seconds(read_file(dir / "whole" / "loss.csv")), strip_seconds(read_file(dir / "split" / "loss.csv")));
+  for (const char* f : {"config.json", "loss.png", "val_error.png", "best.pt", "last.pt"})
+    EXPECT_TRUE(fs::exists(dir / "split" / f)) << f;
+}
+
+TEST_F(TrainLoop, ResumeCanExtendAFinishedRun) {
+  TempDir dir("fvl-train");
+  const RunResult four = train_run(dir / "four", run_config(4), data(), {}, test::make_tiny);
+  train_run(dir / "two", run_config(2), data(), {}, test::make_tiny);
+  RunControl resume;
+  resume.resume = true;
+  const RunResult extended = train_run(dir / "two", run_config(4), data(), resume, test::make_tiny);
+  EXPECT_EQ(extended.epochs, 4);
+  EXPECT_EQ(test::max_param_difference(*four.model, *extended.model), 0.0);
+  // Fewer epochs than done is an error.
+  const std::string msg = input_error([&] { train_run(dir / "two", run_config(3), data(), resume, test::make_tiny); });
+  EXPECT_NE(msg.find("has done 4 epochs already, more than --epochs 3"), std::string::npos) << msg;
+}
+
+TEST_F(TrainLoop, ResumeRefusesOtherSettingsAndOtherData) {
+  TempDir dir("fvl-train");
+  train_run(dir / "run", run_config(1), data(), {}, test::make_tiny);
+  RunControl resume;
+  resume.resume = true;
+  const fs::path last = dir / "run" / "last.pt";
+
+  RunConfig hidden = run_config(2);
+  hidden.model.hidden = 16;
+  std::string msg = input_error([&] { train_run(dir / "run", hidden, data(), resume, test::make_tiny); });
+  EXPECT_NE(msg.find(last.string()), std::string::npos) << msg;
+  EXPECT_NE(msg.find("RNN-ED-X hidden 8 past 4 future 3, but RNN-ED-X hidden 16 past 4 future 3 was asked"),
+            std::string::npos)
+      << msg;
+
+  RunConfig variant = run_config(2);
+  variant.model.variant = Variant::XE;
+  msg = input_error([&] { train_run(dir / "run", variant, data(), resume, test::make_tiny); });
+  EXPECT_NE(msg.find("but RNN-ED-XE hidden 8"), std::string::npos) << msg;
+
+  RunConfig lr = run_config(2);
+  lr.train.lr = 0.02;
+  msg = input_error([&] { train_run(dir / "run", lr, data(), resume, test::make_tiny); });
+  EXPECT_NE(msg.find("trained with --lr 0.01, but 0.02 was asked"), std::string::npos) << msg;
+
+  RunConfig stride = run_config(2);
+  stride.data_options.spec.stride = 1;
+  msg = input_error([&] { train_run(dir / "run", stride, data(), resume, test::make_tiny); });
+  EXPECT_NE(msg.find("the run was started with windows"), std::string::npos) << msg;
+
+  const TrainingData other =
+      prepare_training_data(test::generated_tracks(8, 4, 30, /*seed=*/8), data_options(), 5, "gen");
+  msg = input_error([&] { train_run(dir / "run", run_config(2), other, resume, test::make_tiny); });
+  EXPECT_NE(msg.find("the data changed since the run started"), std::string::npos) << msg;
+
+  // best.pt holds a model only.
+  Trainer t(test::make_tiny(run_config(2).model), run_config(2).train, data().train, data().val);
+  msg = input_error([&] { t.restore_state(dir / "run" / "best.pt"); });
+  EXPECT_NE(msg.find("holds a model only"), std::string::npos) << msg;
+}
+
+TEST_F(TrainLoop, FreshRunRefusesAFolderHoldingARun) {
+  TempDir dir("fvl-train");
+  train_run(dir / "run", run_config(1), data(), {}, test::make_tiny);
+  std::string msg = input_error([&] { train_run(dir / "run", run_config(1), data(), {}, test::make_tiny); });
+  EXPECT_NE(msg.find("already holds a training run (epoch 1 of 1); pass --resume"), std::string::npos) << msg;
+  RunControl overwrite;
+  overwrite.overwrite = true;
+  EXPECT_EQ(train_run(dir / "run", run_config(2), data(), overwrite, test::make_tiny).epochs, 2);
+
+  RunControl resume;
+  resume.resume = true;
+  msg = input_error([&] { train_run(dir / "empty", run_config(1), data(), resume, test::make_tiny); });
+  EXPECT_NE(msg.find("nothing to resume"), std::string::npos) << msg;
+}
+
+TEST_F(TrainLoop, TruncatedLastCheckpointIsAnErrorNotACrash) {
+  TempDir dir("fvl-train");
+  train_run(dir / "run", run_config(1), data(), {}, test::make_tiny);
+  const fs::path last = dir / "run" / "last.pt";
+  const std::string bytes = read_file(last);
+  write_file_atomic(last, std::string_view(bytes).substr(0, bytes.size() * 2 / 3));
+  RunControl resume;
+  resume.resume = true;
+  const std::string msg = input_error([&] { train_run(dir / "run", run_config(2), data(), resume, test::make_tiny); });
+  EXPECT_NE(msg.find(last.string() + ": truncated"), std::string::npos) << msg;
+}
+
+TEST_F(TrainLoop, LossCurveCsvAndConfig) {
+  TempDir dir("fvl-train");
+  train_run(dir / "run", run_config(3), data(), {}, test::make_tiny);
+  const std::string csv = read_file(dir / "run" / "loss.csv");
+  std::istringstream in(csv);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "epoch,train_rmse,val_rmse,val_ade_px,val_fde_px,seconds");
+  int rows = 0;
+  while (std::getline(in, line)) EXPECT_EQ(line.substr(0, 2), std::to_string(++rows) + ",");
+  EXPECT_EQ(rows, 3);
+  const RunConfig back = read_run_config(dir / "run");
+  EXPECT_EQ(back.train.epochs, 3);
+  EXPECT_EQ(back.model.hidden, 8);
+  EXPECT_EQ(back.data_options.spec.stride, 2);
+  EXPECT_NE(input_error([&] { read_run_config(dir / "nowhere"); }).find("has no config.json"), std::string::npos);
+}
+
+TEST(LossCurve, CsvByHand) {
+  EpochStats a;
+  a.epoch = 1;
+  a.train_rmse = 0.5;
+  a.val_rmse = 0.25;
+  a.val_ade_px = 12.5;
+  a.val_fde_px = 20;
+  a.seconds = 1.234;
+  EpochStats b;  // no validation split
+  b.epoch = 2;
+  b.train_rmse = 0.125;
+  EXPECT_EQ(loss_curve_csv({a, b}),
+            "epoch,train_rmse,val_rmse,val_ade_px,val_fde_px,seconds\n"
+            "1,0.5,0.25,12.5,20,1.23\n"
+            "2,0.125,nan,nan,nan,0.00\n");
+}
+
+TEST(ValidationSplit, ByVideoSeededAndSizedInWindows) {
+  std::vector<std::string> ten;  // one window per video
+  for (int i = 0; i < 10; ++i) ten.push_back("s" + std::to_string(i));
+  const auto a = choose_validation_videos(ten, 0.15, 1);
+  EXPECT_EQ(a.size(), 2u);  // 2 <= 1.5 * 1.5 windows < 3
+  EXPECT_EQ(a, choose_validation_videos(ten, 0.15, 1));
+  EXPECT_TRUE(std::is_sorted(a.begin(), a.end()));
+  std::set<std::vector<std::string>> seen;
+  for (std::uint64_t s = 0; s < 20; ++s) seen.insert(choose_validation_videos(ten, 0.15, s));
+  EXPECT_GT(seen.size(), 5u);  // the seed chooses
+  // Counted in windows: "big" (8 windows) exceeds 1.5 x 20% of 12, so the small ones are taken.
+  std::vector<std::string> skewed(8, "big");
+  for (const char* v : {"a", "b", "c", "d"}) skewed.push_back(v);
+  for (std::uint64_t s = 0; s < 10; ++s) {
+    const auto v = choose_validation_videos(skewed, 0.2, s);
+    EXPECT_EQ(v.size(), 3u);  // 3 windows <= 3.6 < 4
+    EXPECT_EQ(std::count(v.begin(), v.end(), "big"), 0);
+  }
+  EXPECT_EQ(choose_validation_videos({"a", "b", "b"}, 0.1, 1), std::vector<std::string>{"a"});  // none fits: smallest
+  EXPECT_EQ(choose_validation_videos({"a", "b"}, 0.9, 1).size(), 1u);  // at most n - 1
+  EXPECT_TRUE(choose_validation_videos({"a", "a"}, 0.5, 1).empty());   // one video: none
+  EXPECT_TRUE(choose_validation_videos(ten, 0.0, 1).empty());
+}
+
+TEST(TrainingDataPrep, ValidationWindowsComeFromTrainVideosOnly) {
+  TrackSet set = test::generated_tracks(6, 3, 20, 7, Split::Train, "train");
+  const TrackSet test_side = test::generated_tracks(2, 3, 20, 8, Split::Test, "test");
+  set.videos.insert(set.videos.end(), test_side.videos.begin(), test_side.videos.end());
+  set.tracks.insert(set.tracks.end(), test_side.tracks.begin(), test_side.tracks.end());
+  TrainDataOptions o;
+  o.spec = WindowSpec{4, 3, 1};
+  o.val_fraction = 0.3;  // 6 videos of 42 windows: 2 videos (84 <= 1.5 * 0.3 * 252 = 113.4)
+  const TrainingData d = prepare_training_data(set, o, 3, "gen");
+  EXPECT_EQ(d.val_videos.size(), 2u);
+  EXPECT_EQ(d.train_videos.size(), 4u);
+  for (const auto& v : d.val_videos) {
+    EXPECT_EQ(v.rfind("train", 0), 0u) << v;
+    EXPECT_EQ(std::count(d.train_videos.begin(), d.train_videos.end(), v), 0);
+  }
+  for (const auto& v : d.train_videos) EXPECT_EQ(v.rfind("train", 0), 0u) << v;
+  // 20 frames, windows of 7 at stride 1: 14 per track, 3 tracks per video.
+  EXPECT_EQ(d.train_windows, 4 * 3 * 14);
+  EXPECT_EQ(d.val_windows, 2 * 3 * 14);
+  EXPECT_EQ(d.train.size(), d.train_windows);
+
+  o.max_windows = 50;
+  const TrainingData capped = prepare_training_data(set, o, 3, "gen");
+  EXPECT_EQ(capped.train_windows, 50);
+  EXPECT_EQ(capped.val_windows, 50);
+  o.flip = true;
+  EXPECT_EQ(prepare_training_data(set, o, 3, "gen").train.size(), 100);
+}
+
+TEST(TrainingDataPrep, BadDataNamesThePlace) {
+  TrainDataOptions o;
+  o.spec = WindowSpec{4, 3, 1};
+  const TrackSet only_test = test::generated_tracks(2, 2, 20, 7, Split::Test);
+  std::string msg = input_error([&] { prepare_training_data(only_test, o, 0, "store/x"); });
+  EXPECT_NE(msg.find("store/x: no tracks on the train side of the split"), std::string::npos) << msg;
+  const TrackSet short_tracks = test::generated_tracks(2, 2, 6, 7);
+  msg = input_error([&] { prepare_training_data(short_tracks, o, 0, "store/y"); });
+  EXPECT_NE(msg.find("store/y: the 4 train tracks give no window of 4 past + 3 future"), std::string::npos) << msg;
+
+  // A model that needs flow or ego-motion the data lacks.
+  const TrainingData d = prepare_training_data(test::generated_tracks(2, 2, 20), o, 0, "gen");
+  msg = input_error([&] { check_model_inputs(tiny_config(Variant::XO), d.train, "store/z"); });
+  EXPECT_NE(msg.find("store/z: RNN-ED-XO needs the flow feature O"), std::string::npos) << msg;
+  msg = input_error([&] { check_model_inputs(tiny_config(Variant::XE), d.train, "store/z"); });
+  EXPECT_NE(msg.find("RNN-ED-XE needs the ego-motion E"), std::string::npos) << msg;
+  EXPECT_EQ(input_error([&] { check_model_inputs(tiny_config(Variant::X), d.train, "store/z"); }), "");
+}
+
+TEST(Flip, MirrorsBoxesFlowAndEgoByHand) {
+  WindowBatch b;
+  b.past_boxes = torch::tensor({100.f, 50.f, 20.f, 10.f}).view({1, 1, 4});
+  b.future_boxes = torch::tensor({150.f, 60.f, 22.f, 11.f}).view({1, 1, 4});
+  b.image_size = torch::tensor({{1000.f, 400.f}});
+  b.past_flow = torch::arange(50, torch::kFloat).view({1, 1, 50});
+  b.future_ego = torch::tensor({0.1f, 2.f, 0.5f}).view({1, 1, 3});
+  b.past_ego = torch::tensor({-0.2f, -1.f, 0.25f}).view({1, 1, 3});
+  const WindowBatch f = flip_horizontal(b);
+  EXPECT_TRUE(torch::equal(f.past_boxes, torch::tensor({900.f, 50.f, 20.f, 10.f}).view({1, 1, 4})));
+  EXPECT_TRUE(torch::equal(f.future_boxes, torch::tensor({850.f, 60.f, 22.f, 11.f}).view({1, 1, 4})));
+  EXPECT_TRUE(torch::equal(f.future_ego, torch::tensor({-0.1f, 2.f, -0.5f}).view({1, 1, 3})));
+  EXPECT_TRUE(torch::equal(f.past_ego, torch::tensor({0.2f, -1.f, -0.25f}).view({1, 1, 3})));
+  // Cell (row 0, col 0) = values 0 (u), 1 (v); after the flip it holds cell (0, 4) = 8, 9 with u negated.
+  const auto flow = f.past_flow.view({5, 5, 2});
+  EXPECT_EQ(flow[0][0][0].item<float>(), -8.f);
+  EXPECT_EQ(flow[0][0][1].item<float>(), 9.f);
+  EXPECT_EQ(flow[2][4][0].item<float>(), -20.f);  // from (2, 0) = 20, 21
+  EXPECT_EQ(flow[2][4][1].item<float>(), 21.f);
+  // Twice is the identity; the input is untouched.
+  const WindowBatch ff = flip_horizontal(f);
+  EXPECT_TRUE(torch::equal(ff.past_flow, b.past_flow));
+  EXPECT_TRUE(torch::equal(ff.past_boxes, b.past_boxes));
+  EXPECT_EQ(b.past_boxes[0][0][0].item<float>(), 100.f);
+}
+
+}  // namespace
+}  // namespace fvl
