@@ -77,7 +77,7 @@ TEST(TrainCli, BadInputIsExitStatusTwoNamingThePlace) {
   write_track_store(dir / "store", store_tracks());
   auto r = run_cli("train --data " + q(dir / "nowhere") + " --model x --out " + q(dir / "run"));
   EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("nowhere: no such track store or KITTI folder"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("nowhere: does not exist"), std::string::npos) << r.output;
 
   r = run_cli("train --data " + q(dir / "store") + " --model xoe --hidden 8 --out " + q(dir / "run") +
               " --past 4 --future 3");
