@@ -310,6 +310,8 @@ TEST(ValidationSplit, ByVideoSeededAndSizedInWindows) {
     EXPECT_EQ(v.size(), 3u);  // 3 windows <= 3.6 < 4
     EXPECT_EQ(std::count(v.begin(), v.end(), "big"), 0);
   }
+  // Stops once the share is reached: of ten 1-window videos at 30% (bound 4.5), 3 are held out, not 4.
+  for (std::uint64_t s = 0; s < 10; ++s) EXPECT_EQ(choose_validation_videos(ten, 0.3, s).size(), 3u);
   EXPECT_EQ(choose_validation_videos({"a", "b", "b"}, 0.1, 1), std::vector<std::string>{"a"});  // none fits: smallest
   EXPECT_EQ(choose_validation_videos({"a", "b"}, 0.9, 1).size(), 1u);  // at most n - 1
   EXPECT_TRUE(choose_validation_videos({"a", "a"}, 0.5, 1).empty());   // one video: none

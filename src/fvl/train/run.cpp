@@ -103,8 +103,9 @@ std::vector<std::string> choose_validation_videos(const std::vector<std::string>
   if (fraction <= 0 || n < 2) return {};
   // Videos differ wildly in length (KITTI: 40 to 4,000 windows), so the share is counted in
   // windows: whole videos in a seeded order, each taken while the total stays within 1.5x the
-  // target share.
-  const double bound = 1.5 * fraction * static_cast<double>(window_videos.size());
+  // target share, until the share is reached (as few videos as that takes: the scenes a model
+  // learns from matter more than their window count).
+  const double target = fraction * static_cast<double>(window_videos.size()), bound = 1.5 * target;
   seeded_shuffle(names, seed ^ kValSplitStream);
   std::vector<std::string> chosen;
   std::int64_t taken = 0;
@@ -113,6 +114,7 @@ std::vector<std::string> choose_validation_videos(const std::vector<std::string>
     if (static_cast<double>(taken + count[name]) <= bound) {
       chosen.push_back(name);
       taken += count[name];
+      if (static_cast<double>(taken) >= target) break;
     }
   }
   if (chosen.empty()) {  // every video is above the bound: the smallest one

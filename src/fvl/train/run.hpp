@@ -57,7 +57,7 @@ TrainingData prepare_training_data(const TrackSet& set, const TrainDataOptions& 
 
 /// The videos held out for validation, given the video of every training window: whole videos in
 /// a seeded random order, each taken while the held-out windows stay within 1.5 x `fraction` of
-/// all windows; at least one video (the smallest, if none fits) and at most n - 1 when fraction > 0
+/// all windows, until they reach `fraction`; at least one video (the smallest, if none fits) and at most n - 1 when fraction > 0
 /// and there are n >= 2 videos; none otherwise. Returned sorted.
 std::vector<std::string> choose_validation_videos(const std::vector<std::string>& window_videos, double fraction,
                                                   std::uint64_t seed);
