@@ -1,0 +1,155 @@
+#include "fvl/perception/flow.hpp"
+
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <fstream>
+
+#include <opencv2/imgproc.hpp>
+#include <opencv2/optflow.hpp>
+#include <opencv2/video/tracking.hpp>
+
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+
+namespace fvl::perception {
+
+FlowMethod parse_flow_method(const std::string& name, const std::string& where) {
+  if (name == "dis") return FlowMethod::Dis;
+  if (name == "farneback") return FlowMethod::Farneback;
+  if (name == "tvl1") return FlowMethod::TvL1;
+  throw InputError(where, "unknown flow method '" + name + "' (dis, farneback, tvl1)");
+}
+
+const char* to_string(FlowMethod m) {
+  switch (m) {
+    case FlowMethod::Dis: return "dis";
+    case FlowMethod::Farneback: return "farneback";
+    case FlowMethod::TvL1: return "tvl1";
+  }
+  return "?";
+}
+
+struct FlowEstimator::Impl {
+  cv::Ptr<cv::DenseOpticalFlow> engine;
+};
+
+FlowEstimator::FlowEstimator(FlowOptions options) : options_(std::move(options)), impl_(std::make_unique<Impl>()) {
+  if (!(options_.scale > 0 && options_.scale <= 1))
+    throw InputError("--flow-scale", "must be in (0, 1], got " + std::to_string(options_.scale));
+  switch (options_.method) {
+    case FlowMethod::Dis: {
+      int preset;
+      if (options_.dis_preset == "ultrafast") preset = cv::DISOpticalFlow::PRESET_ULTRAFAST;
+      else if (options_.dis_preset == "fast") preset = cv::DISOpticalFlow::PRESET_FAST;
+      else if (options_.dis_preset == "medium") preset = cv::DISOpticalFlow::PRESET_MEDIUM;
+      else throw InputError("--dis-preset", "unknown preset '" + options_.dis_preset + "' (ultrafast, fast, medium)");
+      impl_->engine = cv::DISOpticalFlow::create(preset);
+      break;
+    }
+    case FlowMethod::Farneback:
+      // OpenCV's sample parameters for driving scenes: 5 levels for the large motions near the
+      // camera, a 15 px window.
+      impl_->engine = cv::FarnebackOpticalFlow::create(5, 0.5, false, 15, 3, 5, 1.2, 0);
+      break;
+    case FlowMethod::TvL1:
+      impl_->engine = cv::optflow::DualTVL1OpticalFlow::create();
+      break;
+  }
+}
+FlowEstimator::~FlowEstimator() = default;
+FlowEstimator::FlowEstimator(FlowEstimator&&) noexcept = default;
+FlowEstimator& FlowEstimator::operator=(FlowEstimator&&) noexcept = default;
+
+cv::Mat to_gray8(const cv::Mat& image) {
+  cv::Mat m = image;
+  if (m.depth() == CV_16U) m.convertTo(m, CV_8U, 1.0 / 257.0);
+  else if (m.depth() != CV_8U) m.convertTo(m, CV_8U);
+  if (m.channels() == 3) cv::cvtColor(m, m, cv::COLOR_BGR2GRAY);
+  else if (m.channels() == 4) cv::cvtColor(m, m, cv::COLOR_BGRA2GRAY);
+  return m;
+}
+
+cv::Mat FlowEstimator::flow(const cv::Mat& from, const cv::Mat& to) {
+  if (from.empty() || from.size() != to.size())
+    throw std::invalid_argument("FlowEstimator: images empty or of different sizes");
+  cv::Mat a = to_gray8(from), b = to_gray8(to);
+  if (options_.scale != 1.0) {
+    cv::resize(a, a, cv::Size(), options_.scale, options_.scale, cv::INTER_AREA);
+    cv::resize(b, b, cv::Size(), options_.scale, options_.scale, cv::INTER_AREA);
+  }
+  cv::Mat f;
+  impl_->engine->calc(a, b, f);
+  if (f.type() != CV_32FC2) f.convertTo(f, CV_32FC2);
+  if (options_.scale != 1.0) {
+    cv::resize(f, f, from.size(), 0, 0, cv::INTER_LINEAR);
+    // Displacements grow with the grid: scale x and y by their own ratios of sizes.
+    const double sx = double(from.cols) / a.cols, sy = double(from.rows) / a.rows;
+    f = f.mul(cv::Scalar(sx, sy));
+  }
+  return f;
+}
+
+cv::Mat FlowEstimator::motion(const cv::Mat& previous, const cv::Mat& current) {
+  cv::Mat back = flow(current, previous);
+  return -back;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Middlebury .flo
+
+namespace {
+constexpr float kFloTag = 202021.25f;
+}
+
+cv::Mat read_flo(const std::filesystem::path& path) {
+  const std::string where = path.string();
+  const std::string bytes = read_file(path);
+  if (bytes.size() < 12) throw InputError(where, "too short for a .flo header (" + std::to_string(bytes.size()) + " bytes)");
+  float tag;
+  std::int32_t w, h;
+  std::memcpy(&tag, bytes.data(), 4);
+  std::memcpy(&w, bytes.data() + 4, 4);
+  std::memcpy(&h, bytes.data() + 8, 4);
+  if (tag != kFloTag) throw InputError(where, "not a Middlebury .flo file (bad PIEH tag)");
+  if (w <= 0 || h <= 0 || w > 100000 || h > 100000)
+    throw InputError(where, "bad image size " + std::to_string(w) + " x " + std::to_string(h));
+  const std::size_t need = 12 + std::size_t(w) * h * 2 * 4;
+  if (bytes.size() != need)
+    throw InputError(where, std::to_string(w) + " x " + std::to_string(h) + " flow needs " + std::to_string(need) +
+                                " bytes, the file has " + std::to_string(bytes.size()));
+  cv::Mat f(h, w, CV_32FC2);
+  std::memcpy(f.data, bytes.data() + 12, need - 12);
+  return f;
+}
+
+void write_flo(const std::filesystem::path& path, const cv::Mat& flow) {
+  if (flow.type() != CV_32FC2 || flow.empty()) throw std::invalid_argument("write_flo: expected a CV_32FC2 map");
+  const std::int32_t w = flow.cols, h = flow.rows;
+  std::string bytes(12 + std::size_t(w) * h * 8, '\0');
+  std::memcpy(bytes.data(), &kFloTag, 4);
+  std::memcpy(bytes.data() + 4, &w, 4);
+  std::memcpy(bytes.data() + 8, &h, 4);
+  for (int y = 0; y < h; ++y) std::memcpy(bytes.data() + 12 + std::size_t(y) * w * 8, flow.ptr(y), std::size_t(w) * 8);
+  write_file_atomic(path, bytes);
+}
+
+double mean_end_point_error(const cv::Mat& estimate, const cv::Mat& truth) {
+  if (estimate.type() != CV_32FC2 || truth.type() != CV_32FC2 || estimate.size() != truth.size())
+    throw std::invalid_argument("mean_end_point_error: expected two CV_32FC2 maps of one size");
+  double sum = 0;
+  long n = 0;
+  for (int y = 0; y < truth.rows; ++y) {
+    const cv::Vec2f* e = estimate.ptr<cv::Vec2f>(y);
+    const cv::Vec2f* t = truth.ptr<cv::Vec2f>(y);
+    for (int x = 0; x < truth.cols; ++x) {
+      if (!std::isfinite(t[x][0]) || !std::isfinite(t[x][1]) || std::abs(t[x][0]) > 1e9f || std::abs(t[x][1]) > 1e9f)
+        continue;
+      sum += std::hypot(double(e[x][0]) - t[x][0], double(e[x][1]) - t[x][1]);
+      ++n;
+    }
+  }
+  return n > 0 ? sum / n : 0.0;
+}
+
+}  // namespace fvl::perception

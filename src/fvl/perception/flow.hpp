@@ -1,0 +1,72 @@
+#pragma once
+// Dense optical flow between consecutive frames (OpenCV: DIS, Farneback, TV-L1) and Middlebury
+// .flo files, for flow computed elsewhere (FlowNet2, RAFT).
+//
+// Which flow feeds O_t: the motion from frame t-1 to frame t, on frame t's pixel grid. For each
+// pixel p of frame t, m_t(p) = p - (where the scene point seen at p was in frame t-1): the motion
+// already observed at t, causal, what an online system has. It is computed as the negated
+// backward flow (frame t to frame t-1), so that the ROI of the box X_t, which is in frame t's
+// coordinates, samples the flow of the object and not of what was there at t-1. A video's first
+// frame has no past; it takes the motion field of its second frame. The simulator's true motion
+// fields (motion/NNNNNN.flo) follow the same convention: motion/000005.flo is m_5.
+
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+namespace fvl::perception {
+
+enum class FlowMethod { Dis, Farneback, TvL1 };
+/// "dis", "farneback", "tvl1"; throws InputError naming `where` otherwise.
+FlowMethod parse_flow_method(const std::string& name, const std::string& where = "--flow");
+const char* to_string(FlowMethod m);
+
+struct FlowOptions {
+  FlowMethod method = FlowMethod::Dis;
+  /// DIS preset: "ultrafast", "fast" or "medium" (OpenCV's presets; medium is the most accurate).
+  std::string dis_preset = "medium";
+  /// Images are resized by this factor before the flow is computed and the flow is brought back
+  /// to full size (values and grid), trading accuracy for speed; 1 = full resolution.
+  double scale = 1.0;
+};
+
+/// Computes dense flow. One instance per thread (OpenCV's estimators keep state).
+class FlowEstimator {
+ public:
+  explicit FlowEstimator(FlowOptions options = {});
+  ~FlowEstimator();
+  FlowEstimator(FlowEstimator&&) noexcept;
+  FlowEstimator& operator=(FlowEstimator&&) noexcept;
+
+  /// Flow from `from` to `to` (8-bit, grey or BGR, same size): a CV_32FC2 map with
+  /// to(y + v, x + u) ~ from(y, x) at each pixel (x, y) of `from`.
+  cv::Mat flow(const cv::Mat& from, const cv::Mat& to);
+  /// The motion field m_t of the header comment: -flow(current, previous), on current's grid.
+  cv::Mat motion(const cv::Mat& previous, const cv::Mat& current);
+
+  const FlowOptions& options() const { return options_; }
+
+ private:
+  struct Impl;
+  FlowOptions options_;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// 8-bit grey version of an image (BGR, BGRA, grey; 16-bit is scaled down).
+cv::Mat to_gray8(const cv::Mat& image);
+
+/// Reads a Middlebury .flo file ("PIEH" tag 202021.25, int32 width, int32 height, then
+/// interleaved float32 u, v row by row, little-endian) into a CV_32FC2 map. Values above 1e9
+/// mean unknown in that format and are kept; roi pooling skips them. Throws InputError naming
+/// the file on a bad tag, size or truncated data.
+cv::Mat read_flo(const std::filesystem::path& path);
+/// Writes a CV_32FC2 map as .flo, atomically.
+void write_flo(const std::filesystem::path& path, const cv::Mat& flow);
+
+/// End-point error: the mean over pixels of |estimate - truth| (both CV_32FC2, same size),
+/// skipping pixels where the truth is unknown (non-finite or above 1e9).
+double mean_end_point_error(const cv::Mat& estimate, const cv::Mat& truth);
+
+}  // namespace fvl::perception
