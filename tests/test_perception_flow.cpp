@@ -68,11 +68,10 @@ TEST_P(FlowMethods, RecoversAKnownTranslation) {
   const cv::Vec2d m = interior_median(f, 16);
   EXPECT_NEAR(m[0], 3.0, 0.25) << to_string(GetParam());
   EXPECT_NEAR(m[1], -2.0, 0.25) << to_string(GetParam());
-  // The motion field m_t of frame b (moved by +3, -2 since a) points the same way: it is the
-  // negated backward flow.
-  const cv::Vec2d mm = interior_median(est.motion(a, b), 16);
-  EXPECT_NEAR(mm[0], 3.0, 0.25);
-  EXPECT_NEAR(mm[1], -2.0, 0.25);
+  // The reverse pair gives the opposite flow.
+  const cv::Vec2d r = interior_median(est.flow(b, a), 16);
+  EXPECT_NEAR(r[0], -3.0, 0.25);
+  EXPECT_NEAR(r[1], 2.0, 0.25);
 }
 
 INSTANTIATE_TEST_SUITE_P(All, FlowMethods, ::testing::Values(FlowMethod::Dis, FlowMethod::Farneback, FlowMethod::TvL1),

@@ -90,11 +90,6 @@ cv::Mat FlowEstimator::flow(const cv::Mat& from, const cv::Mat& to) {
   return f;
 }
 
-cv::Mat FlowEstimator::motion(const cv::Mat& previous, const cv::Mat& current) {
-  cv::Mat back = flow(current, previous);
-  return -back;
-}
-
 // ---------------------------------------------------------------------------------------------
 // Middlebury .flo
 

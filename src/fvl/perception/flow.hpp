@@ -2,13 +2,12 @@
 // Dense optical flow between consecutive frames (OpenCV: DIS, Farneback, TV-L1) and Middlebury
 // .flo files, for flow computed elsewhere (FlowNet2, RAFT).
 //
-// Which flow feeds O_t: the motion from frame t-1 to frame t, on frame t's pixel grid. For each
-// pixel p of frame t, m_t(p) = p - (where the scene point seen at p was in frame t-1): the motion
-// already observed at t, causal, what an online system has. It is computed as the negated
-// backward flow (frame t to frame t-1), so that the ROI of the box X_t, which is in frame t's
-// coordinates, samples the flow of the object and not of what was there at t-1. A video's first
-// frame has no past; it takes the motion field of its second frame. The simulator's true motion
-// fields (motion/NNNNNN.flo) follow the same convention: motion/000005.flo is m_5.
+// Which flow feeds O_t (the simulator's convention, src/fvl/sim/motion_field.hpp, so that features
+// extracted from video and the simulator's true features mean the same thing): the forward flow
+// of the pair (t, t+1), on frame t's pixel grid, pooled at the box X_t; (u, v) pixels per frame.
+// The last frame N of a video, which has no successor, reuses the flow of the pair (N-1, N),
+// pooled at X_N. An online system therefore has O_t one frame late (when frame t+1 arrives).
+// The simulator's motion/000005.flo is the true field of the pair (5, 6).
 
 #include <filesystem>
 #include <memory>
@@ -43,9 +42,6 @@ class FlowEstimator {
   /// Flow from `from` to `to` (8-bit, grey or BGR, same size): a CV_32FC2 map with
   /// to(y + v, x + u) ~ from(y, x) at each pixel (x, y) of `from`.
   cv::Mat flow(const cv::Mat& from, const cv::Mat& to);
-  /// The motion field m_t of the header comment: -flow(current, previous), on current's grid.
-  cv::Mat motion(const cv::Mat& previous, const cv::Mat& current);
-
   const FlowOptions& options() const { return options_; }
 
  private:
