@@ -1,0 +1,285 @@
+#include "fvl/perception/extract.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <chrono>
+#include <map>
+#include <mutex>
+#include <thread>
+
+#include <fmt/format.h>
+#include <opencv2/core/utility.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "fvl/core/error.hpp"
+#include "fvl/core/progress.hpp"
+#include "fvl/data/store.hpp"
+#include "fvl/perception/roi_pool.hpp"
+
+namespace fvl::perception {
+
+namespace fs = std::filesystem;
+
+EgoSource parse_ego_source(const std::string& s, const std::string& where) {
+  if (s == "auto") return EgoSource::Auto;
+  if (s == "odometry") return EgoSource::Odometry;
+  if (s == "vo") return EgoSource::Vo;
+  if (s == "none") return EgoSource::None;
+  throw InputError(where, "unknown ego-motion source '" + s + "' (auto, odometry, vo, none)");
+}
+
+FrameList list_frames(const fs::path& dir) {
+  if (!fs::is_directory(dir)) throw InputError(dir.string(), "no such folder of frames");
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (!e.is_regular_file()) continue;
+    std::string ext = e.path().extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+    if (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp" || ext == ".ppm" || ext == ".pgm" ||
+        ext == ".tif" || ext == ".tiff" || ext == ".webp")
+      files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end());
+  if (files.empty()) throw InputError(dir.string(), "no images (png, jpg, bmp, ppm, tif) in the folder");
+  FrameList out;
+  out.files = files;
+  bool numbered = true;
+  for (const fs::path& f : files) {
+    const std::string stem = f.stem().string();
+    std::size_t k = stem.size();
+    while (k > 0 && std::isdigit(static_cast<unsigned char>(stem[k - 1]))) --k;
+    if (k == stem.size() || stem.size() - k > 9) {
+      numbered = false;
+      break;
+    }
+    out.numbers.push_back(std::stoi(stem.substr(k)));
+  }
+  if (numbered)
+    for (std::size_t i = 1; i < out.numbers.size(); ++i)
+      if (out.numbers[i] != out.numbers[i - 1] + 1)
+        throw InputError(files[i].string(), fmt::format("frame {} follows frame {}: frames must be consecutive",
+                                                        out.numbers[i], out.numbers[i - 1]));
+  if (!numbered) {
+    out.numbers.resize(files.size());
+    for (std::size_t i = 0; i < files.size(); ++i) out.numbers[i] = static_cast<int>(i) + 1;
+  }
+  return out;
+}
+
+namespace {
+
+cv::Mat read_frame(const fs::path& file) {
+  cv::Mat img = cv::imread(file.string(), cv::IMREAD_GRAYSCALE);
+  if (img.empty()) throw InputError(file.string(), "cannot read the image");
+  return img;
+}
+
+}  // namespace
+
+ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& options, ProgressBar* progress) {
+  const auto t_start = std::chrono::steady_clock::now();
+  ExtractedVideo out;
+  const FrameList frames = list_frames(input.frames);
+  const int n = static_cast<int>(frames.files.size());
+  if (!fs::exists(input.detections)) throw InputError(input.detections.string(), "no such detections file");
+  const std::vector<Detection> detections = read_detections(input.detections);
+  const int first = frames.numbers.front(), last = frames.numbers.back();
+  for (const Detection& d : detections)
+    if (d.frame < first || d.frame > last)
+      throw InputError(input.detections.string(),
+                       fmt::format("a detection in frame {}, outside the frames {}..{} of {}", d.frame, first, last,
+                                   input.frames.string()));
+
+  cv::Mat current = read_frame(frames.files[0]);
+  const int width = current.cols, height = current.rows;
+  const CameraInfo cam = input.camera ? read_camera(*input.camera, width, height) : default_camera(width, height);
+  out.camera_source = cam.source;
+  out.info = {input.name, width, height, cam.fps, options.source, Split::Unassigned};
+
+  // Tracks first: SORT needs only the boxes.
+  const std::vector<Trajectory> trajectories =
+      track_detections(detections, first, last, options.sort, options.backfill);
+  std::vector<const Trajectory*> kept;
+  for (const Trajectory& t : trajectories)
+    if (static_cast<int>(t.frames.size()) >= std::max(1, options.min_track_frames)) kept.push_back(&t);
+  // Per frame index: (track, position in track) to pool.
+  std::vector<std::vector<std::pair<int, int>>> at_frame(n);
+  for (std::size_t k = 0; k < kept.size(); ++k)
+    for (std::size_t j = 0; j < kept[k]->frames.size(); ++j)
+      at_frame[kept[k]->frames[j] - first].push_back({static_cast<int>(k), static_cast<int>(j)});
+  std::vector<std::vector<FlowFeature>> flow(kept.size());
+  for (std::size_t k = 0; k < kept.size(); ++k) flow[k].resize(kept[k]->frames.size());
+
+  // Ego-motion source.
+  EgoSource ego = options.ego;
+  if (ego == EgoSource::Auto) ego = input.odometry ? EgoSource::Odometry : EgoSource::Vo;
+  if (ego == EgoSource::Odometry && !input.odometry)
+    throw InputError(input.name, "--ego odometry needs an odometry file");
+  const double pitch = cam.pitch_deg * M_PI / 180.0;
+  std::vector<Pose2> odometry_poses;
+  if (input.odometry && ego != EgoSource::None) odometry_poses = read_ego_poses(*input.odometry, n, cam.fps, pitch);
+  std::optional<VisualOdometry> vo;
+  if (ego == EgoSource::Vo) {
+    VoOptions vo_options = options.vo;
+    if (input.camera) {
+      vo_options.camera_height_m = cam.height_m;
+      vo_options.pitch_rad = pitch;
+    }
+    vo.emplace(cam.camera, vo_options);
+  }
+
+  FlowEstimator estimator(options.flow);
+  auto flow_of_pair = [&](int i, const cv::Mat& a, const cv::Mat& b) -> cv::Mat {
+    if (input.flow_dir) {
+      const fs::path file = *input.flow_dir / (frames.files[i].stem().string() + ".flo");
+      cv::Mat f = read_flo(file);
+      if (f.cols != width || f.rows != height)
+        throw InputError(file.string(), fmt::format("flow is {} x {}, the frames {} x {}", f.cols, f.rows, width, height));
+      return f;
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    cv::Mat f = estimator.flow(a, b);
+    out.flow_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return f;
+  };
+  auto pool_frame = [&](int i, const cv::Mat& f) {
+    for (const auto& [k, j] : at_frame[i]) flow[k][j] = roi_pool_feature(f, kept[k]->boxes[j], options.roi);
+  };
+
+  if (vo) vo->add_frame(current);
+  if (progress) progress->advance(1);
+  cv::Mat last_flow;
+  for (int i = 1; i < n; ++i) {
+    cv::Mat next = read_frame(frames.files[i]);
+    if (next.cols != width || next.rows != height)
+      throw InputError(frames.files[i].string(),
+                       fmt::format("image is {} x {}, the first frame {} x {}", next.cols, next.rows, width, height));
+    last_flow = flow_of_pair(i - 1, current, next);  // the pair (i-1, i) feeds O at frame i-1
+    pool_frame(i - 1, last_flow);
+    if (vo) {
+      std::optional<double> step;
+      if (!odometry_poses.empty())
+        step = std::hypot(odometry_poses[i].x - odometry_poses[i - 1].x, odometry_poses[i].z - odometry_poses[i - 1].z);
+      vo->add_frame(next, step);
+    }
+    current = std::move(next);
+    if (progress) progress->advance(1);
+  }
+  if (!last_flow.empty()) pool_frame(n - 1, last_flow);  // the last frame reuses the last pair
+
+  if (vo) {
+    out.ego = vo->ground_poses();
+    for (const auto& s : vo->status()) out.vo_held_frames += s.kind == VoFrameStatus::Held;
+    out.ego_source = "visual odometry" + std::string(odometry_poses.empty() ? "" : " scaled by odometry");
+  } else if (ego == EgoSource::Odometry) {
+    out.ego = odometry_poses;
+    out.ego_source = "odometry " + input.odometry->string();
+  } else {
+    out.ego_source = "none";
+  }
+
+  for (std::size_t k = 0; k < kept.size(); ++k) {
+    const Trajectory& t = *kept[k];
+    Track track;
+    track.video = input.name;
+    track.id = t.id;
+    track.width = width;
+    track.height = height;
+    track.fps = cam.fps;
+    track.frames = t.frames;
+    track.boxes = t.boxes;
+    if (n > 1) track.flow = std::move(flow[k]);
+    if (!out.ego.empty())
+      for (int f : t.frames) track.ego.push_back(out.ego[f - first]);
+    out.tracks.push_back(std::move(track));
+  }
+  out.total_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return out;
+}
+
+std::vector<VideoInput> discover_videos(const fs::path& dir) {
+  if (!fs::is_directory(dir)) throw InputError(dir.string(), "no such folder of videos");
+  std::vector<VideoInput> out;
+  std::vector<fs::path> subdirs;
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.is_directory()) subdirs.push_back(e.path());
+  std::sort(subdirs.begin(), subdirs.end());
+  for (const fs::path& d : subdirs) {
+    VideoInput v;
+    v.name = d.filename().string();
+    v.frames = fs::is_directory(d / "frames") ? d / "frames" : d / "img1";  // MOT Challenge calls it img1
+    if (!fs::is_directory(v.frames)) continue;  // not a video folder
+    v.detections = d / "detections.txt";
+    for (const char* alt : {"det.txt", "det/det.txt"})
+      if (!fs::exists(v.detections) && fs::exists(d / alt)) v.detections = d / alt;
+    if (fs::exists(d / "odometry.txt")) v.odometry = d / "odometry.txt";
+    else if (fs::exists(d / "can.csv")) v.odometry = d / "can.csv";
+    if (fs::exists(d / "camera.json")) v.camera = d / "camera.json";
+    if (fs::is_directory(d / "flow")) v.flow_dir = d / "flow";  // precomputed (FlowNet2, RAFT)
+    out.push_back(std::move(v));
+  }
+  if (out.empty()) throw InputError(dir.string(), "no video folders (<video>/frames/) in it");
+  return out;
+}
+
+std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, const ExtractOptions& options,
+                                         const fs::path& store_dir, int jobs, bool replace) {
+  TrackStoreWriter writer(store_dir);
+  std::vector<VideoOutcome> outcomes(videos.size());
+  std::mutex store_mutex;
+  std::atomic<std::size_t> next{0};
+  jobs = std::max(1, std::min<int>(jobs, static_cast<int>(videos.size())));
+  // Parallel videos each get one OpenCV thread; a single video gets them all.
+  const int cv_threads = cv::getNumThreads();
+  if (jobs > 1) cv::setNumThreads(1);
+
+  auto worker = [&] {
+    for (std::size_t i = next++; i < videos.size(); i = next++) {
+      const VideoInput& v = videos[i];
+      VideoOutcome& o = outcomes[i];
+      o.name = v.name;
+      {
+        std::lock_guard lock(store_mutex);
+        if (!replace && writer.has_video(v.name)) {
+          o.status = VideoOutcome::Skipped;
+          o.message = "already in the store";
+          continue;
+        }
+      }
+      const auto t0 = std::chrono::steady_clock::now();
+      try {
+        int total = 0;
+        try {
+          total = static_cast<int>(list_frames(v.frames).files.size());
+        } catch (const InputError&) {
+        }
+        ProgressBar bar(v.name, total, "frames");
+        ExtractedVideo r = extract_video(v, options, &bar);
+        bar.finish(fmt::format("{} tracks", r.tracks.size()));
+        {
+          std::lock_guard lock(store_mutex);
+          writer.add_video(r.info, r.tracks, replace);
+        }
+        o.status = VideoOutcome::Done;
+        o.tracks = static_cast<int>(r.tracks.size());
+        o.frames = total;
+        o.message = fmt::format("{} tracks, ego: {}{}, camera: {}", r.tracks.size(), r.ego_source,
+                                r.vo_held_frames ? fmt::format(" ({} frames held)", r.vo_held_frames) : "",
+                                r.camera_source);
+      } catch (const std::exception& e) {
+        o.status = VideoOutcome::Failed;
+        o.message = e.what();
+      }
+      o.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int j = 1; j < jobs; ++j) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+  cv::setNumThreads(cv_threads);
+  return outcomes;
+}
+
+}  // namespace fvl::perception

@@ -1,0 +1,98 @@
+#pragma once
+// The paper's input pipeline (Experiments, "Dataset"), per video: detections -> SORT tracks ->
+// dense flow of each pair of frames -> ROI pooling of O_t at each track box -> ego poses (visual
+// odometry, or the user's odometry) -> tracks in the track store (data/store.hpp). And the
+// runner over many videos: one progress bar per video, videos in parallel (--jobs), a failing
+// video reported and skipped while the others finish, videos already in the store skipped.
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "fvl/data/detections.hpp"
+#include "fvl/data/track.hpp"
+#include "fvl/geometry/roi_grid.hpp"
+#include "fvl/perception/flow.hpp"
+#include "fvl/perception/odometry.hpp"
+#include "fvl/perception/tracker.hpp"
+#include "fvl/perception/visual_odometry.hpp"
+
+namespace fvl {
+class ProgressBar;
+}
+
+namespace fvl::perception {
+
+/// Where a video's inputs are.
+struct VideoInput {
+  std::string name;                            ///< the video's name in the store
+  std::filesystem::path frames;                ///< folder of images, one per frame, in name order
+  std::filesystem::path detections;            ///< MOT or KITTI-detector text (data/detections.hpp)
+  std::optional<std::filesystem::path> odometry;  ///< pose file, CAN CSV or oxts (odometry.hpp)
+  std::optional<std::filesystem::path> camera;    ///< camera.json or KITTI calib
+  std::optional<std::filesystem::path> flow_dir;  ///< precomputed flow: <frame stem>.flo = pair (t, t+1)
+};
+
+enum class EgoSource {
+  Auto,      ///< the odometry file when there is one, else visual odometry
+  Odometry,  ///< the odometry file (an error when there is none)
+  Vo,        ///< visual odometry, even when odometry is given (its step lengths then set the scale)
+  None,      ///< no ego poses in the store
+};
+EgoSource parse_ego_source(const std::string& s, const std::string& where = "--ego");
+
+struct ExtractOptions {
+  SortOptions sort;
+  bool backfill = true;       ///< keep a track's tentative frames (tracker.hpp)
+  int min_track_frames = 2;   ///< shorter tracks are not stored
+  FlowOptions flow;
+  RoiGridSpec roi;            ///< context 1.2 by default (geometry/roi_grid.hpp explains why)
+  VoOptions vo;               ///< camera height and pitch come from the camera file when it has them
+  EgoSource ego = EgoSource::Auto;
+  std::string source = "extract";  ///< VideoInfo::source
+};
+
+/// A video's images: the files with an image extension, sorted by name; frame numbers from the
+/// digits at the end of each name (000001.png -> 1, KITTI's 000000.png -> 0), else 1, 2, ... .
+struct FrameList {
+  std::vector<std::filesystem::path> files;
+  std::vector<int> numbers;  ///< strictly increasing
+};
+FrameList list_frames(const std::filesystem::path& dir);
+
+/// What extracting one video gave.
+struct ExtractedVideo {
+  VideoInfo info;
+  std::vector<Track> tracks;
+  std::vector<Pose2> ego;            ///< per frame (empty with EgoSource::None)
+  std::string ego_source;            ///< "visual odometry", "odometry <file>", ...
+  std::string camera_source;
+  int vo_held_frames = 0;            ///< frames where VO held its motion
+  double flow_seconds = 0, total_seconds = 0;
+};
+
+/// Runs the pipeline on one video. Throws InputError naming the file at fault (an unreadable
+/// frame, a missing or malformed detections file, a frame of another size).
+ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& options, ProgressBar* progress = nullptr);
+
+/// The videos under `dir` laid out as the simulator writes them: <dir>/<video>/frames/,
+/// detections.txt (or det.txt, or det/det.txt), and when present odometry.txt, camera.json,
+/// motion/ is not used (it is the true flow). Sorted by name.
+std::vector<VideoInput> discover_videos(const std::filesystem::path& dir);
+
+struct VideoOutcome {
+  std::string name;
+  enum Status { Done, Skipped, Failed } status = Done;
+  std::string message;  ///< the error for Failed; a summary for Done
+  int tracks = 0, frames = 0;
+  double seconds = 0;
+};
+
+/// Extracts every video not yet in the store at `store_dir` (unless `replace`), `jobs` at a time,
+/// adding each to the store as soon as it is done (so an interrupted run keeps what it finished).
+/// A video that fails is reported in its outcome and the others go on.
+std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, const ExtractOptions& options,
+                                         const std::filesystem::path& store_dir, int jobs, bool replace = false);
+
+}  // namespace fvl::perception
