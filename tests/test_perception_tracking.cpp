@@ -5,9 +5,13 @@
 #include <numeric>
 #include <random>
 
+#include <nlohmann/json.hpp>
+
+#include "fvl/core/io.hpp"
 #include "fvl/perception/assignment.hpp"
 #include "fvl/perception/mot_metrics.hpp"
 #include "fvl/perception/tracker.hpp"
+#include "support/test_support.hpp"
 
 using namespace fvl;
 using namespace fvl::perception;
@@ -284,21 +288,118 @@ TEST(MotMetrics, KeepsAValidCorrespondenceOverABetterNewOne) {
   EXPECT_EQ(c.matches, 2);
 }
 
+TEST(MotMetrics, CorrespondencesCarryOnlyFromThePreviousFrame) {
+  // Frame 0: hypothesis 1 on the target; frame 1: nothing; frame 2: hypothesis 1 (IoU 0.53) and
+  // 2 (IoU 0.95). With no match in frame 1, nothing carries: the better hypothesis 2 wins, an
+  // identity switch (1 -> 2), and 1 is a false positive.
+  std::vector<MotFrame> fs(3);
+  for (auto& f : fs) f.truth = {obj(1, 50, 50, 20, 20)};
+  fs[0].hypotheses = {obj(1, 50, 50, 20, 20)};
+  fs[2].hypotheses = {obj(1, 56, 50, 20, 20), obj(2, 50.5, 50, 20, 20)};
+  const MotCounts c = evaluate_sequence(fs);
+  EXPECT_EQ(c.matches, 2);
+  EXPECT_EQ(c.misses, 1);
+  EXPECT_EQ(c.id_switches, 1);
+  EXPECT_EQ(c.false_positives, 1);
+  EXPECT_EQ(c.fragmentations, 1);  // two matched runs
+}
+
 TEST(MotMetrics, IgnoredObjectsAndRegions) {
   std::vector<MotFrame> fs(1);
   fs[0].truth = {obj(1, 10), obj(2, 100, 50, 20, 20, /*ignore=*/true)};
-  fs[0].hypotheses = {obj(5, 10), obj(6, 100), obj(7, 300), obj(8, 500, 50, 10, 10)};
-  fs[0].ignore_regions = {Box{510, 50, 20, 20}};  // holds half of hypothesis 8
+  // 5 on the target, 6 on the ignored object, 7 nowhere, 8 three quarters inside the region, 9
+  // exactly half inside (kept: more than half is needed).
+  fs[0].hypotheses = {obj(5, 10), obj(6, 100), obj(7, 300), obj(8, 500, 50, 10, 10), obj(9, 700, 50, 10, 10)};
+  fs[0].ignore_regions = {Box{507.5, 50, 20, 20}, Box{710, 50, 20, 20}};
+  EXPECT_DOUBLE_EQ(fraction_inside(fs[0].hypotheses[3].box, fs[0].ignore_regions[0]), 0.75);
   MotCounts c = evaluate_sequence(fs);
   EXPECT_EQ(c.truth, 1);
-  EXPECT_EQ(c.hypotheses, 2);  // 6 is on an ignored object, 8 in an ignored region
-  EXPECT_EQ(c.false_positives, 1);
+  EXPECT_EQ(c.hypotheses, 3);  // 5, 7, 9
+  EXPECT_EQ(c.false_positives, 2);
   EXPECT_EQ(c.misses, 0);
   // A missed ignored object is no miss.
   fs[0].hypotheses = {obj(5, 10)};
   c = evaluate_sequence(fs);
   EXPECT_EQ(c.misses, 0);
   EXPECT_DOUBLE_EQ(c.mota(), 1.0);
+}
+
+TEST(MotMetrics, IgnoredObjectsTakePartInTheFirstMatching) {
+  // Hypothesis 5 overlaps the target (IoU 0.6) and, better, an ignored object (IoU 1): the joint
+  // matching gives it to the ignored object, so it is dropped and the target is missed.
+  std::vector<MotFrame> fs(1);
+  fs[0].truth = {obj(1, 50, 50, 20, 20), obj(2, 55, 50, 20, 20, /*ignore=*/true)};
+  fs[0].hypotheses = {obj(5, 55, 50, 20, 20)};
+  const MotCounts c = evaluate_sequence(fs);
+  EXPECT_EQ(c.hypotheses, 0);
+  EXPECT_EQ(c.misses, 1);
+  EXPECT_EQ(c.false_positives, 0);
+}
+
+TEST(MotMetrics, MinHeightDropsOnlyUnmatchedHypotheses) {
+  std::vector<MotFrame> fs(1);
+  fs[0].truth = {obj(1, 50, 50, 20, 20)};
+  fs[0].hypotheses = {obj(5, 50, 50, 20, 20), obj(6, 300, 50, 20, 20), obj(7, 500, 50, 30, 30)};
+  MotOptions o;
+  o.min_height = 20;  // 5 and 6 are 20 px high; 5 is matched, so it counts
+  const MotCounts c = evaluate_sequence(fs, o);
+  EXPECT_EQ(c.matches, 1);
+  EXPECT_EQ(c.hypotheses, 2);  // 5 and 7
+  EXPECT_EQ(c.false_positives, 1);
+}
+
+TEST(MotMetrics, MostlyTrackedAndLostAreStrict) {
+  // Target 1 matched in 4 of 5 frames (80%: not mostly tracked), target 2 in 1 of 5 (20%: not
+  // mostly lost), target 3 in none.
+  std::vector<MotFrame> fs(5);
+  for (int f = 0; f < 5; ++f) {
+    fs[f].truth = {obj(1, 10), obj(2, 100), obj(3, 200)};
+    if (f < 4) fs[f].hypotheses.push_back(obj(1, 10));
+    if (f == 0) fs[f].hypotheses.push_back(obj(2, 100));
+  }
+  const MotCounts c = evaluate_sequence(fs);
+  EXPECT_EQ(c.targets, 3);
+  EXPECT_EQ(c.mostly_tracked, 0);
+  EXPECT_EQ(c.mostly_lost, 1);
+}
+
+TEST(MotMetrics, KittiProtocolOfTheLabels) {
+  using kitti::Label;
+  auto label = [](int frame, int id, const char* type, double trunc, int occl, Box b) {
+    Label l;
+    l.frame = frame;
+    l.track_id = id;
+    l.type = type;
+    l.truncated = trunc;
+    l.occluded = occl;
+    l.box = b;
+    return l;
+  };
+  const std::vector<Label> labels = {
+      label(0, 1, "Car", 0, 0, {50, 50, 40, 40}),      // target
+      label(0, 2, "Car", 1, 0, {150, 50, 40, 40}),     // truncated: ignored
+      label(0, 3, "Car", 0, 3, {250, 50, 40, 40}),     // occlusion unknown: ignored
+      label(0, 4, "Van", 0, 0, {350, 50, 40, 40}),     // distractor: ignored
+      label(0, 5, "Pedestrian", 0, 0, {450, 50, 20, 40}),  // other class: absent
+      label(0, -1, "DontCare", -1, -1, {600, 50, 100, 100}),
+      label(1, 1, "Car", 0, 2, {52, 50, 40, 40}),      // largely occluded is still a target
+  };
+  Trajectory t1{10, {0, 1}, {{50, 50, 40, 40}, {52, 50, 40, 40}}};
+  Trajectory t2{11, {0}, {{150, 50, 40, 40}}};   // on the truncated car: dropped
+  Trajectory t3{12, {0}, {{450, 50, 20, 40}}};   // on the pedestrian: a false positive
+  Trajectory t4{13, {0}, {{600, 50, 30, 30}}};   // in DontCare: dropped
+  Trajectory t5{14, {1}, {{800, 50, 20, 20}}};   // 20 px high, unmatched: dropped
+  const auto frames = kitti_mot_frames(labels, {t1, t2, t3, t4, t5}, 3);
+  ASSERT_EQ(frames.size(), 3u);
+  EXPECT_EQ(frames[0].truth.size(), 4u);
+  EXPECT_EQ(frames[0].ignore_regions.size(), 1u);
+  const KittiMotProtocol p;
+  const MotCounts c = evaluate_sequence(frames, p.options());
+  EXPECT_EQ(c.truth, 2);
+  EXPECT_EQ(c.matches, 2);
+  EXPECT_EQ(c.hypotheses, 3);
+  EXPECT_EQ(c.false_positives, 1);
+  EXPECT_DOUBLE_EQ(c.mota(), 0.5);
 }
 
 TEST(MotMetrics, SumsOverSequences) {
@@ -311,4 +412,41 @@ TEST(MotMetrics, SumsOverSequences) {
   EXPECT_EQ(c.truth, 2);
   EXPECT_DOUBLE_EQ(c.mota(), 0.5);
   EXPECT_DOUBLE_EQ(c.idf1(), 2.0 / 3.0);
+}
+
+// ---------------------------------------------------------------------------------------------
+// fvl track-eval
+
+TEST(TrackEval, CliOnAKittiSequence) {
+  const auto kitti = test::kitti_dir();
+  if (!std::filesystem::exists(kitti / "label_02/0001.txt") || !std::filesystem::exists(kitti / "pointrcnn_car/0001.txt"))
+    GTEST_SKIP() << "no KITTI data in " << kitti;
+  test::TempDir dir;
+  const auto r = test::run_cli("--quiet track-eval --kitti " + kitti.string() + " --sequences 0001 --json " +
+                               (dir / "e.json").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("KITTI Car protocol"), std::string::npos) << r.output;
+  const auto j = nlohmann::json::parse(read_file(dir / "e.json"));
+  const auto& all = j.at("all");
+  ASSERT_EQ(j.at("sequences").size(), 1u);
+  EXPECT_EQ(all.at("frames").get<long>(), j.at("per_sequence").at("0001").at("frames").get<long>());
+  const double truth = all.at("truth").get<double>();
+  ASSERT_GT(truth, 0);
+  EXPECT_NEAR(all.at("mota").get<double>(),
+              1 - (all.at("misses").get<double>() + all.at("false_positives").get<double>() +
+                   all.at("id_switches").get<double>()) / truth,
+              1e-12);
+  EXPECT_EQ(all.at("matches").get<long>() + all.at("misses").get<long>(), all.at("truth").get<long>());
+  EXPECT_GT(all.at("matches").get<long>(), 0);
+}
+
+TEST(TrackEval, CliErrorsNameTheFolder) {
+  test::TempDir dir;
+  auto r = test::run_cli("--quiet track-eval --kitti " + (dir / "nokitti").string());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.output.find("nokitti"), std::string::npos) << r.output;
+  test::write_text(dir / "k/label_02/0001.txt", "");
+  r = test::run_cli("--quiet track-eval --kitti " + (dir / "k").string() + " --sequences 0001 --json ''");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.output.find("pointrcnn_car/0001.txt"), std::string::npos) << r.output;
 }

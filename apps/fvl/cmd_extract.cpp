@@ -1,0 +1,94 @@
+// fvl extract: dashcam frames + detections -> training-ready tracks in a track store.
+#include <fmt/format.h>
+
+#include "command.hpp"
+#include "fvl/core/error.hpp"
+#include "fvl/perception/extract.hpp"
+
+namespace {
+
+struct Args {
+  std::string frames, detections, odometry, camera, flow_dir, videos, out, name;
+  int jobs = 1;
+  bool replace = false, no_backfill = false;
+  std::string flow = "dis", ego = "auto";
+  fvl::perception::ExtractOptions opt;
+};
+
+void run(Args& a) {
+  using namespace fvl::perception;
+  a.opt.flow.method = parse_flow_method(a.flow);
+  a.opt.ego = parse_ego_source(a.ego);
+  a.opt.backfill = !a.no_backfill;
+  std::vector<VideoInput> videos;
+  if (!a.videos.empty()) {
+    if (!a.frames.empty() || !a.detections.empty())
+      throw fvl::InputError("--videos", "give either --videos or --frames/--detections, not both");
+    videos = discover_videos(a.videos);
+  } else {
+    if (a.frames.empty() || a.detections.empty())
+      throw fvl::InputError("fvl extract", "needs --frames and --detections (one video) or --videos (many)");
+    VideoInput v;
+    v.frames = a.frames;
+    v.detections = a.detections;
+    // Default name: the frames folder's, or its parent's when it is called frames/ or img1/.
+    std::filesystem::path dir = std::filesystem::path(a.frames).lexically_normal();
+    if (dir.filename().empty()) dir = dir.parent_path();
+    v.name = a.name;
+    if (v.name.empty())
+      v.name = (dir.filename() == "frames" || dir.filename() == "img1") ? dir.parent_path().filename().string()
+                                                                        : dir.filename().string();
+    if (!a.odometry.empty()) v.odometry = a.odometry;
+    if (!a.camera.empty()) v.camera = a.camera;
+    if (!a.flow_dir.empty()) v.flow_dir = a.flow_dir;
+    videos.push_back(v);
+  }
+  const auto outcomes = run_extraction(videos, a.opt, a.out, a.jobs, a.replace);
+  int failed = 0, done = 0, skipped = 0;
+  for (const auto& o : outcomes) {
+    const char* s = o.status == VideoOutcome::Done ? "done" : o.status == VideoOutcome::Skipped ? "skipped" : "FAILED";
+    fmt::print("{:<24} {:<8} {:>7.1f}s  {}\n", o.name, s, o.seconds, o.message);
+    failed += o.status == VideoOutcome::Failed;
+    done += o.status == VideoOutcome::Done;
+    skipped += o.status == VideoOutcome::Skipped;
+  }
+  fmt::print("{} videos: {} extracted, {} already in {}, {} failed\n", outcomes.size(), done, skipped, a.out, failed);
+  if (failed) throw fvl::InputError("fvl extract", fmt::format("{} of {} videos failed (listed above)", failed, outcomes.size()));
+}
+
+fvl::cli::RegisterCommand reg(40, [](CLI::App& app) {
+  auto a = std::make_shared<Args>();
+  auto* c = app.add_subcommand(
+      "extract",
+      "Frames + detections -> SORT tracks, dense flow O_t, ego poses -> track store.\n"
+      "One video: --frames DIR --detections FILE; many: --videos DIR of <video>/{frames/, detections.txt,\n"
+      "[odometry.txt|can.csv], [camera.json], [flow/*.flo]} as the simulator writes them.");
+  c->add_option("--frames", a->frames, "Folder of the video's images, in name order");
+  c->add_option("--detections", a->detections, "Detections: MOT Challenge or KITTI-detector text");
+  c->add_option("--odometry", a->odometry, "Ego poses: pose file (3x4/4x4/TUM), CAN CSV (speed, yaw rate) or KITTI oxts");
+  c->add_option("--camera", a->camera, "camera.json or KITTI calib (default: 80 deg horizontal FOV, 1.5 m height)");
+  c->add_option("--flow-dir", a->flow_dir, "Precomputed flow, <frame stem>.flo for the pair (t, t+1) (FlowNet2, RAFT)");
+  c->add_option("--video-name", a->name, "Name of the video in the store (default: the frames folder's name)");
+  c->add_option("--videos", a->videos, "Folder of video folders (multi-video mode)");
+  c->add_option("--out", a->out, "Track store folder (created; videos already in it are skipped)")->required();
+  c->add_option("--jobs", a->jobs, "Videos processed in parallel")->check(CLI::PositiveNumber);
+  c->add_flag("--replace", a->replace, "Re-extract videos already in the store");
+  c->add_option("--flow", a->flow, "Dense flow: dis, farneback, tvl1")->capture_default_str();
+  c->add_option("--dis-preset", a->opt.flow.dis_preset, "DIS preset: ultrafast, fast, medium")->capture_default_str();
+  c->add_option("--flow-scale", a->opt.flow.scale, "Compute flow on images resized by this factor (speed)")->capture_default_str();
+  c->add_option("--roi-context", a->opt.roi.context,
+                "ROI expansion about the box, so O_t sees the vehicle against its background (1.2: the authors' code)")
+      ->capture_default_str();
+  c->add_option("--ego", a->ego, "Ego poses from: auto (odometry if given, else VO), odometry, vo, none")->capture_default_str();
+  c->add_option("--camera-height", a->opt.vo.camera_height_m, "Camera height above the road, m (VO scale), without --camera")
+      ->capture_default_str();
+  c->add_option("--iou-threshold", a->opt.sort.iou_threshold, "SORT: IoU a match needs")->capture_default_str();
+  c->add_option("--min-hits", a->opt.sort.min_hits, "SORT: matched frames before a track is reported")->capture_default_str();
+  c->add_option("--max-age", a->opt.sort.max_age, "SORT: frames a track survives without a match")->capture_default_str();
+  c->add_option("--min-score", a->opt.sort.min_score, "Ignore detections scoring below this");
+  c->add_flag("--no-backfill", a->no_backfill, "Store SORT's online output only (drop the tentative first frames)");
+  c->add_option("--min-track-frames", a->opt.min_track_frames, "Shorter tracks are not stored")->capture_default_str();
+  c->callback([a] { run(*a); });
+});
+
+}  // namespace

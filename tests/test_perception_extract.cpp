@@ -1,0 +1,180 @@
+// The extraction pipeline end to end on a small synthetic video: a textured car moving over a
+// textured, static background, seen by a static camera; its detections in MOT text.
+#include <gtest/gtest.h>
+
+#include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "fvl/core/error.hpp"
+#include "fvl/data/store.hpp"
+#include "fvl/perception/extract.hpp"
+#include "support/test_support.hpp"
+
+using namespace fvl;
+using namespace fvl::perception;
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int kW = 160, kH = 96, kFrames = 8;
+constexpr double kSpeed = 3.0;  // car, px per frame to the right
+
+cv::Mat noise(int w, int h, unsigned seed, double blur) {
+  cv::Mat m(h, w, CV_8U);
+  cv::RNG rng(seed);
+  rng.fill(m, cv::RNG::UNIFORM, 0, 256);
+  cv::GaussianBlur(m, m, {0, 0}, blur);
+  cv::normalize(m, m, 0, 255, cv::NORM_MINMAX);
+  return m;
+}
+
+Box car_box(int i) { return {40 + kSpeed * i, 50, 32, 20}; }  // i = 0-based frame index
+
+// Writes <dir>/frames/000001.png..., detections.txt (MOT, 1-based), camera.json.
+void write_video(const fs::path& dir) {
+  const cv::Mat bg = noise(kW, kH, 1, 1.5), car = noise(32, 20, 2, 1.0);
+  std::string mot;
+  for (int i = 0; i < kFrames; ++i) {
+    cv::Mat img = bg.clone();
+    const Box b = car_box(i);
+    // Whole-pixel placement: x1 = 24 + 3 i.
+    car.copyTo(img(cv::Rect(static_cast<int>(b.x1()), static_cast<int>(b.y1()), 32, 20)));
+    fs::create_directories(dir / "frames");
+    cv::imwrite((dir / "frames" / fmt::format("{:06d}.png", i + 1)).string(), img);
+    mot += fmt::format("{},-1,{},{},{},{},0.9,-1,-1\n", i + 1, b.x1(), b.y1(), b.w, b.h);
+  }
+  test::write_text(dir / "detections.txt", mot);
+  test::write_text(dir / "camera.json", R"({"fx": 100, "fy": 100, "cx": 80, "cy": 48, "fps": 10,
+                                            "camera_height_m": 1.5, "pitch_deg": 0})");
+}
+
+ExtractOptions quick_options() {
+  ExtractOptions o;
+  o.sort.min_hits = 1;
+  o.flow.dis_preset = "medium";
+  return o;
+}
+
+}  // namespace
+
+TEST(Extract, ListFramesNumbersAndGaps) {
+  test::TempDir dir;
+  for (int i : {0, 1, 2}) test::write_text(dir / fmt::format("img/{:06d}.png", i), "x");
+  test::write_text(dir / "img/notes.txt", "not an image");
+  const FrameList f = list_frames(dir / "img");
+  EXPECT_EQ(f.numbers, (std::vector<int>{0, 1, 2}));
+  test::write_text(dir / "gap/000001.png", "x");
+  test::write_text(dir / "gap/000003.png", "x");
+  EXPECT_THROW(list_frames(dir / "gap"), InputError);
+  EXPECT_THROW(list_frames(dir / "none"), InputError);
+}
+
+TEST(Extract, OneVideoTracksFlowAndEgo) {
+  test::TempDir dir;
+  write_video(dir / "v1");
+  VideoInput in{"v1", dir / "v1/frames", dir / "v1/detections.txt", std::nullopt, dir / "v1/camera.json", std::nullopt};
+  const ExtractedVideo r = extract_video(in, quick_options());
+  EXPECT_EQ(r.info.width, kW);
+  EXPECT_EQ(r.info.height, kH);
+  ASSERT_EQ(r.tracks.size(), 1u);
+  const Track& t = r.tracks[0];
+  ASSERT_EQ(t.size(), static_cast<std::size_t>(kFrames));
+  EXPECT_EQ(t.frames.front(), 1);
+  ASSERT_TRUE(t.has_flow());
+  ASSERT_TRUE(t.has_ego());
+  t.validate("extract");
+  // O_t: the centre cell sits on the car, moving +3 px; the corner cells of the 1.2x ROI see
+  // mostly background, static.
+  for (int k = 0; k + 1 < kFrames; ++k) {
+    const FlowFeature& o = t.flow[k];
+    EXPECT_NEAR(o[2 * 12], kSpeed, 0.6) << "centre cell u, frame " << k;
+    EXPECT_NEAR(o[2 * 12 + 1], 0.0, 0.6) << "centre cell v, frame " << k;
+  }
+  // The last frame reuses the last pair's flow, pooled at its own box.
+  EXPECT_NEAR(t.flow.back()[2 * 12], kSpeed, 1.0);
+  // A static camera: the ego poses stay at the origin.
+  for (const Pose2& p : t.ego) {
+    EXPECT_NEAR(p.x, 0, 0.05);
+    EXPECT_NEAR(p.yaw, 0, 0.01);
+  }
+}
+
+TEST(Extract, OdometryFileGivesTheEgoPoses) {
+  test::TempDir dir;
+  write_video(dir / "v");
+  std::string odo;
+  for (int i = 0; i < kFrames; ++i) odo += fmt::format("1 0 0 0 0 1 0 0 0 0 1 {}\n", 0.5 * i);
+  test::write_text(dir / "v/odometry.txt", odo);
+  VideoInput in{"v", dir / "v/frames", dir / "v/detections.txt", dir / "v/odometry.txt", std::nullopt, std::nullopt};
+  const ExtractedVideo r = extract_video(in, quick_options());
+  ASSERT_EQ(r.ego.size(), static_cast<std::size_t>(kFrames));
+  EXPECT_NEAR(r.ego.back().x, 0.5 * (kFrames - 1), 1e-9);
+  EXPECT_NE(r.ego_source.find("odometry"), std::string::npos);
+}
+
+TEST(Extract, ErrorsNameTheFile) {
+  test::TempDir dir;
+  write_video(dir / "v");
+  VideoInput in{"v", dir / "v/frames", dir / "v/missing.txt", std::nullopt, std::nullopt, std::nullopt};
+  try {
+    extract_video(in, quick_options());
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("missing.txt"), std::string::npos);
+  }
+  test::write_text(dir / "v/frames/000004.png", "not a png");
+  in.detections = dir / "v/detections.txt";
+  try {
+    extract_video(in, quick_options());
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("000004.png: cannot read"), std::string::npos);
+  }
+}
+
+TEST(Extract, ManyVideosFailureIsolationAndSkipDone) {
+  test::TempDir dir;
+  write_video(dir / "videos/a");
+  write_video(dir / "videos/b");
+  write_video(dir / "videos/c");
+  fs::remove(dir / "videos/b/detections.txt");  // b fails, a and c finish
+  const auto videos = discover_videos(dir / "videos");
+  ASSERT_EQ(videos.size(), 3u);
+  EXPECT_TRUE(videos[0].camera.has_value());
+  auto out = run_extraction(videos, quick_options(), dir / "store", /*jobs=*/2);
+  ASSERT_EQ(out.size(), 3u);
+  EXPECT_EQ(out[0].status, VideoOutcome::Done);
+  EXPECT_EQ(out[1].status, VideoOutcome::Failed);
+  EXPECT_NE(out[1].message.find("detections.txt"), std::string::npos);
+  EXPECT_EQ(out[2].status, VideoOutcome::Done);
+  const TrackSet s = read_track_store(dir / "store");
+  EXPECT_EQ(s.videos.size(), 2u);
+  EXPECT_EQ(s.tracks.size(), 2u);
+  // Re-running skips a and c and retries b (which now has its detections back).
+  fs::copy_file(dir / "videos/a/detections.txt", dir / "videos/b/detections.txt");
+  out = run_extraction(videos, quick_options(), dir / "store", 1);
+  EXPECT_EQ(out[0].status, VideoOutcome::Skipped);
+  EXPECT_EQ(out[1].status, VideoOutcome::Done);
+  EXPECT_EQ(out[2].status, VideoOutcome::Skipped);
+  EXPECT_EQ(read_track_store(dir / "store").videos.size(), 3u);
+}
+
+TEST(Extract, Cli) {
+  test::TempDir dir;
+  write_video(dir / "v");
+  auto r = test::run_cli(fmt::format("--quiet extract --frames {} --detections {} --camera {} --out {} --min-hits 1",
+                                     (dir / "v/frames").string(), (dir / "v/detections.txt").string(),
+                                     (dir / "v/camera.json").string(), (dir / "store").string()));
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("v "), std::string::npos) << r.output;  // named after frames/' parent
+  r = test::run_cli(fmt::format("--quiet extract --frames {} --detections {} --out {}", (dir / "v/frames").string(),
+                                (dir / "nope.txt").string(), (dir / "store2").string()));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("nope.txt"), std::string::npos) << r.output;
+  r = test::run_cli(fmt::format("--quiet extract --frames {} --detections {} --out {} --flow raft",
+                                (dir / "v/frames").string(), (dir / "v/detections.txt").string(),
+                                (dir / "store3").string()));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.output.find("unknown flow method"), std::string::npos) << r.output;
+}
