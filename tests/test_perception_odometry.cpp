@@ -200,3 +200,73 @@ TEST(Intrinsics, DefaultAndJson) {
   test::write_text(dir / "broken.json", "{\"fx\": ");
   EXPECT_NE(where_of([&] { read_camera(dir / "broken.json", 0, 0); }).find("not valid JSON"), std::string::npos);
 }
+
+namespace {
+
+// A KITTI oxts line: lat lon alt roll pitch yaw, then the 24 velocity, acceleration and accuracy
+// fields (zeros here; only the first six are read).
+std::string oxts_line(double lat, double lon, double yaw) {
+  std::ostringstream s;
+  s.precision(15);
+  s << lat << ' ' << lon << " 110 0 0 " << yaw;
+  for (int i = 0; i < 24; ++i) s << " 0";
+  return s.str() + "\n";
+}
+
+}  // namespace
+
+TEST(EgoPoses, FromKittiOxtsRebasedOnTheFirstFrame) {
+  // Heading north (oxts yaw pi/2, counter-clockwise from east), 10 m north while turning 0.1 rad
+  // left, then 5 m west (to the left of the first heading). In the first vehicle frame: (x, z) =
+  // (10, 0) then (10, -5), yaw 0.1 then 0.3.
+  const double R = 6378137.0, lat0 = 49.0, lon0 = 8.4;
+  const double dlat = 10 / R * 180 / std::numbers::pi;
+  const double dlon = -5 / (R * std::cos(lat0 * kDeg)) * 180 / std::numbers::pi;
+  const double north = std::numbers::pi / 2;
+  test::TempDir dir;
+  const std::string text = oxts_line(lat0, lon0, north) + oxts_line(lat0 + dlat, lon0, north + 0.1) +
+                           oxts_line(lat0 + dlat, lon0 + dlon, north + 0.3);
+  test::write_text(dir / "oxts/0003.txt", text);
+  const auto p = read_ego_poses(dir / "oxts/0003.txt", 3, 10);
+  ASSERT_EQ(p.size(), 3u);
+  EXPECT_NEAR(p[0].x, 0, 1e-9);
+  EXPECT_NEAR(p[0].yaw, 0, 1e-12);
+  EXPECT_NEAR(p[1].x, 10, 1e-3);
+  EXPECT_NEAR(p[1].z, 0, 1e-3);
+  EXPECT_NEAR(p[1].yaw, 0.1, 1e-12);
+  EXPECT_NEAR(p[2].x, 10, 1e-3);
+  EXPECT_NEAR(p[2].z, -5, 1e-3);
+  EXPECT_NEAR(p[2].yaw, 0.3, 1e-12);
+
+  // The raw-data layout: a folder of one record per file, and a yaw crossing +-pi stays continuous.
+  test::write_text(dir / "drive/oxts/data/0000000000.txt", oxts_line(lat0, lon0, 3.1));
+  test::write_text(dir / "drive/oxts/data/0000000001.txt", oxts_line(lat0, lon0, -3.1));
+  const auto q = read_ego_poses(dir / "drive/oxts", 2, 10);
+  EXPECT_NEAR(q[1].yaw, 2 * std::numbers::pi - 6.2, 1e-12);
+
+  EXPECT_NE(where_of([&] { read_ego_poses(dir / "oxts/0003.txt", 4, 10); }).find("has 3 poses for 4 frames"),
+            std::string::npos);
+}
+
+TEST(Intrinsics, KittiCalib) {
+  test::TempDir dir;
+  test::write_text(dir / "calib.txt",
+                   "P0: 1 0 0 0 0 1 0 0 0 0 1 0\n"
+                   "P2: 721.5377 0 609.5593 44.85728 0 721.5377 172.854 0.2163791 0 0 1 0.002745884\n"
+                   "R_rect 1 0 0 0 1 0 0 0 1\n");
+  const CameraInfo c = read_camera(dir / "calib.txt", 1242, 375);
+  EXPECT_DOUBLE_EQ(c.camera.fx, 721.5377);
+  EXPECT_DOUBLE_EQ(c.camera.cx, 609.5593);
+  EXPECT_DOUBLE_EQ(c.camera.cy, 172.854);
+  EXPECT_EQ(c.camera.width, 1242);
+  EXPECT_EQ(c.height_m, kKittiCameraHeightM);
+  EXPECT_NE(c.source.find("calib.txt"), std::string::npos);
+  test::write_text(dir / "nop2.txt", "P0: 1 0 0 0 0 1 0 0 0 0 1 0\n");
+  EXPECT_NE(where_of([&] { read_camera(dir / "nop2.txt", 1242, 375); }).find("nop2.txt"), std::string::npos);
+
+  const auto shared = test::kitti_dir() / "calib/0001.txt";
+  if (std::filesystem::exists(shared)) {
+    const CameraInfo k = read_camera(shared, 1242, 375);
+    EXPECT_NEAR(k.camera.horizontal_fov_deg(), 81.5, 1.0);  // KITTI's colour cameras
+  }
+}

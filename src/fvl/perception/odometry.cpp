@@ -13,6 +13,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/data/kitti.hpp"
 
 namespace fvl::perception {
 
@@ -64,13 +65,28 @@ bool looks_like_oxts(const std::filesystem::path& path) {
   return false;
 }
 
-// KITTI_PENDING: fvl::kitti::read_oxts / oxts_to_poses / read_calib (data/kitti.hpp) are the
-// lead's; these two call them once they are on main.
+// KITTI oxts through fvl::kitti, re-based on the first record so that every odometry source
+// starts at (0, 0, 0) (the poses stay in one fixed frame per video, as Track::ego wants).
 std::vector<Pose2> read_oxts_poses(const std::filesystem::path& path) {
-  throw InputError(path.string(), "KITTI oxts reading needs fvl::kitti::read_oxts, not on this branch yet");
+  const std::vector<Pose2> world = kitti::oxts_to_poses(kitti::read_oxts(path));
+  std::vector<Pose2> out;
+  out.reserve(world.size());
+  for (const Pose2& p : world) out.push_back(relative_motion(world.front(), p));
+  // Unwrap, so a full turn stays continuous (oxts yaw is wrapped to (-pi, pi]).
+  for (std::size_t i = 1; i < out.size(); ++i) out[i].yaw = out[i - 1].yaw + wrap_angle(out[i].yaw - out[i - 1].yaw);
+  return out;
 }
-CameraInfo read_kitti_camera(const std::filesystem::path& path, int, int) {
-  throw InputError(path.string(), "KITTI calib reading needs fvl::kitti::read_calib, not on this branch yet");
+
+// A KITTI calib file: P2, the rectified left colour camera. The file does not give the mount;
+// KITTI's cameras sit 1.65 m above the road, level (the rig of Geiger et al., IJRR 2013).
+CameraInfo read_kitti_camera(const std::filesystem::path& path, int width, int height) {
+  CameraInfo c;
+  c.camera = kitti::read_calib(path).camera(width, height);
+  c.fps = 10;
+  c.height_m = kKittiCameraHeightM;
+  c.pitch_deg = 0;
+  c.source = path.string() + " (KITTI P2; camera 1.65 m above the road)";
+  return c;
 }
 
 bool is_rotation(const Eigen::Matrix3d& R) {

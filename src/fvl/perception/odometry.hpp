@@ -76,6 +76,8 @@ inline constexpr double kDefaultHorizontalFovDeg = 80.0;
 /// Camera height above the road assumed without calibration: 1.5 m, a windscreen-mounted camera
 /// on a passenger car (KITTI's is 1.65 m).
 inline constexpr double kDefaultCameraHeightM = 1.5;
+/// KITTI's camera height above the road (its calib files do not carry it).
+inline constexpr double kKittiCameraHeightM = 1.65;
 
 struct CameraInfo {
   PinholeCamera camera;
