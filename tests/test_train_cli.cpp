@@ -57,6 +57,15 @@ TEST(TrainCli, TrainsResumesAndLoads) {
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("already holds a training run (epoch 3 of 3)"), std::string::npos) << r.output;
 
+  // Without validation windows the last epoch is the best; said so, not "validation RMSE nan".
+  r = run_cli("train --data " + q(dir / "store") + " --model x --hidden 8 --epochs 1 --val-fraction 0 --out " +
+              q(dir / "runs" / "noval") + common);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("no validation windows (--val-fraction 0): best.pt is the last epoch, 1"), std::string::npos)
+      << r.output;
+  EXPECT_EQ(r.output.find("nan"), std::string::npos) << r.output;
+  EXPECT_EQ(read_checkpoint_header(dir / "runs" / "noval" / "best.pt").at("epoch"), 1);
+
   // The run folder as a Predictor, and the same from the best file.
   std::unique_ptr<Predictor> p = load_predictor(run);
   EXPECT_EQ(p->name(), "RNN-ED-X");

@@ -1,5 +1,6 @@
 // fvl train: trains a learned model (RNN-ED-X/XE/XO/XOE, Conv1D) on a track store or a KITTI
 // folder, writing a run folder that `fvl eval --checkpoints` reads and `--resume` continues.
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -117,7 +118,10 @@ void run(const TrainArgs& a, const CLI::App& cmd) {
   control.overwrite = a.overwrite;
   const RunResult r = train_run(out, config, data, control);
   if (r.resumed_from > 0) std::printf("resumed after epoch %d\n", r.resumed_from);
-  if (r.best_epoch > 0) {
+  if (r.best_epoch > 0 && !std::isfinite(r.best.val_rmse)) {
+    std::printf("no validation windows (--val-fraction 0): best.pt is the last epoch, %d (train RMSE %.5f)\n",
+                r.best_epoch, r.best.train_rmse);
+  } else if (r.best_epoch > 0) {
     const EpochStats& b = r.best;
     std::printf("best epoch %d of %d: validation RMSE %.5f, ADE %.2f px, FDE %.2f px (train RMSE %.5f)\n",
                 r.best_epoch, r.epochs, b.val_rmse, b.val_ade_px, b.val_fde_px, b.train_rmse);
