@@ -166,7 +166,7 @@ TEST(Gemm, MatchesMatmulForOddShapesLayoutsAndModes) {
   for (bool avx : {true, false}) {
     kernels::set_avx512(avx);
     for (auto [M, N, K] : {std::tuple<int64_t, int64_t, int64_t>{1, 1, 1}, {3, 5, 7}, {8, 32, 16}, {13, 33, 9},
-                           {9, 70, 64}, {64, 96, 40}})
+                           {9, 70, 64}, {10, 40, 33}, {64, 96, 40}})
       for (bool at : {false, true})
         for (bool bt : {false, true})
           for (bool st : {false, true})

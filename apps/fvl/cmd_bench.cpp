@@ -93,7 +93,9 @@ Measured measure(const BenchOptions& o, bool fused, bool do_train, bool do_predi
     for (int r = 0; r < o.rounds; ++r) {
       best = std::min(best, seconds([&] {
         auto loss = torch::sqrt((model->forward(b) - target).pow(2).mean());
-        opt.zero_grad();
+        // Gradients reset rather than zeroed: backward then hands its buffers over instead of
+        // adding them into zeros (what Python's zero_grad(set_to_none=True) does).
+        for (auto& p : model->parameters()) p.mutable_grad() = torch::Tensor();
         loss.backward();
         opt.step();
       }, o.repeats));
@@ -208,6 +210,7 @@ std::string cell(const json& j, const std::string& key, const char* format = "{:
 }
 
 void run_bench(const BenchOptions& o, bool train, bool predict) {
+  kernels::keep_freed_memory();
   const int threads = compute_threads();
   const auto config = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
   if (o.batch < 1) throw InputError("--batch", "must be positive");

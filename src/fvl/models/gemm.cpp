@@ -1,12 +1,16 @@
 #include "fvl/models/gemm.hpp"
 
 #include <immintrin.h>
+#include <malloc.h>
 #include <omp.h>
 
 #include <algorithm>
 #include <atomic>
+#include <mutex>
+#include <vector>
 #include <cstdlib>
 #include <cstring>
+#include <limits>
 
 #include <ATen/Parallel.h>
 
@@ -33,6 +37,55 @@ std::atomic<bool>& avx512_flag() {
 bool avx512() { return avx512_flag().load(std::memory_order_relaxed); }
 
 void set_avx512(bool enabled) { avx512_flag() = enabled && avx512_supported(); }
+
+namespace {
+struct Pool {
+  std::mutex mutex;
+  std::vector<torch::Tensor> blocks;  // 1-D, one dtype each
+};
+Pool& pool() {
+  static Pool p;
+  return p;
+}
+}  // namespace
+
+torch::Tensor scratch(c10::IntArrayRef shape, c10::ScalarType dtype) {
+  int64_t n = 1;
+  for (auto d : shape) n *= d;
+  auto& p = pool();
+  torch::Tensor block;
+  {
+    std::lock_guard<std::mutex> lock(p.mutex);
+    int64_t best = -1;
+    for (size_t i = 0; i < p.blocks.size(); ++i) {
+      const auto& b = p.blocks[i];
+      // Free when the pool's own handle is the storage's only user; the smallest that fits.
+      if (b.scalar_type() == dtype && b.numel() >= n && b.storage().use_count() == 1 &&
+          (best < 0 || b.numel() < p.blocks[best].numel()))
+        best = int64_t(i);
+    }
+    if (best >= 0) {
+      block = p.blocks[best];
+    } else {
+      c10::InferenceMode normal(false);  // blocks may be saved for backward later
+      block = torch::empty({std::max<int64_t>(n, 1)}, torch::TensorOptions().dtype(dtype));
+      p.blocks.push_back(block);
+    }
+  }
+  return block.slice(0, 0, n).view(shape);
+}
+
+void release_scratch() {
+  auto& p = pool();
+  std::lock_guard<std::mutex> lock(p.mutex);
+  std::erase_if(p.blocks, [](const torch::Tensor& b) { return b.storage().use_count() == 1; });
+}
+
+void keep_freed_memory() {
+  ::mallopt(M_MMAP_THRESHOLD, 32 << 20);  // glibc's upper limit for the threshold
+  ::mallopt(M_TRIM_THRESHOLD, std::numeric_limits<int>::max());
+  ::mallopt(M_TOP_PAD, 64 << 20);
+}
 
 int kernel_threads() { return omp_in_parallel() ? 1 : std::max(1, at::get_num_threads()); }
 
@@ -66,7 +119,40 @@ __attribute__((target("avx512f"))) void micro(int64_t K, const float* a, int64_t
 #pragma GCC unroll 8
     for (int r = 0; r < R; ++r) c0[r] = _mm512_setzero_ps(), c1[r] = _mm512_setzero_ps();
   }
-  if constexpr (!AT) {
+  if constexpr (!AT && R <= 2) {
+    // Few rows (a batch of 1 or 2 tracks): the accumulators' FMA latency, not the loads, would
+    // bound the loop, so odd and even k accumulate separately.
+    const float* ar[R];
+#pragma GCC unroll 8
+    for (int r = 0; r < R; ++r) ar[r] = a + r * ars;
+    __m512 d0[R], d1[R];
+#pragma GCC unroll 8
+    for (int r = 0; r < R; ++r) d0[r] = _mm512_setzero_ps(), d1[r] = _mm512_setzero_ps();
+    int64_t k = 0;
+    for (; k + 1 < K; k += 2) {
+      const __m512 b0 = _mm512_load_ps(bp + k * kPanel), b1 = _mm512_load_ps(bp + k * kPanel + 16);
+      const __m512 e0 = _mm512_load_ps(bp + (k + 1) * kPanel), e1 = _mm512_load_ps(bp + (k + 1) * kPanel + 16);
+#pragma GCC unroll 8
+      for (int r = 0; r < R; ++r) {
+        const __m512 av = _mm512_set1_ps(ar[r][k]), aw = _mm512_set1_ps(ar[r][k + 1]);
+        c0[r] = _mm512_fmadd_ps(av, b0, c0[r]);
+        c1[r] = _mm512_fmadd_ps(av, b1, c1[r]);
+        d0[r] = _mm512_fmadd_ps(aw, e0, d0[r]);
+        d1[r] = _mm512_fmadd_ps(aw, e1, d1[r]);
+      }
+    }
+    for (; k < K; ++k) {
+      const __m512 b0 = _mm512_load_ps(bp + k * kPanel), b1 = _mm512_load_ps(bp + k * kPanel + 16);
+#pragma GCC unroll 8
+      for (int r = 0; r < R; ++r) {
+        const __m512 av = _mm512_set1_ps(ar[r][k]);
+        c0[r] = _mm512_fmadd_ps(av, b0, c0[r]);
+        c1[r] = _mm512_fmadd_ps(av, b1, c1[r]);
+      }
+    }
+#pragma GCC unroll 8
+    for (int r = 0; r < R; ++r) c0[r] = _mm512_add_ps(c0[r], d0[r]), c1[r] = _mm512_add_ps(c1[r], d1[r]);
+  } else if constexpr (!AT) {
     const float* ar[R];
 #pragma GCC unroll 8
     for (int r = 0; r < R; ++r) ar[r] = a + r * ars;
@@ -118,15 +204,35 @@ void gemm_avx512(int64_t M, const float* a, int64_t ars, int64_t acs, const Pack
                  float* c, int64_t ldc, int mode, const float* bias, int64_t n0, int64_t n1) {
   const int64_t K = b.K();
   const float* panels = b.panels();
+  // A read transposed (the weight-gradient products dG^T X) strides by a whole row of dG per k:
+  // copy each block of rows to groups of 8 rows, [group][k][8], read once per block.
+  thread_local std::vector<float> a_packed;
   for (int64_t mb = 0; mb < M; mb += kMBlock) {
     const int64_t me = std::min(M, mb + kMBlock);
+    const float* ablock = a + mb * ars;
+    int64_t brs = ars, bcs = acs, group_stride = kRows * ars;
+    if constexpr (AT) {
+      const int64_t rows = me - mb, groups = (rows + kRows - 1) / kRows;
+      a_packed.resize(size_t(groups * K * kRows));
+      float* dst = a_packed.data();
+      const int64_t full = rows / kRows, rest = rows % kRows;
+      for (int64_t k = 0; k < K; ++k) {
+        const float* src = a + k * acs + mb;
+        for (int64_t g = 0; g < full; ++g) std::memcpy(dst + g * K * kRows + k * kRows, src + g * kRows, sizeof(float) * kRows);
+        if (rest) std::memcpy(dst + full * K * kRows + k * kRows, src + full * kRows, sizeof(float) * rest);
+      }
+      ablock = dst;
+      brs = 1;
+      bcs = kRows;
+      group_stride = K * kRows;
+    }
     for (int64_t p = n0 / kPanel; p * kPanel < n1; ++p) {
       const int nv = int(std::min(kPanel, n1 - p * kPanel));
       const float* bp = panels + p * K * kPanel;
       const float* bias_p = bias ? bias + p * kPanel : nullptr;
       for (int64_t m = mb; m < me; m += kRows) {
-        const float* am = a + m * ars;
-        micro_any<AT>(std::min(kRows, me - m), K, am, ars, acs, bp, c + m * ldc + p * kPanel, ldc, nv,
+        const float* am = ablock + (m - mb) / kRows * group_stride;
+        micro_any<AT>(std::min(kRows, me - m), K, am, brs, bcs, bp, c + m * ldc + p * kPanel, ldc, nv,
                       mode, bias_p);
       }
     }
@@ -158,7 +264,7 @@ void gemm_blas(int64_t M, const T* a, int64_t ars, int64_t acs, const PackedB<T>
 template <class T>
 void pack_impl(torch::Tensor& buffer, const Rows<T>& rows, int64_t K, int64_t N, bool transposed,
                int threads) {
-  buffer = torch::empty({panel_count(N) * K * kPanel}, c10::CppTypeToScalarType<T>::value);
+  buffer = scratch({panel_count(N) * K * kPanel}, c10::CppTypeToScalarType<T>::value);
   T* out = buffer.data_ptr<T>();
   const int64_t panels = panel_count(N);
 #pragma omp parallel for num_threads(std::max(1, threads)) schedule(static) if (threads > 1)
@@ -198,7 +304,7 @@ void PackedB<T>::pack_rows(const Rows<T>& rows, int64_t K, int64_t N, int thread
     blas_ld_ = rows.ld;
     return;
   }
-  buffer_ = torch::empty({K, N}, c10::CppTypeToScalarType<T>::value);
+  buffer_ = scratch({K, N}, c10::CppTypeToScalarType<T>::value);
   T* out = buffer_.data_ptr<T>();
   for (int64_t k = 0; k < K; ++k) std::memcpy(out + k * N, rows.row(k), sizeof(T) * N);
   blas_ = out;
@@ -217,7 +323,7 @@ void PackedB<T>::pack_transposed(const Rows<T>& rows, int64_t K, int64_t N, int 
     blas_ld_ = rows.ld;
     return;
   }
-  buffer_ = torch::empty({N, K}, c10::CppTypeToScalarType<T>::value);
+  buffer_ = scratch({N, K}, c10::CppTypeToScalarType<T>::value);
   T* out = buffer_.data_ptr<T>();
   for (int64_t n = 0; n < N; ++n) std::memcpy(out + n * K, rows.row(n), sizeof(T) * K);
   blas_ = out;

@@ -84,6 +84,21 @@ template <class T>
 void gemm(int64_t M, const T* a, int64_t ars, int64_t acs, const PackedB<T>& b, T* c, int64_t ldc,
           bool accumulate, const T* bias = nullptr, int64_t n0 = 0, int64_t n1 = -1);
 
+/// Memory for the kernels' buffers, reused across calls: a block is free again once no tensor
+/// refers to it. Fresh pages cost a page fault each (expensive under a hypervisor: a quarter of
+/// a training step before this pool), so buffers come from here rather than torch::empty.
+/// The tensors are ordinary (not inference) tensors, contiguous, uninitialised. Thread-safe.
+torch::Tensor scratch(c10::IntArrayRef shape, c10::ScalarType dtype);
+/// Frees the pool's blocks that no tensor uses.
+void release_scratch();
+
+/// Keeps freed memory in the process for reuse instead of returning it to the OS at each free
+/// (glibc mallopt: no mmap below 32 MB, no trimming). Tensors of a training step (gradients,
+/// optimizer temporaries) are then recycled instead of page-faulted in again: training at the
+/// paper's shapes went from 77 to 155 samples/s on one thread with it (`fvl bench train`).
+/// Process-wide; commands that train or benchmark call it once.
+void keep_freed_memory();
+
 /// The threads the kernels use: torch's intra-op count (fvl::configure_threads), 1 when called
 /// inside a parallel region.
 int kernel_threads();

@@ -189,6 +189,11 @@ void add_colsum_jobs(Jobs& jobs, int parts, const T* x, int64_t rows, int64_t co
     });
 }
 
+// Kernel buffers come from the reusable pool (gemm.hpp).
+Tensor buf(c10::IntArrayRef shape, const torch::TensorOptions& opt) {
+  return kernels::scratch(shape, opt.dtype().toScalarType());
+}
+
 // ---- Packing ----------------------------------------------------------------------------------
 template <class T>
 Rows<T> stacked(const Tensor& a, const Tensor& b) {
@@ -255,11 +260,11 @@ std::vector<EncoderState<T>> encoders_forward(const std::vector<Tensor>& u, cons
     e.wih_t = pack_weight<T>(cells[s].w_ih, {}, true, cache, threads);
     e.whh_t = pack_weight<T>(cells[s].w_hh, {}, true, cache, threads);
     const auto opt = e.u.options();
-    e.gi = torch::empty({e.B, e.Tn, 3 * e.H}, opt);
-    e.gh = torch::empty({e.B, 3 * e.H}, opt);
-    e.hs = torch::empty({e.Tn + 1, e.B, e.H}, opt);
+    e.gi = buf({e.B, e.Tn, 3 * e.H}, opt);
+    e.gh = buf({e.B, 3 * e.H}, opt);
+    e.hs = buf({e.Tn + 1, e.B, e.H}, opt);
     e.hs[0].copy_(h0[s]);
-    if (save) e.gates = torch::empty({e.Tn, e.B, 4 * e.H}, opt);
+    if (save) e.gates = buf({e.Tn, e.B, 4 * e.H}, opt);
   }
   run_tasks(row_tasks(S, st[0].B, threads), threads, [&](const Task& task) {
     const auto& e = st[task.stream];
@@ -292,9 +297,9 @@ std::vector<Tensor> encoders_backward(const std::vector<EncoderState<T>>& st, co
   for (int s = 0; s < S; ++s) {
     const auto& e = st[s];
     const auto opt = e.u.options();
-    dgi[s] = torch::empty({e.B, e.Tn, 3 * e.H}, opt);
-    dgh[s] = torch::empty({e.Tn, e.B, 3 * e.H}, opt);
-    carry[s] = grad_hT[s].defined() ? grad_hT[s].contiguous().clone() : torch::zeros({e.B, e.H}, opt);
+    dgi[s] = buf({e.B, e.Tn, 3 * e.H}, opt);
+    dgh[s] = buf({e.Tn, e.B, 3 * e.H}, opt);
+    carry[s] = grad_hT[s].defined() ? grad_hT[s].contiguous().clone() : buf({e.B, e.H}, opt).zero_();
     whh[s] = pack_weight<T>(cells[s].w_hh, {}, false, nullptr, threads);
   }
   run_tasks(row_tasks(S, st[0].B, threads), threads, [&](const Task& task) {
@@ -323,8 +328,8 @@ std::vector<Tensor> encoders_backward(const std::vector<EncoderState<T>>& st, co
     auto wih = pack_weight<T>(cells[s].w_ih, {}, false, nullptr, threads);
     auto u_b = pack_activation<T>(e.u.template data_ptr<T>(), B * Tn, I, threads);
     auto hs_b = pack_activation<T>(e.hs.template data_ptr<T>(), Tn * B, H, threads);
-    Tensor du = torch::empty({B, Tn, I}, opt), dwih = torch::empty({G, I}, opt), dbih = torch::empty({G}, opt),
-           dwhh = torch::empty({G, H}, opt), dbhh = torch::empty({G}, opt);
+    Tensor du = buf({B, Tn, I}, opt), dwih = buf({G, I}, opt), dbih = buf({G}, opt),
+           dwhh = buf({G, H}, opt), dbhh = buf({G}, opt);
     const T* dgi_p = dgi[s].template data_ptr<T>();
     const T* dgh_p = dgh[s].template data_ptr<T>();
     add_gemm_jobs<T>(jobs, threads, B * Tn, dgi_p, G, 1, wih, du.template data_ptr<T>(), I);   // dG W_ih
@@ -420,13 +425,13 @@ DecoderState<T> decoder_forward(const Tensor& H0, const Tensor& ue, const Tensor
   d.wih_t = pack_weight<T>(cell.w_ih, {}, true, cache, threads);
   const auto opt = H0.options();
   const int64_t B = d.B, H = d.H, D = d.D;
-  d.hs = torch::empty({D + 1, B, H}, opt);
+  d.hs = buf({D + 1, B, H}, opt);
   d.hs[0].copy_(H0);
-  d.fs = torch::empty({D, B, H}, opt);
-  if (d.has_e) d.ys = torch::empty({D, B, H}, opt);
-  if (save) d.gates = torch::empty({D, B, 4 * H}, opt);
-  d.out = torch::empty({B, D, H}, opt);
-  Tensor a_buf = torch::empty({B, 4 * H}, opt), gi_buf = torch::empty({B, 3 * H}, opt);
+  d.fs = buf({D, B, H}, opt);
+  if (d.has_e) d.ys = buf({D, B, H}, opt);
+  if (save) d.gates = buf({D, B, 4 * H}, opt);
+  d.out = buf({B, D, H}, opt);
+  Tensor a_buf = buf({B, 4 * H}, opt), gi_buf = buf({B, 3 * H}, opt);
 
   run_tasks(row_tasks(1, B, threads), threads, [&](const Task& task) {
     const int64_t b0 = task.b0, rows = task.b1 - task.b0;
@@ -478,10 +483,10 @@ std::vector<Tensor> decoder_backward(const DecoderState<T>& d, const Tensor& w_y
   const int threads = kernels::kernel_threads();
   const int64_t B = d.B, H = d.H, D = d.D, G = 3 * H;
   const auto opt = d.hs.options();
-  Tensor gout = grad_out.defined() ? grad_out.contiguous() : torch::zeros({B, D, H}, opt);
-  Tensor dG = torch::empty({D, B, G}, opt), dA = torch::empty({D, B, 4 * H}, opt);
-  Tensor carry = torch::zeros({B, H}, opt), df_buf = torch::empty({B, H}, opt);
-  Tensor due = d.has_e ? torch::empty({B, D, H}, opt) : Tensor();
+  Tensor gout = grad_out.defined() ? grad_out.contiguous() : buf({B, D, H}, opt).zero_();
+  Tensor dG = buf({D, B, G}, opt), dA = buf({D, B, 4 * H}, opt);
+  Tensor carry = buf({B, H}, opt).zero_(), df_buf = buf({B, H}, opt);
+  Tensor due = d.has_e ? buf({B, D, H}, opt) : Tensor();
   auto wih = pack_weight<T>(cell.w_ih, {}, false, nullptr, threads);
   auto wc = pack_weight<T>(w_y, cell.w_hh, false, nullptr, threads);
 
@@ -529,8 +534,8 @@ std::vector<Tensor> decoder_backward(const DecoderState<T>& d, const Tensor& w_y
     }
   });
 
-  Tensor dwc = torch::empty({4 * H, H}, opt), dbc = torch::empty({4 * H}, opt);
-  Tensor dwih = torch::empty({G, H}, opt), dbih = torch::empty({G}, opt);
+  Tensor dwc = buf({4 * H, H}, opt), dbc = buf({4 * H}, opt);
+  Tensor dwih = buf({G, H}, opt), dbih = buf({G}, opt);
   auto hs_b = pack_activation<T>(d.hs.template data_ptr<T>(), D * B, H, threads);
   auto fs_b = pack_activation<T>(d.fs.template data_ptr<T>(), D * B, H, threads);
   Jobs jobs;
@@ -676,7 +681,7 @@ Tensor decoder(const Tensor& H, const Tensor& ue, const Tensor& w_y, const Tenso
   if (has_e)
     TORCH_CHECK(ue.dim() == 3 && ue.size(0) == B && ue.size(1) == steps && ue.size(2) == h,
                 "gru::decoder: ue must be [B, steps, hidden]");
-  Tensor e = has_e ? ue : torch::empty({0}, H.options());
+  Tensor e = has_e ? ue : torch::empty({0}, H.options());  // TensorList-free "absent"
   if (H.scalar_type() == torch::kDouble) cache = nullptr;
   if (needs_autograd({&H, &ue, &w_y, &b_y, &cell.w_ih, &cell.b_ih, &cell.w_hh, &cell.b_hh})) {
     if (H.scalar_type() == torch::kFloat)
