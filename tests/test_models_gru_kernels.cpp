@@ -301,3 +301,27 @@ TEST(RnnEdFused, OnlineStepsEqualTheBatchForward) {
   EXPECT_LT((m->fuse(hx, ho) - H).abs().max().item<double>(), 1e-6);
   EXPECT_LT((m->decode(m->fuse(hx, ho), e) - m->decode(H, e)).abs().max().item<double>(), 1e-6);
 }
+
+TEST(Scratch, BlocksAreReusedOnlyOnceFree) {
+  kernels::release_scratch();  // free blocks of earlier tests would be candidates too
+  Tensor a = kernels::scratch({1000}, torch::kFloat);
+  const void* pa = a.data_ptr();
+  Tensor b = kernels::scratch({1000}, torch::kFloat);
+  EXPECT_NE(b.data_ptr(), pa);  // a is in use
+  Tensor view = a.slice(0, 10, 20);
+  a = Tensor();
+  Tensor c = kernels::scratch({500}, torch::kFloat);
+  EXPECT_NE(c.data_ptr(), pa);  // a view still refers to the block
+  view = Tensor();
+  Tensor d = kernels::scratch({20, 25}, torch::kFloat);
+  EXPECT_EQ(d.data_ptr(), pa);  // free again: reused, with the asked shape
+  EXPECT_EQ(d.sizes(), (std::vector<int64_t>{20, 25}));
+  EXPECT_TRUE(d.is_contiguous());
+  Tensor e = kernels::scratch({10}, torch::kDouble);
+  EXPECT_EQ(e.scalar_type(), torch::kDouble);
+  {
+    torch::InferenceMode guard;
+    Tensor f = kernels::scratch({10}, torch::kFloat);
+    EXPECT_FALSE(f.is_inference());  // may be saved for backward later
+  }
+}

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <optional>
+#include <thread>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -204,6 +205,14 @@ std::optional<json> run_reference(const BenchOptions& o, int threads, std::strin
   return best;
 }
 
+// The 1-minute load average, or -1: a shared machine makes every figure here pessimistic.
+double load_average() {
+  std::ifstream in("/proc/loadavg");
+  double l = -1;
+  in >> l;
+  return in ? l : -1;
+}
+
 std::string cell(const json& j, const std::string& key, const char* format = "{:.1f}") {
   if (!j.is_object() || !j.contains(key)) return "-";
   return fmt::format(fmt::runtime(format), j[key].get<double>());
@@ -218,6 +227,10 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
   std::printf("fvl bench: %s, hidden %d, batch %d, %d past, %d future frames, %d threads, %s\n",
               config.display_name().c_str(), o.hidden, o.batch, o.past, o.future, threads,
               kernels::avx512() ? "AVX-512 kernels" : "BLAS kernels (no AVX-512)");
+  const double load_before = load_average();
+  if (load_before >= 0)
+    std::printf("load average %.1f on %u cores before the run%s\n", load_before, std::thread::hardware_concurrency(),
+                load_before > 0.5 * std::thread::hardware_concurrency() ? " (busy: figures are pessimistic, ratios less so)" : "");
   std::fflush(stdout);
 
   const int steps = (1 + (o.cells ? 1 : 0)) * ((train ? o.rounds : 0) + (predict ? 3 : 0)) + (o.reference ? o.rounds : 0);
@@ -225,7 +238,8 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
   json result;
   result["config"] = {{"model", config.display_name()}, {"hidden", o.hidden}, {"batch", o.batch}, {"past", o.past},
                       {"future", o.future}, {"threads", threads}, {"repeats", o.repeats}, {"rounds", o.rounds},
-                      {"avx512", kernels::avx512()}, {"forward_mflop_per_sample", forward_flop(config) / 1e6}};
+                      {"avx512", kernels::avx512()}, {"forward_mflop_per_sample", forward_flop(config) / 1e6},
+                      {"load_average_before", load_before}};
   bar.set_status("fvl fused");
   result["fvl"] = to_json(measure(o, true, train, predict, bar), train, predict);
   if (o.cells) {
@@ -241,6 +255,7 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
     why = "--no-reference";
   }
   bar.finish();
+  result["config"]["load_average_after"] = load_average();
 
   // Table: figure, fvl fused, fvl libtorch cells, reference, fused / reference.
   const json& f = result["fvl"];

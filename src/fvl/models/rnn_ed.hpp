@@ -33,9 +33,21 @@
 //    a hand-written backward that accumulates the weight gradients in one product over all steps,
 //    and the batch split across the compute threads.
 //
-// Online use (one encoder step per stream per frame from a kept hidden state, then the decoder),
-// batched over tracks: see encode_step(), fuse(), decode(). Call them under
-// torch::InferenceMode (or NoGradGuard): they then save nothing for backward.
+// Online use: one encoder step per stream per frame from kept hidden states, then the decoder,
+// batched over the N live tracks, under torch::InferenceMode (nothing is saved for backward):
+//
+//   torch::InferenceMode guard;
+//   auto x = model_inputs::normalise_boxes(boxes_t.unsqueeze(1), image_size).squeeze(1);  // [N, 4]
+//   h_x = model.encode_step(RnnEd::Stream::X, h_x, x);      // h_x [N, hidden], zeros for a new track
+//   h_o = model.encode_step(RnnEd::Stream::O, h_o, o);      // -O variants
+//   auto offsets = model.decode(model.fuse(h_x, h_o), e);   // e [N, delta, 3] normalised, -E variants
+//
+// After tau frames of a track this equals forward() on its window (tests/test_models_gru_kernels
+// checks it). Beyond tau frames the kept state summarises the whole track, while training saw
+// windows of exactly tau frames from h = 0; a predictor that wants exactly the training input
+// re-runs encode() on the last tau frames instead (tau steps per stream per frame). The weights
+// stay packed between calls (they change only with the parameters); `fvl bench predict` measures
+// both ways ("online frame" and "window") for 1, 10 and 20 tracks.
 
 #include <memory>
 
