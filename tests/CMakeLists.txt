@@ -18,3 +18,9 @@ foreach(src ${FVL_TEST_SOURCES})
   add_test(NAME ${name} COMMAND ${name} --gtest_color=no)
   set_tests_properties(${name} PROPERTIES TIMEOUT 900)
 endforeach()
+
+# The same kernel tests as on a CPU without AVX-512 (CI machines may lack it): the BLAS path only.
+if(TARGET test_models_gru_kernels)
+  add_test(NAME test_models_gru_kernels_no_avx512 COMMAND test_models_gru_kernels --gtest_color=no)
+  set_tests_properties(test_models_gru_kernels_no_avx512 PROPERTIES ENVIRONMENT FVL_NO_AVX512=1 TIMEOUT 900)
+endif()

@@ -4,6 +4,8 @@
 // in double (where the two must agree to rounding).
 #include <gtest/gtest.h>
 
+#include <cstdlib>
+
 #include <ATen/Parallel.h>
 
 #include "fvl/models/fast_math.hpp"
@@ -324,4 +326,66 @@ TEST(Scratch, BlocksAreReusedOnlyOnceFree) {
     Tensor f = kernels::scratch({10}, torch::kFloat);
     EXPECT_FALSE(f.is_inference());  // may be saved for backward later
   }
+}
+
+// A CPU without AVX-512 (or FVL_NO_AVX512=1, the CTest entry test_models_gru_kernels_no_avx512)
+// must get the BLAS path and keep it: nothing may switch the micro-kernels on.
+TEST(Avx512Switch, EnvironmentActsAsACpuWithoutAvx512) {
+  const char* off = std::getenv("FVL_NO_AVX512");
+  const bool forced_off = off && off[0] == '1';
+  if (forced_off) {
+    EXPECT_FALSE(kernels::avx512_supported());
+  }
+  kernels::set_avx512(true);
+  EXPECT_EQ(kernels::avx512(), kernels::avx512_supported());
+  std::printf("kernels here: %s\n", kernels::avx512() ? "AVX-512 micro-kernels" : "BLAS fallback");
+  kernels::set_avx512(false);
+  EXPECT_FALSE(kernels::avx512());
+  const float w[4] = {1, 2, 3, 4};
+  kernels::PackedB<float> p;
+  p.pack_rows({w, nullptr, INT64_MAX, 2}, 2, 2);
+  EXPECT_FALSE(p.packed());
+  kernels::set_avx512(true);
+}
+
+// The whole model on both paths, switched at run time on one model (its weight cache must
+// repack): each against autograd through the GRUCell reference, and the two against each other.
+TEST(RnnEdFused, BlasFallbackMatchesTheAvx512PathAndAutograd) {
+  torch::manual_seed(23);
+  auto m = std::make_shared<RnnEd>(ModelConfig::from_cli_name("xoe", 40, 5, 4));  // 40: a partial panel
+  WindowBatch b;
+  const int64_t B = 9;
+  b.image_size = torch::tensor({1242.f, 375.f}).repeat({B, 1});
+  b.past_boxes = torch::rand({B, 5, 4}) * 300 + 10;
+  b.past_flow = torch::randn({B, 5, 50}) * 5;
+  b.future_ego = torch::randn({B, 4, 3});
+  b.past_ego = torch::randn({B, 5, 3});
+  const auto params = m->parameters();
+  const auto named = m->named_parameters();
+  Tensor ref = m->forward_reference(b), w = torch::randn(ref.sizes());
+  const auto g_ref = grads_of((ref * w).sum(), params);
+  std::vector<Tensor> out(2);
+  std::vector<std::vector<Tensor>> grads(2);
+  for (int path : {0, 1}) {  // 0: AVX-512 where supported, 1: BLAS
+    kernels::set_avx512(path == 0);
+    with_threads(2, [&] {
+      out[path] = m->forward(b);
+      grads[path] = grads_of((out[path] * w).sum(), params);
+      return 0;
+    });
+    EXPECT_LT((out[path] - ref).abs().max().item<double>(), 2e-6) << "path " << path;
+    for (size_t i = 0; i < params.size(); ++i)
+      EXPECT_LT(max_rel_diff(grads[path][i], g_ref[i]), 5e-5) << "path " << path << " " << named[i].key();
+  }
+  kernels::set_avx512(true);
+  EXPECT_LT((out[0] - out[1]).abs().max().item<double>(), 2e-6);
+  for (size_t i = 0; i < params.size(); ++i)
+    EXPECT_LT(max_rel_diff(grads[0][i], grads[1][i]), 5e-5) << named[i].key();
+  // Inference on the BLAS path after the AVX-512 one, through the same cache.
+  kernels::set_avx512(false);
+  {
+    torch::InferenceMode guard;
+    EXPECT_LT((m->forward(b) - ref.detach()).abs().max().item<double>(), 2e-6);
+  }
+  kernels::set_avx512(true);
 }

@@ -19,17 +19,16 @@ namespace fvl::kernels {
 bool avx512_supported() {
   static const bool supported = [] {
     __builtin_cpu_init();
-    return bool(__builtin_cpu_supports("avx512f")) && bool(__builtin_cpu_supports("avx512dq"));
+    const bool cpu = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq");
+    const char* off = std::getenv("FVL_NO_AVX512");
+    return cpu && !(off && off[0] == '1');
   }();
   return supported;
 }
 
 namespace {
 std::atomic<bool>& avx512_flag() {
-  static std::atomic<bool> on = [] {
-    const char* off = std::getenv("FVL_NO_AVX512");
-    return avx512_supported() && !(off && off[0] == '1');
-  }();
+  static std::atomic<bool> on = avx512_supported();
   return on;
 }
 }  // namespace

@@ -20,13 +20,15 @@
 
 namespace fvl::kernels {
 
-/// Whether the AVX-512 micro-kernels run on this CPU (FVL_NO_AVX512=1 in the environment turns
-/// them off, to compare with the BLAS path).
+/// Whether the AVX-512 micro-kernels run (chosen at run time: the library is compiled for
+/// baseline x86-64, only the kernels carry target attributes).
 bool avx512();
-/// Turns the AVX-512 path off (or back on where the CPU has it); for tests and benchmarks.
-/// Operands packed before keep the layout they were packed with.
+/// Turns the AVX-512 path off (or back on where it is supported); for tests and benchmarks.
+/// Operands packed before keep the layout they were packed with (gemm() follows it; the
+/// WeightCache repacks).
 void set_avx512(bool enabled);
-/// Whether the CPU supports the AVX-512 path at all.
+/// Whether the AVX-512 path may run at all: the CPU has AVX-512F and DQ, and FVL_NO_AVX512 is
+/// not 1 in the environment (which makes the process behave as on a CPU without them).
 bool avx512_supported();
 
 /// Columns of B per panel; splits of one product across threads happen at multiples of this.

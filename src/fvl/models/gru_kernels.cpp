@@ -612,7 +612,9 @@ WeightCache::Packed WeightCache::get(const Tensor& a, const Tensor& b, bool tran
   const int64_t av = a._version(), bv = b.defined() ? b._version() : -1;
   const void* ad = a.data_ptr();
   const void* bd = b.defined() ? b.data_ptr() : nullptr;
-  if (slot && slot->a_version == av && slot->b_version == bv && slot->a_data == ad && slot->b_data == bd)
+  // The layout follows the kernel choice too (kernels::set_avx512 switches it at run time).
+  if (slot && slot->a_version == av && slot->b_version == bv && slot->a_data == ad && slot->b_data == bd &&
+      slot->packed->packed() == kernels::avx512())
     return slot->packed;
   if (!slot) slot = &entries_.emplace_back();
   auto p = std::make_shared<PackedB<float>>();
