@@ -4,6 +4,8 @@
 // in double (where the two must agree to rounding).
 #include <gtest/gtest.h>
 
+#include <cstdlib>
+
 #include <ATen/Parallel.h>
 
 #include "fvl/models/fast_math.hpp"
@@ -166,7 +168,7 @@ TEST(Gemm, MatchesMatmulForOddShapesLayoutsAndModes) {
   for (bool avx : {true, false}) {
     kernels::set_avx512(avx);
     for (auto [M, N, K] : {std::tuple<int64_t, int64_t, int64_t>{1, 1, 1}, {3, 5, 7}, {8, 32, 16}, {13, 33, 9},
-                           {9, 70, 64}, {64, 96, 40}})
+                           {9, 70, 64}, {10, 40, 33}, {64, 96, 40}})
       for (bool at : {false, true})
         for (bool bt : {false, true})
           for (bool st : {false, true})
@@ -300,4 +302,90 @@ TEST(RnnEdFused, OnlineStepsEqualTheBatchForward) {
   }
   EXPECT_LT((m->fuse(hx, ho) - H).abs().max().item<double>(), 1e-6);
   EXPECT_LT((m->decode(m->fuse(hx, ho), e) - m->decode(H, e)).abs().max().item<double>(), 1e-6);
+}
+
+TEST(Scratch, BlocksAreReusedOnlyOnceFree) {
+  kernels::release_scratch();  // free blocks of earlier tests would be candidates too
+  Tensor a = kernels::scratch({1000}, torch::kFloat);
+  const void* pa = a.data_ptr();
+  Tensor b = kernels::scratch({1000}, torch::kFloat);
+  EXPECT_NE(b.data_ptr(), pa);  // a is in use
+  Tensor view = a.slice(0, 10, 20);
+  a = Tensor();
+  Tensor c = kernels::scratch({500}, torch::kFloat);
+  EXPECT_NE(c.data_ptr(), pa);  // a view still refers to the block
+  view = Tensor();
+  Tensor d = kernels::scratch({20, 25}, torch::kFloat);
+  EXPECT_EQ(d.data_ptr(), pa);  // free again: reused, with the asked shape
+  EXPECT_EQ(d.sizes(), (std::vector<int64_t>{20, 25}));
+  EXPECT_TRUE(d.is_contiguous());
+  Tensor e = kernels::scratch({10}, torch::kDouble);
+  EXPECT_EQ(e.scalar_type(), torch::kDouble);
+  {
+    torch::InferenceMode guard;
+    Tensor f = kernels::scratch({10}, torch::kFloat);
+    EXPECT_FALSE(f.is_inference());  // may be saved for backward later
+  }
+}
+
+// A CPU without AVX-512 (or FVL_NO_AVX512=1, the CTest entry test_models_gru_kernels_no_avx512)
+// must get the BLAS path and keep it: nothing may switch the micro-kernels on.
+TEST(Avx512Switch, EnvironmentActsAsACpuWithoutAvx512) {
+  const char* off = std::getenv("FVL_NO_AVX512");
+  const bool forced_off = off && off[0] == '1';
+  if (forced_off) {
+    EXPECT_FALSE(kernels::avx512_supported());
+  }
+  kernels::set_avx512(true);
+  EXPECT_EQ(kernels::avx512(), kernels::avx512_supported());
+  std::printf("kernels here: %s\n", kernels::avx512() ? "AVX-512 micro-kernels" : "BLAS fallback");
+  kernels::set_avx512(false);
+  EXPECT_FALSE(kernels::avx512());
+  const float w[4] = {1, 2, 3, 4};
+  kernels::PackedB<float> p;
+  p.pack_rows({w, nullptr, INT64_MAX, 2}, 2, 2);
+  EXPECT_FALSE(p.packed());
+  kernels::set_avx512(true);
+}
+
+// The whole model on both paths, switched at run time on one model (its weight cache must
+// repack): each against autograd through the GRUCell reference, and the two against each other.
+TEST(RnnEdFused, BlasFallbackMatchesTheAvx512PathAndAutograd) {
+  torch::manual_seed(23);
+  auto m = std::make_shared<RnnEd>(ModelConfig::from_cli_name("xoe", 40, 5, 4));  // 40: a partial panel
+  WindowBatch b;
+  const int64_t B = 9;
+  b.image_size = torch::tensor({1242.f, 375.f}).repeat({B, 1});
+  b.past_boxes = torch::rand({B, 5, 4}) * 300 + 10;
+  b.past_flow = torch::randn({B, 5, 50}) * 5;
+  b.future_ego = torch::randn({B, 4, 3});
+  b.past_ego = torch::randn({B, 5, 3});
+  const auto params = m->parameters();
+  const auto named = m->named_parameters();
+  Tensor ref = m->forward_reference(b), w = torch::randn(ref.sizes());
+  const auto g_ref = grads_of((ref * w).sum(), params);
+  std::vector<Tensor> out(2);
+  std::vector<std::vector<Tensor>> grads(2);
+  for (int path : {0, 1}) {  // 0: AVX-512 where supported, 1: BLAS
+    kernels::set_avx512(path == 0);
+    with_threads(2, [&] {
+      out[path] = m->forward(b);
+      grads[path] = grads_of((out[path] * w).sum(), params);
+      return 0;
+    });
+    EXPECT_LT((out[path] - ref).abs().max().item<double>(), 2e-6) << "path " << path;
+    for (size_t i = 0; i < params.size(); ++i)
+      EXPECT_LT(max_rel_diff(grads[path][i], g_ref[i]), 5e-5) << "path " << path << " " << named[i].key();
+  }
+  kernels::set_avx512(true);
+  EXPECT_LT((out[0] - out[1]).abs().max().item<double>(), 2e-6);
+  for (size_t i = 0; i < params.size(); ++i)
+    EXPECT_LT(max_rel_diff(grads[0][i], grads[1][i]), 5e-5) << named[i].key();
+  // Inference on the BLAS path after the AVX-512 one, through the same cache.
+  kernels::set_avx512(false);
+  {
+    torch::InferenceMode guard;
+    EXPECT_LT((m->forward(b) - ref.detach()).abs().max().item<double>(), 2e-6);
+  }
+  kernels::set_avx512(true);
 }

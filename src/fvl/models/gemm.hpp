@@ -20,13 +20,15 @@
 
 namespace fvl::kernels {
 
-/// Whether the AVX-512 micro-kernels run on this CPU (FVL_NO_AVX512=1 in the environment turns
-/// them off, to compare with the BLAS path).
+/// Whether the AVX-512 micro-kernels run (chosen at run time: the library is compiled for
+/// baseline x86-64, only the kernels carry target attributes).
 bool avx512();
-/// Turns the AVX-512 path off (or back on where the CPU has it); for tests and benchmarks.
-/// Operands packed before keep the layout they were packed with.
+/// Turns the AVX-512 path off (or back on where it is supported); for tests and benchmarks.
+/// Operands packed before keep the layout they were packed with (gemm() follows it; the
+/// WeightCache repacks).
 void set_avx512(bool enabled);
-/// Whether the CPU supports the AVX-512 path at all.
+/// Whether the AVX-512 path may run at all: the CPU has AVX-512F and DQ, and FVL_NO_AVX512 is
+/// not 1 in the environment (which makes the process behave as on a CPU without them).
 bool avx512_supported();
 
 /// Columns of B per panel; splits of one product across threads happen at multiples of this.
@@ -83,6 +85,21 @@ class PackedB {
 template <class T>
 void gemm(int64_t M, const T* a, int64_t ars, int64_t acs, const PackedB<T>& b, T* c, int64_t ldc,
           bool accumulate, const T* bias = nullptr, int64_t n0 = 0, int64_t n1 = -1);
+
+/// Memory for the kernels' buffers, reused across calls: a block is free again once no tensor
+/// refers to it. Fresh pages cost a page fault each (expensive under a hypervisor: a quarter of
+/// a training step before this pool), so buffers come from here rather than torch::empty.
+/// The tensors are ordinary (not inference) tensors, contiguous, uninitialised. Thread-safe.
+torch::Tensor scratch(c10::IntArrayRef shape, c10::ScalarType dtype);
+/// Frees the pool's blocks that no tensor uses.
+void release_scratch();
+
+/// Keeps freed memory in the process for reuse instead of returning it to the OS at each free
+/// (glibc mallopt: no mmap below 32 MB, no trimming). Tensors of a training step (gradients,
+/// optimizer temporaries) are then recycled instead of page-faulted in again: training at the
+/// paper's shapes went from 77 to 155 samples/s on one thread with it (`fvl bench train`).
+/// Process-wide; commands that train or benchmark call it once.
+void keep_freed_memory();
 
 /// The threads the kernels use: torch's intra-op count (fvl::configure_threads), 1 when called
 /// inside a parallel region.
