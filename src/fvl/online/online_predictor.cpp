@@ -1,0 +1,466 @@
+#include "fvl/online/online_predictor.hpp"
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstring>
+#include <unordered_map>
+
+#include <fmt/format.h>
+#include <torch/torch.h>
+
+#include "fvl/core/error.hpp"
+#include "fvl/models/baselines.hpp"
+#include "fvl/models/inputs.hpp"
+#include "fvl/models/model.hpp"
+#include "fvl/models/rnn_ed.hpp"
+
+namespace fvl {
+
+HistoryMode parse_history_mode(const std::string& s, const std::string& where) {
+  std::string l = s;
+  std::transform(l.begin(), l.end(), l.begin(), [](unsigned char c) { return std::tolower(c); });
+  if (l == "streaming") return HistoryMode::Streaming;
+  if (l == "window") return HistoryMode::Window;
+  throw InputError(where, fmt::format("unknown history mode '{}'; expected streaming or window", s));
+}
+
+std::string to_string(HistoryMode m) { return m == HistoryMode::Streaming ? "streaming" : "window"; }
+
+int OnlinePredictions::index_of(int id) const {
+  for (std::size_t k = 0; k < ids.size(); ++k)
+    if (ids[k] == id) return static_cast<int>(k);
+  return -1;
+}
+
+// ---------------------------------------------------------------------------------------------
+class OnlinePredictor::Impl {
+ public:
+  Impl(std::shared_ptr<Predictor> model, const OnlineOptions& options);
+  const OnlinePredictions& step(const OnlineFrame& frame);
+  void reset();
+  std::size_t live_tracks() const { return live_.size(); }
+
+  std::shared_ptr<Predictor> model_;
+  OnlineOptions opt_;
+  int tau_ = 10, delta_ = 10;
+  bool need_flow_ = false, need_plan_ = false, need_pose_ = false;
+  std::shared_ptr<RnnEd> rnn_;  // the stateful path; null: predictions from the ring buffers
+  int min_early_ = 0;           // fewest frames an Early prediction needs (0: never early)
+
+ private:
+  struct Live {
+    int slot = 0;
+    int observed = 0;  // frames seen, the current one included
+    int seen = 0;      // last frame number it was seen in
+  };
+
+  void validate(const OnlineFrame& f) const;
+  void end_all();
+  int acquire_slot();
+  void grow(int capacity);
+  void step_rnn(const OnlineFrame& f);
+  void step_window(const OnlineFrame& f);
+  void emit(const OnlineFrame& f);
+
+  // Tracks and their slots.
+  std::unordered_map<int, Live> live_;
+  std::vector<int> free_;
+  int capacity_ = 0;
+  bool started_ = false;
+  int last_frame_ = 0;
+
+  // Per frame, per input track (reused buffers).
+  std::vector<int> slot_, observed_;
+  std::vector<int> row_;           // row of the track's prediction in result_, or -1
+  std::vector<float> result_;      // [rows, delta, 4] pixels
+  mutable std::vector<int> sorted_ids_;  // validate()'s duplicate check
+
+  // Ring buffers of the last tau observations per slot (window engine): [slot][tau][4 | 50].
+  std::vector<float> ring_boxes_, ring_flow_;
+  std::vector<Pose2> poses_;       // the car's last tau poses, ring
+  int pose_count_ = 0;
+
+  // RNN state per slot: [capacity, S, hidden], S = 1 (Streaming) or tau (Window).
+  torch::Tensor hx_, ho_;
+  std::vector<float> scratch_x_, scratch_o_;
+  std::vector<int64_t> scratch_idx_, scratch_rows_;
+  torch::Tensor image_size_;  // [1, 2]
+
+  OnlinePredictions out_;
+};
+
+OnlinePredictor::Impl::Impl(std::shared_ptr<Predictor> model, const OnlineOptions& options)
+    : model_(std::move(model)), opt_(options) {
+  if (!model_) throw std::invalid_argument("OnlinePredictor: null model");
+  if (opt_.width <= 0 || opt_.height <= 0)
+    throw InputError("online predictor", fmt::format("the image size must be positive, got {} x {}", opt_.width, opt_.height));
+  if (opt_.past < 0 || opt_.future < 0)
+    throw InputError("online predictor", "past and future frames must be positive (0: the model's)");
+  const std::string name = model_->name();
+  if (auto* learned = dynamic_cast<LearnedPredictor*>(model_.get())) {
+    const ModelConfig& c = learned->model()->config();
+    if ((opt_.past && opt_.past != c.past) || (opt_.future && opt_.future != c.future))
+      throw InputError(name, fmt::format("the model was trained on {} past and {} future frames; asked for {} and {}",
+                                         c.past, c.future, opt_.past ? opt_.past : c.past,
+                                         opt_.future ? opt_.future : c.future));
+    tau_ = c.past;
+    delta_ = c.future;
+    if (c.kind == "conv1d") {
+      need_flow_ = need_pose_ = true;
+    } else {
+      need_flow_ = uses_flow(c.variant);
+      need_plan_ = uses_ego(c.variant);
+      if (!opt_.reencode_window || opt_.history == HistoryMode::Streaming) {
+        rnn_ = std::dynamic_pointer_cast<RnnEd>(learned->model());
+        if (!rnn_) throw std::logic_error(name + ": an rnn_ed model that is not an RnnEd");
+        min_early_ = 1;
+      } else if (opt_.warm_up == WarmUp::Early) {
+        throw InputError(name, "early predictions need the staggered-state Window mode (not reencode_window)");
+      }
+    }
+  } else {
+    tau_ = opt_.past ? opt_.past : 10;
+    delta_ = opt_.future ? opt_.future : 10;
+    need_flow_ = model_->uses_flow();
+    need_plan_ = model_->uses_ego();
+    if (dynamic_cast<LinearBaseline*>(model_.get())) min_early_ = 2;
+    if (dynamic_cast<ConstAccelBaseline*>(model_.get())) min_early_ = 3;
+    if (dynamic_cast<ConstAccelBaseline*>(model_.get()) && tau_ < 3)
+      throw InputError(name, "ConstAccel needs at least 3 past frames");
+    if (dynamic_cast<LinearBaseline*>(model_.get()) && tau_ < 2)
+      throw InputError(name, "Linear needs at least 2 past frames");
+  }
+  if (opt_.warm_up == WarmUp::Wait) min_early_ = 0;
+  out_.future = delta_;
+  poses_.resize(tau_);
+  torch::InferenceMode guard;
+  image_size_ = torch::tensor({float(opt_.width), float(opt_.height)}).view({1, 2});
+}
+
+void OnlinePredictor::Impl::validate(const OnlineFrame& f) const {
+  const std::string where = fmt::format("frame {}", f.number);
+  if (started_ && f.number <= last_frame_)
+    throw InputError(where, fmt::format("frame numbers must increase; the previous frame was {}", last_frame_));
+  const std::string name = model_->name();
+  for (std::size_t k = 0; k < f.tracks.size(); ++k) {
+    const Box& b = f.tracks[k].box;
+    if (!b.finite() || b.w <= 0 || b.h <= 0)
+      throw InputError(where, fmt::format("track {}: box ({}, {}, {}, {}) is not finite or has non-positive size",
+                                          f.tracks[k].id, b.cx, b.cy, b.w, b.h));
+  }
+  {
+    auto& ids = sorted_ids_;
+    ids.clear();
+    for (const auto& t : f.tracks) ids.push_back(t.id);
+    std::sort(ids.begin(), ids.end());
+    const auto dup = std::adjacent_find(ids.begin(), ids.end());
+    if (dup != ids.end()) throw InputError(where, fmt::format("track id {} appears twice", *dup));
+  }
+  if (need_flow_) {
+    if (f.flow.empty() && !f.tracks.empty())
+      throw InputError(where, name + " reads the flow feature O of every track, and the frame has none "
+                                     "(compute it, or use a model without O: x, xe, linear, constaccel)");
+  }
+  if (!f.flow.empty()) {
+    if (f.flow.size() != f.tracks.size())
+      throw InputError(where, fmt::format("{} flow features for {} tracks", f.flow.size(), f.tracks.size()));
+    for (std::size_t k = 0; k < f.flow.size(); ++k)
+      for (float v : f.flow[k])
+        if (!std::isfinite(v)) throw InputError(where, fmt::format("track {}: flow feature is not finite", f.tracks[k].id));
+  }
+  if (need_plan_) {
+    if (f.planned_ego.empty())
+      throw InputError(where, name + " reads the planned future ego-motion E, and the frame has none "
+                                     "(give the car's plan, or use a model without E: x, xo)");
+    if (static_cast<int>(f.planned_ego.size()) != delta_)
+      throw InputError(where, fmt::format("the planned ego-motion has {} poses; {} needs {} (t+1 .. t+{})",
+                                          f.planned_ego.size(), name, delta_, delta_));
+  }
+  for (const Pose2& p : f.planned_ego)
+    if (!std::isfinite(p.yaw) || !std::isfinite(p.x) || !std::isfinite(p.z))
+      throw InputError(where, "the planned ego-motion is not finite");
+  if (need_pose_ && !f.ego_pose)
+    throw InputError(where, name + " reads the past ego-motion, and the frame has no ego pose (odometry)");
+  if (f.ego_pose && (!std::isfinite(f.ego_pose->yaw) || !std::isfinite(f.ego_pose->x) || !std::isfinite(f.ego_pose->z)))
+    throw InputError(where, "the ego pose is not finite");
+}
+
+void OnlinePredictor::Impl::reset() {
+  end_all();
+  started_ = false;
+}
+
+void OnlinePredictor::Impl::end_all() {
+  for (const auto& [id, t] : live_) free_.push_back(t.slot);
+  live_.clear();
+  pose_count_ = 0;
+}
+
+void OnlinePredictor::Impl::grow(int capacity) {
+  const int old = capacity_;
+  capacity_ = capacity;
+  ring_boxes_.resize(std::size_t(capacity) * tau_ * 4);
+  if (need_flow_) ring_flow_.resize(std::size_t(capacity) * tau_ * kFlowDim);
+  if (rnn_) {
+    const int64_t s = opt_.history == HistoryMode::Window ? tau_ : 1;
+    auto enlarge = [&](torch::Tensor& pool) {
+      auto bigger = torch::zeros({capacity, s, rnn_->hidden()});
+      if (pool.defined() && old > 0) bigger.slice(0, 0, old).copy_(pool);
+      pool = bigger;
+    };
+    enlarge(hx_);
+    if (need_flow_) enlarge(ho_);
+  }
+  for (int s = capacity - 1; s >= old; --s) free_.push_back(s);
+}
+
+int OnlinePredictor::Impl::acquire_slot() {
+  if (free_.empty()) grow(std::max(8, capacity_ * 2));
+  const int s = free_.back();
+  free_.pop_back();
+  return s;
+}
+
+const OnlinePredictions& OnlinePredictor::Impl::step(const OnlineFrame& f) {
+  validate(f);
+  torch::InferenceMode guard;
+  if (started_ && f.number != last_frame_ + 1) end_all();  // a dropped frame: no window bridges it
+  started_ = true;
+  last_frame_ = f.number;
+
+  // Live tracks: continue, start, and (below) end.
+  const std::size_t n = f.tracks.size();
+  slot_.resize(n);
+  observed_.resize(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    auto [it, inserted] = live_.try_emplace(f.tracks[k].id);
+    Live& t = it->second;
+    if (inserted) {
+      t.slot = acquire_slot();
+      t.observed = 0;
+      if (rnn_) {
+        const int64_t row = hx_.size(1) * hx_.size(2);
+        std::memset(hx_.data_ptr<float>() + t.slot * row, 0, row * sizeof(float));
+        if (ho_.defined()) std::memset(ho_.data_ptr<float>() + t.slot * row, 0, row * sizeof(float));
+      }
+    }
+    t.observed += 1;
+    t.seen = f.number;
+    slot_[k] = t.slot;
+    observed_[k] = t.observed;
+  }
+  for (auto it = live_.begin(); it != live_.end();) {
+    if (it->second.seen != f.number) {
+      free_.push_back(it->second.slot);
+      it = live_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  // The car's poses of consecutive frames (a frame without one restarts the history).
+  if (f.ego_pose) {
+    poses_[pose_count_ % tau_] = *f.ego_pose;
+    ++pose_count_;
+  } else {
+    pose_count_ = 0;
+  }
+
+  row_.assign(n, -1);
+  result_.clear();
+  if (n > 0) {
+    if (rnn_)
+      step_rnn(f);
+    else
+      step_window(f);
+  }
+  emit(f);
+  return out_;
+}
+
+void OnlinePredictor::Impl::emit(const OnlineFrame& f) {
+  out_.frame = f.number;
+  out_.ids.clear();
+  out_.observed.clear();
+  out_.warming_up.clear();
+  out_.boxes.clear();
+  for (std::size_t k = 0; k < f.tracks.size(); ++k) {
+    if (row_[k] < 0) continue;
+    out_.ids.push_back(f.tracks[k].id);
+    out_.observed.push_back(observed_[k]);
+    out_.warming_up.push_back(observed_[k] < tau_);
+    const float* r = result_.data() + std::size_t(row_[k]) * delta_ * 4;
+    for (int i = 0; i < delta_; ++i) out_.boxes.push_back({r[4 * i], r[4 * i + 1], r[4 * i + 2], r[4 * i + 3]});
+  }
+}
+
+// --- RNN-ED: kept encoder states --------------------------------------------------------------
+void OnlinePredictor::Impl::step_rnn(const OnlineFrame& f) {
+  const int64_t n = static_cast<int64_t>(f.tracks.size()), H = rnn_->hidden();
+  const bool window = opt_.history == HistoryMode::Window;
+  const int64_t S = window ? tau_ : 1;
+
+  // Window: the state that starts at this frame (the track's k-th, 0-based) is sub-state k mod tau.
+  if (window) {
+    float* px = hx_.data_ptr<float>();
+    float* po = ho_.defined() ? ho_.data_ptr<float>() : nullptr;
+    for (int64_t k = 0; k < n; ++k) {
+      const int64_t off = (slot_[k] * S + (observed_[k] - 1) % tau_) * H;
+      std::memset(px + off, 0, H * sizeof(float));
+      if (po) std::memset(po + off, 0, H * sizeof(float));
+    }
+  }
+
+  scratch_x_.resize(n * 4);
+  scratch_idx_.resize(n);
+  for (int64_t k = 0; k < n; ++k) {
+    const Box& b = f.tracks[k].box;
+    float* d = scratch_x_.data() + k * 4;
+    d[0] = float(b.cx), d[1] = float(b.cy), d[2] = float(b.w), d[3] = float(b.h);
+    scratch_idx_[k] = slot_[k];
+  }
+  const auto idx = torch::from_blob(scratch_idx_.data(), {n}, torch::kLong);
+  auto x = model_inputs::normalise_boxes(torch::from_blob(scratch_x_.data(), {n, 1, 4}), image_size_).view({n, 4});
+  // One encoder step per stream; in Window mode every sub-state reads the same input.
+  auto advance = [&](torch::Tensor& pool, RnnEd::Stream stream, const torch::Tensor& input) {
+    auto h = pool.index_select(0, idx).view({n * S, H});
+    auto u = window ? input.unsqueeze(1).expand({n, S, input.size(1)}).reshape({n * S, input.size(1)}) : input;
+    auto h1 = rnn_->encode_step(stream, h, u);
+    pool.index_copy_(0, idx, h1.view({n, S, H}));
+    return h1;
+  };
+  auto h_x = advance(hx_, RnnEd::Stream::X, x);
+  torch::Tensor h_o;
+  if (need_flow_) {
+    scratch_o_.resize(n * kFlowDim);
+    for (int64_t k = 0; k < n; ++k) std::copy(f.flow[k].begin(), f.flow[k].end(), scratch_o_.data() + k * kFlowDim);
+    auto o = model_inputs::normalise_flow(torch::from_blob(scratch_o_.data(), {n, 1, kFlowDim}), image_size_).view({n, kFlowDim});
+    h_o = advance(ho_, RnnEd::Stream::O, o);
+  }
+
+  // Which tracks are decoded, and from which sub-state: the one started tau frames ago (or, while
+  // warming up, the one started at the track's first frame).
+  scratch_rows_.clear();
+  int rows = 0;
+  for (int64_t k = 0; k < n; ++k) {
+    const int obs = observed_[k];
+    if (obs < tau_ && (min_early_ == 0 || obs < min_early_)) continue;
+    const int64_t sub = window && obs >= tau_ ? obs % tau_ : 0;
+    scratch_rows_.push_back(k * S + sub);
+    row_[k] = rows++;
+  }
+  if (rows == 0) return;
+  const auto sel = torch::from_blob(scratch_rows_.data(), {rows}, torch::kLong);
+  auto H0 = rnn_->fuse(h_x.index_select(0, sel), h_o.defined() ? h_o.index_select(0, sel) : torch::Tensor());
+  torch::Tensor e;
+  if (need_plan_) {
+    auto plan = torch::empty({1, delta_, 3});
+    float* p = plan.data_ptr<float>();
+    for (int i = 0; i < delta_; ++i)
+      p[3 * i] = float(f.planned_ego[i].yaw), p[3 * i + 1] = float(f.planned_ego[i].x), p[3 * i + 2] = float(f.planned_ego[i].z);
+    e = model_inputs::normalise_ego(plan).expand({rows, delta_, 3});
+  }
+  const auto offsets = rnn_->decode(H0, e).contiguous();  // [rows, delta, 4] normalised
+  // Y = X_t + offset * (W, H, W, H), in float as offsets_to_boxes() computes it.
+  result_.resize(std::size_t(rows) * delta_ * 4);
+  const float* o = offsets.data_ptr<float>();
+  const float scale[4] = {float(opt_.width), float(opt_.height), float(opt_.width), float(opt_.height)};
+  for (int64_t k = 0; k < n; ++k) {
+    if (row_[k] < 0) continue;
+    const float* last = scratch_x_.data() + k * 4;
+    for (int i = 0; i < delta_; ++i)
+      for (int c = 0; c < 4; ++c) {
+        const std::size_t at = (std::size_t(row_[k]) * delta_ + i) * 4 + c;
+        result_[at] = o[at] * scale[c] + last[c];
+      }
+  }
+}
+
+// --- Window models: the last tau observations -------------------------------------------------
+void OnlinePredictor::Impl::step_window(const OnlineFrame& f) {
+  const int n = static_cast<int>(f.tracks.size());
+  // Store this frame's observation at ring position (observed - 1) mod tau.
+  for (int k = 0; k < n; ++k) {
+    const std::size_t pos = std::size_t(slot_[k]) * tau_ + (observed_[k] - 1) % tau_;
+    const Box& b = f.tracks[k].box;
+    float* d = ring_boxes_.data() + pos * 4;
+    d[0] = float(b.cx), d[1] = float(b.cy), d[2] = float(b.w), d[3] = float(b.h);
+    if (need_flow_) std::copy(f.flow[k].begin(), f.flow[k].end(), ring_flow_.data() + pos * kFlowDim);
+  }
+  // Groups of tracks predicted together: those with a whole window (past = tau), then, for Early,
+  // one group per shorter history length.
+  std::vector<int> members;
+  int rows = 0;
+  auto run_group = [&](int past) {
+    members.clear();
+    for (int k = 0; k < n; ++k)
+      if (past == tau_ ? observed_[k] >= tau_ : observed_[k] == past) members.push_back(k);
+    if (members.empty()) return;
+    const int64_t m = static_cast<int64_t>(members.size());
+    WindowBatch b;
+    b.past_boxes = torch::empty({m, past, 4});
+    b.image_size = image_size_.expand({m, 2});
+    float* X = b.past_boxes.data_ptr<float>();
+    float* O = nullptr;
+    if (need_flow_) {
+      b.past_flow = torch::empty({m, past, kFlowDim});
+      O = b.past_flow.data_ptr<float>();
+    }
+    for (int64_t j = 0; j < m; ++j) {
+      const int k = members[j];
+      // Oldest first: frames observed - past .. observed - 1 of the track.
+      for (int i = 0; i < past; ++i) {
+        const std::size_t pos = std::size_t(slot_[k]) * tau_ + (observed_[k] - past + i) % tau_;
+        std::copy_n(ring_boxes_.data() + pos * 4, 4, X + (j * past + i) * 4);
+        if (O) std::copy_n(ring_flow_.data() + pos * kFlowDim, kFlowDim, O + (j * past + i) * kFlowDim);
+      }
+    }
+    if (!f.planned_ego.empty() && static_cast<int>(f.planned_ego.size()) == delta_) {
+      auto plan = torch::empty({1, delta_, 3});
+      float* p = plan.data_ptr<float>();
+      for (int i = 0; i < delta_; ++i)
+        p[3 * i] = float(f.planned_ego[i].yaw), p[3 * i + 1] = float(f.planned_ego[i].x), p[3 * i + 2] = float(f.planned_ego[i].z);
+      b.future_ego = plan.expand({m, delta_, 3});
+    }
+    if (pose_count_ >= past && f.ego_pose) {
+      // The poses of the last `past` frames in the car's frame now (make_batch's past_ego).
+      auto pe = torch::empty({1, past, 3});
+      float* p = pe.data_ptr<float>();
+      const Pose2& now = *f.ego_pose;
+      for (int i = 0; i < past; ++i) {
+        const Pose2 rel = relative_motion(now, poses_[(pose_count_ - past + i) % tau_]);
+        p[3 * i] = float(rel.yaw), p[3 * i + 1] = float(rel.x), p[3 * i + 2] = float(rel.z);
+      }
+      b.past_ego = pe.expand({m, past, 3});
+    }
+    const auto boxes = model_->predict(b, delta_).contiguous();  // [m, delta, 4] pixels
+    const float* y = boxes.data_ptr<float>();
+    result_.resize(std::size_t(rows + m) * delta_ * 4);
+    std::copy_n(y, m * delta_ * 4, result_.data() + std::size_t(rows) * delta_ * 4);
+    for (int64_t j = 0; j < m; ++j) row_[members[j]] = rows + static_cast<int>(j);
+    rows += static_cast<int>(m);
+  };
+  run_group(tau_);
+  if (min_early_ > 0)
+    for (int past = min_early_; past < tau_; ++past) run_group(past);
+}
+
+// ---------------------------------------------------------------------------------------------
+OnlinePredictor::OnlinePredictor(std::shared_ptr<Predictor> model, const OnlineOptions& options)
+    : impl_(std::make_unique<Impl>(std::move(model), options)) {}
+OnlinePredictor::~OnlinePredictor() = default;
+OnlinePredictor::OnlinePredictor(OnlinePredictor&&) noexcept = default;
+OnlinePredictor& OnlinePredictor::operator=(OnlinePredictor&&) noexcept = default;
+
+const OnlinePredictions& OnlinePredictor::step(const OnlineFrame& frame) { return impl_->step(frame); }
+void OnlinePredictor::reset() { impl_->reset(); }
+std::string OnlinePredictor::name() const { return impl_->model_->name(); }
+int OnlinePredictor::past() const { return impl_->tau_; }
+int OnlinePredictor::future() const { return impl_->delta_; }
+bool OnlinePredictor::needs_flow() const { return impl_->need_flow_; }
+bool OnlinePredictor::needs_planned_ego() const { return impl_->need_plan_; }
+bool OnlinePredictor::needs_ego_pose() const { return impl_->need_pose_; }
+std::size_t OnlinePredictor::live_tracks() const { return impl_->live_tracks(); }
+const OnlineOptions& OnlinePredictor::options() const { return impl_->opt_; }
+
+}  // namespace fvl
