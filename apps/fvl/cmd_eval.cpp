@@ -9,6 +9,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/eval/evaluate.hpp"
+#include "fvl/eval/plots.hpp"
 #include "fvl/models/baselines.hpp"
 #include "options.hpp"
 
@@ -21,6 +22,7 @@ struct EvalOptions {
   std::string models = "linear,constaccel";
   std::string split = "test";
   std::string json_path = "fvl-eval.json";
+  std::string plots_dir;
 };
 
 std::unique_ptr<Predictor> make_predictor(const std::string& name) {
@@ -48,6 +50,11 @@ void run(const EvalOptions& o) {
     write_file_atomic(o.json_path, table.to_json().dump(2) + "\n");
     std::printf("\nwrote %s\n", o.json_path.c_str());
   }
+  if (!o.plots_dir.empty()) {
+    const auto files = write_evaluation_plots(table, o.plots_dir, set.videos.empty() ? 10.0 : set.videos.front().fps);
+    std::printf("wrote %zu pictures to %s (error against horizon per model, Table II as table.png; PNG and SVG)\n", files.size(),
+                o.plots_dir.c_str());
+  }
 }
 
 RegisterCommand reg(40, [](CLI::App& app) {
@@ -59,6 +66,9 @@ RegisterCommand reg(40, [](CLI::App& app) {
   cmd->add_option("--split", opts->split, "Which videos to evaluate: test, train or all")
       ->check(CLI::IsMember({"test", "train", "all"}))->capture_default_str();
   cmd->add_option("--json", opts->json_path, "Write the table as JSON here (empty: don't)")->capture_default_str();
+  cmd->add_option("--plots", opts->plots_dir,
+                  "Write pictures here: error against horizon per model (all, easy, challenging), IoU against "
+                  "horizon, and Table II as table.png, each PNG and SVG");
   cmd->callback([opts] { run(*opts); });
 });
 
