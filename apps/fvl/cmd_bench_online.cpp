@@ -1,0 +1,256 @@
+// `fvl bench online`: per-frame latency of the online predictor with 1, 10 and 20 live tracks,
+// RNN-ED at the paper's shapes (hidden 512, 10 + 10 frames), in both history modes (and the
+// re-encoding alternative to Window's staggered states), beside the offline forward pass and the
+// Python reference's prediction latency (../shared/bench/reference_rnn_ed.py) run in the same
+// invocation. A benchmark: it prints figures, it asserts nothing.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <random>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "command.hpp"
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+#include "fvl/core/progress.hpp"
+#include "fvl/core/threads.hpp"
+#include "fvl/models/baselines.hpp"
+#include "fvl/models/gemm.hpp"
+#include "fvl/models/rnn_ed.hpp"
+#include "fvl/online/online_predictor.hpp"
+
+namespace fvl::cli {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+using nlohmann::json;
+
+struct OnlineBenchOptions {
+  std::string variant = "xoe";
+  int hidden = 512, past = 10, future = 10;
+  int frames = 60, rounds = 3;
+  bool reference = true;
+  std::string reference_script = std::string(FVL_SHARED_DIR) + "/bench/reference_rnn_ed.py";
+  std::string json_path;
+};
+
+constexpr int kTrackCounts[] = {1, 10, 20};
+
+// A camera stream with `n` vehicles in view the whole time, moving a little every frame.
+struct Stream {
+  std::vector<OnlineFrame> frames;
+};
+
+Stream make_stream(int n, int count, int delta) {
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0, 1);
+  Stream s;
+  std::vector<Box> boxes;
+  for (int k = 0; k < n; ++k) boxes.push_back({100.0 + 50 * k, 300 + 5.0 * (k % 7), 80, 50});
+  for (int f = 1; f <= count; ++f) {
+    OnlineFrame fr;
+    fr.number = f;
+    for (int k = 0; k < n; ++k) {
+      boxes[k].cx += 2 + noise(rng);
+      boxes[k].cy += 0.3 * noise(rng);
+      fr.tracks.push_back({k, boxes[k]});
+      FlowFeature o;
+      for (auto& c : o) c = float(3 * noise(rng));
+      fr.flow.push_back(o);
+    }
+    for (int i = 1; i <= delta; ++i) fr.planned_ego.push_back({0.01 * i, 1.0 * i, 0.0});
+    fr.ego_pose = Pose2{0.01 * f, 1.0 * f, 0};
+    s.frames.push_back(std::move(fr));
+  }
+  return s;
+}
+
+// Mean ms per frame over the frames after the first 2 tau (every track then predicts); best of rounds.
+double frame_ms(const std::shared_ptr<Predictor>& model, const OnlineOptions& options, const Stream& s, int warm,
+                int rounds) {
+  double best = 1e30;
+  for (int r = 0; r < rounds; ++r) {
+    OnlinePredictor online(model, options);
+    for (int f = 0; f < warm; ++f) online.step(s.frames[f]);
+    const auto start = Clock::now();
+    for (std::size_t f = warm; f < s.frames.size(); ++f) online.step(s.frames[f]);
+    best = std::min(best, std::chrono::duration<double, std::milli>(Clock::now() - start).count() /
+                              double(s.frames.size() - warm));
+  }
+  return best;
+}
+
+WindowBatch synthetic_windows(int64_t b, int past, int future) {
+  WindowBatch w;
+  w.image_size = torch::tensor({1280.f, 640.f}).repeat({b, 1});
+  w.past_boxes = torch::rand({b, past, 4}) * torch::tensor({1280.f, 640.f, 300.f, 150.f}) + 10;
+  w.past_flow = torch::randn({b, past, 50}) * 5;
+  w.future_ego = torch::randn({b, future, 3});
+  w.past_ego = torch::randn({b, past, 3});
+  return w;
+}
+
+std::optional<json> run_reference(const OnlineBenchOptions& o, int threads, std::string& why) {
+  if (!fs::exists("/usr/bin/python3")) return why = "/usr/bin/python3 not found", std::nullopt;
+  if (!fs::exists(o.reference_script)) return why = o.reference_script + " not found", std::nullopt;
+  if (std::system("/usr/bin/python3 -c 'import torch' >/dev/null 2>&1") != 0)
+    return why = "python3-torch is not installed (scripts/install-deps.sh with FVL_BENCH_DEPS=1)", std::nullopt;
+  // Its prediction timing uses the first 1, 10, 20 windows of its batch; few training repeats.
+  const auto cmd = fmt::format(
+      "OPENBLAS_NUM_THREADS=1 /usr/bin/python3 '{}' --threads {} --hidden {} --batch 20 --past {} --future {} "
+      "--repeats {} 2>&1",
+      o.reference_script, threads, o.hidden, o.past, o.future, std::max(3, o.frames / 3));
+  std::FILE* p = ::popen(cmd.c_str(), "r");
+  if (!p) return why = "cannot start " + cmd, std::nullopt;
+  std::string out;
+  char buf[4096];
+  while (std::fgets(buf, sizeof buf, p)) out += buf;
+  const int rc = ::pclose(p);
+  const auto brace = out.rfind('{');
+  if (rc != 0 || brace == std::string::npos)
+    return why = fmt::format("the reference failed (exit {}): {}", rc, out.substr(0, 400)), std::nullopt;
+  json j = json::parse(out.substr(brace), nullptr, false);
+  if (j.is_discarded()) return why = "unreadable reference output: " + out.substr(0, 400), std::nullopt;
+  return j;
+}
+
+// Multiply-adds x 2 of the GRU products per frame and track (the embeddings are negligible).
+double frame_mflop(const ModelConfig& c, HistoryMode mode) {
+  const double h = c.hidden, gru = 2 * (h * 3 * h + h * 3 * h);
+  const int streams = uses_flow(c.variant) ? 2 : 1;
+  const double encoder_rows = mode == HistoryMode::Window ? c.past : 1;
+  return (streams * encoder_rows * gru + 2 * h * h + c.future * (2 * h * h + gru)) / 1e6;
+}
+
+void run(const OnlineBenchOptions& o) {
+  const int threads = compute_threads();
+  const auto config = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
+  if (config.kind != "rnn_ed") throw InputError("--variant", "the online benchmark times RNN-ED: x, xe, xo or xoe");
+  if (o.frames < 1 || o.rounds < 1) throw InputError("--frames", "frames and rounds must be positive");
+  std::printf("fvl bench online: %s, hidden %d, %d past, %d future frames, %d threads, %s; %d timed frames per figure, best of %d\n",
+              config.display_name().c_str(), o.hidden, o.past, o.future, threads,
+              kernels::avx512() ? "AVX-512 kernels" : "BLAS kernels (no AVX-512)", o.frames, o.rounds);
+  std::fflush(stdout);
+  torch::manual_seed(0);
+  auto model = std::make_shared<LearnedPredictor>(make_model(config));
+  auto baseline = std::make_shared<ConstAccelBaseline>();
+  const int warm = 2 * o.past;
+
+  struct Column {
+    std::string key, label;
+    HistoryMode mode;
+    bool reencode;
+  };
+  const std::vector<Column> columns{{"streaming", "Streaming", HistoryMode::Streaming, false},
+                                    {"window", "Window", HistoryMode::Window, false},
+                                    {"window_reencode", "Window re-enc.", HistoryMode::Window, true}};
+  ProgressBar bar("bench online", int64_t(std::size(kTrackCounts)) * (columns.size() + 2) + (o.reference ? 1 : 0), "parts");
+  json result;
+  result["config"] = {{"model", config.display_name()}, {"hidden", o.hidden}, {"past", o.past}, {"future", o.future},
+                      {"threads", threads}, {"frames", o.frames}, {"rounds", o.rounds}, {"avx512", kernels::avx512()}};
+  for (int n : kTrackCounts) {
+    const Stream s = make_stream(n, warm + o.frames, o.future);
+    json row;
+    for (const auto& c : columns) {
+      bar.set_status(fmt::format("{} tracks, {}", n, c.label));
+      OnlineOptions opt;
+      opt.width = 1280;
+      opt.height = 640;
+      opt.history = c.mode;
+      opt.reencode_window = c.reencode;
+      row[c.key + "_ms"] = frame_ms(model, opt, s, warm, o.rounds);
+      bar.advance();
+    }
+    {
+      bar.set_status(fmt::format("{} tracks, ConstAccel", n));
+      OnlineOptions opt;
+      opt.width = 1280;
+      opt.height = 640;
+      row["constaccel_ms"] = frame_ms(baseline, opt, s, warm, o.rounds);
+      bar.advance();
+    }
+    {
+      bar.set_status(fmt::format("{} windows, offline forward", n));
+      auto b = synthetic_windows(n, o.past, o.future);
+      torch::InferenceMode guard;
+      double best = 1e30;
+      for (int r = 0; r < o.rounds; ++r) {
+        model->model()->forward(b);
+        const auto start = Clock::now();
+        for (int i = 0; i < o.frames; ++i) model->model()->forward(b);
+        best = std::min(best, std::chrono::duration<double, std::milli>(Clock::now() - start).count() / o.frames);
+      }
+      row["offline_forward_ms"] = best;
+      bar.advance();
+    }
+    result[fmt::format("{}_tracks", n)] = row;
+  }
+  std::string why = "--no-reference";
+  if (o.reference) {
+    bar.set_status("Python reference");
+    if (auto ref = run_reference(o, threads, why)) result["reference"] = *ref;
+    bar.advance();
+  }
+  bar.finish();
+
+  const bool have_ref = result.contains("reference");
+  std::printf("\nms per frame (all live tracks of the frame in one batch)\n");
+  std::printf("%-8s %10s %10s %15s %11s %15s %12s %16s\n", "tracks", "Streaming", "Window", "Window re-enc.",
+              "ConstAccel", "offline fwd", "Python ref", "Streaming vs ref");
+  for (int n : kTrackCounts) {
+    const json& r = result[fmt::format("{}_tracks", n)];
+    std::string ref = "-", ratio = "-";
+    const std::string key = fmt::format("predict_{}_vehicles_ms", n);
+    if (have_ref && result["reference"].contains(key)) {
+      const double v = result["reference"][key].get<double>();
+      ref = fmt::format("{:.2f}", v);
+      ratio = fmt::format("{:.2f}x faster", v / r["streaming_ms"].get<double>());
+      result["streaming_vs_reference"][std::to_string(n)] = v / r["streaming_ms"].get<double>();
+    }
+    std::printf("%-8d %10.2f %10.2f %15.2f %11.3f %15.2f %12s %16s\n", n, r["streaming_ms"].get<double>(),
+                r["window_ms"].get<double>(), r["window_reencode_ms"].get<double>(), r["constaccel_ms"].get<double>(),
+                r["offline_forward_ms"].get<double>(), ref.c_str(), ratio.c_str());
+  }
+  const json& r20 = result["20_tracks"];
+  for (HistoryMode m : {HistoryMode::Streaming, HistoryMode::Window}) {
+    const double mflop = 20 * frame_mflop(config, m);
+    const double ms = r20[m == HistoryMode::Streaming ? "streaming_ms" : "window_ms"].get<double>();
+    std::printf("%s, 20 tracks: %.0f MFLOP per frame, %.1f GFLOP/s sustained\n", to_string(m).c_str(), mflop,
+                mflop / ms);
+  }
+  if (!have_ref) std::printf("Python reference not run: %s\n", why.c_str());
+  if (!o.json_path.empty()) {
+    write_file_atomic(o.json_path, result.dump(2) + "\n");
+    std::printf("wrote %s\n", o.json_path.c_str());
+  }
+}
+
+// After `fvl bench` (order 90) has registered: a further subcommand of it.
+RegisterCommand reg(91, [](CLI::App& app) {
+  CLI::App* bench = nullptr;
+  try {
+    bench = app.get_subcommand("bench");
+  } catch (const CLI::OptionNotFound&) {
+    bench = app.add_subcommand("bench", "Speed benchmarks");
+    bench->require_subcommand(1);
+  }
+  static OnlineBenchOptions o;
+  auto* sub = bench->add_subcommand("online", "Online predictor: ms per frame with 1, 10, 20 live tracks (Streaming, Window), beside the Python reference");
+  sub->add_option("--variant", o.variant, "RNN-ED variant: x, xe, xo, xoe (the reference is xoe)")->capture_default_str();
+  sub->add_option("--hidden", o.hidden, "GRU hidden size")->check(CLI::PositiveNumber)->capture_default_str();
+  sub->add_option("--past", o.past, "tau, observed frames")->check(CLI::PositiveNumber);
+  sub->add_option("--future", o.future, "delta, predicted frames")->check(CLI::PositiveNumber);
+  sub->add_option("--frames", o.frames, "Timed frames per figure")->check(CLI::PositiveNumber)->capture_default_str();
+  sub->add_option("--rounds", o.rounds, "Measurements per figure; the best is reported (the machine may be shared)")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  sub->add_flag("!--no-reference", o.reference, "Skip the Python reference");
+  sub->add_option("--reference-script", o.reference_script, "The Python reference");
+  sub->add_option("--json", o.json_path, "Also write the figures as JSON");
+  sub->callback([] { run(o); });
+});
+
+}  // namespace
+}  // namespace fvl::cli
