@@ -1,0 +1,95 @@
+// `fvl predict`: run models online over a recorded drive and draw their predictions like the
+// paper's Fig. 4 (online/video_input.hpp, online/pictures.hpp).
+#include <cstdio>
+
+#include <fmt/format.h>
+
+#include "command.hpp"
+#include "fvl/core/error.hpp"
+#include "fvl/models/baselines.hpp"
+#include "fvl/online/video_input.hpp"
+#include "fvl/train/checkpoint.hpp"
+
+namespace fvl::cli {
+namespace {
+
+struct PredictOptions {
+  DriveFiles files;
+  std::vector<std::string> models;
+  std::string out;
+  std::string history = "streaming";
+  bool early = false;
+  bool png = true, video = true;
+  int png_every = 1;
+  int first = 0, last = 0;
+  bool intermediate = false;
+};
+
+std::shared_ptr<Predictor> model_of(const std::string& name) {
+  if (name == "linear") return std::make_shared<LinearBaseline>();
+  if (name == "constaccel") return std::make_shared<ConstAccelBaseline>();
+  return std::shared_ptr<Predictor>(load_predictor(name));
+}
+
+void run(const PredictOptions& o) {
+  std::vector<std::shared_ptr<Predictor>> models;
+  for (const auto& m : o.models) models.push_back(model_of(m));
+  PictureOptions po;
+  po.out = o.out;
+  po.history = parse_history_mode(o.history);
+  po.warm_up = o.early ? WarmUp::Early : WarmUp::Wait;
+  po.png = o.png;
+  po.video = o.video;
+  po.png_every = o.png_every;
+  po.first = o.first;
+  po.last = o.last;
+  po.style.intermediate_boxes = o.intermediate;
+  const auto r = predict_drive(o.files, models, po);
+  std::printf("drew %d frames, %lld predictions\n", r.frames, static_cast<long long>(r.predictions));
+  if (!r.pngs.empty()) std::printf("  frames:      %s (%zu PNGs)\n", r.pngs.front().parent_path().c_str(), r.pngs.size());
+  if (!r.video.empty()) std::printf("  video:       %s (%s)\n", r.video.c_str(), r.codec.c_str());
+  std::printf("  predictions: %s\n", r.csv.c_str());
+  if (r.showcase_frame)
+    std::printf("  the frame that shows the most: %d%s%s\n", r.showcase_frame, r.showcase_png.empty() ? "" : ", ",
+                r.showcase_png.c_str());
+}
+
+RegisterCommand reg(60, [](CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "predict", "Predict future boxes online over a drive and draw them (past trail, each model's future, the truth)");
+  static PredictOptions o;
+  cmd->add_option("--frames", o.files.frames, "Folder of the camera frames (000001.png ...: frame numbers as in the "
+                                             "detection file)")
+      ->required();
+  cmd->add_option("--detections", o.files.detections,
+                  "Boxes with track ids, MOT text (frame,id,x,y,w,h,...), e.g. gt.txt or a tracker's output")
+      ->required();
+  cmd->add_option("--model", o.models,
+                  "A checkpoint (file or run folder), or linear / constaccel; repeat to compare models, each in its "
+                  "own colour")
+      ->required();
+  cmd->add_option("--out", o.out, "Output folder: frames/*.png, <video>.mp4, predictions.csv")->required();
+  cmd->add_option("--truth", o.files.truth, "True boxes with track ids (MOT), drawn as the true future");
+  cmd->add_option("--poses", o.files.poses,
+                  "Ego poses of the camera car ('frame yaw x z' lines, e.g. ego_poses.txt, or KITTI oxts); needed "
+                  "by -E models and Conv1D");
+  cmd->add_option("--video-name", o.files.video, "Name in captions and of the video file (default: the folder's)");
+  cmd->add_option("--fps", o.files.fps, "Frame rate")->capture_default_str();
+  cmd->add_option("--history", o.history, "RNN-ED encoder history: streaming (one state per track) or window "
+                                          "(exactly the offline tau-frame window)")
+      ->check(CLI::IsMember({"streaming", "window"}))
+      ->capture_default_str();
+  cmd->add_flag("--early", o.early, "Also predict for tracks seen fewer than tau frames (drawn thinner)");
+  cmd->add_option("--first", o.first, "First frame to draw (0: the first with a box)");
+  cmd->add_option("--last", o.last, "Last frame to draw (0: the last with a box)");
+  cmd->add_option("--png-every", o.png_every, "Write every n-th drawn frame as PNG")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_flag("!--no-png", o.png, "Write no PNG frames");
+  cmd->add_flag("!--no-video", o.video, "Write no video");
+  cmd->add_flag("--all-boxes", o.intermediate, "Also draw the boxes of the intermediate future frames");
+  cmd->callback([] { run(o); });
+});
+
+}  // namespace
+}  // namespace fvl::cli

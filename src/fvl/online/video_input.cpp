@@ -1,0 +1,283 @@
+#include "fvl/online/video_input.hpp"
+
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+#include <cmath>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
+
+#include "fvl/core/error.hpp"
+#include "fvl/core/progress.hpp"
+#include "fvl/data/kitti.hpp"
+#include "fvl/online/online_predictor.hpp"
+
+namespace fvl {
+
+namespace fs = std::filesystem;
+
+std::map<int, fs::path> list_frames(const fs::path& dir) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) throw InputError(dir.string(), "not a folder of frames");
+  static const std::set<std::string> kImage{".png", ".jpg", ".jpeg", ".bmp", ".ppm"};
+  std::map<int, fs::path> frames;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    std::string ext = e.path().extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+    if (!e.is_regular_file() || !kImage.count(ext)) continue;
+    const std::string stem = e.path().stem().string();
+    std::size_t b = stem.size();
+    while (b > 0 && std::isdigit(static_cast<unsigned char>(stem[b - 1]))) --b;
+    int number = 0;
+    const auto r = std::from_chars(stem.data() + b, stem.data() + stem.size(), number);
+    if (b == stem.size() || r.ec != std::errc())
+      throw InputError(e.path().string(), "an image without a frame number at the end of its name (000001.png)");
+    const auto [it, inserted] = frames.emplace(number, e.path());
+    if (!inserted)
+      throw InputError(dir.string(), fmt::format("frame {} twice: {} and {}", number, it->second.filename().string(),
+                                                 e.path().filename().string()));
+  }
+  if (frames.empty()) throw InputError(dir.string(), "no images (.png, .jpg, .bmp, .ppm) in the folder");
+  return frames;
+}
+
+cv::Mat read_frame(const fs::path& file) {
+  cv::Mat img = cv::imread(file.string(), cv::IMREAD_COLOR);
+  if (img.empty()) throw InputError(file.string(), "cannot read the image");
+  return img;
+}
+
+std::vector<Track> tracks_from_detections(const std::vector<Detection>& detections, const VideoInfo& video,
+                                          const std::string& where) {
+  std::map<int, std::map<int, Box>> by_id;  // id -> frame -> box
+  for (const Detection& d : detections) {
+    if (d.id < 0)
+      throw InputError(where, fmt::format("frame {}: a detection without a track id (-1). These boxes need tracking "
+                                          "first (SORT, `fvl extract`); `fvl predict` takes boxes with track ids, "
+                                          "e.g. MOT ground truth (gt.txt) or a tracker's output",
+                                          d.frame));
+    const auto [it, inserted] = by_id[d.id].emplace(d.frame, d.box);
+    if (!inserted) throw InputError(where, fmt::format("frame {}: track {} has two boxes", d.frame, d.id));
+  }
+  std::vector<Track> tracks;
+  for (const auto& [id, boxes] : by_id) {
+    Track t;
+    t.video = video.name;
+    t.id = id;
+    t.width = video.width;
+    t.height = video.height;
+    t.fps = video.fps;
+    for (const auto& [f, b] : boxes) {
+      t.frames.push_back(f);
+      t.boxes.push_back(b);
+    }
+    tracks.push_back(std::move(t));
+  }
+  return tracks;
+}
+
+namespace {
+
+std::vector<std::string> fields(const std::string& line) {
+  std::vector<std::string> out;
+  std::istringstream in(line);
+  for (std::string f; in >> f;) out.push_back(f);
+  return out;
+}
+
+double number(const std::string& s, const std::string& where, const char* what) {
+  double v = 0;
+  const auto r = std::from_chars(s.data(), s.data() + s.size(), v);
+  if (r.ec != std::errc() || r.ptr != s.data() + s.size() || !std::isfinite(v))
+    throw InputError(where, fmt::format("{} '{}' is not a finite number", what, s));
+  return v;
+}
+
+// KITTI oxts records are frames 0, 1, ... in order.
+std::map<int, Pose2> oxts_poses(const fs::path& path) {
+  const auto poses = kitti::oxts_to_poses(kitti::read_oxts(path));
+  std::map<int, Pose2> out;
+  for (std::size_t i = 0; i < poses.size(); ++i) out[static_cast<int>(i)] = poses[i];
+  return out;
+}
+
+}  // namespace
+
+std::map<int, Pose2> read_ego_poses(const fs::path& file) {
+  std::error_code ec;
+  if (fs::is_directory(file, ec)) return oxts_poses(file);
+  std::ifstream in(file);
+  if (!in) throw InputError(file.string(), "cannot open the ego-pose file");
+  std::map<int, Pose2> out;
+  std::string line;
+  for (long n = 1; std::getline(in, line); ++n) {
+    const auto f = fields(line);
+    if (f.empty() || f[0][0] == '#') continue;
+    if (f.size() >= 6 && out.empty()) return oxts_poses(file);  // KITTI oxts: 30 numbers a line
+    const std::string where = fmt::format("{}:{}", file.string(), n);
+    if (f.size() != 4) throw InputError(where, fmt::format("expected 'frame yaw x z', got {} fields", f.size()));
+    const double frame = number(f[0], where, "frame");
+    if (frame != std::floor(frame)) throw InputError(where, "the frame number is not an integer");
+    const Pose2 p{number(f[1], where, "yaw"), number(f[2], where, "x"), number(f[3], where, "z")};
+    if (!out.emplace(static_cast<int>(frame), p).second)
+      throw InputError(where, fmt::format("frame {} appears twice", static_cast<int>(frame)));
+  }
+  if (out.empty()) throw InputError(file.string(), "no poses in the file");
+  return out;
+}
+
+void attach_ego_poses(std::vector<Track>& tracks, const std::map<int, Pose2>& poses, const std::string& where) {
+  for (Track& t : tracks) {
+    t.ego.clear();
+    for (int f : t.frames) {
+      const auto it = poses.find(f);
+      if (it == poses.end()) throw InputError(where, fmt::format("no ego pose for frame {} (track {})", f, t.id));
+      t.ego.push_back(it->second);
+    }
+  }
+}
+
+FlowFeature pool_flow(const cv::Mat& flow, const Box& box, const RoiGridSpec& spec) {
+  if (flow.type() != CV_32FC2 || flow.empty()) throw std::invalid_argument("pool_flow: needs a CV_32FC2 map");
+  if (spec.cells != kFlowGrid) throw std::invalid_argument("pool_flow: O_t has 5 x 5 cells");
+  const auto pts = roi_sample_points(box, spec, flow.cols, flow.rows);
+  const int per_cell = spec.samples * spec.samples;
+  FlowFeature o{};
+  for (int c = 0; c < kFlowGrid * kFlowGrid; ++c) {
+    double u = 0, v = 0;
+    for (int s = 0; s < per_cell; ++s) {
+      const auto [x, y] = pts[std::size_t(c * per_cell + s)];
+      // Bilinear; points are clamped into the image by roi_sample_points.
+      const int x0 = std::min(int(std::floor(x)), flow.cols - 1), y0 = std::min(int(std::floor(y)), flow.rows - 1);
+      const int x1 = std::min(x0 + 1, flow.cols - 1), y1 = std::min(y0 + 1, flow.rows - 1);
+      const double ax = x - x0, ay = y - y0;
+      const auto& p00 = flow.at<cv::Vec2f>(y0, x0);
+      const auto& p01 = flow.at<cv::Vec2f>(y0, x1);
+      const auto& p10 = flow.at<cv::Vec2f>(y1, x0);
+      const auto& p11 = flow.at<cv::Vec2f>(y1, x1);
+      for (int k = 0; k < 2; ++k) {
+        const double top = p00[k] * (1 - ax) + p01[k] * ax, bottom = p10[k] * (1 - ax) + p11[k] * ax;
+        (k == 0 ? u : v) += top * (1 - ay) + bottom * ay;
+      }
+    }
+    o[2 * c] = float(u / per_cell);
+    o[2 * c + 1] = float(v / per_cell);
+  }
+  return o;
+}
+
+void compute_flow_features(std::vector<Track>& tracks, const std::map<int, fs::path>& frames, const fs::path& dir,
+                           ProgressBar* progress) {
+  // Which boxes each frame's flow feeds: (track, index).
+  std::map<int, std::vector<std::pair<std::size_t, std::size_t>>> uses;
+  for (std::size_t k = 0; k < tracks.size(); ++k) {
+    tracks[k].flow.assign(tracks[k].size(), FlowFeature{});
+    for (std::size_t i = 0; i < tracks[k].size(); ++i) uses[tracks[k].frames[i]].push_back({k, i});
+  }
+  auto dis = cv::DISOpticalFlow::create(cv::DISOpticalFlow::PRESET_MEDIUM);
+  int cached = 0;
+  cv::Mat cached_gray;  // frame f+1 of one pair is frame f of the next: read each image once
+  auto gray = [&](int f) {
+    if (!cached_gray.empty() && cached == f) return cached_gray;
+    const auto it = frames.find(f);
+    if (it == frames.end()) throw InputError(dir.string(), fmt::format("no image of frame {}", f));
+    cv::Mat g;
+    cv::cvtColor(read_frame(it->second), g, cv::COLOR_BGR2GRAY);
+    cached = f;
+    cached_gray = g;
+    return g;
+  };
+  for (const auto& [f, boxes] : uses) {
+    // The pair (f, f+1), or (f-1, f) for the last frame of the video.
+    const bool has_next = frames.count(f + 1) > 0;
+    if (!has_next && !frames.count(f - 1))
+      throw InputError(dir.string(), fmt::format("frame {} has no neighbour frame to compute its flow from", f));
+    const cv::Mat a = gray(has_next ? f : f - 1), b = gray(has_next ? f + 1 : f);
+    if (a.size() != b.size()) throw InputError(dir.string(), fmt::format("frames {} and {} differ in size", f, f + 1));
+    cv::Mat flow;
+    dis->calc(a, b, flow);
+    for (auto [k, i] : boxes) tracks[k].flow[i] = pool_flow(flow, tracks[k].boxes[i]);
+    if (progress) progress->advance(1);
+  }
+}
+
+PictureResult predict_drive(const DriveFiles& files, const std::vector<std::shared_ptr<Predictor>>& models,
+                            PictureOptions options, ProgressBar* progress) {
+  if (models.empty()) throw InputError("--model", "no model given");
+  if (!(files.fps > 0)) throw InputError("--fps", fmt::format("must be positive, got {}", files.fps));
+  const auto frames = list_frames(files.frames);
+  const cv::Mat first = read_frame(frames.begin()->second);
+  VideoInfo video;
+  video.name = files.video;
+  if (video.name.empty()) {
+    const fs::path dir = fs::absolute(files.frames).lexically_normal();
+    const fs::path named = dir.filename().empty() ? dir.parent_path() : dir;
+    video.name = named.filename() == "frames" ? named.parent_path().filename().string() : named.filename().string();
+  }
+  video.width = first.cols;
+  video.height = first.rows;
+  video.fps = files.fps;
+  video.source = "predict";
+  auto tracks = tracks_from_detections(read_detections(files.detections), video, files.detections.string());
+  if (tracks.empty()) throw InputError(files.detections.string(), "no boxes");
+
+  bool flow = false;
+  for (const auto& m : models) {
+    OnlineOptions oo;
+    oo.width = video.width;
+    oo.height = video.height;
+    const OnlinePredictor probe(m, oo);
+    flow = flow || probe.needs_flow();
+    if ((probe.needs_planned_ego() || probe.needs_ego_pose()) && files.poses.empty())
+      throw InputError("--poses", probe.name() + " reads the ego-motion of the camera car: give its poses (a "
+                                                 "'frame yaw x z' file such as the simulator's ego_poses.txt, or "
+                                                 "KITTI oxts), or use a model without E");
+  }
+  if (!files.poses.empty()) attach_ego_poses(tracks, read_ego_poses(files.poses), files.poses.string());
+  std::int64_t flow_frames = 0;
+  if (flow) {
+    std::set<int> used;
+    for (const Track& t : tracks) used.insert(t.frames.begin(), t.frames.end());
+    flow_frames = static_cast<std::int64_t>(used.size());
+  }
+  if (!files.truth.empty()) {
+    options.truth = PictureOptions::Truth::Matched;
+    options.truth_tracks = tracks_from_detections(read_detections(files.truth), video, files.truth.string());
+  } else {
+    options.truth = PictureOptions::Truth::None;
+  }
+  std::int64_t draw_frames = 0;
+  {
+    int lo = tracks.front().frames.front(), hi = tracks.front().frames.back();
+    for (const Track& t : tracks) lo = std::min(lo, t.frames.front()), hi = std::max(hi, t.frames.back());
+    if (options.first) lo = std::max(lo, options.first);
+    if (options.last) hi = std::min(hi, options.last);
+    draw_frames = std::max(0, hi - lo + 1);
+  }
+  std::unique_ptr<ProgressBar> own;
+  if (!progress) {
+    own = std::make_unique<ProgressBar>("predict " + video.name, flow_frames + draw_frames, "frames");
+    progress = own.get();
+  }
+  if (flow) {
+    progress->set_status("flow");
+    compute_flow_features(tracks, frames, files.frames, progress);
+  }
+  progress->set_status("drawing");
+  const auto load = [&](int number) {
+    const auto it = frames.find(number);
+    if (it == frames.end()) throw InputError(files.frames.string(), fmt::format("no image of frame {}", number));
+    return read_frame(it->second);
+  };
+  auto result = draw_predictions(video, tracks, load, models, options, progress);
+  if (own) own->finish();
+  return result;
+}
+
+}  // namespace fvl

@@ -1,0 +1,82 @@
+#pragma once
+// What `fvl predict` reads of a recorded drive: the camera frames of a folder, the detection file
+// (boxes with track ids), an optional ego-pose file, and the flow feature O_t computed from the
+// frames. Library calls, so that the demo and the CLI share them.
+//
+// Frame numbers: an image's number is the run of digits at the end of its file stem
+// (000001.png -> 1, frame_0042.jpg -> 42), the numbering of the detection file (MOT files are
+// 1-based like the simulator's frames/000001.png; KITTI's image_02/NNNN/000000.png and its label
+// and detector files are 0-based).
+//
+// O_t follows the simulator's and the perception stage's convention, so that features of either
+// source mean the same thing: the forward flow of the pair (t, t+1) on frame t's pixel grid
+// (DIS, OpenCV's medium preset), pooled at X_t over geometry/roi_grid.hpp's sample points, each
+// cell the mean of its bilinear samples, (u, v) pixels per frame; the last frame N reuses the
+// pair (N-1, N).
+
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "fvl/data/detections.hpp"
+#include "fvl/data/track.hpp"
+#include "fvl/geometry/roi_grid.hpp"
+#include "fvl/online/pictures.hpp"
+
+namespace fvl {
+
+class ProgressBar;
+
+/// The images of a folder (.png, .jpg, .jpeg, .bmp, .ppm) by frame number. An image without a
+/// number, two images with one number, or no image at all is an InputError naming the folder.
+std::map<int, std::filesystem::path> list_frames(const std::filesystem::path& dir);
+
+/// Reads an image as BGR 8-bit; InputError naming the file when it cannot.
+cv::Mat read_frame(const std::filesystem::path& file);
+
+/// Tracks of one video from detections that carry track ids (MOT ground truth, a tracker's
+/// output): one Track per id, frames in order, gaps kept (a window never bridges them). A
+/// detection with id -1 needs a tracker first: an InputError naming `where` that says so. Two
+/// boxes of one id in one frame are an InputError too.
+std::vector<Track> tracks_from_detections(const std::vector<Detection>& detections, const VideoInfo& video,
+                                          const std::string& where);
+
+/// Ego poses per frame number. Text, one frame per line, '#' comments and empty lines skipped:
+///   "frame yaw x z"  (the simulator's ego_poses.txt: the paper's ground frame, radians, metres)
+/// or, when the path is a KITTI oxts folder or tracking-benchmark oxts/NNNN.txt (lines of 30
+/// numbers), the oxts records of frames 0, 1, ... through data/kitti.hpp's oxts_to_poses.
+/// Errors name the file and line.
+std::map<int, Pose2> read_ego_poses(const std::filesystem::path& file);
+
+/// Sets every track's ego poses from `poses`; a track frame without a pose is an InputError
+/// naming `where` and the frame.
+void attach_ego_poses(std::vector<Track>& tracks, const std::map<int, Pose2>& poses, const std::string& where);
+
+/// O_t of a box from a CV_32FC2 flow map of its frame: the mean flow of each ROI cell.
+FlowFeature pool_flow(const cv::Mat& flow, const Box& box, const RoiGridSpec& spec = {});
+
+/// Computes O_t for every box of `tracks` (one video, the frames of `frames`) with DIS flow, as
+/// above. Frames of the tracks missing from `frames` are an InputError naming the folder.
+void compute_flow_features(std::vector<Track>& tracks, const std::map<int, std::filesystem::path>& frames,
+                           const std::filesystem::path& dir, ProgressBar* progress = nullptr);
+
+/// The files of one recorded drive for `fvl predict`.
+struct DriveFiles {
+  std::filesystem::path frames;      ///< folder of images
+  std::filesystem::path detections;  ///< boxes with track ids (MOT), data/detections.hpp
+  std::filesystem::path truth;       ///< optional: true boxes with track ids (MOT), drawn as the true future
+  std::filesystem::path poses;       ///< optional: ego poses (read_ego_poses); needed by -E models and Conv1D
+  std::string video;                 ///< the video's name; empty: the frames folder's (its parent's when it is "frames")
+  double fps = 10;
+};
+
+/// `fvl predict`: reads the drive, computes O_t when a model reads it, runs every model online
+/// over the tracks and draws them (draw_predictions). `options.truth` is set from `files.truth`.
+/// Missing inputs a model needs are an InputError naming the option (--poses).
+PictureResult predict_drive(const DriveFiles& files, const std::vector<std::shared_ptr<Predictor>>& models,
+                            PictureOptions options, ProgressBar* progress = nullptr);
+
+}  // namespace fvl

@@ -1,0 +1,232 @@
+// `fvl predict`'s library side on tiny generated drives: frames by number, tracks from MOT boxes
+// with ids (and the error for boxes without), ego poses, O_t by ROI pooling of a known flow field
+// and of DIS flow on a translated texture, and predict_drive end to end.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <fstream>
+#include <random>
+
+#include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+#include "fvl/core/progress.hpp"
+#include "fvl/models/baselines.hpp"
+#include "fvl/models/model.hpp"
+#include "fvl/online/video_input.hpp"
+#include "support/test_support.hpp"
+
+using namespace fvl;
+namespace fs = std::filesystem;
+
+namespace {
+
+template <class F>
+std::string input_error(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "(no InputError)";
+}
+
+// A smooth random texture (blurred noise), so that DIS has something to match.
+cv::Mat texture(int w, int h, unsigned seed) {
+  cv::Mat noise(h, w, CV_8UC1);
+  cv::RNG rng(seed);
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::Mat blurred;
+  cv::GaussianBlur(noise, blurred, cv::Size(0, 0), 2.0);
+  cv::normalize(blurred, blurred, 0, 255, cv::NORM_MINMAX);
+  cv::Mat bgr;
+  cv::cvtColor(blurred, bgr, cv::COLOR_GRAY2BGR);
+  return bgr;
+}
+
+// A drive of `n` frames (1-based, 160 x 96): the scene translates 2 px right per frame; car 3
+// moves right 2 px per frame over frames 1..n, car 8 left over frames 3..n-2 with frame 7 missing.
+struct Drive {
+  fs::path frames, gt, poses;
+  int n = 0;
+};
+
+Drive make_drive(const fs::path& dir, int n) {
+  Drive d;
+  d.n = n;
+  d.frames = dir / "drive" / "frames";
+  fs::create_directories(d.frames);
+  const cv::Mat big = texture(160 + 2 * n + 8, 96, 4);
+  std::string gt, poses = "# frame yaw x z\n";
+  for (int f = 1; f <= n; ++f) {
+    cv::Mat img = big(cv::Rect(2 * n - 2 * f + 4, 0, 160, 96)).clone();  // content moves +2 px per frame
+    cv::imwrite((d.frames / fmt::format("{:06d}.png", f)).string(), img);
+    gt += fmt::format("{},3,{},{},{},{},1,3,1\n", f, 20 + 2 * f, 30, 24, 16);
+    if (f >= 3 && f <= n - 2 && f != 7) gt += fmt::format("{},8,{},{},{},{},1,3,1\n", f, 120 - 3 * f, 50, 20, 14);
+    poses += fmt::format("{} {} {} 0\n", f, 0.01 * f, 1.5 * f);
+  }
+  d.gt = dir / "drive" / "gt.txt";
+  d.poses = dir / "drive" / "ego_poses.txt";
+  test::write_text(d.gt, gt);
+  test::write_text(d.poses, poses);
+  return d;
+}
+
+}  // namespace
+
+TEST(OnlinePredict, FramesAreNumberedByTheirNames) {
+  test::TempDir tmp("predict");
+  const cv::Mat img(8, 8, CV_8UC3, cv::Scalar(1, 2, 3));
+  for (const char* name : {"000001.png", "frame_0042.jpg", "0000000010.png"}) cv::imwrite((tmp / name).string(), img);
+  test::write_text(tmp / "notes.txt", "not an image");
+  const auto frames = list_frames(tmp.path());
+  ASSERT_EQ(frames.size(), 3u);
+  EXPECT_EQ(frames.begin()->first, 1);
+  EXPECT_EQ(frames.at(42).filename().string(), "frame_0042.jpg");
+  EXPECT_EQ(frames.at(10).filename().string(), "0000000010.png");
+  cv::imwrite((tmp / "01.png").string(), img);
+  EXPECT_NE(input_error([&] { list_frames(tmp.path()); }).find("frame 1 twice"), std::string::npos);
+  fs::remove(tmp / "01.png");
+  cv::imwrite((tmp / "cover.png").string(), img);
+  EXPECT_NE(input_error([&] { list_frames(tmp.path()); }).find("cover.png: an image without a frame number"),
+            std::string::npos);
+  test::TempDir empty("predict");
+  EXPECT_NE(input_error([&] { list_frames(empty.path()); }).find("no images"), std::string::npos);
+}
+
+TEST(OnlinePredict, TracksNeedIds) {
+  VideoInfo v{"v", 100, 50, 10, "", Split::Unassigned};
+  std::vector<Detection> d{{3, 7, {10, 10, 4, 4}}, {1, 7, {8, 10, 4, 4}}, {2, 2, {30, 10, 4, 4}}, {5, 7, {14, 10, 4, 4}}};
+  const auto t = tracks_from_detections(d, v, "gt.txt");
+  ASSERT_EQ(t.size(), 2u);
+  EXPECT_EQ(t[0].id, 2);
+  EXPECT_EQ(t[1].id, 7);
+  EXPECT_EQ(t[1].frames, (std::vector<int>{1, 3, 5}));  // sorted, gaps kept
+  EXPECT_EQ(t[1].boxes[1].cx, 10);
+  EXPECT_EQ(t[1].width, 100);
+  d.push_back({4, -1, {1, 1, 2, 2}});
+  const auto e = input_error([&] { tracks_from_detections(d, v, "det.txt"); });
+  EXPECT_NE(e.find("det.txt: frame 4: a detection without a track id (-1)"), std::string::npos) << e;
+  EXPECT_NE(e.find("need tracking"), std::string::npos) << e;
+  d.back() = {3, 7, {1, 1, 2, 2}};
+  EXPECT_NE(input_error([&] { tracks_from_detections(d, v, "gt.txt"); }).find("frame 3: track 7 has two boxes"),
+            std::string::npos);
+}
+
+TEST(OnlinePredict, EgoPosesFile) {
+  test::TempDir tmp("predict");
+  test::write_text(tmp / "p.txt", "# frame yaw x z\n1 0.1 2 -3\n\n2 0.2 4.5 -3\n");
+  const auto p = read_ego_poses(tmp / "p.txt");
+  ASSERT_EQ(p.size(), 2u);
+  EXPECT_DOUBLE_EQ(p.at(2).x, 4.5);
+  EXPECT_DOUBLE_EQ(p.at(1).z, -3);
+  test::write_text(tmp / "bad.txt", "# h\n1 0 0 0\n2 0 x 0\n");
+  EXPECT_NE(input_error([&] { read_ego_poses(tmp / "bad.txt"); }).find("bad.txt:3: x 'x' is not a finite number"),
+            std::string::npos);
+  test::write_text(tmp / "short.txt", "1 0 0\n");
+  EXPECT_NE(input_error([&] { read_ego_poses(tmp / "short.txt"); }).find("short.txt:1: expected 'frame yaw x z'"),
+            std::string::npos);
+  std::vector<Track> tracks(1);
+  tracks[0].frames = {1, 2, 3};
+  tracks[0].boxes.resize(3);
+  EXPECT_NE(input_error([&] { attach_ego_poses(tracks, p, "p.txt"); }).find("p.txt: no ego pose for frame 3"),
+            std::string::npos);
+  tracks[0].frames = {1, 2};
+  tracks[0].boxes.resize(2);
+  attach_ego_poses(tracks, p, "p.txt");
+  EXPECT_DOUBLE_EQ(tracks[0].ego[1].yaw, 0.2);
+}
+
+TEST(OnlinePredict, PooledFlowIsTheCellMeanOfTheField) {
+  // u = x, v = 2 y - 1: linear, so each cell's mean of symmetric samples is its centre's value.
+  cv::Mat flow(80, 120, CV_32FC2);
+  for (int y = 0; y < flow.rows; ++y)
+    for (int x = 0; x < flow.cols; ++x) flow.at<cv::Vec2f>(y, x) = {float(x), float(2 * y - 1)};
+  const Box box{50, 40, 50, 25};  // x 20..80, y 25..55 after the 1.2 context: cells 12 x 6 px
+  const auto o = pool_flow(flow, box);
+  // Cell (r, c) centre in pixel-index coordinates: (20 + 12 c + 6 - 0.5, 25 + 6 r + 3 - 0.5).
+  for (int r = 0; r < 5; ++r)
+    for (int c = 0; c < 5; ++c) {
+      EXPECT_NEAR(o[2 * (5 * r + c)], 25.5 + 12 * c, 1e-4) << r << "," << c;
+      EXPECT_NEAR(o[2 * (5 * r + c) + 1], 2 * (27.5 + 6 * r) - 1, 1e-4) << r << "," << c;
+    }
+}
+
+TEST(OnlinePredict, DisFlowOfATranslatedTexture) {
+  test::TempDir tmp("predict");
+  const Drive d = make_drive(tmp.path(), 4);
+  std::vector<Track> tracks(1);
+  tracks[0].frames = {2, 4};  // 4: the last frame reuses the pair (3, 4)
+  tracks[0].boxes = {{80, 48, 40, 30}, {80, 48, 40, 30}};
+  compute_flow_features(tracks, list_frames(d.frames), d.frames);
+  for (const auto& o : tracks[0].flow)
+    for (int c = 0; c < 25; ++c) {
+      EXPECT_NEAR(o[2 * c], 2.0, 0.3) << c;
+      EXPECT_NEAR(o[2 * c + 1], 0.0, 0.3) << c;
+    }
+  tracks[0].frames = {2, 9};
+  EXPECT_NE(input_error([&] { compute_flow_features(tracks, list_frames(d.frames), d.frames); }).find("frame 9"),
+            std::string::npos);
+}
+
+TEST(OnlinePredict, PredictDriveDrawsEveryModelAndTheTruth) {
+  ProgressBar::set_enabled(false);
+  test::TempDir tmp("predict");
+  const Drive d = make_drive(tmp.path(), 24);
+  torch::manual_seed(1);
+  std::vector<std::shared_ptr<Predictor>> models{
+      std::make_shared<LinearBaseline>(), std::make_shared<ConstAccelBaseline>(),
+      std::make_shared<LearnedPredictor>(make_model(ModelConfig::from_cli_name("xoe", 8, 10, 10)))};
+  DriveFiles files;
+  files.frames = d.frames;
+  files.detections = d.gt;
+  files.truth = d.gt;
+  PictureOptions po;
+  po.out = tmp / "out";
+  EXPECT_NE(input_error([&] { predict_drive(files, models, po); }).find("--poses: RNN-ED-XOE reads the ego-motion"),
+            std::string::npos);
+  files.poses = d.poses;
+  const auto r = predict_drive(files, models, po);
+  EXPECT_EQ(r.frames, 24);
+  // Car 3 has 10 frames from frame 10 on (15 frames); car 8's second run, 8..22, from 17 on (6).
+  EXPECT_EQ(r.predictions, 3 * (15 + 6));
+  EXPECT_EQ(r.pngs.size(), 24u);
+  for (const auto& p : r.pngs) EXPECT_TRUE(fs::is_regular_file(p)) << p;
+  const cv::Mat img = cv::imread(r.pngs.back().string());
+  EXPECT_EQ(img.cols, 160);
+  EXPECT_EQ(img.rows, 96);
+  EXPECT_FALSE(r.video.empty());
+  EXPECT_TRUE(fs::is_regular_file(r.video)) << r.video;
+  EXPECT_GT(fs::file_size(r.video), 1000u);
+  // The video is named after the drive folder (the parent of frames/).
+  EXPECT_EQ(r.video.stem().string(), "drive");
+  const std::string csv = read_file(r.csv);
+  // 63 predictions x 10 steps + the header.
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 631);
+  // Linear is exact on car 3's straight line: frame 10, step 1 at x = 20 + 2*11 + 12.
+  EXPECT_NE(csv.find("\n10,Linear,3,10,0,1,54.00,38.00,24.00,16.00,54.00,38.00,24.00,16.00\n"), std::string::npos)
+      << csv.substr(0, 400);
+  // Frame 24 has no true future left: its truth columns are empty.
+  EXPECT_NE(csv.find("\n24,Linear,3,24,0,1,82.00,38.00,24.00,16.00,,,,\n"), std::string::npos);
+  // Frames 10..14 show car 3 with every model and a whole true future, equally: the first wins.
+  EXPECT_EQ(r.showcase_frame, 10);
+  EXPECT_EQ(r.showcase_png.string(), r.pngs[9].string());
+}
+
+TEST(OnlinePredict, DetectionsWithoutIdsAreRefused) {
+  ProgressBar::set_enabled(false);
+  test::TempDir tmp("predict");
+  const Drive d = make_drive(tmp.path(), 3);
+  test::write_text(tmp / "det.txt", "1,-1,10,10,20,10,0.9,-1,-1\n");
+  DriveFiles files;
+  files.frames = d.frames;
+  files.detections = tmp / "det.txt";
+  PictureOptions po;
+  po.out = tmp / "out";
+  const auto e = input_error([&] { predict_drive(files, {std::make_shared<LinearBaseline>()}, po); });
+  EXPECT_NE(e.find("det.txt: frame 1: a detection without a track id"), std::string::npos) << e;
+  EXPECT_FALSE(fs::exists(tmp / "out" / "predictions.csv"));
+}
