@@ -12,6 +12,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/eval/evaluate.hpp"
+#include "fvl/eval/plots.hpp"
 #include "fvl/models/baselines.hpp"
 #include "fvl/train/checkpoint.hpp"
 #include "fvl/train/checkpoint_file.hpp"
@@ -29,6 +30,7 @@ struct EvalOptions {
   std::string checkpoints;              ///< --checkpoints DIR: run folders DIR/<model>/
   std::vector<std::string> checkpoint;  ///< --checkpoint NAME=PATH
   int hidden = 0;                       ///< expected hidden size of the learned models; 0 = any
+  std::string plots_dir;
 };
 
 namespace fs = std::filesystem;
@@ -143,6 +145,11 @@ void run(const EvalOptions& o) {
     write_file_atomic(o.json_path, table.to_json().dump(2) + "\n");
     std::printf("\nwrote %s\n", o.json_path.c_str());
   }
+  if (!o.plots_dir.empty()) {
+    const auto files = write_evaluation_plots(table, o.plots_dir, set.videos.empty() ? 10.0 : set.videos.front().fps);
+    std::printf("wrote %zu pictures to %s (error against horizon per model, Table II as table.png; PNG and SVG)\n", files.size(),
+                o.plots_dir.c_str());
+  }
 }
 
 RegisterCommand reg(40, [](CLI::App& app) {
@@ -166,6 +173,9 @@ RegisterCommand reg(40, [](CLI::App& app) {
   cmd->add_option("--split", opts->split, "Which videos to evaluate: test, train or all")
       ->check(CLI::IsMember({"test", "train", "all"}))->capture_default_str();
   cmd->add_option("--json", opts->json_path, "Write the table as JSON here (empty: don't)")->capture_default_str();
+  cmd->add_option("--plots", opts->plots_dir,
+                  "Write pictures here: error against horizon per model (all, easy, challenging), IoU against "
+                  "horizon, and Table II as table.png, each PNG and SVG");
   cmd->callback([opts] { run(*opts); });
 });
 
