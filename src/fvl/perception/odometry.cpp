@@ -68,13 +68,11 @@ bool looks_like_oxts(const std::filesystem::path& path) {
 // KITTI oxts through fvl::kitti, re-based on the first record so that every odometry source
 // starts at (0, 0, 0) (the poses stay in one fixed frame per video, as Track::ego wants).
 std::vector<Pose2> read_oxts_poses(const std::filesystem::path& path) {
-  const std::vector<Pose2> world = kitti::oxts_to_poses(kitti::read_oxts(path));
-  std::vector<Pose2> out;
-  out.reserve(world.size());
-  for (const Pose2& p : world) out.push_back(relative_motion(world.front(), p));
-  // Unwrap, so a full turn stays continuous (oxts yaw is wrapped to (-pi, pi]).
-  for (std::size_t i = 1; i < out.size(); ++i) out[i].yaw = out[i - 1].yaw + wrap_angle(out[i].yaw - out[i - 1].yaw);
-  return out;
+  return rebase_on_first(kitti::oxts_to_poses(kitti::read_oxts(path)));
+}
+
+std::size_t count_fields(const std::string& line) {
+  return split_fields(line, line.find(',') != std::string::npos ? ',' : ' ').size();
 }
 
 // A KITTI calib file: P2, the rectified left colour camera. The file does not give the mount;
@@ -119,6 +117,40 @@ std::vector<Pose2> ground_poses(const std::vector<CameraPose>& camera_poses, dou
   // Unwrap, so a full turn stays continuous.
   for (std::size_t i = 1; i < out.size(); ++i) out[i].yaw = out[i - 1].yaw + wrap_angle(out[i].yaw - out[i - 1].yaw);
   return out;
+}
+
+std::vector<Pose2> rebase_on_first(const std::vector<Pose2>& poses) {
+  std::vector<Pose2> out;
+  out.reserve(poses.size());
+  for (const Pose2& p : poses) out.push_back(relative_motion(poses.front(), p));
+  // Unwrap, so a full turn stays continuous (world yaws are often wrapped to (-pi, pi]).
+  for (std::size_t i = 1; i < out.size(); ++i) out[i].yaw = out[i - 1].yaw + wrap_angle(out[i].yaw - out[i - 1].yaw);
+  return out;
+}
+
+std::vector<Pose2> read_ground_pose_file(const std::filesystem::path& path) {
+  const std::string text = read_file(path);
+  std::istringstream in(text);
+  std::string line;
+  std::vector<Pose2> poses;
+  long n = 0, last_frame = 0;
+  while (std::getline(in, line)) {
+    ++n;
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    const std::string where = at_line(path.string(), n);
+    const std::vector<std::string> f = split_fields(line, line.find(',') != std::string::npos ? ',' : ' ');
+    if (f.size() != 4) throw InputError(where, "expected 4 numbers (frame yaw x z), got " + std::to_string(f.size()));
+    const double frame = parse_number(f[0], where);
+    if (frame != std::floor(frame)) throw InputError(where, "frame '" + f[0] + "' is not a whole number");
+    if (!poses.empty() && static_cast<long>(frame) != last_frame + 1)
+      throw InputError(where, "frame " + f[0] + " follows frame " + std::to_string(last_frame) +
+                                  ": frames must be consecutive");
+    last_frame = static_cast<long>(frame);
+    poses.push_back({parse_number(f[1], where), parse_number(f[2], where), parse_number(f[3], where)});
+  }
+  if (poses.empty()) throw InputError(path.string(), "no poses in the file");
+  return poses;
 }
 
 std::vector<CameraPose> read_pose_file(const std::filesystem::path& path) {
@@ -318,7 +350,8 @@ std::vector<Pose2> read_ego_poses(const std::filesystem::path& path, int frames,
                                     " s, before the last frame (" + std::to_string(times.back() - can.front().time) + " s)");
       return integrate_can(can, times);
     }
-    poses = ground_poses(read_pose_file(path), pitch_rad);
+    poses = count_fields(line) == 4 ? rebase_on_first(read_ground_pose_file(path))
+                                    : ground_poses(read_pose_file(path), pitch_rad);
   }
   if (static_cast<int>(poses.size()) < frames)
     throw InputError(where, "has " + std::to_string(poses.size()) + " poses for " + std::to_string(frames) + " frames");

@@ -10,7 +10,8 @@
 // - a CSV logged from the CAN bus with a header row naming a time column ("time", "timestamp" or
 //   "t", seconds), a speed column ("speed" m/s, "speed_kmh" or "speed_mph") and a yaw-rate column
 //   ("yaw_rate" rad/s or "yaw_rate_deg" deg/s, positive turning left), integrated to poses;
-// - KITTI oxts, through fvl::kitti (data/kitti.hpp).
+// - KITTI oxts, through fvl::kitti (data/kitti.hpp);
+// - ground-pose files "frame yaw x z" (Pose2 per frame), the simulator's ego_poses.txt.
 
 #include <Eigen/Core>
 #include <filesystem>
@@ -46,6 +47,15 @@ std::vector<CameraPose> read_pose_file(const std::filesystem::path& path);
 /// Writes 3x4 camera-to-world matrices, one per line, as KITTI odometry does (atomically).
 void write_pose_file(const std::filesystem::path& path, const std::vector<CameraPose>& poses);
 
+/// Reads a ground-pose file: '#' comment lines, then "frame yaw x z" per line (space or comma
+/// separated), Pose2 in one fixed world frame, frames consecutive. Throws InputError naming the
+/// file and line on a malformed line or a frame out of sequence.
+std::vector<Pose2> read_ground_pose_file(const std::filesystem::path& path);
+
+/// Poses re-expressed in the vehicle frame of the first one (so that it is (0, 0, 0)), yaw kept
+/// continuous through +-pi.
+std::vector<Pose2> rebase_on_first(const std::vector<Pose2>& poses);
+
 /// One CAN record.
 struct CanRecord {
   double time = 0;      ///< s
@@ -61,7 +71,7 @@ std::vector<Pose2> integrate_can(const std::vector<CanRecord>& records, const st
 
 /// Ego poses of a video's frames from an odometry file, whichever kind it is: a pose text file
 /// (one pose per frame), a CAN CSV (frame i at time first_time + i / fps), a KITTI oxts file or
-/// folder (one record per frame). `frames` is the number of frames wanted; a file with fewer
+/// folder (one record per frame), a ground-pose file (one per frame). The poses start at (0, 0, 0). `frames` is the number of frames wanted; a file with fewer
 /// poses is an error naming the file.
 std::vector<Pose2> read_ego_poses(const std::filesystem::path& path, int frames, double fps, double pitch_rad = 0);
 
