@@ -2,6 +2,8 @@
 // textured, static background, seen by a static camera; its detections in MOT text.
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include <fmt/format.h>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -177,4 +179,50 @@ TEST(Extract, Cli) {
                                 (dir / "store3").string()));
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.output.find("unknown flow method"), std::string::npos) << r.output;
+}
+
+TEST(Extract, CliOnTheSimulatorsLayout) {
+  // OUT/videos/<video>/ as `fvl simulate` writes it: frames/, detections.txt, gt.txt,
+  // ego_poses.txt, odometry.txt (3x4 camera-to-world, the first camera's frame), camera.json with
+  // the simulator's keys, motion/ (the truth: not read by extract).
+  test::TempDir dir;
+  for (const char* v : {"sim0000", "sim0001"}) {
+    const fs::path d = dir / "out/videos" / v;
+    write_video(d);
+    std::string odo, poses = "# frame yaw x z\n";
+    for (int i = 0; i < kFrames; ++i) {
+      odo += fmt::format("1 0 0 0 0 1 0 0 0 0 1 {}\n", 0.8 * i);
+      poses += fmt::format("{} 0 {} 0\n", i + 1, 0.8 * i);
+    }
+    test::write_text(d / "odometry.txt", odo);
+    test::write_text(d / "ego_poses.txt", poses);
+    test::write_text(d / "gt.txt", "1,1,24,40,32,20,1,3,1\n");
+    test::write_text(d / "camera.json", R"({"camera_height_m": 1.4, "cx": 80.0, "cy": 48.0, "fps": 10.0,
+        "fx": 100.0, "fy": 100.0, "height": 96, "horizontal_fov_deg": 77.3, "pitch_deg": 2.0, "width": 160})");
+    test::write_text(d / "motion/000001.flo", "not read");
+  }
+  test::write_text(dir / "out/videos/sim0001/frames/000004.png", "broken");
+  const std::string cmd = fmt::format("--quiet extract --videos {} --out {} --min-hits 1 --jobs 2",
+                                      (dir / "out/videos").string(), (dir / "store").string());
+  auto r = test::run_cli(cmd);
+  EXPECT_EQ(r.exit_code, 2) << r.output;  // one video failed: reported, and the run says so
+  EXPECT_NE(r.output.find("sim0001"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("000004.png"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("1 extracted"), std::string::npos) << r.output;
+  TrackSet s = read_track_store(dir / "store");
+  ASSERT_EQ(s.videos.size(), 1u);
+  EXPECT_EQ(s.videos[0].name, "sim0000");
+  ASSERT_EQ(s.tracks.size(), 1u);
+  ASSERT_TRUE(s.tracks[0].has_ego());
+  // From odometry.txt: the camera moved along its axis, pitched 2 degrees down from the road.
+  EXPECT_NEAR(s.tracks[0].ego.back().x, 0.8 * (kFrames - 1) * std::cos(2 * M_PI / 180), 1e-6);
+
+  // Fixed, the re-run extracts only sim0001.
+  fs::copy_file(dir / "out/videos/sim0000/frames/000004.png", dir / "out/videos/sim0001/frames/000004.png",
+                fs::copy_options::overwrite_existing);
+  r = test::run_cli(cmd);
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("1 extracted, 1 already in"), std::string::npos) << r.output;
+  s = read_track_store(dir / "store");
+  EXPECT_EQ(s.videos.size(), 2u);
 }
