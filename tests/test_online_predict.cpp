@@ -1,5 +1,5 @@
 // `fvl predict`'s library side on tiny generated drives: frames by number, tracks from MOT boxes
-// with ids (and the error for boxes without), ego poses, O_t by ROI pooling of a known flow field
+// with ids (SORT for boxes without), ego poses, O_t by ROI pooling of a known flow field
 // and of DIS flow on a translated texture, and predict_drive end to end.
 #include <gtest/gtest.h>
 
@@ -17,6 +17,7 @@
 #include "fvl/models/baselines.hpp"
 #include "fvl/models/model.hpp"
 #include "fvl/online/video_input.hpp"
+#include "fvl/perception/tracker.hpp"
 #include "support/test_support.hpp"
 
 using namespace fvl;
@@ -216,17 +217,34 @@ TEST(OnlinePredict, PredictDriveDrawsEveryModelAndTheTruth) {
   EXPECT_EQ(r.showcase_png.string(), r.pngs[9].string());
 }
 
-TEST(OnlinePredict, DetectionsWithoutIdsAreRefused) {
+TEST(OnlinePredict, DetectionsWithoutIdsAreTrackedBySort) {
   ProgressBar::set_enabled(false);
   test::TempDir tmp("predict");
-  const Drive d = make_drive(tmp.path(), 3);
-  test::write_text(tmp / "det.txt", "1,-1,10,10,20,10,0.9,-1,-1\n");
+  const Drive d = make_drive(tmp.path(), 16);
+  // Car 3 of the ground truth as a detector would give it: no ids.
+  std::string det;
+  for (int f = 1; f <= 16; ++f) det += fmt::format("{},-1,{},30,24,16,0.9,-1,-1\n", f, 20 + 2 * f);
+  test::write_text(tmp / "det.txt", det);
   DriveFiles files;
   files.frames = d.frames;
   files.detections = tmp / "det.txt";
+  files.truth = d.gt;
   PictureOptions po;
   po.out = tmp / "out";
+  po.video = false;
+  const auto r = predict_drive(files, {std::make_shared<LinearBaseline>()}, po);
+  // One SORT trajectory (its online output); a prediction at each of its frames from the 10th on.
+  const auto sorted = perception::track_detections(read_detections(tmp / "det.txt"), 1, 16, {}, false);
+  ASSERT_EQ(sorted.size(), 1u);
+  const int first = sorted[0].frames.front(), n = static_cast<int>(sorted[0].frames.size());
+  EXPECT_EQ(sorted[0].frames.back() - first + 1, n) << "no gaps";
+  EXPECT_GE(n, 10);
+  EXPECT_EQ(r.predictions, n - 9);
+  const std::string csv = read_file(r.csv);
+  EXPECT_NE(csv.find(fmt::format("\n{},Linear,{},10,0,1,", first + 9, sorted[0].id)), std::string::npos)
+      << csv.substr(0, 300);
+  test::write_text(tmp / "mixed.txt", "1,-1,10,10,20,10,0.9,-1,-1\n2,4,10,10,20,10,1,-1,-1\n");
+  files.detections = tmp / "mixed.txt";
   const auto e = input_error([&] { predict_drive(files, {std::make_shared<LinearBaseline>()}, po); });
-  EXPECT_NE(e.find("det.txt: frame 1: a detection without a track id"), std::string::npos) << e;
-  EXPECT_FALSE(fs::exists(tmp / "out" / "predictions.csv"));
+  EXPECT_NE(e.find("mixed.txt: some boxes have track ids and some have none"), std::string::npos) << e;
 }

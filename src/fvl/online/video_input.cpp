@@ -17,6 +17,7 @@
 #include "fvl/core/progress.hpp"
 #include "fvl/data/kitti.hpp"
 #include "fvl/online/online_predictor.hpp"
+#include "fvl/perception/tracker.hpp"
 
 namespace fvl {
 
@@ -224,7 +225,27 @@ PictureResult predict_drive(const DriveFiles& files, const std::vector<std::shar
   video.height = first.rows;
   video.fps = files.fps;
   video.source = "predict";
-  auto tracks = tracks_from_detections(read_detections(files.detections), video, files.detections.string());
+  auto detections = read_detections(files.detections);
+  // Detections without track ids (a detector's output): SORT first, its online output (no
+  // back-filling of tentative frames), as the car would have tracked them.
+  const bool untracked = std::any_of(detections.begin(), detections.end(), [](const Detection& d) { return d.id < 0; });
+  if (untracked && !detections.empty()) {
+    if (!std::all_of(detections.begin(), detections.end(), [](const Detection& d) { return d.id < 0; }))
+      throw InputError(files.detections.string(), "some boxes have track ids and some have none (-1): give either "
+                                                  "tracked boxes or raw detections");
+    const auto trajectories = perception::track_detections(detections, frames.begin()->first, frames.rbegin()->first,
+                                                           perception::SortOptions{}, false);
+    detections.clear();
+    for (const auto& t : trajectories)
+      for (std::size_t i = 0; i < t.frames.size(); ++i) {
+        Detection d;
+        d.frame = t.frames[i];
+        d.id = t.id;
+        d.box = t.boxes[i];
+        detections.push_back(d);
+      }
+  }
+  auto tracks = tracks_from_detections(detections, video, files.detections.string());
   if (tracks.empty()) throw InputError(files.detections.string(), "no boxes");
 
   bool flow = false;

@@ -66,14 +66,15 @@ void compute_flow_features(std::vector<Track>& tracks, const std::map<int, std::
 /// The files of one recorded drive for `fvl predict`.
 struct DriveFiles {
   std::filesystem::path frames;      ///< folder of images
-  std::filesystem::path detections;  ///< boxes with track ids (MOT), data/detections.hpp
+  std::filesystem::path detections;  ///< boxes with track ids (MOT), or detections (id -1, KITTI detector) to track
   std::filesystem::path truth;       ///< optional: true boxes with track ids (MOT), drawn as the true future
   std::filesystem::path poses;       ///< optional: ego poses (read_ego_poses); needed by -E models and Conv1D
   std::string video;                 ///< the video's name; empty: the frames folder's (its parent's when it is "frames")
   double fps = 10;
 };
 
-/// `fvl predict`: reads the drive, computes O_t when a model reads it, runs every model online
+/// `fvl predict`: reads the drive, tracks the detections with SORT when they carry no ids
+/// (perception/tracker.hpp, its online output), computes O_t when a model reads it, runs every model online
 /// over the tracks and draws them (draw_predictions). `options.truth` is set from `files.truth`.
 /// Missing inputs a model needs are an InputError naming the option (--poses).
 PictureResult predict_drive(const DriveFiles& files, const std::vector<std::shared_ptr<Predictor>>& models,

@@ -62,7 +62,8 @@ RegisterCommand reg(60, [](CLI::App& app) {
                                              "detection file)")
       ->required();
   cmd->add_option("--detections", o.files.detections,
-                  "Boxes with track ids, MOT text (frame,id,x,y,w,h,...), e.g. gt.txt or a tracker's output")
+                  "Boxes, MOT text (frame,id,x,y,w,h,...) or KITTI detector output: with track ids (gt.txt, a "
+                  "tracker's output) or without (id -1: tracked here with SORT)")
       ->required();
   cmd->add_option("--model", o.models,
                   "A checkpoint (file or run folder), or linear / constaccel; repeat to compare models, each in its "
