@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
 
 #include <fmt/format.h>
 #include <opencv2/imgcodecs.hpp>
@@ -225,4 +226,77 @@ TEST(Extract, CliOnTheSimulatorsLayout) {
   EXPECT_NE(r.output.find("1 extracted, 1 already in"), std::string::npos) << r.output;
   s = read_track_store(dir / "store");
   EXPECT_EQ(s.videos.size(), 2u);
+}
+
+TEST(Extract, ShortGapsAreInterpolatedLongOnesKept) {
+  Trajectory t{7, {1, 2, 4, 8, 9}, {{10, 20, 4, 8}, {12, 20, 4, 8}, {16, 24, 8, 8}, {30, 0, 2, 2}, {31, 0, 2, 2}}};
+  fill_track_gaps(t, 2);
+  // Frame 3 (one missed) is filled half-way; frames 5..7 (three missed) stay a gap.
+  EXPECT_EQ(t.frames, (std::vector<int>{1, 2, 3, 4, 8, 9}));
+  ASSERT_EQ(t.boxes.size(), 6u);
+  EXPECT_DOUBLE_EQ(t.boxes[2].cx, 14);
+  EXPECT_DOUBLE_EQ(t.boxes[2].cy, 22);
+  EXPECT_DOUBLE_EQ(t.boxes[2].w, 6);
+  EXPECT_DOUBLE_EQ(t.boxes[2].h, 8);
+  EXPECT_EQ(t.id, 7);
+  Trajectory u = t;
+  fill_track_gaps(u, 0);  // 0: nothing filled
+  EXPECT_EQ(u.frames, t.frames);
+  fill_track_gaps(t, 3);
+  EXPECT_EQ(t.frames, (std::vector<int>{1, 2, 3, 4, 5, 6, 7, 8, 9}));
+  EXPECT_NEAR(t.boxes[5].cx, 16 + 0.5 * (30 - 16), 1e-12);  // frame 6: half-way from 4 to 8
+}
+
+TEST(Extract, MissedDetectionsDoNotCutTheTrack) {
+  test::TempDir dir;
+  write_video(dir / "v");
+  // Drop the detection of frame 4: SORT coasts over it and the box is interpolated back.
+  std::ifstream in(dir / "v/detections.txt");
+  std::string line, kept;
+  while (std::getline(in, line))
+    if (line.rfind("4,", 0) != 0) kept += line + "\n";
+  test::write_text(dir / "v/detections.txt", kept);
+  VideoInput v;
+  v.name = "v";
+  v.frames = dir / "v/frames";
+  v.detections = dir / "v/detections.txt";
+  v.camera = dir / "v/camera.json";
+  ExtractOptions o = quick_options();
+  o.ego = EgoSource::None;
+  const ExtractedVideo got = extract_video(v, o);
+  ASSERT_EQ(got.tracks.size(), 1u);
+  ASSERT_EQ(got.tracks[0].frames.size(), static_cast<std::size_t>(kFrames));
+  // The car moves uniformly, so the interpolated box is where it was (SORT smooths the others).
+  EXPECT_NEAR(got.tracks[0].boxes[3].cx, car_box(3).cx, 0.05);
+  o.fill_gaps = 0;
+  EXPECT_EQ(extract_video(v, o).tracks[0].frames.size(), static_cast<std::size_t>(kFrames - 1));
+}
+
+TEST(Extract, CliSplitsByVideo) {
+  test::TempDir dir;
+  for (const char* v : {"a", "b", "c"}) write_video(dir / "videos" / v);
+  // Default: 70% / 30% of the videos, seeded: 2 train, 1 test.
+  auto r = test::run_cli(fmt::format("--quiet extract --videos {} --out {} --min-hits 1 --ego none",
+                                     (dir / "videos").string(), (dir / "s1").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const TrackSet s1 = read_track_store(dir / "s1");
+  int train = 0, test_videos = 0;
+  for (const auto& v : s1.videos) (v.split == Split::Train ? train : test_videos)++;
+  EXPECT_EQ(train, 2);
+  EXPECT_EQ(test_videos, 1);
+  // --split-from copies another store's split per video name; a video it lacks is an error.
+  TrackSet from = s1;
+  for (auto& v : from.videos) v.split = v.name == "b" ? Split::Test : Split::Train;
+  write_track_store(dir / "from", from);
+  r = test::run_cli(fmt::format("--quiet extract --videos {} --out {} --min-hits 1 --ego none --split-from {}",
+                                (dir / "videos").string(), (dir / "s2").string(), (dir / "from").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const auto& v : read_track_store(dir / "s2").videos)
+    EXPECT_EQ(v.split, v.name == "b" ? Split::Test : Split::Train) << v.name;
+  write_video(dir / "videos" / "d");
+  r = test::run_cli(fmt::format("--quiet extract --videos {} --out {} --min-hits 1 --ego none --split-from {}",
+                                (dir / "videos").string(), (dir / "s3").string(), (dir / "from").string()));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("no video 'd'"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "s3" / "store.json"));
 }

@@ -3,17 +3,40 @@
 
 #include "command.hpp"
 #include "fvl/core/error.hpp"
+#include "fvl/data/store.hpp"
 #include "fvl/perception/extract.hpp"
 
 namespace {
 
 struct Args {
-  std::string frames, detections, odometry, camera, flow_dir, videos, out, name;
+  std::string frames, detections, odometry, camera, flow_dir, videos, out, name, split_from;
   int jobs = 1;
+  double train_fraction = 0.7;
+  unsigned split_seed = 0;
   bool replace = false, no_backfill = false;
   std::string flow = "dis", ego = "auto";
   fvl::perception::ExtractOptions opt;
 };
+
+/// Splits are by video and fixed before extraction, so a re-run that skips finished videos, or a
+/// --jobs order, never moves a video to the other side.
+void assign_splits(const Args& a, std::vector<fvl::perception::VideoInput>& videos) {
+  if (!a.split_from.empty()) {
+    const fvl::TrackSet from = fvl::read_track_store(a.split_from);
+    for (auto& v : videos) {
+      const fvl::VideoInfo* info = from.find_video(v.name);
+      if (!info)
+        throw fvl::InputError(a.split_from, fmt::format("--split-from: this store has no video '{}'", v.name));
+      v.split = info->split;
+    }
+    return;
+  }
+  if (a.train_fraction <= 0) return;  // 0: leave the split to the user (fvl train/eval --split all)
+  fvl::TrackSet names;
+  for (const auto& v : videos) names.videos.push_back({v.name, 1, 1, 10.0, "extract", fvl::Split::Unassigned});
+  fvl::split_by_video(names, a.train_fraction, a.split_seed);
+  for (std::size_t i = 0; i < videos.size(); ++i) videos[i].split = names.videos[i].split;
+}
 
 void run(Args& a) {
   using namespace fvl::perception;
@@ -43,6 +66,7 @@ void run(Args& a) {
     if (!a.flow_dir.empty()) v.flow_dir = a.flow_dir;
     videos.push_back(v);
   }
+  assign_splits(a, videos);
   const auto outcomes = run_extraction(videos, a.opt, a.out, a.jobs, a.replace);
   int failed = 0, done = 0, skipped = 0;
   for (const auto& o : outcomes) {
@@ -72,6 +96,13 @@ fvl::cli::RegisterCommand reg(40, [](CLI::App& app) {
   c->add_option("--videos", a->videos, "Folder of video folders (multi-video mode)");
   c->add_option("--out", a->out, "Track store folder (created; videos already in it are skipped)")->required();
   c->add_option("--jobs", a->jobs, "Videos processed in parallel")->check(CLI::PositiveNumber);
+  c->add_option("--split-from", a->split_from,
+                "Take each video's train/test split from this track store (e.g. the simulator's OUT/store)");
+  c->add_option("--train-fraction", a->train_fraction,
+                "Otherwise: this share of the videos, drawn with --split-seed, is for training, the rest for "
+                "testing (the paper: 0.7; 0 leaves them unassigned)")
+      ->capture_default_str()->check(CLI::Range(0.0, 1.0));
+  c->add_option("--split-seed", a->split_seed, "Seed of the train/test draw")->capture_default_str();
   c->add_flag("--replace", a->replace, "Re-extract videos already in the store");
   c->add_option("--flow", a->flow, "Dense flow: dis, farneback, tvl1")->capture_default_str();
   c->add_option("--dis-preset", a->opt.flow.dis_preset, "DIS preset: ultrafast, fast, medium")->capture_default_str();
@@ -88,6 +119,9 @@ fvl::cli::RegisterCommand reg(40, [](CLI::App& app) {
   c->add_option("--min-score", a->opt.sort.min_score, "Ignore detections scoring below this");
   c->add_flag("--no-backfill", a->no_backfill, "Store SORT's online output only (drop the tentative first frames)");
   c->add_option("--min-track-frames", a->opt.min_track_frames, "Shorter tracks are not stored")->capture_default_str();
+  c->add_option("--fill-gaps", a->opt.fill_gaps,
+                "Fill up to this many frames a track missed by interpolating its box (0: keep the gaps)")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
   c->callback([a] { run(*a); });
 });
 

@@ -77,6 +77,27 @@ cv::Mat read_frame(const fs::path& file) {
 
 }  // namespace
 
+void fill_track_gaps(Trajectory& t, int max_gap) {
+  if (max_gap <= 0 || t.frames.size() < 2) return;
+  Trajectory filled{t.id, {t.frames.front()}, {t.boxes.front()}};
+  for (std::size_t j = 1; j < t.frames.size(); ++j) {
+    const int a = t.frames[j - 1], b = t.frames[j], missing = b - a - 1;
+    if (missing > 0 && missing <= max_gap) {
+      const Box& p = t.boxes[j - 1];
+      const Box& q = t.boxes[j];
+      for (int f = a + 1; f < b; ++f) {
+        const double s = double(f - a) / double(b - a);
+        filled.frames.push_back(f);
+        filled.boxes.push_back({p.cx + s * (q.cx - p.cx), p.cy + s * (q.cy - p.cy), p.w + s * (q.w - p.w),
+                                p.h + s * (q.h - p.h)});
+      }
+    }
+    filled.frames.push_back(b);
+    filled.boxes.push_back(t.boxes[j]);
+  }
+  t = std::move(filled);
+}
+
 ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& options, ProgressBar* progress) {
   const auto t_start = std::chrono::steady_clock::now();
   ExtractedVideo out;
@@ -95,11 +116,11 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
   const int width = current.cols, height = current.rows;
   const CameraInfo cam = input.camera ? read_camera(*input.camera, width, height) : default_camera(width, height);
   out.camera_source = cam.source;
-  out.info = {input.name, width, height, cam.fps, options.source, Split::Unassigned};
+  out.info = {input.name, width, height, cam.fps, options.source, input.split};
 
   // Tracks first: SORT needs only the boxes.
-  const std::vector<Trajectory> trajectories =
-      track_detections(detections, first, last, options.sort, options.backfill);
+  std::vector<Trajectory> trajectories = track_detections(detections, first, last, options.sort, options.backfill);
+  for (Trajectory& t : trajectories) fill_track_gaps(t, options.fill_gaps);
   std::vector<const Trajectory*> kept;
   for (const Trajectory& t : trajectories)
     if (static_cast<int>(t.frames.size()) >= std::max(1, options.min_track_frames)) kept.push_back(&t);

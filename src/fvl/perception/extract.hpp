@@ -32,6 +32,7 @@ struct VideoInput {
   std::optional<std::filesystem::path> odometry;  ///< pose file, CAN CSV or oxts (odometry.hpp)
   std::optional<std::filesystem::path> camera;    ///< camera.json or KITTI calib
   std::optional<std::filesystem::path> flow_dir;  ///< precomputed flow: <frame stem>.flo = pair (t, t+1)
+  Split split = Split::Unassigned;                ///< train/test side, stored with the video
 };
 
 enum class EgoSource {
@@ -46,6 +47,10 @@ struct ExtractOptions {
   SortOptions sort;
   bool backfill = true;       ///< keep a track's tentative frames (tracker.hpp)
   int min_track_frames = 2;   ///< shorter tracks are not stored
+  /// Frames a track missed (SORT coasting, up to max_age) filled by linear interpolation of the
+  /// box, up to this many in a row; 0 keeps the gaps (windows then split there). A detector that
+  /// misses 8% of boxes would otherwise cut most tracks shorter than the 20 frames of a window.
+  int fill_gaps = 3;
   FlowOptions flow;
   RoiGridSpec roi;            ///< context 1.2 by default (geometry/roi_grid.hpp explains why)
   VoOptions vo;               ///< camera height and pitch come from the camera file when it has them
@@ -60,6 +65,10 @@ struct FrameList {
   std::vector<int> numbers;  ///< strictly increasing
 };
 FrameList list_frames(const std::filesystem::path& dir);
+
+/// Inserts linearly interpolated boxes where `t` skips at most `max_gap` frames in a row; longer
+/// gaps stay (the track is then two runs, never bridged).
+void fill_track_gaps(Trajectory& t, int max_gap);
 
 /// What extracting one video gave.
 struct ExtractedVideo {
