@@ -5,15 +5,16 @@ CMAKE_FLAGS ?=
 
 .PHONY: demo test build deps bench asan clean
 
-# Until the built-in world lands: the baselines of Table II on the real KITTI validation tracks.
+# The whole paper on the built-in world (fvl demo --help); stages already done are skipped.
 demo: build
-	$(BUILD)/fvl eval --data ../shared/data/kitti-tracking --models linear,constaccel --json out/demo/eval.json
+	$(BUILD)/fvl demo --out out/demo
 
 test: build
 	cd $(BUILD) && ctest --output-on-failure -j$(JOBS) $(CTEST_ARGS)
 
+# Ninja: adding a source file rebuilds only that file (Make's generator rebuilds them all).
 build: deps
-	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=Release $(CMAKE_FLAGS) >/dev/null
+	cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release $(CMAKE_FLAGS) >/dev/null
 	cmake --build $(BUILD) -j$(JOBS)
 
 deps:

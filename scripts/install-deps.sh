@@ -2,7 +2,7 @@
 # Installs the Debian 12 packages fvl needs. Idempotent: quiet and quick when all are present.
 set -euo pipefail
 packages=(
-  build-essential cmake pkg-config
+  build-essential cmake ninja-build pkg-config
   libtorch-dev libopenblas0-pthread
   libopencv-dev libopencv-contrib-dev
   libeigen3-dev libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev libzip-dev
