@@ -1,0 +1,277 @@
+// fvl demo: the whole paper on the built-in world, as the sequence of fvl commands a user would
+// type. Each stage runs this same executable as a child process, so what the demo does is exactly
+// what the printed commands do, and any stage can be re-run or changed by hand.
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "command.hpp"
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+#include "fvl/core/progress.hpp"
+#include "fvl/data/store.hpp"
+
+extern char** environ;
+
+namespace fvl::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+/// Sizes of one demo run. The quick defaults keep `make demo` under 15 minutes on 2 cores; --full
+/// is the paper's experiment (HEV-I: 230 videos; 40 epochs, hidden 512).
+struct DemoPlan {
+  std::string out = "out/demo";
+  bool full = false;
+  int videos = 16;
+  double min_seconds = 12, max_seconds = 20;
+  int epochs = 15;
+  int hidden = 128;
+  int seed = 1;
+  int jobs = 2;
+  bool dry_run = false;
+};
+
+struct Stage {
+  std::string name;
+  std::vector<std::string> args;  ///< after the executable
+  std::string what;               ///< one line for the user
+  /// Fills `args` from what earlier stages wrote (the predict stage needs a rendered test video).
+  std::function<void(Stage&)> prepare;
+};
+
+std::string quote(const std::string& s) {
+  if (s.find_first_of(" \t'\"$") == std::string::npos) return s;
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+std::string command_line(const std::vector<std::string>& args) {
+  std::string s = "fvl";
+  for (const auto& a : args) s += " " + quote(a);
+  return s;
+}
+
+/// Runs `self args...`, inheriting stdout/stderr; returns the exit status.
+int run_child(const std::string& self, const std::vector<std::string>& args) {
+  std::vector<char*> argv;
+  argv.push_back(const_cast<char*>(self.c_str()));
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  pid_t pid = 0;
+  if (int rc = posix_spawn(&pid, self.c_str(), nullptr, nullptr, argv.data(), environ); rc != 0)
+    throw std::runtime_error(fmt::format("cannot start {}: {}", self, std::strerror(rc)));
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0)
+    if (errno != EINTR) throw std::runtime_error("waitpid failed");
+  if (WIFEXITED(status)) return WEXITSTATUS(status);
+  return 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
+}
+
+std::string self_executable() {
+  std::error_code ec;
+  auto p = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) throw std::runtime_error("cannot find the fvl executable (/proc/self/exe)");
+  return p.string();
+}
+
+/// A stage is done when its stamp holds the same command line: re-running the demo skips it,
+/// changing an option redoes it (and everything after it).
+fs::path stamp_path(const DemoPlan& p, const Stage& s) { return fs::path(p.out) / ".stages" / (s.name + ".done"); }
+
+bool stage_done(const DemoPlan& p, const Stage& s) {
+  std::ifstream in(stamp_path(p, s));
+  std::string line;
+  return in && std::getline(in, line) && line == command_line(s.args);
+}
+
+/// The first test video (by name) that has rendered frames: pictures of what the models never saw.
+std::string first_rendered_test_video(const fs::path& sim_dir) {
+  const TrackSet set = read_track_store(sim_dir / "store");
+  for (const VideoInfo& v : set.videos)
+    if (v.split == Split::Test && fs::is_directory(sim_dir / "videos" / v.name / "frames")) return v.name;
+  throw InputError((sim_dir / "store").string(), "no test video with rendered frames to draw predictions on");
+}
+
+std::vector<Stage> make_stages(const DemoPlan& p) {
+  const fs::path out = p.out;
+  const std::string sim = (out / "sim").string(),
+                    store = (out / "store").string(), runs = (out / "runs").string();
+  const std::string jobs = std::to_string(p.jobs), epochs = std::to_string(p.epochs),
+                    hidden = std::to_string(p.hidden), seed = std::to_string(p.seed);
+  auto num = [](double v) { return fmt::format("{:g}", v); };
+  std::vector<Stage> st;
+  st.push_back({"simulate",
+                {"simulate", "--videos", std::to_string(p.videos), "--min-seconds", num(p.min_seconds),
+                 "--max-seconds", num(p.max_seconds), "--seed", seed, "--jobs", jobs, "--out", sim},
+                "render first-person videos of the intersection world, with noisy detections and true tracks", {}});
+  st.push_back({"extract",
+                {"extract", "--videos", (out / "sim" / "videos").string(), "--split-from", (out / "sim" / "store").string(),
+                 "--dis-preset", "fast", "--jobs", jobs, "--out", store},
+                "from the rendered frames: SORT on the noisy detections, DIS flow, 5x5 ROI pooling, visual odometry", {}});
+  for (const char* m : {"conv1d", "x", "xe", "xo", "xoe"}) {
+    st.push_back({std::string("train-") + m,
+                  {"train", "--data", store, "--model", m, "--epochs", epochs,
+                   "--hidden", hidden, "--seed", seed, "--overwrite", "--out", (fs::path(runs) / m).string()},
+                  fmt::format("train {} (Adam, lr 0.0005, batch 64; best epoch on held-out videos)", m), {}});
+  }
+  st.push_back({"eval",
+                {"eval", "--data", store, "--models", "linear,constaccel,conv1d,x,xe,xo,xoe", "--checkpoints", runs,
+                 "--json", (out / "eval.json").string(), "--plots", (out / "plots").string()},
+                "Table II on the test videos extracted from frames: Easy / Challenging / All, FDE / ADE / FIOU", {}});
+  Stage predict{"predict", {}, "draw past boxes, the predictions of RNN-ED-XOE and Conv1D and the true future "
+                                "on a test video", {}};
+  predict.prepare = [p, runs](Stage& s) {
+    const fs::path sim_dir = fs::path(p.out) / "sim";
+    const std::string video = first_rendered_test_video(sim_dir);
+    const fs::path v = sim_dir / "videos" / video;
+    s.args = {"predict", "--frames", (v / "frames").string(), "--detections", (v / "detections.txt").string(),
+              "--truth", (v / "gt.txt").string(), "--poses", (v / "ego_poses.txt").string(), "--model",
+              (fs::path(runs) / "xoe").string(), "--model", (fs::path(runs) / "conv1d").string(), "--last", "150",
+              "--png-every", "10", "--out", (fs::path(p.out) / "predictions" / video).string()};
+  };
+  st.push_back(predict);
+  return st;
+}
+
+/// Seconds a finished stage took, from its stamp (0 when there is none).
+double stage_seconds(const fs::path& out, const std::string& stage) {
+  std::ifstream in(out / ".stages" / (stage + ".done"));
+  std::string command;
+  double seconds = 0;
+  if (in && std::getline(in, command) && (in >> seconds)) return seconds;
+  return 0;
+}
+
+/// How long `plan` will take here, scaled from the stages of an earlier quick run on this machine:
+/// simulation and extraction grow with the frames, training with frames x epochs x hidden^2 (the
+/// GEMMs dominate at these sizes; an upper estimate from a small hidden size).
+void print_estimate(const DemoPlan& plan, const DemoPlan& quick) {
+  const fs::path qout = quick.out;
+  const double frames = plan.videos * (plan.min_seconds + plan.max_seconds) / 2,
+               qframes = quick.videos * (quick.min_seconds + quick.max_seconds) / 2;
+  const double data = frames / qframes,
+               learn = data * plan.epochs / quick.epochs * std::pow(double(plan.hidden) / quick.hidden, 2);
+  double total = 0;
+  bool complete = true;
+  for (const auto& s : make_stages(quick)) {
+    const double t = stage_seconds(qout, s.name);
+    complete = complete && t > 0;
+    total += t * (s.name.rfind("train-", 0) == 0 ? learn : s.name == "predict" ? 1.0 : data);
+  }
+  if (!complete) {
+    std::printf("  No finished quick run in %s to time this machine by: run `fvl demo` first for an estimate.\n",
+                qout.c_str());
+    return;
+  }
+  std::printf("  Estimated from the quick run in %s on this machine: about %s (%.0fx the data, %.0fx the "
+              "training work).\n",
+              qout.c_str(), format_duration(total).c_str(), data, learn);
+}
+
+void run(const DemoPlan& plan) {
+  auto stages = make_stages(plan);
+  const std::string self = self_executable();
+  std::printf("fvl demo: %s run in %s (%zu stages)\n", plan.full ? "paper-sized" : "quick", plan.out.c_str(),
+              stages.size());
+  std::printf("  %d rendered videos of %g-%g s; %d epochs at hidden %d.\n", plan.videos, plan.min_seconds,
+              plan.max_seconds, plan.epochs, plan.hidden);
+  if (plan.full) print_estimate(plan, DemoPlan{});
+  if (plan.dry_run) {
+    for (const auto& s : stages)
+      std::printf("  %s\n", s.prepare ? ("fvl " + s.name + " ... (on a test video, once the data exists)").c_str()
+                                       : command_line(s.args).c_str());
+    return;
+  }
+  fs::create_directories(fs::path(plan.out) / ".stages");
+  const auto t0 = std::chrono::steady_clock::now();
+  bool redo = false;  // once a stage runs, every later stage runs too (its inputs changed)
+  for (std::size_t i = 0; i < stages.size(); ++i) {
+    auto& s = stages[i];
+    if (s.prepare) s.prepare(s);
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!redo && stage_done(plan, s)) {
+      std::printf("\n[%zu/%zu] %s: done in an earlier run, skipped (delete %s to redo)\n", i + 1, stages.size(),
+                  s.name.c_str(), stamp_path(plan, s).c_str());
+      continue;
+    }
+    redo = true;
+    std::printf("\n[%zu/%zu] %s (%s so far): %s\n  $ %s\n", i + 1, stages.size(), s.name.c_str(),
+                format_duration(elapsed).c_str(), s.what.c_str(), command_line(s.args).c_str());
+    std::fflush(stdout);
+    const auto ts = std::chrono::steady_clock::now();
+    std::error_code ec;
+    fs::remove(stamp_path(plan, s), ec);
+    if (int rc = run_child(self, s.args); rc != 0)
+      throw std::runtime_error(fmt::format("demo stage '{}' failed (exit {}); re-run `{}` to see why, or run "
+                                           "`fvl demo` again to continue from this stage",
+                                           s.name, rc, command_line(s.args)));
+    const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+    write_file_atomic(stamp_path(plan, s), command_line(s.args) + "\n" + fmt::format("{:.1f} s\n", took));
+    std::printf("  %s took %s\n", s.name.c_str(), format_duration(took).c_str());
+  }
+  const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const fs::path out = plan.out;
+  std::printf(
+      "\nfvl demo finished in %s. Where everything went:\n"
+      "  %-28s rendered videos: frames, detections.txt, gt.txt, ego poses, camera.json\n"
+      "  %-28s dataset statistics (paper Fig. 2) as PNG/SVG\n"
+      "  %-28s tracks extracted from the frames (test set of the table)\n"
+      "  %-28s one run folder per model: best.pt, loss.csv, loss.png\n"
+      "  %-28s Table II as JSON\n"
+      "  %-28s error against horizon per model, Table II as a picture\n"
+      "  %-28s frames with past, predicted and true boxes, and an animation\n"
+      "Next: `fvl eval --help`, `fvl train --help`; `fvl demo --full` for the paper-sized experiment;\n"
+      "`fvl eval --data ../shared/data/kitti-tracking` for the baselines on real KITTI tracks.\n",
+      format_duration(total).c_str(), (out / "sim/videos").c_str(), (out / "sim/stats").c_str(),
+      (out / "store").c_str(), (out / "runs").c_str(), (out / "eval.json").c_str(), (out / "plots").c_str(),
+      (out / "predictions").c_str());
+}
+
+RegisterCommand reg(90, [](CLI::App& app) {
+  auto plan = std::make_shared<DemoPlan>();
+  auto* cmd = app.add_subcommand(
+      "demo",
+      "The whole paper on the built-in world: simulate, extract features from the frames, train Conv1D and "
+      "RNN-ED-X/XE/XO/XOE, evaluate with Linear and ConstAccel (Table II), draw predictions. Quick by default "
+      "(minutes on 2 cores); --full is the paper-sized run. Stages already done with the same settings are skipped.");
+  cmd->add_option("--out", plan->out, "Folder for everything the demo writes (--full: out/demo-full)")
+      ->capture_default_str();
+  cmd->add_flag("--full", plan->full,
+                "Paper-sized: 230 videos of 10-60 s, 40 epochs, hidden 512 (hours; prints an estimate from the quick run)");
+  auto* videos = cmd->add_option("--videos", plan->videos, "Videos to simulate and extract")->check(CLI::Range(2, 100000));
+  auto* epochs = cmd->add_option("--epochs", plan->epochs, "Training epochs per model")->check(CLI::PositiveNumber);
+  auto* hidden = cmd->add_option("--hidden", plan->hidden, "GRU hidden size / Conv1D width")->check(CLI::PositiveNumber);
+  cmd->add_option("--seed", plan->seed, "Seed of the world and of training")->capture_default_str();
+  cmd->add_option("--jobs", plan->jobs, "Videos simulated/extracted in parallel")->capture_default_str();
+  cmd->add_flag("--dry-run", plan->dry_run, "Print the commands and stop");
+  auto* out = cmd->get_option("--out");
+  cmd->callback([plan, videos, epochs, hidden, out] {
+    if (plan->full) {  // the paper's sizes, unless given explicitly
+      if (!*videos) plan->videos = 230;
+      if (!*epochs) plan->epochs = 40;
+      if (!*hidden) plan->hidden = 512;
+      if (!*out) plan->out = "out/demo-full";
+      plan->min_seconds = 10;
+      plan->max_seconds = 60;
+    }
+    run(*plan);
+  });
+});
+
+}  // namespace
+}  // namespace fvl::cli
