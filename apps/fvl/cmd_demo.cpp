@@ -256,19 +256,22 @@ RegisterCommand reg(90, [](CLI::App& app) {
   auto* videos = cmd->add_option("--videos", plan->videos, "Videos to simulate and extract")->check(CLI::Range(2, 100000));
   auto* epochs = cmd->add_option("--epochs", plan->epochs, "Training epochs per model")->check(CLI::PositiveNumber);
   auto* hidden = cmd->add_option("--hidden", plan->hidden, "GRU hidden size / Conv1D width")->check(CLI::PositiveNumber);
+  auto* shortest = cmd->add_option("--min-seconds", plan->min_seconds, "Shortest video, seconds")->check(CLI::PositiveNumber);
+  auto* longest = cmd->add_option("--max-seconds", plan->max_seconds, "Longest video, seconds")->check(CLI::PositiveNumber);
   cmd->add_option("--seed", plan->seed, "Seed of the world and of training")->capture_default_str();
   cmd->add_option("--jobs", plan->jobs, "Videos simulated/extracted in parallel")->capture_default_str();
   cmd->add_flag("--dry-run", plan->dry_run, "Print the commands and stop");
   auto* out = cmd->get_option("--out");
-  cmd->callback([plan, videos, epochs, hidden, out] {
+  cmd->callback([plan, videos, epochs, hidden, out, shortest, longest] {
     if (plan->full) {  // the paper's sizes, unless given explicitly
       if (!*videos) plan->videos = 230;
       if (!*epochs) plan->epochs = 40;
       if (!*hidden) plan->hidden = 512;
       if (!*out) plan->out = "out/demo-full";
-      plan->min_seconds = 10;
-      plan->max_seconds = 60;
+      if (!*shortest) plan->min_seconds = 10;
+      if (!*longest) plan->max_seconds = 60;
     }
+    if (plan->max_seconds < plan->min_seconds) throw InputError("--max-seconds", "is shorter than --min-seconds");
     run(*plan);
   });
 });

@@ -1,0 +1,46 @@
+// fvl demo end to end at toy sizes: every stage runs (simulate, extract from rendered frames,
+// five trainings, eval with pictures, predict), and a second run skips what is done.
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "support/test_support.hpp"
+
+namespace fs = std::filesystem;
+using fvl::test::run_cli;
+
+TEST(Demo, RunsEveryStageThenSkipsThem) {
+  fvl::test::TempDir dir;
+  const std::string out = (dir / "demo").string();
+  const std::string cmd =
+      fmt::format("demo --out {} --videos 3 --min-seconds 6 --max-seconds 6 --epochs 1 --hidden 8 --jobs 2", out);
+  auto r = run_cli("--quiet " + cmd);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const char* stage : {"simulate", "extract", "train-conv1d", "train-x", "train-xe", "train-xo", "train-xoe",
+                            "eval", "predict"})
+    EXPECT_TRUE(fs::exists(dir / "demo" / ".stages" / (std::string(stage) + ".done"))) << stage;
+  // Table II with all seven rows, from the extracted test videos.
+  std::ifstream in(dir / "demo" / "eval.json");
+  ASSERT_TRUE(in);
+  const auto table = nlohmann::json::parse(in);
+  EXPECT_NE(r.output.find("RNN-ED-XOE"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("ConstAccel"), std::string::npos) << r.output;
+  EXPECT_NE(table.dump().find("Conv1D"), std::string::npos);
+  EXPECT_FALSE(fs::is_empty(dir / "demo" / "plots"));
+  bool drew = false;
+  for (const auto& e : fs::recursive_directory_iterator(dir / "demo" / "predictions"))
+    drew = drew || e.path().extension() == ".png";
+  EXPECT_TRUE(drew);
+
+  r = run_cli("--quiet " + cmd);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("simulate: done in an earlier run, skipped"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("predict: done in an earlier run, skipped"), std::string::npos) << r.output;
+
+  r = run_cli(fmt::format("--quiet demo --out {} --min-seconds 5 --max-seconds 4", out));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--max-seconds"), std::string::npos) << r.output;
+}
