@@ -14,6 +14,8 @@ test: build
 
 # Ninja: adding a source file rebuilds only that file (Make's generator rebuilds them all).
 build: deps
+	@if grep -qs 'CMAKE_GENERATOR:INTERNAL=Unix Makefiles' $(BUILD)/CMakeCache.txt; then \
+	  echo "make: $(BUILD) was configured for Make; reconfiguring it for Ninja"; rm -rf $(BUILD)/CMakeCache.txt $(BUILD)/CMakeFiles; fi
 	cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release $(CMAKE_FLAGS) >/dev/null
 	cmake --build $(BUILD) -j$(JOBS)
 

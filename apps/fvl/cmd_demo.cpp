@@ -36,9 +36,9 @@ namespace fs = std::filesystem;
 struct DemoPlan {
   std::string out = "out/demo";
   bool full = false;
-  int videos = 16;
+  int videos = 20;
   double min_seconds = 12, max_seconds = 20;
-  int epochs = 15;
+  int epochs = 40;
   int hidden = 128;
   int seed = 1;
   int jobs = 2;
@@ -121,8 +121,9 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                 "render first-person videos of the intersection world, with noisy detections and true tracks", {}});
   st.push_back({"extract",
                 {"extract", "--videos", (out / "sim" / "videos").string(), "--split-from", (out / "sim" / "store").string(),
-                 "--dis-preset", "fast", "--jobs", jobs, "--out", store},
-                "from the rendered frames: SORT on the noisy detections, DIS flow, 5x5 ROI pooling, visual odometry", {}});
+                 "--dis-preset", "fast", "--ego", "vo", "--jobs", jobs, "--out", store},
+                "from the rendered frames: SORT on the noisy detections, DIS flow, 5x5 ROI pooling, visual odometry "
+                "(its scale from the car's speed in odometry.txt)", {}});
   for (const char* m : {"conv1d", "x", "xe", "xo", "xoe"}) {
     st.push_back({std::string("train-") + m,
                   {"train", "--data", store, "--model", m, "--epochs", epochs,
