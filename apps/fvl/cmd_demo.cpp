@@ -179,8 +179,8 @@ void print_estimate(const DemoPlan& plan, const DemoPlan& quick) {
                 qout.c_str());
     return;
   }
-  std::printf("  Estimated from the quick run in %s on this machine: about %s (%.0fx the data, %.0fx the "
-              "training work).\n",
+  std::printf("  Estimated from the quick run in %s on this machine: at most about %s (%.0fx the data, %.0fx the "
+              "training work, scaled by hidden^2, which overstates it for small hidden sizes).\n",
               qout.c_str(), format_duration(total).c_str(), data, learn);
 }
 
