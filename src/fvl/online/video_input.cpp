@@ -17,6 +17,7 @@
 #include "fvl/core/progress.hpp"
 #include "fvl/data/kitti.hpp"
 #include "fvl/online/online_predictor.hpp"
+#include "fvl/perception/roi_pool.hpp"
 #include "fvl/perception/tracker.hpp"
 
 namespace fvl {
@@ -147,30 +148,7 @@ void attach_ego_poses(std::vector<Track>& tracks, const std::map<int, Pose2>& po
 FlowFeature pool_flow(const cv::Mat& flow, const Box& box, const RoiGridSpec& spec) {
   if (flow.type() != CV_32FC2 || flow.empty()) throw std::invalid_argument("pool_flow: needs a CV_32FC2 map");
   if (spec.cells != kFlowGrid) throw std::invalid_argument("pool_flow: O_t has 5 x 5 cells");
-  const auto pts = roi_sample_points(box, spec, flow.cols, flow.rows);
-  const int per_cell = spec.samples * spec.samples;
-  FlowFeature o{};
-  for (int c = 0; c < kFlowGrid * kFlowGrid; ++c) {
-    double u = 0, v = 0;
-    for (int s = 0; s < per_cell; ++s) {
-      const auto [x, y] = pts[std::size_t(c * per_cell + s)];
-      // Bilinear; points are clamped into the image by roi_sample_points.
-      const int x0 = std::min(int(std::floor(x)), flow.cols - 1), y0 = std::min(int(std::floor(y)), flow.rows - 1);
-      const int x1 = std::min(x0 + 1, flow.cols - 1), y1 = std::min(y0 + 1, flow.rows - 1);
-      const double ax = x - x0, ay = y - y0;
-      const auto& p00 = flow.at<cv::Vec2f>(y0, x0);
-      const auto& p01 = flow.at<cv::Vec2f>(y0, x1);
-      const auto& p10 = flow.at<cv::Vec2f>(y1, x0);
-      const auto& p11 = flow.at<cv::Vec2f>(y1, x1);
-      for (int k = 0; k < 2; ++k) {
-        const double top = p00[k] * (1 - ax) + p01[k] * ax, bottom = p10[k] * (1 - ax) + p11[k] * ax;
-        (k == 0 ? u : v) += top * (1 - ay) + bottom * ay;
-      }
-    }
-    o[2 * c] = float(u / per_cell);
-    o[2 * c + 1] = float(v / per_cell);
-  }
-  return o;
+  return perception::roi_pool_feature(flow, box, spec);  // the one implementation of O_t
 }
 
 void compute_flow_features(std::vector<Track>& tracks, const std::map<int, fs::path>& frames, const fs::path& dir,

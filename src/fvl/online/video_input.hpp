@@ -55,7 +55,8 @@ std::map<int, Pose2> read_ego_poses(const std::filesystem::path& file);
 /// naming `where` and the frame.
 void attach_ego_poses(std::vector<Track>& tracks, const std::map<int, Pose2>& poses, const std::string& where);
 
-/// O_t of a box from a CV_32FC2 flow map of its frame: the mean flow of each ROI cell.
+/// O_t of a box from a CV_32FC2 flow map of its frame: the mean flow of each ROI cell
+/// (perception::roi_pool_feature, checked for the map type and grid first).
 FlowFeature pool_flow(const cv::Mat& flow, const Box& box, const RoiGridSpec& spec = {});
 
 /// Computes O_t for every box of `tracks` (one video, the frames of `frames`) with DIS flow, as
