@@ -12,6 +12,7 @@
 #include <fstream>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -97,6 +98,15 @@ bool stage_done(const DemoPlan& p, const Stage& s) {
   std::ifstream in(stamp_path(p, s));
   std::string line;
   return in && std::getline(in, line) && line == command_line(s.args);
+}
+
+/// The folder a stage writes as a whole, emptied before the stage (re)runs: a simulation with other
+/// settings must not leave stale videos, and extract would skip the videos its store already has.
+/// Training runs use --overwrite; eval and predict replace their files.
+std::optional<fs::path> stage_output(const DemoPlan& p, const Stage& s) {
+  if (s.name == "simulate") return fs::path(p.out) / "sim";
+  if (s.name == "extract") return fs::path(p.out) / "store";
+  return std::nullopt;
 }
 
 /// The first test video (by name) that has rendered frames: pictures of what the models never saw.
@@ -217,6 +227,7 @@ void run(const DemoPlan& plan) {
     const auto ts = std::chrono::steady_clock::now();
     std::error_code ec;
     fs::remove(stamp_path(plan, s), ec);
+    if (const auto dir = stage_output(plan, s)) fs::remove_all(*dir);
     if (int rc = run_child(self, s.args); rc != 0)
       throw std::runtime_error(fmt::format("demo stage '{}' failed (exit {}); re-run `{}` to see why, or run "
                                            "`fvl demo` again to continue from this stage",
