@@ -2,7 +2,9 @@ find_package(GTest REQUIRED)
 # One executable per test file, so a crash in one concern does not hide the others.
 add_library(fvl_test_support STATIC support/test_support.cpp)
 target_include_directories(fvl_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_definitions(fvl_test_support PRIVATE FVL_CLI_PATH="$<TARGET_FILE:fvl_cli>")
+# Paths of this checkout only in test_support.cpp, so the test files compile alike in any checkout.
+target_compile_definitions(fvl_test_support PRIVATE FVL_CLI_PATH="$<TARGET_FILE:fvl_cli>"
+                                                    FVL_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 target_link_libraries(fvl_test_support PUBLIC fvl)
 
 file(GLOB FVL_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
@@ -10,8 +12,6 @@ foreach(src ${FVL_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE fvl_test_support GTest::gtest GTest::gtest_main)
-  target_compile_definitions(${name} PRIVATE FVL_CLI_PATH="$<TARGET_FILE:fvl_cli>"
-                                             FVL_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
   target_precompile_headers(${name} REUSE_FROM fvl)
   add_dependencies(${name} fvl_cli)
   # One CTest entry per executable: every process pays libtorch's start-up once, not per test.

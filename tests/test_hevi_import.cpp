@@ -30,7 +30,7 @@ const std::string& python_with_numpy() {
   return found;
 }
 
-fs::path script() { return fs::path(FVL_SOURCE_DIR) / "scripts" / "hevi_to_store.py"; }
+fs::path script() { return fvl::test::source_dir() / "scripts" / "hevi_to_store.py"; }
 
 test::CommandResult run(const std::string& cmd) {
   test::CommandResult r;

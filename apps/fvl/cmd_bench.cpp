@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "command.hpp"
+#include "fvl/core/paths.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/core/progress.hpp"
@@ -30,7 +31,7 @@ struct BenchOptions {
   int hidden = 512, batch = 64, past = 10, future = 10;
   int repeats = 10, rounds = 2;
   bool reference = true, cells = true;
-  std::string reference_script = std::string(FVL_SHARED_DIR) + "/bench/reference_rnn_ed.py";
+  std::string reference_script = (fvl::shared_dir() / "bench" / "reference_rnn_ed.py").string();
   std::string json_path;
 };
 

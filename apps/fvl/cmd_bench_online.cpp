@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "command.hpp"
+#include "fvl/core/paths.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/core/progress.hpp"
@@ -33,7 +34,7 @@ struct OnlineBenchOptions {
   int hidden = 512, past = 10, future = 10;
   int frames = 60, rounds = 3;
   bool reference = true;
-  std::string reference_script = std::string(FVL_SHARED_DIR) + "/bench/reference_rnn_ed.py";
+  std::string reference_script = (fvl::shared_dir() / "bench" / "reference_rnn_ed.py").string();
   std::string json_path;
 };
 

@@ -1,5 +1,7 @@
 #include "support/test_support.hpp"
 
+#include "fvl/core/paths.hpp"
+
 #include <unistd.h>
 
 #include <array>
@@ -21,7 +23,8 @@ TempDir::~TempDir() {
   fs::remove_all(path_, ec);
 }
 
-fs::path shared_dir() { return fs::path(FVL_SHARED_DIR); }
+fs::path shared_dir() { return fvl::shared_dir(); }
+fs::path source_dir() { return fs::path(FVL_SOURCE_DIR); }
 fs::path kitti_dir() { return shared_dir() / "data" / "kitti-tracking"; }
 
 void write_text(const fs::path& path, const std::string& text) {

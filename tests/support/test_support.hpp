@@ -22,6 +22,8 @@ class TempDir {
 
 /// ../shared of the source tree (KITTI data, the reference benchmark).
 std::filesystem::path shared_dir();
+/// The source tree (scripts/, tests/data/).
+std::filesystem::path source_dir();
 /// ../shared/data/kitti-tracking; tests that need it skip when it is absent.
 std::filesystem::path kitti_dir();
 

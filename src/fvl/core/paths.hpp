@@ -1,0 +1,13 @@
+#pragma once
+// Where the build put things the library looks for at run time.
+
+#include <filesystem>
+
+namespace fvl {
+
+/// The shared data folder (CMake's FVL_SHARED_DIR, ../shared of the source tree by default): KITTI
+/// data, the Python reference benchmark. Defined in one file only, so that every other file
+/// compiles the same wherever the tree is checked out (ccache hits across worktrees).
+std::filesystem::path shared_dir();
+
+}  // namespace fvl
