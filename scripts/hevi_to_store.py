@@ -22,7 +22,8 @@ plain containers, so a pickle cannot run code.
 Output (the track store of src/fvl/data/store.hpp, format "fvl-track-store" version 1):
     STORE_DIR/store.json    {"format": "fvl-track-store", "version": 1,
                              "videos": [{"name", "width": 1280, "height": 640, "fps": 10,
-                                         "source": "hevi", "split": "train" | "test"}, ...],
+                                         "source": "hevi", "split": "train" | "test",
+                                         "flow_convention": "hevi-published"}, ...],
                              "tracks": [{"file": "tracks/<video>_<id:06d>.npz", "video", "id",
                                          "label": "", "frames": N, "flow": bool, "ego": bool}, ...]}
     STORE_DIR/tracks/<video>_<id 6 digits>.npz
@@ -244,7 +245,9 @@ def convert(hevi_dir, store_dir, folders, replace=False, log=sys.stderr):
                             "ego": "ego_motion" in arrays})
             if log.isatty() and ((k + 1) % 200 == 0 or k + 1 == len(tracks)):
                 log.write(f"\rhevi_to_store: {k + 1}/{len(tracks)} tracks" + ("\n" if k + 1 == len(tracks) else ""))
-        videos = [{"name": v, "width": WIDTH, "height": HEIGHT, "fps": FPS, "source": SOURCE, "split": s}
+        # The authors' own flow features, used as published (fvl's data/track.hpp: kFlowConventionHevi).
+        videos = [{"name": v, "width": WIDTH, "height": HEIGHT, "fps": FPS, "source": SOURCE, "split": s,
+                   "flow_convention": "hevi-published"}
                   for v, s in sorted(video_split.items())]
         meta = {"format": "fvl-track-store", "version": 1, "videos": videos, "tracks": entries}
         with open(os.path.join(staging, "store.json"), "w", encoding="utf-8") as f:

@@ -160,7 +160,7 @@ TEST(OnlinePredict, DisFlowOfATranslatedTexture) {
   test::TempDir tmp("predict");
   const Drive d = make_drive(tmp.path(), 4);
   std::vector<Track> tracks(1);
-  tracks[0].frames = {2, 4};  // 4: the last frame reuses the pair (3, 4)
+  tracks[0].frames = {1, 4};  // 1 has no predecessor: it reuses the pair (1, 2); 4 is the pair (3, 4)
   tracks[0].boxes = {{80, 48, 40, 30}, {80, 48, 40, 30}};
   compute_flow_features(tracks, list_frames(d.frames), d.frames);
   for (const auto& o : tracks[0].flow)

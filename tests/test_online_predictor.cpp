@@ -350,6 +350,12 @@ TEST(OnlinePredictor, EarlyPredictionsAreFlaggedAndUseWhatWasSeen) {
       fr.tracks[0] = {t.id, t.boxes[f - 1]};
       fr.flow = {t.flow[f - 1]};
       const auto& p = online.step(fr);
+      if (f == 1) {
+        // A model reading O waits for the second frame: the first frame's O comes from the pair
+        // (1, 2) (data/track.hpp), which a prediction at frame 1 must not see.
+        EXPECT_EQ(p.size(), 0u);
+        continue;
+      }
       ASSERT_EQ(p.size(), 1u);
       EXPECT_EQ(p.warming_up[0], 1);
       EXPECT_EQ(p.observed[0], f);
@@ -372,6 +378,15 @@ TEST(OnlinePredictor, EarlyPredictionsAreFlaggedAndUseWhatWasSeen) {
       b.image_size = size;
       EXPECT_LT(max_diff(p.boxes_of(0), offsets_to_boxes(off, b)[0]), kTolerancePx) << to_string(mode) << " f " << f;
     }
+  }
+  // RNN-ED-X (no O) from the first frame.
+  {
+    OnlinePredictor online(learned("x", 16, tau, delta), options(HistoryMode::Window, WarmUp::Early));
+    OnlineFrame fr = frame_of(v, 1, delta);
+    fr.tracks.resize(1);
+    fr.tracks[0] = {t.id, t.boxes[0]};
+    fr.flow.clear();
+    EXPECT_EQ(online.step(fr).size(), 1u);
   }
   // Linear from 2 frames, ConstAccel from 3; Conv1D never early.
   for (auto [model, first] : std::vector<std::pair<std::shared_ptr<Predictor>, int>>{

@@ -144,7 +144,8 @@ void write_truth_video(const fs::path& dir) {
     const cv::Mat img = big(cv::Rect(2 * kFrames - 2 * i, 0, kW, kH));  // content moves +2 px
     fs::create_directories(dir / "frames");
     cv::imwrite((dir / "frames" / fmt::format("{:06d}.png", i + 1)).string(), img);
-    if (i + 1 < kFrames) write_flo(dir / "motion" / fmt::format("{:06d}.flo", i + 1), constant_flow(kW, kH, 2, 0));
+    // The true map of each frame after the first: the motion from its predecessor.
+    if (i > 0) write_flo(dir / "motion" / fmt::format("{:06d}.flo", i + 1), constant_flow(kW, kH, 2, 0));
     gt += fmt::format("{},1,{},{},40,30,1,3,1\n", i + 1, 50 + 2 * i, 30);
     poses += fmt::format("{} 0 {} 0\n", i + 1, 5.0 + i);
     odometry += fmt::format("1 0 0 0 0 1 0 0 0 0 1 {}\n", double(i));  // camera z = forward
@@ -188,9 +189,9 @@ TEST(VideoAccuracy, TinyVideoInTheSimulatorsLayout) {
   EXPECT_NEAR(r.odometry.horizon_yaw_deg(), 0, 1e-9);
   EXPECT_NEAR(r.odometry.path_m, kFrames - 1, 1e-9);
 
-  fs::remove(dir / "videos/v/motion/000003.flo");
-  EXPECT_NE(where_of([&] { evaluate_video_accuracy(dir / "videos/v", o); }).find("000003.flo"), std::string::npos);
-  o.max_frames = 3;  // pairs (1, 2) and (2, 3) only
+  fs::remove(dir / "videos/v/motion/000004.flo");
+  EXPECT_NE(where_of([&] { evaluate_video_accuracy(dir / "videos/v", o); }).find("000004.flo"), std::string::npos);
+  o.max_frames = 3;  // the maps of frames 2 and 3 only
   EXPECT_EQ(evaluate_video_accuracy(dir / "videos/v", o).flow[0].frames, 2);
 }
 

@@ -87,15 +87,15 @@ TEST(Extract, OneVideoTracksFlowAndEgo) {
   ASSERT_TRUE(t.has_flow());
   ASSERT_TRUE(t.has_ego());
   t.validate("extract");
-  // O_t: the centre cell sits on the car, moving +3 px; the corner cells of the 1.2x ROI see
-  // mostly background, static.
-  for (int k = 0; k + 1 < kFrames; ++k) {
+  // O_t, the motion from frame t-1 to t: the centre cell sits on the car, which came 3 px from the
+  // left (+3 px); the corner cells of the 1.2x ROI see mostly background, static.
+  for (int k = 1; k < kFrames; ++k) {
     const FlowFeature& o = t.flow[k];
     EXPECT_NEAR(o[2 * 12], kSpeed, 0.6) << "centre cell u, frame " << k;
     EXPECT_NEAR(o[2 * 12 + 1], 0.0, 0.6) << "centre cell v, frame " << k;
   }
-  // The last frame reuses the last pair's flow, pooled at its own box.
-  EXPECT_NEAR(t.flow.back()[2 * 12], kSpeed, 1.0);
+  // The first frame has no predecessor: the map of the second frame, pooled at its own box.
+  EXPECT_NEAR(t.flow.front()[2 * 12], kSpeed, 1.0);
   // A static camera: the ego poses stay at the origin.
   for (const Pose2& p : t.ego) {
     EXPECT_NEAR(p.x, 0, 0.05);
@@ -230,9 +230,11 @@ TEST(Extract, CliOnTheSimulatorsLayout) {
 
 TEST(Extract, ShortGapsAreInterpolatedLongOnesKept) {
   Trajectory t{7, {1, 2, 4, 8, 9}, {{10, 20, 4, 8}, {12, 20, 4, 8}, {16, 24, 8, 8}, {30, 0, 2, 2}, {31, 0, 2, 2}}};
-  fill_track_gaps(t, 2);
+  const auto flags = fill_track_gaps(t, 2);
   // Frame 3 (one missed) is filled half-way; frames 5..7 (three missed) stay a gap.
   EXPECT_EQ(t.frames, (std::vector<int>{1, 2, 3, 4, 8, 9}));
+  // The filled box knows frame 4: it is flagged, so that no window ends at it (data/window.hpp).
+  EXPECT_EQ(flags, (std::vector<std::uint8_t>{0, 0, 1, 0, 0, 0}));
   ASSERT_EQ(t.boxes.size(), 6u);
   EXPECT_DOUBLE_EQ(t.boxes[2].cx, 14);
   EXPECT_DOUBLE_EQ(t.boxes[2].cy, 22);
@@ -242,7 +244,7 @@ TEST(Extract, ShortGapsAreInterpolatedLongOnesKept) {
   Trajectory u = t;
   fill_track_gaps(u, 0);  // 0: nothing filled
   EXPECT_EQ(u.frames, t.frames);
-  fill_track_gaps(t, 3);
+  EXPECT_EQ(fill_track_gaps(t, 3), (std::vector<std::uint8_t>{0, 0, 0, 0, 1, 1, 1, 0, 0}));  // frame 3 is a box now
   EXPECT_EQ(t.frames, (std::vector<int>{1, 2, 3, 4, 5, 6, 7, 8, 9}));
   EXPECT_NEAR(t.boxes[5].cx, 16 + 0.5 * (30 - 16), 1e-12);  // frame 6: half-way from 4 to 8
 }
@@ -268,6 +270,9 @@ TEST(Extract, MissedDetectionsDoNotCutTheTrack) {
   ASSERT_EQ(got.tracks[0].frames.size(), static_cast<std::size_t>(kFrames));
   // The car moves uniformly, so the interpolated box is where it was (SORT smooths the others).
   EXPECT_NEAR(got.tracks[0].boxes[3].cx, car_box(3).cx, 0.05);
+  // It is flagged as interpolated: a window may read it as an earlier input, never end at it.
+  ASSERT_EQ(got.tracks[0].interpolated.size(), static_cast<std::size_t>(kFrames));
+  for (int k = 0; k < kFrames; ++k) EXPECT_EQ(got.tracks[0].is_interpolated(k), k == 3) << k;
   o.fill_gaps = 0;
   EXPECT_EQ(extract_video(v, o).tracks[0].frames.size(), static_cast<std::size_t>(kFrames - 1));
 }

@@ -88,9 +88,9 @@ TEST(SimExport, RenderedVideoFiles) {
   EXPECT_TRUE(fs::exists(v / "frames" / "000001.png"));
   EXPECT_TRUE(fs::exists(v / "frames" / "000020.png"));
   EXPECT_FALSE(fs::exists(v / "frames" / "000021.png"));
-  EXPECT_TRUE(fs::exists(v / "motion" / "000019.flo"));
-  EXPECT_FALSE(fs::exists(v / "motion" / "000020.flo"));  // no frame 21 to move to
-  const cv::Mat flo = sim::read_flo(v / "motion" / "000001.flo");
+  EXPECT_TRUE(fs::exists(v / "motion" / "000020.flo"));
+  EXPECT_FALSE(fs::exists(v / "motion" / "000001.flo"));  // the first frame has no predecessor to move from
+  const cv::Mat flo = sim::read_flo(v / "motion" / "000002.flo");
   EXPECT_EQ(flo.cols, 320);
   const auto cam = nlohmann::json::parse(read_file(v / "camera.json"));
   EXPECT_EQ(cam["width"], 320);

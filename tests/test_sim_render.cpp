@@ -129,15 +129,18 @@ TEST(SimMotion, StaticAndMovingPointsMatchHandComputation) {
   ASSERT_TRUE(mv);
   EXPECT_NEAR((*mv)[0], K.fx * q.x / q.z + K.cx - u, 1e-6);
   EXPECT_NEAR((*mv)[1], K.fy * q.y / q.z + K.cy - v, 1e-6);
-  // The flow feature is the per-cell mean of the field at the ROI sample points.
-  const FlowFeature f = flow_feature(a, b, *box);
-  const auto pts = roi_sample_points(*box, RoiGridSpec{}, K.width, K.height);
+  // The flow feature O_t of frame b (data/track.hpp: the motion a -> b on b's grid) is the
+  // per-cell mean, at the ROI sample points of b's box, of p - q, q where frame a saw the point.
+  const auto box_b = b.project_object(1);
+  ASSERT_TRUE(box_b);
+  const FlowFeature f = flow_feature(a, b, *box_b);
+  const auto pts = roi_sample_points(*box_b, RoiGridSpec{}, K.width, K.height);
   double su = 0, sv = 0;
   for (int k = 0; k < 4; ++k) {
-    const auto mk = true_motion(a, b, pts[static_cast<std::size_t>(12 * 4 + k)][0] + 0.5,
+    const auto mk = true_motion(b, a, pts[static_cast<std::size_t>(12 * 4 + k)][0] + 0.5,
                                 pts[static_cast<std::size_t>(12 * 4 + k)][1] + 0.5);
-    su += (*mk)[0];
-    sv += (*mk)[1];
+    su -= (*mk)[0];
+    sv -= (*mk)[1];
   }
   EXPECT_NEAR(f[24], su / 4, 1e-5);  // centre cell (2, 2)
   EXPECT_NEAR(f[25], sv / 4, 1e-5);
@@ -178,8 +181,10 @@ TEST(SimRender, DenseFlowRecoversTheTrueMotionOnRenderedFrames) {
   render(video.world, b, ib);
   cv::cvtColor(ia, ga, cv::COLOR_BGR2GRAY);
   cv::cvtColor(ib, gb, cv::COLOR_BGR2GRAY);
+  // The map O_t reads (data/track.hpp): flow from frame b back to frame a, negated.
   auto dis = cv::DISOpticalFlow::create(cv::DISOpticalFlow::PRESET_MEDIUM);
-  dis->calc(ga, gb, flow);
+  dis->calc(gb, ga, flow);
+  flow *= -1.0;
   const cv::Mat truth = dense_motion(a, b);
   std::vector<double> err;
   double mean_motion = 0;

@@ -6,6 +6,8 @@
 #include <fstream>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+#include "fvl/data/dataset.hpp"
 #include "fvl/data/npz.hpp"
 #include "fvl/data/store.hpp"
 #include "support/test_support.hpp"
@@ -194,6 +196,85 @@ TEST(Store, WriterAddsVideosIncrementally) {
   const TrackSet back = read_track_store(tmp / "s");
   EXPECT_EQ(back.videos.size(), 2u);
   EXPECT_EQ(back.tracks.size(), 3u);
+}
+
+}  // namespace
+}  // namespace fvl
+
+namespace fvl {
+namespace {
+
+TEST(Store, FlowConventionAndInterpolatedFlagsRoundTrip) {
+  TempDir tmp;
+  TrackSet set = sample_set();
+  set.tracks[0].interpolated.assign(set.tracks[0].size(), 0);
+  set.tracks[0].interpolated[4] = 1;
+  write_track_store(tmp / "store", set);
+  const std::string meta = read_file(tmp / "store" / "store.json");
+  EXPECT_NE(meta.find("\"flow_convention\": \"previous-to-current\""), std::string::npos) << meta;
+  const TrackSet back = read_track_store(tmp / "store");
+  for (const VideoInfo& v : back.videos) EXPECT_EQ(v.flow_convention, kFlowConvention);
+  EXPECT_EQ(back.tracks[0].interpolated, set.tracks[0].interpolated);
+  EXPECT_TRUE(back.tracks[1].interpolated.empty());
+  // Flags other than 0 and 1, and flags of the wrong length, are refused with the file's name.
+  NpzArchive a = track_to_npz(set.tracks[0]);
+  a["interpolated"] = NpyArray::from_uint8(std::vector<std::uint8_t>(set.tracks[0].size(), 2), {12});
+  write_npz(tmp / "bad.npz", a);
+  EXPECT_THROW(track_from_npz(read_npz(tmp / "bad.npz"), "bad.npz"), InputError);
+  a["interpolated"] = NpyArray::from_uint8({0, 1}, {2});
+  write_npz(tmp / "short.npz", a);
+  EXPECT_THROW(track_from_npz(read_npz(tmp / "short.npz"), "short.npz"), InputError);
+}
+
+// A store of the previous version: no flow_convention, its O_t from the pair (t, t+1).
+fs::path write_legacy_store(const fs::path& dir) {
+  TrackSet set = sample_set();
+  for (VideoInfo& v : set.videos) v.flow_convention.clear();
+  write_track_store(dir, set);
+  const std::string meta = read_file(dir / "store.json");
+  EXPECT_EQ(meta.find("flow_convention"), std::string::npos);
+  return dir;
+}
+
+TEST(Store, OlderFlowIsRefusedForFlowModelsAndDroppedOtherwise) {
+  TempDir tmp;
+  const fs::path dir = write_legacy_store(tmp / "old");
+  // As stored: the reader itself keeps everything, marked.
+  const TrackSet raw = read_track_store(dir);
+  EXPECT_TRUE(raw.tracks[0].has_flow());
+  EXPECT_EQ(raw.videos[0].flow_convention, "");
+  // For a model that reads O: a clear error naming store.json and how to regenerate.
+  DatasetOptions flow;
+  flow.needs_flow = true;
+  try {
+    load_dataset(dir, flow);
+    ADD_FAILURE() << "an old store's flow was accepted";
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("store.json"), std::string::npos) << m;
+    EXPECT_NE(m.find("t+1"), std::string::npos) << m;
+    EXPECT_NE(m.find("fvl simulate"), std::string::npos) << m;  // vidA came from the simulator
+  }
+  // For the others: boxes and ego poses as before, the old flow gone (never mixed in silently).
+  const TrackSet set = load_dataset(dir);
+  ASSERT_EQ(set.tracks.size(), 3u);
+  for (const Track& t : set.tracks) {
+    EXPECT_FALSE(t.has_flow());
+    EXPECT_TRUE(t.has_ego());
+  }
+  // Extending an old store keeps its old videos marked old: a mixed store is refused for flow.
+  TrackStoreWriter w(dir);
+  TrackSet extra = sample_set();
+  VideoInfo fresh = extra.videos[0];
+  fresh.name = "vidC";
+  std::vector<Track> tracks{extra.tracks[0]};
+  w.add_video(fresh, tracks);
+  EXPECT_THROW(load_dataset(dir, flow), InputError);
+  // The published HEV-I features are accepted as they are.
+  TrackSet hevi = sample_set();
+  for (VideoInfo& v : hevi.videos) v.flow_convention = kFlowConventionHevi;
+  write_track_store(tmp / "hevi", hevi);
+  EXPECT_TRUE(load_dataset(tmp / "hevi", flow).tracks[0].has_flow());
 }
 
 }  // namespace

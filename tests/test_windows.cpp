@@ -62,6 +62,22 @@ TEST(Windows, AGapSplitsNeverBridges) {
   }
 }
 
+TEST(Windows, NoWindowEndsAtAnInterpolatedBox) {
+  // Frames 0..24; boxes 12 and 13 were interpolated from frames 11 and 14 (a filled gap).
+  Track t = make_track(range(0, 25));
+  t.interpolated.assign(t.size(), 0);
+  t.interpolated[12] = t.interpolated[13] = 1;
+  const WindowSpec spec{10, 10, 1};
+  const auto w = make_windows({t}, spec);
+  std::set<int> ends;
+  for (const Window& x : w) ends.insert(t.frames[x.start + spec.past - 1]);
+  // t0 runs over 9..14 without the flags; 12 and 13 are left out, and windows may still hold
+  // interpolated boxes as earlier inputs (t0 = 14) or as targets (t0 = 9).
+  EXPECT_EQ(ends, (std::set<int>{9, 10, 11, 14}));
+  t.interpolated.push_back(0);
+  EXPECT_THROW(t.validate("unit"), InputError);  // one flag per frame
+}
+
 TEST(Batch, TensorsHoldThePastAndFuture) {
   const Track t = make_track(range(0, 22), true, true);
   const WindowSpec spec{4, 3, 1};

@@ -134,7 +134,9 @@ void run(const EvalOptions& o) {
   }
   if (models.empty()) throw InputError("--models", "no model given");
   // The models first: a missing checkpoint is reported before a large dataset is read.
-  const TrackSet all = load_dataset(o.data.path, o.data.dataset());
+  DatasetOptions dataset = o.data.dataset();
+  for (Predictor* m : models) dataset.needs_flow = dataset.needs_flow || m->uses_flow();
+  const TrackSet all = load_dataset(o.data.path, dataset);
   const TrackSet set = select_split(all, parse_split_selection(o.split));
   const auto windows = make_windows(set.tracks, o.spec);
   const WindowBatch batch = make_batch(set.tracks, windows, o.spec);

@@ -98,7 +98,9 @@ void run(const TrainArgs& a, const CLI::App& cmd) {
     config.data_options.flip = a.flip;
   }
 
-  const TrackSet set = load_dataset(config.data, filter_from_json(config.data_filter, config.data).dataset());
+  DatasetOptions dataset = filter_from_json(config.data_filter, config.data).dataset();
+  dataset.needs_flow = config.model.kind == "conv1d" || uses_flow(config.model.variant);
+  const TrackSet set = load_dataset(config.data, dataset);
   const TrainingData data = prepare_training_data(set, config.data_options, config.train.seed, config.data);
   const std::string name = config.model.display_name();
   std::printf("%s (hidden %d) on %s\n", name.c_str(), config.model.hidden, config.data.c_str());

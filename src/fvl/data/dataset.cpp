@@ -7,7 +7,11 @@ namespace fvl {
 
 TrackSet load_dataset(const std::filesystem::path& path, const DatasetOptions& options) {
   if (!std::filesystem::exists(path)) throw InputError(path.string(), "does not exist");
-  if (is_track_store(path)) return read_track_store(path);
+  if (is_track_store(path)) {
+    TrackSet set = read_track_store(path);
+    apply_flow_convention(set, options.needs_flow, path);
+    return set;
+  }
   if (kitti::is_kitti_folder(path)) return kitti::load(path, options.kitti);
   throw InputError(path.string(), "is neither a track store (no store.json) nor a KITTI tracking folder (no label_02/)");
 }

@@ -12,6 +12,9 @@ namespace fvl {
 
 struct DatasetOptions {
   kitti::LoadOptions kitti;  ///< classes, truncation/occlusion filters, sequences
+  /// The data feeds a model that reads the flow feature O_t: flow written under an older
+  /// convention is then an error (data/store.hpp); otherwise it is dropped.
+  bool needs_flow = false;
 };
 
 /// Loads and validates; throws InputError naming the path when it is neither kind.

@@ -62,6 +62,7 @@ NpyArray make_array(const std::vector<T>& values, std::vector<std::int64_t> shap
 NpyArray NpyArray::from_floats(const std::vector<float>& v, std::vector<std::int64_t> s) { return make_array(v, std::move(s), "<f4"); }
 NpyArray NpyArray::from_doubles(const std::vector<double>& v, std::vector<std::int64_t> s) { return make_array(v, std::move(s), "<f8"); }
 NpyArray NpyArray::from_int64(const std::vector<std::int64_t>& v, std::vector<std::int64_t> s) { return make_array(v, std::move(s), "<i8"); }
+NpyArray NpyArray::from_uint8(const std::vector<std::uint8_t>& v, std::vector<std::int64_t> s) { return make_array(v, std::move(s), "|u1"); }
 
 std::string encode_npy(const NpyArray& a) {
   // Python tuple syntax: "()", "(5,)", "(3, 4)".

@@ -23,6 +23,7 @@ struct NpyArray {
   static NpyArray from_floats(const std::vector<float>& values, std::vector<std::int64_t> shape);
   static NpyArray from_doubles(const std::vector<double>& values, std::vector<std::int64_t> shape);
   static NpyArray from_int64(const std::vector<std::int64_t>& values, std::vector<std::int64_t> shape);
+  static NpyArray from_uint8(const std::vector<std::uint8_t>& values, std::vector<std::int64_t> shape);
 };
 
 using NpzArchive = std::map<std::string, NpyArray>;

@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <set>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -19,8 +20,11 @@ constexpr const char* kFormat = "fvl-track-store";
 constexpr int kVersion = 1;
 
 json video_to_json(const VideoInfo& v) {
-  return {{"name", v.name}, {"width", v.width}, {"height", v.height}, {"fps", v.fps},
-          {"source", v.source}, {"split", to_string(v.split)}};
+  json j = {{"name", v.name},     {"width", v.width}, {"height", v.height}, {"fps", v.fps},
+            {"source", v.source}, {"split", to_string(v.split)}};
+  // An unnamed (pre-convention) video stays unnamed when a store is rewritten around it.
+  if (!v.flow_convention.empty()) j["flow_convention"] = v.flow_convention;
+  return j;
 }
 
 json track_entry(const Track& t) {
@@ -66,6 +70,7 @@ TrackSet parse_meta(const fs::path& meta_path, std::vector<std::string>* files) 
     info.fps = get<double>(v, "fps", vw);
     info.source = v.value("source", "");
     info.split = parse_split(v.value("split", "unassigned"), vw);
+    info.flow_convention = v.value("flow_convention", "");
     set.videos.push_back(info);
   }
   for (const auto& t : get<json>(j, "tracks", where)) {
@@ -123,6 +128,7 @@ NpzArchive track_to_npz(const Track& t) {
     }
     a["ego_motion"] = NpyArray::from_doubles(ego, {n, 3});
   }
+  if (!t.interpolated.empty()) a["interpolated"] = NpyArray::from_uint8(t.interpolated, {n});
   return a;
 }
 
@@ -148,7 +154,41 @@ Track track_from_npz(const NpzArchive& a, const std::string& where) {
     const auto ego = column(a, "ego_motion", n, 3, where);
     for (std::int64_t i = 0; i < n; ++i) t.ego.push_back({ego[i * 3], ego[i * 3 + 1], ego[i * 3 + 2]});
   }
+  if (a.count("interpolated")) {
+    for (double v : column(a, "interpolated", n, 1, where)) {
+      if (v != 0 && v != 1) throw InputError(where + ":interpolated", "flags must be 0 or 1");
+      t.interpolated.push_back(static_cast<std::uint8_t>(v));
+    }
+  }
   return t;
+}
+
+void apply_flow_convention(TrackSet& set, bool needs_flow, const fs::path& dir) {
+  std::set<std::string> legacy;
+  for (const Track& t : set.tracks) {
+    const VideoInfo* v = set.find_video(t.video);
+    if (t.has_flow() && v && !is_accepted_flow_convention(v->flow_convention)) legacy.insert(t.video);
+  }
+  if (legacy.empty()) return;
+  if (needs_flow) {
+    const VideoInfo& v = *set.find_video(*legacy.begin());
+    const std::string how =
+        v.source == "simulator"
+            ? "run fvl simulate again into a new --out (or fvl demo, which redoes its stages)"
+            : "extract the videos again (fvl extract ... --replace)";
+    throw InputError(
+        (dir / kMetaFile).string(),
+        fmt::format("{} of its videos ('{}'{}) hold flow features written by an older fvl ({}), where O_t came "
+                    "from frames t and t+1 and so saw one frame of the future; this model reads O_t, so those "
+                    "features cannot be used: {}",
+                    legacy.size(), *legacy.begin(), legacy.size() > 1 ? ", ..." : "",
+                    v.flow_convention.empty() ? "no flow_convention recorded"
+                                              : "flow_convention '" + v.flow_convention + "'",
+                    how));
+  }
+  // Never used silently: the old features are dropped for models that do not read them.
+  for (Track& t : set.tracks)
+    if (legacy.count(t.video)) t.flow.clear();
 }
 
 bool is_track_store(const fs::path& dir) { return fs::is_regular_file(dir / kMetaFile); }

@@ -4,9 +4,17 @@
 // and the tracks. numpy reads it: np.load("tracks/0001_000003.npz")["bbox"].
 //
 //   store.json                 {"format": "fvl-track-store", "version": 1, "videos": [...], "tracks": [...]}
+//                              each video: name, width, height, fps, source, split, and
+//                              flow_convention (what O_t means: data/track.hpp's kFlowConvention)
 //   tracks/<video>_<id>.npz    frame_id (N,) int64; bbox (N, 4) float32 cx, cy, w, h pixels;
 //                              flow (N, 5, 5, 2) float32, when known; ego_motion (N, 3) float64
-//                              [yaw, x, z] pose of the camera car per frame, when known
+//                              [yaw, x, z] pose of the camera car per frame, when known;
+//                              interpolated (N,) uint8, 1 for gap-filled boxes, when there are any
+//
+// Stores of older fvl versions have no flow_convention: their O_t came from frames t and t+1.
+// They are still read (boxes and ego poses are unchanged), but their flow is refused for models
+// that read it and dropped for the others (apply_flow_convention), so it is never mixed silently
+// with flow of the current convention.
 //
 // store.json is the commit point: it is written last, atomically, and only the tracks it lists
 // are read, so an interrupted write leaves the previous store readable and whole.
@@ -26,8 +34,15 @@ bool is_track_store(const std::filesystem::path& dir);
 /// beside `dir` and swapped in only when complete. Validates every track first.
 void write_track_store(const std::filesystem::path& dir, const TrackSet& set);
 
-/// Reads a store; errors name the file and the array or entry at fault.
+/// Reads a store; errors name the file and the array or entry at fault. The flow of every video
+/// is returned as stored, with the video's flow_convention (empty for older stores).
 TrackSet read_track_store(const std::filesystem::path& dir);
+
+/// The flow policy of readers that feed models (data/dataset.hpp's load_dataset): flow of a video
+/// whose convention is not accepted (is_accepted_flow_convention) is an InputError naming
+/// `dir`/store.json and how to regenerate it when `needs_flow`, and is dropped from its tracks
+/// otherwise.
+void apply_flow_convention(TrackSet& set, bool needs_flow, const std::filesystem::path& dir);
 
 /// Adds videos to a store one at a time (the extractor's incremental writes): each call writes
 /// the video's track files atomically, then store.json atomically. A video already listed is

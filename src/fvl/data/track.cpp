@@ -9,6 +9,10 @@
 
 namespace fvl {
 
+bool is_accepted_flow_convention(const std::string& name) {
+  return name == kFlowConvention || name == kFlowConventionHevi;
+}
+
 const char* to_string(Split s) {
   switch (s) {
     case Split::Train: return "train";
@@ -37,6 +41,9 @@ void Track::validate(const std::string& where) const {
   if (!ego.empty() && ego.size() != frames.size())
     throw InputError(name, "has " + std::to_string(frames.size()) + " frames but " +
                                std::to_string(ego.size()) + " ego poses");
+  if (!interpolated.empty() && interpolated.size() != frames.size())
+    throw InputError(name, "has " + std::to_string(frames.size()) + " frames but " +
+                               std::to_string(interpolated.size()) + " interpolated flags");
   if (width <= 0 || height <= 0) throw InputError(name, "image size is not positive");
   if (!(fps > 0) || !std::isfinite(fps)) throw InputError(name, "frame rate is not positive");
   for (std::size_t i = 0; i < frames.size(); ++i) {

@@ -18,8 +18,12 @@ std::vector<Window> make_windows(const std::vector<Track>& tracks, const WindowS
     for (std::size_t i = 1; i <= f.size(); ++i) {
       if (i < f.size() && f[i] == f[i - 1] + 1) continue;
       const long run = static_cast<long>(i - run_begin);
-      for (long s = 0; s + len <= run; s += spec.stride)
-        out.push_back({static_cast<int>(ti), static_cast<int>(run_begin + s)});
+      for (long s = 0; s + len <= run; s += spec.stride) {
+        const auto start = static_cast<std::size_t>(run_begin + s);
+        // X_{t0} must be an observation: an interpolated box was made from a later frame.
+        if (tracks[ti].is_interpolated(start + spec.past - 1)) continue;
+        out.push_back({static_cast<int>(ti), static_cast<int>(start)});
+      }
       run_begin = i;
     }
   }

@@ -25,7 +25,9 @@ struct Window {
   int start = 0;
 };
 
-/// All windows of the tracks, runs of consecutive frame ids only, in track order.
+/// All windows of the tracks, runs of consecutive frame ids only, in track order. A window whose
+/// last observed frame t0 holds an interpolated box (Track::interpolated) is left out: that box
+/// was made from a frame after t0, and the inputs of a window may only know frames up to t0.
 std::vector<Window> make_windows(const std::vector<Track>& tracks, const WindowSpec& spec);
 
 /// A batch of windows as float32 CPU tensors, B windows:

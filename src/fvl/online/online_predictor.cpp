@@ -114,7 +114,9 @@ OnlinePredictor::Impl::Impl(std::shared_ptr<Predictor> model, const OnlineOption
       if (!opt_.reencode_window || opt_.history == HistoryMode::Streaming) {
         rnn_ = std::dynamic_pointer_cast<RnnEd>(learned->model());
         if (!rnn_) throw std::logic_error(name + ": an rnn_ed model that is not an RnnEd");
-        min_early_ = 1;
+        // O of a video's first frame comes from the pair (1, 2) (data/track.hpp): a prediction at
+        // a track's first frame would see frame 2, so models reading O start at the second.
+        min_early_ = need_flow_ ? 2 : 1;
       } else if (opt_.warm_up == WarmUp::Early) {
         throw InputError(name, "early predictions need the staggered-state Window mode (not reencode_window)");
       }

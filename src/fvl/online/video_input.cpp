@@ -11,12 +11,12 @@
 #include <fmt/format.h>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/video/tracking.hpp>
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/data/kitti.hpp"
 #include "fvl/online/online_predictor.hpp"
+#include "fvl/perception/flow.hpp"
 #include "fvl/perception/roi_pool.hpp"
 #include "fvl/perception/tracker.hpp"
 
@@ -159,28 +159,25 @@ void compute_flow_features(std::vector<Track>& tracks, const std::map<int, fs::p
     tracks[k].flow.assign(tracks[k].size(), FlowFeature{});
     for (std::size_t i = 0; i < tracks[k].size(); ++i) uses[tracks[k].frames[i]].push_back({k, i});
   }
-  auto dis = cv::DISOpticalFlow::create(cv::DISOpticalFlow::PRESET_MEDIUM);
-  int cached = 0;
-  cv::Mat cached_gray;  // frame f+1 of one pair is frame f of the next: read each image once
-  auto gray = [&](int f) {
-    if (!cached_gray.empty() && cached == f) return cached_gray;
+  perception::FlowEstimator estimator;  // DIS medium, as fvl extract's default
+  std::map<int, cv::Mat> cache;          // grey frames; each is used by two maps at most
+  auto gray = [&](int f) -> cv::Mat {  // by value: cv::Mat shares its pixels, the cache may drop it
+    if (auto it = cache.find(f); it != cache.end()) return it->second;
     const auto it = frames.find(f);
     if (it == frames.end()) throw InputError(dir.string(), fmt::format("no image of frame {}", f));
-    cv::Mat g;
-    cv::cvtColor(read_frame(it->second), g, cv::COLOR_BGR2GRAY);
-    cached = f;
-    cached_gray = g;
-    return g;
+    if (cache.size() > 2) cache.erase(cache.begin());
+    return cache[f] = perception::to_gray8(read_frame(it->second));
   };
   for (const auto& [f, boxes] : uses) {
-    // The pair (f, f+1), or (f-1, f) for the last frame of the video.
-    const bool has_next = frames.count(f + 1) > 0;
-    if (!has_next && !frames.count(f - 1))
+    // The map of frame f: the motion f-1 -> f (data/track.hpp); a frame without a predecessor
+    // reuses the map of its successor, the pair (f, f+1), as the first frame of a video does.
+    const bool has_previous = frames.count(f - 1) > 0;
+    if (!has_previous && !frames.count(f + 1))
       throw InputError(dir.string(), fmt::format("frame {} has no neighbour frame to compute its flow from", f));
-    const cv::Mat a = gray(has_next ? f : f - 1), b = gray(has_next ? f + 1 : f);
-    if (a.size() != b.size()) throw InputError(dir.string(), fmt::format("frames {} and {} differ in size", f, f + 1));
-    cv::Mat flow;
-    dis->calc(a, b, flow);
+    const int a = has_previous ? f - 1 : f, b = a + 1;
+    const cv::Mat pa = gray(a), pb = gray(b);
+    if (pa.size() != pb.size()) throw InputError(dir.string(), fmt::format("frames {} and {} differ in size", a, b));
+    const cv::Mat flow = estimator.causal_flow(pa, pb);
     for (auto [k, i] : boxes) tracks[k].flow[i] = pool_flow(flow, tracks[k].boxes[i]);
     if (progress) progress->advance(1);
   }

@@ -8,11 +8,11 @@
 // 1-based like the simulator's frames/000001.png; KITTI's image_02/NNNN/000000.png and its label
 // and detector files are 0-based).
 //
-// O_t follows the simulator's and the perception stage's convention, so that features of either
-// source mean the same thing: the forward flow of the pair (t, t+1) on frame t's pixel grid
-// (DIS, OpenCV's medium preset), pooled at X_t over geometry/roi_grid.hpp's sample points, each
-// cell the mean of its bilinear samples, (u, v) pixels per frame; the last frame N reuses the
-// pair (N-1, N).
+// O_t follows the one convention of data/track.hpp, as the simulator and `fvl extract` do: the
+// motion from frame t-1 to frame t on frame t's grid (perception::FlowEstimator::causal_flow, DIS
+// medium as fvl extract's default), pooled at X_t over geometry/roi_grid.hpp's sample points, each
+// cell the mean of its bilinear samples, (u, v) pixels per frame. It needs frames t-1 and t only;
+// a frame without a predecessor (the first) reuses the map of the pair (t, t+1).
 
 #include <filesystem>
 #include <map>
@@ -59,8 +59,7 @@ void attach_ego_poses(std::vector<Track>& tracks, const std::map<int, Pose2>& po
 /// (perception::roi_pool_feature, checked for the map type and grid first).
 FlowFeature pool_flow(const cv::Mat& flow, const Box& box, const RoiGridSpec& spec = {});
 
-/// Computes O_t for every box of `tracks` (one video, the frames of `frames`) with DIS flow, as
-/// above. Frames of the tracks missing from `frames` are an InputError naming the folder.
+/// Computes O_t for every box of `tracks` (one video, the frames of `frames`), as above. Frames of the tracks missing from `frames` are an InputError naming the folder.
 void compute_flow_features(std::vector<Track>& tracks, const std::map<int, std::filesystem::path>& frames,
                            const std::filesystem::path& dir, ProgressBar* progress = nullptr);
 

@@ -199,16 +199,17 @@ VideoAccuracy evaluate_video_accuracy(const fs::path& dir, const AccuracyOptions
     if (next.size() != current.size())
       throw InputError(frames.files[i].string(), fmt::format("image is {} x {}, the first frame {} x {}", next.cols,
                                                              next.rows, out.width, out.height));
-    const fs::path flo = need(motion / (frames.files[i - 1].stem().string() + ".flo"), "true motion field");
+    // The map of frame i (data/track.hpp): the motion from frame i-1, on frame i, pooled at i's boxes.
+    const fs::path flo = need(motion / (frames.files[i].stem().string() + ".flo"), "true motion field");
     const cv::Mat truth_flow = read_flo(flo);
     if (truth_flow.size() != current.size())
       throw InputError(flo.string(), fmt::format("field is {} x {}, the frames {} x {}", truth_flow.cols,
                                                  truth_flow.rows, out.width, out.height));
-    const auto b = boxes.find(frames.numbers[i - 1]);
+    const auto b = boxes.find(frames.numbers[i]);
     const std::vector<Box> none;
     for (std::size_t m = 0; m < estimators.size(); ++m) {
       const auto t0 = std::chrono::steady_clock::now();
-      const cv::Mat f = estimators[m].flow(current, next);
+      const cv::Mat f = estimators[m].causal_flow(current, next);
       out.flow[m].seconds += seconds_since(t0);
       accumulate_flow_error(f, truth_flow, b == boxes.end() ? none : b->second, options.roi, out.flow[m]);
     }

@@ -80,7 +80,9 @@ EgoErrorStats compare_ego_motion(const std::vector<Pose2>& estimate, const std::
 // ---------------------------------------------------------------------------------------------
 // One video with its truth, laid out as the simulator writes it (sim/simulator.hpp):
 // <dir>/frames/000001.png ..., gt.txt (MOT), ego_poses.txt ("frame yaw x z"), camera.json,
-// motion/000001.flo ... (the true field of the pair (1, 2), ...), odometry.txt (optional).
+// motion/000002.flo ... (the true map of frame 2, the motion 1 -> 2 on frame 2, ...),
+// odometry.txt (optional). Flow is measured as O_t uses it: FlowEstimator::causal_flow(t-1, t)
+// against motion/<t>.flo, pooled at frame t's true boxes.
 
 struct AccuracyOptions {
   std::vector<FlowOptions> flows{FlowOptions{}};  ///< each method is measured on the same pairs

@@ -77,9 +77,11 @@ cv::Mat read_frame(const fs::path& file) {
 
 }  // namespace
 
-void fill_track_gaps(Trajectory& t, int max_gap) {
-  if (max_gap <= 0 || t.frames.size() < 2) return;
+std::vector<std::uint8_t> fill_track_gaps(Trajectory& t, int max_gap) {
+  std::vector<std::uint8_t> interpolated(t.frames.size(), 0);
+  if (max_gap <= 0 || t.frames.size() < 2) return interpolated;
   Trajectory filled{t.id, {t.frames.front()}, {t.boxes.front()}};
+  interpolated.assign(1, 0);
   for (std::size_t j = 1; j < t.frames.size(); ++j) {
     const int a = t.frames[j - 1], b = t.frames[j], missing = b - a - 1;
     if (missing > 0 && missing <= max_gap) {
@@ -90,12 +92,15 @@ void fill_track_gaps(Trajectory& t, int max_gap) {
         filled.frames.push_back(f);
         filled.boxes.push_back({p.cx + s * (q.cx - p.cx), p.cy + s * (q.cy - p.cy), p.w + s * (q.w - p.w),
                                 p.h + s * (q.h - p.h)});
+        interpolated.push_back(1);
       }
     }
     filled.frames.push_back(b);
     filled.boxes.push_back(t.boxes[j]);
+    interpolated.push_back(0);
   }
   t = std::move(filled);
+  return interpolated;
 }
 
 ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& options, ProgressBar* progress) {
@@ -120,10 +125,15 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
 
   // Tracks first: SORT needs only the boxes.
   std::vector<Trajectory> trajectories = track_detections(detections, first, last, options.sort, options.backfill);
-  for (Trajectory& t : trajectories) fill_track_gaps(t, options.fill_gaps);
+  std::vector<std::vector<std::uint8_t>> interpolated;
+  for (Trajectory& t : trajectories) interpolated.push_back(fill_track_gaps(t, options.fill_gaps));
   std::vector<const Trajectory*> kept;
-  for (const Trajectory& t : trajectories)
-    if (static_cast<int>(t.frames.size()) >= std::max(1, options.min_track_frames)) kept.push_back(&t);
+  std::vector<const std::vector<std::uint8_t>*> kept_interpolated;
+  for (std::size_t k = 0; k < trajectories.size(); ++k)
+    if (static_cast<int>(trajectories[k].frames.size()) >= std::max(1, options.min_track_frames)) {
+      kept.push_back(&trajectories[k]);
+      kept_interpolated.push_back(&interpolated[k]);
+    }
   // Per frame index: (track, position in track) to pool.
   std::vector<std::vector<std::pair<int, int>>> at_frame(n);
   for (std::size_t k = 0; k < kept.size(); ++k)
@@ -151,7 +161,8 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
   }
 
   FlowEstimator estimator(options.flow);
-  auto flow_of_pair = [&](int i, const cv::Mat& a, const cv::Mat& b) -> cv::Mat {
+  // The map of frame i (data/track.hpp): the motion from frame i-1 to frame i, on frame i.
+  auto flow_of_frame = [&](int i, const cv::Mat& previous, const cv::Mat& current) -> cv::Mat {
     if (input.flow_dir) {
       const fs::path file = *input.flow_dir / (frames.files[i].stem().string() + ".flo");
       cv::Mat f = read_flo(file);
@@ -160,7 +171,7 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
       return f;
     }
     const auto t0 = std::chrono::steady_clock::now();
-    cv::Mat f = estimator.flow(a, b);
+    cv::Mat f = estimator.causal_flow(previous, current);
     out.flow_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return f;
   };
@@ -170,14 +181,14 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
 
   if (vo) vo->add_frame(current);
   if (progress) progress->advance(1);
-  cv::Mat last_flow;
   for (int i = 1; i < n; ++i) {
     cv::Mat next = read_frame(frames.files[i]);
     if (next.cols != width || next.rows != height)
       throw InputError(frames.files[i].string(),
                        fmt::format("image is {} x {}, the first frame {} x {}", next.cols, next.rows, width, height));
-    last_flow = flow_of_pair(i - 1, current, next);  // the pair (i-1, i) feeds O at frame i-1
-    pool_frame(i - 1, last_flow);
+    const cv::Mat f = flow_of_frame(i, current, next);
+    pool_frame(i, f);
+    if (i == 1) pool_frame(0, f);  // the first frame has no predecessor: it reuses the pair (0, 1)
     if (vo) {
       std::optional<double> step;
       if (!odometry_poses.empty())
@@ -187,7 +198,6 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
     current = std::move(next);
     if (progress) progress->advance(1);
   }
-  if (!last_flow.empty()) pool_frame(n - 1, last_flow);  // the last frame reuses the last pair
 
   if (vo) {
     out.ego = vo->ground_poses();
@@ -210,6 +220,8 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
     track.fps = cam.fps;
     track.frames = t.frames;
     track.boxes = t.boxes;
+    const auto& filled = *kept_interpolated[k];
+    if (std::find(filled.begin(), filled.end(), 1) != filled.end()) track.interpolated = filled;
     if (n > 1) track.flow = std::move(flow[k]);
     if (!out.ego.empty())
       for (int f : t.frames) track.ego.push_back(out.ego[f - first]);

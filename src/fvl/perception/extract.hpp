@@ -6,6 +6,7 @@
 // video reported and skipped while the others finish, videos already in the store skipped.
 
 #include <filesystem>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -31,7 +32,9 @@ struct VideoInput {
   std::filesystem::path detections;            ///< MOT or KITTI-detector text (data/detections.hpp)
   std::optional<std::filesystem::path> odometry;  ///< pose file, CAN CSV or oxts (odometry.hpp)
   std::optional<std::filesystem::path> camera;    ///< camera.json or KITTI calib
-  std::optional<std::filesystem::path> flow_dir;  ///< precomputed flow: <frame stem>.flo = pair (t, t+1)
+  /// Precomputed flow: <frame stem>.flo = the map of frame t, the motion t-1 -> t on frame t
+  /// (data/track.hpp; the first frame's file is not read: it reuses the second frame's map).
+  std::optional<std::filesystem::path> flow_dir;
   Split split = Split::Unassigned;                ///< train/test side, stored with the video
 };
 
@@ -67,8 +70,10 @@ struct FrameList {
 FrameList list_frames(const std::filesystem::path& dir);
 
 /// Inserts linearly interpolated boxes where `t` skips at most `max_gap` frames in a row; longer
-/// gaps stay (the track is then two runs, never bridged).
-void fill_track_gaps(Trajectory& t, int max_gap);
+/// gaps stay (the track is then two runs, never bridged). Returns, per frame of the filled
+/// trajectory, 1 where the box was interpolated (Track::interpolated: such a box used a later
+/// frame, so no window ends there).
+std::vector<std::uint8_t> fill_track_gaps(Trajectory& t, int max_gap);
 
 /// What extracting one video gave.
 struct ExtractedVideo {

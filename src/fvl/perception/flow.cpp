@@ -90,6 +90,12 @@ cv::Mat FlowEstimator::flow(const cv::Mat& from, const cv::Mat& to) {
   return f;
 }
 
+cv::Mat FlowEstimator::causal_flow(const cv::Mat& previous, const cv::Mat& current) {
+  cv::Mat f = flow(current, previous);
+  f *= -1.0;
+  return f;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Middlebury .flo
 

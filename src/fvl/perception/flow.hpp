@@ -2,12 +2,13 @@
 // Dense optical flow between consecutive frames (OpenCV: DIS, Farneback, TV-L1) and Middlebury
 // .flo files, for flow computed elsewhere (FlowNet2, RAFT).
 //
-// Which flow feeds O_t (the simulator's convention, src/fvl/sim/motion_field.hpp, so that features
-// extracted from video and the simulator's true features mean the same thing): the forward flow
-// of the pair (t, t+1), on frame t's pixel grid, pooled at the box X_t; (u, v) pixels per frame.
-// The last frame N of a video, which has no successor, reuses the flow of the pair (N-1, N),
-// pooled at X_N. An online system therefore has O_t one frame late (when frame t+1 arrives).
-// The simulator's motion/000005.flo is the true field of the pair (5, 6).
+// Which flow feeds O_t: data/track.hpp defines it (the motion from frame t-1 to frame t on frame t's
+// grid, so O_t is known as soon as frame t arrives); causal_flow() computes that map from two
+// frames, and the simulator's true field (sim/motion_field.hpp) is the same quantity, so features
+// extracted from video and the simulator's true features mean the same thing. The simulator's
+// motion/000005.flo is the true map of frame 5 (the motion 4 -> 5 on frame 5); a folder of
+// precomputed flow (`fvl extract` reads <frame stem>.flo) holds the same maps, e.g.
+// -FlowNet2(frame t, frame t-1).
 
 #include <filesystem>
 #include <memory>
@@ -42,6 +43,10 @@ class FlowEstimator {
   /// Flow from `from` to `to` (8-bit, grey or BGR, same size): a CV_32FC2 map with
   /// to(y + v, x + u) ~ from(y, x) at each pixel (x, y) of `from`.
   cv::Mat flow(const cv::Mat& from, const cv::Mat& to);
+  /// The map O_t is pooled from (data/track.hpp): the motion from `previous` (frame t-1) to
+  /// `current` (frame t) on current's pixel grid, i.e. -flow(current, previous). Each pixel p of
+  /// `current` gets p - q, q where `previous` showed the same point. Uses no other frame.
+  cv::Mat causal_flow(const cv::Mat& previous, const cv::Mat& current);
   const FlowOptions& options() const { return options_; }
 
  private:

@@ -43,9 +43,19 @@ std::optional<std::array<double, 2>> true_motion(const Scene& from, const Scene&
   return std::array<double, 2>{u1 - u, v1 - v};
 }
 
-FlowFeature flow_feature(const Scene& from, const Scene& to, const Box& box) {
+namespace {
+// The true map of `current` at continuous pixel (u, v): p - q, q where `previous` showed the point
+// (data/track.hpp); nullopt where the point was behind the previous camera.
+std::optional<std::array<double, 2>> causal_motion(const Scene& previous, const Scene& current, double u, double v) {
+  const auto back = true_motion(current, previous, u, v);
+  if (!back) return std::nullopt;
+  return std::array<double, 2>{-(*back)[0], -(*back)[1]};
+}
+}  // namespace
+
+FlowFeature flow_feature(const Scene& previous, const Scene& current, const Box& box) {
   const RoiGridSpec spec{};
-  const auto points = roi_sample_points(box, spec, from.intrinsics.width, from.intrinsics.height);
+  const auto points = roi_sample_points(box, spec, current.intrinsics.width, current.intrinsics.height);
   const int per_cell = spec.samples * spec.samples;
   FlowFeature f{};
   for (int cell = 0; cell < spec.cells * spec.cells; ++cell) {
@@ -54,7 +64,7 @@ FlowFeature flow_feature(const Scene& from, const Scene& to, const Box& box) {
     for (int k = 0; k < per_cell; ++k) {
       const auto& p = points[static_cast<std::size_t>(cell * per_cell + k)];
       // Pixel-index coordinates -> continuous pixel coordinates.
-      const auto m = true_motion(from, to, p[0] + 0.5, p[1] + 0.5);
+      const auto m = causal_motion(previous, current, p[0] + 0.5, p[1] + 0.5);
       if (!m) continue;
       su += (*m)[0];
       sv += (*m)[1];
@@ -68,14 +78,14 @@ FlowFeature flow_feature(const Scene& from, const Scene& to, const Box& box) {
   return f;
 }
 
-cv::Mat dense_motion(const Scene& from, const Scene& to) {
-  const int W = from.intrinsics.width, H = from.intrinsics.height;
+cv::Mat dense_motion(const Scene& previous, const Scene& current) {
+  const int W = current.intrinsics.width, H = current.intrinsics.height;
   cv::Mat flow(H, W, CV_32FC2);
   const float nan = std::numeric_limits<float>::quiet_NaN();
   for (int y = 0; y < H; ++y) {
     auto* row = flow.ptr<cv::Vec2f>(y);
     for (int x = 0; x < W; ++x) {
-      const auto m = true_motion(from, to, x + 0.5, y + 0.5);
+      const auto m = causal_motion(previous, current, x + 0.5, y + 0.5);
       row[x] = m ? cv::Vec2f(static_cast<float>((*m)[0]), static_cast<float>((*m)[1])) : cv::Vec2f(nan, nan);
     }
   }

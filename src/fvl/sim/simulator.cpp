@@ -123,7 +123,7 @@ void SimSettings::validate(const std::string& where) const {
 namespace {
 
 using FrameHook = std::function<void(int k, const Scene& scene, const std::vector<Observation>& obs,
-                                     const Scene* next, const std::map<int, VehicleKind>& kinds)>;
+                                     const Scene* previous, const std::map<int, VehicleKind>& kinds)>;
 
 std::vector<Track> process(const SimulatedVideo& video, const SimSettings& settings,
                            std::vector<std::vector<Observation>>* observations, const FrameHook& hook) {
@@ -159,10 +159,12 @@ std::vector<Track> process(const SimulatedVideo& video, const SimSettings& setti
       t.frames.push_back(k + 1);
       t.boxes.push_back(o.box);
       t.ego.push_back(ego);
-      // O_t: the pair (t, t+1) on frame t; the last frame reuses the pair (N-1, N).
-      t.flow.push_back(has_next ? flow_feature(cur, next, o.box) : flow_feature(prev, cur, o.box));
+      // O_t: the motion t-1 -> t on frame t (data/track.hpp); the first frame reuses the pair
+      // (1, 2); a one-frame video has no motion to measure.
+      t.flow.push_back(k > 0 ? flow_feature(prev, cur, o.box)
+                             : (has_next ? flow_feature(cur, next, o.box) : FlowFeature{}));
     }
-    if (hook) hook(k, cur, obs, has_next ? &next : nullptr, kinds);
+    if (hook) hook(k, cur, obs, k > 0 ? &prev : nullptr, kinds);
     if (observations) {
       std::erase_if(obs, [](const Observation& o) { return !o.kept; });
       observations->push_back(std::move(obs));
@@ -213,7 +215,7 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
     fs::remove_all(staging);
     fs::create_directories(staging / "frames");
     if (settings.write_motion) fs::create_directories(staging / "motion");
-    hook = [&](int k, const Scene& scene, const std::vector<Observation>& obs, const Scene* next,
+    hook = [&](int k, const Scene& scene, const std::vector<Observation>& obs, const Scene* previous,
                const std::map<int, VehicleKind>& kinds) {
       const int frame = k + 1;
       const auto t0 = std::chrono::steady_clock::now();
@@ -238,7 +240,9 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
         if (writer.isOpened()) writer.write(image);
       }
       result.render_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      if (settings.write_motion && next) write_flo(staging / "motion" / fmt::format("{:06d}.flo", frame), dense_motion(scene, *next));
+      // motion/<frame>.flo: the true map of the frame (the motion from its predecessor).
+      if (settings.write_motion && previous)
+        write_flo(staging / "motion" / fmt::format("{:06d}.flo", frame), dense_motion(*previous, scene));
       for (Detection& d : detect(obs, frame, K, settings.noise, det_rng)) detections.push_back(d);
       for (const Observation& o : obs) {
         if (!o.kept) continue;

@@ -16,11 +16,12 @@
 //                                          the paper's convention in a world frame fixed per video
 //                                          (centred on the junction; sim/camera_rig.hpp)
 //                                flow      O_t from the true motion field (sim/motion_field.hpp): the
-//                                          forward flow of frame t, motion t -> t+1, sampled at
+//                                          motion from frame t-1 to frame t on frame t's grid
+//                                          (data/track.hpp), sampled at
 //                                          fvl::roi_sample_points(X_t, RoiGridSpec{}, W, H), mean per
-//                                          cell, (u, v) pixels per frame. Last video frame N: the
-//                                          field of the pair (N-1 -> N) sampled at X_N. A dense
-//                                          flow of the pair (t, t+1) on frame t gives the same.
+//                                          cell, (u, v) pixels per frame. The first frame: the map
+//                                          of frame 2 sampled at X_1. A perfect
+//                                          FlowEstimator::causal_flow(t-1, t) gives the same.
 //   OUT/videos/<video>/        unless --no-render; with --render-videos K only for the first K videos
 //                              (sim0000 .. K-1). Written whole: built in a hidden folder, then renamed.
 //     frames/000001.png ...    rendered frames, 1-based, matching the MOT frame numbers
@@ -32,8 +33,9 @@
 //                              odometry style: the world is the camera frame of frame 1 (OpenCV axes)
 //     camera.json              {"fx","fy","cx","cy","width","height","fps","camera_height_m","pitch_deg",
 //                              "horizontal_fov_deg"}
-//     motion/000001.flo ...    with --write-motion: the true dense motion field t -> t+1 (Middlebury
-//                              .flo) for frames 1 .. N-1
+//     motion/000002.flo ...    with --write-motion: the true dense map of each frame t, the motion
+//                              t-1 -> t on frame t (Middlebury .flo), for frames 2 .. N; the folder
+//                              can be given to fvl extract as precomputed flow
 //     video.mp4 (or .avi)      with --video: the frames as a video file
 //   OUT/stats/                 dataset statistics like the paper's Fig. 2 (eval/dataset_stats.hpp)
 //
