@@ -1,5 +1,5 @@
 // fvl demo end to end at toy sizes: every stage runs (simulate, extract from rendered frames,
-// five trainings, eval with pictures, predict), and a second run skips what is done.
+// five trainings per training seed, eval with pictures, predict), and a second run skips what is done.
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -16,12 +16,15 @@ TEST(Demo, RunsEveryStageThenSkipsThem) {
   fvl::test::TempDir dir;
   const std::string out = (dir / "demo").string();
   const std::string cmd =
-      fmt::format("demo --out {} --videos 3 --min-seconds 6 --max-seconds 6 --epochs 1 --hidden 8 --jobs 2", out);
+      fmt::format("demo --out {} --videos 3 --min-seconds 6 --max-seconds 6 --epochs 1 --hidden 8 --seeds 2 --jobs 2",
+                  out);
   auto r = run_cli("--quiet " + cmd);
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  for (const char* stage : {"simulate", "extract", "train-conv1d", "train-x", "train-xe", "train-xo", "train-xoe",
-                            "eval", "predict"})
-    EXPECT_TRUE(fs::exists(dir / "demo" / ".stages" / (std::string(stage) + ".done"))) << stage;
+  std::vector<std::string> stages{"simulate", "extract", "eval", "predict"};
+  for (const char* m : {"conv1d", "x", "xe", "xo", "xoe"})
+    for (int seed : {1, 2}) stages.push_back(fmt::format("train-{}-seed{}", m, seed));
+  for (const auto& stage : stages)
+    EXPECT_TRUE(fs::exists(dir / "demo" / ".stages" / (stage + ".done"))) << stage;
   // Table II with all seven rows, from the extracted test videos.
   std::ifstream in(dir / "demo" / "eval.json");
   ASSERT_TRUE(in);
@@ -29,6 +32,10 @@ TEST(Demo, RunsEveryStageThenSkipsThem) {
   EXPECT_NE(r.output.find("RNN-ED-XOE"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("ConstAccel"), std::string::npos) << r.output;
   EXPECT_NE(table.dump().find("Conv1D"), std::string::npos);
+  // Learned rows of two training runs each, compared with RNN-ED-X; the online drift measured.
+  EXPECT_EQ(table.at("rows").at(6).at("runs"), 2) << table.dump();
+  EXPECT_FALSE(table.at("comparisons").empty());
+  EXPECT_EQ(table.at("online_drift").size(), 8u);  // X, XE, XO, XOE, two runs each
   EXPECT_FALSE(fs::is_empty(dir / "demo" / "plots"));
   bool drew = false;
   for (const auto& e : fs::recursive_directory_iterator(dir / "demo" / "predictions"))

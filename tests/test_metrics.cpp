@@ -151,5 +151,87 @@ TEST(Evaluate, RefusesModelsWhoseInputsAreMissing) {
   EXPECT_THROW(evaluate({&model}, b, WindowSpec{}, "unit"), InputError);
 }
 
+// A predictor that knows the truth and misses it by a fixed displacement: FDE = ADE = |(dx, dy)|.
+struct Shifted : Predictor {
+  torch::Tensor truth;
+  float dx = 0, dy = 0;
+  std::string label;
+  std::string name() const override { return label; }
+  torch::Tensor predict(const WindowBatch& b, int) override {
+    auto p = truth.slice(0, 0, b.size()).clone();
+    p.select(2, 0) += dx;
+    p.select(2, 1) += dy;
+    return p;
+  }
+};
+
+TEST(Evaluate, RowsOfSeveralRunsGiveMeanAndSpread) {
+  auto all = polynomial_batch(400, 5, 0);
+  for (int k = 1; k < 30; ++k) {  // 30 windows
+    const auto w = polynomial_batch(300 + 5 * k, k % 7 - 3, 0.1 * k);
+    all.past_boxes = torch::cat({all.past_boxes, w.past_boxes});
+    all.future_boxes = torch::cat({all.future_boxes, w.future_boxes});
+    all.image_size = torch::cat({all.image_size, w.image_size});
+  }
+  Shifted a1, a2, b;
+  for (Shifted* s : {&a1, &a2, &b}) s->truth = all.future_boxes;
+  a1.dx = 2, a1.label = "A";  // two runs of A: FDE 2 and 4 (mean 3, sample std sqrt 2)
+  a2.dy = 4, a2.label = "A";
+  b.dx = -5, b.label = "B";   // one run of B: FDE 5
+  const auto table = evaluate(std::vector<ModelRuns>{{"A", {&a1, &a2}}, {"", {&b}}}, all, WindowSpec{}, "unit");
+  ASSERT_EQ(table.rows.size(), 2u);
+  const ModelResult& A = table.rows[0];
+  EXPECT_EQ(A.run_fde.size(), 2u);
+  EXPECT_NEAR(A.all.fde, 3.0, 1e-4);
+  EXPECT_NEAR(A.all_std.fde, std::sqrt(2.0), 1e-4);
+  EXPECT_NEAR(A.all.ade, 3.0, 1e-4);
+  EXPECT_NEAR(A.all_std.step_de[4], std::sqrt(2.0), 1e-4);
+  EXPECT_NEAR(table.rows[1].all.fde, 5.0, 1e-4);
+  EXPECT_EQ(table.rows[1].all_std.fde, 0.0);
+  const std::string text = table.format_text();
+  EXPECT_NE(text.find("3.00±1.41"), std::string::npos) << text;
+  EXPECT_NE(text.find("A (x2)"), std::string::npos) << text;
+  // Every window of every track the same: the interval is the spread of the runs, -3 .. -1.
+  std::vector<int> group(table.windows);
+  for (std::size_t i = 0; i < group.size(); ++i) group[i] = static_cast<int>(i / 3);  // 3 windows per track
+  const FdeComparison c = compare_fde(A, table.rows[1], group);
+  EXPECT_NEAR(c.difference, -2.0, 1e-4);
+  EXPECT_NEAR(c.lower, -3.0, 1e-4);
+  EXPECT_NEAR(c.upper, -1.0, 1e-4);
+  EXPECT_EQ(c.groups, 10u);
+  EXPECT_EQ(c.windows, 30u);
+  EXPECT_TRUE(c.model_better());
+  EXPECT_FALSE(c.reference_better());
+  // The same inputs, the same interval; the mask selects windows.
+  const FdeComparison again = compare_fde(A, table.rows[1], group);
+  EXPECT_EQ(again.lower, c.lower);
+  std::vector<bool> first_half(table.windows, false);
+  for (std::size_t i = 0; i < 15; ++i) first_half[i] = true;
+  EXPECT_EQ(compare_fde(A, table.rows[1], group, first_half).windows, 15u);
+}
+
+TEST(Evaluate, BootstrapResamplesTracksNotWindows) {
+  // One model better on half the tracks, worse on the other half: the mean difference is near 0
+  // and the interval must straddle it; with all windows of a track alike, the interval is as wide
+  // as for 8 independent values, not 80.
+  ModelResult m, r;
+  m.model = "M";
+  r.model = "R";
+  std::vector<int> group(80);
+  std::vector<double> fm(80), fr(80, 10.0);
+  for (int w = 0; w < 80; ++w) {
+    group[static_cast<std::size_t>(w)] = w / 10;
+    fm[static_cast<std::size_t>(w)] = (w / 10) % 2 ? 15.0 : 5.0;
+  }
+  m.run_fde = {fm};
+  r.run_fde = {fr};
+  const FdeComparison c = compare_fde(m, r, group);
+  EXPECT_NEAR(c.difference, 0.0, 1e-9);
+  EXPECT_LT(c.lower, -1.5);  // sd of a mean of 8 +-5 values: 5 / sqrt(8) = 1.77
+  EXPECT_GT(c.upper, 1.5);
+  EXPECT_FALSE(c.model_better());
+  EXPECT_FALSE(c.reference_better());
+}
+
 }  // namespace
 }  // namespace fvl

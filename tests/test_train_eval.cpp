@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "fvl/data/store.hpp"
@@ -90,6 +91,49 @@ TEST(TrainEval, LearnedRowsEqualTheLoadedPredictorOnTheTestWindows) {
   r = run_cli(f.eval("--models x --checkpoint x=" + q(f.dir / "elsewhere" / "my-x.pt") + " --json " + q(out2)));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_EQ(read_json(out2)["rows"][0]["all"], j["rows"][2]["all"]);
+}
+
+TEST(TrainEval, SeveralRunsPerModelGiveMeanStdComparisonsAndOnlineDrift) {
+  Fixture f;
+  // Two "seeds" of RNN-ED-X (different weights), one of XE.
+  for (int seed : {1, 2}) {
+    torch::manual_seed(seed);
+    const auto m = make_model(ModelConfig::from_cli_name("x", 8, kPast, kFuture));
+    nlohmann::json header = {{"epoch", 1}};
+    torch::serialize::OutputArchive archive;
+    save_model_state(*m, header, archive);
+    const fs::path dir = f.dir / fmt::format("seed{}", seed) / "x";
+    fs::create_directories(dir);
+    write_checkpoint(best_checkpoint(dir), header, archive);
+  }
+  const fs::path out = f.dir / "eval.json";
+  const std::string sets = q(f.dir / "seed1") + "," + q(f.dir / "seed2");
+  auto r = run_cli(f.eval("--models constaccel,x --checkpoints " + sets + " --compare constaccel --online-drift --json " +
+                          q(out)));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("RNN-ED-X (x2)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("±"), std::string::npos) << r.output;
+  const nlohmann::json j = read_json(out);
+  ASSERT_EQ(j["rows"][1]["runs"], 2);
+  const double a = j["rows"][1]["per_run"][0]["all"]["fde"], b = j["rows"][1]["per_run"][1]["all"]["fde"];
+  EXPECT_NE(a, b);
+  EXPECT_NEAR(j["rows"][1]["all"]["fde"].get<double>(), (a + b) / 2, 1e-9);
+  EXPECT_NEAR(j["rows"][1]["std"]["all"]["fde"].get<double>(), std::abs(a - b) / std::sqrt(2.0), 1e-9);
+  // RNN-ED-X against ConstAccel on all, easy and challenging windows, each with an interval.
+  ASSERT_EQ(j["comparisons"].size(), 3u);
+  EXPECT_EQ(j["comparisons"][0]["model"], "RNN-ED-X");
+  EXPECT_EQ(j["comparisons"][0]["reference"], "ConstAccel");
+  const double lo = j["comparisons"][0]["ci95"][0], hi = j["comparisons"][0]["ci95"][1];
+  EXPECT_LE(lo, j["comparisons"][0]["fde_difference"].get<double>());
+  EXPECT_GE(hi, j["comparisons"][0]["fde_difference"].get<double>());
+  // The online drift: one line per run of RNN-ED-X; the window mode is the offline model.
+  ASSERT_EQ(j["online_drift"].size(), 2u);
+  EXPECT_GT(j["online_drift"][0]["predictions"].get<int>(), 0);
+  EXPECT_NE(r.output.find("Streaming"), std::string::npos) << r.output;
+  // --compare names a model of --models.
+  r = run_cli(f.eval("--models constaccel,x --checkpoints " + sets + " --compare xo"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--compare"), std::string::npos) << r.output;
 }
 
 TEST(TrainEval, AFolderHoldingAnotherModelIsAnErrorNamingTheFile) {

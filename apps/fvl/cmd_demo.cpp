@@ -42,6 +42,7 @@ struct DemoPlan {
   int epochs = 40;
   int hidden = 128;
   int seed = 1;
+  int seeds = 3;  ///< training runs per learned model (seeds 1 .. seeds): Table II gives mean and spread
   int jobs = 2;
   bool dry_run = false;
 };
@@ -134,16 +135,28 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                  "--dis-preset", "fast", "--ego", "vo", "--jobs", jobs, "--out", store},
                 "from the rendered frames: SORT on the noisy detections, DIS flow, 5x5 ROI pooling, visual odometry "
                 "(its scale from the car's speed in odometry.txt)", {}});
-  for (const char* m : {"conv1d", "x", "xe", "xo", "xoe"}) {
-    st.push_back({std::string("train-") + m,
-                  {"train", "--data", store, "--model", m, "--epochs", epochs,
-                   "--hidden", hidden, "--seed", seed, "--overwrite", "--out", (fs::path(runs) / m).string()},
-                  fmt::format("train {} (Adam, lr 0.0005, batch 64; best epoch on held-out videos)", m), {}});
+  std::string run_sets;  // runs/seed1,runs/seed2,...: one set of run folders per training seed
+  for (int k = 1; k <= p.seeds; ++k) {
+    const fs::path set = fs::path(runs) / fmt::format("seed{}", k);
+    run_sets += (k > 1 ? "," : "") + set.string();
+    for (const char* m : {"conv1d", "x", "xe", "xo", "xoe"}) {
+      st.push_back({fmt::format("train-{}-seed{}", m, k),
+                    {"train", "--data", store, "--model", m, "--epochs", epochs, "--hidden", hidden, "--seed",
+                     std::to_string(k), "--overwrite", "--out", (set / m).string()},
+                    fmt::format("train {}, training seed {} of {} (Adam, lr 0.0005, batch 64; best epoch on held-out "
+                                "videos)",
+                                m, k, p.seeds),
+                    {}});
+    }
   }
   st.push_back({"eval",
-                {"eval", "--data", store, "--models", "linear,constaccel,conv1d,x,xe,xo,xoe", "--checkpoints", runs,
-                 "--json", (out / "eval.json").string(), "--plots", (out / "plots").string()},
-                "Table II on the test videos extracted from frames: Easy / Challenging / All, FDE / ADE / FIOU", {}});
+                {"eval", "--data", store, "--models", "linear,constaccel,conv1d,x,xe,xo,xoe", "--checkpoints",
+                 run_sets, "--compare", "x", "--online-drift", "--json", (out / "eval.json").string(), "--plots",
+                 (out / "plots").string()},
+                "Table II on the test videos extracted from frames: Easy / Challenging / All, FDE / ADE / FIOU, mean ± "
+                "std over the training seeds; each model against RNN-ED-X with a paired bootstrap interval; how far "
+                "the online Streaming mode drifts from the window model",
+                {}});
   Stage predict{"predict", {}, "draw past boxes, the predictions of RNN-ED-XOE and Conv1D and the true future "
                                 "on a test video", {}};
   predict.prepare = [p, runs](Stage& s) {
@@ -152,7 +165,8 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
     const fs::path v = sim_dir / "videos" / video;
     s.args = {"predict", "--frames", (v / "frames").string(), "--detections", (v / "detections.txt").string(),
               "--truth", (v / "gt.txt").string(), "--poses", (v / "ego_poses.txt").string(), "--model",
-              (fs::path(runs) / "xoe").string(), "--model", (fs::path(runs) / "conv1d").string(), "--last", "150",
+              (fs::path(runs) / "seed1" / "xoe").string(), "--model", (fs::path(runs) / "seed1" / "conv1d").string(),
+              "--last", "150",
               "--png-every", "10", "--out", (fs::path(p.out) / "predictions" / video).string()};
   };
   st.push_back(predict);
@@ -199,8 +213,8 @@ void run(const DemoPlan& plan) {
   const std::string self = self_executable();
   std::printf("fvl demo: %s run in %s (%zu stages)\n", plan.full ? "paper-sized" : "quick", plan.out.c_str(),
               stages.size());
-  std::printf("  %d rendered videos of %g-%g s; %d epochs at hidden %d.\n", plan.videos, plan.min_seconds,
-              plan.max_seconds, plan.epochs, plan.hidden);
+  std::printf("  %d rendered videos of %g-%g s; %d epochs at hidden %d, %d training seeds per model.\n", plan.videos,
+              plan.min_seconds, plan.max_seconds, plan.epochs, plan.hidden, plan.seeds);
   if (plan.full) print_estimate(plan, DemoPlan{});
   if (plan.dry_run) {
     for (const auto& s : stages)
@@ -243,7 +257,7 @@ void run(const DemoPlan& plan) {
       "  %-28s rendered videos: frames, detections.txt, gt.txt, ego poses, camera.json\n"
       "  %-28s dataset statistics (paper Fig. 2) as PNG/SVG\n"
       "  %-28s tracks extracted from the frames (test set of the table)\n"
-      "  %-28s one run folder per model: best.pt, loss.csv, loss.png\n"
+      "  %-28s one run folder per training seed and model: best.pt, loss.csv, loss.png\n"
       "  %-28s Table II as JSON\n"
       "  %-28s error against horizon per model, Table II as a picture\n"
       "  %-28s frames with past, predicted and true boxes, and an animation\n"
@@ -270,7 +284,11 @@ RegisterCommand reg(90, [](CLI::App& app) {
   auto* hidden = cmd->add_option("--hidden", plan->hidden, "GRU hidden size / Conv1D width")->check(CLI::PositiveNumber);
   auto* shortest = cmd->add_option("--min-seconds", plan->min_seconds, "Shortest video, seconds")->check(CLI::PositiveNumber);
   auto* longest = cmd->add_option("--max-seconds", plan->max_seconds, "Longest video, seconds")->check(CLI::PositiveNumber);
-  cmd->add_option("--seed", plan->seed, "Seed of the world and of training")->capture_default_str();
+  cmd->add_option("--seed", plan->seed, "Seed of the world")->capture_default_str();
+  cmd->add_option("--seeds", plan->seeds, "Training runs per learned model (training seeds 1 .. N); Table II gives "
+                                          "their mean ± std")
+      ->check(CLI::Range(1, 100))
+      ->capture_default_str();
   cmd->add_option("--jobs", plan->jobs, "Videos simulated/extracted in parallel")->capture_default_str();
   cmd->add_flag("--dry-run", plan->dry_run, "Print the commands and stop");
   auto* out = cmd->get_option("--out");

@@ -13,7 +13,9 @@
 #include "fvl/core/io.hpp"
 #include "fvl/eval/evaluate.hpp"
 #include "fvl/eval/plots.hpp"
+#include "fvl/core/progress.hpp"
 #include "fvl/models/baselines.hpp"
+#include "fvl/online/drift.hpp"
 #include "fvl/train/checkpoint.hpp"
 #include "fvl/train/checkpoint_file.hpp"
 #include "options.hpp"
@@ -27,8 +29,10 @@ struct EvalOptions {
   std::string models = "linear,constaccel";
   std::string split = "test";
   std::string json_path = "fvl-eval.json";
-  std::string checkpoints;              ///< --checkpoints DIR: run folders DIR/<model>/
-  std::vector<std::string> checkpoint;  ///< --checkpoint NAME=PATH
+  std::vector<std::string> checkpoints;  ///< --checkpoints DIR[,DIR...]: run folders DIR/<model>/, one set per seed
+  std::vector<std::string> checkpoint;   ///< --checkpoint NAME=PATH, repeatable (several runs of one model)
+  std::vector<std::string> compare;      ///< --compare NAME: paired bootstrap of every other row against it
+  bool online_drift = false;
   int hidden = 0;                       ///< expected hidden size of the learned models; 0 = any
   std::string plots_dir;
 };
@@ -64,9 +68,9 @@ std::string describe_runs(const fs::path& dir) {
 }
 
 // NAME=PATH pairs of --checkpoint.
-std::map<std::string, fs::path> explicit_checkpoints(const std::vector<std::string>& given,
-                                                     const std::vector<std::string>& models) {
-  std::map<std::string, fs::path> out;
+std::map<std::string, std::vector<fs::path>> explicit_checkpoints(const std::vector<std::string>& given,
+                                                                  const std::vector<std::string>& models) {
+  std::map<std::string, std::vector<fs::path>> out;
   for (const auto& item : given) {
     const auto eq = item.find('=');
     if (eq == std::string::npos || eq == 0 || eq + 1 == item.size())
@@ -76,33 +80,15 @@ std::map<std::string, fs::path> explicit_checkpoints(const std::vector<std::stri
       throw InputError("--checkpoint", "'" + name + "' is not a learned model (x, xe, xo, xoe, conv1d)");
     if (std::count(models.begin(), models.end(), name) == 0)
       throw InputError("--checkpoint", "'" + name + "' is not in --models");
-    if (!out.emplace(name, item.substr(eq + 1)).second)
-      throw InputError("--checkpoint", "'" + name + "' given twice");
+    out[name].push_back(item.substr(eq + 1));  // several: runs of one model (seeds), one row
   }
   return out;
 }
 
-// A learned row: its run folder (or checkpoint file), checked against what the evaluation asks.
-std::unique_ptr<Predictor> load_learned(const std::string& name, const EvalOptions& o,
-                                        const std::map<std::string, fs::path>& named) {
-  fs::path where;
-  if (const auto it = named.find(name); it != named.end()) {
-    where = it->second;
-  } else if (!o.checkpoints.empty()) {
-    const fs::path dir = o.checkpoints;
-    if (!fs::is_directory(dir)) throw InputError(dir.string(), "no such folder (--checkpoints)");
-    where = dir / name;
-    if (!fs::exists(best_checkpoint(where)))
-      throw InputError(dir.string(), fmt::format("no checkpoint for --models {}: expected the run folder {} "
-                                                 "(fvl train --model {} --out {}); the folder holds: {}",
-                                                 name, best_checkpoint(where).string(), name, where.string(),
-                                                 describe_runs(dir)));
-  } else {
-    throw InputError("--models", fmt::format("{} is a learned model: give --checkpoints DIR (run folder DIR/{}) or "
-                                             "--checkpoint {}=PATH",
-                                             name, name, name));
-  }
-  std::unique_ptr<Predictor> predictor = load_predictor(where, name);  // another model: an error naming the file
+// One run of a learned model from its run folder (or checkpoint file), checked against what the
+// evaluation asks.
+std::shared_ptr<Predictor> load_run(const std::string& name, const fs::path& where, const EvalOptions& o) {
+  std::shared_ptr<Predictor> predictor = load_predictor(where, name);  // another model: an error naming the file
   const fs::path file = fs::is_directory(where) ? best_checkpoint(where) : where;
   const ModelConfig found = checkpoint_model(read_checkpoint_header(file), file);
   if (found.past != o.spec.past || found.future != o.spec.future)
@@ -115,36 +101,112 @@ std::unique_ptr<Predictor> load_learned(const std::string& name, const EvalOptio
   return predictor;
 }
 
-std::unique_ptr<Predictor> make_predictor(const std::string& name, const EvalOptions& o,
-                                          const std::map<std::string, fs::path>& named) {
-  if (name == "linear") return std::make_unique<LinearBaseline>();
-  if (name == "constaccel") return std::make_unique<ConstAccelBaseline>();
+// A learned row: one run per --checkpoints folder (or per --checkpoint NAME=PATH).
+std::vector<std::shared_ptr<Predictor>> load_learned(const std::string& name, const EvalOptions& o,
+                                                     const std::map<std::string, std::vector<fs::path>>& named) {
+  std::vector<fs::path> where;
+  if (const auto it = named.find(name); it != named.end()) {
+    where = it->second;
+  } else if (!o.checkpoints.empty()) {
+    for (const fs::path dir : o.checkpoints) {
+      if (!fs::is_directory(dir)) throw InputError(dir.string(), "no such folder (--checkpoints)");
+      if (!fs::exists(best_checkpoint(dir / name)))
+        throw InputError(dir.string(), fmt::format("no checkpoint for --models {}: expected the run folder {} "
+                                                   "(fvl train --model {} --out {}); the folder holds: {}",
+                                                   name, best_checkpoint(dir / name).string(), name,
+                                                   (dir / name).string(), describe_runs(dir)));
+      where.push_back(dir / name);
+    }
+  } else {
+    throw InputError("--models", fmt::format("{} is a learned model: give --checkpoints DIR (run folder DIR/{}) or "
+                                             "--checkpoint {}=PATH",
+                                             name, name, name));
+  }
+  std::vector<std::shared_ptr<Predictor>> runs;
+  for (const fs::path& w : where) runs.push_back(load_run(name, w, o));
+  return runs;
+}
+
+std::vector<std::shared_ptr<Predictor>> make_predictors(const std::string& name, const EvalOptions& o,
+                                                        const std::map<std::string, std::vector<fs::path>>& named) {
+  if (name == "linear") return {std::make_shared<LinearBaseline>()};
+  if (name == "constaccel") return {std::make_shared<ConstAccelBaseline>()};
   if (is_learned(name)) return load_learned(name, o, named);
   throw InputError("--models", "unknown model '" + name + "' (known: linear, constaccel, x, xe, xo, xoe, conv1d)");
 }
 
 void run(const EvalOptions& o) {
-  std::vector<std::unique_ptr<Predictor>> owned;
-  std::vector<Predictor*> models;
   const std::vector<std::string> names = split_list(o.models);
+  if (names.empty()) throw InputError("--models", "no model given");
+  for (const auto& c : o.compare)
+    if (std::count(names.begin(), names.end(), c) == 0)
+      throw InputError("--compare", "'" + c + "' is not in --models");
   const auto named = explicit_checkpoints(o.checkpoint, names);
-  for (const auto& name : names) {
-    owned.push_back(make_predictor(name, o, named));
-    models.push_back(owned.back().get());
-  }
-  if (models.empty()) throw InputError("--models", "no model given");
   // The models first: a missing checkpoint is reported before a large dataset is read.
+  std::vector<std::vector<std::shared_ptr<Predictor>>> loaded;
+  bool needs_flow = false;
+  for (const auto& name : names) {
+    loaded.push_back(make_predictors(name, o, named));
+    for (const auto& p : loaded.back()) needs_flow = needs_flow || p->uses_flow();
+  }
   DatasetOptions dataset = o.data.dataset();
-  for (Predictor* m : models) dataset.needs_flow = dataset.needs_flow || m->uses_flow();
+  dataset.needs_flow = needs_flow;
   const TrackSet all = load_dataset(o.data.path, dataset);
   const TrackSet set = select_split(all, parse_split_selection(o.split));
   const auto windows = make_windows(set.tracks, o.spec);
   const WindowBatch batch = make_batch(set.tracks, windows, o.spec);
   const std::string label = fmt::format("{} [{} split, {} videos, {} tracks]", o.data.path, o.split, set.videos.size(), set.tracks.size());
-  const EvaluationTable table = evaluate(models, batch, o.spec, label);
+  std::vector<ModelRuns> rows;
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    ModelRuns r;
+    for (const auto& p : loaded[i]) r.runs.push_back(p.get());
+    rows.push_back(std::move(r));
+  }
+  EvaluationTable table = evaluate(rows, batch, o.spec, label);
+  if (!o.compare.empty()) {
+    std::vector<int> group;  // the track each window was cut from
+    for (const Window& w : windows) group.push_back(w.track);
+    std::vector<bool> hard(table.easy.size());
+    for (std::size_t i = 0; i < hard.size(); ++i) hard[i] = !table.easy[i];
+    for (const auto& reference : o.compare) {
+      const std::size_t ref = static_cast<std::size_t>(std::find(names.begin(), names.end(), reference) - names.begin());
+      for (std::size_t i = 0; i < names.size(); ++i) {
+        if (i == ref) continue;
+        for (const auto& [which, mask] : {std::pair{"all", std::vector<bool>{}}, std::pair{"easy", table.easy},
+                                          std::pair{"challenging", hard}}) {
+          FdeComparison c = compare_fde(table.rows[i], table.rows[ref], group, mask);
+          c.which = which;
+          table.comparisons.push_back(c);
+        }
+      }
+    }
+  }
   std::fputs(table.format_text().c_str(), stdout);
+  nlohmann::json j = table.to_json();
+  if (o.online_drift) {
+    // Streaming against Window (the paper's model) on the same videos, per RNN-ED run.
+    std::printf("\nOnline history modes on the %s split: Streaming (one encoder state per track) against Window (the "
+                "offline tau-frame window), FDE / ADE px\n",
+                o.split.c_str());
+    nlohmann::json drift = nlohmann::json::array();
+    for (std::size_t i = 0; i < names.size(); ++i) {
+      if (names[i] == "linear" || names[i] == "constaccel" || names[i] == "conv1d") continue;  // no history mode
+      for (const auto& p : loaded[i]) {
+        ProgressBar bar("online drift " + p->name(), static_cast<std::int64_t>(0), "frames");
+        const OnlineDrift d = measure_online_drift(p, set, &bar);
+        bar.finish();
+        std::printf("  %-12s %7lld predictions  window %6.2f / %6.2f  streaming %6.2f / %6.2f  difference %+6.2f / %+6.2f"
+                    "  final gap mean %.2f max %.2f\n",
+                    d.model.c_str(), static_cast<long long>(d.predictions), d.window_fde, d.window_ade,
+                    d.streaming_fde, d.streaming_ade, d.streaming_fde - d.window_fde, d.streaming_ade - d.window_ade,
+                    d.gap_final_mean, d.gap_final_max);
+        drift.push_back(d.to_json());
+      }
+    }
+    j["online_drift"] = drift;
+  }
   if (!o.json_path.empty()) {
-    write_file_atomic(o.json_path, table.to_json().dump(2) + "\n");
+    write_file_atomic(o.json_path, j.dump(2) + "\n");
     std::printf("\nwrote %s\n", o.json_path.c_str());
   }
   if (!o.plots_dir.empty()) {
@@ -165,10 +227,20 @@ RegisterCommand reg(40, [](CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--checkpoints", opts->checkpoints,
                   "Folder of training runs, one per learned model, named as fvl train --model names it: DIR/x/best.pt "
-                  "is RNN-ED-X, DIR/xoe/best.pt RNN-ED-XOE, DIR/conv1d/best.pt Conv1D (fvl train --model x --out DIR/x)");
+                  "is RNN-ED-X, DIR/xoe/best.pt RNN-ED-XOE, DIR/conv1d/best.pt Conv1D (fvl train --model x --out DIR/x). "
+                  "Several folders (comma-separated or repeated), e.g. one per training seed: each learned row is "
+                  "then the mean ± std over them")
+      ->delimiter(',');
   cmd->add_option("--checkpoint", opts->checkpoint,
                   "NAME=PATH: the run folder or checkpoint file of one learned model (overrides --checkpoints; "
-                  "repeatable)");
+                  "repeatable; several for one NAME are runs of one row)");
+  cmd->add_option("--compare", opts->compare,
+                  "Model(s) of --models to compare every other row against: the FDE difference with a 95% interval of a "
+                  "paired bootstrap over test tracks and training runs, on all, easy and challenging cases")
+      ->delimiter(',');
+  cmd->add_flag("--online-drift", opts->online_drift,
+                "Also replay the test videos through the online predictor and print how far the Streaming history "
+                "mode drifts from the Window mode (the paper's model) for each RNN-ED run");
   cmd->add_option("--hidden", opts->hidden, "Check that the learned models have this hidden size (0: any)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();

@@ -17,7 +17,7 @@ struct PredictOptions {
   DriveFiles files;
   std::vector<std::string> models;
   std::string out;
-  std::string history = "streaming";
+  std::string history = "window";
   bool early = false;
   bool png = true, video = true;
   int png_every = 1;
@@ -76,8 +76,9 @@ RegisterCommand reg(60, [](CLI::App& app) {
                   "by -E models and Conv1D");
   cmd->add_option("--video-name", o.files.video, "Name in captions and of the video file (default: the folder's)");
   cmd->add_option("--fps", o.files.fps, "Frame rate")->capture_default_str();
-  cmd->add_option("--history", o.history, "RNN-ED encoder history: streaming (one state per track) or window "
-                                          "(exactly the offline tau-frame window)")
+  cmd->add_option("--history", o.history, "RNN-ED encoder history: window (exactly the offline tau-frame "
+                                          "window, the paper's model) or streaming (one state per track, cheaper, "
+                                          "drifts from the window model: fvl eval --online-drift)")
       ->check(CLI::IsMember({"streaming", "window"}))
       ->capture_default_str();
   cmd->add_flag("--early", o.early, "Also predict for tracks seen fewer than tau frames (drawn thinner)");

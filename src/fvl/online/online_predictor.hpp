@@ -9,16 +9,18 @@
 // the frame number (a dropped camera frame) ends every track for the same reason.
 //
 // History modes of RNN-ED (the Method's encoders start from h_0 = 0 at the window's first frame):
-//  - Streaming (default): one encoder hidden state per track and stream, carried over the whole
+//  - Window (default): exactly the offline model's tau-frame window at every frame, the paper's
+//    model. Each track keeps tau staggered encoder states per stream, started one frame apart and
+//    all advanced by one batched step per frame; the one that has seen exactly the last tau frames
+//    is decoded, then restarts from zero. tau times the encoder rows of Streaming, in one product
+//    instead of tau sequential ones, and the same decoder (measured against re-encoding the last
+//    tau inputs: bench_online).
+//  - Streaming: one encoder hidden state per track and stream, carried over the whole
 //    track, one encoder step per stream per frame, then fusion and the decoder: the cheapest
 //    (2 x 1 + delta GRU steps per track and frame). On a track's first tau frames it is exactly
 //    the offline model; after that the state has seen more than the tau frames the model was
-//    trained on (a GRU forgets, but not exactly), so predictions drift from the offline model's.
-//  - Window: exactly the offline model's tau-frame window at every frame. Each track keeps tau
-//    staggered encoder states per stream, started one frame apart and all advanced by one batched
-//    step per frame; the one that has seen exactly the last tau frames is decoded, then restarts
-//    from zero. tau times the encoder rows of Streaming, in one product instead of tau sequential
-//    ones, and the same decoder (measured against re-encoding the last tau inputs: bench_online).
+//    trained on (a GRU forgets, but not exactly), so predictions drift from the offline model's
+//    (`fvl eval --online-drift` measures how far on a trained checkpoint).
 // The baselines (Linear, ConstAccel), Conv1D and any other Predictor work on the last tau
 // observations kept in a ring buffer per track and predict through Predictor::predict on a batch
 // of the live tracks: always the offline result (the history mode does not apply).
@@ -26,9 +28,10 @@
 // Tracks with fewer than tau observations ("warming up"):
 //  - WarmUp::Wait (default): no prediction until a track has tau frames, the offline model's input;
 //  - WarmUp::Early: a prediction from fewer frames where the model can make one, flagged
-//    warming_up: RNN-ED from the first frame (encoders over the k < tau frames seen), Linear from
-//    2 frames and ConstAccel from 3 (fitted over what was seen); Conv1D (a fixed-length
-//    convolution) always waits.
+//    warming_up: RNN-ED from the first frame (encoders over the k < tau frames seen; from the
+//    second for the variants reading O, because the first frame of a video takes its O from the
+//    pair (1, 2), data/track.hpp), Linear from 2 frames and ConstAccel from 3 (fitted over what
+//    was seen); Conv1D (a fixed-length convolution) always waits.
 //
 // Inputs a model needs and a frame lacks are an InputError naming the frame: flow for RNN-ED-XO/
 // XOE and Conv1D; the planned future ego-motion E for RNN-ED-XE/XOE; the car's pose (odometry) for
@@ -61,7 +64,7 @@ enum class WarmUp { Wait, Early };
 
 struct OnlineOptions {
   int width = 0, height = 0;  ///< image size, pixels (required)
-  HistoryMode history = HistoryMode::Streaming;
+  HistoryMode history = HistoryMode::Window;
   WarmUp warm_up = WarmUp::Wait;
   /// tau, delta. 0: the learned model's own (10, 10 for the baselines); a learned model with other
   /// values is an InputError.

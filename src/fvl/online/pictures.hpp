@@ -28,7 +28,7 @@ class ProgressBar;
 
 struct PictureOptions {
   std::filesystem::path out;
-  HistoryMode history = HistoryMode::Streaming;
+  HistoryMode history = HistoryMode::Window;  ///< the paper's model by default (online_predictor.hpp)
   WarmUp warm_up = WarmUp::Wait;
   bool png = true;
   int png_every = 1;      ///< PNG of every n-th frame
