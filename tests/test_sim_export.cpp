@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "fvl/core/io.hpp"
 #include "fvl/data/detections.hpp"
@@ -145,4 +146,35 @@ TEST(SimExport, BadSettingsNameTheirPlace) {
   r = test::run_cli("simulate --out '" + (out / "o").string() + "' --min-seconds 20 --max-seconds 10 --no-render");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.output.find("max_seconds"), std::string::npos) << r.output;
+}
+
+TEST(SimExport, RendersForAGivenCamera) {
+  // A KITTI calib (P2 of the tracking benchmark): no image size in the file, so KITTI's 1242 x 375.
+  test::TempDir out("sim-camera");
+  test::write_text(out / "calib.txt",
+                   "P0: 721.5377 0 609.5593 0 0 721.5377 172.854 0 0 0 1 0\n"
+                   "P2: 721.5377 0 609.5593 44.85728 0 721.5377 172.854 0.2163791 0 0 1 0.002745884\n");
+  auto r = test::run_cli("simulate --out '" + (out / "k").string() + "' --camera '" + (out / "calib.txt").string() +
+                         "' --videos 1 --min-seconds 2 --max-seconds 2 --no-stats");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const fs::path v = out / "k" / "videos" / "sim0000";
+  const auto cam = nlohmann::json::parse(read_file(v / "camera.json"));
+  EXPECT_EQ(cam["width"], 1242);
+  EXPECT_EQ(cam["height"], 375);
+  EXPECT_DOUBLE_EQ(cam["fx"].get<double>(), 721.5377);
+  EXPECT_DOUBLE_EQ(cam["cy"].get<double>(), 172.854);
+  EXPECT_DOUBLE_EQ(cam["camera_height_m"].get<double>(), 1.65);
+  const cv::Mat frame = cv::imread((v / "frames" / "000001.png").string());
+  EXPECT_EQ(frame.cols, 1242);
+  EXPECT_EQ(frame.rows, 375);
+  for (const Track& t : read_track_store(out / "k" / "store").tracks) {
+    EXPECT_EQ(t.width, 1242);
+    for (const Box& b : t.boxes) EXPECT_LE(b.x2(), 1242.0 + 1e-3);  // float32 in the store
+  }
+  // A camera.json with a principal point outside the image is refused, naming the setting.
+  test::write_text(out / "bad.json", R"({"fx": 500, "fy": 500, "cx": 900, "cy": 100, "width": 640, "height": 320})");
+  r = test::run_cli("simulate --out '" + (out / "b").string() + "' --camera '" + (out / "bad.json").string() +
+                    "' --videos 1 --min-seconds 2 --max-seconds 2 --no-render --no-stats");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("principal point"), std::string::npos) << r.output;
 }

@@ -9,13 +9,14 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/perception/odometry.hpp"
 #include "fvl/sim/simulator.hpp"
 
 namespace {
 
 struct Options {
   fvl::sim::SimSettings settings;
-  std::string out, config;
+  std::string out, config, camera;
   bool no_render = false, no_stats = false, write_motion = false, video = false;
 };
 
@@ -48,6 +49,34 @@ void run(const Options& o, const CLI::App& app) {
   if (given("--width")) s.scenario.camera.width = c.scenario.camera.width;
   if (given("--height")) s.scenario.camera.height = c.scenario.camera.height;
   if (given("--render-videos")) s.render_videos = c.render_videos;
+  if (!o.camera.empty()) {
+    // A real camera: its image size, intrinsics and mount, so that models trained on this world
+    // read the user's boxes in the same normalised units (a KITTI calib or a camera.json).
+    // A KITTI calib has no image size: --width/--height, or KITTI's usual 1242 x 375.
+    const bool sized = given("--width") && given("--height");
+    fvl::perception::CameraInfo cam = fvl::perception::read_camera(o.camera, sized ? c.scenario.camera.width : 0,
+                                                                   sized ? c.scenario.camera.height : 0);
+    if (cam.camera.width <= 0 || cam.camera.height <= 0) {
+      cam.camera.width = 1242;
+      cam.camera.height = 375;
+      std::printf("%s gives no image size: 1242 x 375 (KITTI's; --width and --height set another)\n",
+                  o.camera.c_str());
+    }
+    fvl::sim::CameraRigSpec& rig = s.scenario.camera;
+    rig.width = cam.camera.width;
+    rig.height = cam.camera.height;
+    rig.fx = cam.camera.fx;
+    rig.fy = cam.camera.fy;
+    rig.cx = cam.camera.cx;
+    rig.cy = cam.camera.cy;
+    rig.horizontal_fov_deg = cam.camera.horizontal_fov_deg();
+    rig.fps = cam.fps;
+    rig.height_m = cam.height_m;
+    rig.pitch_deg = cam.pitch_deg;
+    std::printf("camera from %s: %d x %d, fx %.1f fy %.1f, principal point (%.1f, %.1f), %.2f m above the road, "
+                "pitch %.1f deg\n",
+                cam.source.c_str(), rig.width, rig.height, rig.fx, rig.fy, rig.cx, rig.cy, rig.height_m, rig.pitch_deg);
+  }
   if (o.no_render) s.render = false;
   if (o.write_motion) s.write_motion = true;
   if (o.video) s.write_video = true;
@@ -87,6 +116,11 @@ fvl::cli::RegisterCommand reg(20, [](CLI::App& app) {
   cmd->add_option("--min-visible", s.visibility.min_visible, "Drop boxes less visible than this fraction (default 0.3)");
   cmd->add_option("--width", s.scenario.camera.width, "Image width (default 1280)");
   cmd->add_option("--height", s.scenario.camera.height, "Image height (default 640)");
+  cmd->add_option("--camera", o->camera,
+                  "Render for a real camera: a KITTI calib file (P2; 1.65 m above the road) or a camera.json "
+                  "(fx, fy, cx, cy, width, height, camera_height_m, pitch_deg): its image size, intrinsics and "
+                  "mount replace the built-in camera")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--config", o->config, "JSON file of settings (keys as in simulation.json's \"settings\")");
   cmd->add_flag("--no-render", o->no_render, "Only the track store (fast): no frames, detections or per-video files");
   cmd->add_option("--render-videos", s.render_videos,

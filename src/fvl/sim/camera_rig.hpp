@@ -28,13 +28,20 @@ struct Vec3 {
 struct CameraRigSpec {
   int width = 1280, height = 640;
   double horizontal_fov_deg = 65;  ///< 1280 px -> fx = fy = 1004.6 px; vertical FOV 35.4 deg
+  /// A real camera's intrinsics (`fvl simulate --camera`, e.g. KITTI's P2: fx = fy = 721.5,
+  /// principal point (609.6, 172.9) on 1242 x 375); fx = 0: square pixels, centred principal point
+  /// and horizontal_fov_deg.
+  double fx = 0, fy = 0, cx = 0, cy = 0;
   double fps = 10;
   double height_m = 1.4;           ///< camera height above the road
   double pitch_deg = 2.0;          ///< down-tilt of the optical axis
   double forward_m = 1.9;          ///< camera ahead of the camera car's rear axle
   double brake_pitch_deg = 0.25;   ///< nose-down pitch per m/s^2 of deceleration
   double vibration_deg = 0.08;     ///< road vibration amplitude (pitch) at 10 m/s
-  PinholeCamera intrinsics() const { return PinholeCamera::from_fov(width, height, horizontal_fov_deg); }
+  PinholeCamera intrinsics() const {
+    if (fx > 0) return PinholeCamera{fx, fy, cx, cy, width, height};
+    return PinholeCamera::from_fov(width, height, horizontal_fov_deg);
+  }
 };
 
 /// The camera's pose in the ground frame at one instant.

@@ -41,6 +41,10 @@ json SimSettings::to_json() const {
           {"height", c.height},
           {"fps", c.fps},
           {"horizontal_fov_deg", c.horizontal_fov_deg},
+          {"fx", c.fx},
+          {"fy", c.fy},
+          {"cx", c.cx},
+          {"cy", c.cy},
           {"camera_height_m", c.height_m},
           {"pitch_deg", c.pitch_deg},
           {"brake_pitch_deg", c.brake_pitch_deg},
@@ -72,6 +76,10 @@ void SimSettings::update_from_json(const json& j, const std::string& where) {
       {"height", [&](const json& v) { c.height = v.get<int>(); }},
       {"fps", [&](const json& v) { c.fps = v.get<double>(); }},
       {"horizontal_fov_deg", [&](const json& v) { c.horizontal_fov_deg = v.get<double>(); }},
+      {"fx", [&](const json& v) { c.fx = v.get<double>(); }},
+      {"fy", [&](const json& v) { c.fy = v.get<double>(); }},
+      {"cx", [&](const json& v) { c.cx = v.get<double>(); }},
+      {"cy", [&](const json& v) { c.cy = v.get<double>(); }},
       {"camera_height_m", [&](const json& v) { c.height_m = v.get<double>(); }},
       {"pitch_deg", [&](const json& v) { c.pitch_deg = v.get<double>(); }},
       {"brake_pitch_deg", [&](const json& v) { c.brake_pitch_deg = v.get<double>(); }},
@@ -111,6 +119,13 @@ void SimSettings::validate(const std::string& where) const {
   if (c.width < 16 || c.height < 16 || c.width > 8192 || c.height > 8192) fail("width", "image size must be 16..8192");
   if (!(c.fps > 0 && c.fps <= 100)) fail("fps", "must be in (0, 100]");
   if (!(c.horizontal_fov_deg > 10 && c.horizontal_fov_deg < 150)) fail("horizontal_fov_deg", "must be in (10, 150)");
+  if (c.fx != 0 || c.fy != 0 || c.cx != 0 || c.cy != 0) {
+    if (!(c.fx > 0 && c.fy > 0 && std::isfinite(c.fx) && std::isfinite(c.fy))) fail("fx", "focal lengths must be positive");
+    if (!(c.cx > 0 && c.cx < c.width && c.cy > 0 && c.cy < c.height))
+      fail("cx", "the principal point must lie inside the image");
+    const double fov = c.intrinsics().horizontal_fov_deg();
+    if (!(fov > 10 && fov < 150)) fail("fx", fmt::format("gives a horizontal field of view of {:.1f} deg, not in (10, 150)", fov));
+  }
   if (!(c.height_m > 0.3 && c.height_m < 5)) fail("camera_height_m", "must be in (0.3, 5) m");
   if (!(std::abs(c.pitch_deg) < 30)) fail("pitch_deg", "must be within +-30 degrees");
   if (!(visibility.min_width >= 1 && visibility.min_height >= 1)) fail("min_box_height", "must be at least 1 px");
@@ -312,7 +327,7 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
                       {"fps", rig.fps},
                       {"camera_height_m", rig.height_m},
                       {"pitch_deg", rig.pitch_deg},
-                      {"horizontal_fov_deg", rig.horizontal_fov_deg}};
+                      {"horizontal_fov_deg", K.horizontal_fov_deg()}};
     write_text_file(staging / "camera.json", camera.dump(2) + "\n");
     fs::remove_all(video_dir);
     fs::rename(staging, video_dir);
