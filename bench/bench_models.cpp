@@ -23,7 +23,7 @@ WindowBatch batch(int64_t b) {
   w.image_size = torch::tensor({1242.f, 375.f}).repeat({b, 1});
   w.past_boxes = torch::rand({b, kPast, 4}) * torch::tensor({1242.f, 375.f, 300.f, 150.f}) + 10;
   w.past_flow = torch::randn({b, kPast, 50}) * 5;
-  w.future_ego = torch::randn({b, kFuture, 3});
+  w.planned_ego = torch::randn({b, kFuture, 3});
   w.past_ego = torch::randn({b, kPast, 3});
   w.future_boxes = w.past_boxes.select(1, -1).unsqueeze(1) + torch::randn({b, kFuture, 4}) * 10;
   return w;

@@ -8,7 +8,7 @@ For every window of TAU past + DELTA future frames (consecutive frames, as fvl's
             ridge regression of its residual on the flow feature O_t (5x5x2, minus the box's last
             velocity), fitted on the train videos and scored on the test videos: the share of
             the residual's variance the flow explains (R^2 > 0: information beyond the box history).
-            The same regression on the future ego-motion (yaw and position at t+1..t+DELTA in the
+            The same regression on the planned ego-motion (yaw and position at t+1..t+DELTA in the
             frame of t) measures the ego cue the same way.
 
 Usage: scripts/cue_check.py STORE [--past 10] [--future 10]
@@ -82,7 +82,7 @@ def main():
         total += 1
         yaw_big += abs(dyaw) > 0.05
         speed_big += dv > 2.0
-        # Future ego-motion in the frame of t (what XE is given).
+        # Planned ego-motion in the frame of t (what XE is given).
         c, sn = np.cos(ego[t, 0]), np.sin(ego[t, 0])
         d = pos[t + 1:] - pos[t]
         fx = c * d[:, 0] + sn * d[:, 1]
@@ -101,7 +101,7 @@ def main():
     def arr(side, k):
         return np.array([r[k] for r in rows[side]])
     ytr, yte = arr("train", 0), arr("test", 0)
-    for name, k in (("flow O_t", 1), ("future ego-motion", 2)):
+    for name, k in (("flow O_t", 1), ("planned ego-motion", 2)):
         r2 = ridge_r2(arr("train", k), ytr, arr("test", k), yte)
         print(f"{name:18s} explains {100 * r2:5.1f}% of the ConstAccel residual variance at t+{D} (test windows)")
     # Plain correlation of the mean flow minus the last box velocity with the residual (x).

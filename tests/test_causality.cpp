@@ -1,5 +1,5 @@
 // Causality of every input: a window ending at t0 may use frames up to t0 only (data/track.hpp);
-// only the planned future ego-motion E comes from the future. For each feature source the video
+// only the planned ego-motion E comes from the future. For each feature source the video
 // is cut, or changed, after t0, and every input of every window ending at or before t0 must stay
 // bit-identical:
 //   - the simulator's true features (tracks_of a video cut after t0);
@@ -88,7 +88,7 @@ int busiest_t0(const std::vector<Track>& tracks) {
 }
 
 // The inputs of the windows of `reference` ending at or before t0 against those of `other`:
-// past boxes X, flow O and the past ego-motion (Conv1D's) bit for bit. future_ego is the plan:
+// past boxes X, flow O and the past ego-motion (Conv1D's) bit for bit. planned_ego is the plan:
 // allowed to differ. Returns the number of windows compared.
 int expect_same_inputs(const std::vector<Track>& reference, const std::vector<Track>& other, int t0,
                        bool other_has_future = true) {

@@ -1,4 +1,4 @@
-// Boxes, IoU and the paper's future ego-motion composition, against hand-worked values.
+// Boxes, IoU and the paper's planned ego-motion composition, against hand-worked values.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -58,7 +58,7 @@ TEST(EgoMotion, StraightDrive) {
   // 1 m per frame along +x, heading 0.
   std::vector<Pose2> poses;
   for (int i = 0; i <= 3; ++i) poses.push_back({0, 1.0 * i, 0});
-  const auto e = future_ego_motion(poses);
+  const auto e = planned_ego_motion(poses);
   ASSERT_EQ(e.size(), 3u);
   for (int i = 0; i < 3; ++i) {
     EXPECT_NEAR(e[i].yaw, 0, 1e-12);
@@ -71,7 +71,7 @@ TEST(EgoMotion, QuarterLeftTurnInTwoSteps) {
   // Each step: advance 1 m, then turn left 45 degrees. After step 1 the car is at x=1 heading
   // 45 deg left; step 2 moves 1 m along that heading, to x = 1 + cos45, z = -sin45 (left is -z).
   const std::vector<Pose2> steps = {{kPi / 4, 1, 0}, {kPi / 4, 1, 0}};
-  const auto e = compose_future_ego_motion(steps);
+  const auto e = compose_planned_ego_motion(steps);
   ASSERT_EQ(e.size(), 2u);
   EXPECT_NEAR(e[0].yaw, kPi / 4, 1e-12);
   EXPECT_NEAR(e[0].x, 1, 1e-12);
@@ -94,7 +94,7 @@ TEST(EgoMotion, RightTurnCircleFromWorldPoses) {
     Rot2::of(yaw0).apply(lx, lz, wx, wz);
     poses.push_back({yaw0 + a, 5 + wx, -7 + wz});
   }
-  const auto e = future_ego_motion(poses);
+  const auto e = planned_ego_motion(poses);
   ASSERT_EQ(e.size(), 10u);
   for (int i = 1; i <= 10; ++i) {
     const double a = i * step;
@@ -106,7 +106,7 @@ TEST(EgoMotion, RightTurnCircleFromWorldPoses) {
 
 TEST(EgoMotion, YawIsContinuousThroughFullTurn) {
   std::vector<Pose2> steps(8, Pose2{kPi / 2, 0, 0});
-  const auto e = compose_future_ego_motion(steps);
+  const auto e = compose_planned_ego_motion(steps);
   EXPECT_NEAR(e.back().yaw, 4 * kPi, 1e-12);
   EXPECT_NEAR(wrap_angle(3 * kPi / 2), -kPi / 2, 1e-12);
   EXPECT_NEAR(wrap_angle(-kPi), kPi, 1e-12);

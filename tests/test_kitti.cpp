@@ -121,7 +121,7 @@ TEST(Kitti, OxtsBecomeEgoPosesInThePapersFrame) {
   EXPECT_LT(poses[1].z, -10.0);          // north is -z (z points south)
   EXPECT_GT(poses[1].z, -12.0);
   // In the car's own frame the motion is straight ahead: +x, and the yaw change is a left turn.
-  const auto e = future_ego_motion(poses);
+  const auto e = planned_ego_motion(poses);
   EXPECT_GT(e[0].x, 10.0);
   EXPECT_NEAR(e[0].z, 0.0, 1e-3);
   EXPECT_NEAR(e[0].yaw, 0.1, 1e-9);

@@ -30,7 +30,7 @@ WindowBatch batch(int64_t b, int tau, int delta) {
   w.past_boxes = torch::rand({b, tau, 4}) * 300 + 5;
   w.past_flow = torch::randn({b, tau, 50});
   w.past_ego = torch::randn({b, tau, 3});
-  w.future_ego = torch::randn({b, delta, 3});
+  w.planned_ego = torch::randn({b, delta, 3});
   return w;
 }
 
@@ -93,7 +93,7 @@ TEST(Conv1D, EvalModeIsPerWindow) {
   auto all = m.forward(b);
   WindowBatch single;
   for (auto [dst, src] : {std::pair{&single.past_boxes, &b.past_boxes}, {&single.past_flow, &b.past_flow},
-                          {&single.past_ego, &b.past_ego}, {&single.future_ego, &b.future_ego},
+                          {&single.past_ego, &b.past_ego}, {&single.planned_ego, &b.planned_ego},
                           {&single.image_size, &b.image_size}})
     *dst = src->slice(0, 1, 2);
   auto one = m.forward(single);

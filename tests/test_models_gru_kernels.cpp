@@ -273,7 +273,7 @@ TEST(RnnEdFused, EveryVariantMatchesTheReferencePath) {
     b.image_size = torch::tensor({640.f, 360.f}).repeat({B, 1});
     b.past_boxes = torch::rand({B, 5, 4}) * 300 + 10;
     b.past_flow = torch::randn({B, 5, 50}) * 5;
-    b.future_ego = torch::randn({B, 4, 3});
+    b.planned_ego = torch::randn({B, 4, 3});
     b.past_ego = torch::randn({B, 5, 3});
     Tensor fused = m->forward(b), ref = m->forward_reference(b);
     EXPECT_LT((fused - ref).abs().max().item<double>(), 2e-6) << v;
@@ -358,7 +358,7 @@ TEST(RnnEdFused, BlasFallbackMatchesTheAvx512PathAndAutograd) {
   b.image_size = torch::tensor({1242.f, 375.f}).repeat({B, 1});
   b.past_boxes = torch::rand({B, 5, 4}) * 300 + 10;
   b.past_flow = torch::randn({B, 5, 50}) * 5;
-  b.future_ego = torch::randn({B, 4, 3});
+  b.planned_ego = torch::randn({B, 4, 3});
   b.past_ego = torch::randn({B, 5, 3});
   const auto params = m->parameters();
   const auto named = m->named_parameters();

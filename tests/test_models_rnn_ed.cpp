@@ -33,7 +33,7 @@ WindowBatch random_batch(int64_t b, int tau, int delta, bool flow = true, bool e
   w.future_boxes = torch::rand({b, delta, 4}) * 100;
   if (flow) w.past_flow = torch::randn({b, tau, 50}) * 10;
   if (ego) {
-    w.future_ego = torch::randn({b, delta, 3});
+    w.planned_ego = torch::randn({b, delta, 3});
     w.past_ego = torch::randn({b, tau, 3});
   }
   return w;
@@ -81,7 +81,7 @@ TEST(RnnEd, MissingInputsAreInputErrorsNamingTheStream) {
   EXPECT_EQ(input_error([&] { xo->forward(no_flow); }).rfind("RNN-ED-XO: the batch has no flow feature O (past_flow)", 0), 0u);
   auto xe = make("xe", 8, 4, 3);
   auto no_ego = random_batch(2, 4, 3, true, false);
-  EXPECT_EQ(input_error([&] { xe->forward(no_ego); }).rfind("RNN-ED-XE: the batch has no future ego-motion E (future_ego)", 0), 0u);
+  EXPECT_EQ(input_error([&] { xe->forward(no_ego); }).rfind("RNN-ED-XE: the batch has no planned ego-motion E (planned_ego)", 0), 0u);
   // Variants that do not read a stream accept batches without it.
   auto x = make("x", 8, 4, 3);
   EXPECT_NO_THROW(x->forward(random_batch(2, 4, 3, false, false)));
@@ -89,8 +89,8 @@ TEST(RnnEd, MissingInputsAreInputErrorsNamingTheStream) {
   EXPECT_EQ(input_error([&] { x->forward(wrong_tau); }), "RNN-ED-X: past_boxes has shape [2, 6, 4], expected [2, 4, 4]");
   auto xoe = make("xoe", 8, 4, 3);
   auto short_ego = random_batch(2, 4, 3);
-  short_ego.future_ego = torch::zeros({2, 2, 3});
-  EXPECT_EQ(input_error([&] { xoe->forward(short_ego); }), "RNN-ED-XOE: future_ego has shape [2, 2, 3], expected [2, 3, 3]");
+  short_ego.planned_ego = torch::zeros({2, 2, 3});
+  EXPECT_EQ(input_error([&] { xoe->forward(short_ego); }), "RNN-ED-XOE: planned_ego has shape [2, 2, 3], expected [2, 3, 3]");
 }
 
 TEST(RnnEd, NormalisationScales) {

@@ -93,7 +93,7 @@ OnlineFrame frame_of(const Video& v, int f, int delta) {
     fr.tracks.push_back({it->id, it->boxes[i]});
     fr.flow.push_back(it->flow[i]);
   }
-  fr.planned_ego = future_ego_motion(std::vector<Pose2>(v.poses.begin() + f, v.poses.begin() + f + delta + 1));
+  fr.planned_ego = planned_ego_motion(std::vector<Pose2>(v.poses.begin() + f, v.poses.begin() + f + delta + 1));
   fr.ego_pose = v.poses[f];
   return fr;
 }
@@ -457,7 +457,7 @@ TEST(OnlinePredictor, MissingOrMalformedInputsNameTheFrame) {
     OnlinePredictor xe(learned("xe", 8, tau, delta), options(HistoryMode::Window));
     auto f = ok;
     f.planned_ego.clear();
-    EXPECT_NE(input_error([&] { xe.step(f); }).find("frame 3: RNN-ED-XE reads the planned future ego-motion E"), std::string::npos);
+    EXPECT_NE(input_error([&] { xe.step(f); }).find("frame 3: RNN-ED-XE reads the planned ego-motion E"), std::string::npos);
     f = ok;
     f.planned_ego.pop_back();
     EXPECT_NE(input_error([&] { xe.step(f); }).find("the planned ego-motion has 3 poses"), std::string::npos);

@@ -67,7 +67,7 @@ TEST(GroundPoses, LeftTurnOnACircle) {
   EXPECT_NEAR(p.back().x, 10, 1e-9);
   EXPECT_NEAR(p.back().z, -10, 1e-9);
   // The paper's composition agrees: E at t0 + 9 from the relative motions.
-  const auto e = future_ego_motion(p);
+  const auto e = planned_ego_motion(p);
   EXPECT_NEAR(e.back().x, 10, 1e-9);
   EXPECT_NEAR(e.back().z, -10, 1e-9);
 }

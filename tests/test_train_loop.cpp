@@ -3,6 +3,7 @@
 // run ends; the validation split is by video; bad data and bad resumes are clear errors.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <set>
 
@@ -60,13 +61,35 @@ class TrainLoop : public ::testing::Test {
   }
 };
 
-TEST_F(TrainLoop, LossGoesDown) {
+TEST(TrainingLoss, ByHand) {
+  // Two windows, one step: errors (3, 4, 0, 0) and (0, 0, 0, 0) in normalised offsets.
+  const auto target = torch::zeros({2, 1, 4});
+  const auto predicted = torch::tensor({3.f, 4.f, 0.f, 0.f, 0.f, 0.f, 0.f, 0.f}).view({2, 1, 4});
+  // Euclidean: mean of the norms (5 + 0) / 2; RMSE: sqrt(25 / 8).
+  EXPECT_NEAR(training_loss(Loss::Euclidean, predicted, target).item<double>(), 2.5, 1e-6);
+  EXPECT_NEAR(training_loss(Loss::Rmse, predicted, target).item<double>(), std::sqrt(25.0 / 8), 1e-6);
+  // A zero error has a finite gradient.
+  auto p = torch::zeros({1, 1, 4}, torch::requires_grad());
+  training_loss(Loss::Euclidean, p, torch::zeros({1, 1, 4})).backward();
+  EXPECT_TRUE(torch::isfinite(p.grad()).all().item<bool>());
+  EXPECT_EQ(parse_loss("euclidean", "--loss"), Loss::Euclidean);
+  EXPECT_EQ(input_error([] { parse_loss("l1", "--loss"); }), "--loss: unknown loss 'l1' (expected rmse or euclidean)");
+  // Runs written before the option trained with the RMSE.
+  EXPECT_EQ(TrainOptions::from_json({{"epochs", 1}, {"batch", 2}, {"lr", 0.1}, {"seed", 3}}, "config.json").loss,
+            Loss::Rmse);
+  EXPECT_EQ(TrainOptions::from_json(TrainOptions{}.to_json(), "config.json").loss, Loss::Euclidean);
+}
+
+class LossGoesDown : public TrainLoop, public ::testing::WithParamInterface<Loss> {};
+
+TEST_P(LossGoesDown, OnDataWhoseFutureFollowsFromItsPast) {
   torch::manual_seed(1);
   auto model = test::make_tiny(tiny_config());
   TrainOptions o;
   o.epochs = 12;
   o.batch = 16;
   o.lr = 0.01;
+  o.loss = GetParam();
   Trainer trainer(model, o, data().train, data().val);
   const Validation before = validate(*model, data().val);
   while (!trainer.finished()) trainer.run_epoch();
@@ -80,6 +103,9 @@ TEST_F(TrainLoop, LossGoesDown) {
   for (const auto& s : h) EXPECT_LE(best.val_rmse, s.val_rmse);
   EXPECT_EQ(trainer.best_epoch(), best.epoch);
 }
+
+INSTANTIATE_TEST_SUITE_P(BothLosses, LossGoesDown, ::testing::Values(Loss::Rmse, Loss::Euclidean),
+                         [](const auto& info) { return to_string(info.param); });
 
 TEST_F(TrainLoop, ValidationFiguresByHand) {
   // A model that predicts zero offsets: ADE/FDE are the mean distances of the true future centres
@@ -213,6 +239,11 @@ TEST_F(TrainLoop, ResumeRefusesOtherSettingsAndOtherData) {
   lr.train.lr = 0.02;
   msg = input_error([&] { train_run(dir / "run", lr, data(), resume, test::make_tiny); });
   EXPECT_NE(msg.find("trained with --lr 0.01, but 0.02 was asked"), std::string::npos) << msg;
+
+  RunConfig loss = run_config(2);
+  loss.train.loss = Loss::Rmse;
+  msg = input_error([&] { train_run(dir / "run", loss, data(), resume, test::make_tiny); });
+  EXPECT_NE(msg.find("trained with --loss euclidean, but rmse was asked"), std::string::npos) << msg;
 
   RunConfig stride = run_config(2);
   stride.data_options.spec.stride = 1;
@@ -372,12 +403,12 @@ TEST(Flip, MirrorsBoxesFlowAndEgoByHand) {
   b.future_boxes = torch::tensor({150.f, 60.f, 22.f, 11.f}).view({1, 1, 4});
   b.image_size = torch::tensor({{1000.f, 400.f}});
   b.past_flow = torch::arange(50, torch::kFloat).view({1, 1, 50});
-  b.future_ego = torch::tensor({0.1f, 2.f, 0.5f}).view({1, 1, 3});
+  b.planned_ego = torch::tensor({0.1f, 2.f, 0.5f}).view({1, 1, 3});
   b.past_ego = torch::tensor({-0.2f, -1.f, 0.25f}).view({1, 1, 3});
   const WindowBatch f = flip_horizontal(b);
   EXPECT_TRUE(torch::equal(f.past_boxes, torch::tensor({900.f, 50.f, 20.f, 10.f}).view({1, 1, 4})));
   EXPECT_TRUE(torch::equal(f.future_boxes, torch::tensor({850.f, 60.f, 22.f, 11.f}).view({1, 1, 4})));
-  EXPECT_TRUE(torch::equal(f.future_ego, torch::tensor({-0.1f, 2.f, -0.5f}).view({1, 1, 3})));
+  EXPECT_TRUE(torch::equal(f.planned_ego, torch::tensor({-0.1f, 2.f, -0.5f}).view({1, 1, 3})));
   EXPECT_TRUE(torch::equal(f.past_ego, torch::tensor({0.2f, -1.f, -0.25f}).view({1, 1, 3})));
   // Cell (row 0, col 0) = values 0 (u), 1 (v); after the flip it holds cell (0, 4) = 8, 9 with u negated.
   const auto flow = f.past_flow.view({5, 5, 2});

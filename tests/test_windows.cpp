@@ -96,8 +96,8 @@ TEST(Batch, TensorsHoldThePastAndFuture) {
   EXPECT_FLOAT_EQ(b.past_flow[2][1][7].item<float>(), 307.0f);
   ASSERT_TRUE(b.has_ego());
   // Ego moves 2 m per frame straight ahead: E_{t0+i} = [0, 2i, 0]; past pose at t0-3 is x = -6.
-  EXPECT_NEAR(b.future_ego[2][0][1].item<float>(), 2.0f, 1e-5);
-  EXPECT_NEAR(b.future_ego[2][2][1].item<float>(), 6.0f, 1e-5);
+  EXPECT_NEAR(b.planned_ego[2][0][1].item<float>(), 2.0f, 1e-5);
+  EXPECT_NEAR(b.planned_ego[2][2][1].item<float>(), 6.0f, 1e-5);
   EXPECT_NEAR(b.past_ego[2][0][1].item<float>(), -6.0f, 1e-5);
   EXPECT_NEAR(b.past_ego[2][3][1].item<float>(), 0.0f, 1e-5);
   const auto sel = b.select(torch::tensor({5, 2}, torch::kLong));

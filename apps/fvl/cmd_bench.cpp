@@ -49,7 +49,7 @@ WindowBatch synthetic_batch(int64_t b, int past, int future) {
   w.image_size = torch::tensor({1242.f, 375.f}).repeat({b, 1});
   w.past_boxes = torch::rand({b, past, 4}) * torch::tensor({1242.f, 375.f, 300.f, 150.f}) + 10;
   w.past_flow = torch::randn({b, past, 50}) * 5;
-  w.future_ego = torch::randn({b, future, 3});
+  w.planned_ego = torch::randn({b, future, 3});
   w.past_ego = torch::randn({b, past, 3});
   w.future_boxes = w.past_boxes.select(1, -1).unsqueeze(1) + torch::randn({b, future, 4}) * 10;
   return w;
@@ -60,7 +60,7 @@ WindowBatch first(const WindowBatch& w, int64_t n) {
   s.image_size = w.image_size.slice(0, 0, n);
   s.past_boxes = w.past_boxes.slice(0, 0, n);
   s.past_flow = w.past_flow.slice(0, 0, n);
-  s.future_ego = w.future_ego.slice(0, 0, n);
+  s.planned_ego = w.planned_ego.slice(0, 0, n);
   s.past_ego = w.past_ego.slice(0, 0, n);
   s.future_boxes = w.future_boxes.slice(0, 0, n);
   return s;

@@ -89,7 +89,7 @@ WindowBatch synthetic_windows(int64_t b, int past, int future) {
   w.image_size = torch::tensor({1280.f, 640.f}).repeat({b, 1});
   w.past_boxes = torch::rand({b, past, 4}) * torch::tensor({1280.f, 640.f, 300.f, 150.f}) + 10;
   w.past_flow = torch::randn({b, past, 50}) * 5;
-  w.future_ego = torch::randn({b, future, 3});
+  w.planned_ego = torch::randn({b, future, 3});
   w.past_ego = torch::randn({b, past, 3});
   return w;
 }

@@ -21,7 +21,7 @@ namespace fs = std::filesystem;
 
 struct TrainArgs {
   DataOptions data;
-  std::string model, out, select = "rmse";
+  std::string model, out, select = "rmse", loss = "euclidean", init;
   int epochs = 40, batch = 64, hidden = 512, past = 10, future = 10, stride = 1;
   double lr = 0.0005, val_fraction = 0.15;
   std::uint64_t seed = 0;
@@ -57,6 +57,8 @@ void run(const TrainArgs& a, const CLI::App& cmd) {
     config = read_run_config(out);
     // A resumed run keeps its settings; options given again must agree (checked against the
     // checkpoint), except --epochs, which may extend a run.
+    if (given("--init"))
+      throw InputError("--init", "a resumed run continues from its own last.pt; --init starts a fresh run");
     if (given("--data")) config.data = fs::absolute(a.data.path).lexically_normal().string();
     DataOptions filter = filter_from_json(config.data_filter, config.data);
     if (given("--classes")) filter.classes = a.data.classes;
@@ -74,6 +76,7 @@ void run(const TrainArgs& a, const CLI::App& cmd) {
     if (given("--lr")) config.train.lr = a.lr;
     if (given("--seed")) config.train.seed = a.seed;
     if (given("--select")) config.train.select = parse_selection(a.select, "--select");
+    if (given("--loss")) config.train.loss = parse_loss(a.loss, "--loss");
     auto& d = config.data_options;
     if (given("--past")) d.spec.past = a.past;
     if (given("--future")) d.spec.future = a.future;
@@ -92,6 +95,8 @@ void run(const TrainArgs& a, const CLI::App& cmd) {
     config.train.lr = a.lr;
     config.train.seed = a.seed;
     config.train.select = parse_selection(a.select, "--select");
+    config.train.loss = parse_loss(a.loss, "--loss");
+    if (!a.init.empty()) config.init = fs::absolute(a.init).lexically_normal().string();
     config.data_options.spec = WindowSpec{a.past, a.future, a.stride};
     config.data_options.val_fraction = a.val_fraction;
     config.data_options.max_windows = a.max_windows;
@@ -109,10 +114,11 @@ void run(const TrainArgs& a, const CLI::App& cmd) {
               join(data.train_videos).c_str());
   std::printf("  validation: %lld windows of %zu videos: %s\n", static_cast<long long>(data.val_windows),
               data.val_videos.size(), join(data.val_videos).c_str());
-  std::printf("  Adam lr %g, batch %d, %d epochs, seed %llu, best epoch by validation %s, %d threads\n",
-              config.train.lr, config.train.batch, config.train.epochs,
+  std::printf("  Adam lr %g, batch %d, %d epochs, loss %s, seed %llu, best epoch by validation %s, %d threads\n",
+              config.train.lr, config.train.batch, config.train.epochs, to_string(config.train.loss).c_str(),
               static_cast<unsigned long long>(config.train.seed), to_string(config.train.select).c_str(),
               compute_threads());
+  if (!config.init.empty()) std::printf("  starting from the weights of %s\n", config.init.c_str());
   std::fflush(stdout);
 
   RunControl control;
@@ -171,6 +177,13 @@ RegisterCommand reg(40, [](CLI::App& app) {
                                                       "windows; 0 = all")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--loss", args->loss,
+                  "What Adam minimises: euclidean (the mean per-step Euclidean norm of the 4-d error of the "
+                  "normalised offsets, as the authors' later code) or rmse (their RMSE)")
+      ->capture_default_str();
+  cmd->add_option("--init", args->init,
+                  "Fine-tune: start from the weights of this checkpoint or run folder (the same --model and "
+                  "--hidden), e.g. a model trained on the simulator rendered for your camera");
   cmd->add_option("--select", args->select, "Validation figure that picks the best epoch: rmse, ade or fde")
       ->capture_default_str();
   cmd->add_flag("--flip", args->flip, "Augment: add the mirror image of every training window");

@@ -32,12 +32,12 @@ std::vector<Window> make_windows(const std::vector<Track>& tracks, const WindowS
 
 WindowBatch WindowBatch::select(const torch::Tensor& index) const {
   auto pick = [&](const torch::Tensor& t) { return t.defined() ? t.index_select(0, index) : t; };
-  return {pick(past_boxes), pick(past_flow), pick(future_ego), pick(past_ego), pick(future_boxes), pick(image_size)};
+  return {pick(past_boxes), pick(past_flow), pick(planned_ego), pick(past_ego), pick(future_boxes), pick(image_size)};
 }
 
 WindowBatch WindowBatch::slice(std::int64_t begin, std::int64_t end) const {
   auto cut = [&](const torch::Tensor& t) { return t.defined() ? t.slice(0, begin, end) : t; };
-  return {cut(past_boxes), cut(past_flow), cut(future_ego), cut(past_ego), cut(future_boxes), cut(image_size)};
+  return {cut(past_boxes), cut(past_flow), cut(planned_ego), cut(past_ego), cut(future_boxes), cut(image_size)};
 }
 
 WindowBatch make_batch(const std::vector<Track>& tracks, std::span<const Window> windows, const WindowSpec& spec) {
@@ -55,14 +55,14 @@ WindowBatch make_batch(const std::vector<Track>& tracks, std::span<const Window>
   b.image_size = torch::empty({n, 2}, opts);
   if (all_flow) b.past_flow = torch::empty({n, tau, kFlowDim}, opts);
   if (all_ego) {
-    b.future_ego = torch::empty({n, delta, 3}, opts);
+    b.planned_ego = torch::empty({n, delta, 3}, opts);
     b.past_ego = torch::empty({n, tau, 3}, opts);
   }
   float* X = b.past_boxes.data_ptr<float>();
   float* Y = b.future_boxes.data_ptr<float>();
   float* S = b.image_size.data_ptr<float>();
   float* O = all_flow ? b.past_flow.data_ptr<float>() : nullptr;
-  float* E = all_ego ? b.future_ego.data_ptr<float>() : nullptr;
+  float* E = all_ego ? b.planned_ego.data_ptr<float>() : nullptr;
   float* P = all_ego ? b.past_ego.data_ptr<float>() : nullptr;
   auto put_box = [](float* dst, const Box& box) {
     dst[0] = static_cast<float>(box.cx);
@@ -85,7 +85,7 @@ WindowBatch make_batch(const std::vector<Track>& tracks, std::span<const Window>
       const int t0 = w.start + tau - 1;
       // Future: E_{t0+i}, i = 1..delta, by the paper's composition of pairwise motions.
       const std::vector<Pose2> future(t.ego.begin() + t0, t.ego.begin() + t0 + delta + 1);
-      const auto e = future_ego_motion(future);
+      const auto e = planned_ego_motion(future);
       for (int i = 0; i < delta; ++i) {
         float* d = E + (k * delta + i) * 3;
         d[0] = static_cast<float>(e[i].yaw);

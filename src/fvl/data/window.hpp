@@ -34,14 +34,16 @@ std::vector<Window> make_windows(const std::vector<Track>& tracks, const WindowS
 struct WindowBatch {
   torch::Tensor past_boxes;    ///< X:  [B, tau, 4]   cx, cy, w, h in pixels
   torch::Tensor past_flow;     ///< O:  [B, tau, 50]  undefined unless every window has flow
-  torch::Tensor future_ego;    ///< E:  [B, delta, 3] yaw, x, z of the ego pose at t0+i in the frame at t0; undefined unless every window has ego poses
+  /// E:  [B, delta, 3] yaw, x, z of the ego pose at t0+i in the frame at t0: the car's plan, the
+  /// one input from after t0; undefined unless every window has ego poses
+  torch::Tensor planned_ego;
   torch::Tensor past_ego;      ///<     [B, tau, 3] the same for the past frames t0-tau+1 .. t0 (the last row is zero); Conv1D's ego input
   torch::Tensor future_boxes;  ///< Y:  [B, delta, 4] pixels; ground truth
   torch::Tensor image_size;    ///< [B, 2] width, height in pixels
 
   std::int64_t size() const { return past_boxes.defined() ? past_boxes.size(0) : 0; }
   bool has_flow() const { return past_flow.defined(); }
-  bool has_ego() const { return future_ego.defined(); }
+  bool has_ego() const { return planned_ego.defined(); }
   /// The windows at `index` (an int64 tensor of positions), in that order.
   WindowBatch select(const torch::Tensor& index) const;
   /// Windows [begin, end).

@@ -21,7 +21,7 @@ Pose2 relative_motion(const Pose2& pose_t, const Pose2& pose_t1) {
   return rel;
 }
 
-std::vector<Pose2> compose_future_ego_motion(const std::vector<Pose2>& steps) {
+std::vector<Pose2> compose_planned_ego_motion(const std::vector<Pose2>& steps) {
   std::vector<Pose2> out;
   out.reserve(steps.size());
   double yaw = 0;  // psi of R_{t0}^{t0+i-1}
@@ -37,10 +37,10 @@ std::vector<Pose2> compose_future_ego_motion(const std::vector<Pose2>& steps) {
   return out;
 }
 
-std::vector<Pose2> future_ego_motion(const std::vector<Pose2>& poses) {
+std::vector<Pose2> planned_ego_motion(const std::vector<Pose2>& poses) {
   std::vector<Pose2> steps;
   for (std::size_t i = 1; i < poses.size(); ++i) steps.push_back(relative_motion(poses[i - 1], poses[i]));
-  return compose_future_ego_motion(steps);
+  return compose_planned_ego_motion(steps);
 }
 
 }  // namespace fvl

@@ -32,17 +32,17 @@ struct Rot2 {
 /// t+1 expressed in the vehicle frame at t, from two poses in a common (world) frame.
 Pose2 relative_motion(const Pose2& pose_t, const Pose2& pose_t1);
 
-/// The paper's future ego-motion feature, equations (R_{t0}^{t0+i} = prod_t R_t^{t+1} and
+/// The paper's planned ego-motion feature, equations (R_{t0}^{t0+i} = prod_t R_t^{t+1} and
 /// T_{t0}^{t0+i} = T_{t0}^{t0+i-1} + R_{t0}^{t0+i-1} T_{t0+i-1}^{t0+i}):
 /// given the pairwise motions steps[i-1] = (R, T)_{t0+i-1}^{t0+i} for i = 1..delta, returns
 /// E_{t0+i} = [psi^{t0+i}_{t0}, x^{t0+i}_{t0}, z^{t0+i}_{t0}] for i = 1..delta, i.e. the pose at
 /// t0+i in the vehicle frame at t0. The yaw is accumulated (not wrapped), so it stays continuous
 /// through a full turn.
-std::vector<Pose2> compose_future_ego_motion(const std::vector<Pose2>& steps);
+std::vector<Pose2> compose_planned_ego_motion(const std::vector<Pose2>& steps);
 
-/// Future ego-motion features E_{t0+1..t0+delta} from world poses: poses[0] is the pose at t0,
+/// Planned ego-motion features E_{t0+1..t0+delta} from world poses: poses[0] is the pose at t0,
 /// poses[i] the pose at t0+i. Pairwise motions, then the composition above.
-std::vector<Pose2> future_ego_motion(const std::vector<Pose2>& poses);
+std::vector<Pose2> planned_ego_motion(const std::vector<Pose2>& poses);
 
 /// Yaw difference wrapped to (-pi, pi].
 double wrap_angle(double a);

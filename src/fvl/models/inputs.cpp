@@ -61,12 +61,12 @@ void check_batch(const WindowBatch& batch, const Needs& needs, int past, int fut
                        "flow (use a variant without O, or data with flow)");
     check_tensor(batch.past_flow, "past_flow", b, past, kFlowDim, model_name);
   }
-  if (needs.future_ego) {
-    if (!batch.future_ego.defined())
+  if (needs.planned_ego) {
+    if (!batch.planned_ego.defined())
       throw InputError(model_name,
-                       "the batch has no future ego-motion E (future_ego); this model needs tracks "
+                       "the batch has no planned ego-motion E (planned_ego); this model needs tracks "
                        "with ego poses (use a variant without E, or data with ego-motion)");
-    check_tensor(batch.future_ego, "future_ego", b, future, 3, model_name);
+    check_tensor(batch.planned_ego, "planned_ego", b, future, 3, model_name);
   }
   if (needs.past_ego) {
     if (!batch.past_ego.defined())

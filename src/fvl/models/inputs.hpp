@@ -15,7 +15,9 @@
 // Ego-motion: over the 1 s horizon the camera car turns by at most ~1.5 rad (already O(1)) and
 // moves 0 .. 30 m forward; 10 m (1 s at 36 km/h) makes the translation O(1). The same scale for
 // x and z keeps the ground plane isotropic.
-// Output: normalised offsets (Y - X_{t0}) / (W, H, W, H) (model.hpp).
+// Output: normalised offsets (Y - X_{t0}) / (W, H, W, H) (model.hpp). Predicting them 20x larger
+// (so that Adam's fixed-size steps move a box less) was measured and did not help: with 140
+// training videos the first-step error is 2.2 px either way (README "Training").
 
 #include <string>
 
@@ -39,9 +41,9 @@ torch::Tensor normalise_ego(const torch::Tensor& ego);
 
 /// What a model reads from a WindowBatch.
 struct Needs {
-  bool flow = false;        ///< past_flow
-  bool future_ego = false;  ///< future_ego
-  bool past_ego = false;    ///< past_ego
+  bool flow = false;         ///< past_flow
+  bool planned_ego = false;  ///< planned_ego
+  bool past_ego = false;     ///< past_ego
 };
 /// Throws InputError(model_name, ...) naming the missing or mis-shaped input of `batch`
 /// (e.g. "RNN-ED-XO: the batch has no flow feature O (past_flow); ..."), for `past` and `future`

@@ -15,7 +15,7 @@
 
 namespace fvl {
 
-/// Which input streams an RNN-ED uses: X boxes, O flow, E future ego-motion.
+/// Which input streams an RNN-ED uses: X boxes, O flow, E planned ego-motion.
 enum class Variant { X, XE, XO, XOE };
 bool uses_flow(Variant v);
 bool uses_ego(Variant v);

@@ -16,7 +16,7 @@ class Predictor {
   virtual ~Predictor() = default;
   /// The row name in tables: "Linear", "ConstAccel", "Conv1D", "RNN-ED-XOE", ...
   virtual std::string name() const = 0;
-  /// Whether predict() reads the flow feature O / the future ego-motion E of the batch.
+  /// Whether predict() reads the flow feature O / the planned ego-motion E of the batch.
   virtual bool uses_flow() const { return false; }
   virtual bool uses_ego() const { return false; }
   /// Predicted future boxes Y_{t0+1..t0+delta}: [B, delta, 4] cx, cy, w, h in pixels. Reads the

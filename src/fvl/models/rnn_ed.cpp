@@ -31,7 +31,7 @@ RnnEd::Inputs RnnEd::normalised_inputs(const WindowBatch& batch) const {
   Inputs in;
   in.x = model_inputs::normalise_boxes(batch.past_boxes, batch.image_size);
   if (uses_flow(v)) in.o = model_inputs::normalise_flow(batch.past_flow, batch.image_size);
-  if (uses_ego(v)) in.e = model_inputs::normalise_ego(batch.future_ego);
+  if (uses_ego(v)) in.e = model_inputs::normalise_ego(batch.planned_ego);
   return in;
 }
 

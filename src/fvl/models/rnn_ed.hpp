@@ -80,7 +80,7 @@ class RnnEd : public FutureModel {
   torch::Tensor encode_step(Stream stream, const torch::Tensor& h, const torch::Tensor& input);
   /// H = phi_H(Average(h^X, h^O)); h_o undefined for the variants without O.
   torch::Tensor fuse(const torch::Tensor& h_x, const torch::Tensor& h_o);
-  /// The decoder from H [N, hidden] with the future ego-motion e [N, delta, 3] (undefined without
+  /// The decoder from H [N, hidden] with the planned ego-motion e [N, delta, 3] (undefined without
   /// E): normalised offsets [N, delta, 4].
   torch::Tensor decode(const torch::Tensor& H, const torch::Tensor& e);
 

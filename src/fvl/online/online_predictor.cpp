@@ -173,7 +173,7 @@ void OnlinePredictor::Impl::validate(const OnlineFrame& f) const {
   }
   if (need_plan_) {
     if (f.planned_ego.empty())
-      throw InputError(where, name + " reads the planned future ego-motion E, and the frame has none "
+      throw InputError(where, name + " reads the planned ego-motion E, and the frame has none "
                                      "(give the car's plan, or use a model without E: x, xo)");
     if (static_cast<int>(f.planned_ego.size()) != delta_)
       throw InputError(where, fmt::format("the planned ego-motion has {} poses; {} needs {} (t+1 .. t+{})",
@@ -422,7 +422,7 @@ void OnlinePredictor::Impl::step_window(const OnlineFrame& f) {
       float* p = plan.data_ptr<float>();
       for (int i = 0; i < delta_; ++i)
         p[3 * i] = float(f.planned_ego[i].yaw), p[3 * i + 1] = float(f.planned_ego[i].x), p[3 * i + 2] = float(f.planned_ego[i].z);
-      b.future_ego = plan.expand({m, delta_, 3});
+      b.planned_ego = plan.expand({m, delta_, 3});
     }
     if (pose_count_ >= past && f.ego_pose) {
       // The poses of the last `past` frames in the car's frame now (make_batch's past_ego).

@@ -1,6 +1,6 @@
 #pragma once
 // The online predictor: what a car runs. Each camera frame it takes the tracker's boxes (with
-// their flow features O_t and the car's planned future ego-motion E when the model reads them)
+// their flow features O_t and the car's planned ego-motion E when the model reads them)
 // and returns, for every live track, its predicted boxes Y_{t+1..t+delta}.
 //
 // Track life: a track is live while its id appears in consecutive frames. A track whose id is
@@ -34,7 +34,7 @@
 //    was seen); Conv1D (a fixed-length convolution) always waits.
 //
 // Inputs a model needs and a frame lacks are an InputError naming the frame: flow for RNN-ED-XO/
-// XOE and Conv1D; the planned future ego-motion E for RNN-ED-XE/XOE; the car's pose (odometry) for
+// XOE and Conv1D; the planned ego-motion E for RNN-ED-XE/XOE; the car's pose (odometry) for
 // Conv1D, whose ego stream reads the past ego-motion.
 //
 // Cost: all live tracks of a frame go through the network in one batch; state and ring buffers
@@ -86,8 +86,8 @@ struct OnlineFrame {
   int number = 0;                   ///< frame number; consecutive frames differ by one
   std::vector<TrackedBox> tracks;   ///< the live tracks' boxes
   std::vector<FlowFeature> flow;    ///< O_t per track, in the order of `tracks`; empty when not computed
-  /// The planned future ego-motion E_{t+1..t+delta}: the car's pose at t+i in its frame at t
-  /// (geometry/ego_motion.hpp: future_ego_motion() of the planned poses). Empty when none.
+  /// The planned ego-motion E_{t+1..t+delta}: the car's pose at t+i in its frame at t
+  /// (geometry/ego_motion.hpp: planned_ego_motion() of the planned poses). Empty when none.
   std::vector<Pose2> planned_ego;
   /// The car's pose at this frame in any fixed frame (odometry); Conv1D's past ego-motion.
   std::optional<Pose2> ego_pose;

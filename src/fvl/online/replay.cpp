@@ -47,7 +47,7 @@ std::vector<Pose2> planned_ego_at(const std::vector<Pose2>& poses, int i, int de
     }
     steps.push_back(last_step);
   }
-  return compose_future_ego_motion(steps);
+  return compose_planned_ego_motion(steps);
 }
 
 std::pair<int, int> frame_range(const std::vector<const Track*>& tracks) {

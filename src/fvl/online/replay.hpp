@@ -3,7 +3,7 @@
 // (from the track store, or freshly extracted from frames and detections) become one OnlineFrame
 // per camera frame, and every predictor steps through them in order.
 //
-// The car's plan: a recorded video has no planner, so the planned future ego-motion at frame t is
+// The car's plan: a recorded video has no planner, so the planned ego-motion at frame t is
 // what the car then did, E_{t+1..t+delta} from the recorded poses (as the paper does, and as the
 // offline windows are built). Past the last recorded pose the motion of the last recorded step is
 // continued (constant speed and yaw rate), so that -E models still predict in the last delta

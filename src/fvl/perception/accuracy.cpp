@@ -117,7 +117,7 @@ EgoErrorStats compare_ego_motion(const std::vector<Pose2>& estimate, const std::
   for (std::size_t t0 = 0; t0 + h < n; ++t0) {
     const std::vector<Pose2> ee(estimate.begin() + t0, estimate.begin() + t0 + h + 1);
     const std::vector<Pose2> gg(truth.begin() + t0, truth.begin() + t0 + h + 1);
-    const Pose2 e = future_ego_motion(ee).back(), g = future_ego_motion(gg).back();
+    const Pose2 e = planned_ego_motion(ee).back(), g = planned_ego_motion(gg).back();
     ++s.windows;
     s.horizon_yaw_sum += std::abs(e.yaw - g.yaw);  // accumulated yaws, not wrapped: > pi is an error too
     s.horizon_pos_sum += std::hypot(e.x - g.x, e.z - g.z);

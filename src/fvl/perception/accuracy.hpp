@@ -6,7 +6,7 @@
 //   true motion), and the error of O_t itself: both fields ROI-pooled at the true boxes
 //   (roi_pool.hpp), the end-point error of each of the 25 cells;
 // - ego-motion: the estimated against the true poses, per frame step (the relative motion
-//   R_t^{t+1}, T_t^{t+1}) and at the paper's horizon (E_{t0+delta}, the future ego-motion feature
+//   R_t^{t+1}, T_t^{t+1}) and at the paper's horizon (E_{t0+delta}, the planned ego-motion feature
 //   over delta frames, geometry/ego_motion.hpp), yaw in degrees and position in metres.
 
 #include <filesystem>

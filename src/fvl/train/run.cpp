@@ -11,6 +11,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/train/checkpoint.hpp"
 #include "fvl/train/checkpoint_file.hpp"
 
 namespace fvl {
@@ -48,7 +49,7 @@ void hash_tensor(std::uint64_t& h, const torch::Tensor& t) {
 }
 
 void hash_batch(std::uint64_t& h, const WindowBatch& b) {
-  for (const auto* t : {&b.past_boxes, &b.past_flow, &b.future_ego, &b.past_ego, &b.future_boxes, &b.image_size})
+  for (const auto* t : {&b.past_boxes, &b.past_flow, &b.planned_ego, &b.past_ego, &b.future_boxes, &b.image_size})
     hash_tensor(h, *t);
 }
 
@@ -147,7 +148,7 @@ WindowBatch flip_horizontal(const WindowBatch& b) {
     m.select(2, 2).neg_();  // z
     return m;
   };
-  f.future_ego = mirror_ego(b.future_ego);
+  f.planned_ego = mirror_ego(b.planned_ego);
   f.past_ego = mirror_ego(b.past_ego);
   return f;
 }
@@ -205,7 +206,7 @@ TrainingData prepare_training_data(const TrackSet& set, const TrainDataOptions& 
     WindowBatch both;
     both.past_boxes = cat_defined(data.train.past_boxes, mirrored.past_boxes);
     both.past_flow = cat_defined(data.train.past_flow, mirrored.past_flow);
-    both.future_ego = cat_defined(data.train.future_ego, mirrored.future_ego);
+    both.planned_ego = cat_defined(data.train.planned_ego, mirrored.planned_ego);
     both.past_ego = cat_defined(data.train.past_ego, mirrored.past_ego);
     both.future_boxes = cat_defined(data.train.future_boxes, mirrored.future_boxes);
     both.image_size = cat_defined(data.train.image_size, mirrored.image_size);
@@ -221,7 +222,7 @@ TrainingData prepare_training_data(const TrackSet& set, const TrainDataOptions& 
 json RunConfig::to_json() const {
   return {{"format", "fvl-train-run"}, {"version", 1},
           {"data", data},              {"data_filter", data_filter}, {"model", model.to_json()},
-          {"train", train.to_json()},  {"windows", data_options.to_json()}};
+          {"train", train.to_json()},  {"windows", data_options.to_json()}, {"init", init}};
 }
 
 RunConfig RunConfig::from_json(const json& j, const std::string& where) {
@@ -234,6 +235,7 @@ RunConfig RunConfig::from_json(const json& j, const std::string& where) {
     c.model = ModelConfig::from_json(j.at("model"), where + ":model");
     c.train = TrainOptions::from_json(j.at("train"), where + ":train");
     c.data_options = TrainDataOptions::from_json(j.at("windows"), where + ":windows");
+    c.init = j.value("init", "");
   } catch (const json::exception& e) {
     throw InputError(where, std::string("bad run configuration: ") + e.what());
   }
@@ -268,7 +270,7 @@ void check_same_run(const json& saved, const json& now, const fs::path& file) {
     return j;
   };
   const json a = strip(saved), b = strip(now);
-  for (const char* key : {"data", "data_filter", "model", "train", "windows"}) {
+  for (const char* key : {"data", "data_filter", "model", "train", "windows", "init"}) {
     if (a.value(key, json()) != b.value(key, json()))
       throw InputError(file.string(), fmt::format("the run was started with {} {}, but {} was asked now; a resumed run "
                                                   "keeps its settings",
@@ -313,6 +315,12 @@ RunResult train_run(const fs::path& dir, const RunConfig& config, const Training
   }
   torch::manual_seed(config.train.seed);
   std::shared_ptr<FutureModel> model = factory(config.model);
+  if (!control.resume && !config.init.empty()) {
+    const fs::path init = fs::is_directory(config.init) ? best_checkpoint(config.init) : fs::path(config.init);
+    if (!fs::exists(init)) throw InputError(init.string(), "no such checkpoint to start from (--init)");
+    CheckpointFile ck = read_checkpoint(init);
+    load_model_state(*model, ck);
+  }
   Trainer trainer(model, config.train, data.train, data.val);
   RunResult result;
   if (control.resume) {

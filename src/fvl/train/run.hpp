@@ -76,6 +76,9 @@ struct RunConfig {
   ModelConfig model;
   TrainOptions train;
   TrainDataOptions data_options;
+  /// Fine-tuning: a checkpoint (or run folder: its best.pt) of the same model whose weights a fresh
+  /// run starts from instead of random ones (absolute path; empty: none). Adam starts afresh.
+  std::string init;
 
   nlohmann::json to_json() const;
   static RunConfig from_json(const nlohmann::json& j, const std::string& where);
@@ -103,7 +106,9 @@ struct RunControl {
 
 /// Trains in `dir`, or continues the run there. A fresh run refuses a folder that holds one
 /// (unless overwrite); a resumed run must have the same configuration (except epochs, which may
-/// grow) and the same data. Seeds torch with config.train.seed before building the model.
+/// grow) and the same data. Seeds torch with config.train.seed before building the model; a fresh
+/// run with config.init then loads that checkpoint's weights (another model is an InputError
+/// naming the file).
 RunResult train_run(const std::filesystem::path& dir, const RunConfig& config, const TrainingData& data,
                     const RunControl& control, const ModelFactory& factory = make_model);
 

@@ -49,6 +49,21 @@ Selection parse_selection(const std::string& s, const std::string& where) {
   throw InputError(where, "unknown selection '" + s + "' (expected rmse, ade or fde)");
 }
 
+Loss parse_loss(const std::string& s, const std::string& where) {
+  if (s == "rmse") return Loss::Rmse;
+  if (s == "euclidean") return Loss::Euclidean;
+  throw InputError(where, "unknown loss '" + s + "' (expected rmse or euclidean)");
+}
+
+std::string to_string(Loss l) { return l == Loss::Euclidean ? "euclidean" : "rmse"; }
+
+torch::Tensor training_loss(Loss loss, const torch::Tensor& predicted, const torch::Tensor& target) {
+  const torch::Tensor squared = (predicted - target).square();
+  if (loss == Loss::Rmse) return squared.mean().sqrt();
+  // The epsilon keeps the norm's gradient finite at a zero error.
+  return (squared.sum(-1) + 1e-12).sqrt().mean();
+}
+
 std::string to_string(Selection s) {
   switch (s) {
     case Selection::Rmse: return "rmse";
@@ -59,7 +74,9 @@ std::string to_string(Selection s) {
 }
 
 json TrainOptions::to_json() const {
-  return {{"epochs", epochs}, {"batch", batch}, {"lr", lr}, {"seed", seed}, {"select", fvl::to_string(select)}};
+  return {{"epochs", epochs}, {"batch", batch},
+          {"lr", lr},         {"seed", seed},
+          {"select", fvl::to_string(select)}, {"loss", fvl::to_string(loss)}};
 }
 
 TrainOptions TrainOptions::from_json(const json& j, const std::string& where) {
@@ -70,6 +87,7 @@ TrainOptions TrainOptions::from_json(const json& j, const std::string& where) {
     o.lr = j.at("lr").get<double>();
     o.seed = j.at("seed").get<std::uint64_t>();
     o.select = parse_selection(j.value("select", "rmse"), where + ":select");
+    o.loss = parse_loss(j.value("loss", "rmse"), where + ":loss");  // runs before --loss used the RMSE
   } catch (const json::exception& e) {
     throw InputError(where, std::string("bad training options: ") + e.what());
   }
@@ -167,13 +185,15 @@ EpochStats Trainer::run_epoch() {
     const WindowBatch mini = train_.select(index);
     const torch::Tensor target = train_targets_.index_select(0, index);
     optimizer_->zero_grad();
-    const torch::Tensor loss = torch::sqrt(torch::mse_loss(model_->forward(mini), target));
+    const torch::Tensor predicted = model_->forward(mini);
+    const torch::Tensor loss = training_loss(options_.loss, predicted, target);
+    const torch::Tensor mse = (predicted.detach() - target).square().mean();
     loss.backward();
     optimizer_->step();
-    const double l = loss.item<double>();
+    const double l = loss.item<double>(), m = mse.item<double>();
     if (!std::isfinite(l))
       throw std::runtime_error(fmt::format("training diverged in epoch {} (loss {}); try a lower --lr", stats.epoch, l));
-    squared += l * l * static_cast<double>(end - begin);
+    squared += m * static_cast<double>(end - begin);
     bar.advance(end - begin, fmt::format("loss {:.4f}", std::sqrt(squared / static_cast<double>(end))));
   }
   stats.train_rmse = std::sqrt(squared / static_cast<double>(n));
@@ -250,6 +270,7 @@ json Trainer::restore_state(const fs::path& file) {
   differs("--lr", fmt::format("{}", saved.lr), fmt::format("{}", options_.lr));
   differs("--seed", std::to_string(saved.seed), std::to_string(options_.seed));
   differs("--select", to_string(saved.select), to_string(options_.select));
+  differs("--loss", to_string(saved.loss), to_string(options_.loss));
 
   try {
     torch::serialize::InputArchive optimizer_archive;

@@ -1,7 +1,15 @@
 #pragma once
 // The training loop of the paper (Implementation details): Adam, fixed learning rate 0.0005,
-// batch 64, 40 epochs, the best epoch on a validation split kept. The loss is the RMSE of the
-// normalised offsets, sqrt(mean((phi_out(h) - (Y - X_t0) / (W, H, W, H))^2)).
+// batch 64, 40 epochs, the best epoch on a validation split kept. The paper names no loss. The
+// targets are the normalised offsets Y_i = (Y_{t0+i} - X_t0) / (W, H, W, H); two losses:
+//   euclidean (default)  mean over windows and steps i of ||Yhat_i - Y_i||_2, the norm of the 4-d
+//                        error: the authors' later code (the FOL module of their IROS 2019
+//                        follow-up, MoonBlvd/tad-IROS2019, rmse_loss_fol; their sum over the
+//                        steps is a constant factor, which Adam does not see);
+//   rmse                 sqrt(mean((Yhat - Y)^2)) over windows, steps and coordinates, fvl's
+//                        earlier choice (runs without a "loss" entry used it).
+// The Euclidean loss did better on held-out validation videos (README "Training": All FDE
+// 16.05 +- 0.47 against 18.25 +- 2.24 px for RNN-ED-X over two seeds), so it is the default.
 //
 // All windows are one precomputed WindowBatch; each epoch draws a permutation from a seeded
 // std::mt19937_64 and takes consecutive mini-batches of it, so nothing is done per sample.
@@ -26,6 +34,13 @@
 
 namespace fvl {
 
+/// What the optimiser minimises (header comment).
+enum class Loss { Rmse, Euclidean };
+Loss parse_loss(const std::string& s, const std::string& where);
+std::string to_string(Loss l);
+/// The loss of predicted normalised offsets against the targets, both [B, delta, 4].
+torch::Tensor training_loss(Loss loss, const torch::Tensor& predicted, const torch::Tensor& target);
+
 /// Which validation figure picks the best epoch.
 enum class Selection { Rmse, Ade, Fde };
 Selection parse_selection(const std::string& s, const std::string& where);
@@ -37,6 +52,7 @@ struct TrainOptions {
   double lr = 0.0005;
   std::uint64_t seed = 0;
   Selection select = Selection::Rmse;  ///< validation figure that picks the best epoch
+  Loss loss = Loss::Euclidean;
   std::int64_t eval_chunk = 4096;      ///< windows per forward pass in validation
 
   nlohmann::json to_json() const;
@@ -46,7 +62,8 @@ struct TrainOptions {
 /// One line of the loss curve. Validation figures are NaN when there is no validation split.
 struct EpochStats {
   int epoch = 0;  ///< 1-based
-  double train_rmse = std::numeric_limits<double>::quiet_NaN();  ///< over the epoch's mini-batches
+  /// RMSE over the epoch's mini-batches (whatever the loss, so curves of both compare)
+  double train_rmse = std::numeric_limits<double>::quiet_NaN();
   double val_rmse = std::numeric_limits<double>::quiet_NaN();    ///< normalised offsets
   double val_ade_px = std::numeric_limits<double>::quiet_NaN();
   double val_fde_px = std::numeric_limits<double>::quiet_NaN();
