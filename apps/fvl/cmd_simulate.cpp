@@ -49,6 +49,7 @@ void run(const Options& o, const CLI::App& app) {
   if (given("--width")) s.scenario.camera.width = c.scenario.camera.width;
   if (given("--height")) s.scenario.camera.height = c.scenario.camera.height;
   if (given("--render-videos")) s.render_videos = c.render_videos;
+  if (given("--train-fraction")) s.train_fraction = c.train_fraction;
   if (!o.camera.empty()) {
     // A real camera: its image size, intrinsics and mount, so that models trained on this world
     // read the user's boxes in the same normalised units (a KITTI calib or a camera.json).
@@ -108,6 +109,8 @@ fvl::cli::RegisterCommand reg(20, [](CLI::App& app) {
   cmd->add_option("--seed", s.seed, "Random seed: the same seed gives the same data");
   cmd->add_option("--min-seconds", s.scenario.min_seconds, "Shortest video, seconds");
   cmd->add_option("--max-seconds", s.scenario.max_seconds, "Longest video, seconds");
+  cmd->add_option("--train-fraction", s.train_fraction,
+                  "Share of the videos on the train side of the split (default 0.7; 1: a training set only)");
   cmd->add_option("--traffic", s.scenario.traffic_density, "Traffic density factor (1 = default)");
   cmd->add_option("--det-jitter", s.noise.jitter, "Detection box noise, fraction of the box size (default 0.04)");
   cmd->add_option("--det-miss", s.noise.miss, "Probability that a true box is not detected (default 0.08)");

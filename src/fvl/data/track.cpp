@@ -114,7 +114,8 @@ void split_by_video(TrackSet& set, double train_fraction, unsigned seed) {
   std::mt19937_64 rng(seed);
   std::shuffle(order.begin(), order.end(), rng);
   std::size_t n_train = static_cast<std::size_t>(std::llround(train_fraction * static_cast<double>(n)));
-  if (n >= 2) n_train = std::clamp<std::size_t>(n_train, 1, n - 1);
+  // Both sides non-empty, unless every video is asked to train (a training set only).
+  if (n >= 2 && train_fraction < 1) n_train = std::clamp<std::size_t>(n_train, 1, n - 1);
   for (std::size_t i = 0; i < n; ++i) set.videos[order[i]].split = i < n_train ? Split::Train : Split::Test;
 }
 

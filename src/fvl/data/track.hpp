@@ -1,7 +1,7 @@
 #pragma once
 // Tracks in the paper's notation: one vehicle's boxes X_t over consecutive frames of one video,
 // with, when known, its motion-appearance feature O_t (5x5 ROI-pooled dense flow) and the pose
-// of the camera car, from which the future ego-motion E_t is computed.
+// of the camera car, from which the planned ego-motion E_t is computed.
 
 #include <array>
 #include <cstdint>
@@ -99,7 +99,8 @@ struct TrackSet {
 };
 
 /// Assigns splits by video: a seeded random `train_fraction` of the videos (rounded, at least one
-/// on each side when there are two or more) to Train, the rest to Test. The paper: 70% / 30%.
+/// on each side when there are two or more, unless train_fraction >= 1: all Train) to Train, the
+/// rest to Test. The paper: 70% / 30%.
 void split_by_video(TrackSet& set, double train_fraction, unsigned seed);
 
 }  // namespace fvl

@@ -130,7 +130,7 @@ void SimSettings::validate(const std::string& where) const {
   if (!(std::abs(c.pitch_deg) < 30)) fail("pitch_deg", "must be within +-30 degrees");
   if (!(visibility.min_width >= 1 && visibility.min_height >= 1)) fail("min_box_height", "must be at least 1 px");
   if (!(visibility.min_visible >= 0 && visibility.min_visible <= 1)) fail("min_visible", "must be in [0, 1]");
-  if (!(train_fraction > 0 && train_fraction < 1)) fail("train_fraction", "must be in (0, 1)");
+  if (!(train_fraction > 0 && train_fraction <= 1)) fail("train_fraction", "must be in (0, 1] (1: every video trains)");
   if (render_videos < -1) fail("render_videos", "must be -1 (all) or a number of videos");
   noise.validate(where);
 }
