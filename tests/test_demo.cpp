@@ -16,11 +16,12 @@ TEST(Demo, RunsEveryStageThenSkipsThem) {
   fvl::test::TempDir dir;
   const std::string out = (dir / "demo").string();
   const std::string cmd =
-      fmt::format("demo --out {} --videos 3 --min-seconds 6 --max-seconds 6 --epochs 1 --hidden 8 --seeds 2 --jobs 2",
+      fmt::format("demo --out {} --videos 3 --train-videos 4 --min-seconds 6 --max-seconds 6 --epochs 1 --hidden 8 "
+                  "--seeds 2 --jobs 2",
                   out);
   auto r = run_cli("--quiet " + cmd);
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  std::vector<std::string> stages{"simulate", "extract", "eval", "predict"};
+  std::vector<std::string> stages{"simulate", "extract", "simulate-train", "eval", "predict"};
   for (const char* m : {"conv1d", "x", "xe", "xo", "xoe"})
     for (int seed : {1, 2}) stages.push_back(fmt::format("train-{}-seed{}", m, seed));
   for (const auto& stage : stages)
@@ -37,6 +38,13 @@ TEST(Demo, RunsEveryStageThenSkipsThem) {
   EXPECT_FALSE(table.at("comparisons").empty());
   EXPECT_EQ(table.at("online_drift").size(), 8u);  // X, XE, XO, XOE, two runs each
   EXPECT_FALSE(fs::is_empty(dir / "demo" / "plots"));
+  // The models learned from the further, unrendered videos' true features; the table is on the
+  // extracted test videos.
+  std::ifstream config(dir / "demo" / "runs" / "seed1" / "x" / "config.json");
+  ASSERT_TRUE(config);
+  const auto run = nlohmann::json::parse(config);
+  EXPECT_EQ(fs::path(run.at("data").get<std::string>()), fs::absolute(dir / "demo" / "sim-train" / "store"));
+  EXPECT_EQ(table.at("dataset").get<std::string>().find("sim-train"), std::string::npos) << table.at("dataset");
   bool drew = false;
   for (const auto& e : fs::recursive_directory_iterator(dir / "demo" / "predictions"))
     drew = drew || e.path().extension() == ".png";

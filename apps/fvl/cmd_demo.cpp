@@ -32,12 +32,19 @@ namespace {
 
 namespace fs = std::filesystem;
 
-/// Sizes of one demo run. The quick defaults keep `make demo` under 15 minutes on 2 cores; --full
-/// is the paper's experiment (HEV-I: 230 videos; 40 epochs, hidden 512).
+/// Sizes of one demo run; --full is the paper's experiment (HEV-I: 230 videos; 40 epochs, hidden 512).
+///
+/// The learned models train on the simulator's true features of `train_videos` further videos of
+/// the same world (another seed, never rendered: they cost no rendering or extraction) and are
+/// tested on the tracks extracted from the rendered test videos, as from a dashcam. Why: trained on
+/// the 14 rendered training videos (2,433 windows; the paper: about 40,000) they overfit, and
+/// RNN-ED-X was worse than Linear; with more videos it beats both baselines (README "Training").
 struct DemoPlan {
   std::string out = "out/demo";
   bool full = false;
   int videos = 20;
+  int train_videos = 100;  ///< never rendered; all on the train side (validation carved from them)
+  int train_stride = 3;    ///< frames between training windows (neighbours at stride 1 differ by one frame)
   double min_seconds = 12, max_seconds = 20;
   int epochs = 40;
   int hidden = 128;
@@ -106,6 +113,7 @@ bool stage_done(const DemoPlan& p, const Stage& s) {
 /// Training runs use --overwrite; eval and predict replace their files.
 std::optional<fs::path> stage_output(const DemoPlan& p, const Stage& s) {
   if (s.name == "simulate") return fs::path(p.out) / "sim";
+  if (s.name == "simulate-train") return fs::path(p.out) / "sim-train";
   if (s.name == "extract") return fs::path(p.out) / "store";
   return std::nullopt;
 }
@@ -120,8 +128,10 @@ std::string first_rendered_test_video(const fs::path& sim_dir) {
 
 std::vector<Stage> make_stages(const DemoPlan& p) {
   const fs::path out = p.out;
-  const std::string sim = (out / "sim").string(),
+  const std::string sim = (out / "sim").string(), train_sim = (out / "sim-train").string(),
                     store = (out / "store").string(), runs = (out / "runs").string();
+  // Without further videos the models train on the rendered world's own extracted training videos.
+  const std::string train_store = p.train_videos > 0 ? (out / "sim-train" / "store").string() : store;
   const std::string jobs = std::to_string(p.jobs), epochs = std::to_string(p.epochs),
                     hidden = std::to_string(p.hidden), seed = std::to_string(p.seed);
   auto num = [](double v) { return fmt::format("{:g}", v); };
@@ -135,14 +145,23 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                  "--dis-preset", "fast", "--ego", "vo", "--jobs", jobs, "--out", store},
                 "from the rendered frames: SORT on the noisy detections, DIS flow, 5x5 ROI pooling, visual odometry "
                 "(its scale from the car's speed in odometry.txt)", {}});
+  if (p.train_videos > 0)
+    st.push_back({"simulate-train",
+                  {"simulate", "--videos", std::to_string(p.train_videos), "--min-seconds", num(p.min_seconds),
+                   "--max-seconds", num(p.max_seconds), "--seed", std::to_string(p.seed + 1), "--train-fraction", "1",
+                   "--no-render", "--no-stats", "--jobs", jobs, "--out", train_sim},
+                  "the training set: true features of more videos of the same world (another seed; not rendered)",
+                  {}});
   std::string run_sets;  // runs/seed1,runs/seed2,...: one set of run folders per training seed
-  for (int k = 1; k <= p.seeds; ++k) {
-    const fs::path set = fs::path(runs) / fmt::format("seed{}", k);
-    run_sets += (k > 1 ? "," : "") + set.string();
-    for (const char* m : {"conv1d", "x", "xe", "xo", "xoe"}) {
+  for (int k = 1; k <= p.seeds; ++k) run_sets += (k > 1 ? "," : "") + (fs::path(runs) / fmt::format("seed{}", k)).string();
+  // Model by model, so that retraining one model (Conv1D last) redoes only its runs and what follows.
+  for (const char* m : {"x", "xe", "xo", "xoe", "conv1d"}) {
+    for (int k = 1; k <= p.seeds; ++k) {
+      const fs::path set = fs::path(runs) / fmt::format("seed{}", k);
       st.push_back({fmt::format("train-{}-seed{}", m, k),
-                    {"train", "--data", store, "--model", m, "--epochs", epochs, "--hidden", hidden, "--seed",
-                     std::to_string(k), "--overwrite", "--out", (set / m).string()},
+                    {"train", "--data", train_store, "--model", m, "--epochs", epochs, "--hidden", hidden,
+                     "--stride", std::to_string(p.train_stride), "--seed", std::to_string(k), "--overwrite", "--out",
+                     (set / m).string()},
                     fmt::format("train {}, training seed {} of {} (Adam, lr 0.0005, batch 64; best epoch on held-out "
                                 "videos)",
                                 m, k, p.seeds),
@@ -189,8 +208,13 @@ void print_estimate(const DemoPlan& plan, const DemoPlan& quick) {
   const fs::path qout = quick.out;
   const double frames = plan.videos * (plan.min_seconds + plan.max_seconds) / 2,
                qframes = quick.videos * (quick.min_seconds + quick.max_seconds) / 2;
+  // Training videos: the further unrendered ones, else the rendered world's 70% training split.
+  auto train_frames = [](const DemoPlan& d) {
+    return (d.train_videos > 0 ? d.train_videos : 0.7 * d.videos) * (d.min_seconds + d.max_seconds) / 2 / d.train_stride;
+  };
   const double data = frames / qframes,
-               learn = data * plan.epochs / quick.epochs * std::pow(double(plan.hidden) / quick.hidden, 2);
+               learn = train_frames(plan) / train_frames(quick) * plan.epochs / quick.epochs *
+                       std::pow(double(plan.hidden) / quick.hidden, 2);
   double total = 0;
   bool complete = true;
   for (const auto& s : make_stages(quick)) {
@@ -213,8 +237,9 @@ void run(const DemoPlan& plan) {
   const std::string self = self_executable();
   std::printf("fvl demo: %s run in %s (%zu stages)\n", plan.full ? "paper-sized" : "quick", plan.out.c_str(),
               stages.size());
-  std::printf("  %d rendered videos of %g-%g s; %d epochs at hidden %d, %d training seeds per model.\n", plan.videos,
-              plan.min_seconds, plan.max_seconds, plan.epochs, plan.hidden, plan.seeds);
+  std::printf("  %d rendered videos of %g-%g s (the test set); training on the true features of %d more videos; %d "
+              "epochs at hidden %d, %d training seeds per model.\n",
+              plan.videos, plan.min_seconds, plan.max_seconds, plan.train_videos, plan.epochs, plan.hidden, plan.seeds);
   if (plan.full) print_estimate(plan, DemoPlan{});
   if (plan.dry_run) {
     for (const auto& s : stages)
@@ -279,7 +304,16 @@ RegisterCommand reg(90, [](CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("--full", plan->full,
                 "Paper-sized: 230 videos of 10-60 s, 40 epochs, hidden 512 (hours; prints an estimate from the quick run)");
-  auto* videos = cmd->add_option("--videos", plan->videos, "Videos to simulate and extract")->check(CLI::Range(2, 100000));
+  auto* videos = cmd->add_option("--videos", plan->videos, "Videos to render and extract (the test set is their test split)")
+                     ->check(CLI::Range(2, 100000));
+  auto* train_videos =
+      cmd->add_option("--train-videos", plan->train_videos,
+                      "Further videos, not rendered, whose true features train the models (0: train on the rendered "
+                      "videos' extracted training split)")
+          ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--train-stride", plan->train_stride, "Frames between training windows")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   auto* epochs = cmd->add_option("--epochs", plan->epochs, "Training epochs per model")->check(CLI::PositiveNumber);
   auto* hidden = cmd->add_option("--hidden", plan->hidden, "GRU hidden size / Conv1D width")->check(CLI::PositiveNumber);
   auto* shortest = cmd->add_option("--min-seconds", plan->min_seconds, "Shortest video, seconds")->check(CLI::PositiveNumber);
@@ -292,9 +326,10 @@ RegisterCommand reg(90, [](CLI::App& app) {
   cmd->add_option("--jobs", plan->jobs, "Videos simulated/extracted in parallel")->capture_default_str();
   cmd->add_flag("--dry-run", plan->dry_run, "Print the commands and stop");
   auto* out = cmd->get_option("--out");
-  cmd->callback([plan, videos, epochs, hidden, out, shortest, longest] {
+  cmd->callback([plan, videos, train_videos, epochs, hidden, out, shortest, longest] {
     if (plan->full) {  // the paper's sizes, unless given explicitly
       if (!*videos) plan->videos = 230;
+      if (!*train_videos) plan->train_videos = 0;  // the paper's 161 training videos are enough
       if (!*epochs) plan->epochs = 40;
       if (!*hidden) plan->hidden = 512;
       if (!*out) plan->out = "out/demo-full";
