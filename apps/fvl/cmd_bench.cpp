@@ -18,6 +18,10 @@
 #include "fvl/core/threads.hpp"
 #include "fvl/models/gemm.hpp"
 #include "fvl/models/rnn_ed.hpp"
+#include "fvl/perception/detector.hpp"
+
+#include <opencv2/core/utility.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 namespace fvl::cli {
 namespace {
@@ -311,6 +315,54 @@ void add_options(CLI::App* sub, BenchOptions& o) {
   sub->add_option("--json", o.json_path, "Also write the figures as JSON");
 }
 
+// `fvl bench detector`: the detector's ms per frame (letterbox, forward, decoding and NMS; the
+// image already decoded) on a real KITTI frame, at each OpenCV thread count asked for.
+struct DetectorBenchOptions {
+  std::string model;
+  std::string frame = (fvl::shared_dir() / "data" / "kitti-raw" / "residential-268" / "image_02" / "000000.jpg").string();
+  std::vector<int> threads{1, 2};
+  int frames = 20, rounds = 2;
+  std::string json_path;
+};
+
+void run_detector_bench(const DetectorBenchOptions& o) {
+  std::error_code ec;
+  if (!fs::exists(o.frame, ec)) {
+    std::printf("fvl bench detector: skipped, no frame %s (the shared KITTI frames; --frame FILE)\n", o.frame.c_str());
+    return;
+  }
+  if (o.model.empty() && !fs::exists(default_detector_model(), ec)) {
+    std::printf("fvl bench detector: skipped, no model %s (--model PATH.onnx)\n", default_detector_model().c_str());
+    return;
+  }
+  const cv::Mat image = cv::imread(o.frame, cv::IMREAD_COLOR);
+  if (image.empty()) throw InputError(o.frame, "cannot read the image");
+  perception::DetectorOptions options;
+  options.model = perception::resolve_detector_model(o.model);
+  perception::Detector detector(options);
+  const auto& r = detector.options();
+  std::printf("fvl bench detector: %s (%s at %d x %d) on %s (%d x %d); %d timed frames per figure, best of %d\n",
+              r.model.c_str(), perception::to_string(r.layout).c_str(), r.input_size, r.input_size, o.frame.c_str(),
+              image.cols, image.rows, o.frames, o.rounds);
+  const int cv_threads = cv::getNumThreads();
+  json result = {{"model", r.model.string()}, {"frame", o.frame}, {"input_size", r.input_size}};
+  std::size_t boxes = 0;
+  for (int t : o.threads) {
+    cv::setNumThreads(t);
+    double best = 1e30;
+    for (int round = 0; round < o.rounds; ++round)
+      best = std::min(best, seconds([&] { boxes = detector.detect(image, 0).size(); }, o.frames));
+    std::printf("  %d thread%s: %7.1f ms a frame (%5.1f frames/s), %zu vehicles\n", t, t == 1 ? " " : "s", 1000 * best,
+                1 / best, boxes);
+    result["ms_per_frame"][std::to_string(t)] = 1000 * best;
+  }
+  cv::setNumThreads(cv_threads);
+  if (!o.json_path.empty()) {
+    write_file_atomic(o.json_path, result.dump(2) + "\n");
+    std::printf("wrote %s\n", o.json_path.c_str());
+  }
+}
+
 RegisterCommand reg(90, [](CLI::App& app) {
   auto* bench = app.add_subcommand("bench", "Speed of training and prediction beside the Python reference");
   bench->require_subcommand(1);
@@ -327,6 +379,17 @@ RegisterCommand reg(90, [](CLI::App& app) {
     add_options(sub, o);
     sub->callback([s] { run_bench(o, s.train, s.predict); });
   }
+  static DetectorBenchOptions d;
+  auto* sub = bench->add_subcommand("detector", "Detector ms per frame on a real KITTI frame at 1 and 2 threads");
+  sub->add_option("--model", d.model, "ONNX model (default: the shared YOLOX-Nano)");
+  sub->add_option("--frame", d.frame, "Image to detect on")->capture_default_str();
+  sub->add_option("--threads-list", d.threads, "OpenCV thread counts to time")->delimiter(',')->capture_default_str();
+  sub->add_option("--frames", d.frames, "Timed frames per figure (mean, after one warm-up)")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  sub->add_option("--rounds", d.rounds, "Measurements per figure; the best is reported (the machine may be shared)")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  sub->add_option("--json", d.json_path, "Also write the figures as JSON");
+  sub->callback([] { run_detector_bench(d); });
 });
 
 }  // namespace

@@ -5,12 +5,17 @@
 #include "fvl/core/error.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/perception/extract.hpp"
+#include "fvl/perception/frame_source.hpp"
+#include "options.hpp"
 
 namespace {
 
 struct Args {
-  std::string frames, detections, odometry, camera, flow_dir, videos, out, name, split_from;
+  std::string frames, video, detections, odometry, camera, flow_dir, videos, out, name, split_from;
   int jobs = 1;
+  double fps = 0;
+  fvl::cli::DetectorCliOptions detector;
+  bool detect = false;
   double train_fraction = 0.7;
   unsigned split_seed = 0;
   bool replace = false, no_backfill = false;
@@ -44,28 +49,42 @@ void run(Args& a) {
   a.opt.ego = parse_ego_source(a.ego);
   a.opt.backfill = !a.no_backfill;
   std::vector<VideoInput> videos;
+  // Detections from a file, or from the detector (--detector, or no --detections for one video).
+  const bool detect = a.detect || !a.detector.model.empty() || (a.videos.empty() && a.detections.empty());
+  if (detect && !a.detections.empty())
+    throw fvl::InputError("--detector", "give either --detections FILE or a detector, not both");
+  if (detect) a.opt.detector = a.detector.resolve("--detector");
   if (!a.videos.empty()) {
-    if (!a.frames.empty() || !a.detections.empty())
-      throw fvl::InputError("--videos", "give either --videos or --frames/--detections, not both");
+    if (!a.frames.empty() || !a.video.empty() || !a.detections.empty())
+      throw fvl::InputError("--videos", "give either --videos or --frames/--video/--detections, not both");
     videos = discover_videos(a.videos);
   } else {
-    if (a.frames.empty() || a.detections.empty())
-      throw fvl::InputError("fvl extract", "needs --frames and --detections (one video) or --videos (many)");
+    if (a.frames.empty() == a.video.empty())
+      throw fvl::InputError("fvl extract", "needs --frames DIR or --video FILE (one video), or --videos (many)");
+    if (!a.video.empty() && !is_video_file(a.video))
+      throw fvl::InputError(a.video, "--video takes a video file (a folder of frames: --frames)");
+    if (!a.frames.empty() && is_video_file(a.frames))
+      throw fvl::InputError(a.frames, "--frames takes a folder of images (a video file: --video)");
     VideoInput v;
-    v.frames = a.frames;
+    v.frames = a.frames.empty() ? a.video : a.frames;
     v.detections = a.detections;
-    // Default name: the frames folder's, or its parent's when it is called frames/ or img1/.
-    std::filesystem::path dir = std::filesystem::path(a.frames).lexically_normal();
+    // Default name: the video file's stem, the frames folder's, or its parent's when it is called
+    // frames/ or img1/ (or image_02/, KITTI's).
+    std::filesystem::path dir = std::filesystem::path(v.frames).lexically_normal();
     if (dir.filename().empty()) dir = dir.parent_path();
     v.name = a.name;
+    if (v.name.empty() && !a.video.empty()) v.name = dir.stem().string();
     if (v.name.empty())
-      v.name = (dir.filename() == "frames" || dir.filename() == "img1") ? dir.parent_path().filename().string()
-                                                                        : dir.filename().string();
+      v.name = (dir.filename() == "frames" || dir.filename() == "img1" || dir.filename() == "image_02")
+                   ? dir.parent_path().filename().string()
+                   : dir.filename().string();
     if (!a.odometry.empty()) v.odometry = a.odometry;
     if (!a.camera.empty()) v.camera = a.camera;
     if (!a.flow_dir.empty()) v.flow_dir = a.flow_dir;
     videos.push_back(v);
   }
+  if (a.fps > 0)
+    for (auto& v : videos) v.fps = a.fps;
   assign_splits(a, videos);
   const auto outcomes = run_extraction(videos, a.opt, a.out, a.jobs, a.replace);
   int failed = 0, done = 0, skipped = 0;
@@ -85,10 +104,17 @@ fvl::cli::RegisterCommand reg(40, [](CLI::App& app) {
   auto* c = app.add_subcommand(
       "extract",
       "Frames + detections -> SORT tracks, dense flow O_t, ego poses -> track store.\n"
-      "One video: --frames DIR --detections FILE; many: --videos DIR of <video>/{frames/, detections.txt,\n"
-      "[odometry.txt|can.csv], [camera.json], [flow/*.flo]} as the simulator writes them.");
+      "One video: --frames DIR or --video FILE, with --detections FILE or a detector (YOLOX-Nano by default);\n"
+      "many: --videos DIR of <video>/{frames/, detections.txt, [odometry.txt|can.csv], [camera.json], [flow/*.flo]}\n"
+      "as the simulator writes them.");
   c->add_option("--frames", a->frames, "Folder of the video's images, in name order");
-  c->add_option("--detections", a->detections, "Detections: MOT Challenge or KITTI-detector text");
+  c->add_option("--video", a->video, "Video file (MP4, AVI, ...; OpenCV VideoCapture), frames numbered 1, 2, ...");
+  c->add_option("--fps", a->fps, "Frame rate (default: the video file's, else the camera file's, else 10)")
+      ->check(CLI::NonNegativeNumber);
+  c->add_option("--detections", a->detections,
+                "Detections: MOT Challenge or KITTI-detector text (without it, one video is run through the detector)");
+  add_detector_options(c, a->detector, "--detector", "det-");
+  c->add_flag("--detect", a->detect, "Run the detector (--detector, default YOLOX-Nano) also in --videos mode");
   c->add_option("--odometry", a->odometry, "Ego poses: pose file (3x4/4x4/TUM), CAN CSV (speed, yaw rate) or KITTI oxts");
   c->add_option("--camera", a->camera, "camera.json or KITTI calib (default: 80 deg horizontal FOV, 1.5 m height)");
   c->add_option("--flow-dir", a->flow_dir, "Precomputed flow, <frame stem>.flo for the pair (t, t+1) (FlowNet2, RAFT)");

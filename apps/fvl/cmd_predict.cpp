@@ -8,6 +8,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/models/baselines.hpp"
 #include "fvl/online/video_input.hpp"
+#include "fvl/perception/frame_source.hpp"
 #include "fvl/train/checkpoint.hpp"
 
 namespace fvl::cli {
@@ -16,7 +17,7 @@ namespace {
 struct PredictOptions {
   DriveFiles files;
   std::vector<std::string> models;
-  std::string out;
+  std::string out, video_file;
   std::string history = "window";
   bool early = false;
   bool png = true, video = true;
@@ -31,7 +32,16 @@ std::shared_ptr<Predictor> model_of(const std::string& name) {
   return std::shared_ptr<Predictor>(load_predictor(name));
 }
 
-void run(const PredictOptions& o) {
+void run(PredictOptions o) {
+  if (o.files.frames.empty() == o.video_file.empty())
+    throw InputError("fvl predict", "give either --frames DIR or --video FILE");
+  if (!o.video_file.empty()) {
+    if (!perception::is_video_file(o.video_file))
+      throw InputError(o.video_file, "--video takes a video file (a folder of frames: --frames)");
+    o.files.frames = o.video_file;
+  } else if (perception::is_video_file(o.files.frames)) {
+    throw InputError(o.files.frames.string(), "--frames takes a folder of images (a video file: --video)");
+  }
   std::vector<std::shared_ptr<Predictor>> models;
   for (const auto& m : o.models) models.push_back(model_of(m));
   PictureOptions po;
@@ -59,8 +69,9 @@ RegisterCommand reg(60, [](CLI::App& app) {
       "predict", "Predict future boxes online over a drive and draw them (past trail, each model's future, the truth)");
   static PredictOptions o;
   cmd->add_option("--frames", o.files.frames, "Folder of the camera frames (000001.png ...: frame numbers as in the "
-                                             "detection file)")
-      ->required();
+                                             "detection file)");
+  cmd->add_option("--video", o.video_file, "Or a video file (MP4, AVI, ...; frames numbered 1, 2, ... as fvl detect "
+                                          "--video numbers them)");
   cmd->add_option("--detections", o.files.detections,
                   "Boxes, MOT text (frame,id,x,y,w,h,...) or KITTI detector output: with track ids (gt.txt, a "
                   "tracker's output) or without (id -1: tracked here with SORT)")
@@ -75,7 +86,9 @@ RegisterCommand reg(60, [](CLI::App& app) {
                   "Ego poses of the camera car ('frame yaw x z' lines, e.g. ego_poses.txt, or KITTI oxts); needed "
                   "by -E models and Conv1D");
   cmd->add_option("--video-name", o.files.video, "Name in captions and of the video file (default: the folder's)");
-  cmd->add_option("--fps", o.files.fps, "Frame rate")->capture_default_str();
+  cmd->add_option("--fps", o.files.fps, "Frame rate (0: the video file's, else 10)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--history", o.history, "RNN-ED encoder history: window (exactly the offline tau-frame "
                                           "window, the paper's model) or streaming (one state per track, cheaper, "
                                           "drifts from the window model: fvl eval --online-drift)")

@@ -44,4 +44,36 @@ void add_window_options(CLI::App* cmd, WindowSpec& spec) {
   cmd->add_option("--stride", spec.stride, "Frames between window starts")->check(CLI::PositiveNumber)->capture_default_str();
 }
 
+perception::DetectorOptions DetectorCliOptions::resolve(const std::string& model_option) const {
+  perception::DetectorOptions o = detector;
+  o.model = perception::resolve_detector_model(model, model_option);
+  o.layout = perception::parse_yolo_layout(layout, model_option == "--model" ? "--layout" : "--det-layout");
+  return o;
+}
+
+void add_detector_options(CLI::App* cmd, DetectorCliOptions& o, const std::string& model_option,
+                          const std::string& prefix) {
+  cmd->add_option(model_option, o.model,
+                  "Detector: ONNX model, a YOLOX, YOLOv5/v7 or YOLOv8/v11 export (default: the shared YOLOX-Nano)");
+  cmd->add_option("--" + prefix + "score", o.detector.score_threshold,
+                  "Detector: keep boxes scoring (objectness x class) at least this")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--" + prefix + "nms-iou", o.detector.nms_iou,
+                  "Detector: non-maximum suppression of boxes of one class overlapping more than this IoU")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--" + prefix + "classes", o.detector.classes,
+                  "Detector: COCO class ids kept (2 car, 3 motorcycle, 5 bus, 7 truck)")
+      ->delimiter(',')
+      ->capture_default_str();
+  cmd->add_option("--" + prefix + "layout", o.layout,
+                  "Detector output layout: auto (by the output's shape), yolox, yolov5, yolov8")
+      ->capture_default_str();
+  cmd->add_option("--" + prefix + "input-size", o.detector.input_size,
+                  "Detector: square network input (0: 416 for YOLOX, else 640)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+}
+
 }  // namespace fvl::cli

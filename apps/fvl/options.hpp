@@ -8,6 +8,7 @@
 
 #include "fvl/data/dataset.hpp"
 #include "fvl/data/window.hpp"
+#include "fvl/perception/detector.hpp"
 
 namespace fvl::cli {
 
@@ -25,6 +26,19 @@ struct DataOptions {
 void add_data_options(CLI::App* cmd, DataOptions& o);
 /// --past, --future, --stride.
 void add_window_options(CLI::App* cmd, WindowSpec& spec);
+
+/// The detector's settings as `fvl detect` and `fvl extract` take them.
+struct DetectorCliOptions {
+  std::string model;  ///< empty: the shared YOLOX-Nano (core/paths.hpp)
+  std::string layout = "auto";
+  perception::DetectorOptions detector;
+  /// The options with the model resolved (InputError when it is absent) and the layout parsed.
+  perception::DetectorOptions resolve(const std::string& model_option) const;
+};
+/// `model_option` (e.g. --model, --detector), and --<prefix>score, --<prefix>nms-iou,
+/// --<prefix>classes, --<prefix>layout, --<prefix>input-size.
+void add_detector_options(CLI::App* cmd, DetectorCliOptions& o, const std::string& model_option,
+                          const std::string& prefix);
 
 /// Comma-separated list, trimmed, empty items dropped.
 std::vector<std::string> split_list(const std::string& s);

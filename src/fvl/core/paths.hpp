@@ -10,4 +10,8 @@ namespace fvl {
 /// compiles the same wherever the tree is checked out (ccache hits across worktrees).
 std::filesystem::path shared_dir();
 
+/// The detector used when none is given: YOLOX-Nano (COCO) in the shared folder,
+/// <shared>/models/yolox-nano/yolox_nano.onnx. The path only; it may not exist.
+std::filesystem::path default_detector_model();
+
 }  // namespace fvl

@@ -17,6 +17,7 @@
 #include "fvl/data/kitti.hpp"
 #include "fvl/online/online_predictor.hpp"
 #include "fvl/perception/flow.hpp"
+#include "fvl/perception/frame_source.hpp"
 #include "fvl/perception/roi_pool.hpp"
 #include "fvl/perception/tracker.hpp"
 
@@ -153,30 +154,36 @@ FlowFeature pool_flow(const cv::Mat& flow, const Box& box, const RoiGridSpec& sp
 
 void compute_flow_features(std::vector<Track>& tracks, const std::map<int, fs::path>& frames, const fs::path& dir,
                            ProgressBar* progress) {
+  perception::FrameSource source = perception::FrameSource::from_files(frames, dir);
+  compute_flow_features(tracks, source, progress);
+}
+
+void compute_flow_features(std::vector<Track>& tracks, perception::FrameSource& frames, ProgressBar* progress) {
   // Which boxes each frame's flow feeds: (track, index).
   std::map<int, std::vector<std::pair<std::size_t, std::size_t>>> uses;
   for (std::size_t k = 0; k < tracks.size(); ++k) {
     tracks[k].flow.assign(tracks[k].size(), FlowFeature{});
     for (std::size_t i = 0; i < tracks[k].size(); ++i) uses[tracks[k].frames[i]].push_back({k, i});
   }
+  const std::string dir = frames.path().string();
+  auto has = [&](int f) { return frames.index_of(f) >= 0; };
   perception::FlowEstimator estimator;  // DIS medium, as fvl extract's default
   std::map<int, cv::Mat> cache;          // grey frames; each is used by two maps at most
   auto gray = [&](int f) -> cv::Mat {  // by value: cv::Mat shares its pixels, the cache may drop it
     if (auto it = cache.find(f); it != cache.end()) return it->second;
-    const auto it = frames.find(f);
-    if (it == frames.end()) throw InputError(dir.string(), fmt::format("no image of frame {}", f));
+    if (!has(f)) throw InputError(dir, fmt::format("no image of frame {}", f));
     if (cache.size() > 2) cache.erase(cache.begin());
-    return cache[f] = perception::to_gray8(read_frame(it->second));
+    return cache[f] = perception::to_gray8(frames.read_number(f));
   };
   for (const auto& [f, boxes] : uses) {
     // The map of frame f: the motion f-1 -> f (data/track.hpp); a frame without a predecessor
     // reuses the map of its successor, the pair (f, f+1), as the first frame of a video does.
-    const bool has_previous = frames.count(f - 1) > 0;
-    if (!has_previous && !frames.count(f + 1))
-      throw InputError(dir.string(), fmt::format("frame {} has no neighbour frame to compute its flow from", f));
+    const bool has_previous = has(f - 1);
+    if (!has_previous && !has(f + 1))
+      throw InputError(dir, fmt::format("frame {} has no neighbour frame to compute its flow from", f));
     const int a = has_previous ? f - 1 : f, b = a + 1;
     const cv::Mat pa = gray(a), pb = gray(b);
-    if (pa.size() != pb.size()) throw InputError(dir.string(), fmt::format("frames {} and {} differ in size", a, b));
+    if (pa.size() != pb.size()) throw InputError(dir, fmt::format("frames {} and {} differ in size", a, b));
     const cv::Mat flow = estimator.causal_flow(pa, pb);
     for (auto [k, i] : boxes) tracks[k].flow[i] = pool_flow(flow, tracks[k].boxes[i]);
     if (progress) progress->advance(1);
@@ -186,19 +193,24 @@ void compute_flow_features(std::vector<Track>& tracks, const std::map<int, fs::p
 PictureResult predict_drive(const DriveFiles& files, const std::vector<std::shared_ptr<Predictor>>& models,
                             PictureOptions options, ProgressBar* progress) {
   if (models.empty()) throw InputError("--model", "no model given");
-  if (!(files.fps > 0)) throw InputError("--fps", fmt::format("must be positive, got {}", files.fps));
-  const auto frames = list_frames(files.frames);
-  const cv::Mat first = read_frame(frames.begin()->second);
+  if (files.fps < 0 || !std::isfinite(files.fps))
+    throw InputError("--fps", fmt::format("must be positive, got {}", files.fps));
+  // A video file, or the images of a folder by their frame numbers (list_frames).
+  perception::FrameSource frames = perception::is_video_file(files.frames)
+                                       ? perception::FrameSource::from_video(files.frames)
+                                       : perception::FrameSource::from_files(list_frames(files.frames), files.frames);
   VideoInfo video;
   video.name = files.video;
   if (video.name.empty()) {
     const fs::path dir = fs::absolute(files.frames).lexically_normal();
     const fs::path named = dir.filename().empty() ? dir.parent_path() : dir;
-    video.name = named.filename() == "frames" ? named.parent_path().filename().string() : named.filename().string();
+    video.name = frames.is_video() ? named.stem().string()
+                 : named.filename() == "frames" ? named.parent_path().filename().string()
+                                                : named.filename().string();
   }
-  video.width = first.cols;
-  video.height = first.rows;
-  video.fps = files.fps;
+  video.width = frames.width();
+  video.height = frames.height();
+  video.fps = files.fps > 0 ? files.fps : frames.fps().value_or(10.0);
   video.source = "predict";
   auto detections = read_detections(files.detections);
   // Detections without track ids (a detector's output): SORT first, its online output (no
@@ -208,7 +220,7 @@ PictureResult predict_drive(const DriveFiles& files, const std::vector<std::shar
     if (!std::all_of(detections.begin(), detections.end(), [](const Detection& d) { return d.id < 0; }))
       throw InputError(files.detections.string(), "some boxes have track ids and some have none (-1): give either "
                                                   "tracked boxes or raw detections");
-    const auto trajectories = perception::track_detections(detections, frames.begin()->first, frames.rbegin()->first,
+    const auto trajectories = perception::track_detections(detections, frames.numbers().front(), frames.numbers().back(),
                                                            perception::SortOptions{}, false);
     detections.clear();
     for (const auto& t : trajectories)
@@ -263,14 +275,10 @@ PictureResult predict_drive(const DriveFiles& files, const std::vector<std::shar
   }
   if (flow) {
     progress->set_status("flow");
-    compute_flow_features(tracks, frames, files.frames, progress);
+    compute_flow_features(tracks, frames, progress);
   }
   progress->set_status("drawing");
-  const auto load = [&](int number) {
-    const auto it = frames.find(number);
-    if (it == frames.end()) throw InputError(files.frames.string(), fmt::format("no image of frame {}", number));
-    return read_frame(it->second);
-  };
+  const auto load = [&](int number) { return frames.read_number(number); };
   auto result = draw_predictions(video, tracks, load, models, options, progress);
   if (own) own->finish();
   return result;

@@ -26,6 +26,10 @@
 #include "fvl/geometry/roi_grid.hpp"
 #include "fvl/online/pictures.hpp"
 
+namespace fvl::perception {
+class FrameSource;
+}
+
 namespace fvl {
 
 class ProgressBar;
@@ -62,15 +66,18 @@ FlowFeature pool_flow(const cv::Mat& flow, const Box& box, const RoiGridSpec& sp
 /// Computes O_t for every box of `tracks` (one video, the frames of `frames`), as above. Frames of the tracks missing from `frames` are an InputError naming the folder.
 void compute_flow_features(std::vector<Track>& tracks, const std::map<int, std::filesystem::path>& frames,
                            const std::filesystem::path& dir, ProgressBar* progress = nullptr);
+/// The same from any frame source (a folder, a video file: perception/frame_source.hpp).
+void compute_flow_features(std::vector<Track>& tracks, perception::FrameSource& frames,
+                           ProgressBar* progress = nullptr);
 
 /// The files of one recorded drive for `fvl predict`.
 struct DriveFiles {
-  std::filesystem::path frames;      ///< folder of images
+  std::filesystem::path frames;      ///< folder of images (list_frames), or a video file (frames 1, 2, ...)
   std::filesystem::path detections;  ///< boxes with track ids (MOT), or detections (id -1, KITTI detector) to track
   std::filesystem::path truth;       ///< optional: true boxes with track ids (MOT), drawn as the true future
   std::filesystem::path poses;       ///< optional: ego poses (read_ego_poses); needed by -E models and Conv1D
   std::string video;                 ///< the video's name; empty: the frames folder's (its parent's when it is "frames")
-  double fps = 10;
+  double fps = 0;                    ///< frames per second; 0: the video file's, else 10
 };
 
 /// `fvl predict`: reads the drive, tracks the detections with SORT when they carry no ids

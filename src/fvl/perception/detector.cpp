@@ -1,6 +1,8 @@
 #include "fvl/perception/detector.hpp"
 
 #include <algorithm>
+#include <cmath>
+#include <filesystem>
 #include <map>
 #include <numeric>
 #include <stdexcept>
@@ -9,26 +11,69 @@
 #include <opencv2/imgproc.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/paths.hpp"
+#include "fvl/core/progress.hpp"
+#include "fvl/perception/frame_source.hpp"
 
 namespace fvl::perception {
 
-Letterbox letterbox_for(int width, int height, int size) {
+YoloLayout parse_yolo_layout(const std::string& s, const std::string& where) {
+  if (s == "auto") return YoloLayout::Auto;
+  if (s == "yolox") return YoloLayout::Yolox;
+  if (s == "yolov5" || s == "v5" || s == "yolov7") return YoloLayout::V5;
+  if (s == "yolov8" || s == "v8" || s == "yolov11") return YoloLayout::V8;
+  throw InputError(where, "unknown YOLO output layout '" + s + "' (auto, yolox, yolov5, yolov8)");
+}
+
+std::string to_string(YoloLayout layout) {
+  switch (layout) {
+    case YoloLayout::Yolox: return "yolox";
+    case YoloLayout::V5: return "yolov5";
+    case YoloLayout::V8: return "yolov8";
+    default: return "auto";
+  }
+}
+
+namespace {
+constexpr int kYoloxStrides[3] = {8, 16, 32};
+}  // namespace
+
+int yolox_rows(int size) {
+  int n = 0;
+  for (int s : kYoloxStrides) n += (size / s) * (size / s);
+  return n;
+}
+
+YoloLayout detect_yolo_layout(const cv::Mat& output, int input_size, int num_classes) {
+  if (output.depth() != CV_32F || output.dims != 3 || output.size[0] != 1)
+    throw std::invalid_argument("decode_yolo: expected a float (1, rows, columns) tensor");
+  const int a = output.size[1], b = output.size[2], K = num_classes;
+  if (b == 5 + K && input_size > 0 && a == yolox_rows(input_size)) return YoloLayout::Yolox;
+  if (b == 5 + K) return YoloLayout::V5;
+  if (a == 4 + K || b == 4 + K) return YoloLayout::V8;
+  throw std::invalid_argument("decode_yolo: output (1, " + std::to_string(a) + ", " + std::to_string(b) +
+                              ") is neither (1, N, 5 + K) nor (1, 4 + K, N) for K = " + std::to_string(K));
+}
+
+Letterbox letterbox_for(int width, int height, int size, bool top_left) {
   Letterbox lb;
   lb.scale = std::min(double(size) / width, double(size) / height);
-  lb.pad_x = 0.5 * (size - width * lb.scale);
-  lb.pad_y = 0.5 * (size - height * lb.scale);
+  lb.pad_x = top_left ? 0 : 0.5 * (size - width * lb.scale);
+  lb.pad_y = top_left ? 0 : 0.5 * (size - height * lb.scale);
   return lb;
 }
 
-cv::Mat letterbox(const cv::Mat& image, int size, Letterbox& lb) {
-  lb = letterbox_for(image.cols, image.rows, size);
+cv::Mat letterbox(const cv::Mat& image, int size, Letterbox& lb, bool top_left) {
+  lb = letterbox_for(image.cols, image.rows, size, top_left);
   cv::Mat bgr = image;
   if (image.channels() == 1) cv::cvtColor(image, bgr, cv::COLOR_GRAY2BGR);
   cv::Mat out(size, size, CV_8UC3, cv::Scalar(114, 114, 114));
-  // Resize to the exact scaled size and place it at the (rounded) padding; the mapping uses the
-  // same scale and padding, so a box maps back to within half a pixel.
-  const int w = std::max(1, static_cast<int>(std::lround(image.cols * lb.scale)));
-  const int h = std::max(1, static_cast<int>(std::lround(image.rows * lb.scale)));
+  // Centred: resize to the rounded scaled size and place it at the (rounded) padding; the mapping
+  // uses the same scale and padding, so a box maps back to within half a pixel. Top-left: as
+  // YOLOX's own pre-processing, the size truncated (int(w r)) and the box divided by r.
+  const double sw = image.cols * lb.scale, sh = image.rows * lb.scale;
+  const int w = std::clamp(static_cast<int>(top_left ? std::floor(sw + 1e-9) : std::lround(sw)), 1, size);
+  const int h = std::clamp(static_cast<int>(top_left ? std::floor(sh + 1e-9) : std::lround(sh)), 1, size);
   const int x0 = static_cast<int>(std::lround(lb.pad_x - 0.01)), y0 = static_cast<int>(std::lround(lb.pad_y - 0.01));
   cv::Mat resized;
   cv::resize(bgr, resized, {w, h}, 0, 0, cv::INTER_LINEAR);
@@ -55,24 +100,44 @@ std::vector<int> non_maximum_suppression(const std::vector<Box>& boxes, const st
 
 std::vector<Detection> decode_yolo(const cv::Mat& output, const Letterbox& lb, const DetectorOptions& options,
                                    int frame, int image_width, int image_height) {
-  if (output.depth() != CV_32F || output.dims != 3 || output.size[0] != 1)
-    throw std::invalid_argument("decode_yolo: expected a float (1, rows, columns) tensor");
+  const YoloLayout found = detect_yolo_layout(output, options.input_size, options.num_classes);
+  YoloLayout layout = options.layout == YoloLayout::Auto ? found : options.layout;
+  // A YOLOX tensor has the v5 shape; one asked for as YOLOX must have its grid's row count.
+  if (layout == YoloLayout::Yolox && found != YoloLayout::Yolox)
+    throw std::invalid_argument("decode_yolo: a YOLOX output at input " + std::to_string(options.input_size) + " has " +
+                                std::to_string(yolox_rows(options.input_size)) + " rows of 5 + K, got (1, " +
+                                std::to_string(output.size[1]) + ", " + std::to_string(output.size[2]) + ")");
+  if (layout == YoloLayout::V5 && found == YoloLayout::V8)
+    throw std::invalid_argument("decode_yolo: a YOLOv5 output has 5 + K columns");
+  if (layout == YoloLayout::V8 && found != YoloLayout::V8)
+    throw std::invalid_argument("decode_yolo: a YOLOv8 output is (1, 4 + K, N) or (1, N, 4 + K)");
   const int a = output.size[1], b = output.size[2], K = options.num_classes;
-  bool v5;
-  if (b == 5 + K) v5 = true;
-  else if (a == 4 + K) v5 = false;
-  else if (b == 4 + K) v5 = false;
-  else
-    throw std::invalid_argument("decode_yolo: output (1, " + std::to_string(a) + ", " + std::to_string(b) +
-                                ") is neither (1, N, 5 + K) nor (1, 4 + K, N) for K = " + std::to_string(K));
-  const bool transposed = !v5 && a == 4 + K && b != 4 + K;
+  const bool objectness = layout != YoloLayout::V8;
+  const bool transposed = layout == YoloLayout::V8 && a == 4 + K && b != 4 + K;
   const int n = transposed ? b : a;
   const float* data = output.ptr<float>();
   auto at = [&](int row, int col) { return transposed ? data[col * b + row] : data[row * b + col]; };
+  // YOLOX: the row's grid cell and stride.
+  auto raw_box = [&](int i) -> Box {
+    if (layout != YoloLayout::Yolox) return {at(i, 0), at(i, 1), at(i, 2), at(i, 3)};
+    int r = i;
+    for (int s : kYoloxStrides) {
+      const int g = options.input_size / s;
+      if (r < g * g) {
+        const int gx = r % g, gy = r / g;
+        return {(at(i, 0) + gx) * s, (at(i, 1) + gy) * s, std::exp(double(at(i, 2))) * s,
+                std::exp(double(at(i, 3))) * s};
+      }
+      r -= g * g;
+    }
+    return {};  // unreachable: n == yolox_rows
+  };
 
   std::map<int, std::pair<std::vector<Box>, std::vector<double>>> by_class;
   for (int i = 0; i < n; ++i) {
-    const int first_class = v5 ? 5 : 4;
+    // The score is at most the objectness: most rows end here.
+    if (objectness && at(i, 4) < options.score_threshold) continue;
+    const int first_class = objectness ? 5 : 4;
     int best = 0;
     float best_score = at(i, first_class);
     for (int k = 1; k < K; ++k)
@@ -80,11 +145,11 @@ std::vector<Detection> decode_yolo(const cv::Mat& output, const Letterbox& lb, c
         best_score = at(i, first_class + k);
         best = k;
       }
-    const double score = v5 ? double(best_score) * at(i, 4) : best_score;
+    const double score = objectness ? double(best_score) * at(i, 4) : best_score;
     if (score < options.score_threshold) continue;
     if (!options.classes.empty() && std::find(options.classes.begin(), options.classes.end(), best) == options.classes.end())
       continue;
-    Box box = lb.to_image({at(i, 0), at(i, 1), at(i, 2), at(i, 3)});
+    const Box box = lb.to_image(raw_box(i));
     // Clip to the image: the network may place a box over the padding.
     const double x1 = std::clamp(box.x1(), 0.0, double(image_width)), x2 = std::clamp(box.x2(), 0.0, double(image_width));
     const double y1 = std::clamp(box.y1(), 0.0, double(image_height)), y2 = std::clamp(box.y2(), 0.0, double(image_height));
@@ -109,29 +174,78 @@ std::vector<Detection> decode_yolo(const cv::Mat& output, const Letterbox& lb, c
 
 struct Detector::Impl {
   cv::dnn::Net net;
+
+  cv::Mat forward(const cv::Mat& square, YoloLayout layout) {
+    // YOLOX takes BGR 0..255; the YOLOv5/v8 exports RGB in [0, 1]. NCHW both.
+    const bool yolox = layout == YoloLayout::Yolox;
+    const cv::Mat blob = cv::dnn::blobFromImage(square, yolox ? 1.0 : 1.0 / 255.0, cv::Size(), cv::Scalar(),
+                                                /*swapRB=*/!yolox, false);
+    net.setInput(blob);
+    cv::Mat out = net.forward();
+    if (out.dims == 2) out = out.reshape(1, {1, out.rows, out.cols});
+    return out;
+  }
 };
 
 Detector::Detector(DetectorOptions options) : options_(std::move(options)), impl_(std::make_unique<Impl>()) {
+  const std::string file = options_.model.string();
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(options_.model, ec)) throw InputError(file, "no such ONNX model file");
   try {
-    impl_->net = cv::dnn::readNetFromONNX(options_.model.string());
+    impl_->net = cv::dnn::readNetFromONNX(file);
   } catch (const cv::Exception& e) {
-    throw InputError(options_.model.string(), std::string("cannot load the ONNX model: ") + e.what());
+    throw InputError(file, std::string("cannot load the ONNX model: ") + e.what());
   }
-  if (impl_->net.empty()) throw InputError(options_.model.string(), "cannot load the ONNX model");
+  if (impl_->net.empty()) throw InputError(file, "cannot load the ONNX model");
+  if (options_.input_size < 0) throw InputError(file, "the input size must be positive");
+  // Resolve the layout and input size once, on a grey square (the output's shape does not depend
+  // on the pixels): YOLOX at its 416 first when nothing is said, else 640.
+  auto probe = [&](int size) {
+    try {
+      return detect_yolo_layout(impl_->forward(cv::Mat(size, size, CV_8UC3, cv::Scalar(114, 114, 114)), options_.layout),
+                                size, options_.num_classes);
+    } catch (const std::exception& e) {
+      throw InputError(file, "the model does not run on a " + std::to_string(size) + " x " + std::to_string(size) +
+                                 " input, or gives no YOLO output: " + e.what());
+    }
+  };
+  if (options_.input_size == 0) {
+    if (options_.layout == YoloLayout::Yolox) options_.input_size = 416;
+    else if (options_.layout != YoloLayout::Auto) options_.input_size = 640;
+    else if (probe(416) == YoloLayout::Yolox) options_.input_size = 416, options_.layout = YoloLayout::Yolox;
+    else options_.input_size = 640;
+  }
+  if (options_.layout == YoloLayout::Auto) options_.layout = probe(options_.input_size);
 }
 Detector::~Detector() = default;
 Detector::Detector(Detector&&) noexcept = default;
 Detector& Detector::operator=(Detector&&) noexcept = default;
 
 std::vector<Detection> Detector::detect(const cv::Mat& image, int frame) {
+  const bool yolox = options_.layout == YoloLayout::Yolox;
   Letterbox lb;
-  const cv::Mat input = letterbox(image, options_.input_size, lb);
-  // YOLO exports take RGB in [0, 1], NCHW.
-  const cv::Mat blob = cv::dnn::blobFromImage(input, 1.0 / 255.0, cv::Size(), cv::Scalar(), /*swapRB=*/true, false);
-  impl_->net.setInput(blob);
-  cv::Mat out = impl_->net.forward();
-  if (out.dims == 2) out = out.reshape(1, {1, out.rows, out.cols});
-  return decode_yolo(out, lb, options_, frame, image.cols, image.rows);
+  const cv::Mat input = letterbox(image, options_.input_size, lb, yolox);
+  return decode_yolo(impl_->forward(input, options_.layout), lb, options_, frame, image.cols, image.rows);
+}
+
+std::filesystem::path resolve_detector_model(const std::filesystem::path& model, const std::string& option) {
+  if (!model.empty()) return model;
+  const std::filesystem::path fallback = default_detector_model();
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(fallback, ec))
+    throw InputError(option, "no detector given, and the default YOLOX-Nano model " + fallback.string() +
+                                 " is absent: give " + option + " PATH.onnx (a YOLOX, YOLOv5 or YOLOv8 ONNX export)");
+  return fallback;
+}
+
+std::vector<Detection> detect_frames(Detector& detector, FrameSource& frames, ProgressBar* progress) {
+  std::vector<Detection> out;
+  for (int i = 0; i < frames.size(); ++i) {
+    const auto d = detector.detect(frames.read(i), frames.numbers()[std::size_t(i)]);
+    out.insert(out.end(), d.begin(), d.end());
+    if (progress) progress->advance(1, std::to_string(d.size()) + " vehicles");
+  }
+  return out;
 }
 
 }  // namespace fvl::perception

@@ -15,6 +15,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/data/store.hpp"
+#include "fvl/perception/frame_source.hpp"
 #include "fvl/perception/roi_pool.hpp"
 
 namespace fvl::perception {
@@ -67,16 +68,6 @@ FrameList list_frames(const fs::path& dir) {
   return out;
 }
 
-namespace {
-
-cv::Mat read_frame(const fs::path& file) {
-  cv::Mat img = cv::imread(file.string(), cv::IMREAD_GRAYSCALE);
-  if (img.empty()) throw InputError(file.string(), "cannot read the image");
-  return img;
-}
-
-}  // namespace
-
 std::vector<std::uint8_t> fill_track_gaps(Trajectory& t, int max_gap) {
   std::vector<std::uint8_t> interpolated(t.frames.size(), 0);
   if (max_gap <= 0 || t.frames.size() < 2) return interpolated;
@@ -106,20 +97,32 @@ std::vector<std::uint8_t> fill_track_gaps(Trajectory& t, int max_gap) {
 ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& options, ProgressBar* progress) {
   const auto t_start = std::chrono::steady_clock::now();
   ExtractedVideo out;
-  const FrameList frames = list_frames(input.frames);
-  const int n = static_cast<int>(frames.files.size());
-  if (!fs::exists(input.detections)) throw InputError(input.detections.string(), "no such detections file");
-  const std::vector<Detection> detections = read_detections(input.detections);
-  const int first = frames.numbers.front(), last = frames.numbers.back();
-  for (const Detection& d : detections)
-    if (d.frame < first || d.frame > last)
-      throw InputError(input.detections.string(),
-                       fmt::format("a detection in frame {}, outside the frames {}..{} of {}", d.frame, first, last,
-                                   input.frames.string()));
+  FrameSource frames = FrameSource::open(input.frames);
+  const int n = frames.size();
+  const int first = frames.numbers().front(), last = frames.numbers().back();
+  std::vector<Detection> detections;
+  if (options.detector) {
+    Detector detector(*options.detector);
+    const auto t0 = std::chrono::steady_clock::now();
+    detections = detect_frames(detector, frames, progress);
+    out.detect_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  } else {
+    if (!fs::exists(input.detections)) throw InputError(input.detections.string(), "no such detections file");
+    detections = read_detections(input.detections);
+    for (const Detection& d : detections)
+      if (d.frame < first || d.frame > last)
+        throw InputError(input.detections.string(),
+                         fmt::format("a detection in frame {}, outside the frames {}..{} of {}", d.frame, first, last,
+                                     input.frames.string()));
+  }
+  out.detections = static_cast<int>(detections.size());
 
-  cv::Mat current = read_frame(frames.files[0]);
+  cv::Mat current = frames.read(0, /*gray=*/true);
   const int width = current.cols, height = current.rows;
-  const CameraInfo cam = input.camera ? read_camera(*input.camera, width, height) : default_camera(width, height);
+  CameraInfo cam = input.camera ? read_camera(*input.camera, width, height) : default_camera(width, height);
+  if (input.fps) cam.fps = *input.fps;
+  else if (frames.fps()) cam.fps = *frames.fps();
+  if (!(cam.fps > 0)) throw InputError(input.name, fmt::format("the frame rate must be positive, got {}", cam.fps));
   out.camera_source = cam.source;
   out.info = {input.name, width, height, cam.fps, options.source, input.split};
 
@@ -164,7 +167,7 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
   // The map of frame i (data/track.hpp): the motion from frame i-1 to frame i, on frame i.
   auto flow_of_frame = [&](int i, const cv::Mat& previous, const cv::Mat& current) -> cv::Mat {
     if (input.flow_dir) {
-      const fs::path file = *input.flow_dir / (frames.files[i].stem().string() + ".flo");
+      const fs::path file = *input.flow_dir / (frames.stem(i) + ".flo");
       cv::Mat f = read_flo(file);
       if (f.cols != width || f.rows != height)
         throw InputError(file.string(), fmt::format("flow is {} x {}, the frames {} x {}", f.cols, f.rows, width, height));
@@ -182,10 +185,7 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
   if (vo) vo->add_frame(current);
   if (progress) progress->advance(1);
   for (int i = 1; i < n; ++i) {
-    cv::Mat next = read_frame(frames.files[i]);
-    if (next.cols != width || next.rows != height)
-      throw InputError(frames.files[i].string(),
-                       fmt::format("image is {} x {}, the first frame {} x {}", next.cols, next.rows, width, height));
+    cv::Mat next = frames.read(i, /*gray=*/true);  // InputError naming the frame if of another size
     const cv::Mat f = flow_of_frame(i, current, next);
     pool_frame(i, f);
     if (i == 1) pool_frame(0, f);  // the first frame has no predecessor: it reuses the pair (0, 1)
@@ -284,7 +284,7 @@ std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, 
       try {
         int total = 0;
         try {
-          total = static_cast<int>(list_frames(v.frames).files.size());
+          total = FrameSource::open(v.frames).size() * (options.detector ? 2 : 1);
         } catch (const InputError&) {
         }
         ProgressBar bar(v.name, total, "frames");
@@ -296,10 +296,13 @@ std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, 
         }
         o.status = VideoOutcome::Done;
         o.tracks = static_cast<int>(r.tracks.size());
-        o.frames = total;
+        o.frames = total / (options.detector ? 2 : 1);
         o.message = fmt::format("{} tracks, ego: {}{}, camera: {}", r.tracks.size(), r.ego_source,
                                 r.vo_held_frames ? fmt::format(" ({} frames held)", r.vo_held_frames) : "",
                                 r.camera_source);
+        if (options.detector)
+          o.message += fmt::format(", {} detections ({:.1f} ms a frame)", r.detections,
+                                   1000 * r.detect_seconds / std::max(1, o.frames));
       } catch (const std::exception& e) {
         o.status = VideoOutcome::Failed;
         o.message = e.what();

@@ -14,6 +14,7 @@
 #include "fvl/data/detections.hpp"
 #include "fvl/data/track.hpp"
 #include "fvl/geometry/roi_grid.hpp"
+#include "fvl/perception/detector.hpp"
 #include "fvl/perception/flow.hpp"
 #include "fvl/perception/odometry.hpp"
 #include "fvl/perception/tracker.hpp"
@@ -28,14 +29,20 @@ namespace fvl::perception {
 /// Where a video's inputs are.
 struct VideoInput {
   std::string name;                            ///< the video's name in the store
-  std::filesystem::path frames;                ///< folder of images, one per frame, in name order
-  std::filesystem::path detections;            ///< MOT or KITTI-detector text (data/detections.hpp)
+  /// Folder of images, one per frame, in name order, or a video file (perception/frame_source.hpp:
+  /// frames 1, 2, ...).
+  std::filesystem::path frames;
+  /// MOT or KITTI-detector text (data/detections.hpp); unused when ExtractOptions::detector is set.
+  std::filesystem::path detections;
   std::optional<std::filesystem::path> odometry;  ///< pose file, CAN CSV or oxts (odometry.hpp)
   std::optional<std::filesystem::path> camera;    ///< camera.json or KITTI calib
   /// Precomputed flow: <frame stem>.flo = the map of frame t, the motion t-1 -> t on frame t
   /// (data/track.hpp; the first frame's file is not read: it reuses the second frame's map).
   std::optional<std::filesystem::path> flow_dir;
   Split split = Split::Unassigned;                ///< train/test side, stored with the video
+  /// Frame rate; none: the video file's, else the camera file's (10 by default). Last, so that
+  /// positional initialisers written before it keep their meaning.
+  std::optional<double> fps{};
 };
 
 enum class EgoSource {
@@ -59,6 +66,9 @@ struct ExtractOptions {
   VoOptions vo;               ///< camera height and pitch come from the camera file when it has them
   EgoSource ego = EgoSource::Auto;
   std::string source = "extract";  ///< VideoInfo::source
+  /// Detect the vehicles on the frames with this model (perception/detector.hpp) instead of
+  /// reading VideoInput::detections.
+  std::optional<DetectorOptions> detector;
 };
 
 /// A video's images: the files with an image extension, sorted by name; frame numbers from the
@@ -83,11 +93,13 @@ struct ExtractedVideo {
   std::string ego_source;            ///< "visual odometry", "odometry <file>", ...
   std::string camera_source;
   int vo_held_frames = 0;            ///< frames where VO held its motion
-  double flow_seconds = 0, total_seconds = 0;
+  int detections = 0;                ///< boxes detected or read
+  double detect_seconds = 0, flow_seconds = 0, total_seconds = 0;
 };
 
 /// Runs the pipeline on one video. Throws InputError naming the file at fault (an unreadable
-/// frame, a missing or malformed detections file, a frame of another size).
+/// frame, a missing or malformed detections file, a frame of another size). With a detector the
+/// progress advances twice per frame (detection pass, then flow and odometry).
 ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& options, ProgressBar* progress = nullptr);
 
 /// The videos under `dir` laid out as the simulator writes them: <dir>/<video>/frames/,

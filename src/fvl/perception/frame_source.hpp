@@ -1,0 +1,79 @@
+#pragma once
+// A video's frames, from a folder of images or a video file (MP4, AVI, MKV: whatever OpenCV's
+// VideoCapture opens), behind one interface, so that `fvl detect`, `fvl extract` and
+// `fvl predict` take `--frames DIR` and `--video FILE` alike.
+//
+// Frames are addressed by index (0, 1, ... in order) and carry a frame number, the numbering of
+// the detection files: a folder's from its file names (perception::list_frames, or the caller's
+// listing), a video's 1, 2, ... (MOT's 1-based numbering, as `fvl detect --video` writes it).
+// A video decodes forward only: reading indices in increasing order costs one decode each, the
+// last frame read is kept, and going back re-opens the file and decodes from the start.
+
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+namespace fvl::perception {
+
+class FrameSource {
+ public:
+  /// A folder of images (perception::list_frames: sorted by name, numbered by the digits ending
+  /// each name, else 1, 2, ...) or a video file. InputError naming the path when it is neither,
+  /// cannot be opened, or holds no frame.
+  static FrameSource open(const std::filesystem::path& path);
+  /// The images of a folder as the caller listed them, by frame number (e.g. online's
+  /// list_frames, which allows gaps). `dir` names the folder in errors.
+  static FrameSource from_files(const std::map<int, std::filesystem::path>& files, const std::filesystem::path& dir);
+  /// A video file; its frames are counted by decoding it once (container frame counts are not
+  /// always right).
+  static FrameSource from_video(const std::filesystem::path& file);
+
+  FrameSource(FrameSource&&) noexcept;
+  FrameSource& operator=(FrameSource&&) noexcept;
+  ~FrameSource();
+
+  bool is_video() const;
+  const std::filesystem::path& path() const;
+  int size() const { return static_cast<int>(numbers_.size()); }
+  /// Frame numbers by index, strictly increasing.
+  const std::vector<int>& numbers() const { return numbers_; }
+  /// Index of a frame number, or -1.
+  int index_of(int number) const;
+  /// The first frame's size (every frame must have it: read() checks).
+  int width() const { return width_; }
+  int height() const { return height_; }
+  /// The file's frame rate (videos that state one); none for a folder.
+  std::optional<double> fps() const { return fps_; }
+
+  /// Frame `index` as BGR 8-bit, or grey 8-bit with `gray` (a folder's images are then decoded as
+  /// grey, as cv::imread does). InputError naming the file (and the frame of a video) when it
+  /// cannot be read or differs in size from the first frame.
+  cv::Mat read(int index, bool gray = false);
+  /// The frame with number `number`; InputError naming the source when there is none.
+  cv::Mat read_number(int number, bool gray = false);
+  /// "000042.png" for a folder, "drive.mp4 frame 42" for a video: for messages.
+  std::string describe(int index) const;
+  /// A file stem per frame: the image's (folder), the number as 6 digits (video). Precomputed
+  /// flow files are looked up by it.
+  std::string stem(int index) const;
+
+ private:
+  FrameSource();
+  struct Video;
+  std::filesystem::path path_;
+  std::vector<std::filesystem::path> files_;  ///< folder: one per frame
+  std::vector<int> numbers_;
+  std::unique_ptr<Video> video_;              ///< set for a video file
+  int width_ = 0, height_ = 0;
+  std::optional<double> fps_;
+};
+
+/// True when `path` names a file (not a folder): FrameSource::open then reads it as a video.
+bool is_video_file(const std::filesystem::path& path);
+
+}  // namespace fvl::perception
