@@ -1,8 +1,15 @@
-// Conv1D (Yagi et al.): parameter count by layer, shapes, inputs it needs, eval-mode determinism.
+// Conv1D (Yagi et al.): parameter count by layer, Yagi's released widths at hidden 128, shapes,
+// delta < tau as their first delta frames, inputs it needs, eval-mode determinism, and that a
+// checkpoint of the former layout (no 1x1 block) is refused naming the file.
 #include <gtest/gtest.h>
 
+#include <map>
+
 #include "fvl/core/error.hpp"
+#include "fvl/data/track.hpp"
 #include "fvl/models/conv1d.hpp"
+#include "fvl/train/checkpoint_file.hpp"
+#include "support/test_support.hpp"
 
 using namespace fvl;
 
@@ -14,14 +21,17 @@ int64_t parameter_count(torch::nn::Module& m) {
   return n;
 }
 
-// Conv / deconv layer with kernel k and its batch norm.
+// Conv / deconv layer with kernel k and its batch norm (weight and bias).
 int64_t layer(int64_t in, int64_t out, int64_t k) { return in * out * k + out + 2 * out; }
 
+// Yagi et al.'s layers at width c (their 32, 64, 128, 128 | 256, 256 | 128, 64, 32, 32 at 128).
 int64_t hand_count(int64_t c, int64_t k1) {
   const int64_t q = c / 4;
   auto stream = [&](int64_t in) { return layer(in, q, 3) + layer(q, 2 * q, 3) + layer(2 * q, 4 * q, 3) + layer(4 * q, 4 * q, 3); };
-  const int64_t dec = layer(3 * c, c, k1) + layer(c, 2 * q, 3) + layer(2 * q, q, 3) + layer(q, q, 3) + (q * 4 + 4);
-  return stream(4) + stream(50) + stream(3) + dec;
+  const int64_t inter = layer(3 * c, 2 * c, 1) + layer(2 * c, 2 * c, 1);
+  const int64_t dec = layer(2 * c, c, k1) + layer(c, 2 * q, 3) + layer(2 * q, q, 3) + layer(q, q, 3);
+  const int64_t out = q * 4 + 4;  // 1x1 convolution, no batch norm
+  return stream(4) + stream(50) + stream(3) + inter + dec + out;
 }
 
 WindowBatch batch(int64_t b, int tau, int delta) {
@@ -34,6 +44,57 @@ WindowBatch batch(int64_t b, int tau, int delta) {
   return w;
 }
 
+// The message of the InputError `f` throws ("" when it throws nothing or something else).
+template <class F>
+std::string input_error(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    return std::string("not an InputError: ") + e.what();
+  }
+  return "";
+}
+
+// Conv1D as fvl built it before the 1x1 block: the same encoders, then the concatenation
+// straight into ConvTranspose1d(3C, C, 3) BN ReLU, three more deconvolutions and a 1x1 output
+// convolution, all in one Sequential "dec". Only its parameter names and shapes matter here.
+class FormerConv1D : public FutureModel {
+ public:
+  explicit FormerConv1D(const ModelConfig& config) : config_(config) {
+    const int c = config.hidden;
+    auto conv = [](torch::nn::Sequential& s, int in, int out, bool transposed) {
+      if (transposed)
+        s->push_back(torch::nn::ConvTranspose1d(torch::nn::ConvTranspose1dOptions(in, out, 3)));
+      else
+        s->push_back(torch::nn::Conv1d(torch::nn::Conv1dOptions(in, out, 3)));
+      s->push_back(torch::nn::BatchNorm1d(out));
+      s->push_back(torch::nn::ReLU());
+    };
+    for (auto [name, in] : {std::pair{"enc_X", 4}, {"enc_O", kFlowDim}, {"enc_ego", 3}}) {
+      torch::nn::Sequential s;
+      conv(s, in, c / 4, false);
+      conv(s, c / 4, c / 2, false);
+      conv(s, c / 2, c, false);
+      conv(s, c, c, false);
+      register_module(name, s);
+    }
+    torch::nn::Sequential d;
+    conv(d, 3 * c, c, true);
+    conv(d, c, c / 2, true);
+    conv(d, c / 2, c / 4, true);
+    conv(d, c / 4, c / 4, true);
+    d->push_back(torch::nn::Conv1d(torch::nn::Conv1dOptions(c / 4, 4, 1)));
+    register_module("dec", d);
+  }
+  torch::Tensor forward(const WindowBatch&) override { throw std::logic_error("not used"); }
+  const ModelConfig& config() const override { return config_; }
+
+ private:
+  ModelConfig config_;
+};
+
 }  // namespace
 
 TEST(Conv1D, ParameterCountsByLayer) {
@@ -41,21 +102,70 @@ TEST(Conv1D, ParameterCountsByLayer) {
     Conv1D m(ModelConfig::from_cli_name("conv1d", c, 10, 10));
     EXPECT_EQ(parameter_count(m), hand_count(c, 3)) << c;
   }
-  // The header's closed form 411 q^2 + 298 q + 4.
-  EXPECT_EQ(parameter_count(*make_model(ModelConfig::from_cli_name("conv1d", 512, 10, 10))), 6771972);
-  EXPECT_EQ(parameter_count(*make_model(ModelConfig::from_cli_name("conv1d", 128, 10, 10))), 430404);
-  // delta != tau: the first deconvolution's kernel absorbs the difference.
+  // The header's closed form 523 q^2 + 346 q + 4.
+  EXPECT_EQ(parameter_count(*make_model(ModelConfig::from_cli_name("conv1d", 512, 10, 10))), 8613124);
+  EXPECT_EQ(parameter_count(*make_model(ModelConfig::from_cli_name("conv1d", 128, 10, 10))), 546628);
+  // delta > tau: the first deconvolution's kernel grows by delta - tau; delta < tau: as delta = tau.
   Conv1D longer(ModelConfig::from_cli_name("conv1d", 8, 10, 15));
   EXPECT_EQ(parameter_count(longer), hand_count(8, 8));
+  Conv1D shorter(ModelConfig::from_cli_name("conv1d", 8, 10, 7));
+  EXPECT_EQ(parameter_count(shorter), hand_count(8, 3));
+}
+
+TEST(Conv1D, Hidden128IsYagisReleasedConfiguration) {
+  // takumayagi/fpl scripts/5fold.json: channel_list [32, 64, 128, 128], inter_list [256],
+  // deconv_list [256, 128, 64, 32], kernel 3; the 1x1 block's input is the 3 streams' 128 each.
+  Conv1D m(ModelConfig::from_cli_name("conv1d", 128, 10, 10));
+  std::map<std::string, std::vector<int64_t>> shapes;
+  for (const auto& p : m.named_parameters()) shapes[p.key()] = p.value().sizes().vec();
+  using S = std::vector<int64_t>;
+  for (const char* s : {"enc_X", "enc_O", "enc_ego"}) {
+    const int64_t in = std::string(s) == "enc_X" ? 4 : std::string(s) == "enc_O" ? 50 : 3;
+    EXPECT_EQ(shapes[std::string(s) + ".0.weight"], (S{32, in, 3})) << s;
+    EXPECT_EQ(shapes[std::string(s) + ".3.weight"], (S{64, 32, 3})) << s;
+    EXPECT_EQ(shapes[std::string(s) + ".6.weight"], (S{128, 64, 3})) << s;
+    EXPECT_EQ(shapes[std::string(s) + ".9.weight"], (S{128, 128, 3})) << s;
+    EXPECT_EQ(shapes[std::string(s) + ".10.weight"], (S{128})) << s;  // batch norm
+  }
+  EXPECT_EQ(shapes["inter.0.weight"], (S{256, 384, 1}));
+  EXPECT_EQ(shapes["inter.1.weight"], (S{256}));
+  EXPECT_EQ(shapes["inter.3.weight"], (S{256, 256, 1}));
+  EXPECT_EQ(shapes["inter.4.weight"], (S{256}));
+  // ConvTranspose1d weights are [in, out, k].
+  EXPECT_EQ(shapes["dec.0.weight"], (S{256, 128, 3}));
+  EXPECT_EQ(shapes["dec.3.weight"], (S{128, 64, 3}));
+  EXPECT_EQ(shapes["dec.6.weight"], (S{64, 32, 3}));
+  EXPECT_EQ(shapes["dec.9.weight"], (S{32, 32, 3}));
+  EXPECT_EQ(shapes["dec.10.weight"], (S{32}));
+  EXPECT_EQ(shapes["out.weight"], (S{4, 32, 1}));
+  EXPECT_EQ(shapes["out.bias"], (S{4}));
+  EXPECT_EQ(shapes.size(), 3u * 16 + 8 + 16 + 2);  // no other parameter
 }
 
 TEST(Conv1D, ShapesForSeveralHorizons) {
   torch::manual_seed(0);
-  for (auto [tau, delta] : {std::pair{10, 10}, {9, 7}, {12, 20}}) {
+  for (auto [tau, delta] : {std::pair{10, 10}, {9, 7}, {12, 20}, {10, 1}}) {
     Conv1D m(ModelConfig::from_cli_name("conv1d", 8, tau, delta));
     auto y = m.forward(batch(3, tau, delta));
     EXPECT_EQ(y.sizes(), (std::vector<int64_t>{3, delta, 4})) << tau << " " << delta;
   }
+}
+
+TEST(Conv1D, ShorterHorizonIsTheFirstFramesOfTau) {
+  // As Yagi et al.: the network predicts tau frames and delta < tau keeps the first delta, so
+  // the same weights give the same first frames.
+  torch::manual_seed(4);
+  Conv1D full(ModelConfig::from_cli_name("conv1d", 8, 10, 10));
+  torch::manual_seed(4);
+  Conv1D part(ModelConfig::from_cli_name("conv1d", 8, 10, 6));
+  full.eval();
+  part.eval();
+  torch::NoGradGuard g;
+  auto b = batch(5, 10, 10);
+  auto y10 = full.forward(b);
+  b.planned_ego = b.planned_ego.slice(1, 0, 6);
+  auto y6 = part.forward(b);
+  EXPECT_TRUE(torch::equal(y10.slice(1, 0, 6), y6));
 }
 
 TEST(Conv1D, NeedsFlowAndPastEgoAndEnoughFrames) {
@@ -76,9 +186,12 @@ TEST(Conv1D, NeedsFlowAndPastEgoAndEnoughFrames) {
   } catch (const InputError& e) {
     EXPECT_EQ(std::string(e.what()).rfind("Conv1D: the batch has no past ego-motion (past_ego)", 0), 0u);
   }
-  EXPECT_THROW(Conv1D(ModelConfig::from_cli_name("conv1d", 8, 8, 10)), InputError);
-  EXPECT_THROW(Conv1D(ModelConfig::from_cli_name("conv1d", 8, 10, 7)), InputError);
-  EXPECT_THROW(Conv1D(ModelConfig::from_cli_name("conv1d", 10, 10, 10)), InputError);
+  EXPECT_NE(input_error([] { Conv1D(ModelConfig::from_cli_name("conv1d", 8, 8, 10)); })
+                .find("needs at least 9 past frames"),
+            std::string::npos);
+  EXPECT_NE(input_error([] { Conv1D(ModelConfig::from_cli_name("conv1d", 10, 10, 10)); })
+                .find("must be a positive multiple of 4, got 10"),
+            std::string::npos);
 }
 
 TEST(Conv1D, EvalModeIsPerWindow) {
@@ -98,4 +211,25 @@ TEST(Conv1D, EvalModeIsPerWindow) {
     *dst = src->slice(0, 1, 2);
   auto one = m.forward(single);
   EXPECT_TRUE(torch::allclose(all.slice(0, 1, 2), one, 1e-5, 1e-6));
+}
+
+TEST(Conv1D, FormerLayoutCheckpointIsRefusedNamingTheFile) {
+  // Same model configuration (conv1d hidden 8, 10 + 10 frames), so only the tensors tell the
+  // layouts apart: loading must fail with the file's name, never load part of the weights.
+  test::TempDir dir("fvl-conv1d");
+  const ModelConfig config = ModelConfig::from_cli_name("conv1d", 8, 10, 10);
+  FormerConv1D former(config);
+  nlohmann::json header;
+  header["kind"] = "model";
+  torch::serialize::OutputArchive archive;
+  save_model_state(former, header, archive);
+  const auto file = dir / "best.pt";
+  write_checkpoint(file, header, archive);
+  const std::string msg = input_error([&] { load_model(file); });
+  EXPECT_EQ(msg.rfind(file.string() + ": ", 0), 0u) << msg;
+  EXPECT_NE(msg.find("checkpoint has 66 parameter, the model 74"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("'dec.0.weight' [24, 8, 3] in the checkpoint, 'inter.0.weight' [16, 24, 1] in the model"),
+            std::string::npos)
+      << msg;
+  EXPECT_NE(msg.find("another layout of Conv1D"), std::string::npos) << msg;
 }

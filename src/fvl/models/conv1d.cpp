@@ -1,5 +1,7 @@
 #include "fvl/models/conv1d.hpp"
 
+#include <algorithm>
+
 #include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
@@ -12,6 +14,7 @@ namespace nn = torch::nn;
 
 namespace {
 
+// Yagi et al.'s Conv_BN: convolution, batch norm, ReLU.
 void add_conv(nn::Sequential& s, int in, int out, int kernel) {
   s->push_back(nn::Conv1d(nn::Conv1dOptions(in, out, kernel)));
   s->push_back(nn::BatchNorm1d(out));
@@ -39,20 +42,24 @@ Conv1D::Conv1D(const ModelConfig& config) : config_(config) {
   const int c = config.hidden, tau = config.past, delta = config.future;
   if (c < 4 || c % 4 != 0)
     throw InputError("Conv1D", fmt::format("the channel width (hidden) must be a positive multiple of 4, got {}", c));
-  if (tau < 9 || delta < tau - 2)
-    throw InputError("Conv1D", fmt::format("needs at least 9 past frames and future >= past - 2 "
-                                           "(four kernel-3 convolutions), got past {} future {}",
+  if (tau < 9 || delta < 1)
+    throw InputError("Conv1D", fmt::format("needs at least 9 past frames (four kernel-3 convolutions) and one "
+                                           "future frame, got past {} future {}",
                                            tau, delta));
   enc_X = register_module("enc_X", stream_encoder(4, c));
   enc_O = register_module("enc_O", stream_encoder(kFlowDim, c));
   enc_ego = register_module("enc_ego", stream_encoder(3, c));
+  nn::Sequential block;
+  add_conv(block, 3 * c, 2 * c, 1);
+  add_conv(block, 2 * c, 2 * c, 1);
+  inter = register_module("inter", block);
   nn::Sequential d;
-  add_deconv(d, 3 * c, c, delta - tau + 3);
+  add_deconv(d, 2 * c, c, 3 + std::max(0, delta - tau));
   add_deconv(d, c, c / 2, 3);
   add_deconv(d, c / 2, c / 4, 3);
   add_deconv(d, c / 4, c / 4, 3);
-  d->push_back(nn::Conv1d(nn::Conv1dOptions(c / 4, 4, 1)));
   dec = register_module("dec", d);
+  out = register_module("out", nn::Conv1d(nn::Conv1dOptions(c / 4, 4, 1)));
 }
 
 torch::Tensor Conv1D::forward(const WindowBatch& batch) {
@@ -62,7 +69,8 @@ torch::Tensor Conv1D::forward(const WindowBatch& batch) {
   auto o = model_inputs::normalise_flow(batch.past_flow, batch.image_size).transpose(1, 2);
   auto e = model_inputs::normalise_ego(batch.past_ego).transpose(1, 2);
   auto z = torch::cat({enc_X->forward(x), enc_O->forward(o), enc_ego->forward(e)}, 1);
-  return dec->forward(z).transpose(1, 2).contiguous();
+  auto y = out->forward(dec->forward(inter->forward(z)));  // [B, 4, max(tau, delta)]
+  return y.narrow(2, 0, config_.future).transpose(1, 2).contiguous();
 }
 
 }  // namespace fvl

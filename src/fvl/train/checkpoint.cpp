@@ -1,5 +1,6 @@
 #include "fvl/train/checkpoint.hpp"
 
+#include <algorithm>
 #include <fstream>
 #include <sstream>
 
@@ -31,6 +32,17 @@ std::string shape_string(const std::vector<std::int64_t>& shape) {
 }
 
 std::vector<std::int64_t> to_shape(torch::IntArrayRef sizes) { return {sizes.begin(), sizes.end()}; }
+
+// The shape a header lists for a tensor, "[?]" when it lists none readable.
+std::string listed_shape(const json& entry) {
+  if (!entry.is_object() || !entry.contains("shape") || !entry.at("shape").is_array()) return "[?]";
+  std::vector<std::int64_t> shape;
+  for (const auto& v : entry.at("shape")) {
+    if (!v.is_number_integer()) return "[?]";
+    shape.push_back(v.get<std::int64_t>());
+  }
+  return shape_string(shape);
+}
 
 json tensor_list(const std::vector<std::pair<std::string, torch::Tensor>>& named) {
   json list = json::array();
@@ -154,17 +166,32 @@ void save_model_state(const FutureModel& model, json& header, torch::serialize::
 
 namespace {
 void load_tensors(const std::vector<std::pair<std::string, torch::Tensor>>& into, const json& listed, char prefix,
-                  CheckpointFile& ck, const std::string& what) {
+                  CheckpointFile& ck, const std::string& what, const std::string& model_name) {
   const std::string where = ck.path.string();
-  if (!listed.is_array() || listed.size() != into.size())
-    throw InputError(where, fmt::format("checkpoint has {} {}, the model {}", listed.is_array() ? listed.size() : 0,
-                                        what, into.size()));
+  if (!listed.is_array() || listed.size() != into.size()) {
+    // Same configuration, other tensors: a file of another layout of the model (an older fvl).
+    std::string first;
+    if (listed.is_array())
+      for (std::size_t i = 0; i < std::min(listed.size(), into.size()); ++i) {
+        const auto& [name, dst] = into[i];
+        const std::string saved = listed[i].is_object() ? listed[i].value("name", "") : "";
+        if (saved == name) continue;
+        first = fmt::format("; the first that differs is {} {}: '{}' {} in the checkpoint, '{}' {} in the model", what, i,
+                            saved, listed_shape(listed[i]), name, shape_string(to_shape(dst.sizes())));
+        break;
+      }
+    throw InputError(where, fmt::format("checkpoint has {} {}, the model {}{}: it was written by another layout of {} "
+                                        "(an older fvl?); train it again",
+                                        listed.is_array() ? listed.size() : 0, what, into.size(), first, model_name));
+  }
   torch::NoGradGuard no_grad;
   for (std::size_t i = 0; i < into.size(); ++i) {
     const auto& [name, dst] = into[i];
     const std::string saved_name = listed[i].value("name", "");
     if (saved_name != name)
-      throw InputError(where, fmt::format("checkpoint {} {} is '{}', the model's is '{}'", what, i, saved_name, name));
+      throw InputError(where, fmt::format("checkpoint {} {} is '{}', the model's is '{}': it was written by another "
+                                          "layout of {} (an older fvl?); train it again",
+                                          what, i, saved_name, name, model_name));
     torch::Tensor t;
     try {
       ck.archive.read(fmt::format("{}{}", prefix, i), t, prefix == 'b');
@@ -181,9 +208,10 @@ void load_tensors(const std::vector<std::pair<std::string, torch::Tensor>>& into
 
 void load_model_state(FutureModel& model, CheckpointFile& ck) {
   check_model_matches(checkpoint_model(ck.header, ck.path), model.config(), ck.path, "");
+  const std::string name = model.config().display_name();
   load_tensors(items(model.named_parameters(true)), ck.header.value("parameters", json::array()), 'p', ck,
-               "parameter");
-  load_tensors(items(model.named_buffers(true)), ck.header.value("buffers", json::array()), 'b', ck, "buffer");
+               "parameter", name);
+  load_tensors(items(model.named_buffers(true)), ck.header.value("buffers", json::array()), 'b', ck, "buffer", name);
 }
 
 std::shared_ptr<FutureModel> load_model(const fs::path& file) {
