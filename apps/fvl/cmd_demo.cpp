@@ -299,7 +299,8 @@ RegisterCommand reg(90, [](CLI::App& app) {
       "demo",
       "The whole paper on the built-in world: simulate, extract features from the frames, train Conv1D and "
       "RNN-ED-X/XE/XO/XOE, evaluate with Linear and ConstAccel (Table II), draw predictions. Quick by default "
-      "(minutes on 2 cores); --full is the paper-sized run. Stages already done with the same settings are skipped.");
+      "(about an hour on 2 cores, most of it the 15 trainings); --full is the paper-sized run. Stages already "
+      "done with the same settings are skipped.");
   cmd->add_option("--out", plan->out, "Folder for everything the demo writes (--full: out/demo-full)")
       ->capture_default_str();
   cmd->add_flag("--full", plan->full,
