@@ -2,21 +2,14 @@
 #include <gtest/gtest.h>
 
 #include "fvl/core/error.hpp"
+#include "support/test_support.hpp"
 #include "fvl/models/model.hpp"
 
 using namespace fvl;
 
 namespace {
 
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "(no InputError)";
-}
+using fvl::test::input_error;
 
 WindowBatch two_windows() {
   WindowBatch b;

@@ -44,18 +44,7 @@ WindowBatch batch(int64_t b, int tau, int delta) {
   return w;
 }
 
-// The message of the InputError `f` throws ("" when it throws nothing or something else).
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    return std::string("not an InputError: ") + e.what();
-  }
-  return "";
-}
+using fvl::test::input_error;
 
 // Conv1D as fvl built it before the 1x1 block: the same encoders, then the concatenation
 // straight into ConvTranspose1d(3C, C, 3) BN ReLU, three more deconvolutions and a 1x1 output

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "fvl/core/error.hpp"
+#include "support/test_support.hpp"
 #include "fvl/models/inputs.hpp"
 #include "fvl/models/rnn_ed.hpp"
 
@@ -10,15 +11,7 @@ using namespace fvl;
 
 namespace {
 
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "(no InputError)";
-}
+using fvl::test::input_error;
 
 int64_t parameter_count(torch::nn::Module& m) {
   int64_t n = 0;

@@ -25,15 +25,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "(no InputError)";
-}
+using fvl::test::input_error;
 
 // A smooth random texture (blurred noise), so that DIS has something to match.
 cv::Mat texture(int w, int h, unsigned seed) {

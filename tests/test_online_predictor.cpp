@@ -9,6 +9,7 @@
 #include <random>
 
 #include "fvl/core/error.hpp"
+#include "support/test_support.hpp"
 #include "fvl/models/baselines.hpp"
 #include "fvl/models/inputs.hpp"
 #include "fvl/models/model.hpp"
@@ -21,15 +22,7 @@ namespace {
 
 constexpr int kWidth = 640, kHeight = 320;
 
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "(no InputError)";
-}
+using fvl::test::input_error;
 
 // A synthetic video: the car's poses for frames 1 .. frames + margin, and tracks that start and
 // end at different frames, one with a missing frame in the middle.

@@ -30,18 +30,7 @@ fs::path save_tiny(const fs::path& file, const ModelConfig& c, unsigned seed = 3
   return file;
 }
 
-// The message of the InputError `f` throws ("" when it throws nothing or something else).
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    return std::string("not an InputError: ") + e.what();
-  }
-  return "";
-}
+using test::input_error;
 
 TEST(Checkpoint, RoundTripRestoresEveryTensor) {
   TempDir dir("fvl-ckpt");

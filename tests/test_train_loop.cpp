@@ -22,17 +22,7 @@ namespace fs = std::filesystem;
 using test::TempDir;
 using test::tiny_config;
 
-template <class F>
-std::string input_error(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    return std::string("not an InputError: ") + e.what();
-  }
-  return "";
-}
+using test::input_error;
 
 class TrainLoop : public ::testing::Test {
  protected:

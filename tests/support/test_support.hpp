@@ -1,10 +1,27 @@
 #pragma once
 // Shared helpers of the unit tests: scratch folders, the shared data, running the CLI.
 
+#include <exception>
 #include <filesystem>
 #include <string>
 
+#include "fvl/core/error.hpp"
+
 namespace fvl::test {
+
+/// The message of the InputError `f` throws: "" when it throws nothing, "not an InputError: ..."
+/// when it throws something else.
+template <class F>
+std::string input_error(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    return std::string("not an InputError: ") + e.what();
+  }
+  return "";
+}
 
 /// A fresh empty folder under the system temp dir, removed when the object dies.
 class TempDir {
