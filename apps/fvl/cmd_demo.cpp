@@ -22,7 +22,9 @@
 #include "command.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/core/lock.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/stop.hpp"
 #include "fvl/data/store.hpp"
 
 extern char** environ;
@@ -247,6 +249,7 @@ void run(const DemoPlan& plan) {
                                        : command_line(s.args).c_str());
     return;
   }
+  const OutputLock lock(plan.out);
   fs::create_directories(fs::path(plan.out) / ".stages");
   const auto t0 = std::chrono::steady_clock::now();
   bool redo = false;  // once a stage runs, every later stage runs too (its inputs changed)
@@ -267,7 +270,12 @@ void run(const DemoPlan& plan) {
     std::error_code ec;
     fs::remove(stamp_path(plan, s), ec);
     if (const auto dir = stage_output(plan, s)) fs::remove_all(*dir);
-    if (int rc = run_child(self, s.args); rc != 0)
+    const int rc = run_child(self, s.args);
+    // The stage saw the same Ctrl-C (the terminal signals the whole process group) and stopped.
+    if (rc != 0 && stop_requested())
+      throw Stopped(stop_signal(), fmt::format("during stage '{}' ({}): run fvl demo again to continue from it", s.name,
+                                               command_line(s.args)));
+    if (rc != 0)
       throw std::runtime_error(fmt::format("demo stage '{}' failed (exit {}); re-run `{}` to see why, or run "
                                            "`fvl demo` again to continue from this stage",
                                            s.name, rc, command_line(s.args)));

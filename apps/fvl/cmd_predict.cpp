@@ -8,6 +8,7 @@
 
 #include "command.hpp"
 #include "fvl/core/error.hpp"
+#include "fvl/core/lock.hpp"
 #include "fvl/core/paths.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/models/baselines.hpp"
@@ -67,6 +68,8 @@ std::shared_ptr<Predictor> model_of(const std::string& name) {
 }
 
 void run(PredictOptions o) {
+  if (!o.files.store.empty() && !is_track_store(o.files.store))
+    throw InputError(o.files.store.string(), "--store: not a track store (no store.json)");
   if (o.files.frames.empty() == o.video_file.empty())
     throw InputError("fvl predict", "give either --frames DIR or --video FILE");
   if (!o.video_file.empty()) {
@@ -76,6 +79,7 @@ void run(PredictOptions o) {
   } else if (perception::is_video_file(o.files.frames)) {
     throw InputError(o.files.frames.string(), "--frames takes a folder of images (a video file: --video)");
   }
+  const OutputLock lock(o.out);
   if (o.models.empty()) o.models = default_models(o);
   std::vector<std::shared_ptr<Predictor>> models;
   for (const auto& m : o.models) models.push_back(model_of(m));

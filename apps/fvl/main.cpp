@@ -2,10 +2,12 @@
 #include <algorithm>
 #include <cstdio>
 #include <exception>
+#include <string>
 
 #include "command.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/stop.hpp"
 #include "fvl/core/threads.hpp"
 
 namespace fvl::cli {
@@ -35,10 +37,28 @@ int main(int argc, char** argv) {
   std::stable_sort(commands.begin(), commands.end(),
                    [](const Registered& a, const Registered& b) { return a.order < b.order; });
   for (auto& c : commands) c.setup(app);
+  // An unknown command gets its own name back, not CLI11's "A subcommand is required".
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--threads") ++i;
+    if (a.starts_with("-")) continue;
+    bool known = false;
+    for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; })) known = known || sub->check_name(a);
+    if (!known) {
+      std::fprintf(stderr, "fvl: error: '%s' is not an fvl command (fvl --help lists them)\n", a.c_str());
+      return 2;
+    }
+    break;
+  }
+  fvl::install_stop_handlers();
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // A wrong option is bad input like a wrong file: status 2 (--help stays 0).
+    return app.exit(e) == 0 ? 0 : 2;
+  } catch (const fvl::Stopped& e) {
+    std::fprintf(stderr, "fvl: stopped by %s: %s\n", fvl::signal_name(e.signal()).c_str(), e.what());
+    return 128 + e.signal();  // the shell's status for a process a signal ended
   } catch (const fvl::InputError& e) {
     std::fprintf(stderr, "fvl: error: %s\n", e.what());
     return 2;

@@ -39,7 +39,8 @@ void add_data_options(CLI::App* cmd, DataOptions& o) {
 }
 
 void add_window_options(CLI::App* cmd, WindowSpec& spec) {
-  cmd->add_option("--past", spec.past, "Observed frames tau")->check(CLI::PositiveNumber)->capture_default_str();
+  // Two frames at least: one frame has no motion for any model to extend.
+  cmd->add_option("--past", spec.past, "Observed frames tau")->check(CLI::Range(2, 1000))->capture_default_str();
   cmd->add_option("--future", spec.future, "Predicted frames delta")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--stride", spec.stride, "Frames between window starts")->check(CLI::PositiveNumber)->capture_default_str();
 }

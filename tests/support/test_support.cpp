@@ -2,9 +2,17 @@
 
 #include "fvl/core/paths.hpp"
 
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <array>
+#include <cerrno>
+#include <chrono>
+#include <sstream>
+#include <thread>
 #include <cstdio>
 #include <fstream>
 #include <random>
@@ -49,6 +57,107 @@ CommandResult run_shell(const std::string& command) {
   const int status = ::pclose(p);
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128;
   return r;
+}
+
+extern "C" char** environ;
+
+CliProcess::CliProcess(const std::vector<std::string>& args, const fs::path& log, const Options& options)
+    : log_(log) {
+  // Everything the child needs is built before fork: after it only async-signal-safe calls.
+  std::vector<std::string> argv_s{cli_path().string()};
+  argv_s.insert(argv_s.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : argv_s) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  std::vector<std::string> env_s;
+  for (char** e = environ; *e; ++e) env_s.emplace_back(*e);
+  env_s.insert(env_s.end(), options.env.begin(), options.env.end());
+  std::vector<char*> envp;
+  for (auto& e : env_s) envp.push_back(e.data());
+  envp.push_back(nullptr);
+  // The output goes through a pipe, not straight to the log file: a file-size limit on the
+  // child must not cut its own error message.
+  int fds[2];
+  if (::pipe(fds) != 0) throw std::runtime_error("pipe failed");
+  const pid_t pid = ::fork();
+  if (pid < 0) throw std::runtime_error("fork failed");
+  if (pid == 0) {
+    ::dup2(fds[1], 1);
+    ::dup2(fds[1], 2);
+    ::close(fds[0]);
+    ::close(fds[1]);
+    if (options.file_size_limit >= 0) {
+      struct sigaction sa {};
+      sa.sa_handler = SIG_IGN;
+      ::sigaction(SIGXFSZ, &sa, nullptr);
+      const rlimit limit{static_cast<rlim_t>(options.file_size_limit), static_cast<rlim_t>(options.file_size_limit)};
+      ::setrlimit(RLIMIT_FSIZE, &limit);
+    }
+    ::execve(argv[0], argv.data(), envp.data());
+    ::_exit(127);
+  }
+  ::close(fds[1]);
+  pid_ = pid;
+  reader_ = std::thread([fd = fds[0], path = log_] {
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    char buf[4096];
+    for (ssize_t n; (n = ::read(fd, buf, sizeof buf)) != 0;) {
+      if (n < 0) {
+        if (errno == EINTR) continue;
+        break;
+      }
+      out.write(buf, n);
+      out.flush();
+    }
+    ::close(fd);
+  });
+}
+
+CliProcess::~CliProcess() {
+  if (running()) {
+    ::kill(pid_, SIGKILL);
+    wait(60);
+  }
+  if (reader_.joinable()) reader_.join();
+}
+
+void CliProcess::signal(int sig) const { ::kill(pid_, sig); }
+
+bool CliProcess::running() {
+  if (status_ >= 0) return false;
+  int st = 0;
+  const pid_t r = ::waitpid(pid_, &st, WNOHANG);
+  if (r == 0) return true;
+  status_ = r == pid_ ? (WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st)) : 255;
+  return false;
+}
+
+int CliProcess::wait(double timeout_seconds) {
+  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_seconds);
+  while (running()) {
+    if (std::chrono::steady_clock::now() > end) return -1;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  // The pipe closes when the process and any children it left have gone.
+  if (reader_.joinable()) reader_.join();
+  return status_;
+}
+
+std::string CliProcess::output() const {
+  std::ifstream in(log_, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+bool wait_until(CliProcess& p, const std::function<bool()>& condition, double timeout_seconds) {
+  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_seconds);
+  while (std::chrono::steady_clock::now() < end) {
+    if (condition()) return true;
+    if (!p.running()) return condition();
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return false;
 }
 
 }  // namespace fvl::test

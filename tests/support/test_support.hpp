@@ -3,7 +3,10 @@
 
 #include <exception>
 #include <filesystem>
+#include <functional>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include "fvl/core/error.hpp"
 
@@ -57,5 +60,39 @@ CommandResult run_cli(const std::string& args);
 std::filesystem::path cli_path();
 /// Runs a shell command, capturing stdout and stderr together.
 CommandResult run_shell(const std::string& command);
+
+/// The built `fvl` started as a child process (argv, not a shell line), its stdout and stderr
+/// going to a log file, for the tests that kill, signal or starve it.
+class CliProcess {
+ public:
+  struct Options {
+    std::vector<std::string> env;  ///< "NAME=value" added to the environment
+    long file_size_limit = -1;     ///< RLIMIT_FSIZE in bytes, with SIGXFSZ ignored (writes fail with EFBIG)
+  };
+  CliProcess(const std::vector<std::string>& args, const std::filesystem::path& log, const Options& options);
+  CliProcess(const std::vector<std::string>& args, const std::filesystem::path& log)
+      : CliProcess(args, log, Options{}) {}
+  ~CliProcess();  ///< kills the process if it still runs
+  CliProcess(const CliProcess&) = delete;
+  CliProcess& operator=(const CliProcess&) = delete;
+
+  int pid() const { return pid_; }
+  void signal(int sig) const;
+  /// Waits for the exit: the exit status, or 128 + the signal that ended it; -1 on timeout.
+  int wait(double timeout_seconds = 600);
+  /// True while it runs (reaps it when it has ended).
+  bool running();
+  std::string output() const;  ///< the log so far
+
+ private:
+  int pid_ = -1;
+  int status_ = -1;
+  std::filesystem::path log_;
+  std::thread reader_;  ///< copies the child's output into the log
+};
+
+/// Waits until `condition` holds or the process ends or `timeout_seconds` pass; returns whether
+/// the condition held.
+bool wait_until(CliProcess& p, const std::function<bool()>& condition, double timeout_seconds = 300);
 
 }  // namespace fvl::test

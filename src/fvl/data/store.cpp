@@ -40,6 +40,19 @@ std::vector<fs::path> metadata_files(const fs::path& dir) {
   return parts;
 }
 
+// Empty but for fvl's lock and temporary files (core/lock.hpp, core/io.hpp), which any folder
+// being written holds, and track files of a first video whose metadata a crash kept from being
+// written (no metadata file lists them, so nothing reads them; the re-run rewrites them).
+bool is_empty_folder(const fs::path& dir) {
+  if (!fs::exists(dir)) return true;
+  if (!fs::is_directory(dir)) return false;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    const std::string name = e.path().filename().string();
+    if (!name.starts_with(".fvl-") && !(name == "tracks" && e.is_directory())) return false;
+  }
+  return true;
+}
+
 json video_to_json(const VideoInfo& v) {
   json j = {{"name", v.name},     {"width", v.width}, {"height", v.height}, {"fps", v.fps},
             {"source", v.source}, {"split", to_string(v.split)}};
@@ -313,7 +326,7 @@ StoreMerge merge_track_store(const fs::path& dir) {
 
 void write_track_store(const fs::path& dir, const TrackSet& set) {
   set.validate("track store " + dir.string());
-  if (fs::exists(dir) && !is_track_store(dir) && !fs::is_empty(dir))
+  if (!is_track_store(dir) && !is_empty_folder(dir))
     throw InputError(dir.string(), "exists and is not a track store; refusing to replace it");
   const fs::path parent = dir.parent_path().empty() ? fs::path(".") : dir.parent_path();
   fs::create_directories(parent);
@@ -337,20 +350,27 @@ void write_track_store(const fs::path& dir, const TrackSet& set) {
 TrackStoreWriter::TrackStoreWriter(fs::path dir, std::string part) : dir_(std::move(dir)), part_(std::move(part)) {
   if (is_track_store(dir_)) {
     const fs::path own = part_file(dir_, part_);
-    // Only this writer's metadata is loaded; of the other shards' only the video names.
+    // Of the other shards' metadata only the video names; of this writer's, the listing (the
+    // track files are not read: a writer's memory does not grow with the store).
     for (const fs::path& m : metadata_files(dir_)) {
-      if (m == own) continue;
       std::vector<std::string> files;
-      for (const VideoInfo& v : parse_meta(m, &files).videos) others_[v.name] = m.filename().string();
+      const TrackSet listed = parse_meta(m, &files);
+      if (m != own) {
+        for (const VideoInfo& v : listed.videos) others_[v.name] = m.filename().string();
+        continue;
+      }
+      videos_ = listed.videos;
+      const json j = json::parse(read_file(m));  // parse_meta has checked it
+      for (const json& t : j.at("tracks")) tracks_.push_back(t);
     }
-    if (fs::exists(own)) set_ = read_metadata(dir_, {own});
-  } else if (fs::exists(dir_) && !fs::is_empty(dir_)) {
+  } else if (!is_empty_folder(dir_)) {
     throw InputError(dir_.string(), "exists and is not a track store; refusing to write into it");
   }
 }
 
 bool TrackStoreWriter::has_video(const std::string& name) const {
-  return set_.find_video(name) != nullptr || others_.count(name);
+  return std::any_of(videos_.begin(), videos_.end(), [&](const VideoInfo& v) { return v.name == name; }) ||
+         others_.count(name);
 }
 
 void TrackStoreWriter::add_video(const VideoInfo& video, const std::vector<Track>& tracks, bool replace) {
@@ -360,22 +380,36 @@ void TrackStoreWriter::add_video(const VideoInfo& video, const std::vector<Track
                      fmt::format("lists video '{}', which this writer ({}) would replace: replace it with the shard "
                                  "that wrote it, or run fvl store merge first",
                                  video.name, part_file(dir_, part_).filename().string()));
-  TrackSet next = set_;
-  std::erase_if(next.videos, [&](const VideoInfo& v) { return v.name == video.name; });
-  std::erase_if(next.tracks, [&](const Track& t) { return t.video == video.name; });
-  next.videos.push_back(video);
+  TrackSet one;
+  one.videos.push_back(video);
   for (Track t : tracks) {
     t.video = video.name;
     t.width = video.width;
     t.height = video.height;
     t.fps = video.fps;
-    next.tracks.push_back(std::move(t));
+    one.tracks.push_back(std::move(t));
   }
-  next.validate("track store " + dir_.string());
-  for (const auto& t : next.tracks)
-    if (t.video == video.name) write_npz(dir_ / track_file_name(t), track_to_npz(t));
-  write_file_atomic(part_file(dir_, part_), store_json(next).dump(1));
-  set_ = std::move(next);
+  one.validate("track store " + dir_.string());
+  for (const auto& t : one.tracks) write_npz(dir_ / track_file_name(t), track_to_npz(t));
+
+  // The listing in name order (videos; tracks by video, then id), whatever order videos finish
+  // in, so parallel and resumed runs write the same metadata file.
+  std::vector<VideoInfo> videos = videos_;
+  std::vector<json> entries = tracks_;
+  std::erase_if(videos, [&](const VideoInfo& v) { return v.name == video.name; });
+  std::erase_if(entries, [&](const json& e) { return e.value("video", "") == video.name; });
+  videos.push_back(video);
+  for (const Track& t : one.tracks) entries.push_back(track_entry(t));
+  std::sort(videos.begin(), videos.end(), [](const VideoInfo& a, const VideoInfo& b) { return a.name < b.name; });
+  std::stable_sort(entries.begin(), entries.end(), [](const json& a, const json& b) {
+    return std::pair(a.value("video", ""), a.value("id", 0)) < std::pair(b.value("video", ""), b.value("id", 0));
+  });
+  json vj = json::array();
+  for (const auto& v : videos) vj.push_back(video_to_json(v));
+  const json meta{{"format", kFormat}, {"version", kVersion}, {"videos", vj}, {"tracks", entries}};
+  write_file_atomic(part_file(dir_, part_), meta.dump(1));
+  videos_ = std::move(videos);
+  tracks_ = std::move(entries);
 }
 
 }  // namespace fvl

@@ -28,6 +28,7 @@
 
 #include <filesystem>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -73,13 +74,13 @@ class TrackStoreWriter {
   explicit TrackStoreWriter(std::filesystem::path dir, std::string part = "");
   bool has_video(const std::string& name) const;
   void add_video(const VideoInfo& video, const std::vector<Track>& tracks, bool replace = false);
-  /// What this writer's metadata file lists.
-  const TrackSet& contents() const { return set_; }
 
  private:
   std::filesystem::path dir_;
   std::string part_;
-  TrackSet set_;
+  // What this writer's metadata file lists (the track entries as written, not the tracks).
+  std::vector<VideoInfo> videos_;
+  std::vector<nlohmann::json> tracks_;
   std::map<std::string, std::string> others_;  ///< video -> metadata file of another writer
 };
 

@@ -8,6 +8,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/stop.hpp"
 #include "fvl/online/replay.hpp"
 
 namespace fvl {
@@ -117,6 +118,9 @@ PictureResult draw_predictions(const VideoInfo& video, const std::vector<Track>&
   const std::size_t keep = static_cast<std::size_t>(std::max(0, options.best_frames)) * 2;
   std::vector<const OnlinePredictions*> preds(online.size());
   while (auto frame = replay.next()) {
+    throw_if_stop_requested(fmt::format("predictions stopped at frame {} of {}..{}; the frames drawn so far are in {} "
+                                        "(no predictions.csv): run the same command again to redo them",
+                                        frame->number, first, last, options.out.string()));
     for (std::size_t m = 0; m < online.size(); ++m) preds[m] = &online[m].step(*frame);
     if (frame->number < first || frame->number > last) continue;
     scene.tracks.clear();

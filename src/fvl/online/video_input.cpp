@@ -200,6 +200,11 @@ std::vector<Track> tracks_of_detections(const DriveFiles& files, const VideoInfo
   if (files.detections.empty())
     throw InputError("--detections", "give the boxes (--detections FILE) or a track store (--store DIR)");
   auto detections = read_detections(files.detections);
+  const int first = frames.numbers().front(), last = frames.numbers().back();
+  for (const Detection& d : detections)
+    if (d.frame < first || d.frame > last)
+      throw InputError(files.detections.string(), fmt::format("a box in frame {}, outside the frames {}..{} of {}",
+                                                              d.frame, first, last, files.frames.string()));
   const bool untracked = std::any_of(detections.begin(), detections.end(), [](const Detection& d) { return d.id < 0; });
   if (untracked && !detections.empty()) {
     if (!std::all_of(detections.begin(), detections.end(), [](const Detection& d) { return d.id < 0; }))

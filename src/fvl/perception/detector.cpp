@@ -13,6 +13,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/paths.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/stop.hpp"
 #include "fvl/perception/frame_source.hpp"
 
 namespace fvl::perception {
@@ -241,6 +242,7 @@ std::filesystem::path resolve_detector_model(const std::filesystem::path& model,
 std::vector<Detection> detect_frames(Detector& detector, FrameSource& frames, ProgressBar* progress) {
   std::vector<Detection> out;
   for (int i = 0; i < frames.size(); ++i) {
+    throw_if_stop_requested("");
     const auto d = detector.detect(frames.read(i), frames.numbers()[std::size_t(i)]);
     out.insert(out.end(), d.begin(), d.end());
     if (progress) progress->advance(1, std::to_string(d.size()) + " vehicles");

@@ -13,7 +13,10 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+#include "fvl/core/lock.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/stop.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/perception/frame_source.hpp"
 #include "fvl/perception/roi_pool.hpp"
@@ -218,6 +221,8 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
   }
   if (progress) progress->advance(1);
   for (int i = 1; i < n; ++i) {
+    throw_if_stop_requested("");
+    kill_point("extract frame");
     t_read = Clock::now();
     cv::Mat next = frames.read(i, /*gray=*/true);  // InputError naming the frame if of another size
     out.seconds.read += since(t_read);
@@ -296,8 +301,11 @@ std::vector<VideoInput> discover_videos(const fs::path& dir) {
 std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, const ExtractOptions& options,
                                          const fs::path& store_dir, int jobs, bool replace,
                                          const std::string& store_part) {
+  const OutputLock lock(store_dir, store_part);
+  remove_stale_temp_files(store_dir);
   TrackStoreWriter writer(store_dir, store_part);
   std::vector<VideoOutcome> outcomes(videos.size());
+  std::atomic<int> stopped_by{0};  // the signal of a stop request (core/stop.hpp)
   std::mutex store_mutex;
   std::atomic<std::size_t> next{0};
   jobs = std::max(1, std::min<int>(jobs, static_cast<int>(videos.size())));
@@ -306,7 +314,7 @@ std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, 
   if (jobs > 1) cv::setNumThreads(1);
 
   auto worker = [&] {
-    for (std::size_t i = next++; i < videos.size(); i = next++) {
+    for (std::size_t i = next++; i < videos.size() && !stop_requested(); i = next++) {
       const VideoInput& v = videos[i];
       VideoOutcome& o = outcomes[i];
       o.name = v.name;
@@ -342,6 +350,10 @@ std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, 
           o.message += fmt::format(", {} detections ({:.1f} ms a frame)", r.detections,
                                    1000 * r.seconds.detect / std::max(1, o.frames));
         o.stages = r.seconds;
+      } catch (const Stopped& e) {
+        o.status = VideoOutcome::Failed;
+        o.message = "stopped";
+        stopped_by = e.signal();
       } catch (const std::exception& e) {
         o.status = VideoOutcome::Failed;
         o.message = e.what();
@@ -354,6 +366,14 @@ std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, 
   worker();
   for (auto& t : pool) t.join();
   cv::setNumThreads(cv_threads);
+  if (stop_requested()) {
+    const auto done = std::count_if(outcomes.begin(), outcomes.end(), [](const VideoOutcome& o) {
+      return !o.name.empty() && o.status != VideoOutcome::Failed;  // (an outcome never reached has no name)
+    });
+    throw Stopped(stopped_by ? stopped_by.load() : stop_signal(),
+                  fmt::format("{} of {} videos are in the store {}; run the same command again to extract the rest",
+                              done, videos.size(), store_dir.string()));
+  }
   return outcomes;
 }
 

@@ -137,6 +137,8 @@ std::string stage_speed_summary(const StageSeconds& s, int frames);
 /// adding each to the store as soon as it is done (so an interrupted run keeps what it finished).
 /// A video that fails is reported in its outcome and the others go on. `store_part` names this
 /// process's metadata file when several write the store at once (TrackStoreWriter; a shard's tag).
+/// Holds the store's lock (core/lock.hpp) and removes the temporaries killed runs left in it; a
+/// stop request (core/stop.hpp) abandons the videos in progress and throws Stopped.
 std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, const ExtractOptions& options,
                                          const std::filesystem::path& store_dir, int jobs, bool replace = false,
                                          const std::string& store_part = "");

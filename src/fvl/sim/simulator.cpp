@@ -4,7 +4,9 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -19,7 +21,9 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/core/lock.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/stop.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/eval/dataset_stats.hpp"
 #include "fvl/sim/motion_field.hpp"
@@ -118,7 +122,8 @@ void SimSettings::validate(const std::string& where) const {
   if (!(scenario.traffic_density >= 0 && scenario.traffic_density <= 5)) fail("traffic_density", "must be in [0, 5]");
   if (!(scenario.parked_fraction >= 0 && scenario.parked_fraction <= 1)) fail("parked_fraction", "must be in [0, 1]");
   const CameraRigSpec& c = scenario.camera;
-  if (c.width < 16 || c.height < 16 || c.width > 8192 || c.height > 8192) fail("width", "image size must be 16..8192");
+  if (c.width < 16 || c.width > 8192) fail("width", fmt::format("must be 16..8192 pixels, got {}", c.width));
+  if (c.height < 16 || c.height > 8192) fail("height", fmt::format("must be 16..8192 pixels, got {}", c.height));
   if (!(c.fps > 0 && c.fps <= 100)) fail("fps", "must be in (0, 100]");
   if (!(c.horizontal_fov_deg > 10 && c.horizontal_fov_deg < 150)) fail("horizontal_fov_deg", "must be in (10, 150)");
   if (c.fx != 0 || c.fy != 0 || c.cx != 0 || c.cy != 0) {
@@ -194,10 +199,13 @@ std::vector<Track> process(const SimulatedVideo& video, const SimSettings& setti
   return out;
 }
 
+// Inside a video's staging folder, so not atomic and not flushed one by one (the folder is
+// renamed into place whole).
 void write_text_file(const fs::path& path, const std::string& text) {
   std::ofstream f(path, std::ios::binary | std::ios::trunc);
   f << text;
-  if (!f) throw InputError(path.string(), "cannot write (disk full?)");
+  f.flush();
+  if (!f) throw InputError(path.string(), std::string("cannot write: ") + std::strerror(errno));
 }
 
 }  // namespace
@@ -235,6 +243,8 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
     hook = [&](int k, const Scene& scene, const std::vector<Observation>& obs, const Scene* previous,
                const std::map<int, VehicleKind>& kinds) {
       const int frame = k + 1;
+      throw_if_stop_requested("");
+      kill_point("simulate frame");
       const auto t0 = std::chrono::steady_clock::now();
       render(video.world, scene, image);
       std::vector<unsigned char> png;
@@ -340,7 +350,7 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
 SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, const Shard& shard) {
   settings.validate("settings");
   const auto start = std::chrono::steady_clock::now();
-  fs::create_directories(out);
+  const OutputLock lock(out, shard.sharded() ? shard.tag() : "");
   // Splits first (they depend on the video list only), so each video knows its side.
   TrackSet set;
   for (int i = 0; i < settings.videos; ++i) {
@@ -354,38 +364,53 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
   }
   split_by_video(set, settings.train_fraction, static_cast<unsigned>(settings.seed));
 
-  // The videos this process simulates. A shard writes its videos into the store one at a time
-  // (its own metadata file, data/store.hpp), so a re-run skips those it finished.
-  std::vector<int> todo;
-  std::optional<TrackStoreWriter> writer;
-  json carried = json::array();  // summaries of videos an earlier run of this shard did
+  // Every run, sharded or not, adds each video to OUT/store as it finishes (a shard through its
+  // own metadata file, data/store.hpp) and writes its metadata file with the settings before the
+  // first video, so a killed run's re-run checks the settings and skips the videos it finished.
+  remove_stale_temp_files(out);
   const fs::path meta_path = out / (shard.sharded() ? "simulation." + shard.tag() + ".json" : "simulation.json");
-  if (shard.sharded()) {
-    writer.emplace(out / "store", shard.tag());
-    std::map<std::string, json> previous;
-    if (fs::exists(meta_path)) {
-      json j;
-      try {
-        j = json::parse(read_file(meta_path));
-      } catch (const json::parse_error& e) {
-        throw InputError(meta_path.string(), std::string("not valid JSON: ") + e.what());
-      }
-      if (j.value("settings", json()) != settings.to_json() || j.value("seed", json()) != json(settings.seed))
-        throw InputError(meta_path.string(), "was written with other settings: simulate into another --out");
+  std::map<std::string, json> previous;
+  if (fs::exists(meta_path)) {
+    json j;
+    try {
+      j = json::parse(read_file(meta_path));
+    } catch (const json::parse_error& e) {
+      throw InputError(meta_path.string(), std::string("not valid JSON: ") + e.what());
+    }
+    const bool same = j.value("settings", json()) == settings.to_json() && j.value("seed", json()) == json(settings.seed);
+    if (!same && shard.sharded())
+      throw InputError(meta_path.string(), "was written with other settings: simulate into another --out");
+    if (same)
       for (const json& v : j.value("videos", json::array())) previous[v.value("name", "")] = v;
+    else {
+      // One process owns the whole folder: other settings start it over, as they always did.
+      std::printf("%s was written with other settings: simulating anew\n", meta_path.c_str());
+      fs::remove_all(out / "store");
     }
-    for (int i = 0; i < settings.videos; ++i) {
-      if (!shard.takes(static_cast<std::size_t>(i))) continue;
-      if (!writer->has_video(video_name(i))) {
-        todo.push_back(i);
-        continue;
-      }
-      const auto it = previous.find(video_name(i));
-      carried.push_back(it != previous.end() ? it->second : json{{"name", video_name(i)}, {"skipped", "already in the store"}});
-    }
-  } else {
-    for (int i = 0; i < settings.videos; ++i) todo.push_back(i);
+  } else if (!shard.sharded() && fs::exists(out / "store" / "store.json")) {
+    throw InputError((out / "store").string(), "holds a track store but " + meta_path.filename().string() +
+                                                   " is missing, so its settings are unknown: simulate into another --out");
   }
+  TrackStoreWriter writer(out / "store", shard.sharded() ? shard.tag() : "");
+  std::vector<int> todo;
+  json carried = json::array();  // summaries of videos an earlier run did
+  for (int i = 0; i < settings.videos; ++i) {
+    if (!shard.takes(static_cast<std::size_t>(i))) continue;
+    const auto it = previous.find(video_name(i));
+    if (!writer.has_video(video_name(i)) || it == previous.end()) {
+      todo.push_back(i);
+      continue;
+    }
+    carried.push_back(it->second);
+  }
+  const auto metadata = [&](const json& videos) {
+    json meta{{"format", "fvl-simulation"}, {"version", kSimulatorVersion}, {"seed", settings.seed},
+              {"settings", settings.to_json()}, {"videos", videos}};
+    if (shard.sharded()) meta["shard"] = {{"index", shard.index}, {"count", shard.count}};
+    return meta;
+  };
+  json written = carried;  // what the metadata file lists, updated as videos finish
+  write_file_atomic(meta_path, metadata(written).dump(2) + "\n");
   const int count = static_cast<int>(todo.size());
 
   std::int64_t total_frames = 0;
@@ -406,14 +431,19 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
       if (k >= count || stop) return;
       const int i = todo[static_cast<std::size_t>(k)];
       try {
+        throw_if_stop_requested("");
         const bool files = settings.render && (settings.render_videos < 0 || i < settings.render_videos);
         VideoResult r = produce_video(settings, i, files ? out / "videos" / video_name(i) : fs::path());
-        std::lock_guard lock(mutex);
-        if (writer) writer->add_video(set.videos[static_cast<std::size_t>(i)], r.tracks);
+        r.summary["split"] = to_string(set.videos[static_cast<std::size_t>(i)].split);
+        std::lock_guard guard(mutex);
+        // In the store but not in the metadata: killed between the two writes; it was redone.
+        writer.add_video(set.videos[static_cast<std::size_t>(i)], r.tracks, writer.has_video(video_name(i)));
+        written.push_back(r.summary);
+        write_file_atomic(meta_path, metadata(written).dump(2) + "\n");
         results[static_cast<std::size_t>(k)] = std::move(r);
         ++finished;
       } catch (...) {
-        std::lock_guard lock(mutex);
+        std::lock_guard guard(mutex);
         if (!error) error = std::current_exception();
         stop = true;
         ++finished;
@@ -425,11 +455,11 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
   std::vector<std::thread> threads;
   for (int j = 0; j < jobs && count > 0; ++j) threads.emplace_back(worker);
   {
-    std::unique_lock lock(mutex);
+    std::unique_lock guard(mutex);
     int reported = 0;
     std::int64_t frames_done = 0;
     while (reported < count && !error) {
-      cv.wait(lock, [&] { return finished > reported || error; });
+      cv.wait(guard, [&] { return finished > reported || error; });
       for (; reported < finished; ++reported) {}
       std::int64_t now = 0;
       int videos_done = 0;
@@ -440,32 +470,37 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
     }
   }
   for (std::thread& t : threads) t.join();
-  if (error) std::rethrow_exception(error);
+  if (error) {
+    try {
+      std::rethrow_exception(error);
+    } catch (const Stopped& e) {
+      const std::size_t done = carried.size() + static_cast<std::size_t>(std::count_if(
+                                                    results.begin(), results.end(), [](const auto& r) { return r.has_value(); }));
+      throw Stopped(e.signal(), fmt::format("{} of {} videos are in {}; run the same command again to simulate the rest",
+                                            done, carried.size() + todo.size(), (out / "store").string()));
+    }
+  }
   bar.finish();
 
   SimulationReport report;
   report.videos = count;
+  report.reused = static_cast<std::int64_t>(carried.size());
   json videos = carried;
   for (std::size_t k = 0; k < results.size(); ++k) {
     VideoResult& r = *results[k];
-    r.summary["split"] = to_string(set.videos[static_cast<std::size_t>(todo[k])].split);
     videos.push_back(r.summary);
     report.frames += r.frames;
     report.render_seconds += r.render_seconds;
     if (r.rendered) report.rendered_frames += r.frames;
-    for (Track& t : r.tracks) {
+    for (const Track& t : r.tracks) {
       report.boxes += static_cast<std::int64_t>(t.size());
       ++report.tracks;
-      if (!writer) set.tracks.push_back(std::move(t));
     }
   }
-  if (!writer) {
-    write_track_store(out / "store", set);
-    if (settings.stats) {
-      const DatasetStats stats = compute_dataset_stats(set);
-      stats.save(out / "stats");
-      std::fputs(stats.format_text().c_str(), stdout);
-    }
+  if (!shard.sharded() && settings.stats) {
+    const DatasetStats stats = compute_dataset_stats(read_track_store(out / "store"));
+    stats.save(out / "stats");
+    std::fputs(stats.format_text().c_str(), stdout);
   } else if (settings.stats) {
     std::printf("%s: no dataset statistics for one shard (fvl stats --data %s --out %s, once all are done)\n",
                 shard.tag().c_str(), (out / "store").c_str(), (out / "stats").c_str());
@@ -473,19 +508,15 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
   std::sort(videos.begin(), videos.end(),
             [](const json& a, const json& b) { return a.value("name", "") < b.value("name", ""); });
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  json meta{{"format", "fvl-simulation"},
-            {"version", kSimulatorVersion},
-            {"seed", settings.seed},
-            {"settings", settings.to_json()},
-            {"totals",
-             {{"videos", writer ? static_cast<int>(videos.size()) : settings.videos},
-              {"frames", report.frames},
-              {"tracks", report.tracks},
-              {"boxes", report.boxes}}},
-            {"timing", {{"seconds", report.seconds}, {"render_seconds", report.render_seconds},
-                        {"rendered_frames", report.rendered_frames}, {"jobs", jobs}}},
-            {"videos", videos}};
-  if (writer) meta["shard"] = {{"index", shard.index}, {"count", shard.count}, {"simulated_now", count}};
+  json meta = metadata(videos);
+  meta["complete"] = true;
+  meta["totals"] = {{"videos", static_cast<int>(videos.size())},
+                    {"frames", report.frames},
+                    {"tracks", report.tracks},
+                    {"boxes", report.boxes}};
+  meta["timing"] = {{"seconds", report.seconds}, {"render_seconds", report.render_seconds},
+                    {"rendered_frames", report.rendered_frames}, {"jobs", jobs}};
+  if (shard.sharded()) meta["shard"]["simulated_now"] = count;
   write_file_atomic(meta_path, meta.dump(2) + "\n");
   return report;
 }

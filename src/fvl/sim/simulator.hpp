@@ -103,17 +103,22 @@ std::vector<Track> tracks_of(const SimulatedVideo& video, const SimSettings& set
                              std::vector<std::vector<Observation>>* observations = nullptr);
 
 struct SimulationReport {
-  std::int64_t videos = 0;  ///< simulated by this call (a shard's re-run skips those done)
+  std::int64_t videos = 0;  ///< simulated by this call (a re-run skips those done)
+  std::int64_t reused = 0;  ///< videos an earlier run of the same settings had finished
   std::int64_t frames = 0, tracks = 0, boxes = 0;
   std::int64_t rendered_frames = 0;  ///< frames of the videos that were rendered
   double seconds = 0, render_seconds = 0;
 };
 
-/// Writes the whole output contract of the header comment under `out`. A shard (core/shard.hpp)
-/// simulates its videos only, adds each to OUT/store as it finishes, through its own metadata
-/// file (store.shard-I-of-N.json, data/store.hpp), skips videos already in the store (a re-run),
-/// writes OUT/simulation.shard-I-of-N.json for its videos, and no stats. Every video is the same
-/// as in an unsharded run: a video depends on the seed and its number only.
+/// Writes the whole output contract of the header comment under `out`, holding OUT's lock
+/// (core/lock.hpp). Each video is added to OUT/store as it finishes, and OUT/simulation.json
+/// (with the settings) is written before the first, so a re-run of a killed or stopped run
+/// skips the videos it finished; other settings start an unsharded folder over. A shard
+/// (core/shard.hpp) simulates its videos only, through its own metadata file
+/// (store.shard-I-of-N.json, data/store.hpp), writes OUT/simulation.shard-I-of-N.json, refuses
+/// other settings, and writes no stats. Every video is the same as in an unsharded run: a video
+/// depends on the seed and its number only. A stop request (core/stop.hpp) throws Stopped once
+/// the videos being written are abandoned; the finished ones stay.
 SimulationReport simulate_set(const SimSettings& settings, const std::filesystem::path& out,
                               const Shard& shard = {});
 

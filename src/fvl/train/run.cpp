@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <optional>
 #include <random>
 #include <set>
 
@@ -11,6 +12,8 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/core/lock.hpp"
+#include "fvl/core/stop.hpp"
 #include "fvl/train/checkpoint.hpp"
 #include "fvl/train/checkpoint_file.hpp"
 
@@ -299,7 +302,11 @@ RunResult train_run(const fs::path& dir, const RunConfig& config, const Training
   const bool writer = !control.collective || control.collective->rank() == 0;
   // (A resumed run checks its model against the checkpoint first: that error says more.)
   if (!control.resume) check_model_inputs(config.model, data.train, config.data);
-  if (writer) fs::create_directories(dir);
+  std::optional<OutputLock> lock;
+  if (writer) {
+    lock.emplace(dir);
+    remove_stale_temp_files(dir);
+  }
   if (!control.resume && writer) {
     if (fs::exists(last) || fs::exists(best)) {
       if (!control.overwrite) {
@@ -343,7 +350,16 @@ RunResult train_run(const fs::path& dir, const RunConfig& config, const Training
 
   int session_epochs = 0;
   while (!trainer.finished() && (control.stop_after == 0 || session_epochs < control.stop_after)) {
-    trainer.run_epoch();
+    try {
+      trainer.run_epoch();
+    } catch (const Stopped& e) {
+      // The files of the last finished epoch are whole (each written atomically after it).
+      if (!writer || !fs::exists(last))
+        throw Stopped(e.signal(), fmt::format("{}; no epoch had finished: run the same command again", e.what()));
+      throw Stopped(e.signal(), fmt::format("{}; {} holds epoch {} of {}: continue with fvl train --resume --out {}",
+                                            e.what(), last.string(), trainer.epoch(), config.train.epochs,
+                                            dir.string()));
+    }
     ++session_epochs;
     if (!writer) continue;
     if (trainer.improved()) trainer.save_model(best, record);

@@ -10,6 +10,7 @@
 #include "fvl/core/io.hpp"
 #include "fvl/core/plot.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/stop.hpp"
 #include "fvl/eval/metrics.hpp"
 #include "fvl/train/checkpoint_file.hpp"
 
@@ -266,6 +267,8 @@ EpochStats Trainer::run_epoch() {
   // A step takes batch windows per rank (header comment).
   const std::int64_t step = static_cast<std::int64_t>(options_.batch) * (comm_ ? comm_->world_size() : 1);
   for (std::int64_t begin = 0; begin < n; begin += step) {
+    throw_if_stop_requested(fmt::format("epoch {} was at window {} of {}", stats.epoch, begin, n));
+    kill_point("train step");
     const std::int64_t end = std::min(n, begin + step);
     if (comm_) {
       const auto [l, m] = distributed_step(perm, begin, end);
