@@ -436,10 +436,11 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
         VideoResult r = produce_video(settings, i, files ? out / "videos" / video_name(i) : fs::path());
         r.summary["split"] = to_string(set.videos[static_cast<std::size_t>(i)].split);
         std::lock_guard guard(mutex);
-        // In the store but not in the metadata: killed between the two writes; it was redone.
-        writer.add_video(set.videos[static_cast<std::size_t>(i)], r.tracks, writer.has_video(video_name(i)));
+        // The summary first: a video the store lists always has one, so a re-run never redoes
+        // it (a summary without tracks, from a kill between the two writes, is simply redone).
         written.push_back(r.summary);
         write_file_atomic(meta_path, metadata(written).dump(2) + "\n");
+        writer.add_video(set.videos[static_cast<std::size_t>(i)], r.tracks, writer.has_video(video_name(i)));
         results[static_cast<std::size_t>(k)] = std::move(r);
         ++finished;
       } catch (...) {
