@@ -11,11 +11,18 @@ endif()
 option(FVL_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(FVL_BUILD_TESTS "Build the unit tests" ON)
 option(FVL_BUILD_BENCH "Build the benchmarks" ON)
+option(FVL_FUZZ "Build only the libFuzzer targets of fuzz/ (clang; make fuzz)" OFF)
 
 add_compile_options(-Wall -Wextra)
 if(FVL_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+endif()
+
+# The fuzz build (make fuzz) is a build of its own: fuzz/ compiles the sources it needs.
+if(FVL_FUZZ)
+  add_subdirectory(fuzz)
+  return()
 endif()
 
 find_package(Torch REQUIRED)

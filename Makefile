@@ -3,7 +3,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
 
-.PHONY: demo test build deps bench asan clean
+.PHONY: demo test build deps bench asan fuzz clean
 
 # The whole paper on the built-in world (fvl demo --help); stages already done are skipped.
 demo: build
@@ -29,5 +29,14 @@ bench: build
 asan:
 	$(MAKE) test BUILD=build-asan CMAKE_FLAGS="-DFVL_SANITIZE=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo"
 
+# libFuzzer targets, one per parser, under ASan and UBSan (fuzz/README.md): builds build-fuzz with
+# clang, then runs each target FUZZ_SECONDS seconds and prints executions, exec/s and findings.
+FUZZ_SECONDS ?= 60
+fuzz:
+	@bash scripts/install-deps.sh clang libclang-rt-14-dev
+	cmake -S . -B build-fuzz -G Ninja -DFVL_FUZZ=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ >/dev/null
+	cmake --build build-fuzz -j$(JOBS)
+	bash fuzz/run.sh build-fuzz $(FUZZ_SECONDS)
+
 clean:
-	rm -rf $(BUILD) build-asan
+	rm -rf $(BUILD) build-asan build-fuzz

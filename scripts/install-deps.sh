@@ -13,6 +13,8 @@ packages=(
   python3-torch
   fonts-dejavu-core
 )
+# More for one target (make fuzz: clang and libFuzzer), as arguments.
+packages+=("$@")
 
 missing=()
 for p in "${packages[@]}"; do
