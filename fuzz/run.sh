@@ -6,7 +6,7 @@
 # exits 1 when a target found something.
 # Usage: fuzz/run.sh <build-fuzz> <seconds> [target...]
 set -uo pipefail
-build=${1:?usage: fuzz/run.sh <build-fuzz> <seconds> [target...]}
+build=$(cd "${1:?usage: fuzz/run.sh <build-fuzz> <seconds> [target...]}" && pwd) || exit 1
 seconds=${2:-60}
 shift 2 || shift $#
 here=$(cd "$(dirname "$0")" && pwd)
@@ -40,8 +40,8 @@ for t in "${targets[@]}"; do
   if [[ $rc -ne 0 ]]; then
     status=1
     what=$(grep -m1 -oE 'SUMMARY: [A-Za-z]+Sanitizer: [^ ]+( [^ ]+)?|ERROR: libFuzzer: [a-z-]+|runtime error: .{0,80}|terminate called after throwing an instance of .*' "$log" | head -1)
-    input=$(grep -oE "findings/$t-[a-z]+-[0-9a-f]+" "$log" | tail -1)
-    found="${what:-exit status $rc} -> $build/$input (log $log)"
+    input=$(grep -oE "findings/$t-[a-z-]+-[0-9a-f]+" "$log" | tail -1)
+    found="${what:-exit status $rc} -> ${input:-no input saved} (log $log)"
   fi
   printf '%-16s %12s %9s %8s  %s\n' "$t" "${runs:-?}" "${speed:-?}" "${took:-?}" "$found"
 done

@@ -26,7 +26,7 @@ void run(const Options& o, const CLI::App& app) {
     nlohmann::json j;
     try {
       j = nlohmann::json::parse(fvl::read_file(o.config));
-    } catch (const nlohmann::json::parse_error& e) {
+    } catch (const nlohmann::json::exception& e) {  // parse_error, and out_of_range for 1e400
       throw fvl::InputError(o.config, std::string("not valid JSON: ") + e.what());
     }
     // simulation.json's "settings" block works as a config too.

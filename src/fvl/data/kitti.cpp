@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <sstream>
@@ -40,6 +41,9 @@ double parse_number(const std::string& tok, const std::string& where, const char
 int parse_int(const std::string& tok, const std::string& where, const char* field) {
   const double v = parse_number(tok, where, field);
   if (v != std::floor(v)) throw InputError(where, fmt::format("field '{}' must be an integer: '{}'", field, tok));
+  // The cast of a double beyond int's range is undefined.
+  if (std::abs(v) > std::numeric_limits<int>::max())
+    throw InputError(where, fmt::format("field '{}' is out of range: '{}'", field, tok));
   return static_cast<int>(v);
 }
 

@@ -3,6 +3,7 @@
 #include <zip.h>
 
 #include <cstring>
+#include <limits>
 #include <memory>
 #include <regex>
 
@@ -16,7 +17,10 @@ static_assert(std::endian::native == std::endian::little, "fvl's .npy I/O assume
 
 std::int64_t NpyArray::numel() const {
   std::int64_t n = 1;
-  for (auto d : shape) n *= d;
+  // Saturates instead of overflowing: a shape read from a file may claim any size; decode_npy
+  // refuses one whose elements are not all in the file, and a saturated count never is.
+  for (auto d : shape)
+    if (d < 0 || __builtin_mul_overflow(n, d, &n)) return std::numeric_limits<std::int64_t>::max();
   return n;
 }
 
@@ -29,6 +33,9 @@ std::size_t NpyArray::item_size() const {
 
 std::vector<double> NpyArray::to_doubles(const std::string& where) const {
   const auto n = static_cast<std::size_t>(numel());
+  if (item_size() == 0) throw InputError(where, "unsupported dtype '" + dtype + "'");
+  if (n > bytes.size() / item_size())
+    throw InputError(where, "array of " + std::to_string(n) + " elements holds only " + std::to_string(bytes.size()) + " bytes");
   std::vector<double> out(n);
   auto convert = [&](auto tag) {
     using T = decltype(tag);
@@ -114,13 +121,22 @@ NpyArray decode_npy(const std::string& b, const std::string& where) {
   if (!std::regex_search(header, m, shape_re)) throw InputError(where, "npy header has no 'shape'");
   const std::string dims = m[1];
   static const std::regex num_re(R"(\d+)");
-  for (auto it = std::sregex_iterator(dims.begin(), dims.end(), num_re); it != std::sregex_iterator(); ++it)
+  for (auto it = std::sregex_iterator(dims.begin(), dims.end(), num_re); it != std::sregex_iterator(); ++it) {
+    // A dimension beyond int64 (stoll's out_of_range) cannot be in a file either.
+    if (it->length() > 18) throw InputError(where, "npy shape (" + dims.substr(0, 80) + ") is too large");
     a.shape.push_back(std::stoll(it->str()));
+  }
   if (a.item_size() == 0) throw InputError(where, "unsupported dtype '" + a.dtype + "' (use float32, float64, int32, int64)");
-  const std::size_t need = static_cast<std::size_t>(a.numel()) * a.item_size();
+  // The header's shape is only a claim: the bytes it needs must all be there before any is
+  // allocated (a header of 10^12 rows in a small file is an error, not a 10^12-row allocation).
   const std::size_t data_at = offset + header_len;
-  if (b.size() - data_at < need)
-    throw InputError(where, "truncated array data: " + std::to_string(b.size() - data_at) + " of " + std::to_string(need) + " bytes");
+  const std::size_t have = b.size() - data_at;
+  const std::int64_t n = a.numel();
+  if (static_cast<std::uint64_t>(n) > have / a.item_size())
+    throw InputError(where, "truncated array data: shape (" + dims.substr(0, 80) + ") needs " + std::to_string(n) +
+                                " elements of " + std::to_string(a.item_size()) + " bytes, the array has " +
+                                std::to_string(have) + " bytes");
+  const std::size_t need = static_cast<std::size_t>(n) * a.item_size();
   a.bytes.assign(b.begin() + static_cast<std::ptrdiff_t>(data_at), b.begin() + static_cast<std::ptrdiff_t>(data_at + need));
   return a;
 }
@@ -179,13 +195,21 @@ NpzArchive read_npz(const fs::path& path) {
   zip_t* z = zip_open(path.c_str(), ZIP_RDONLY | ZIP_CHECKCONS, &err);
   if (!z) throw InputError(path.string(), "not a readable .npz archive (truncated or corrupt?): " + zip_error_text(err));
   std::unique_ptr<zip_t, decltype(&zip_discard)> guard(z, &zip_discard);
+  const std::uint64_t file_size = fs::file_size(path);
   NpzArchive out;
   const zip_int64_t n = zip_get_num_entries(z, 0);
   for (zip_int64_t i = 0; i < n; ++i) {
     zip_stat_t st;
     if (zip_stat_index(z, static_cast<zip_uint64_t>(i), 0, &st) != 0) throw InputError(path.string(), "corrupt archive entry");
+    if (!(st.valid & ZIP_STAT_NAME) || !st.name) throw InputError(path.string(), "corrupt archive entry without a name");
     std::string name = st.name;
     const std::string where = path.string() + ":" + name;
+    // The sizes are the archive's claim: an entry cannot hold more than its compressed bytes
+    // (all inside the file) expand to, at most 1032:1 for deflate, equal for stored entries.
+    if (!(st.valid & ZIP_STAT_SIZE) || !(st.valid & ZIP_STAT_COMP_SIZE) || st.comp_size > file_size ||
+        st.size > (st.comp_method == ZIP_CM_STORE ? st.comp_size : st.comp_size * 1032 + 1024))
+      throw InputError(where, "corrupt archive entry: it claims " + std::to_string(st.size) + " bytes from " +
+                                  std::to_string(st.comp_size) + " stored in a file of " + std::to_string(file_size));
     zip_file_t* f = zip_fopen_index(z, static_cast<zip_uint64_t>(i), 0);
     if (!f) throw InputError(where, std::string("cannot open entry: ") + zip_strerror(z));
     std::string bytes(st.size, '\0');

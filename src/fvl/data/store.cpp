@@ -4,7 +4,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
+#include <type_traits>
 #include <set>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -62,44 +64,71 @@ json store_json(const TrackSet& set) {
 
 template <typename T>
 T get(const json& j, const char* key, const std::string& where) {
+  if (!j.is_object()) throw InputError(where, std::string("expected an object with key '") + key + "'");
   if (!j.contains(key)) throw InputError(where, std::string("missing key '") + key + "'");
+  const json& v = j.at(key);
+  if constexpr (std::is_integral_v<T>) {
+    // nlohmann converts any number with a cast, which is undefined out of T's range (1e300 as an
+    // int): only integers that fit are taken.
+    const bool fits = v.is_number_unsigned()  ? v.get<std::uint64_t>() <= static_cast<std::uint64_t>(std::numeric_limits<T>::max())
+                      : v.is_number_integer() ? v.get<std::int64_t>() >= static_cast<std::int64_t>(std::numeric_limits<T>::min()) &&
+                                                    (v.get<std::int64_t>() < 0 || static_cast<std::uint64_t>(v.get<std::int64_t>()) <=
+                                                                                      static_cast<std::uint64_t>(std::numeric_limits<T>::max()))
+                                              : false;
+    if (!fits) throw InputError(where, std::string("key '") + key + "' must be an integer" +
+                                           (v.is_number() ? " in range, got " + v.dump() : ""));
+    return v.get<T>();
+  }
   try {
-    return j.at(key).get<T>();
+    return v.get<T>();
   } catch (const json::exception&) {
     throw InputError(where, std::string("key '") + key + "' has the wrong type");
   }
 }
 
-TrackSet parse_meta(const fs::path& meta_path, std::vector<std::string>* files) {
+/// A string member or `fallback` when absent; any other type is an InputError (json::value would
+/// throw nlohmann's type_error).
+std::string get_string_or(const json& j, const char* key, const std::string& fallback, const std::string& where) {
+  if (!j.is_object() || !j.contains(key)) return fallback;
+  if (!j.at(key).is_string()) throw InputError(where, std::string("key '") + key + "' must be a string");
+  return j.at(key).get<std::string>();
+}
+
+TrackSet parse_meta(const fs::path& meta_path, std::vector<std::string>* files, std::vector<std::size_t>* expected_frames) {
   const std::string where = meta_path.string();
   json j;
   try {
     j = json::parse(read_file(meta_path));
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for a number such as 1e400
     throw InputError(where, std::string("not valid JSON: ") + e.what());
   }
-  if (!j.is_object() || j.value("format", "") != kFormat) throw InputError(where, "not an fvl track store (format is not 'fvl-track-store')");
-  if (get<int>(j, "version", where) != kVersion)
-    throw InputError(where, "store version " + std::to_string(j["version"].get<int>()) + " is not supported (expected 1)");
+  if (!j.is_object() || get_string_or(j, "format", "", where) != kFormat)
+    throw InputError(where, "not an fvl track store (format is not 'fvl-track-store')");
+  if (const int version = get<int>(j, "version", where); version != kVersion)
+    throw InputError(where, "store version " + std::to_string(version) + " is not supported (expected 1)");
   TrackSet set;
-  for (const auto& v : get<json>(j, "videos", where)) {
+  const json videos = get<json>(j, "videos", where), tracks = get<json>(j, "tracks", where);
+  if (!videos.is_array() || !tracks.is_array()) throw InputError(where, "'videos' and 'tracks' must be arrays");
+  for (const auto& v : videos) {
     VideoInfo info;
     info.name = get<std::string>(v, "name", where + ": videos");
     const std::string vw = where + ": video '" + info.name + "'";
     info.width = get<int>(v, "width", vw);
     info.height = get<int>(v, "height", vw);
     info.fps = get<double>(v, "fps", vw);
-    info.source = v.value("source", "");
-    info.split = parse_split(v.value("split", "unassigned"), vw);
-    info.flow_convention = v.value("flow_convention", "");
+    info.source = get_string_or(v, "source", "", vw);
+    info.split = parse_split(get_string_or(v, "split", "unassigned", vw), vw);
+    info.flow_convention = get_string_or(v, "flow_convention", "", vw);
     set.videos.push_back(info);
   }
-  for (const auto& t : get<json>(j, "tracks", where)) {
+  for (const auto& t : tracks) {
     Track track;
     track.video = get<std::string>(t, "video", where + ": tracks");
     track.id = get<int>(t, "id", where + ": tracks");
-    track.label = t.value("label", "");
-    track.frames.resize(get<std::size_t>(t, "frames", where + ": tracks"));  // expected length; replaced on load
+    track.label = get_string_or(t, "label", "", where + ": tracks");
+    // The expected length, checked against the track file on load: kept as a count, not as a
+    // vector of that many frames (a listing of 10^12 frames must not allocate them).
+    expected_frames->push_back(get<std::size_t>(t, "frames", where + ": tracks"));
     files->push_back(get<std::string>(t, "file", where + ": tracks"));
     set.tracks.push_back(std::move(track));
   }
@@ -161,6 +190,8 @@ Track track_from_npz(const NpzArchive& a, const std::string& where) {
   if (n == 0) throw InputError(where, "empty track: 'frame_id' has no frames");
   for (double f : fit->second.to_doubles(where + ":frame_id")) {
     if (f != std::floor(f)) throw InputError(where + ":frame_id", "frame ids must be integers");
+    if (f < 0 || f > std::numeric_limits<int>::max())
+      throw InputError(where + ":frame_id", fmt::format("frame id {} is out of range (0 to {})", f, std::numeric_limits<int>::max()));
     t.frames.push_back(static_cast<int>(f));
   }
   const auto bbox = column(a, "bbox", n, 4, where);
@@ -221,11 +252,13 @@ namespace {
 TrackSet read_metadata(const fs::path& dir, const std::vector<fs::path>& metas) {
   TrackSet set;
   std::vector<std::string> files;
+  std::vector<std::size_t> frames;     // per track: the frame count its metadata file lists
   std::vector<std::size_t> listed_by;  // per track: index into metas
   std::map<std::string, std::size_t> video_file;
   for (std::size_t m = 0; m < metas.size(); ++m) {
     std::vector<std::string> part_files;
-    TrackSet part = parse_meta(metas[m], &part_files);
+    std::vector<std::size_t> part_frames;
+    TrackSet part = parse_meta(metas[m], &part_files, &part_frames);
     for (const VideoInfo& v : part.videos) {
       const auto [it, fresh] = video_file.emplace(v.name, m);
       if (!fresh)
@@ -237,6 +270,7 @@ TrackSet read_metadata(const fs::path& dir, const std::vector<fs::path>& metas) 
     for (std::size_t i = 0; i < part.tracks.size(); ++i) {
       set.tracks.push_back(std::move(part.tracks[i]));
       files.push_back(part_files[i]);
+      frames.push_back(part_frames[i]);
       listed_by.push_back(m);
     }
   }
@@ -250,14 +284,16 @@ TrackSet read_metadata(const fs::path& dir, const std::vector<fs::path>& metas) 
                      [&](std::size_t a, std::size_t b) { return rank[set.tracks[a].video] < rank[set.tracks[b].video]; });
     std::vector<Track> tracks;
     std::vector<std::string> sorted_files;
-    std::vector<std::size_t> sorted_listed;
+    std::vector<std::size_t> sorted_frames, sorted_listed;
     for (std::size_t i : order) {
       tracks.push_back(std::move(set.tracks[i]));
       sorted_files.push_back(files[i]);
+      sorted_frames.push_back(frames[i]);
       sorted_listed.push_back(listed_by[i]);
     }
     set.tracks = std::move(tracks);
     files = std::move(sorted_files);
+    frames = std::move(sorted_frames);
     listed_by = std::move(sorted_listed);
   }
   for (std::size_t i = 0; i < set.tracks.size(); ++i) {
@@ -266,9 +302,8 @@ TrackSet read_metadata(const fs::path& dir, const std::vector<fs::path>& metas) 
     const fs::path file = dir / files[i];
     const std::string where = file.string();
     Track t = track_from_npz(read_npz(file), where);
-    if (t.size() != entry.frames.size())
-      throw InputError(where, fmt::format("has {} frames but {} lists {}", t.size(), meta.filename().string(),
-                                          entry.frames.size()));
+    if (t.size() != frames[i])
+      throw InputError(where, fmt::format("has {} frames but {} lists {}", t.size(), meta.filename().string(), frames[i]));
     t.video = entry.video;
     t.id = entry.id;
     t.label = entry.label;
@@ -341,7 +376,8 @@ TrackStoreWriter::TrackStoreWriter(fs::path dir, std::string part) : dir_(std::m
     for (const fs::path& m : metadata_files(dir_)) {
       if (m == own) continue;
       std::vector<std::string> files;
-      for (const VideoInfo& v : parse_meta(m, &files).videos) others_[v.name] = m.filename().string();
+      std::vector<std::size_t> frames;
+      for (const VideoInfo& v : parse_meta(m, &files, &frames).videos) others_[v.name] = m.filename().string();
     }
     if (fs::exists(own)) set_ = read_metadata(dir_, {own});
   } else if (fs::exists(dir_) && !fs::is_empty(dir_)) {

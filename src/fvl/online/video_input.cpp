@@ -5,6 +5,7 @@
 #include <charconv>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <set>
 #include <sstream>
 
@@ -128,6 +129,8 @@ std::map<int, Pose2> read_ego_poses(const fs::path& file) {
     if (f.size() != 4) throw InputError(where, fmt::format("expected 'frame yaw x z', got {} fields", f.size()));
     const double frame = number(f[0], where, "frame");
     if (frame != std::floor(frame)) throw InputError(where, "the frame number is not an integer");
+    // Beyond int's range the cast below is undefined.
+    if (std::abs(frame) > std::numeric_limits<int>::max()) throw InputError(where, "the frame number is out of range");
     const Pose2 p{number(f[1], where, "yaw"), number(f[2], where, "x"), number(f[3], where, "z")};
     if (!out.emplace(static_cast<int>(frame), p).second)
       throw InputError(where, fmt::format("frame {} appears twice", static_cast<int>(frame)));

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <fstream>
 #include <iomanip>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <sstream>
@@ -143,6 +144,8 @@ std::vector<Pose2> read_ground_pose_file(const std::filesystem::path& path) {
     if (f.size() != 4) throw InputError(where, "expected 4 numbers (frame yaw x z), got " + std::to_string(f.size()));
     const double frame = parse_number(f[0], where);
     if (frame != std::floor(frame)) throw InputError(where, "frame '" + f[0] + "' is not a whole number");
+    // Frame numbers are ints everywhere else; beyond that the cast below is undefined.
+    if (std::abs(frame) > std::numeric_limits<int>::max()) throw InputError(where, "frame '" + f[0] + "' is out of range");
     if (!poses.empty() && static_cast<long>(frame) != last_frame + 1)
       throw InputError(where, "frame " + f[0] + " follows frame " + std::to_string(last_frame) +
                                   ": frames must be consecutive");
@@ -311,7 +314,13 @@ CameraInfo read_camera(const std::filesystem::path& path, int width, int height)
   c.camera.cx = number("cx", std::nullopt);
   c.camera.cy = number("cy", std::nullopt);
   if (c.camera.fx <= 0 || c.camera.fy <= 0) throw InputError(where + ":fx", "focal lengths must be positive");
-  const int w = static_cast<int>(number("width", width)), h = static_cast<int>(number("height", height));
+  auto size = [&](const char* key, int fallback) {
+    const double v = number(key, fallback);
+    if (v != std::floor(v) || v < 0 || v > 1'000'000)
+      throw InputError(where + ":" + key, "must be a whole number of pixels (0 to 1000000), got " + j[key].dump());
+    return static_cast<int>(v);
+  };
+  const int w = size("width", width), h = size("height", height);
   if (width > 0 && height > 0 && (w != width || h != height))
     throw InputError(where + ":width", "camera is " + std::to_string(w) + " x " + std::to_string(h) +
                                            " but the frames are " + std::to_string(width) + " x " + std::to_string(height));

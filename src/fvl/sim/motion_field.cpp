@@ -120,7 +120,9 @@ cv::Mat read_flo(const std::filesystem::path& path) {
   std::int32_t w, h;
   std::memcpy(&w, bytes.data() + 4, 4);
   std::memcpy(&h, bytes.data() + 8, 4);
-  if (w <= 0 || h <= 0 || bytes.size() != 12 + static_cast<std::size_t>(w) * h * 8)
+  // Bounded as perception::read_flo's (a larger w * h * 8 can wrap around size_t and match a
+  // short file).
+  if (w <= 0 || h <= 0 || w > 100000 || h > 100000 || bytes.size() != 12 + static_cast<std::size_t>(w) * h * 8)
     throw InputError(path.string(), "size in the header does not match the file length");
   cv::Mat flow(h, w, CV_32FC2);
   std::memcpy(flow.data, bytes.data() + 12, static_cast<std::size_t>(w) * h * 8);

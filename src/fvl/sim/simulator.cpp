@@ -367,7 +367,7 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
       json j;
       try {
         j = json::parse(read_file(meta_path));
-      } catch (const json::parse_error& e) {
+      } catch (const json::exception& e) {  // parse_error, and out_of_range for a number such as 1e400
         throw InputError(meta_path.string(), std::string("not valid JSON: ") + e.what());
       }
       if (j.value("settings", json()) != settings.to_json() || j.value("seed", json()) != json(settings.seed))

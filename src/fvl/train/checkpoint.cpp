@@ -4,10 +4,13 @@
 #include <cctype>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <set>
 #include <sstream>
 #include <stdexcept>
 #include <tuple>
+
+#include <zip.h>
 
 #include <caffe2/serialize/inline_container.h>
 #include <caffe2/serialize/istream_adapter.h>
@@ -70,9 +73,13 @@ constexpr const char* kHeaderFile = "fvl.json";
 constexpr const char* kTrainingFile = "training_state.pt";
 
 void check_version(const fs::path& file, const json& header, int version) {
-  if (!header.is_object() || header.value("format", "") != kCheckpointMagic)
+  // Types checked before reading: json::value throws nlohmann's type_error for a mistyped key.
+  if (!header.is_object() || !header.contains("format") || !header["format"].is_string() ||
+      header["format"].get<std::string>() != kCheckpointMagic)
     throw InputError(file.string(), "not an fvl checkpoint (header format is not \"fvl-checkpoint\")");
-  const int found = header.value("version", 0);
+  if (!header.contains("version") || !header["version"].is_number_integer())
+    throw InputError(file.string(), "corrupt checkpoint header: \"version\" is not an integer");
+  const std::int64_t found = header["version"].get<std::int64_t>();
   if (found != version)
     throw InputError(file.string(),
                      fmt::format("checkpoint format version {} is not supported (this fvl reads versions 1 and {})",
@@ -106,8 +113,37 @@ json parse_v1_header(const fs::path& file, std::istream& in) {
   return header;
 }
 
+// The zip's structure checked with libzip before torch's reader (miniz, not built with the
+// sanitizers) sees it: every entry's claimed size must fit in the file (PyTorch stores tensors
+// uncompressed; a deflated entry expands at most 1032:1), or torch would allocate what a corrupt
+// directory claims (10^12 bytes) before noticing.
+void check_zip_sizes(const fs::path& file, const std::string& bytes) {
+  zip_error_t error;
+  zip_error_init(&error);
+  zip_source_t* src = zip_source_buffer_create(bytes.data(), bytes.size(), 0, &error);
+  zip_t* z = src ? zip_open_from_source(src, ZIP_RDONLY | ZIP_CHECKCONS, &error) : nullptr;
+  if (!z) {
+    const std::string why = zip_error_strerror(&error);
+    if (src) zip_source_free(src);
+    zip_error_fini(&error);
+    throw InputError(file.string(), "truncated or corrupt checkpoint (not a readable zip archive): " + why);
+  }
+  zip_error_fini(&error);
+  std::unique_ptr<zip_t, decltype(&zip_discard)> guard(z, &zip_discard);
+  const zip_int64_t n = zip_get_num_entries(z, 0);
+  for (zip_int64_t i = 0; i < n; ++i) {
+    zip_stat_t st;
+    if (zip_stat_index(z, static_cast<zip_uint64_t>(i), 0, &st) != 0 || !(st.valid & ZIP_STAT_SIZE) ||
+        !(st.valid & ZIP_STAT_COMP_SIZE) || st.comp_size > bytes.size() ||
+        st.size > (st.comp_method == ZIP_CM_STORE ? st.comp_size : st.comp_size * 1032 + 1024))
+      throw InputError(file.string(), fmt::format("corrupt checkpoint: zip entry {} claims {} bytes in a file of {}", i,
+                                                  st.size, bytes.size()));
+  }
+}
+
 // Version 2's header: extra/fvl.json of the zip, read without loading a tensor.
 json read_v2_header(const fs::path& file, const std::string& bytes) {
+  check_zip_sizes(file, bytes);
   std::istringstream in(bytes);
   try {
     caffe2::serialize::PyTorchStreamReader reader(&in);
@@ -203,7 +239,27 @@ void write_checkpoint(const fs::path& file, json header, const FutureModel& mode
   write_file_atomic(file, bytes.str());
 }
 
+namespace {
+// A header key of the wrong type (a number where a name or checksum string belongs) makes
+// nlohmann's accessors throw json::type_error: it is a corrupt header, said so with the file.
+template <class F>
+auto checking_header_types(const fs::path& file, F&& read) {
+  try {
+    return read();
+  } catch (const json::exception& e) {
+    throw InputError(file.string(), std::string("corrupt checkpoint header: ") + e.what());
+  }
+}
+json read_checkpoint_header_unchecked(const fs::path& file);
+void load_model_state_unchecked(FutureModel& model, CheckpointFile& ck);
+}  // namespace
+
 json read_checkpoint_header(const fs::path& file) {
+  return checking_header_types(file, [&] { return read_checkpoint_header_unchecked(file); });
+}
+
+namespace {
+json read_checkpoint_header_unchecked(const fs::path& file) {
   if (!fs::exists(file)) throw InputError(file.string(), "no such checkpoint");
   std::ifstream in(file, std::ios::binary);
   if (!in) throw InputError(file.string(), "cannot open the checkpoint");
@@ -221,6 +277,7 @@ json read_checkpoint_header(const fs::path& file) {
   header.erase("payload_fnv1a64");
   return header;
 }
+}  // namespace
 
 namespace {
 
@@ -315,16 +372,18 @@ CheckpointFile read_checkpoint(const fs::path& file) {
   CheckpointFile ck;
   ck.path = file;
   std::string bytes = read_file(file);
-  if (is_zip(bytes))
-    read_v2(ck, bytes);
-  else
-    read_v1(ck, std::move(bytes));
+  checking_header_types(file, [&] {
+    if (is_zip(bytes))
+      read_v2(ck, bytes);
+    else
+      read_v1(ck, std::move(bytes));
+  });
   return ck;
 }
 
 ModelConfig checkpoint_model(const json& header, const fs::path& file) {
-  if (!header.contains("model")) throw InputError(file.string() + ":model", "checkpoint header has no model");
-  return ModelConfig::from_json(header.at("model"), file.string() + ":model");
+  if (!header.is_object() || !header.contains("model")) throw InputError(file.string() + ":model", "checkpoint header has no model");
+  return checking_header_types(file, [&] { return ModelConfig::from_json(header.at("model"), file.string() + ":model"); });
 }
 
 void check_model_matches(const ModelConfig& found, const ModelConfig& wanted, const fs::path& file,
@@ -374,6 +433,11 @@ void load_tensors(const std::vector<std::pair<std::string, torch::Tensor>>& into
 }  // namespace
 
 void load_model_state(FutureModel& model, CheckpointFile& ck) {
+  checking_header_types(ck.path, [&] { load_model_state_unchecked(model, ck); });
+}
+
+namespace {
+void load_model_state_unchecked(FutureModel& model, CheckpointFile& ck) {
   check_model_matches(checkpoint_model(ck.header, ck.path), model.config(), ck.path, "");
   const std::string name = model.config().display_name();
   load_tensors(items(model.named_parameters(true)), ck.header.value("parameters", json::array()), ck.parameters,
@@ -381,6 +445,7 @@ void load_model_state(FutureModel& model, CheckpointFile& ck) {
   load_tensors(items(model.named_buffers(true)), ck.header.value("buffers", json::array()), ck.buffers, ck.path,
                "buffer", name);
 }
+}  // namespace
 
 std::shared_ptr<FutureModel> load_model(const fs::path& file) {
   CheckpointFile ck = read_checkpoint(file);
