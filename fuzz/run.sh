@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Runs every fuzz target of a build-fuzz folder for FUZZ_SECONDS each (make fuzz): seeds made
+# Runs every fuzz target of a build-fuzz folder for FUZZ_SECONDS each (make fuzz), after replaying
+# its committed regression inputs (tests/data/fuzz/<target>/): seeds made
 # afresh (fuzz_make_seeds) into <build>/corpus/<target>, which keeps what
 # earlier runs found; a finding (crash, sanitizer report, timeout, out-of-memory, leak) is saved
 # under <build>/findings/. Prints per target the executions, exec/s and the finding, if any, and
@@ -26,6 +27,13 @@ for t in "${targets[@]}"; do
   mkdir -p "$corpus"
   cp -n "$seeds/$t"/* "$corpus/" 2>/dev/null
   log=$build/logs/$t.log
+  # The committed regression inputs first: each must still run clean.
+  regressions=("$here/../tests/data/fuzz/$t"/*)
+  if [[ -e ${regressions[0]} ]] && ! ( cd "$build" && "./fuzz/fuzz_$t" "${regressions[@]}" ) >"$log.regressions" 2>&1; then
+    status=1
+    printf '%-16s %12s %9s %8s  %s\n' "$t" - - - "a regression input of tests/data/fuzz/$t fails again (log $log.regressions)"
+    continue
+  fi
   dict=()
   [[ -f $here/dict/$t.dict ]] && dict=(-dict="$here/dict/$t.dict")
   # 10 s per input is a hang; 2 GB resident or a single 1 GB allocation is an unbounded allocation.
