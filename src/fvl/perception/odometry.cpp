@@ -317,7 +317,8 @@ CameraInfo read_camera(const std::filesystem::path& path, int width, int height)
   auto size = [&](const char* key, int fallback) {
     const double v = number(key, fallback);
     if (v != std::floor(v) || v < 0 || v > 1'000'000)
-      throw InputError(where + ":" + key, "must be a whole number of pixels (0 to 1000000), got " + j[key].dump());
+      throw InputError(where + ":" + key, "must be a whole number of pixels (0 to 1000000), got " +
+                                              (j.contains(key) ? j[key].dump() : std::to_string(fallback)));
     return static_cast<int>(v);
   };
   const int w = size("width", width), h = size("height", height);
