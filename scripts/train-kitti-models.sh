@@ -8,7 +8,8 @@
 # 2. RNN-ED-X, -XE, -XO, -XOE and Conv1D (hidden 128) on it, 20 epochs, two trainings at a time.
 # 3. RNN-ED-X fine-tuned on the real KITTI tracking labels of ../shared (boxes only; KITTI's
 #    tracking set has no odometry, so the E and O models stay simulator-only).
-# 4. Each best model written to OUT/models/<name>.pt (fvl checkpoint --convert: the model alone);
+# 4. The future ego-motion predictor (fvl train --model ego, hidden 64) on the same drives' poses.
+# 5. Each best model written to OUT/models/<name>.pt (fvl checkpoint --convert: the model alone);
 #    copy them to models/kitti/ to ship them.
 #
 # SEEDS="1 2 3" trains every model once per seed (OUT/runs/<model>-s<seed>; Table II over seeds);
@@ -50,7 +51,15 @@ for s in $SEEDS; do
     --seed "$s" --init "$OUT/runs/x-sim-s$s" --overwrite --out "$OUT/runs/x-kitti-s$s" > "$OUT/logs/x-kitti-s$s.log" 2>&1
 done
 
+# The future ego-motion predictor (fvl predict's E without a planner) on the same drives' poses.
+for s in $SEEDS; do
+  grep -qs "^best epoch" "$OUT/logs/ego-sim-s$s.log" ||
+    $FVL --threads 2 --quiet train --data "$OUT/sim/store" --model ego --hidden 64 --epochs 30 --stride 2 \
+      --seed "$s" --overwrite --out "$OUT/runs/ego-sim-s$s" > "$OUT/logs/ego-sim-s$s.log" 2>&1
+done
+
 s=${SEEDS%% *}
+cp "$OUT/runs/ego-sim-s$s/best.pt" "$OUT/models/ego.pt"  # already the model alone (no training state)
 for pair in "rnn-ed-x x-kitti" "rnn-ed-xe xe-sim" "rnn-ed-xo xo-sim" "rnn-ed-xoe xoe-sim" "conv1d conv1d-sim"; do
   set -- $pair
   $FVL checkpoint "$OUT/runs/$2-s$s" --convert "$OUT/models/$1.pt" > /dev/null

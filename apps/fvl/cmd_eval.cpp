@@ -11,7 +11,11 @@
 #include "command.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/data/ego_windows.hpp"
+#include "fvl/eval/ego_eval.hpp"
 #include "fvl/eval/evaluate.hpp"
+#include "fvl/models/ego_source.hpp"
+#include "fvl/train/ego_train.hpp"
 #include "fvl/eval/plots.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/models/baselines.hpp"
@@ -35,6 +39,8 @@ struct EvalOptions {
   bool online_drift = false;
   int hidden = 0;                       ///< expected hidden size of the learned models; 0 = any
   std::string plots_dir;
+  std::vector<std::string> ego = {"planned"};  ///< --ego: the sources of E for the -E models, one row each
+  std::vector<std::string> ego_models;         ///< --ego-model: runs of the ego-motion predictor
 };
 
 namespace fs = std::filesystem;
@@ -142,6 +148,29 @@ void run(const EvalOptions& o) {
     if (std::count(names.begin(), names.end(), c) == 0)
       throw InputError("--compare", "'" + c + "' is not in --models");
   const auto named = explicit_checkpoints(o.checkpoint, names);
+  std::vector<EgoSource> sources;
+  for (const auto& e : o.ego) {
+    const EgoSource src = parse_ego_source(e, "--ego");
+    if (std::count(sources.begin(), sources.end(), src) == 0) sources.push_back(src);
+  }
+  if (sources.empty()) throw InputError("--ego", "no ego-motion source given (planned, predicted, none)");
+  std::vector<std::shared_ptr<EgoModel>> ego_models;
+  for (const auto& f : o.ego_models) ego_models.push_back(load_ego_model(f));
+  const bool predicted = std::count(sources.begin(), sources.end(), EgoSource::Predicted) > 0;
+  if (predicted && ego_models.empty())
+    throw InputError("--ego predicted", "needs --ego-model FILE (an ego-motion predictor: fvl train --model ego)");
+  // The ego-motion predictors feed the -E models' predicted E: run i of a row with as many runs as
+  // there are predictors uses predictor i (seed with seed), any other row the first; all of them
+  // are the runs of the ego table's row.
+  std::vector<std::shared_ptr<EgoPredictor>> egos;
+  for (const auto& m : ego_models) egos.push_back(std::make_shared<LearnedEgo>(m));
+  const std::shared_ptr<EgoPredictor> ego = egos.empty() ? nullptr : egos.front();
+  for (const auto& m : ego_models)
+    if (m->config().past != o.spec.past || m->config().future != o.spec.future)
+      throw InputError("--ego-model", fmt::format("{} was trained on past {} future {}, the evaluation uses past {} "
+                                                  "future {}",
+                                                  m->config().describe(), m->config().past, m->config().future,
+                                                  o.spec.past, o.spec.future));
   // The models first: a missing checkpoint is reported before a large dataset is read.
   std::vector<std::vector<std::shared_ptr<Predictor>>> loaded;
   bool needs_flow = false;
@@ -156,11 +185,24 @@ void run(const EvalOptions& o) {
   const auto windows = make_windows(set.tracks, o.spec);
   const WindowBatch batch = make_batch(set.tracks, windows, o.spec);
   const std::string label = fmt::format("{} [{} split, {} videos, {} tracks]", o.data.path, o.split, set.videos.size(), set.tracks.size());
+  // One row per model, and per source of E for the models that read it (--ego).
   std::vector<ModelRuns> rows;
+  std::vector<std::string> row_names;  // the --models name of each row
+  std::vector<EgoSource> row_sources;
+  std::vector<std::shared_ptr<Predictor>> wrapped;  // keeps the sourced predictors alive
   for (std::size_t i = 0; i < names.size(); ++i) {
-    ModelRuns r;
-    for (const auto& p : loaded[i]) r.runs.push_back(p.get());
-    rows.push_back(std::move(r));
+    const bool reads_e = !loaded[i].empty() && reads_planned_ego(*loaded[i].front());
+    for (EgoSource src : reads_e ? sources : std::vector<EgoSource>{EgoSource::Planned}) {
+      ModelRuns r;
+      for (std::size_t k = 0; k < loaded[i].size(); ++k) {
+        const auto& p = loaded[i][k];
+        wrapped.push_back(with_ego_source(p, src, egos.size() == loaded[i].size() ? egos[k] : ego));
+        r.runs.push_back(wrapped.back().get());
+      }
+      rows.push_back(std::move(r));
+      row_names.push_back(names[i]);
+      row_sources.push_back(src);
+    }
   }
   EvaluationTable table = evaluate(rows, batch, o.spec, label);
   if (!o.compare.empty()) {
@@ -169,8 +211,10 @@ void run(const EvalOptions& o) {
     std::vector<bool> hard(table.easy.size());
     for (std::size_t i = 0; i < hard.size(); ++i) hard[i] = !table.easy[i];
     for (const auto& reference : o.compare) {
-      const std::size_t ref = static_cast<std::size_t>(std::find(names.begin(), names.end(), reference) - names.begin());
-      for (std::size_t i = 0; i < names.size(); ++i) {
+      // The reference's first row (its planned-E row, or its only one).
+      const std::size_t ref =
+          static_cast<std::size_t>(std::find(row_names.begin(), row_names.end(), reference) - row_names.begin());
+      for (std::size_t i = 0; i < rows.size(); ++i) {
         if (i == ref) continue;
         for (const auto& [which, mask] : {std::pair{"all", std::vector<bool>{}}, std::pair{"easy", table.easy},
                                           std::pair{"challenging", hard}}) {
@@ -183,6 +227,33 @@ void run(const EvalOptions& o) {
   }
   std::fputs(table.format_text().c_str(), stdout);
   nlohmann::json j = table.to_json();
+  if (sources.size() > 1 || sources.front() != EgoSource::Planned) {
+    std::printf("\nfuture ego-motion E of the -E rows: %s",
+                fmt::format("{}", fmt::join(o.ego, ", ")).c_str());
+    if (ego)
+      std::printf(" (pred-E: %s, %s%s)", ego_models.front()->config().describe().c_str(),
+                  fmt::format("{}", fmt::join(o.ego_models, ", ")).c_str(),
+                  egos.size() > 1 ? "; run i of a row of as many runs uses the i-th" : "");
+    std::printf("; no-E: zeros\n");
+    j["ego_sources"] = o.ego;
+  }
+  if (!ego_models.empty()) {
+    // The ego-motion predictor against its baselines, on every video time step of the split.
+    const EgoWindows samples = make_ego_windows(set, o.spec);
+    std::vector<std::unique_ptr<EgoPredictor>> ego_rows;
+    std::vector<EgoRuns> ego_table_rows(1);
+    for (const auto& m : ego_models) {
+      ego_rows.push_back(std::make_unique<LearnedEgo>(m));
+      ego_table_rows[0].runs.push_back(ego_rows.back().get());
+    }
+    ego_rows.push_back(std::make_unique<ConstantVelocityEgo>());
+    ego_table_rows.push_back({"", {ego_rows.back().get()}});
+    ego_rows.push_back(std::make_unique<ZeroEgo>());
+    ego_table_rows.push_back({"", {ego_rows.back().get()}});
+    const EgoEvalTable et = evaluate_ego(ego_table_rows, samples, fmt::format("{} [{} split]", o.data.path, o.split));
+    std::printf("\n%s", et.format_text().c_str());
+    j["ego_motion"] = et.to_json();
+  }
   if (o.online_drift) {
     // Streaming against Window (the paper's model) on the same videos, per RNN-ED run.
     std::printf("\nOnline history modes on the %s split: Streaming (one encoder state per track) against Window (the "
@@ -237,6 +308,15 @@ RegisterCommand reg(40, [](CLI::App& app) {
   cmd->add_option("--compare", opts->compare,
                   "Model(s) of --models to compare every other row against: the FDE difference with a 95% interval of a "
                   "paired bootstrap over test tracks and training runs, on all, easy and challenging cases")
+      ->delimiter(',');
+  cmd->add_option("--ego", opts->ego,
+                  "Future ego-motion E of the -E models (RNN-ED-XE, -XOE), comma-separated, one row each: planned (the "
+                  "recorded future poses, the paper's), predicted (the ego-motion predictor of --ego-model from the past "
+                  "poses: row 'pred-E'), none (zeros: 'no-E')")
+      ->delimiter(',');
+  cmd->add_option("--ego-model", opts->ego_models,
+                  "Ego-motion predictor(s) (fvl train --model ego: checkpoint or run folder): the table of its error "
+                  "against constant velocity and zero motion (several: runs, mean ± std); the first feeds --ego predicted")
       ->delimiter(',');
   cmd->add_flag("--online-drift", opts->online_drift,
                 "Also replay the test videos through the online predictor and print how far the Streaming history "

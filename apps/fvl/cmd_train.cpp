@@ -16,6 +16,7 @@
 #include "fvl/data/dataset.hpp"
 #include "options.hpp"
 #include "fvl/train/distributed.hpp"
+#include "fvl/train/ego_train.hpp"
 #include "fvl/train/run.hpp"
 
 namespace fvl::cli {
@@ -24,7 +25,7 @@ namespace fs = std::filesystem;
 
 struct TrainArgs {
   DataOptions data;
-  std::string model, out, select = "rmse", loss = "euclidean", init;
+  std::string model, out, select = "rmse", loss = "euclidean", init, ego = "planned", ego_model;
   int epochs = 40, batch = 64, hidden = 512, past = 10, future = 10, stride = 1;
   double lr = 0.0005, val_fraction = 0.15;
   std::uint64_t seed = 0;
@@ -55,8 +56,53 @@ std::string join(const std::vector<std::string>& v) {
 
 void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collective>& comm);
 
+// `--model ego`: the future ego-motion predictor (train/ego_train.hpp), one sample per video
+// time step. Options not given take the ego model's defaults (hidden 64, lr 0.001, 30 epochs).
+void train_ego(const TrainArgs& a, const CLI::App& cmd) {
+  const auto given = [&cmd](const char* name) { return cmd.get_option(name)->count() > 0; };
+  if (a.resume) throw InputError("--resume", "an ego-motion predictor's run is not resumed (it takes minutes): start it again with --overwrite");
+  for (const char* o : {"--init", "--ego", "--ego-model", "--select", "--loss", "--max-windows"})
+    if (given(o)) throw InputError(o, "not an option of --model ego");
+  if (a.data.path.empty()) throw InputError("--data", "required: a track store or a KITTI folder with ego poses");
+  EgoConfig config;
+  config.hidden = given("--hidden") ? a.hidden : config.hidden;
+  config.past = a.past;
+  config.future = a.future;
+  EgoTrainOptions options;
+  options.epochs = given("--epochs") ? a.epochs : options.epochs;
+  options.batch = a.batch;
+  options.lr = given("--lr") ? a.lr : options.lr;
+  options.seed = a.seed;
+  options.val_fraction = a.val_fraction;
+  options.stride = a.stride;
+  options.flip = a.flip;
+  const std::string data_path = fs::absolute(a.data.path).lexically_normal().string();
+  const TrackSet set = load_dataset(data_path, a.data.dataset());
+  const EgoTrainingData data = prepare_ego_training_data(set, config, options, data_path);
+  std::printf("%s on %s: the camera car's future ego-motion E from its past %d poses\n", config.describe().c_str(),
+              data_path.c_str(), config.past);
+  std::printf("  train:      %lld samples (one per video time step%s) of %zu videos\n",
+              static_cast<long long>(data.train.size()), options.flip ? ", and their mirror images" : "",
+              data.train_videos.size());
+  std::printf("  validation: %lld samples of %zu videos: %s\n", static_cast<long long>(data.val.size()),
+              data.val_videos.size(), join(data.val_videos).c_str());
+  std::printf("  Adam lr %g, batch %d, %d epochs, seed %llu, %d threads\n", options.lr, options.batch, options.epochs,
+              static_cast<unsigned long long>(options.seed), compute_threads());
+  std::fflush(stdout);
+  const EgoRunResult r = train_ego_run(a.out, config, options, data, data_path, a.overwrite);
+  const EgoEpoch& b = r.history.at(static_cast<std::size_t>(r.best_epoch - 1));
+  std::printf("best epoch %d of %zu: validation loss %.5f, at +%d frames %.2f deg yaw, %.2f m position (train loss "
+              "%.5f)\n",
+              r.best_epoch, r.history.size(), b.val_loss, config.future, b.val_yaw_deg, b.val_pos_m, b.train_loss);
+  std::printf("wrote %s/best.pt (best model), %s/last.pt, %s/loss.csv, %s/config.json\n", a.out.c_str(), a.out.c_str(),
+              a.out.c_str(), a.out.c_str());
+  std::printf("evaluate: fvl eval --data %s --ego-model %s (the ego-motion table); use: --ego predicted --ego-model %s\n",
+              data_path.c_str(), a.out.c_str(), a.out.c_str());
+}
+
 /// Data-parallel when the launcher (torchrun, srun) set WORLD_SIZE > 1 (train/distributed.hpp).
 void run(const TrainArgs& a, const CLI::App& cmd) {
+  if (a.model == "ego") return train_ego(a, cmd);
   const DistributedEnv env = distributed_env_from_environment();
   if (!env.distributed()) return train(a, cmd, nullptr);
   const auto timeout = std::chrono::milliseconds(static_cast<std::int64_t>(a.dist_timeout * 1000));
@@ -115,6 +161,8 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     if (given("--val-fraction")) d.val_fraction = a.val_fraction;
     if (given("--max-windows")) d.max_windows = a.max_windows;
     if (given("--flip")) d.flip = a.flip;
+    if (given("--ego")) d.ego = parse_ego_source(a.ego, "--ego");
+    if (given("--ego-model")) d.ego_model = fs::absolute(a.ego_model).lexically_normal().string();
   } else {
     if (a.data.path.empty()) throw InputError("--data", "required: a track store or a KITTI tracking folder");
     if (a.model.empty()) throw InputError("--model", "required: x, xe, xo, xoe or conv1d");
@@ -132,6 +180,10 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     config.data_options.val_fraction = a.val_fraction;
     config.data_options.max_windows = a.max_windows;
     config.data_options.flip = a.flip;
+    config.data_options.ego = parse_ego_source(a.ego, "--ego");
+    if (!a.ego_model.empty()) config.data_options.ego_model = fs::absolute(a.ego_model).lexically_normal().string();
+    if (config.data_options.ego == EgoSource::Predicted && a.ego_model.empty())
+      throw InputError("--ego predicted", "needs --ego-model FILE (an ego-motion predictor: fvl train --model ego)");
   }
 
   DatasetOptions dataset = filter_from_json(config.data_filter, config.data).dataset();
@@ -154,6 +206,9 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
                 "%d)\n",
                 config.train.batch, comm->world_size(), config.train.batch * comm->world_size(),
                 config.train.batch * comm->world_size());
+  if (uses_ego(config.model.variant) && config.model.kind == "rnn_ed")
+    std::printf("  future ego-motion E: %s%s\n", to_string(config.data_options.ego).c_str(),
+                config.data_options.ego == EgoSource::Predicted ? (" by " + config.data_options.ego_model).c_str() : "");
   if (!config.init.empty()) std::printf("  starting from the weights of %s\n", config.init.c_str());
   std::fflush(stdout);
 
@@ -195,7 +250,14 @@ RegisterCommand reg(40, [](CLI::App& app) {
       "of the TRAIN videos; test videos are never seen.");
   add_data_options(cmd, args->data);
   cmd->get_option("--data")->required(false);  // a resumed run knows its data
-  cmd->add_option("--model", args->model, "x, xe, xo, xoe (RNN-ED streams) or conv1d");
+  cmd->add_option("--model", args->model,
+                  "x, xe, xo, xoe (RNN-ED streams) or conv1d; or ego: the future ego-motion predictor (from the past "
+                  "poses; hidden 64, lr 0.001, 30 epochs unless given)");
+  cmd->add_option("--ego", args->ego,
+                  "Future ego-motion E of -E models: planned (the recorded future poses, the paper's), predicted (the "
+                  "ego-motion predictor of --ego-model, from the past poses) or none (zeros)")
+      ->capture_default_str();
+  cmd->add_option("--ego-model", args->ego_model, "The ego-motion predictor (checkpoint or run folder) for --ego predicted");
   cmd->add_option("--out", args->out, "Run folder to write (eval: --checkpoints PARENT finds PARENT/<model>)")
       ->required();
   cmd->add_option("--epochs", args->epochs, "Epochs (the paper: 40)")->capture_default_str()->check(CLI::PositiveNumber);

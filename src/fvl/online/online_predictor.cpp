@@ -10,6 +10,7 @@
 #include <torch/torch.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/data/ego_windows.hpp"
 #include "fvl/models/baselines.hpp"
 #include "fvl/models/inputs.hpp"
 #include "fvl/models/model.hpp"
@@ -45,6 +46,8 @@ class OnlinePredictor::Impl {
   OnlineOptions opt_;
   int tau_ = 10, delta_ = 10;
   bool need_flow_ = false, need_plan_ = false, need_pose_ = false;
+  bool reads_e_ = false;  // the model reads E (need_plan_ when E is the frame's plan)
+  int ring_ = 0;          // poses kept: max(tau, the ego-motion predictor's tau)
   std::shared_ptr<RnnEd> rnn_;  // the stateful path; null: predictions from the ring buffers
   int min_early_ = 0;           // fewest frames an Early prediction needs (0: never early)
 
@@ -78,8 +81,9 @@ class OnlinePredictor::Impl {
 
   // Ring buffers of the last tau observations per slot (window engine): [slot][tau][4 | 50].
   std::vector<float> ring_boxes_, ring_flow_;
-  std::vector<Pose2> poses_;       // the car's last tau poses, ring
+  std::vector<Pose2> poses_;       // the car's last ring_ poses, ring
   int pose_count_ = 0;
+  std::vector<Pose2> plan_;        // this frame's E for the models reading it
 
   // RNN state per slot: [capacity, S, hidden], S = 1 (Streaming) or tau (Window).
   torch::Tensor hx_, ho_;
@@ -125,7 +129,8 @@ OnlinePredictor::Impl::Impl(std::shared_ptr<Predictor> model, const OnlineOption
     tau_ = opt_.past ? opt_.past : 10;
     delta_ = opt_.future ? opt_.future : 10;
     need_flow_ = model_->uses_flow();
-    need_plan_ = model_->uses_ego();
+    need_plan_ = reads_planned_ego(*model_);
+    need_pose_ = model_->uses_ego() && !need_plan_;
     if (dynamic_cast<LinearBaseline*>(model_.get())) min_early_ = 2;
     if (dynamic_cast<ConstAccelBaseline*>(model_.get())) min_early_ = 3;
     if (dynamic_cast<ConstAccelBaseline*>(model_.get()) && tau_ < 3)
@@ -135,7 +140,18 @@ OnlinePredictor::Impl::Impl(std::shared_ptr<Predictor> model, const OnlineOption
   }
   if (opt_.warm_up == WarmUp::Wait) min_early_ = 0;
   out_.future = delta_;
-  poses_.resize(tau_);
+  reads_e_ = need_plan_;
+  ring_ = tau_;
+  if (reads_e_ && opt_.ego != EgoSource::Planned) {
+    need_plan_ = false;
+    if (opt_.ego == EgoSource::Predicted) {
+      if (!opt_.ego_model)
+        throw InputError(name, "predicted ego-motion needs an ego-motion predictor (--ego-model FILE)");
+      need_pose_ = true;
+      ring_ = std::max(tau_, opt_.ego_model->past());
+    }
+  }
+  poses_.resize(ring_);
   torch::InferenceMode guard;
   image_size_ = torch::tensor({float(opt_.width), float(opt_.height)}).view({1, 2});
 }
@@ -183,7 +199,9 @@ void OnlinePredictor::Impl::validate(const OnlineFrame& f) const {
     if (!std::isfinite(p.yaw) || !std::isfinite(p.x) || !std::isfinite(p.z))
       throw InputError(where, "the planned ego-motion is not finite");
   if (need_pose_ && !f.ego_pose)
-    throw InputError(where, name + " reads the past ego-motion, and the frame has no ego pose (odometry)");
+    throw InputError(where, name + (reads_e_ ? " reads the predicted ego-motion, which needs the car's pose at every "
+                                              "frame (odometry), and the frame has none"
+                                            : " reads the past ego-motion, and the frame has no ego pose (odometry)"));
   if (f.ego_pose && (!std::isfinite(f.ego_pose->yaw) || !std::isfinite(f.ego_pose->x) || !std::isfinite(f.ego_pose->z)))
     throw InputError(where, "the ego pose is not finite");
 }
@@ -262,10 +280,25 @@ const OnlinePredictions& OnlinePredictor::Impl::step(const OnlineFrame& f) {
   }
   // The car's poses of consecutive frames (a frame without one restarts the history).
   if (f.ego_pose) {
-    poses_[pose_count_ % tau_] = *f.ego_pose;
+    poses_[pose_count_ % ring_] = *f.ego_pose;
     ++pose_count_;
   } else {
     pose_count_ = 0;
+  }
+  // E for the models reading it: the plan, zeros, or the ego-motion predictor on the kept poses.
+  plan_ = f.planned_ego;
+  if (reads_e_ && opt_.ego == EgoSource::None) plan_.assign(delta_, Pose2{});
+  if (reads_e_ && opt_.ego == EgoSource::Predicted) {
+    const int k = std::min(pose_count_, opt_.ego_model->past() > 0 ? opt_.ego_model->past() : tau_);
+    std::vector<Pose2> past;
+    for (int i = 0; i < k; ++i) past.push_back(poses_[(pose_count_ - k + i) % ring_]);
+    auto pe = torch::empty({1, k, 3});
+    float* p = pe.data_ptr<float>();
+    for (const Pose2& q : past_ego_motion(past)) *p++ = float(q.yaw), *p++ = float(q.x), *p++ = float(q.z);
+    const auto e = opt_.ego_model->predict(pe, delta_).to(torch::kFloat64).contiguous();
+    const double* d = e.data_ptr<double>();
+    plan_.resize(delta_);
+    for (int i = 0; i < delta_; ++i) plan_[i] = {d[3 * i], d[3 * i + 1], d[3 * i + 2]};
   }
 
   row_.assign(n, -1);
@@ -355,11 +388,11 @@ void OnlinePredictor::Impl::step_rnn(const OnlineFrame& f) {
   const auto sel = torch::from_blob(scratch_rows_.data(), {rows}, torch::kLong);
   auto H0 = rnn_->fuse(h_x.index_select(0, sel), h_o.defined() ? h_o.index_select(0, sel) : torch::Tensor());
   torch::Tensor e;
-  if (need_plan_) {
+  if (reads_e_) {
     auto plan = torch::empty({1, delta_, 3});
     float* p = plan.data_ptr<float>();
     for (int i = 0; i < delta_; ++i)
-      p[3 * i] = float(f.planned_ego[i].yaw), p[3 * i + 1] = float(f.planned_ego[i].x), p[3 * i + 2] = float(f.planned_ego[i].z);
+      p[3 * i] = float(plan_[i].yaw), p[3 * i + 1] = float(plan_[i].x), p[3 * i + 2] = float(plan_[i].z);
     e = model_inputs::normalise_ego(plan).expand({rows, delta_, 3});
   }
   const auto offsets = rnn_->decode(H0, e).contiguous();  // [rows, delta, 4] normalised
@@ -417,11 +450,11 @@ void OnlinePredictor::Impl::step_window(const OnlineFrame& f) {
         if (O) std::copy_n(ring_flow_.data() + pos * kFlowDim, kFlowDim, O + (j * past + i) * kFlowDim);
       }
     }
-    if (!f.planned_ego.empty() && static_cast<int>(f.planned_ego.size()) == delta_) {
+    if (static_cast<int>(plan_.size()) == delta_) {
       auto plan = torch::empty({1, delta_, 3});
       float* p = plan.data_ptr<float>();
       for (int i = 0; i < delta_; ++i)
-        p[3 * i] = float(f.planned_ego[i].yaw), p[3 * i + 1] = float(f.planned_ego[i].x), p[3 * i + 2] = float(f.planned_ego[i].z);
+        p[3 * i] = float(plan_[i].yaw), p[3 * i + 1] = float(plan_[i].x), p[3 * i + 2] = float(plan_[i].z);
       b.planned_ego = plan.expand({m, delta_, 3});
     }
     if (pose_count_ >= past && f.ego_pose) {
@@ -430,7 +463,7 @@ void OnlinePredictor::Impl::step_window(const OnlineFrame& f) {
       float* p = pe.data_ptr<float>();
       const Pose2& now = *f.ego_pose;
       for (int i = 0; i < past; ++i) {
-        const Pose2 rel = relative_motion(now, poses_[(pose_count_ - past + i) % tau_]);
+        const Pose2 rel = relative_motion(now, poses_[(pose_count_ - past + i) % ring_]);
         p[3 * i] = float(rel.yaw), p[3 * i + 1] = float(rel.x), p[3 * i + 2] = float(rel.z);
       }
       b.past_ego = pe.expand({m, past, 3});
@@ -462,6 +495,15 @@ int OnlinePredictor::future() const { return impl_->delta_; }
 bool OnlinePredictor::needs_flow() const { return impl_->need_flow_; }
 bool OnlinePredictor::needs_planned_ego() const { return impl_->need_plan_; }
 bool OnlinePredictor::needs_ego_pose() const { return impl_->need_pose_; }
+std::string OnlinePredictor::ego_label() const {
+  if (!impl_->reads_e_) return "";
+  switch (impl_->opt_.ego) {
+    case EgoSource::Planned: return "planned E";
+    case EgoSource::Predicted: return "predicted E";
+    case EgoSource::None: return "no E";
+  }
+  return "";
+}
 std::size_t OnlinePredictor::live_tracks() const { return impl_->live_tracks(); }
 const OnlineOptions& OnlinePredictor::options() const { return impl_->opt_; }
 

@@ -51,6 +51,7 @@
 #include "fvl/data/track.hpp"
 #include "fvl/geometry/box.hpp"
 #include "fvl/geometry/ego_motion.hpp"
+#include "fvl/models/ego_source.hpp"
 #include "fvl/models/predictor.hpp"
 
 namespace fvl {
@@ -73,6 +74,12 @@ struct OnlineOptions {
   /// (tau sequential encoder steps per frame) instead of staggered states; same predictions. For
   /// the benchmark that chose the default.
   bool reencode_window = false;
+  /// Where RNN-ED-XE/XOE's future ego-motion E comes from (models/ego_source.hpp): planned (the
+  /// frame's planned_ego), predicted (`ego_model` on the car's last tau poses in this predictor's
+  /// own pose history: causal, frames up to t; fewer poses while a video starts) or none (zeros).
+  /// Predicted needs every frame's ego_pose instead of a plan.
+  EgoSource ego = EgoSource::Planned;
+  std::shared_ptr<EgoPredictor> ego_model;
 };
 
 /// One tracked box of a frame.
@@ -133,6 +140,8 @@ class OnlinePredictor {
   bool needs_flow() const;
   bool needs_planned_ego() const;
   bool needs_ego_pose() const;
+  /// What E the model reads: "planned E", "predicted E", "no E"; "" for a model without E.
+  std::string ego_label() const;
   /// Tracks alive after the last step().
   std::size_t live_tracks() const;
   const OnlineOptions& options() const;

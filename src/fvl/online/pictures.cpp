@@ -66,6 +66,8 @@ PictureResult draw_predictions(const VideoInfo& video, const std::vector<Track>&
   oo.height = video.height;
   oo.history = options.history;
   oo.warm_up = options.warm_up;
+  oo.ego = options.ego;
+  oo.ego_model = options.ego_model;
   std::vector<OnlinePredictor> online;
   int delta = 0, tau = 0;
   for (const auto& m : models) {
@@ -97,7 +99,9 @@ PictureResult draw_predictions(const VideoInfo& video, const std::vector<Track>&
   };
 
   draw::Scene scene;
-  for (const auto& p : online) scene.models.push_back(p.name());
+  // The legend says where an -E model's E came from ("RNN-ED-XOE (predicted E)").
+  for (const auto& p : online)
+    scene.models.push_back(p.ego_label().empty() ? p.name() : p.name() + " (" + p.ego_label() + ")");
   scene.horizon_seconds = delta / video.fps;
   scene.past_seconds = tau / video.fps;
 

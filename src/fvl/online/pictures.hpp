@@ -44,6 +44,9 @@ struct PictureOptions {
   /// Also write the `best_frames` frames that show the most as OUT/best/<frame>.png, at least
   /// tau frames apart (best_frame_score).
   int best_frames = 0;
+  /// The future ego-motion E of RNN-ED-XE/XOE (OnlineOptions::ego); the legend says which.
+  EgoSource ego = EgoSource::Planned;
+  std::shared_ptr<EgoPredictor> ego_model;
 };
 
 /// How much a drawn frame shows, for choosing pictures as the paper's Fig. 4 does: near vehicles

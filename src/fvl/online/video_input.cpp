@@ -260,6 +260,8 @@ PictureResult predict_drive(const DriveFiles& files, const std::vector<std::shar
       OnlineOptions oo;
       oo.width = video.width;
       oo.height = video.height;
+    oo.ego = options.ego;
+    oo.ego_model = options.ego_model;
       flow_needed = flow_needed || OnlinePredictor(m, oo).needs_flow();
     }
     apply_flow_convention(set, flow_needed, files.store);
@@ -272,6 +274,8 @@ PictureResult predict_drive(const DriveFiles& files, const std::vector<std::shar
       OnlineOptions oo;
       oo.width = video.width;
       oo.height = video.height;
+    oo.ego = options.ego;
+    oo.ego_model = options.ego_model;
       const OnlinePredictor probe(m, oo);
       if ((probe.needs_planned_ego() || probe.needs_ego_pose()) && !ego)
         throw InputError(where, fmt::format("{} reads the ego-motion of the camera car, but video '{}' has no ego "
@@ -287,6 +291,8 @@ PictureResult predict_drive(const DriveFiles& files, const std::vector<std::shar
     OnlineOptions oo;
     oo.width = video.width;
     oo.height = video.height;
+    oo.ego = options.ego;
+    oo.ego_model = options.ego_model;
     const OnlinePredictor probe(m, oo);
     flow = flow || probe.needs_flow();
     if ((probe.needs_planned_ego() || probe.needs_ego_pose()) && files.store.empty() && files.poses.empty())

@@ -183,9 +183,15 @@ std::string describe_model(const ModelConfig& c) {
 
 void write_checkpoint(const fs::path& file, json header, const FutureModel& model,
                       torch::serialize::OutputArchive* training_state) {
+  if (!header.contains("model")) header["model"] = model.config().to_json();
+  write_module_checkpoint(file, std::move(header), model, training_state);
+}
+
+void write_module_checkpoint(const fs::path& file, json header, const torch::nn::Module& model,
+                             torch::serialize::OutputArchive* training_state) {
+  if (!header.contains("model")) throw std::logic_error("write_module_checkpoint: the header has no model");
   const auto params = items(model.named_parameters(/*recurse=*/true));
   const auto buffers = items(model.named_buffers(/*recurse=*/true));
-  if (!header.contains("model")) header["model"] = model.config().to_json();
   header["format"] = kCheckpointMagic;
   header["version"] = kCheckpointVersion;
   header["parameters"] = tensor_list(params);
@@ -324,6 +330,10 @@ CheckpointFile read_checkpoint(const fs::path& file) {
 
 ModelConfig checkpoint_model(const json& header, const fs::path& file) {
   if (!header.contains("model")) throw InputError(file.string() + ":model", "checkpoint header has no model");
+  const json& m = header.at("model");
+  if (m.is_object() && m.value("kind", "") == "ego")
+    throw InputError(file.string(), "checkpoint is a future ego-motion predictor (fvl train --model ego), not a box "
+                                    "model: give it as --ego-model");
   return ModelConfig::from_json(header.at("model"), file.string() + ":model");
 }
 
@@ -380,6 +390,13 @@ void load_model_state(FutureModel& model, CheckpointFile& ck) {
                ck.path, "parameter", name);
   load_tensors(items(model.named_buffers(true)), ck.header.value("buffers", json::array()), ck.buffers, ck.path,
                "buffer", name);
+}
+
+void load_module_tensors(torch::nn::Module& module, CheckpointFile& ck, const std::string& model_name) {
+  load_tensors(items(module.named_parameters(true)), ck.header.value("parameters", json::array()), ck.parameters,
+               ck.path, "parameter", model_name);
+  load_tensors(items(module.named_buffers(true)), ck.header.value("buffers", json::array()), ck.buffers, ck.path,
+               "buffer", model_name);
 }
 
 std::shared_ptr<FutureModel> load_model(const fs::path& file) {

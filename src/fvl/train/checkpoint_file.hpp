@@ -59,13 +59,19 @@ struct CheckpointFile {
 void write_checkpoint(const std::filesystem::path& file, nlohmann::json header, const FutureModel& model,
                       torch::serialize::OutputArchive* training_state = nullptr);
 
+/// The same for any module (the ego-motion predictor): `header` must hold "model" (its
+/// configuration, with a "kind" naming it).
+void write_module_checkpoint(const std::filesystem::path& file, nlohmann::json header, const torch::nn::Module& module,
+                             torch::serialize::OutputArchive* training_state = nullptr);
+
 /// Reads only the header (cheap: the model and epoch of a file without loading its tensors).
 nlohmann::json read_checkpoint_header(const std::filesystem::path& file);
 
 /// Reads and verifies a whole checkpoint.
 CheckpointFile read_checkpoint(const std::filesystem::path& file);
 
-/// The model configuration a checkpoint header holds.
+/// The model configuration a checkpoint header holds. An ego-motion predictor's checkpoint (model
+/// kind "ego") is an InputError saying so: it is not a box model.
 ModelConfig checkpoint_model(const nlohmann::json& header, const std::filesystem::path& file);
 
 /// Throws InputError when `found` (read from `file`) differs from `wanted` in kind, variant, hidden
@@ -79,6 +85,10 @@ std::string describe_model(const ModelConfig& config);
 
 /// Copies a checkpoint's tensors into `model` (same configuration, checked by name and shape).
 void load_model_state(FutureModel& model, CheckpointFile& file);
+
+/// Copies a checkpoint's tensors into any module, checked by name and shape (the caller checks
+/// the configuration). `model_name` is for the errors.
+void load_module_tensors(torch::nn::Module& module, CheckpointFile& file, const std::string& model_name);
 
 /// Builds the model a checkpoint holds (make_model) and loads its weights, in eval mode.
 std::shared_ptr<FutureModel> load_model(const std::filesystem::path& file);

@@ -13,6 +13,7 @@
 #include "fvl/core/io.hpp"
 #include "fvl/train/checkpoint.hpp"
 #include "fvl/train/checkpoint_file.hpp"
+#include "fvl/train/ego_train.hpp"
 
 namespace fvl {
 namespace fs = std::filesystem;
@@ -70,8 +71,12 @@ std::vector<Window> sample_windows(std::vector<Window> w, std::int64_t max, std:
 }  // namespace
 
 json TrainDataOptions::to_json() const {
-  return {{"past", spec.past},     {"future", spec.future},         {"stride", spec.stride},
-          {"val_fraction", val_fraction}, {"max_windows", max_windows}, {"flip", flip}};
+  json j = {{"past", spec.past},     {"future", spec.future},         {"stride", spec.stride},
+            {"val_fraction", val_fraction}, {"max_windows", max_windows}, {"flip", flip}};
+  // Only when not the paper's planned E, so the configurations of earlier runs still compare equal.
+  if (ego != EgoSource::Planned) j["ego"] = to_string(ego);
+  if (!ego_model.empty()) j["ego_model"] = ego_model;
+  return j;
 }
 
 TrainDataOptions TrainDataOptions::from_json(const json& j, const std::string& where) {
@@ -83,6 +88,8 @@ TrainDataOptions TrainDataOptions::from_json(const json& j, const std::string& w
     o.val_fraction = j.at("val_fraction").get<double>();
     o.max_windows = j.at("max_windows").get<std::int64_t>();
     o.flip = j.at("flip").get<bool>();
+    o.ego = parse_ego_source(j.value("ego", "planned"), where + ":ego");
+    o.ego_model = j.value("ego_model", "");
   } catch (const json::exception& e) {
     throw InputError(where, std::string("bad data options: ") + e.what());
   }
@@ -201,6 +208,15 @@ TrainingData prepare_training_data(const TrackSet& set, const TrainDataOptions& 
   data.val_windows = static_cast<std::int64_t>(val_w.size());
   data.train = make_batch(train_side.tracks, train_w, options.spec);
   if (!val_w.empty()) data.val = make_batch(train_side.tracks, val_w, options.spec);
+  if (options.ego != EgoSource::Planned) {
+    std::shared_ptr<EgoPredictor> ego;
+    if (options.ego == EgoSource::Predicted) {
+      if (options.ego_model.empty()) throw InputError("--ego predicted", "needs --ego-model FILE (fvl train --model ego)");
+      ego = std::make_shared<LearnedEgo>(load_ego_model(options.ego_model));
+    }
+    data.train = with_ego_source(data.train, options.ego, ego.get(), options.spec.future);
+    if (!val_w.empty()) data.val = with_ego_source(data.val, options.ego, ego.get(), options.spec.future);
+  }
   if (options.flip) {
     const WindowBatch mirrored = flip_horizontal(data.train);
     WindowBatch both;

@@ -26,6 +26,7 @@
 
 #include "fvl/data/track.hpp"
 #include "fvl/data/window.hpp"
+#include "fvl/models/ego_source.hpp"
 #include "fvl/models/model.hpp"
 #include "fvl/train/distributed.hpp"
 #include "fvl/train/trainer.hpp"
@@ -37,6 +38,11 @@ struct TrainDataOptions {
   double val_fraction = 0.15;    ///< share of the training windows held out (whole videos) for model selection
   std::int64_t max_windows = 0;  ///< cap on training (and on validation) windows, seeded sample; 0 = all
   bool flip = false;             ///< add mirrored copies of the training windows (augmentation)
+  /// Where the E of RNN-ED-XE/XOE comes from (models/ego_source.hpp): planned (the recorded
+  /// future poses), predicted (the ego-motion predictor `ego_model`, an absolute path, from the
+  /// past poses; applied before flipping) or none (zeros). Recorded in config.json unless planned.
+  EgoSource ego = EgoSource::Planned;
+  std::string ego_model;
 
   nlohmann::json to_json() const;
   static TrainDataOptions from_json(const nlohmann::json& j, const std::string& where);

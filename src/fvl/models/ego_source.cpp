@@ -1,0 +1,90 @@
+#include "fvl/models/ego_source.hpp"
+
+#include <algorithm>
+#include <cctype>
+
+#include <fmt/format.h>
+#include <torch/torch.h>
+
+#include "fvl/core/error.hpp"
+#include "fvl/models/model.hpp"
+
+namespace fvl {
+
+EgoSource parse_ego_source(const std::string& s, const std::string& where) {
+  std::string l = s;
+  std::transform(l.begin(), l.end(), l.begin(), [](unsigned char c) { return std::tolower(c); });
+  if (l == "planned") return EgoSource::Planned;
+  if (l == "predicted") return EgoSource::Predicted;
+  if (l == "none") return EgoSource::None;
+  throw InputError(where, fmt::format("unknown ego-motion source '{}'; expected planned, predicted or none", s));
+}
+
+std::string to_string(EgoSource s) {
+  switch (s) {
+    case EgoSource::Planned: return "planned";
+    case EgoSource::Predicted: return "predicted";
+    case EgoSource::None: return "none";
+  }
+  return "?";
+}
+
+std::string ego_source_suffix(EgoSource source) {
+  switch (source) {
+    case EgoSource::Planned: return "";
+    case EgoSource::Predicted: return " pred-E";
+    case EgoSource::None: return " no-E";
+  }
+  return "";
+}
+
+bool reads_planned_ego(const Predictor& p) {
+  if (const auto* l = dynamic_cast<const LearnedPredictor*>(&p)) {
+    const ModelConfig& c = l->model()->config();
+    return c.kind == "rnn_ed" && uses_ego(c.variant);
+  }
+  if (const auto* w = dynamic_cast<const EgoSourcedPredictor*>(&p)) return reads_planned_ego(*w->inner());
+  return p.uses_ego();
+}
+
+WindowBatch with_ego_source(const WindowBatch& batch, EgoSource source, EgoPredictor* ego, int future) {
+  if (source == EgoSource::Planned) return batch;
+  WindowBatch b = batch;
+  if (source == EgoSource::None) {
+    b.planned_ego = torch::zeros({batch.size(), future, 3});
+    return b;
+  }
+  if (!ego) throw InputError("--ego predicted", "no ego-motion predictor given (--ego-model FILE)");
+  if (!batch.past_ego.defined())
+    throw InputError("--ego predicted", "the data has no ego poses: the ego-motion predictor reads the car's past "
+                                        "poses (use --ego none, or data with ego poses)");
+  if (ego->past() > 0 && ego->past() != batch.past_ego.size(1))
+    throw InputError(ego->name(), fmt::format("the ego-motion predictor was trained on {} past frames, the windows "
+                                              "have {}",
+                                              ego->past(), batch.past_ego.size(1)));
+  torch::NoGradGuard no_grad;
+  b.planned_ego = ego->predict(batch.past_ego, future).to(torch::kFloat).contiguous();
+  return b;
+}
+
+EgoSourcedPredictor::EgoSourcedPredictor(std::shared_ptr<Predictor> inner, EgoSource source,
+                                         std::shared_ptr<EgoPredictor> ego)
+    : inner_(std::move(inner)), source_(source), ego_(std::move(ego)) {
+  if (!inner_) throw std::invalid_argument("EgoSourcedPredictor: null predictor");
+  if (source_ == EgoSource::Predicted && !ego_)
+    throw InputError("--ego predicted", "no ego-motion predictor given (--ego-model FILE)");
+}
+
+std::string EgoSourcedPredictor::name() const { return inner_->name() + ego_source_suffix(source_); }
+
+torch::Tensor EgoSourcedPredictor::predict(const WindowBatch& batch, int future) {
+  return inner_->predict(with_ego_source(batch, source_, ego_.get(), future), future);
+}
+
+std::shared_ptr<Predictor> with_ego_source(std::shared_ptr<Predictor> predictor, EgoSource source,
+                                           std::shared_ptr<EgoPredictor> ego) {
+  if (source == EgoSource::Planned || !reads_planned_ego(*predictor)) return predictor;
+  return std::make_shared<EgoSourcedPredictor>(std::move(predictor), source, std::move(ego));
+}
+
+}  // namespace fvl

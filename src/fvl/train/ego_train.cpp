@@ -1,0 +1,221 @@
+#include "fvl/train/ego_train.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <numbers>
+#include <limits>
+#include <random>
+
+#include <fmt/format.h>
+#include <torch/torch.h>
+
+#include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
+#include "fvl/core/progress.hpp"
+#include "fvl/models/inputs.hpp"
+#include "fvl/train/checkpoint.hpp"
+#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/train/run.hpp"
+
+namespace fvl {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+json EgoTrainOptions::to_json() const {
+  return {{"epochs", epochs}, {"batch", batch},   {"lr", lr},         {"seed", seed},
+          {"val_fraction", val_fraction}, {"stride", stride}, {"flip", flip}};
+}
+
+EgoTrainingData prepare_ego_training_data(const TrackSet& set, const EgoConfig& config, const EgoTrainOptions& options,
+                                          const std::string& where) {
+  const TrackSet train_side = set.subset(Split::Train);
+  const EgoWindows all = make_ego_windows(train_side, WindowSpec{config.past, config.future, options.stride});
+  if (all.size() == 0)
+    throw InputError(where, fmt::format("no video on the train side has the camera car's poses at {} past + {} future "
+                                        "consecutive frames (the ego-motion predictor learns from ego poses: KITTI "
+                                        "with oxts, a track store with ego_motion)",
+                                        config.past, config.future));
+  EgoTrainingData d;
+  d.val_videos = choose_validation_videos(all.videos, options.val_fraction, options.seed);
+  d.val = all.of_videos(d.val_videos, true);
+  d.train = all.of_videos(d.val_videos, false);
+  for (const auto& v : d.train.videos)
+    if (d.train_videos.empty() || d.train_videos.back() != v) d.train_videos.push_back(v);
+  if (options.flip) {
+    // Mirrored left-right: yaw and z change sign (x forward stays).
+    const auto m = torch::tensor({-1.0f, 1.0f, -1.0f});
+    d.train.past = torch::cat({d.train.past, d.train.past * m});
+    d.train.future = torch::cat({d.train.future, d.train.future * m});
+    const auto videos = d.train.videos;
+    const auto frames = d.train.frames;
+    d.train.videos.insert(d.train.videos.end(), videos.begin(), videos.end());
+    d.train.frames.insert(d.train.frames.end(), frames.begin(), frames.end());
+  }
+  return d;
+}
+
+torch::Tensor ego_loss(const torch::Tensor& predicted_normalised, const torch::Tensor& target_raw) {
+  return (predicted_normalised - model_inputs::normalise_ego(target_raw)).norm(2, -1).mean();
+}
+
+namespace {
+
+struct Figures {
+  double loss = 0, yaw_deg = 0, pos_m = 0;
+};
+
+Figures evaluate_on(EgoModel& model, const EgoWindows& w) {
+  Figures f;
+  if (w.size() == 0) return f;
+  torch::NoGradGuard no_grad;
+  const bool was_training = model.is_training();
+  model.eval();
+  const auto pn = model.forward_normalised(w.past);
+  f.loss = ego_loss(pn, w.future).item<double>();
+  const auto m = static_cast<float>(model_inputs::kEgoMetres);
+  const auto p = pn * torch::tensor({1.0f, m, m});
+  const auto last = p.select(1, -1) - w.future.select(1, -1);
+  const auto dyaw = torch::atan2(torch::sin(last.select(1, 0)), torch::cos(last.select(1, 0)));
+  f.yaw_deg = dyaw.abs().mean().item<double>() * 180.0 / std::numbers::pi;
+  f.pos_m = torch::sqrt(last.select(1, 1).square() + last.select(1, 2).square()).mean().item<double>();
+  model.train(was_training);
+  return f;
+}
+
+std::string loss_csv(const std::vector<EgoEpoch>& history) {
+  std::string s = "epoch,train_loss,val_loss,val_yaw_last_deg,val_pos_last_m,seconds\n";
+  for (const auto& e : history)
+    s += fmt::format("{},{:.6f},{:.6f},{:.4f},{:.4f},{:.2f}\n", e.epoch, e.train_loss, e.val_loss, e.val_yaw_deg,
+                     e.val_pos_m, e.seconds);
+  return s;
+}
+
+}  // namespace
+
+void save_ego_model(const fs::path& file, const EgoModel& model, const json& extra) {
+  json header = extra.is_object() ? extra : json::object();
+  header["kind"] = "model";
+  header["model"] = model.config().to_json();
+  write_module_checkpoint(file, header, model);
+}
+
+bool is_ego_checkpoint(const fs::path& checkpoint) {
+  const fs::path file = fs::is_directory(checkpoint) ? best_checkpoint(checkpoint) : checkpoint;
+  try {
+    if (!fs::exists(file)) return false;
+    const json h = read_checkpoint_header(file);
+    return h.contains("model") && h.at("model").is_object() && h.at("model").value("kind", "") == "ego";
+  } catch (const InputError&) {
+    return false;
+  }
+}
+
+std::shared_ptr<EgoModel> load_ego_model(const fs::path& checkpoint) {
+  fs::path file = checkpoint;
+  if (fs::is_directory(checkpoint)) {
+    file = best_checkpoint(checkpoint);
+    if (!fs::exists(file))
+      throw InputError(checkpoint.string(), "not a training run folder: it has no best.pt (fvl train --model ego --out " +
+                                                checkpoint.string() + " writes one)");
+  } else if (!fs::exists(checkpoint)) {
+    throw InputError(checkpoint.string(), "no such ego-motion predictor checkpoint or training run folder");
+  }
+  CheckpointFile ck = read_checkpoint(file);
+  if (!ck.header.contains("model") || !ck.header.at("model").is_object())
+    throw InputError(file.string() + ":model", "checkpoint header has no model");
+  const json& m = ck.header.at("model");
+  if (m.value("kind", "") != "ego") {
+    std::string what = m.value("kind", "?");
+    try {
+      what = describe_model(ModelConfig::from_json(m, file.string()));
+    } catch (const InputError&) {
+    }
+    throw InputError(file.string(), fmt::format("checkpoint is {}, a box model, not a future ego-motion predictor "
+                                                "(fvl train --model ego writes one; box models go to --model/--checkpoints)",
+                                                what));
+  }
+  const EgoConfig config = EgoConfig::from_json(m, file.string() + ":model");
+  auto model = std::make_shared<EgoModel>(config);
+  load_module_tensors(*model, ck, config.describe());
+  model->eval();
+  return model;
+}
+
+EgoRunResult train_ego_run(const fs::path& dir, const EgoConfig& config, const EgoTrainOptions& options,
+                           const EgoTrainingData& data, const std::string& data_path, bool overwrite) {
+  if (data.train.size() == 0) throw InputError(data_path, "no training samples for the ego-motion predictor");
+  const fs::path best = dir / "best.pt", last = dir / "last.pt";
+  fs::create_directories(dir);
+  if (fs::exists(best) || fs::exists(last)) {
+    if (!overwrite) throw InputError(dir.string(), "already holds a training run; pass --overwrite to start over");
+    for (const char* f : {"best.pt", "last.pt", "config.json", "loss.csv"}) fs::remove(dir / f);
+  }
+  const json record = {{"format", "fvl-train-ego-run"},
+                       {"version", 1},
+                       {"data", data_path},
+                       {"model", config.to_json()},
+                       {"train", options.to_json()},
+                       {"data_summary",
+                        {{"train_videos", data.train_videos},
+                         {"val_videos", data.val_videos},
+                         {"train_samples", data.train.size()},
+                         {"val_samples", data.val.size()}}}};
+  write_file_atomic(dir / "config.json", record.dump(2) + "\n");
+
+  torch::manual_seed(options.seed);
+  auto model = std::make_shared<EgoModel>(config);
+  torch::optim::Adam adam(model->parameters(), torch::optim::AdamOptions(options.lr));
+  std::mt19937_64 rng(options.seed);
+  EgoRunResult result;
+  double best_val = std::numeric_limits<double>::infinity();
+  const std::int64_t n = data.train.size();
+  ProgressBar bar("train " + std::string(EgoConfig::kDisplayName), options.epochs, "epochs");
+  for (int epoch = 1; epoch <= options.epochs; ++epoch) {
+    const auto t0 = std::chrono::steady_clock::now();
+    model->train();
+    // A seeded permutation (torch's generator is seeded too, but this keeps the order independent of it).
+    std::vector<std::int64_t> order(static_cast<std::size_t>(n));
+    for (std::int64_t i = 0; i < n; ++i) order[static_cast<std::size_t>(i)] = i;
+    for (std::size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[rng() % i]);
+    const auto perm = torch::tensor(order, torch::kLong);
+    double sum = 0;
+    std::int64_t batches = 0;
+    for (std::int64_t b = 0; b < n; b += options.batch) {
+      const auto idx = perm.slice(0, b, std::min(n, b + options.batch));
+      const auto loss = ego_loss(model->forward_normalised(data.train.past.index_select(0, idx)),
+                                 data.train.future.index_select(0, idx));
+      adam.zero_grad();
+      loss.backward();
+      adam.step();
+      sum += loss.item<double>();
+      ++batches;
+    }
+    EgoEpoch e;
+    e.epoch = epoch;
+    e.train_loss = sum / static_cast<double>(std::max<std::int64_t>(1, batches));
+    const Figures v = evaluate_on(*model, data.val.size() ? data.val : data.train);
+    e.val_loss = data.val.size() ? v.loss : std::numeric_limits<double>::quiet_NaN();
+    e.val_yaw_deg = v.yaw_deg;
+    e.val_pos_m = v.pos_m;
+    e.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    result.history.push_back(e);
+    const double selected = data.val.size() ? v.loss : e.train_loss;
+    json extra = {{"epoch", epoch}, {"run", record},
+                  {"stats", {{"train_loss", e.train_loss}, {"val_loss", selected}, {"val_yaw_last_deg", e.val_yaw_deg},
+                             {"val_pos_last_m", e.val_pos_m}}}};
+    if (selected < best_val) {
+      best_val = selected;
+      result.best_epoch = epoch;
+      save_ego_model(best, *model, extra);
+    }
+    save_ego_model(last, *model, extra);
+    write_file_atomic(dir / "loss.csv", loss_csv(result.history));
+    bar.advance(1, fmt::format("val loss {:.4f}, {:.2f} deg / {:.2f} m at +{}", selected, e.val_yaw_deg, e.val_pos_m,
+                               config.future));
+  }
+  bar.finish();
+  result.best = load_ego_model(best);
+  return result;
+}
+
+}  // namespace fvl

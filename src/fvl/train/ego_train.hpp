@@ -1,0 +1,82 @@
+#pragma once
+// Training the future ego-motion predictor (models/ego_model.hpp): `fvl train --model ego`.
+// Samples are the video time steps with tau past and delta future poses (data/ego_windows.hpp);
+// the validation split is whole train videos (choose_validation_videos, as for the box models).
+// Adam, mini-batches of a seeded permutation, the mean over samples and steps of the Euclidean
+// norm of the normalised [yaw, x / 10 m, z / 10 m] error (1 m of position and 0.1 rad of yaw
+// weigh alike); the epoch with the lowest validation loss is kept.
+//
+//   DIR/config.json  the run's settings and data (format "fvl-train-ego-run")
+//   DIR/best.pt      the model of the best validation epoch: an fvl checkpoint, model kind "ego"
+//   DIR/last.pt      the model after the last epoch (the same format; a run is not resumed: it
+//                    takes minutes)
+//   DIR/loss.csv     epoch,train_loss,val_loss,val_yaw_1s_deg,val_pos_1s_m,seconds
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "fvl/data/ego_windows.hpp"
+#include "fvl/data/track.hpp"
+#include "fvl/models/ego_model.hpp"
+
+namespace fvl {
+
+struct EgoTrainOptions {
+  int epochs = 30;
+  int batch = 64;
+  double lr = 0.001;
+  std::uint64_t seed = 0;
+  double val_fraction = 0.15;
+  int stride = 1;     ///< frames between samples of a video
+  bool flip = false;  ///< add the mirror image of every training sample (yaw and z negated)
+
+  nlohmann::json to_json() const;
+};
+
+struct EgoTrainingData {
+  EgoWindows train, val;
+  std::vector<std::string> train_videos, val_videos;
+};
+
+/// The Train side of `set`'s split, as samples, divided by video. `where` prefixes errors (no
+/// train video with ego poses, no sample).
+EgoTrainingData prepare_ego_training_data(const TrackSet& set, const EgoConfig& config, const EgoTrainOptions& options,
+                                          const std::string& where);
+
+/// The training loss (header comment) of predicted and true E, both raw [B, delta, 3].
+torch::Tensor ego_loss(const torch::Tensor& predicted_normalised, const torch::Tensor& target_raw);
+
+struct EgoEpoch {
+  int epoch = 0;
+  double train_loss = 0, val_loss = 0;
+  double val_yaw_deg = 0, val_pos_m = 0;  ///< mean errors at the last step (delta frames ahead)
+  double seconds = 0;
+};
+
+struct EgoRunResult {
+  std::vector<EgoEpoch> history;
+  int best_epoch = 0;
+  std::shared_ptr<EgoModel> best;
+};
+
+/// Trains in `dir` (a folder holding a run is refused unless `overwrite`). `data_path` is recorded.
+EgoRunResult train_ego_run(const std::filesystem::path& dir, const EgoConfig& config, const EgoTrainOptions& options,
+                           const EgoTrainingData& data, const std::string& data_path, bool overwrite);
+
+/// Writes the model as an fvl checkpoint (model kind "ego") with `extra` in the header. Atomic.
+void save_ego_model(const std::filesystem::path& file, const EgoModel& model, const nlohmann::json& extra = {});
+
+/// Loads an ego-motion predictor from a checkpoint file or a run folder (its best.pt), in eval
+/// mode. A box model's checkpoint is an InputError naming the file and saying what it is.
+std::shared_ptr<EgoModel> load_ego_model(const std::filesystem::path& checkpoint);
+
+/// Whether a checkpoint file or run folder holds an ego-motion predictor (reads the header only;
+/// false for a missing or unreadable file).
+bool is_ego_checkpoint(const std::filesystem::path& checkpoint);
+
+}  // namespace fvl
