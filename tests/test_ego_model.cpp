@@ -366,8 +366,10 @@ TEST(EgoSource, OnlinePredictorUsesItsOwnPoses) {
 fs::path drive_store(const TempDir& dir) {
   TrackSet set;
   int i = 0;
-  for (double w : {0.0, 0.04, -0.05, 0.02, -0.01, 0.06})
-    append(set, video_of(drive(50, 0.8 + 0.1 * i, w, i % 2 ? 0.01 : -0.01), fmt::format("train{}", i++)));
+  for (double w : {0.0, 0.04, -0.05, 0.02, -0.01, 0.06}) {
+    append(set, video_of(drive(50, 0.8 + 0.1 * i, w, i % 2 ? 0.01 : -0.01), fmt::format("train{}", i)));
+    ++i;
+  }
   append(set, video_of(drive(50, 1.0, 0.03, 0.01), "test0", Split::Test));
   append(set, video_of(drive(50, 1.2, -0.02, -0.01), "test1", Split::Test));
   write_track_store(dir / "store", set);
