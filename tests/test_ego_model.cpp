@@ -179,9 +179,9 @@ sim::SimSettings drives() {
   s.seed = 21;
   s.scenario.min_seconds = 8;
   s.scenario.max_seconds = 10;
-  s.scenario.camera.width = 320;
-  s.scenario.camera.height = 160;
-  s.scenario.traffic_density = 0.5;
+  s.scenario.camera.width = 480;
+  s.scenario.camera.height = 240;
+  s.scenario.traffic_density = 3.0;  // poses are known where a vehicle is tracked: a busy world
   s.render = false;
   s.stats = false;
   return s;
@@ -200,7 +200,6 @@ TEST(EgoModel, TrainingOnTheSimulatorBeatsZeroMotion) {
   EgoTrainOptions o;
   o.epochs = 6;
   o.seed = 2;
-  o.stride = 2;
   const EgoTrainingData data = prepare_ego_training_data(set, c, o, "sim");
   ASSERT_GT(data.train.size(), 100);
   ASSERT_GT(data.val.size(), 0);
