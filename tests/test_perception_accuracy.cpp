@@ -203,15 +203,79 @@ TEST(VideoAccuracy, Cli) {
                                      (dir / "videos").string(), (dir / "e.json").string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("dis-medium"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("VO (road-plane scale)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("VO klt-plane"), std::string::npos) << r.output;
   const auto j = nlohmann::json::parse(read_file(dir / "e.json"));
   EXPECT_EQ(j.at("per_video").size(), 2u);
   EXPECT_EQ(j.at("all").at("flow").at("farneback").at("pairs").get<long>(), 2L * (kFrames - 1));
   EXPECT_LT(j.at("all").at("flow").at("dis-medium").at("epe").get<double>(), 0.5);
   EXPECT_EQ(j.at("all").at("odometry").at("steps").get<long>(), 2L * (kFrames - 1));
 
+  // A video without a true motion field (a real sequence): its flow is not measured, its
+  // ego-motion is; with no motion field at all, the ego-motion table only.
   fs::remove_all(dir / "videos/b/motion");
-  r = test::run_cli(fmt::format("--quiet perception-eval --videos {} --json ''", (dir / "videos").string()));
+  r = test::run_cli(fmt::format("--quiet perception-eval --videos {} --horizon 3 --vo klt-plane orb-homography --json {}",
+                                (dir / "videos").string(), (dir / "e.json").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("No true motion field (motion/*.flo) in b: their flow is not measured"), std::string::npos)
+      << r.output;
+  auto k = nlohmann::json::parse(read_file(dir / "e.json"));
+  EXPECT_EQ(k.at("all").at("flow").at("dis-medium").at("pairs").get<long>(), kFrames - 1L);
+  EXPECT_EQ(k.at("all").at("vo_methods").at("orb-homography").at("steps").get<long>(), 2L * (kFrames - 1));
+  EXPECT_FALSE(k.at("per_video").at("b").at("has_flow").get<bool>());
+  fs::remove_all(dir / "videos/a/motion");
+  r = test::run_cli(fmt::format("--quiet perception-eval --videos {} --horizon 3 --json {}", (dir / "videos").string(),
+                                (dir / "e.json").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("the ego-motion table only"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("Dense flow"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("Ego-motion against the true poses"), std::string::npos) << r.output;
+  k = nlohmann::json::parse(read_file(dir / "e.json"));
+  EXPECT_FALSE(k.at("all").contains("flow"));
+  EXPECT_EQ(k.at("all").at("vo").at("steps").get<long>(), 2L * (kFrames - 1));
+  // Nothing to measure: no motion field and --no-vo.
+  r = test::run_cli(fmt::format("--quiet perception-eval --videos {} --no-vo --json ''", (dir / "videos").string()));
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.output.find("motion"), std::string::npos) << r.output;
+}
+
+TEST(VideoAccuracy, KittiOdometryLayoutWithoutMotionField) {
+  // image_0/, poses.txt (12 numbers a line) and calib.txt with P0 only, as the KITTI odometry
+  // sequences: the ego-motion is measured against poses.txt, the flow is not.
+  test::TempDir dir;
+  write_truth_video(dir / "v");
+  fs::rename(dir / "v/frames", dir / "v/image_0");
+  fs::remove_all(dir / "v/motion");
+  fs::remove(dir / "v/gt.txt");
+  fs::remove(dir / "v/ego_poses.txt");
+  fs::remove(dir / "v/camera.json");
+  fs::rename(dir / "v/odometry.txt", dir / "v/poses.txt");
+  test::write_text(dir / "v/calib.txt", fmt::format("P0: {0} 0 80 0 0 {0} 48 0 0 0 1 0\nP1: {0} 0 80 -50 0 {0} 48 0 0 0 1 0\n", kFx));
+  AccuracyOptions o;
+  o.horizon = 3;
+  const VideoAccuracy r = evaluate_video_accuracy(dir / "v", o);
+  EXPECT_FALSE(r.has_flow);
+  EXPECT_TRUE(r.flow.empty());
+  ASSERT_TRUE(r.has_vo);
+  EXPECT_FALSE(r.has_odometry);
+  EXPECT_EQ(r.vo.steps, kFrames - 1);
+  EXPECT_NEAR(r.vo.path_m, kFrames - 1, 1e-9) << "1 m per frame in poses.txt";
+  ASSERT_EQ(r.vo_methods.size(), 1u);
+  EXPECT_EQ(r.vo_methods[0].name, "klt-plane");
+  fs::remove(dir / "v/poses.txt");
+  EXPECT_NE(where_of([&] { evaluate_video_accuracy(dir / "v", o); }).find("poses.txt"), std::string::npos);
+}
+
+TEST(EgoAccuracy, DriftAndKittiSegments) {
+  // 1 m a frame straight for 301 frames; the estimate 2% too long: 2% drift and 2% over every
+  // 100-300 m segment (first frames every 10).
+  std::vector<Pose2> truth, est;
+  for (int i = 0; i <= 300; ++i) truth.push_back({0, double(i), 0}), est.push_back({0, 1.02 * i, 0});
+  const EgoErrorStats s = compare_ego_motion(est, truth, 10);
+  EXPECT_NEAR(s.drift_relative(), 0.02, 1e-9);
+  EXPECT_EQ(s.segments, 21 + 11 + 1);  // 100 m from frames 0..200, 200 m from 0..100, 300 m from 0
+  EXPECT_NEAR(s.kitti_translation_error(), 0.02, 1e-9);
+  const EgoErrorStats short_video = compare_ego_motion(std::vector<Pose2>(est.begin(), est.begin() + 51),
+                                                       std::vector<Pose2>(truth.begin(), truth.begin() + 51), 10);
+  EXPECT_EQ(short_video.segments, 0);
+  EXPECT_EQ(short_video.kitti_translation_error(), 0.0);
 }

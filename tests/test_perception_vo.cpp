@@ -1,5 +1,8 @@
 // Monocular visual odometry: the relative-pose core on projected synthetic points, then the whole
-// VO on frames ray-traced from a textured road between two textured walls along a known path.
+// VO on frames ray-traced from a textured road between two textured walls along a known path
+// (every method; the road-plane scale with a pitched camera and other heights; a stop with a car
+// crossing in front), `fvl vo` end to end, and the real KITTI odometry sequence 01 of the shared
+// folder (skipped when absent).
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
@@ -9,10 +12,17 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "fvl/core/paths.hpp"
+#include "fvl/perception/accuracy.hpp"
 #include "fvl/perception/visual_odometry.hpp"
+#include "support/test_support.hpp"
 
 using namespace fvl;
 using namespace fvl::perception;
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -183,4 +193,206 @@ TEST(VisualOdometry, OdometryStepLengthSetsTheScale) {
   const auto g = vo.ground_poses();
   EXPECT_NEAR(g.back().x, 1.5, 0.03);
   EXPECT_NEAR(g.back().z, 0.0, 0.05);
+}
+
+namespace {
+
+// A drive of n frames at `step` m per frame, turning left 1 degree per frame from frame 4 on, the
+// camera `pitch` (radians) down from level: the true poses and the frames.
+struct Drive {
+  std::vector<CameraPose> truth;
+  std::vector<cv::Mat> frames;
+};
+Drive render_drive(const PinholeCamera& K, int n, double step, double pitch) {
+  Drive d;
+  double heading = 0;
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (int i = 0; i < n; ++i) {
+    if (i > 0) {
+      if (i >= 4) heading += 1.0 * kDeg;
+      c += Ry(-heading) * Eigen::Vector3d(0, 0, step);
+    }
+    d.truth.push_back({Ry(-heading) * level_from_camera(pitch), c});
+    d.frames.push_back(render(d.truth.back(), K));
+  }
+  return d;
+}
+
+double travelled(const std::vector<Pose2>& g) { return std::hypot(g.back().x - g.front().x, g.back().z - g.front().z); }
+
+}  // namespace
+
+TEST(VoMethod, NamesRoundTripAndBadNamesName) {
+  for (const char* name : {"klt-plane", "klt-homography", "orb-plane", "orb-homography"})
+    EXPECT_EQ(vo_method_name(parse_vo_method(name)), name);
+  EXPECT_EQ(vo_method_name(VoOptions{}), "klt-plane") << "the default";
+  const std::string e = test::input_error([] { parse_vo_method("sift-plane", {}, "--vo"); });
+  EXPECT_NE(e.find("--vo"), std::string::npos) << e;
+  EXPECT_NE(e.find("sift-plane"), std::string::npos) << e;
+}
+
+TEST(RelativeMotion, RoadPlaneFittedWithThePitch) {
+  // Points on a level road seen by a camera pitched 4 degrees down: the fitted normal is the
+  // road's in the camera frame, whatever pitch the options claim (0 here).
+  const PinholeCamera K = PinholeCamera::from_fov(640, 320, 80);
+  const double pitch = 4 * kDeg;
+  const Eigen::Matrix3d L = level_from_camera(pitch);
+  std::vector<Eigen::Vector3d> world;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> ux(-5, 5), uz(4, 30);
+  for (int i = 0; i < 400; ++i) world.push_back({ux(rng), kHeight, uz(rng)});
+  for (const auto& p : scene_points(6)) if (p.y() < kHeight - 0.1) world.push_back(p);  // the walls
+  const CameraPose a{L, Eigen::Vector3d::Zero()}, b{Ry(-1 * kDeg) * L, {0, 0, 1.0}};
+  std::vector<cv::Point2f> pa, pb, qa, qb;
+  std::vector<char> va, vb;
+  project(world, a, K, pa, va, rng, 0.2);
+  project(world, b, K, pb, vb, rng, 0.2);
+  for (std::size_t i = 0; i < world.size(); ++i)
+    if (va[i] && vb[i]) qa.push_back(pa[i]), qb.push_back(pb[i]);
+  VoOptions o;
+  o.camera_height_m = kHeight;
+  const RelativeMotion m = estimate_relative_motion(qa, qb, K, o);
+  ASSERT_TRUE(m.ok && m.road_plane && m.ground_scale);
+  const Eigen::Vector3d true_normal = L.transpose() * Eigen::Vector3d::UnitY();
+  EXPECT_GT(m.road_plane->head<3>().dot(true_normal), std::cos(0.5 * kDeg)) << m.road_plane->transpose();
+  EXPECT_GT(m.road_points, 100);
+  EXPECT_NEAR(*m.ground_scale, 1.0, 0.03) << "the step length from the fitted plane";
+  // The first version's fixed mount normal, told 0 pitch for a 4 degree camera, is far off.
+  o.scale = VoScale::PairHomography;
+  const RelativeMotion h = estimate_relative_motion(qa, qb, K, o);
+  ASSERT_TRUE(h.ground_scale);
+  EXPECT_GT(std::abs(*h.ground_scale - 1.0), 0.1);
+}
+
+TEST(VisualOdometry, RoadPlaneScaleOnARenderedDrive) {
+  // A camera 1.5 m above the road, pitched 3 degrees down, 0.9 m per frame: the distance from the
+  // road plane within 4%, for the pitch told and for the pitch not told (estimated); and the
+  // same frames with a camera said to be twice as high give twice the distance.
+  const PinholeCamera K = PinholeCamera::from_fov(320, 192, 80);
+  const Drive d = render_drive(K, 12, 0.9, 3 * kDeg);
+  const double truth = d.truth.back().C.norm();
+  for (const bool told : {true, false}) {
+    VoOptions o;
+    o.camera_height_m = kHeight;
+    o.pitch_rad = told ? 3 * kDeg : 0.0;
+    VisualOdometry vo(K, o);
+    for (const cv::Mat& f : d.frames) vo.add_frame(f);
+    EXPECT_NEAR(vo.poses().back().C.norm(), truth, 0.04 * truth) << (told ? "pitch told" : "pitch estimated");
+    int from_ground = 0;
+    for (const auto& s : vo.status()) from_ground += s.scale_from_ground;
+    EXPECT_GE(from_ground, 9);
+    if (told) {
+      EXPECT_NEAR(vo.ground_poses().back().yaw, 8 * kDeg, 0.5 * kDeg);
+      o.camera_height_m = 2 * kHeight;
+      VisualOdometry high(K, o);
+      for (const cv::Mat& f : d.frames) high.add_frame(f);
+      EXPECT_NEAR(high.poses().back().C.norm() / vo.poses().back().C.norm(), 2.0, 0.02);
+    }
+  }
+}
+
+TEST(VisualOdometry, EveryMethodFollowsTheDrive) {
+  const PinholeCamera K = PinholeCamera::from_fov(320, 192, 80);
+  const Drive d = render_drive(K, 10, 0.8, 0);
+  const double truth = d.truth.back().C.norm();
+  for (const char* name : {"klt-plane", "klt-homography", "orb-plane", "orb-homography"}) {
+    VoOptions o = parse_vo_method(name);
+    o.camera_height_m = kHeight;
+    VisualOdometry vo(K, o);
+    for (const cv::Mat& f : d.frames) vo.add_frame(f);
+    const auto g = vo.ground_poses();
+    EXPECT_NEAR(travelled(g), truth, 0.1 * truth) << name;
+    EXPECT_NEAR(g.back().yaw, 6 * kDeg, 0.6 * kDeg) << name;
+  }
+}
+
+TEST(VisualOdometry, StandstillDoesNotDriftWhileACarCrosses) {
+  // Four frames driving, then eight at rest with sensor noise while a textured car crosses the
+  // road region (a third of its width, 5 px a frame): the background says at rest, so the pose
+  // holds still.
+  const PinholeCamera K = PinholeCamera::from_fov(320, 192, 80);
+  VoOptions o;
+  o.camera_height_m = kHeight;
+  VisualOdometry vo(K, o);
+  const Drive d = render_drive(K, 4, 0.8, 0);
+  for (const cv::Mat& f : d.frames) vo.add_frame(f);
+  cv::Mat car(50, 110, CV_8U);
+  cv::RNG rng(3);
+  rng.fill(car, cv::RNG::UNIFORM, 0, 256);
+  cv::GaussianBlur(car, car, {0, 0}, 1.0);
+  const CameraPose at_stop = vo.poses().back();
+  for (int i = 0; i < 8; ++i) {
+    cv::Mat f = d.frames.back().clone();
+    car.copyTo(f(cv::Rect(40 + 5 * i, 110, car.cols, car.rows)));
+    cv::Mat noise(f.size(), CV_16S);
+    rng.fill(noise, cv::RNG::NORMAL, 0, 2);
+    cv::Mat g;
+    f.convertTo(g, CV_16S);
+    g += noise;
+    g.convertTo(f, CV_8U);
+    vo.add_frame(f);
+    EXPECT_EQ(vo.status().back().kind, VoFrameStatus::Still) << "frame " << 4 + i;
+  }
+  EXPECT_LT((vo.poses().back().C - at_stop.C).norm(), 1e-6);
+  EXPECT_LT(Eigen::AngleAxisd(vo.poses().back().R.transpose() * at_stop.R).angle(), 1e-6);
+}
+
+TEST(CliVo, WritesPosesAReaderParsesBack) {
+  test::TempDir dir;
+  const PinholeCamera K = PinholeCamera::from_fov(320, 192, 80);
+  const Drive d = render_drive(K, 8, 0.8, 0);
+  fs::create_directories(dir / "frames");
+  for (std::size_t i = 0; i < d.frames.size(); ++i)
+    cv::imwrite((dir / fmt::format("frames/{:06d}.png", i + 1)).string(), d.frames[i]);
+  test::write_text(dir / "camera.json", fmt::format(R"({{"fx": {}, "fy": {}, "cx": {}, "cy": {}, "width": 320,
+      "height": 192, "camera_height_m": {}, "pitch_deg": 0}})", K.fx, K.fy, K.cx, K.cy, kHeight));
+  auto r = test::run_cli(fmt::format("--quiet vo --frames {} --camera {} --out {}", (dir / "frames").string(),
+                                     (dir / "camera.json").string(), (dir / "poses.txt").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto poses = read_pose_file(dir / "poses.txt");
+  ASSERT_EQ(poses.size(), d.frames.size());
+  const double truth = d.truth.back().C.norm();
+  EXPECT_NEAR(poses.back().C.norm(), truth, 0.1 * truth);
+  EXPECT_GT(poses.back().C.z(), 0.9 * truth) << "forward is camera z";
+
+  r = test::run_cli(fmt::format("--quiet vo --frames {} --camera {} --out {} --ground --method orb-plane",
+                                (dir / "frames").string(), (dir / "camera.json").string(), (dir / "ground.txt").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto ground = read_ground_pose_file(dir / "ground.txt");
+  ASSERT_EQ(ground.size(), d.frames.size());
+  EXPECT_NEAR(ground.back().x, truth, 0.1 * truth);
+  EXPECT_NEAR(ground.back().yaw, 4 * kDeg, 0.6 * kDeg);
+
+  // Bad input: exit 2 naming the file or the option.
+  r = test::run_cli(fmt::format("--quiet vo --frames {} --camera {} --out {}", (dir / "frames").string(),
+                                (dir / "nothing.json").string(), (dir / "p.txt").string()));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("nothing.json"), std::string::npos) << r.output;
+  r = test::run_cli(fmt::format("--quiet vo --frames {} --camera {} --out {} --method sift", (dir / "frames").string(),
+                                (dir / "camera.json").string(), (dir / "p.txt").string()));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--method"), std::string::npos) << r.output;
+  test::write_text(dir / "bad.json", "{\"fx\": 100}");
+  r = test::run_cli(fmt::format("--quiet vo --frames {} --camera {} --out {}", (dir / "frames").string(),
+                                (dir / "bad.json").string(), (dir / "p.txt").string()));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("bad.json"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "p.txt")) << "nothing written on bad input";
+}
+
+TEST(VisualOdometryKitti, RealSequence01PositionErrorAtOneSecond) {
+  // The real KITTI odometry sequence 01 (51 frames of a highway ramp, true poses, P0 calib, the
+  // camera 1.65 m above the road) as perception-eval reads it: no motion field, the ego-motion
+  // only. The bound is the default method's measured error with margin (README, VO methods).
+  const fs::path seq = shared_dir() / "data" / "kitti-odometry" / "01";
+  if (!fs::exists(seq / "poses.txt")) GTEST_SKIP() << "no " << seq.string() << " (the shared folder, FVL_SHARED_DIR)";
+  AccuracyOptions o;
+  const VideoAccuracy r = evaluate_video_accuracy(seq, o);
+  EXPECT_FALSE(r.has_flow);
+  ASSERT_TRUE(r.has_vo);
+  EXPECT_EQ(r.frames, 51);
+  EXPECT_EQ(r.vo.windows, 41);
+  EXPECT_LT(r.vo.horizon_pos_relative(), KITTI_BOUND) << "position error at +10 frames";
+  EXPECT_LT(r.vo.horizon_yaw_deg(), 0.5);
+  EXPECT_EQ(r.vo_held_frames, 0);
 }

@@ -1,7 +1,10 @@
 // fvl perception-eval: the extracted features against the simulator's truth (perception/accuracy.hpp):
 // dense flow EPE against motion/*.flo, the O_t error at the true boxes, flow fps; visual odometry's
-// yaw and translation errors against ego_poses.txt, per frame and at the 1 s horizon.
+// yaw and translation errors against ego_poses.txt, per frame, at the 1 s horizon, the drift over
+// the video and KITTI's translational error. A real sequence with true poses but no true motion
+// field (KITTI odometry: image_0/, poses.txt, calib.txt) gets the ego-motion table only.
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/core/utility.hpp>
 
@@ -23,7 +26,7 @@ using namespace fvl::perception;
 
 struct Args {
   std::string videos, json = "fvl-perception-eval.json", table;
-  std::vector<std::string> names, flows{"dis"};
+  std::vector<std::string> names, flows{"dis"}, vo_methods{"klt-plane"};
   std::string dis_preset = "medium";
   int max_videos = 0, max_frames = 0, horizon = 10;
   bool no_vo = false;
@@ -46,7 +49,10 @@ nlohmann::json ego_json(const EgoErrorStats& s) {
           {"horizon_windows", s.windows},
           {"horizon_yaw_deg", s.horizon_yaw_deg()},
           {"horizon_position_m", s.horizon_pos_m()},
-          {"horizon_position_relative", s.horizon_pos_relative()}};
+          {"horizon_position_relative", s.horizon_pos_relative()},
+          {"drift_relative", s.drift_relative()},
+          {"kitti_segments", s.segments},
+          {"kitti_translation_error", s.kitti_translation_error()}};
 }
 
 std::vector<std::string> flow_row(const std::string& video, const std::string& method, const FlowErrorStats& s) {
@@ -70,7 +76,9 @@ std::vector<std::string> ego_row(const std::string& video, const std::string& so
           fmt::format("{:.4f}", s.step_trans_m()),
           fmt::format("{:.3f}", s.horizon_yaw_deg()),
           fmt::format("{:.3f}", s.horizon_pos_m()),
-          fmt::format("{:.1f}%", 100 * s.horizon_pos_relative())};
+          fmt::format("{:.1f}%", 100 * s.horizon_pos_relative()),
+          fmt::format("{:.1f}%", 100 * s.drift_relative()),
+          s.segments > 0 ? fmt::format("{:.1f}% ({})", 100 * s.kitti_translation_error(), s.segments) : std::string("-")};
 }
 
 void print_rows(const std::vector<std::string>& header, const std::vector<std::vector<std::string>>& rows) {
@@ -93,6 +101,9 @@ void run(const Args& a) {
   opt.flows.clear();
   for (const std::string& name : a.flows) opt.flows.push_back(parse_flow_spec(name, a.dis_preset));
   opt.vo = !a.no_vo;
+  opt.vo_methods.clear();
+  for (const std::string& m : a.vo_methods) opt.vo_methods.push_back(parse_vo_method(m, {}, "--vo"));
+  if (opt.vo && opt.vo_methods.empty()) throw fvl::InputError("--vo", "give at least one VO method");
   opt.horizon = a.horizon;
   opt.max_frames = a.max_frames;
 
@@ -101,42 +112,56 @@ void run(const Args& a) {
   if (!a.names.empty()) {
     for (const auto& n : a.names) dirs.push_back(fs::path(a.videos) / n);
   } else {
-    for (const VideoInput& v : discover_videos(a.videos)) dirs.push_back(v.frames.parent_path());
+    for (const VideoInput& v : discover_videos(a.videos)) dirs.push_back(v.frames.parent_path());  // frames/, image_0/
     if (a.max_videos > 0 && static_cast<int>(dirs.size()) > a.max_videos) dirs.resize(a.max_videos);
   }
 
   std::printf("%zu videos in %s; OpenCV threads %d\n", dirs.size(), a.videos.c_str(), cv::getNumThreads());
   std::vector<FlowErrorStats> flow_total(opt.flows.size());
-  EgoErrorStats vo_total, vo_odo_total, odo_total;
-  double vo_seconds = 0;
-  long vo_frames = 0, held = 0;
-  bool any_odometry = false;
+  std::vector<EgoErrorStats> vo_total(opt.vo_methods.size());
+  std::vector<double> vo_seconds(opt.vo_methods.size(), 0.0);
+  std::vector<long> held(opt.vo_methods.size(), 0);
+  EgoErrorStats vo_odo_total, odo_total;
+  long vo_frames = 0;
+  bool any_odometry = false, any_flow = false;
+  std::vector<std::string> no_flow;
   std::vector<std::vector<std::string>> flow_rows, ego_rows;
   nlohmann::json per_video = nlohmann::json::object();
+  const auto label = [](const std::string& method) { return "VO " + method; };
   for (const fs::path& d : dirs) {
     fvl::ProgressBar bar(d.filename().string(), 0, "frames");
     const VideoAccuracy r = evaluate_video_accuracy(d, opt, &bar);
     bar.finish();
-    nlohmann::json j = {{"frames", r.frames}, {"width", r.width}, {"height", r.height}};
-    for (std::size_t m = 0; m < opt.flows.size(); ++m) {
-      flow_total[m] += r.flow[m];
-      flow_rows.push_back(flow_row(r.name, flow_label(opt.flows[m]), r.flow[m]));
-      j["flow"][flow_label(opt.flows[m])] = flow_json(r.flow[m]);
+    nlohmann::json j = {{"frames", r.frames}, {"width", r.width}, {"height", r.height}, {"has_flow", r.has_flow}};
+    if (r.has_flow) {
+      any_flow = true;
+      for (std::size_t m = 0; m < opt.flows.size(); ++m) {
+        flow_total[m] += r.flow[m];
+        flow_rows.push_back(flow_row(r.name, flow_label(opt.flows[m]), r.flow[m]));
+        j["flow"][flow_label(opt.flows[m])] = flow_json(r.flow[m]);
+      }
+    } else {
+      no_flow.push_back(r.name);
     }
     if (r.has_vo) {
-      vo_total += r.vo;
-      vo_seconds += r.vo_seconds;
       vo_frames += r.frames;
-      held += r.vo_held_frames;
-      ego_rows.push_back(ego_row(r.name, "VO (road-plane scale)", r.vo));
-      j["vo"] = ego_json(r.vo);
-      j["vo"]["held_frames"] = r.vo_held_frames;
-      j["vo"]["fps"] = r.vo_seconds > 0 ? r.frames / r.vo_seconds : 0.0;
+      for (std::size_t k = 0; k < r.vo_methods.size(); ++k) {
+        const auto& v = r.vo_methods[k];
+        vo_total[k] += v.errors;
+        vo_seconds[k] += v.seconds;
+        held[k] += v.held_frames;
+        ego_rows.push_back(ego_row(r.name, label(v.name), v.errors));
+        nlohmann::json& jv = j["vo_methods"][v.name];
+        jv = ego_json(v.errors);
+        jv["held_frames"] = v.held_frames;
+        jv["fps"] = v.seconds > 0 ? r.frames / v.seconds : 0.0;
+      }
+      j["vo"] = j["vo_methods"][r.vo_methods.front().name];
       if (r.has_odometry) {
         any_odometry = true;
         vo_odo_total += r.vo_odometry;
         odo_total += r.odometry;
-        ego_rows.push_back(ego_row(r.name, "VO (odometry scale)", r.vo_odometry));
+        ego_rows.push_back(ego_row(r.name, label(r.vo_methods.front().name) + " (odometry scale)", r.vo_odometry));
         ego_rows.push_back(ego_row(r.name, "odometry.txt", r.odometry));
         j["vo_odometry_scale"] = ego_json(r.vo_odometry);
         j["odometry"] = ego_json(r.odometry);
@@ -146,33 +171,46 @@ void run(const Args& a) {
   }
 
   nlohmann::json all = nlohmann::json::object();
-  std::printf("\nDense flow against the true motion field (EPE px/frame; O_t: 5x5 cells at the true boxes)\n");
-  for (std::size_t m = 0; m < opt.flows.size(); ++m) {
-    flow_rows.push_back(flow_row("all", flow_label(opt.flows[m]), flow_total[m]));
-    all["flow"][flow_label(opt.flows[m])] = flow_json(flow_total[m]);
-  }
   const std::vector<std::string> flow_header = {"video", "flow",   "pairs", "EPE",  "EPE veh.",
                                                 "Fl",    "O_t EPE", "|O_t|", "fps"};
-  print_rows(flow_header, flow_rows);
+  if (!no_flow.empty())
+    std::printf("\nNo true motion field (motion/*.flo) in %s: %s\n", fmt::format("{}", fmt::join(no_flow, ", ")).c_str(),
+                any_flow ? "their flow is not measured" : "the ego-motion table only");
+  if (any_flow) {
+    std::printf("\nDense flow against the true motion field (EPE px/frame; O_t: 5x5 cells at the true boxes)\n");
+    for (std::size_t m = 0; m < opt.flows.size(); ++m) {
+      flow_rows.push_back(flow_row("all", flow_label(opt.flows[m]), flow_total[m]));
+      all["flow"][flow_label(opt.flows[m])] = flow_json(flow_total[m]);
+    }
+    print_rows(flow_header, flow_rows);
+  }
   std::vector<std::string> ego_header;
   if (opt.vo) {
-    ego_rows.push_back(ego_row("all", "VO (road-plane scale)", vo_total));
-    all["vo"] = ego_json(vo_total);
-    all["vo"]["held_frames"] = held;
-    all["vo"]["fps"] = vo_seconds > 0 ? vo_frames / vo_seconds : 0.0;
+    for (std::size_t k = 0; k < opt.vo_methods.size(); ++k) {
+      const std::string name = vo_method_name(opt.vo_methods[k]);
+      ego_rows.push_back(ego_row("all", label(name), vo_total[k]));
+      nlohmann::json& jv = all["vo_methods"][name];
+      jv = ego_json(vo_total[k]);
+      jv["held_frames"] = held[k];
+      jv["fps"] = vo_seconds[k] > 0 ? vo_frames / vo_seconds[k] : 0.0;
+    }
+    all["vo"] = all["vo_methods"][vo_method_name(opt.vo_methods.front())];
     if (any_odometry) {
-      ego_rows.push_back(ego_row("all", "VO (odometry scale)", vo_odo_total));
+      ego_rows.push_back(ego_row("all", label(vo_method_name(opt.vo_methods.front())) + " (odometry scale)", vo_odo_total));
       ego_rows.push_back(ego_row("all", "odometry.txt", odo_total));
       all["vo_odometry_scale"] = ego_json(vo_odo_total);
       all["odometry"] = ego_json(odo_total);
     }
-    std::printf("\nEgo-motion against ego_poses.txt (per step t -> t+1, and E at +%d frames)\n", opt.horizon);
+    std::printf("\nEgo-motion against the true poses (per step t -> t+1, E at +%d frames, the drift over the whole "
+                "video, KITTI's translational error over 100-800 m (segments))\n",
+                opt.horizon);
     ego_header = {"video",         "source",  "steps", "path m", "yaw/step deg", "T/step m",
                   fmt::format("yaw@{} deg", opt.horizon), fmt::format("pos@{} m", opt.horizon),
-                  fmt::format("pos@{} rel", opt.horizon)};
+                  fmt::format("pos@{} rel", opt.horizon), "drift", "KITTI t_err"};
     print_rows(ego_header, ego_rows);
-    std::printf("VO: %.2f frames/s, %ld of %ld frames held\n", vo_seconds > 0 ? vo_frames / vo_seconds : 0.0, held,
-                vo_frames);
+    for (std::size_t k = 0; k < opt.vo_methods.size(); ++k)
+      std::printf("VO %s: %.2f frames/s, %ld of %ld frames held\n", vo_method_name(opt.vo_methods[k]).c_str(),
+                  vo_seconds[k] > 0 ? vo_frames / vo_seconds[k] : 0.0, held[k], vo_frames);
   }
 
   if (!a.json.empty()) {
@@ -182,9 +220,10 @@ void run(const Args& a) {
     std::printf("wrote %s\n", a.json.c_str());
   }
   if (!a.table.empty()) {
-    std::vector<std::vector<std::string>> rows = flow_rows;
-    fvl::plot::save_table(a.table, "Dense flow vs the true motion field (" + a.videos + ")", flow_header, rows);
-    std::printf("wrote %s\n", a.table.c_str());
+    if (any_flow) {
+      fvl::plot::save_table(a.table, "Dense flow vs the true motion field (" + a.videos + ")", flow_header, flow_rows);
+      std::printf("wrote %s\n", a.table.c_str());
+    }
     if (opt.vo) {
       fs::path ego_table = a.table;
       ego_table.replace_filename(ego_table.stem().string() + "-ego" + ego_table.extension().string());
@@ -199,8 +238,11 @@ fvl::cli::RegisterCommand reg(46, [](CLI::App& app) {
   auto* c = app.add_subcommand(
       "perception-eval",
       "Flow EPE vs the true motion field, O_t error, flow fps, VO yaw/translation error vs the true ego poses,\n"
-      "on videos with truth as `fvl simulate --write-motion` writes them (OUT/videos)");
-  c->add_option("--videos", a->videos, "Folder of <video>/{frames/, gt.txt, ego_poses.txt, motion/*.flo, camera.json}")
+      "on videos with truth as `fvl simulate --write-motion` writes them (OUT/videos), or real sequences with true\n"
+      "poses but no motion field (KITTI odometry: <seq>/{image_0/, poses.txt, calib.txt}; the ego-motion table only)");
+  c->add_option("--videos", a->videos,
+                "Folder of <video>/{frames/, gt.txt, ego_poses.txt, motion/*.flo, camera.json} or "
+                "<seq>/{image_0/, poses.txt, calib.txt}")
       ->required();
   c->add_option("--video", a->names, "Only these videos (names of sub-folders)");
   c->add_option("--max-videos", a->max_videos, "At most this many videos (first by name; 0 = all)");
@@ -212,6 +254,10 @@ fvl::cli::RegisterCommand reg(46, [](CLI::App& app) {
   c->add_option("--dis-preset", a->dis_preset, "DIS preset: ultrafast, fast, medium")->capture_default_str();
   c->add_option("--horizon", a->horizon, "Frames ahead for the ego-motion feature error")
       ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  c->add_option("--vo", a->vo_methods,
+                "VO methods to measure side by side: klt-plane (the default: KLT tracks, road plane fitted over frames), "
+                "klt-homography, orb-plane, orb-homography (ORB matches, one pair's road homography: the first version)")
       ->capture_default_str();
   c->add_flag("--no-vo", a->no_vo, "Measure the flow only");
   c->add_option("--json", a->json, "Write the figures here (empty: don't)")->capture_default_str();

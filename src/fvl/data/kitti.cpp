@@ -90,20 +90,22 @@ Calib read_calib(const fs::path& file) {
   std::ifstream in(file);
   if (!in) throw InputError(file.string(), "cannot open calibration file");
   std::string line;
-  bool found = false;
+  bool found = false, found_p2 = false;
   Calib c;
   for (long n = 1; std::getline(in, line); ++n) {
     const auto colon = line.find(':');
     // Tracking calib files write "P2: ..."; some write "P2 ..." without the colon.
     auto f = split_ws(colon == std::string::npos ? line : line.substr(0, colon) + " " + line.substr(colon + 1));
-    if (f.empty() || f[0] != "P2") continue;
+    // P2; a KITTI odometry sequence of grey frames only (image_0/) may carry P0 alone: its camera.
+    if (f.empty() || (f[0] != "P2" && !(f[0] == "P0" && !found_p2))) continue;
     const std::string where = at_line(file.string(), n);
-    if (f.size() != 13) throw InputError(where, fmt::format("P2 needs 12 numbers, got {}", f.size() - 1));
-    for (int k = 0; k < 12; ++k) c.P2[k] = parse_number(f[k + 1], where, "P2");
-    if (!(c.P2[0] > 0) || !(c.P2[5] > 0)) throw InputError(where, "P2 focal lengths must be positive");
+    if (f.size() != 13) throw InputError(where, fmt::format("{} needs 12 numbers, got {}", f[0], f.size() - 1));
+    for (int k = 0; k < 12; ++k) c.P2[k] = parse_number(f[k + 1], where, f[0].c_str());
+    if (!(c.P2[0] > 0) || !(c.P2[5] > 0)) throw InputError(where, f[0] + " focal lengths must be positive");
     found = true;
+    found_p2 = found_p2 || f[0] == "P2";
   }
-  if (!found) throw InputError(file.string(), "no P2 row (the left colour camera's projection)");
+  if (!found) throw InputError(file.string(), "no P2 row (the left colour camera's projection), nor P0");
   return c;
 }
 

@@ -33,7 +33,8 @@ struct LabelFilter {
   int max_occlusion = 3;        ///< keep labels with occluded <= this
 };
 
-/// Calibration: the rectified left colour camera P2 as a pinhole camera.
+/// Calibration: the rectified left colour camera P2 as a pinhole camera (P0, the left grey camera,
+/// in a KITTI odometry calib file without P2).
 struct Calib {
   std::array<double, 12> P2{};
   PinholeCamera camera(int width, int height) const;

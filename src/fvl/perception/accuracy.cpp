@@ -95,6 +95,9 @@ EgoErrorStats& EgoErrorStats::operator+=(const EgoErrorStats& o) {
   horizon_yaw_sum += o.horizon_yaw_sum;
   horizon_pos_sum += o.horizon_pos_sum;
   horizon_true_dist_sum += o.horizon_true_dist_sum;
+  end_pos_sum += o.end_pos_sum;
+  segments += o.segments;
+  segment_err_sum += o.segment_err_sum;
   return *this;
 }
 
@@ -123,6 +126,23 @@ EgoErrorStats compare_ego_motion(const std::vector<Pose2>& estimate, const std::
     s.horizon_pos_sum += std::hypot(e.x - g.x, e.z - g.z);
     s.horizon_true_dist_sum += std::hypot(g.x, g.z);
   }
+  if (n >= 2) {
+    const Pose2 e = relative_motion(estimate.front(), estimate.back()), g = relative_motion(truth.front(), truth.back());
+    s.end_pos_sum = std::hypot(e.x - g.x, e.z - g.z);
+  }
+  // KITTI's devkit (evaluate_odometry.cpp) on the ground plane: the true distance along the path,
+  // first frames every 10, for each length the first frame that many metres further.
+  std::vector<double> dist(n, 0.0);
+  for (std::size_t t = 1; t < n; ++t) dist[t] = dist[t - 1] + std::hypot(truth[t].x - truth[t - 1].x, truth[t].z - truth[t - 1].z);
+  for (std::size_t first = 0; first < n; first += 10)
+    for (int len = 100; len <= 800; len += 100) {
+      std::size_t last = first;
+      while (last < n && dist[last] < dist[first] + len) ++last;
+      if (last >= n) break;
+      const Pose2 e = relative_motion(estimate[first], estimate[last]), g = relative_motion(truth[first], truth[last]);
+      ++s.segments;
+      s.segment_err_sum += std::hypot(e.x - g.x, e.z - g.z) / len;
+    }
   return s;
 }
 
@@ -150,27 +170,43 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 VideoAccuracy evaluate_video_accuracy(const fs::path& dir, const AccuracyOptions& options, ProgressBar* progress) {
   VideoAccuracy out;
   out.name = dir.filename().string();
-  FrameList frames = list_frames(need(dir / "frames", "frames/ folder"));
+  if (!fs::is_directory(dir)) throw InputError(dir.string(), "no such video folder");
+  // The simulator's frames/, or a KITTI odometry sequence's image_0/ (with poses.txt, calib.txt).
+  fs::path frames_dir = dir / "frames";
+  for (const char* alt : {"image_0", "img1"})
+    if (!fs::is_directory(frames_dir) && fs::is_directory(dir / alt)) frames_dir = dir / alt;
+  FrameList frames = list_frames(need(frames_dir, "frames/ folder (or image_0/)"));
   int n = static_cast<int>(frames.files.size());
   if (options.max_frames > 0 && n > options.max_frames) n = options.max_frames;
-  if (n < 2) throw InputError((dir / "frames").string(), "needs at least two frames");
+  if (n < 2) throw InputError(frames_dir.string(), "needs at least two frames");
   out.frames = n;
 
-  // Truth: boxes per frame, poses, the motion field per pair.
-  const fs::path gt_file = need(dir / "gt.txt", "ground truth (gt.txt)");
+  // Truth: the motion field per pair (with the boxes per frame), when there is one; the poses.
+  // A real sequence (KITTI odometry) has true poses but no true motion field: its flow is not
+  // measured, only its ego-motion.
+  const fs::path motion = dir / "motion";
+  out.has_flow = !options.flows.empty() && fs::is_directory(motion);
   std::map<int, std::vector<Box>> boxes;
-  for (const Detection& d : read_detections(gt_file)) boxes[d.frame].push_back(d.box);
-  const fs::path motion = need(dir / "motion", "true motion field (motion/, fvl simulate --write-motion)");
-  std::vector<Pose2> truth;
-  if (options.vo) truth = read_ego_poses(need(dir / "ego_poses.txt", "true ego poses (ego_poses.txt)"), n, 10);
+  if (out.has_flow)
+    for (const Detection& d : read_detections(need(dir / "gt.txt", "ground truth (gt.txt)"))) boxes[d.frame].push_back(d.box);
+  if (!out.has_flow && !options.vo)
+    throw InputError(motion.string(), "no true motion field (motion/, fvl simulate --write-motion) and --no-vo: "
+                                      "nothing to measure");
 
   cv::Mat current = read_gray(frames.files[0]);
   out.width = current.cols;
   out.height = current.rows;
-  const fs::path camera_file = dir / "camera.json";
+  fs::path camera_file = dir / "camera.json";
+  if (!fs::exists(camera_file) && fs::exists(dir / "calib.txt")) camera_file = dir / "calib.txt";
   const CameraInfo cam = fs::exists(camera_file) ? read_camera(camera_file, out.width, out.height)
                                                  : default_camera(out.width, out.height);
   const double pitch = cam.pitch_deg * std::numbers::pi / 180.0;
+  std::vector<Pose2> truth;
+  if (options.vo) {
+    fs::path poses_file = dir / "ego_poses.txt";
+    if (!fs::exists(poses_file) && fs::exists(dir / "poses.txt")) poses_file = dir / "poses.txt";
+    truth = read_ego_poses(need(poses_file, "true ego poses (ego_poses.txt, or KITTI's poses.txt)"), n, cam.fps, pitch);
+  }
   std::vector<Pose2> odometry;
   if (options.vo && fs::exists(dir / "odometry.txt")) {
     odometry = read_ego_poses(dir / "odometry.txt", n, cam.fps, pitch);
@@ -178,18 +214,26 @@ VideoAccuracy evaluate_video_accuracy(const fs::path& dir, const AccuracyOptions
   }
 
   std::vector<FlowEstimator> estimators;
-  for (const FlowOptions& f : options.flows) estimators.emplace_back(f);
+  if (out.has_flow)
+    for (const FlowOptions& f : options.flows) estimators.emplace_back(f);
   out.flow.resize(estimators.size());
-  std::optional<VisualOdometry> vo, vo_scaled;
+  std::vector<VisualOdometry> vos;
+  std::vector<double> vo_seconds;
+  std::optional<VisualOdometry> vo_scaled;
   if (options.vo) {
-    VoOptions v = options.vo_options;
-    v.camera_height_m = cam.height_m;
-    v.pitch_rad = pitch;
-    vo.emplace(cam.camera, v);
-    if (out.has_odometry) vo_scaled.emplace(cam.camera, v);
-    const auto t0 = std::chrono::steady_clock::now();
-    vo->add_frame(current);
-    out.vo_seconds += seconds_since(t0);
+    if (options.vo_methods.empty()) throw std::invalid_argument("evaluate_video_accuracy: no VO method");
+    for (VoOptions v : options.vo_methods) {
+      v.camera_height_m = cam.height_m;
+      v.pitch_rad = pitch;
+      vos.emplace_back(cam.camera, v);
+      if (out.has_odometry && !vo_scaled) vo_scaled.emplace(cam.camera, v);
+    }
+    vo_seconds.assign(vos.size(), 0.0);
+    for (std::size_t k = 0; k < vos.size(); ++k) {
+      const auto t0 = std::chrono::steady_clock::now();
+      vos[k].add_frame(current);
+      vo_seconds[k] += seconds_since(t0);
+    }
     if (vo_scaled) vo_scaled->add_frame(current);
   }
   if (progress) progress->advance(1);
@@ -200,23 +244,27 @@ VideoAccuracy evaluate_video_accuracy(const fs::path& dir, const AccuracyOptions
       throw InputError(frames.files[i].string(), fmt::format("image is {} x {}, the first frame {} x {}", next.cols,
                                                              next.rows, out.width, out.height));
     // The map of frame i (data/track.hpp): the motion from frame i-1, on frame i, pooled at i's boxes.
-    const fs::path flo = need(motion / (frames.files[i].stem().string() + ".flo"), "true motion field");
-    const cv::Mat truth_flow = read_flo(flo);
-    if (truth_flow.size() != current.size())
-      throw InputError(flo.string(), fmt::format("field is {} x {}, the frames {} x {}", truth_flow.cols,
-                                                 truth_flow.rows, out.width, out.height));
-    const auto b = boxes.find(frames.numbers[i]);
-    const std::vector<Box> none;
-    for (std::size_t m = 0; m < estimators.size(); ++m) {
-      const auto t0 = std::chrono::steady_clock::now();
-      const cv::Mat f = estimators[m].causal_flow(current, next);
-      out.flow[m].seconds += seconds_since(t0);
-      accumulate_flow_error(f, truth_flow, b == boxes.end() ? none : b->second, options.roi, out.flow[m]);
+    if (out.has_flow) {
+      const fs::path flo = need(motion / (frames.files[i].stem().string() + ".flo"), "true motion field");
+      const cv::Mat truth_flow = read_flo(flo);
+      if (truth_flow.size() != current.size())
+        throw InputError(flo.string(), fmt::format("field is {} x {}, the frames {} x {}", truth_flow.cols,
+                                                   truth_flow.rows, out.width, out.height));
+      const auto b = boxes.find(frames.numbers[i]);
+      const std::vector<Box> none;
+      for (std::size_t m = 0; m < estimators.size(); ++m) {
+        const auto t0 = std::chrono::steady_clock::now();
+        const cv::Mat f = estimators[m].causal_flow(current, next);
+        out.flow[m].seconds += seconds_since(t0);
+        accumulate_flow_error(f, truth_flow, b == boxes.end() ? none : b->second, options.roi, out.flow[m]);
+      }
     }
-    if (vo) {
-      const auto t0 = std::chrono::steady_clock::now();
-      vo->add_frame(next);
-      out.vo_seconds += seconds_since(t0);
+    if (options.vo) {
+      for (std::size_t k = 0; k < vos.size(); ++k) {
+        const auto t0 = std::chrono::steady_clock::now();
+        vos[k].add_frame(next);
+        vo_seconds[k] += seconds_since(t0);
+      }
       if (vo_scaled)
         vo_scaled->add_frame(next, std::hypot(odometry[i].x - odometry[i - 1].x, odometry[i].z - odometry[i - 1].z));
     }
@@ -224,10 +272,19 @@ VideoAccuracy evaluate_video_accuracy(const fs::path& dir, const AccuracyOptions
     if (progress) progress->advance(1);
   }
 
-  if (vo) {
+  if (options.vo) {
     out.has_vo = true;
-    out.vo = compare_ego_motion(vo->ground_poses(), truth, options.horizon);
-    for (const auto& s : vo->status()) out.vo_held_frames += s.kind == VoFrameStatus::Held;
+    for (std::size_t k = 0; k < vos.size(); ++k) {
+      VideoAccuracy::VoMethod r;
+      r.name = vo_method_name(vos[k].options());
+      r.errors = compare_ego_motion(vos[k].ground_poses(), truth, options.horizon);
+      r.seconds = vo_seconds[k];
+      for (const auto& s : vos[k].status()) r.held_frames += s.kind == VoFrameStatus::Held;
+      out.vo_methods.push_back(r);
+    }
+    out.vo = out.vo_methods.front().errors;
+    out.vo_seconds = out.vo_methods.front().seconds;
+    out.vo_held_frames = out.vo_methods.front().held_frames;
     if (vo_scaled) out.vo_odometry = compare_ego_motion(vo_scaled->ground_poses(), truth, options.horizon);
     if (out.has_odometry) out.odometry = compare_ego_motion(odometry, truth, options.horizon);
   }

@@ -62,6 +62,13 @@ struct EgoErrorStats {
   long windows = 0;
   double horizon_yaw_sum = 0, horizon_pos_sum = 0;  ///< |yaw| and |(x, z)| error of E_{t0+horizon}
   double horizon_true_dist_sum = 0;                 ///< |(x, z)| of the true E_{t0+horizon}, for scale
+  /// Drift over the whole video: the position error of the last pose (both trajectories from the
+  /// first pose), summed over videos, against path_m.
+  double end_pos_sum = 0;
+  /// KITTI's odometry metric on the ground plane: every sub-sequence of 100, 200, ..., 800 m of
+  /// true path (first frames every 10), the relative position error over its length.
+  long segments = 0;
+  double segment_err_sum = 0;
 
   double step_yaw_deg() const;
   double step_trans_m() const { return steps > 0 ? step_trans_sum / steps : 0.0; }
@@ -69,6 +76,10 @@ struct EgoErrorStats {
   double horizon_pos_m() const { return windows > 0 ? horizon_pos_sum / windows : 0.0; }
   /// Position error at the horizon over the true distance covered there (0 when at rest).
   double horizon_pos_relative() const { return horizon_true_dist_sum > 0 ? horizon_pos_sum / horizon_true_dist_sum : 0.0; }
+  /// Position error at the end of the video over the path length (summed over videos).
+  double drift_relative() const { return path_m > 0 ? end_pos_sum / path_m : 0.0; }
+  /// KITTI's translational error (a fraction; 0 when no video is 100 m long).
+  double kitti_translation_error() const { return segments > 0 ? segment_err_sum / segments : 0.0; }
   EgoErrorStats& operator+=(const EgoErrorStats& o);
 };
 
@@ -81,13 +92,18 @@ EgoErrorStats compare_ego_motion(const std::vector<Pose2>& estimate, const std::
 // One video with its truth, laid out as the simulator writes it (sim/simulator.hpp):
 // <dir>/frames/000001.png ..., gt.txt (MOT), ego_poses.txt ("frame yaw x z"), camera.json,
 // motion/000002.flo ... (the true map of frame 2, the motion 1 -> 2 on frame 2, ...),
-// odometry.txt (optional). Flow is measured as O_t uses it: FlowEstimator::causal_flow(t-1, t)
+// odometry.txt (optional). Or a real sequence with true poses but no true motion field, as KITTI
+// odometry lays it out: image_0/ (or frames/), poses.txt (12-number lines) or ego_poses.txt,
+// calib.txt (or camera.json); its flow is then not measured, only the ego-motion. Flow is measured as O_t uses it: FlowEstimator::causal_flow(t-1, t)
 // against motion/<t>.flo, pooled at frame t's true boxes.
 
 struct AccuracyOptions {
   std::vector<FlowOptions> flows{FlowOptions{}};  ///< each method is measured on the same pairs
   bool vo = true;
-  VoOptions vo_options;  ///< camera height and pitch are taken from camera.json
+  /// VO methods measured side by side (parse_vo_method); the first is also run with the
+  /// odometry's step lengths when the video has odometry.txt. Camera height and pitch come from
+  /// camera.json (or calib.txt).
+  std::vector<VoOptions> vo_methods{VoOptions{}};
   int horizon = 10;      ///< delta, frames (the paper's 1 s at 10 fps)
   int max_frames = 0;    ///< the first frames only (0 = all)
   RoiGridSpec roi;
@@ -96,17 +112,26 @@ struct AccuracyOptions {
 struct VideoAccuracy {
   std::string name;
   int frames = 0, width = 0, height = 0;
-  std::vector<FlowErrorStats> flow;  ///< one per AccuracyOptions::flows
+  bool has_flow = false;            ///< the video has a true motion field (motion/*.flo)
+  std::vector<FlowErrorStats> flow;  ///< one per AccuracyOptions::flows (with has_flow)
   bool has_vo = false, has_odometry = false;
-  EgoErrorStats vo;             ///< VO with its road-plane scale
+  struct VoMethod {
+    std::string name;           ///< vo_method_name
+    EgoErrorStats errors;
+    double seconds = 0;
+    int held_frames = 0;
+  };
+  std::vector<VoMethod> vo_methods;  ///< one per AccuracyOptions::vo_methods
+  EgoErrorStats vo;             ///< the first VO method, with its road-plane scale
   EgoErrorStats vo_odometry;    ///< VO with the step lengths of odometry.txt (rotation and direction only)
   EgoErrorStats odometry;       ///< odometry.txt through read_ego_poses (the pose conversion)
-  double vo_seconds = 0;        ///< VO's time, all frames
+  double vo_seconds = 0;        ///< the first VO method's time, all frames
   int vo_held_frames = 0;
 };
 
-/// Measures the flow methods and VO of `options` on the video in `dir`. Throws InputError naming
-/// the file at fault (a missing gt.txt, ego_poses.txt or motion/ file, a size mismatch).
+/// Measures the flow methods and VO of `options` on the video in `dir` (the flow only when it has
+/// motion/). Throws InputError naming the file at fault (a missing gt.txt beside motion/, a missing
+/// ego_poses.txt/poses.txt or motion/ file, a size mismatch).
 VideoAccuracy evaluate_video_accuracy(const std::filesystem::path& dir, const AccuracyOptions& options,
                                       ProgressBar* progress = nullptr);
 

@@ -278,7 +278,9 @@ std::vector<VideoInput> discover_videos(const fs::path& dir) {
   for (const fs::path& d : subdirs) {
     VideoInput v;
     v.name = d.filename().string();
-    v.frames = fs::is_directory(d / "frames") ? d / "frames" : d / "img1";  // MOT Challenge calls it img1
+    v.frames = d / "frames";
+    for (const char* alt : {"img1", "image_0"})  // MOT Challenge calls it img1, KITTI odometry image_0
+      if (!fs::is_directory(v.frames) && fs::is_directory(d / alt)) v.frames = d / alt;
     if (!fs::is_directory(v.frames)) continue;  // not a video folder
     v.detections = d / "detections.txt";
     for (const char* alt : {"det.txt", "det/det.txt"})
@@ -286,6 +288,7 @@ std::vector<VideoInput> discover_videos(const fs::path& dir) {
     if (fs::exists(d / "odometry.txt")) v.odometry = d / "odometry.txt";
     else if (fs::exists(d / "can.csv")) v.odometry = d / "can.csv";
     if (fs::exists(d / "camera.json")) v.camera = d / "camera.json";
+    else if (fs::exists(d / "calib.txt")) v.camera = d / "calib.txt";  // KITTI
     if (fs::is_directory(d / "flow")) v.flow_dir = d / "flow";  // precomputed (FlowNet2, RAFT)
     out.push_back(std::move(v));
   }

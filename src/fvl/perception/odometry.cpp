@@ -201,6 +201,15 @@ void write_pose_file(const std::filesystem::path& path, const std::vector<Camera
   write_file_atomic(path, out.str());
 }
 
+void write_ground_pose_file(const std::filesystem::path& path, const std::vector<Pose2>& poses, int first_frame) {
+  std::ostringstream out;
+  out << "# frame yaw x z: ground pose (x forward, z right, metres; yaw positive left, radians), first pose (0, 0, 0)\n";
+  out << std::setprecision(9);
+  for (std::size_t k = 0; k < poses.size(); ++k)
+    out << first_frame + static_cast<long>(k) << ' ' << poses[k].yaw << ' ' << poses[k].x << ' ' << poses[k].z << '\n';
+  write_file_atomic(path, out.str());
+}
+
 std::vector<CanRecord> read_can_csv(const std::filesystem::path& path) {
   const std::string text = read_file(path);
   std::istringstream in(text);

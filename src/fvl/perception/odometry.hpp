@@ -51,6 +51,8 @@ void write_pose_file(const std::filesystem::path& path, const std::vector<Camera
 /// separated), Pose2 in one fixed world frame, frames consecutive. Throws InputError naming the
 /// file and line on a malformed line or a frame out of sequence.
 std::vector<Pose2> read_ground_pose_file(const std::filesystem::path& path);
+/// Writes a ground-pose file (a '#' header line, then "frame yaw x z" from `first_frame` on), atomically.
+void write_ground_pose_file(const std::filesystem::path& path, const std::vector<Pose2>& poses, int first_frame = 1);
 
 /// Poses re-expressed in the vehicle frame of the first one (so that it is (0, 0, 0)), yaw kept
 /// continuous through +-pi.

@@ -1,17 +1,31 @@
 #pragma once
-// Monocular visual odometry for the ego-motion cue when the video comes without odometry: ORB
-// features matched between consecutive frames, the essential matrix by RANSAC, the relative pose
-// recovered (rotation and the direction of translation), and the metric scale from the camera's
-// known height above the road: matches in the road region (below the horizon, the middle of the
-// image) must follow the road plane's homography R + s t n^T / h, which fixes the step length s;
-// the road is the largest group of consistent values. A step length from odometry (CAN speed)
-// replaces it when given.
+// Monocular visual odometry for the ego-motion cue when the video comes without odometry: point
+// matches between consecutive frames, the essential matrix by RANSAC, the relative pose recovered
+// (rotation and the direction of translation), and the metric scale from the camera's known
+// height above the road. The matches come from
+// - KLT (the default): Shi-Tomasi corners tracked by pyramidal Lucas-Kanade, forward and
+//   backward (a match whose backward track misses its start by more than a pixel is dropped),
+//   each start guessed from the last step's road-plane homography so fast road motion at the
+//   bottom of the image stays inside the pyramid's reach; about 4x cheaper than ORB;
+// - ORB features with Lowe's ratio test, refined to sub-pixel by Lucas-Kanade.
+// The scale comes from
+// - the road plane (the default): road-region inliers triangulated with the unit baseline, a
+//   plane fitted to them by RANSAC (normal within 12 degrees of the mount's), the road normal
+//   pooled over the last frames (so the car's pitching and the slope are followed, not a fixed
+//   mount pitch), the plane's distance with the pooled normal giving the step length h / d, and
+//   the step lengths of the last frames fitted by a robust line (a trend, causal: frames up to t
+//   only), so one bad pair does not jump the speed;
+// - the road homography of one pair with the mount's fixed normal (the first version): matches in
+//   the road region must follow R + s t n^T / h, which fixes the step length s, the largest
+//   group of consistent values, the median of the last three.
+// A step length from odometry (CAN speed) replaces either when given.
 //
 // Robustness: a frame with too few features or matches (a dark tunnel, a blurred frame, a white
 // wall) does not break the trajectory: its motion is held (the last good step repeated, the
 // constant-velocity guess), the last good frame is kept as the reference, and the next frame with
-// enough matches is registered against it, which recovers the pose. A car at rest (matches that
-// barely move) gives a zero step rather than a random translation direction.
+// enough matches is registered against it, which recovers the pose. A car at rest gives a zero
+// step rather than a random translation direction: the background flow (the road region's
+// matches, which move most under any translation) barely moves, whatever the other cars do.
 
 #include <memory>
 #include <optional>
@@ -25,18 +39,32 @@
 
 namespace fvl::perception {
 
+enum class VoTracker { Klt, Orb };
+enum class VoScale { RoadPlane, PairHomography };
+
 struct VoOptions {
+  VoTracker tracker = VoTracker::Klt;
+  VoScale scale = VoScale::RoadPlane;
   int features = 3000;              ///< ORB features per frame
   double ratio = 0.8;               ///< Lowe's ratio test on the two best Hamming matches
+  int corners = 1500;               ///< KLT: corners per frame
   double ransac_threshold_px = 1.0; ///< essential-matrix RANSAC inlier distance
   int min_inliers = 25;             ///< fewer and the frame is held
-  double still_px = 0.4;            ///< median match displacement below this: the car is at rest
+  double still_px = 0.4;            ///< median background (road-region) displacement below this: at rest
   int max_hold = 10;                ///< frames held before the reference is given up
   double camera_height_m = kDefaultCameraHeightM;
   double pitch_rad = 0;             ///< camera mount pitch, looking down
+  /// Frames over which the road plane's normal and the step lengths are pooled (RoadPlane).
+  int scale_window = 5;
   /// Step length (m per frame) before any scale was measured: 1 m/frame = 36 km/h at 10 fps.
   double initial_step_m = 1.0;
 };
+
+/// "klt-plane" (the default), "klt-homography", "orb-plane", "orb-homography" (the first
+/// version): the tracker and the scale of `base`. InputError naming `where` otherwise.
+VoOptions parse_vo_method(const std::string& name, VoOptions base = {}, const std::string& where = "--vo");
+/// The name parse_vo_method takes for these options.
+std::string vo_method_name(const VoOptions& options);
 
 /// The relative motion of a camera between two frames, in the first camera's frame:
 /// p_first = R p_second + t (so t is the second camera's centre).
@@ -47,18 +75,26 @@ struct RelativeMotion {
   bool ok = false;                  ///< the essential matrix gave a pose
   bool still = false;               ///< the car was judged at rest
   std::optional<double> ground_scale;  ///< the step length in metres from the road plane, when found
+  /// RoadPlane: the road plane fitted to the triangulated road points, n . X = d in the first
+  /// camera's frame with the unit baseline (n the downward normal, unit), when found.
+  std::optional<Eigen::Vector4d> road_plane;
+  int road_points = 0;              ///< road-plane inliers
 };
 
 /// The core on matched points (same order; pixel-index coordinates as OpenCV's detectors give
-/// them, pixel centres at integers): essential matrix, pose, ground plane.
+/// them, pixel centres at integers): essential matrix, pose, ground plane. With RoadPlane the
+/// step length is measured with `road_normal` (the pooled downward normal in the first camera's
+/// frame; none: the mount's), and the plane fitted freely is returned for the pooling.
 RelativeMotion estimate_relative_motion(const std::vector<cv::Point2f>& first, const std::vector<cv::Point2f>& second,
-                                        const PinholeCamera& camera, const VoOptions& options);
+                                        const PinholeCamera& camera, const VoOptions& options,
+                                        const std::optional<Eigen::Vector3d>& road_normal = std::nullopt);
 
 /// What happened at one frame, for the log and the tests.
 struct VoFrameStatus {
   enum Kind { First, Tracked, Still, Held } kind = First;
   int matches = 0, inliers = 0;
   bool scale_from_ground = false;
+  int road_points = 0;   ///< road-plane inliers (RoadPlane)
 };
 
 class VisualOdometry {
@@ -75,6 +111,7 @@ class VisualOdometry {
 
   const std::vector<CameraPose>& poses() const { return poses_; }
   const std::vector<VoFrameStatus>& status() const { return status_; }
+  const VoOptions& options() const { return options_; }
   /// The poses on the ground plane (the paper's frame), first pose (0, 0, 0).
   std::vector<Pose2> ground_poses() const;
 
