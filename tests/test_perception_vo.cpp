@@ -392,7 +392,7 @@ TEST(VisualOdometryKitti, RealSequence01PositionErrorAtOneSecond) {
   ASSERT_TRUE(r.has_vo);
   EXPECT_EQ(r.frames, 51);
   EXPECT_EQ(r.vo.windows, 41);
-  EXPECT_LT(r.vo.horizon_pos_relative(), KITTI_BOUND) << "position error at +10 frames";
+  EXPECT_LT(r.vo.horizon_pos_relative(), 0.08) << "position error at +10 frames";
   EXPECT_LT(r.vo.horizon_yaw_deg(), 0.5);
   EXPECT_EQ(r.vo_held_frames, 0);
 }

@@ -48,9 +48,10 @@ void run(const VoArgs& a) {
   if (a.ground) perception::write_ground_pose_file(a.out, vo.ground_poses(), frames.numbers().front());
   else perception::write_pose_file(a.out, vo.poses());
   const auto g = vo.ground_poses();
-  fmt::print("{} poses ({}) -> {}; the last {:.2f} m ahead, {:.2f} m right, yaw {:.2f} deg; {:.1f} ms a frame\n",
+  fmt::print("{} poses ({}) -> {}; the last {:.2f} m ahead, {:.2f} m right, yaw {:.2f} deg; {} frames held, {} at rest; "
+             "{:.1f} ms a frame\n",
              g.size(), a.ground ? "frame yaw x z" : "KITTI 3x4", a.out, g.back().x, g.back().z,
-             g.back().yaw * 180 / M_PI, 1000 * bar.elapsed_seconds() / frames.size());
+             g.back().yaw * 180 / M_PI, held, still, 1000 * bar.elapsed_seconds() / frames.size());
 }
 
 RegisterCommand reg(36, [](CLI::App& app) {

@@ -7,9 +7,11 @@
 #include <random>
 
 
+#include <fmt/format.h>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/features2d.hpp>
+#include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 
 #include "fvl/core/error.hpp"
@@ -102,6 +104,8 @@ std::vector<RoadPoint> triangulate_road(const std::vector<cv::Point2f>& first, c
   return out;
 }
 
+double point_weight(double sigma) { return 1.0 / (sigma * sigma); }
+
 // n . X = d: weighted least squares over the points (weights 1 / sigma^2), the normal the
 // smallest principal axis, oriented downwards like n0.
 std::optional<Eigen::Vector4d> weighted_plane(const std::vector<RoadPoint>& pts, const std::vector<int>& idx,
@@ -110,14 +114,14 @@ std::optional<Eigen::Vector4d> weighted_plane(const std::vector<RoadPoint>& pts,
   double W = 0;
   Eigen::Vector3d c = Eigen::Vector3d::Zero();
   for (int i : idx) {
-    const double w = 1.0 / (pts[i].sigma * pts[i].sigma);
+    const double w = point_weight(pts[i].sigma);
     W += w;
     c += w * pts[i].X;
   }
   c /= W;
   Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
   for (int i : idx) {
-    const double w = 1.0 / (pts[i].sigma * pts[i].sigma);
+    const double w = point_weight(pts[i].sigma);
     const Eigen::Vector3d d = pts[i].X - c;
     C += w * d * d.transpose();
   }
@@ -184,7 +188,7 @@ std::optional<double> plane_distance(const std::vector<RoadPoint>& pts, const Ei
   std::vector<std::pair<double, double>> v;  // value, weight
   double W = 0;
   for (int i : plane_inliers(pts, n, d0)) {
-    const double w = 1.0 / (pts[i].sigma * pts[i].sigma);
+    const double w = point_weight(pts[i].sigma);
     v.push_back({n.dot(pts[i].X), w});
     W += w;
   }
@@ -274,6 +278,10 @@ RelativeMotion estimate_relative_motion(const std::vector<cv::Point2f>& first, c
   // The step length with the normal pooled over the last frames and this one.
   Eigen::Vector3d normal = plane->head<3>();
   if (road_normal) normal = (*road_normal * std::max(1, options.scale_window - 1) + normal).normalized();
+  // Drawn towards the mount's normal: one pair's fit leans with its pose error (a pitch error of
+  // the rotation tilts the triangulated road), the mount's misses the slope and the car's pitch.
+  const double prior = std::clamp(options.normal_prior, 0.0, 1.0);
+  normal = ((1 - prior) * normal + prior * n0).normalized();
   const auto d = plane_distance(road, normal, (*plane)(3));
   if (d && *d > 0) m.ground_scale = options.camera_height_m / *d;
   return m;
@@ -302,29 +310,38 @@ struct VisualOdometry::Impl {
   double speed = 0;                    // current metres per frame
   bool speed_known = false;
   int held = 0;
+  cv::Mat road, rest;  // KLT: the road region's mask and its complement
+  cv::Rect road_box;
 };
 
 namespace {
 
-constexpr int kKltLevels = 4;
-const cv::Size kKltWindow(21, 21);
+constexpr int kKltLevels = 3;
+const cv::Size kKltWindow(15, 15);
 
-// Corners for KLT: half of them in the road region (low contrast, but it carries the scale),
-// half elsewhere, so the strong corners of trees and buildings do not take them all.
-std::vector<cv::Point2f> detect_corners(const cv::Mat& gray, const PinholeCamera& camera, const VoOptions& o) {
+// The road region of an image size as a mask (computed once per VO).
+cv::Mat road_mask(const PinholeCamera& camera, const VoOptions& o) {
   const double cx = camera.cx - 0.5, cy = camera.cy - 0.5;
   const cv::Matx33d K(camera.fx, 0, cx, 0, camera.fy, cy, 0, 0, 1);
   const Eigen::Vector3d n0 = level_from_camera(o.pitch_rad).transpose() * Eigen::Vector3d::UnitY();
-  cv::Mat road(gray.size(), CV_8U, cv::Scalar(0));
-  // The region's bounds are straight in the image except the horizon row: find it per column.
-  for (int y = gray.rows / 2; y < gray.rows; ++y)
-    for (int x = 0; x < gray.cols; ++x)
-      if (in_road_region(cv::Point2f(float(x), float(y)), K, n0, gray.cols, gray.rows)) road.at<unsigned char>(y, x) = 255;
-  cv::Mat rest;
-  cv::bitwise_not(road, rest);
+  cv::Mat road(camera.height, camera.width, CV_8U, cv::Scalar(0));
+  for (int y = camera.height / 2; y < camera.height; ++y)
+    for (int x = 0; x < camera.width; ++x)
+      if (in_road_region(cv::Point2f(float(x), float(y)), K, n0, camera.width, camera.height)) road.at<unsigned char>(y, x) = 255;
+  return road;
+}
+
+// Corners for KLT: half of them in the road region (low contrast, but it carries the scale),
+// half elsewhere, so the strong corners of trees and buildings do not take them all. The road's
+// are searched in its bounding box only.
+std::vector<cv::Point2f> detect_corners(const cv::Mat& gray, const cv::Mat& road, const cv::Rect& road_box,
+                                        const cv::Mat& rest, const VoOptions& o) {
   std::vector<cv::Point2f> a, b;
-  cv::goodFeaturesToTrack(gray, a, o.corners / 2, 0.001, 8, road, 3);
-  cv::goodFeaturesToTrack(gray, b, o.corners - o.corners / 2, 0.001, 8, rest, 3);
+  if (road_box.area() > 0) {
+    cv::goodFeaturesToTrack(gray(road_box), a, o.corners / 2, 0.001, 8, road(road_box), 3);
+    for (cv::Point2f& p : a) p += cv::Point2f(float(road_box.x), float(road_box.y));
+  }
+  cv::goodFeaturesToTrack(gray, b, o.corners - static_cast<int>(a.size()), 0.001, 8, rest, 3);
   a.insert(a.end(), b.begin(), b.end());
   return a;
 }
@@ -334,6 +351,11 @@ std::vector<cv::Point2f> detect_corners(const cv::Mat& gray, const PinholeCamera
 VisualOdometry::VisualOdometry(const PinholeCamera& camera, VoOptions options)
     : camera_(camera), options_(options), impl_(std::make_unique<Impl>()) {
   if (options_.tracker == VoTracker::Orb) impl_->orb = cv::ORB::create(options_.features);
+  if (options_.tracker == VoTracker::Klt) {
+    impl_->road = road_mask(camera_, options_);
+    impl_->road_box = cv::boundingRect(impl_->road);
+    cv::bitwise_not(impl_->road, impl_->rest);
+  }
   impl_->speed = options_.initial_step_m;
 }
 VisualOdometry::~VisualOdometry() = default;
@@ -356,7 +378,10 @@ const CameraPose& VisualOdometry::add_frame(const cv::Mat& image, std::optional<
   // This frame becomes the reference (its corners detected only then: a held frame needs none).
   auto make_reference = [&] {
     if (klt) {
-      s.ref_corners = detect_corners(gray, camera_, options_);
+      if (gray.size() != s.road.size())
+        throw InputError("visual odometry", fmt::format("a frame of {} x {} for a camera of {} x {}", gray.cols,
+                                                        gray.rows, s.road.cols, s.road.rows));
+      s.ref_corners = detect_corners(gray, s.road, s.road_box, s.rest, options_);
       s.ref_pyramid = pyramid;
     } else {
       s.ref_keys = std::move(keys);
@@ -411,7 +436,7 @@ const CameraPose& VisualOdometry::add_frame(const cv::Mat& image, std::optional<
     std::vector<cv::Point2f> fwd = guess, back = s.ref_corners;
     std::vector<unsigned char> ok_f, ok_b;
     std::vector<float> err;
-    const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01);
+    const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.03);
     cv::calcOpticalFlowPyrLK(s.ref_pyramid, pyramid, s.ref_corners, fwd, ok_f, err, kKltWindow, kKltLevels, term,
                              cv::OPTFLOW_USE_INITIAL_FLOW);
     cv::calcOpticalFlowPyrLK(pyramid, s.ref_pyramid, fwd, back, ok_b, err, kKltWindow, kKltLevels, term,

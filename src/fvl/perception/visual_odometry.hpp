@@ -11,8 +11,9 @@
 // The scale comes from
 // - the road plane (the default): road-region inliers triangulated with the unit baseline, a
 //   plane fitted to them by RANSAC (normal within 12 degrees of the mount's), the road normal
-//   pooled over the last frames (so the car's pitching and the slope are followed, not a fixed
-//   mount pitch), the plane's distance with the pooled normal giving the step length h / d, and
+//   pooled over the last frames and drawn towards the mount's (so the slope and the car's
+//   pitching are followed, not only a fixed mount pitch), the plane's distance with that normal
+//   giving the step length h / d, and
 //   the step lengths of the last frames fitted by a robust line (a trend, causal: frames up to t
 //   only), so one bad pair does not jump the speed;
 // - the road homography of one pair with the mount's fixed normal (the first version): matches in
@@ -56,6 +57,10 @@ struct VoOptions {
   double pitch_rad = 0;             ///< camera mount pitch, looking down
   /// Frames over which the road plane's normal and the step lengths are pooled (RoadPlane).
   int scale_window = 5;
+  /// The mount's normal's share in the road normal the step length is measured with (RoadPlane;
+  /// 0: the fitted planes' alone, 1: the mount's alone). 0.3 measured best on the simulator and
+  /// on KITTI 01 (README, visual odometry).
+  double normal_prior = 0.3;
   /// Step length (m per frame) before any scale was measured: 1 m/frame = 36 km/h at 10 fps.
   double initial_step_m = 1.0;
 };
