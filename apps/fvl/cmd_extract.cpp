@@ -20,7 +20,7 @@ struct Args {
   double train_fraction = 0.7;
   unsigned split_seed = 0;
   bool replace = false, no_backfill = false;
-  std::string flow = "dis", ego = "auto", shard;
+  std::string flow = "dis", ego = "auto", shard, vo_method = "klt-plane";
   fvl::perception::ExtractOptions opt;
 };
 
@@ -48,6 +48,7 @@ void run(Args& a) {
   using namespace fvl::perception;
   a.opt.flow.method = parse_flow_method(a.flow);
   a.opt.ego = parse_ego_source(a.ego);
+  a.opt.vo = parse_vo_method(a.vo_method, a.opt.vo, "--vo-method");
   a.opt.backfill = !a.no_backfill;
   std::vector<VideoInput> videos;
   // Detections from a file, or from the detector (--detector, or no --detections for one video).
@@ -148,6 +149,10 @@ fvl::cli::RegisterCommand reg(40, [](CLI::App& app) {
                 "ROI expansion about the box, so O_t sees the vehicle against its background (1.2: the authors' code)")
       ->capture_default_str();
   c->add_option("--ego", a->ego, "Ego poses from: auto (odometry if given, else VO), odometry, vo, none")->capture_default_str();
+  c->add_option("--vo-method", a->vo_method,
+                "Visual odometry: klt-plane (KLT tracks, road plane fitted over frames), klt-homography, orb-plane, "
+                "orb-homography (the first version); README, visual odometry")
+      ->capture_default_str();
   c->add_option("--camera-height", a->opt.vo.camera_height_m, "Camera height above the road, m (VO scale), without --camera")
       ->capture_default_str();
   c->add_option("--iou-threshold", a->opt.sort.iou_threshold, "SORT: IoU a match needs")->capture_default_str();
