@@ -128,6 +128,18 @@ const BadInput kCases[] = {
     {"track-eval --kitti {EMPTY}", "{EMPTY}"},
     {"perception-eval --videos {MISSING}", "{MISSING}"},
     {"perception-eval --videos {EMPTY}", "{EMPTY}"},
+    // vo, the ego-motion predictor
+    {"vo --frames {MISSING} --camera {CALIB} --out {OUT}/poses.txt", "{MISSING}"},
+    {"vo --frames {EMPTY} --camera {CALIB} --out {OUT}/poses.txt", "{EMPTY}"},
+    {"vo --frames {MIXED} --camera {CALIB} --out {OUT}/poses.txt", "{MIXED}"},
+    {"vo --frames {FRAMES} --camera {MISSING} --out {OUT}/poses.txt", "{MISSING}"},
+    {"vo --frames {FRAMES} --camera {GARBAGE} --out {OUT}/poses.txt", "{GARBAGE}"},
+    {"vo --frames {FRAMES} --camera {CALIB} --method sideways --out {OUT}/poses.txt", "sideways"},
+    {"vo --frames {FRAMES} --camera {CALIB} --camera-height 0 --out {OUT}/poses.txt", "--camera-height"},
+    {"train --data {STORE} --model ego --past 1 --out {OUT}", "--past"},
+    {"eval --data {STORE} --models linear --ego predicted", "--ego-model"},
+    {"eval --data {STORE} --models linear --ego sideways", "sideways"},
+    {"eval --data {STORE} --models linear --ego predicted --ego-model {CONV1D}", "{CONV1D}"},
     // demo, bench, the command line itself
     {"demo --out {FILE}", "{FILE}"},
     {"demo --videos 0 --out {OUT}", "--videos"},
@@ -170,6 +182,7 @@ class Fixtures {
     write_track_store(d / "store", test::generated_tracks(3, 2, 30, 7, Split::Train, "v"));
     add("STORE", d / "store");
     add("CONV1D", test::source_dir() / "models" / "kitti" / "conv1d.pt");
+    add("CALIB", test::source_dir() / "tests" / "data" / "kitti-calib-p2.txt");
     test::write_text(d / "newer.pt", "fvl-checkpoint\n{\"format\": \"fvl-checkpoint\", \"version\": 99}\n");
     add("NEWER", d / "newer.pt");
   }

@@ -155,7 +155,7 @@ TEST(FrameSource, ExtractFromMp4AsFromFrames) {
   if (codec.empty()) GTEST_SKIP() << "this OpenCV build writes no MP4 (neither avc1 nor mp4v)";
   ExtractOptions o;
   o.sort.min_hits = 1;
-  o.ego = EgoSource::None;
+  o.ego = perception::EgoSource::None;
   VideoInput folder, video;
   folder.name = video.name = "drive";
   folder.frames = dir / "frames";

@@ -261,7 +261,10 @@ TEST(Intrinsics, KittiCalib) {
   EXPECT_EQ(c.camera.width, 1242);
   EXPECT_EQ(c.height_m, kKittiCameraHeightM);
   EXPECT_NE(c.source.find("calib.txt"), std::string::npos);
-  test::write_text(dir / "nop2.txt", "P0: 1 0 0 0 0 1 0 0 0 0 1 0\n");
+  // KITTI odometry's calib.txt has the grey camera P0 only: read when there is no P2.
+  test::write_text(dir / "p0.txt", "P0: 718.856 0 607.1928 0 0 718.856 185.2157 0 0 0 1 0\n");
+  EXPECT_DOUBLE_EQ(read_camera(dir / "p0.txt", 1241, 376).camera.fx, 718.856);
+  test::write_text(dir / "nop2.txt", "P1: 1 0 0 0 0 1 0 0 0 0 1 0\n");
   EXPECT_NE(where_of([&] { read_camera(dir / "nop2.txt", 1242, 375); }).find("nop2.txt"), std::string::npos);
 
   const auto shared = test::kitti_dir() / "calib/0001.txt";

@@ -235,9 +235,18 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
   std::string video_file;
   cv::Mat image;
   FrameHook hook;
+  // A video cut short (an error, a stop request) leaves no staging folder behind.
+  struct StagingGuard {
+    fs::path dir;
+    ~StagingGuard() {
+      std::error_code ec;
+      if (!dir.empty()) fs::remove_all(dir, ec);
+    }
+  } guard;
   if (files) {
     staging = video_dir.parent_path() / (".staging-" + video_dir.filename().string());
     fs::remove_all(staging);
+    guard.dir = staging;
     fs::create_directories(staging / "frames");
     if (settings.write_motion) fs::create_directories(staging / "motion");
     hook = [&](int k, const Scene& scene, const std::vector<Observation>& obs, const Scene* previous,
@@ -343,6 +352,7 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
     write_text_file(staging / "camera.json", camera.dump(2) + "\n");
     fs::remove_all(video_dir);
     fs::rename(staging, video_dir);
+    guard.dir.clear();
   }
   return result;
 }
