@@ -20,6 +20,7 @@
 #include "fvl/perception/odometry.hpp"
 #include "fvl/sim/motion_field.hpp"
 #include "fvl/train/checkpoint_file.hpp"
+#include "../fuzz/store_tracks.hpp"
 #include "support/test_support.hpp"
 
 namespace fs = std::filesystem;
@@ -34,20 +35,6 @@ struct Target {
   std::function<void(const fs::path&)> parse;
 };
 
-/// A store folder with the two track files fuzz/fuzz_store.cpp writes, for its store.json inputs.
-void write_store_tracks(const fs::path& dir) {
-  for (int id : {1, 2}) {
-    fvl::Track t;
-    t.video = "0000";
-    t.id = id;
-    for (int f = 0; f < 3 + id; ++f) {
-      t.frames.push_back(f);
-      t.boxes.push_back({100.0 + f, 50.0, 20.0, 10.0});
-      t.ego.push_back({0.01 * f, 1.0 * f, 0.0});
-    }
-    fvl::write_npz(dir / fvl::track_file_name(t), fvl::track_to_npz(t));
-  }
-}
 
 const std::map<std::string, Target>& targets() {
   namespace p = fvl::perception;
@@ -74,7 +61,7 @@ const std::map<std::string, Target>& targets() {
                }}},
       {"store", {"store/store.json",
                  [](const fs::path& f) {
-                   write_store_tracks(f.parent_path());
+                   fvl::fuzz::write_store_tracks(f.parent_path());
                    fvl::read_track_store(f.parent_path());
                  }}},
       {"flo_sim", {"flow.flo", [](const fs::path& f) { fvl::sim::read_flo(f); }}},
@@ -134,7 +121,7 @@ TEST(FuzzRegressions, NpyShapesBeyondTheDataAreRefusedBeforeAllocating) {
 
 TEST(FuzzRegressions, StoreListingClaimsAreCheckedNotAllocated) {
   TempDir dir("fvl-fuzz-store");
-  write_store_tracks(dir.path());
+  fvl::fuzz::write_store_tracks(dir.path());
   const std::string track1 = R"({"file": "tracks/0000_000001.npz", "video": "0000", "id": 1, "frames": )";
   auto store = [&](const std::string& width, const std::string& frames) {
     fvl::test::write_text(dir / "store.json",
