@@ -12,6 +12,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <random>
 #include <regex>
@@ -212,6 +213,26 @@ struct KillCase {
 
 std::string case_name(const testing::TestParamInfo<KillCase>& i) { return i.param.name; }
 
+// Runs `args` once, killed at the case's point, or with SIGKILL once `moment` returns (a random
+// moment); false (with the failure recorded) when it did not die so, or `moment` failed.
+bool run_killed(const KillCase& k, const std::vector<std::string>& args, const fs::path& log,
+                const std::function<bool(CliProcess&)>& moment) {
+  CliProcess::Options o;
+  if (!k.kill_at.empty()) o.env.push_back("FVL_KILL_AT=" + k.kill_at);
+  CliProcess p(args, log, o);
+  if (k.kill_at.empty()) {
+    if (!moment(p)) {
+      ADD_FAILURE() << "the moment to kill never came:\n" << p.output();
+      return false;
+    }
+    p.signal(SIGKILL);
+  }
+  const int rc = p.wait();
+  const bool ok = rc == 128 + SIGKILL || (k.may_finish && rc == 0);
+  EXPECT_TRUE(ok) << rc << "\n" << p.output();
+  return ok;
+}
+
 class KillSimulate : public testing::TestWithParam<KillCase> {};
 
 TEST_P(KillSimulate, ResumedRunEqualsAnUninterruptedOne) {
@@ -220,15 +241,10 @@ TEST_P(KillSimulate, ResumedRunEqualsAnUninterruptedOne) {
   const fs::path out = dir / "sim";
   const KillCase& k = GetParam();
   {
-    CliProcess::Options o;
-    if (!k.kill_at.empty()) o.env.push_back("FVL_KILL_AT=" + k.kill_at);
-    CliProcess p(simulate_args(out), dir / "first.log", o);
-    if (k.kill_at.empty()) {
+    ASSERT_TRUE(run_killed(k, simulate_args(out), dir / "first.log", [](CliProcess&) {
       std::this_thread::sleep_for(std::chrono::milliseconds(std::mt19937(42)() % 2500 + 200));
-      p.signal(SIGKILL);
-    }
-    const int rc = p.wait();
-    EXPECT_TRUE(rc == 128 + SIGKILL || (k.may_finish && rc == 0)) << rc << "\n" << p.output();
+      return true;
+    }));
   }
   // Which videos the killed run had finished (their track files must not be rewritten).
   const std::map<std::string, fs::file_time_type> finished = track_file_times(out / "store");
@@ -261,15 +277,10 @@ TEST_P(KillExtract, ResumedRunEqualsAnUninterruptedOne) {
   const fs::path out = dir / "store";
   const KillCase& k = GetParam();
   {
-    CliProcess::Options o;
-    if (!k.kill_at.empty()) o.env.push_back("FVL_KILL_AT=" + k.kill_at);
-    CliProcess p(extract_args(videos, out), dir / "first.log", o);
-    if (k.kill_at.empty()) {
+    ASSERT_TRUE(run_killed(k, extract_args(videos, out), dir / "first.log", [](CliProcess&) {
       std::this_thread::sleep_for(std::chrono::milliseconds(std::mt19937(7)() % 2000 + 300));
-      p.signal(SIGKILL);
-    }
-    const int rc = p.wait();
-    EXPECT_TRUE(rc == 128 + SIGKILL || (k.may_finish && rc == 0)) << rc << "\n" << p.output();
+      return true;
+    }));
   }
   const std::map<std::string, fs::file_time_type> finished = track_file_times(out);
   std::this_thread::sleep_for(std::chrono::milliseconds(20));
@@ -302,17 +313,12 @@ TEST_P(KillTrain, ResumedRunEndsWithTheSameWeightsAndLossCurve) {
   const fs::path run = dir / "run";
   const KillCase& k = GetParam();
   {
-    CliProcess::Options o;
-    if (!k.kill_at.empty()) o.env.push_back("FVL_KILL_AT=" + k.kill_at);
-    CliProcess p(train_args(run, 4), dir / "first.log", o);
-    if (k.kill_at.empty()) {
+    ASSERT_TRUE(run_killed(k, train_args(run, 4), dir / "first.log", [&](CliProcess& p) {
       // After the first epoch, at a random moment of the others.
-      ASSERT_TRUE(test::wait_until(p, [&] { return fs::exists(run / "loss.csv"); })) << p.output();
+      const bool started = test::wait_until(p, [&] { return fs::exists(run / "loss.csv"); });
       std::this_thread::sleep_for(std::chrono::milliseconds(std::mt19937(3)() % 300));
-      p.signal(SIGKILL);
-    }
-    const int rc = p.wait();
-    EXPECT_TRUE(rc == 128 + SIGKILL || (k.may_finish && rc == 0)) << rc << "\n" << p.output();
+      return started;
+    }));
   }
   ASSERT_EQ(rerun("train", train_args(run, 4), train_args(run, 4, true), run / "last.pt", dir / "second.log"), 0);
   expect_same_weights(reference / "last.pt", run / "last.pt");
