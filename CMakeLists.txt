@@ -32,7 +32,6 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video cal
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)
-find_package(spdlog REQUIRED)
 find_package(fmt REQUIRED)
 # Debian's libzip CMake config wants the zipcmp tools installed; pkg-config needs only the library.
 find_package(PkgConfig REQUIRED)

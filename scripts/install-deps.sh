@@ -5,7 +5,7 @@ packages=(
   build-essential cmake ninja-build pkg-config
   libtorch-dev libgloo-dev libopenblas0-pthread
   libopencv-dev libopencv-contrib-dev
-  libeigen3-dev libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev libzip-dev
+  libeigen3-dev libcli11-dev nlohmann-json3-dev libfmt-dev libzip-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   python3-numpy
   # PyTorch in Python: a test opens fvl's checkpoints with torch.jit.load, and the benchmarks'

@@ -7,7 +7,7 @@ set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/fvl/core/paths.cpp PROPE
   COMPILE_DEFINITIONS "FVL_SHARED_DIR=\"${FVL_SHARED_DIR}\";FVL_MODELS_DIR=\"${FVL_MODELS_DIR}\"")
 target_link_libraries(fvl PUBLIC
   ${TORCH_LIBRARIES} gloo ${OpenCV_LIBS} Eigen3::Eigen nlohmann_json::nlohmann_json
-  spdlog::spdlog fmt::fmt PkgConfig::LIBZIP OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})
+  fmt::fmt PkgConfig::LIBZIP OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})
 target_include_directories(fvl SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS} ${OpenCV_INCLUDE_DIRS})
 # libtorch's headers dominate compile time; compile them once.
 target_precompile_headers(fvl PRIVATE <torch/torch.h> <opencv2/core.hpp> <nlohmann/json.hpp>)
