@@ -2,7 +2,7 @@
 // trajectory lengths, split train / test.
 #include <gtest/gtest.h>
 
-#include "fvl/eval/dataset_stats.hpp"
+#include "fvl/data/dataset_stats.hpp"
 #include "support/test_support.hpp"
 
 using namespace fvl;

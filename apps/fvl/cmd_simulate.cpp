@@ -89,6 +89,7 @@ void run(const Options& o, const CLI::App& app) {
     std::printf("shard %d/%d (from %s): videos %d + %d k of %d\n", shard.index, shard.count, shard.source.c_str(),
                 shard.index, shard.count, s.videos);
   const auto report = fvl::sim::simulate_set(s, o.out, shard);
+  std::fputs(report.stats_text.c_str(), stdout);
   std::printf("simulated %d videos, %lld frames, %lld tracks, %lld boxes in %.1f s (%.0f frames/s)%s\n", shard.sharded() ? static_cast<int>(report.videos) : s.videos,
               static_cast<long long>(report.frames), static_cast<long long>(report.tracks),
               static_cast<long long>(report.boxes), report.seconds, report.frames / std::max(report.seconds, 1e-9),

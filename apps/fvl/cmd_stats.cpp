@@ -4,7 +4,7 @@
 
 #include "command.hpp"
 #include "fvl/data/dataset.hpp"
-#include "fvl/eval/dataset_stats.hpp"
+#include "fvl/data/dataset_stats.hpp"
 
 namespace {
 

@@ -25,7 +25,7 @@
 #include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/data/store.hpp"
-#include "fvl/eval/dataset_stats.hpp"
+#include "fvl/data/dataset_stats.hpp"
 #include "fvl/sim/motion_field.hpp"
 #include "fvl/sim/render.hpp"
 
@@ -511,10 +511,10 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
   if (!shard.sharded() && settings.stats) {
     const DatasetStats stats = compute_dataset_stats(read_track_store(out / "store"));
     stats.save(out / "stats");
-    std::fputs(stats.format_text().c_str(), stdout);
+    report.stats_text = stats.format_text();
   } else if (settings.stats) {
-    std::printf("%s: no dataset statistics for one shard (fvl stats --data %s --out %s, once all are done)\n",
-                shard.tag().c_str(), (out / "store").c_str(), (out / "stats").c_str());
+    report.stats_text = fmt::format("{}: no dataset statistics for one shard (fvl stats --data {} --out {}, once all are done)\n",
+                                    shard.tag(), (out / "store").string(), (out / "stats").string());
   }
   std::sort(videos.begin(), videos.end(),
             [](const json& a, const json& b) { return a.value("name", "") < b.value("name", ""); });

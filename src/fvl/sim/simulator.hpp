@@ -37,7 +37,7 @@
 //                              t-1 -> t on frame t (Middlebury .flo), for frames 2 .. N; the folder
 //                              can be given to fvl extract as precomputed flow
 //     video.mp4 (or .avi)      with --video: the frames as a video file
-//   OUT/stats/                 dataset statistics like the paper's Fig. 2 (eval/dataset_stats.hpp)
+//   OUT/stats/                 dataset statistics like the paper's Fig. 2 (data/dataset_stats.hpp)
 //
 // Ground-truth boxes are kept when the clipped box is at least min_width x min_height pixels and
 // at least min_visible of the vehicle is visible (sim/visibility.hpp).
@@ -108,6 +108,9 @@ struct SimulationReport {
   std::int64_t frames = 0, tracks = 0, boxes = 0;
   std::int64_t rendered_frames = 0;  ///< frames of the videos that were rendered
   double seconds = 0, render_seconds = 0;
+  /// The dataset statistics as text (DatasetStats::format_text), or for a shard why it has none;
+  /// empty without settings.stats. For the caller to print.
+  std::string stats_text;
 };
 
 /// Writes the whole output contract of the header comment under `out`, holding OUT's lock

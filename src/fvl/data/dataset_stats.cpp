@@ -1,8 +1,9 @@
-#include "fvl/eval/dataset_stats.hpp"
+#include "fvl/data/dataset_stats.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <optional>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
