@@ -1,7 +1,7 @@
 #pragma once
 // One place that sets the compute threads: torch's intra-op threads to the cores and OpenBLAS to
 // one thread, since torch's threads and OpenBLAS's own pool fight over the cores otherwise
-// (2.2x slower training measured on a 2-core machine; DEVELOPERS.md).
+// (training measured 2.2x slower on a 2-core machine).
 
 namespace fvl {
 
