@@ -3,4 +3,4 @@ file(GLOB FVL_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fvl/*.cp
 add_executable(fvl_cli ${FVL_APP_SOURCES})
 set_target_properties(fvl_cli PROPERTIES OUTPUT_NAME fvl RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 target_link_libraries(fvl_cli PRIVATE fvl CLI11::CLI11)
-target_precompile_headers(fvl_cli REUSE_FROM fvl)
+fvl_reuse_pch(fvl_cli)

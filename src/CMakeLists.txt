@@ -1,13 +1,75 @@
-# One library, split by concern into the folders under fvl/ (see docs/ARCHITECTURE.md).
-file(GLOB_RECURSE FVL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fvl/*.cpp)
-add_library(fvl STATIC ${FVL_SOURCES})
-target_include_directories(fvl PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+# The library: one static library fvl_<layer> per folder under fvl/ (docs/ARCHITECTURE.md).
+#
+# The fvl_layer() calls below are the one statement of which layer may include which: they link
+# the libraries, and the test layering (tests/check_layers.cmake) fails on any #include "fvl/..."
+# of a layer they do not allow. PUBLIC: the layer's headers include the other layer; PRIVATE: only
+# its sources do. A layer can depend only on layers declared before it, so the graph has no cycle.
+function(fvl_layer name)
+  cmake_parse_arguments(PARSE_ARGV 1 L "" "" "PUBLIC;PRIVATE")
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fvl/${name}/*.cpp)
+  add_library(fvl_${name} STATIC ${sources})
+  target_include_directories(fvl_${name} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+  foreach(scope PUBLIC PRIVATE)
+    foreach(dep ${L_${scope}})
+      if(NOT TARGET fvl_${dep})
+        message(FATAL_ERROR "layer ${name} depends on ${dep}, which is not a layer declared before it")
+      endif()
+      target_link_libraries(fvl_${name} ${scope} fvl_${dep})
+    endforeach()
+  endforeach()
+  set_property(GLOBAL APPEND PROPERTY FVL_LAYERS ${name})
+  set_property(GLOBAL PROPERTY FVL_LAYER_DEPS_${name} ${L_PUBLIC} ${L_PRIVATE})
+endfunction()
+
+fvl_layer(core)
+fvl_layer(geometry)
+fvl_layer(data PUBLIC geometry PRIVATE core)
+fvl_layer(sim PUBLIC core data geometry)
+fvl_layer(perception PUBLIC data geometry PRIVATE core)
+fvl_layer(models PUBLIC data PRIVATE core)
+fvl_layer(eval PUBLIC core data models PRIVATE geometry)
+# Training reports the validation FDE with eval's metrics.
+fvl_layer(train PUBLIC data models PRIVATE core eval)
+fvl_layer(online PUBLIC core data geometry models PRIVATE perception)
+
+# Third-party libraries. libtorch's inline parallel_for is compiled with OpenMP, so the two go
+# together (and every layer on the precompiled header below sees the same flags).
+add_library(fvl_torch INTERFACE)
+target_link_libraries(fvl_torch INTERFACE ${TORCH_LIBRARIES} OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})
+target_include_directories(fvl_torch SYSTEM INTERFACE ${TORCH_INCLUDE_DIRS})
+# OpenCV's imported targets carry no include directories.
+add_library(fvl_opencv INTERFACE)
+target_link_libraries(fvl_opencv INTERFACE ${OpenCV_LIBS})
+target_include_directories(fvl_opencv SYSTEM INTERFACE ${OpenCV_INCLUDE_DIRS})
+
+set(json nlohmann_json::nlohmann_json)
+target_link_libraries(fvl_core PRIVATE fvl_torch fvl_opencv fmt::fmt)
+target_link_libraries(fvl_data PUBLIC fvl_torch ${json} PRIVATE fvl_opencv fmt::fmt PkgConfig::LIBZIP)
+target_link_libraries(fvl_sim PUBLIC fvl_opencv ${json} PRIVATE fmt::fmt)
+target_link_libraries(fvl_perception PUBLIC fvl_opencv PRIVATE ${json} fmt::fmt Eigen3::Eigen)
+target_link_libraries(fvl_models PUBLIC fvl_torch ${json} PRIVATE fmt::fmt)
+target_link_libraries(fvl_eval PUBLIC fvl_torch ${json} PRIVATE fmt::fmt)
+# libtorch's Gloo backend of torch.distributed (c10d::ProcessGroupGloo) includes Gloo's headers.
+target_link_libraries(fvl_train PUBLIC fvl_torch ${json} PRIVATE fmt::fmt gloo PkgConfig::LIBZIP)
+target_link_libraries(fvl_online PUBLIC fvl_opencv ${json} PRIVATE fvl_torch fmt::fmt)
+
 # Only core/paths.cpp sees the path: other files then compile alike in any checkout.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/fvl/core/paths.cpp PROPERTIES
   COMPILE_DEFINITIONS "FVL_SHARED_DIR=\"${FVL_SHARED_DIR}\";FVL_MODELS_DIR=\"${FVL_MODELS_DIR}\"")
-target_link_libraries(fvl PUBLIC
-  ${TORCH_LIBRARIES} gloo ${OpenCV_LIBS} Eigen3::Eigen nlohmann_json::nlohmann_json
-  fmt::fmt PkgConfig::LIBZIP OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})
-target_include_directories(fvl SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS} ${OpenCV_INCLUDE_DIRS})
-# libtorch's headers dominate compile time; compile them once.
-target_precompile_headers(fvl PRIVATE <torch/torch.h> <opencv2/core.hpp> <nlohmann/json.hpp>)
+
+# libtorch's headers dominate compile time; compile them once, in data (the lowest layer with
+# libtorch, OpenCV and JSON). Every target above it reuses that header: fvl_reuse_pch(target).
+target_precompile_headers(fvl_data PRIVATE <torch/torch.h> <opencv2/core.hpp> <nlohmann/json.hpp>)
+function(fvl_reuse_pch target)
+  target_precompile_headers(${target} REUSE_FROM fvl_data)
+endfunction()
+foreach(layer sim perception models eval train online)
+  fvl_reuse_pch(fvl_${layer})
+endforeach()
+
+# The whole library, for the apps, tests and benchmarks: every layer, and the libraries they call
+# themselves.
+add_library(fvl INTERFACE)
+get_property(layers GLOBAL PROPERTY FVL_LAYERS)
+list(TRANSFORM layers PREPEND fvl_)
+target_link_libraries(fvl INTERFACE ${layers} fvl_torch fvl_opencv ${json} fmt::fmt Eigen3::Eigen)
