@@ -16,11 +16,10 @@
 
 #include "fvl/core/io.hpp"
 #include "fvl/data/detections.hpp"
+#include "fvl/data/flo.hpp"
 #include "fvl/data/npz.hpp"
 #include "fvl/data/store.hpp"
-#include "fvl/perception/flow.hpp"
 #include "fvl/perception/odometry.hpp"
-#include "fvl/sim/motion_field.hpp"
 
 namespace fs = std::filesystem;
 
@@ -180,12 +179,12 @@ int main(int argc, char** argv) {
     put("store", "one-track", fvl::read_file(scratch / "store/store.json"));
   }
 
-  // .flo: each module's own writer.
-  fvl::sim::write_flo(scratch / "sim.flo", make_flow(5, 3));
-  put("flo_sim", "5x3", fvl::read_file(scratch / "sim.flo"));
-  fvl::perception::write_flo(scratch / "perception.flo", make_flow(4, 4));
-  put("flo_perception", "4x4", fvl::read_file(scratch / "perception.flo"));
-  put("flo_perception", "1x1", fvl::read_file(scratch / "perception.flo").substr(0, 12) + std::string(8, '\0'));
+  // .flo, from its writer.
+  fvl::write_flo(scratch / "a.flo", make_flow(5, 3));
+  put("flo", "5x3", fvl::read_file(scratch / "a.flo"));
+  fvl::write_flo(scratch / "b.flo", make_flow(4, 4));
+  put("flo", "4x4", fvl::read_file(scratch / "b.flo"));
+  put("flo", "1x1", fvl::read_file(scratch / "b.flo").substr(0, 12) + std::string(8, '\0'));
 
   fs::remove_all(scratch);
   std::cout << "fuzz_make_seeds: wrote the seed corpora under " << out_root.string() << "\n";

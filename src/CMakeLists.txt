@@ -44,7 +44,7 @@ target_include_directories(fvl_opencv SYSTEM INTERFACE ${OpenCV_INCLUDE_DIRS})
 
 set(json nlohmann_json::nlohmann_json)
 target_link_libraries(fvl_core PRIVATE fvl_torch fvl_opencv fmt::fmt)
-target_link_libraries(fvl_data PUBLIC fvl_torch ${json} PRIVATE fvl_opencv fmt::fmt PkgConfig::LIBZIP)
+target_link_libraries(fvl_data PUBLIC fvl_torch fvl_opencv ${json} PRIVATE fmt::fmt PkgConfig::LIBZIP)
 target_link_libraries(fvl_sim PUBLIC fvl_opencv ${json} PRIVATE fmt::fmt)
 target_link_libraries(fvl_perception PUBLIC fvl_opencv PRIVATE ${json} fmt::fmt Eigen3::Eigen)
 target_link_libraries(fvl_models PUBLIC fvl_torch ${json} PRIVATE fmt::fmt)

@@ -13,12 +13,11 @@
 
 #include "fvl/core/io.hpp"
 #include "fvl/data/detections.hpp"
+#include "fvl/data/flo.hpp"
 #include "fvl/data/kitti.hpp"
 #include "fvl/data/npz.hpp"
 #include "fvl/data/store.hpp"
-#include "fvl/perception/flow.hpp"
 #include "fvl/perception/odometry.hpp"
-#include "fvl/sim/motion_field.hpp"
 #include "fvl/train/checkpoint_file.hpp"
 #include "../fuzz/store_tracks.hpp"
 #include "support/test_support.hpp"
@@ -64,8 +63,7 @@ const std::map<std::string, Target>& targets() {
                    fvl::fuzz::write_store_tracks(f.parent_path());
                    fvl::read_track_store(f.parent_path());
                  }}},
-      {"flo_sim", {"flow.flo", [](const fs::path& f) { fvl::sim::read_flo(f); }}},
-      {"flo_perception", {"flow.flo", [](const fs::path& f) { p::read_flo(f); }}},
+      {"flo", {"flow.flo", [](const fs::path& f) { fvl::read_flo(f); }}},
   };
   return t;
 }
@@ -151,14 +149,13 @@ TEST(FuzzRegressions, NumbersBeyondIntAreErrorsNotUndefinedCasts) {
 
 TEST(FuzzRegressions, FloSizesThatWrapAroundAreRefused) {
   TempDir dir("fvl-fuzz-flo");
-  // 2^31 - 1 by 2^30 + 1: w * h * 8 wraps around 2^64; both readers bound the size first.
+  // 2^31 - 1 by 2^30 + 1: w * h * 8 wraps around 2^64; the reader bounds the size first.
   std::string bytes = "PIEH";
   const std::int32_t w = 2147483647, h = 1073741825;
   bytes.append(reinterpret_cast<const char*>(&w), 4).append(reinterpret_cast<const char*>(&h), 4);
   bytes += std::string(64, '\0');
   fvl::test::write_text(dir / "f.flo", bytes);
-  EXPECT_NE(input_error([&] { fvl::sim::read_flo(dir / "f.flo"); }).find("f.flo"), std::string::npos);
-  EXPECT_NE(input_error([&] { fvl::perception::read_flo(dir / "f.flo"); }).find("f.flo"), std::string::npos);
+  EXPECT_NE(input_error([&] { fvl::read_flo(dir / "f.flo"); }).find("f.flo"), std::string::npos);
 }
 
 // fvl's checkpoint layer against corrupt files: headers with keys of the wrong type (nlohmann's

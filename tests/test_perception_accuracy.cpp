@@ -12,6 +12,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/data/flo.hpp"
 #include "fvl/perception/accuracy.hpp"
 #include "fvl/perception/odometry.hpp"
 #include "support/test_support.hpp"

@@ -8,6 +8,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/data/flo.hpp"
 #include "fvl/perception/flow.hpp"
 #include "fvl/perception/roi_pool.hpp"
 #include "support/test_support.hpp"

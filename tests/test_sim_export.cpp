@@ -10,6 +10,7 @@
 
 #include "fvl/core/io.hpp"
 #include "fvl/data/detections.hpp"
+#include "fvl/data/flo.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/sim/motion_field.hpp"
 #include "support/test_support.hpp"
@@ -91,7 +92,7 @@ TEST(SimExport, RenderedVideoFiles) {
   EXPECT_FALSE(fs::exists(v / "frames" / "000021.png"));
   EXPECT_TRUE(fs::exists(v / "motion" / "000020.flo"));
   EXPECT_FALSE(fs::exists(v / "motion" / "000001.flo"));  // the first frame has no predecessor to move from
-  const cv::Mat flo = sim::read_flo(v / "motion" / "000002.flo");
+  const cv::Mat flo = read_flo(v / "motion" / "000002.flo");
   EXPECT_EQ(flo.cols, 320);
   const auto cam = nlohmann::json::parse(read_file(v / "camera.json"));
   EXPECT_EQ(cam["width"], 320);

@@ -6,6 +6,7 @@
 #include <opencv2/video/tracking.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/data/flo.hpp"
 #include "fvl/geometry/roi_grid.hpp"
 #include "fvl/sim/motion_field.hpp"
 #include "fvl/sim/render.hpp"

@@ -14,6 +14,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/data/detections.hpp"
+#include "fvl/data/flo.hpp"
 #include "fvl/perception/extract.hpp"
 #include "fvl/perception/odometry.hpp"
 #include "fvl/perception/roi_pool.hpp"

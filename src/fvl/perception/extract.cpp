@@ -17,6 +17,7 @@
 #include "fvl/core/lock.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
+#include "fvl/data/flo.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/perception/frame_source.hpp"
 #include "fvl/perception/roi_pool.hpp"

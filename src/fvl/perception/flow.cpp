@@ -1,10 +1,7 @@
 #include "fvl/perception/flow.hpp"
 
 #include <cmath>
-#include <cstdint>
 #include <cstdlib>
-#include <cstring>
-#include <fstream>
 
 #include <fmt/format.h>
 #include <opencv2/imgproc.hpp>
@@ -12,7 +9,6 @@
 #include <opencv2/video/tracking.hpp>
 
 #include "fvl/core/error.hpp"
-#include "fvl/core/io.hpp"
 
 namespace fvl::perception {
 
@@ -123,45 +119,6 @@ cv::Mat FlowEstimator::causal_flow(const cv::Mat& previous, const cv::Mat& curre
   cv::Mat f = flow(current, previous);
   f *= -1.0;
   return f;
-}
-
-// ---------------------------------------------------------------------------------------------
-// Middlebury .flo
-
-namespace {
-constexpr float kFloTag = 202021.25f;
-}
-
-cv::Mat read_flo(const std::filesystem::path& path) {
-  const std::string where = path.string();
-  const std::string bytes = read_file(path);
-  if (bytes.size() < 12) throw InputError(where, "too short for a .flo header (" + std::to_string(bytes.size()) + " bytes)");
-  float tag;
-  std::int32_t w, h;
-  std::memcpy(&tag, bytes.data(), 4);
-  std::memcpy(&w, bytes.data() + 4, 4);
-  std::memcpy(&h, bytes.data() + 8, 4);
-  if (tag != kFloTag) throw InputError(where, "not a Middlebury .flo file (bad PIEH tag)");
-  if (w <= 0 || h <= 0 || w > 100000 || h > 100000)
-    throw InputError(where, "bad image size " + std::to_string(w) + " x " + std::to_string(h));
-  const std::size_t need = 12 + std::size_t(w) * h * 2 * 4;
-  if (bytes.size() != need)
-    throw InputError(where, std::to_string(w) + " x " + std::to_string(h) + " flow needs " + std::to_string(need) +
-                                " bytes, the file has " + std::to_string(bytes.size()));
-  cv::Mat f(h, w, CV_32FC2);
-  std::memcpy(f.data, bytes.data() + 12, need - 12);
-  return f;
-}
-
-void write_flo(const std::filesystem::path& path, const cv::Mat& flow) {
-  if (flow.type() != CV_32FC2 || flow.empty()) throw std::invalid_argument("write_flo: expected a CV_32FC2 map");
-  const std::int32_t w = flow.cols, h = flow.rows;
-  std::string bytes(12 + std::size_t(w) * h * 8, '\0');
-  std::memcpy(bytes.data(), &kFloTag, 4);
-  std::memcpy(bytes.data() + 4, &w, 4);
-  std::memcpy(bytes.data() + 8, &h, 4);
-  for (int y = 0; y < h; ++y) std::memcpy(bytes.data() + 12 + std::size_t(y) * w * 8, flow.ptr(y), std::size_t(w) * 8);
-  write_file_atomic(path, bytes);
 }
 
 double mean_end_point_error(const cv::Mat& estimate, const cv::Mat& truth) {

@@ -1,6 +1,6 @@
 #pragma once
-// Dense optical flow between consecutive frames (OpenCV: DIS, Farneback, TV-L1) and Middlebury
-// .flo files, for flow computed elsewhere (FlowNet2, RAFT).
+// Dense optical flow between consecutive frames (OpenCV: DIS, Farneback, TV-L1); flow computed
+// elsewhere (FlowNet2, RAFT) comes as Middlebury .flo files (data/flo.hpp).
 //
 // Which flow feeds O_t: data/track.hpp defines it (the motion from frame t-1 to frame t on frame t's
 // grid, so O_t is known as soon as frame t arrives); causal_flow() computes that map from two
@@ -64,14 +64,6 @@ class FlowEstimator {
 
 /// 8-bit grey version of an image (BGR, BGRA, grey; 16-bit is scaled down).
 cv::Mat to_gray8(const cv::Mat& image);
-
-/// Reads a Middlebury .flo file ("PIEH" tag 202021.25, int32 width, int32 height, then
-/// interleaved float32 u, v row by row, little-endian) into a CV_32FC2 map. Values above 1e9
-/// mean unknown in that format and are kept; roi pooling skips them. Throws InputError naming
-/// the file on a bad tag, size or truncated data.
-cv::Mat read_flo(const std::filesystem::path& path);
-/// Writes a CV_32FC2 map as .flo, atomically.
-void write_flo(const std::filesystem::path& path, const cv::Mat& flow);
 
 /// End-point error: the mean over pixels of |estimate - truth| (both CV_32FC2, same size),
 /// skipping pixels where the truth is unknown (non-finite or above 1e9).

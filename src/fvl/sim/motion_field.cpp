@@ -1,11 +1,9 @@
 #include "fvl/sim/motion_field.hpp"
 
 #include <cmath>
-#include <cstring>
 #include <limits>
 
 #include "fvl/core/error.hpp"
-#include "fvl/core/io.hpp"
 #include "fvl/geometry/roi_grid.hpp"
 
 namespace fvl::sim {
@@ -89,43 +87,6 @@ cv::Mat dense_motion(const Scene& previous, const Scene& current) {
       row[x] = m ? cv::Vec2f(static_cast<float>((*m)[0]), static_cast<float>((*m)[1])) : cv::Vec2f(nan, nan);
     }
   }
-  return flow;
-}
-
-void write_flo(const std::filesystem::path& path, const cv::Mat& flow) {
-  CV_Assert(flow.type() == CV_32FC2);
-  const std::int32_t w = flow.cols, h = flow.rows;
-  std::string bytes(12 + static_cast<std::size_t>(w) * h * 8, '\0');
-  std::memcpy(bytes.data(), "PIEH", 4);
-  std::memcpy(bytes.data() + 4, &w, 4);
-  std::memcpy(bytes.data() + 8, &h, 4);
-  char* out = bytes.data() + 12;
-  for (int y = 0; y < h; ++y) {
-    const auto* row = flow.ptr<cv::Vec2f>(y);
-    for (int x = 0; x < w; ++x) {
-      for (int c = 0; c < 2; ++c) {
-        const float v = std::isfinite(row[x][c]) ? row[x][c] : 1e10f;
-        std::memcpy(out, &v, 4);
-        out += 4;
-      }
-    }
-  }
-  write_file_atomic(path, bytes);
-}
-
-cv::Mat read_flo(const std::filesystem::path& path) {
-  const std::string bytes = read_file(path);
-  if (bytes.size() < 12 || bytes.compare(0, 4, "PIEH") != 0)
-    throw InputError(path.string(), "not a Middlebury .flo file (no PIEH tag)");
-  std::int32_t w, h;
-  std::memcpy(&w, bytes.data() + 4, 4);
-  std::memcpy(&h, bytes.data() + 8, 4);
-  // Bounded as perception::read_flo's (a larger w * h * 8 can wrap around size_t and match a
-  // short file).
-  if (w <= 0 || h <= 0 || w > 100000 || h > 100000 || bytes.size() != 12 + static_cast<std::size_t>(w) * h * 8)
-    throw InputError(path.string(), "size in the header does not match the file length");
-  cv::Mat flow(h, w, CV_32FC2);
-  std::memcpy(flow.data, bytes.data() + 12, static_cast<std::size_t>(w) * h * 8);
   return flow;
 }
 

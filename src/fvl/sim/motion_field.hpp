@@ -36,10 +36,6 @@ FlowFeature flow_feature(const Scene& previous, const Scene& current, const Box&
 /// whole frame, CV_32FC2 (u, v); NaN where unknown.
 cv::Mat dense_motion(const Scene& previous, const Scene& current);
 
-/// Middlebury .flo: "PIEH", width, height (int32), then (u, v) float32 per pixel, row-major;
-/// unknown values as 1e10 (Middlebury's convention). Written atomically.
-void write_flo(const std::filesystem::path& path, const cv::Mat& flow);
-/// Reads a .flo file (CV_32FC2); errors name the file.
-cv::Mat read_flo(const std::filesystem::path& path);
+/// dense_motion() is written as motion/<frame>.flo by data/flo.hpp's write_flo (NaN as 1e10).
 
 }  // namespace fvl::sim

@@ -24,8 +24,9 @@
 #include "fvl/core/lock.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
-#include "fvl/data/store.hpp"
 #include "fvl/data/dataset_stats.hpp"
+#include "fvl/data/flo.hpp"
+#include "fvl/data/store.hpp"
 #include "fvl/sim/motion_field.hpp"
 #include "fvl/sim/render.hpp"
 

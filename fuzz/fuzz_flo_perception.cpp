@@ -1,9 +1,0 @@
-// libFuzzer target: Middlebury .flo files, the perception reader (fvl::perception::read_flo).
-#include "fvl/perception/flow.hpp"
-#include "fuzz_common.hpp"
-
-extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  const auto file = fvl::fuzz::write_input(data, size, "flow.flo");
-  fvl::fuzz::expect_parsed_or_input_error([&] { fvl::perception::read_flo(file); });
-  return 0;
-}
