@@ -46,7 +46,7 @@ set(json nlohmann_json::nlohmann_json)
 target_link_libraries(fvl_core PRIVATE fvl_torch fvl_opencv fmt::fmt)
 target_link_libraries(fvl_data PUBLIC fvl_torch fvl_opencv ${json} PRIVATE fmt::fmt PkgConfig::LIBZIP)
 target_link_libraries(fvl_sim PUBLIC fvl_opencv ${json} PRIVATE fmt::fmt)
-target_link_libraries(fvl_perception PUBLIC fvl_opencv PRIVATE ${json} fmt::fmt Eigen3::Eigen)
+target_link_libraries(fvl_perception PUBLIC fvl_opencv Eigen3::Eigen PRIVATE ${json} fmt::fmt)
 target_link_libraries(fvl_models PUBLIC fvl_torch ${json} PRIVATE fmt::fmt)
 target_link_libraries(fvl_eval PUBLIC fvl_torch ${json} PRIVATE fmt::fmt)
 # libtorch's Gloo backend of torch.distributed (c10d::ProcessGroupGloo) includes Gloo's headers.
