@@ -26,6 +26,7 @@
 #include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/data/store.hpp"
+#include "fvl/data/video_folder.hpp"
 
 extern char** environ;
 
@@ -124,7 +125,7 @@ std::optional<fs::path> stage_output(const DemoPlan& p, const Stage& s) {
 std::string first_rendered_test_video(const fs::path& sim_dir) {
   const TrackSet set = read_track_store(sim_dir / "store");
   for (const VideoInfo& v : set.videos)
-    if (v.split == Split::Test && fs::is_directory(sim_dir / "videos" / v.name / "frames")) return v.name;
+    if (v.split == Split::Test && fs::is_directory(sim_dir / "videos" / v.name / VideoFolder::kFrames)) return v.name;
   throw InputError((sim_dir / "store").string(), "no test video with rendered frames to draw predictions on");
 }
 
@@ -184,8 +185,9 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
     const fs::path sim_dir = fs::path(p.out) / "sim";
     const std::string video = first_rendered_test_video(sim_dir);
     const fs::path v = sim_dir / "videos" / video;
-    s.args = {"predict", "--frames", (v / "frames").string(), "--detections", (v / "detections.txt").string(),
-              "--truth", (v / "gt.txt").string(), "--poses", (v / "ego_poses.txt").string(), "--model",
+    s.args = {"predict", "--frames", (v / VideoFolder::kFrames).string(), "--detections",
+              (v / VideoFolder::kDetections).string(), "--truth", (v / VideoFolder::kTruth).string(), "--poses",
+              (v / VideoFolder::kEgoPoses).string(), "--model",
               (fs::path(runs) / "seed1" / "xoe").string(), "--model", (fs::path(runs) / "seed1" / "conv1d").string(),
               "--last", "150", "--best-frames", "3",
               "--png-every", "10", "--out", (fs::path(p.out) / "predictions" / video).string()};

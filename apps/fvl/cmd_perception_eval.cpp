@@ -16,6 +16,7 @@
 #include "fvl/core/io.hpp"
 #include "fvl/core/plot.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/data/video_folder.hpp"
 #include "fvl/perception/accuracy.hpp"
 #include "fvl/perception/extract.hpp"
 
@@ -162,7 +163,7 @@ void run(const Args& a) {
         vo_odo_total += r.vo_odometry;
         odo_total += r.odometry;
         ego_rows.push_back(ego_row(r.name, label(r.vo_methods.front().name) + " (odometry scale)", r.vo_odometry));
-        ego_rows.push_back(ego_row(r.name, "odometry.txt", r.odometry));
+        ego_rows.push_back(ego_row(r.name, fvl::VideoFolder::kOdometry, r.odometry));
         j["vo_odometry_scale"] = ego_json(r.vo_odometry);
         j["odometry"] = ego_json(r.odometry);
       }
@@ -197,7 +198,7 @@ void run(const Args& a) {
     all["vo"] = all["vo_methods"][vo_method_name(opt.vo_methods.front())];
     if (any_odometry) {
       ego_rows.push_back(ego_row("all", label(vo_method_name(opt.vo_methods.front())) + " (odometry scale)", vo_odo_total));
-      ego_rows.push_back(ego_row("all", "odometry.txt", odo_total));
+      ego_rows.push_back(ego_row("all", fvl::VideoFolder::kOdometry, odo_total));
       all["vo_odometry_scale"] = ego_json(vo_odo_total);
       all["odometry"] = ego_json(odo_total);
     }
@@ -242,7 +243,7 @@ fvl::cli::RegisterCommand reg(46, [](CLI::App& app) {
       "poses but no motion field (KITTI odometry: <seq>/{image_0/, poses.txt, calib.txt}; the ego-motion table only)");
   c->add_option("--videos", a->videos,
                 "Folder of <video>/{frames/, gt.txt, ego_poses.txt, motion/*.flo, camera.json} or "
-                "<seq>/{image_0/, poses.txt, calib.txt}")
+                "<seq>/{image_0/, poses.txt, calib.txt} (data/video_folder.hpp)")
       ->required();
   c->add_option("--video", a->names, "Only these videos (names of sub-folders)");
   c->add_option("--max-videos", a->max_videos, "At most this many videos (first by name; 0 = all)");

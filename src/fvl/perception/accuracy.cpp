@@ -15,6 +15,7 @@
 #include "fvl/core/progress.hpp"
 #include "fvl/data/detections.hpp"
 #include "fvl/data/flo.hpp"
+#include "fvl/data/video_folder.hpp"
 #include "fvl/perception/extract.hpp"
 #include "fvl/perception/odometry.hpp"
 #include "fvl/perception/roi_pool.hpp"
@@ -173,9 +174,8 @@ VideoAccuracy evaluate_video_accuracy(const fs::path& dir, const AccuracyOptions
   out.name = dir.filename().string();
   if (!fs::is_directory(dir)) throw InputError(dir.string(), "no such video folder");
   // The simulator's frames/, or a KITTI odometry sequence's image_0/ (with poses.txt, calib.txt).
-  fs::path frames_dir = dir / "frames";
-  for (const char* alt : {"image_0", "img1"})
-    if (!fs::is_directory(frames_dir) && fs::is_directory(dir / alt)) frames_dir = dir / alt;
+  const VideoFolder folder{dir};
+  const fs::path frames_dir = folder.frames();
   FrameList frames = list_frames(need(frames_dir, "frames/ folder (or image_0/)"));
   int n = static_cast<int>(frames.files.size());
   if (options.max_frames > 0 && n > options.max_frames) n = options.max_frames;
@@ -185,11 +185,11 @@ VideoAccuracy evaluate_video_accuracy(const fs::path& dir, const AccuracyOptions
   // Truth: the motion field per pair (with the boxes per frame), when there is one; the poses.
   // A real sequence (KITTI odometry) has true poses but no true motion field: its flow is not
   // measured, only its ego-motion.
-  const fs::path motion = dir / "motion";
+  const fs::path motion = folder.motion();
   out.has_flow = !options.flows.empty() && fs::is_directory(motion);
   std::map<int, std::vector<Box>> boxes;
   if (out.has_flow)
-    for (const Detection& d : read_detections(need(dir / "gt.txt", "ground truth (gt.txt)"))) boxes[d.frame].push_back(d.box);
+    for (const Detection& d : read_detections(need(folder.truth(), "ground truth (gt.txt)"))) boxes[d.frame].push_back(d.box);
   if (!out.has_flow && !options.vo)
     throw InputError(motion.string(), "no true motion field (motion/, fvl simulate --write-motion) and --no-vo: "
                                       "nothing to measure");
@@ -197,20 +197,19 @@ VideoAccuracy evaluate_video_accuracy(const fs::path& dir, const AccuracyOptions
   cv::Mat current = read_gray(frames.files[0]);
   out.width = current.cols;
   out.height = current.rows;
-  fs::path camera_file = dir / "camera.json";
-  if (!fs::exists(camera_file) && fs::exists(dir / "calib.txt")) camera_file = dir / "calib.txt";
-  const CameraInfo cam = fs::exists(camera_file) ? read_camera(camera_file, out.width, out.height)
-                                                 : default_camera(out.width, out.height);
+  const auto camera_file = folder.camera();
+  const CameraInfo cam = camera_file ? read_camera(*camera_file, out.width, out.height)
+                                     : default_camera(out.width, out.height);
   const double pitch = cam.pitch_deg * std::numbers::pi / 180.0;
   std::vector<Pose2> truth;
   if (options.vo) {
-    fs::path poses_file = dir / "ego_poses.txt";
-    if (!fs::exists(poses_file) && fs::exists(dir / "poses.txt")) poses_file = dir / "poses.txt";
+    const fs::path poses_file = folder.ego_poses().value_or(dir / VideoFolder::kEgoPoses);
     truth = read_ego_poses(need(poses_file, "true ego poses (ego_poses.txt, or KITTI's poses.txt)"), n, cam.fps, pitch);
   }
   std::vector<Pose2> odometry;
-  if (options.vo && fs::exists(dir / "odometry.txt")) {
-    odometry = read_ego_poses(dir / "odometry.txt", n, cam.fps, pitch);
+  // odometry.txt only: the odometry the simulator recorded (a CAN log is not compared).
+  if (options.vo && fs::exists(dir / VideoFolder::kOdometry)) {
+    odometry = read_ego_poses(dir / VideoFolder::kOdometry, n, cam.fps, pitch);
     out.has_odometry = true;
   }
 

@@ -19,6 +19,7 @@
 #include "fvl/core/stop.hpp"
 #include "fvl/data/flo.hpp"
 #include "fvl/data/store.hpp"
+#include "fvl/data/video_folder.hpp"
 #include "fvl/perception/frame_source.hpp"
 #include "fvl/perception/roi_pool.hpp"
 
@@ -282,20 +283,15 @@ std::vector<VideoInput> discover_videos(const fs::path& dir) {
     if (e.is_directory()) subdirs.push_back(e.path());
   std::sort(subdirs.begin(), subdirs.end());
   for (const fs::path& d : subdirs) {
+    const VideoFolder folder{d};
     VideoInput v;
     v.name = d.filename().string();
-    v.frames = d / "frames";
-    for (const char* alt : {"img1", "image_0"})  // MOT Challenge calls it img1, KITTI odometry image_0
-      if (!fs::is_directory(v.frames) && fs::is_directory(d / alt)) v.frames = d / alt;
+    v.frames = folder.frames();
     if (!fs::is_directory(v.frames)) continue;  // not a video folder
-    v.detections = d / "detections.txt";
-    for (const char* alt : {"det.txt", "det/det.txt"})
-      if (!fs::exists(v.detections) && fs::exists(d / alt)) v.detections = d / alt;
-    if (fs::exists(d / "odometry.txt")) v.odometry = d / "odometry.txt";
-    else if (fs::exists(d / "can.csv")) v.odometry = d / "can.csv";
-    if (fs::exists(d / "camera.json")) v.camera = d / "camera.json";
-    else if (fs::exists(d / "calib.txt")) v.camera = d / "calib.txt";  // KITTI
-    if (fs::is_directory(d / "flow")) v.flow_dir = d / "flow";  // precomputed (FlowNet2, RAFT)
+    v.detections = folder.detections();
+    v.odometry = folder.odometry();
+    v.camera = folder.camera();
+    v.flow_dir = folder.flow();
     out.push_back(std::move(v));
   }
   if (out.empty()) throw InputError(dir.string(), "no video folders (<video>/frames/) in it");

@@ -115,8 +115,8 @@ struct ExtractedVideo {
 /// progress advances twice per frame (detection pass, then flow and odometry).
 ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& options, ProgressBar* progress = nullptr);
 
-/// The videos under `dir` laid out as the simulator writes them: <dir>/<video>/frames/,
-/// detections.txt (or det.txt, or det/det.txt), and when present odometry.txt, camera.json,
+/// The videos under `dir`, one folder each laid out as data/video_folder.hpp describes (a folder
+/// without frames is skipped): frames, detections, and when present odometry, camera and flow/;
 /// motion/ is not used (it is the true flow). Sorted by name.
 std::vector<VideoInput> discover_videos(const std::filesystem::path& dir);
 

@@ -9,6 +9,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/data/video_folder.hpp"
 #include "fvl/perception/extract.hpp"
 
 namespace fvl::perception {
@@ -155,7 +156,9 @@ std::string default_video_name(const std::filesystem::path& frames) {
   if (dir.filename().empty()) dir = dir.parent_path();
   if (is_video_file(dir)) return dir.stem().string();
   const std::string name = dir.filename().string();
-  return name == "frames" || name == "img1" || name == "image_02" ? dir.parent_path().filename().string() : name;
+  return name == VideoFolder::kFrames || name == VideoFolder::kMotFrames || name == "image_02"
+             ? dir.parent_path().filename().string()
+             : name;
 }
 
 }  // namespace fvl::perception

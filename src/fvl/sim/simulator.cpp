@@ -27,6 +27,7 @@
 #include "fvl/data/dataset_stats.hpp"
 #include "fvl/data/flo.hpp"
 #include "fvl/data/store.hpp"
+#include "fvl/data/video_folder.hpp"
 #include "fvl/sim/motion_field.hpp"
 #include "fvl/sim/render.hpp"
 
@@ -248,8 +249,8 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
     staging = video_dir.parent_path() / (".staging-" + video_dir.filename().string());
     fs::remove_all(staging);
     guard.dir = staging;
-    fs::create_directories(staging / "frames");
-    if (settings.write_motion) fs::create_directories(staging / "motion");
+    fs::create_directories(staging / VideoFolder::kFrames);
+    if (settings.write_motion) fs::create_directories(staging / VideoFolder::kMotion);
     hook = [&](int k, const Scene& scene, const std::vector<Observation>& obs, const Scene* previous,
                const std::map<int, VehicleKind>& kinds) {
       const int frame = k + 1;
@@ -261,7 +262,7 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
       // Fastest lossless setting measured (Huffman only: 25% faster than zlib level 1, 10% smaller).
       cv::imencode(".png", image, png, {cv::IMWRITE_PNG_COMPRESSION, 1, cv::IMWRITE_PNG_STRATEGY,
                                         cv::IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY});
-      write_text_file(staging / "frames" / fmt::format("{:06d}.png", frame), std::string(png.begin(), png.end()));
+      write_text_file(staging / VideoFolder::kFrames / fmt::format("{:06d}.png", frame), std::string(png.begin(), png.end()));
       if (settings.write_video) {
         if (!writer.isOpened() && video_file.empty()) {
           for (const auto& [codec, ext] : {std::pair{"mp4v", ".mp4"}, std::pair{"MJPG", ".avi"}}) {
@@ -279,7 +280,7 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
       result.render_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       // motion/<frame>.flo: the true map of the frame (the motion from its predecessor).
       if (settings.write_motion && previous)
-        write_flo(staging / "motion" / fmt::format("{:06d}.flo", frame), dense_motion(*previous, scene));
+        write_flo(staging / VideoFolder::kMotion / fmt::format("{:06d}.flo", frame), dense_motion(*previous, scene));
       for (Detection& d : detect(obs, frame, K, settings.noise, det_rng)) detections.push_back(d);
       for (const Observation& o : obs) {
         if (!o.kept) continue;
@@ -325,8 +326,8 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
 
   if (files) {
     if (writer.isOpened()) writer.release();
-    write_mot(staging / "detections.txt", detections);
-    write_mot(staging / "gt.txt", truth);
+    write_mot(staging / VideoFolder::kDetections, detections);
+    write_mot(staging / VideoFolder::kTruth, truth);
     std::string poses = "# frame yaw x z: camera ground pose, paper convention (x forward, z right, yaw positive left), "
                         "world frame centred on the junction\n";
     std::string odometry;
@@ -338,8 +339,8 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
       const auto m = odometry_matrix(first, c);
       for (int i = 0; i < 12; ++i) odometry += fmt::format("{:.9g}{}", m[static_cast<std::size_t>(i)], i == 11 ? "\n" : " ");
     }
-    write_text_file(staging / "ego_poses.txt", poses);
-    write_text_file(staging / "odometry.txt", odometry);
+    write_text_file(staging / VideoFolder::kEgoPoses, poses);
+    write_text_file(staging / VideoFolder::kOdometry, odometry);
     const json camera{{"fx", K.fx},
                       {"fy", K.fy},
                       {"cx", K.cx},
@@ -350,7 +351,7 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
                       {"camera_height_m", rig.height_m},
                       {"pitch_deg", rig.pitch_deg},
                       {"horizontal_fov_deg", K.horizontal_fov_deg()}};
-    write_text_file(staging / "camera.json", camera.dump(2) + "\n");
+    write_text_file(staging / VideoFolder::kCamera, camera.dump(2) + "\n");
     fs::remove_all(video_dir);
     fs::rename(staging, video_dir);
     guard.dir.clear();

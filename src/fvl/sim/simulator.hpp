@@ -24,6 +24,7 @@
 //                                          FlowEstimator::causal_flow(t-1, t) gives the same.
 //   OUT/videos/<video>/        unless --no-render; with --render-videos K only for the first K videos
 //                              (sim0000 .. K-1). Written whole: built in a hidden folder, then renamed.
+//                              The names are data/video_folder.hpp's.
 //     frames/000001.png ...    rendered frames, 1-based, matching the MOT frame numbers
 //     detections.txt           noisy detections, MOT `frame,-1,x,y,w,h,score,-1,-1` (sim/detection_noise.hpp)
 //     gt.txt                   ground truth, MOT `frame,id,x,y,w,h,1,3,visibility` (3 = car for every
