@@ -292,8 +292,8 @@ TEST(Causality, PredictFlowFromFramesCutAfterT0) {
   fs::create_directories(dir / "cut");
   for (const auto& e : fs::directory_iterator(v.dir / "frames"))
     if (std::stoi(e.path().stem().string()) <= t0) fs::copy_file(e.path(), dir / "cut" / e.path().filename());
-  compute_flow_features(truth, list_frames(v.dir / "frames"), v.dir / "frames");
-  compute_flow_features(cut, list_frames(dir / "cut"), dir / "cut");
+  compute_flow_features(truth, perception::list_frame_images(v.dir / "frames"), v.dir / "frames");
+  compute_flow_features(cut, perception::list_frame_images(dir / "cut"), dir / "cut");
   EXPECT_GE(expect_same_inputs(truth, cut, t0, false), 3);
 }
 

@@ -19,6 +19,8 @@
 #include "fvl/data/store.hpp"
 #include "fvl/online/pictures.hpp"
 #include "fvl/online/video_input.hpp"
+#include "fvl/perception/frame_source.hpp"
+#include "fvl/perception/odometry.hpp"
 #include "fvl/perception/tracker.hpp"
 #include "support/test_support.hpp"
 
@@ -77,19 +79,19 @@ TEST(OnlinePredict, FramesAreNumberedByTheirNames) {
   const cv::Mat img(8, 8, CV_8UC3, cv::Scalar(1, 2, 3));
   for (const char* name : {"000001.png", "frame_0042.jpg", "0000000010.png"}) cv::imwrite((tmp / name).string(), img);
   test::write_text(tmp / "notes.txt", "not an image");
-  const auto frames = list_frames(tmp.path());
+  const auto frames = perception::list_frame_images(tmp.path());
   ASSERT_EQ(frames.size(), 3u);
   EXPECT_EQ(frames.begin()->first, 1);
   EXPECT_EQ(frames.at(42).filename().string(), "frame_0042.jpg");
   EXPECT_EQ(frames.at(10).filename().string(), "0000000010.png");
   cv::imwrite((tmp / "01.png").string(), img);
-  EXPECT_NE(input_error([&] { list_frames(tmp.path()); }).find("frame 1 twice"), std::string::npos);
+  EXPECT_NE(input_error([&] { perception::list_frame_images(tmp.path()); }).find("frame 1 twice"), std::string::npos);
   fs::remove(tmp / "01.png");
   cv::imwrite((tmp / "cover.png").string(), img);
-  EXPECT_NE(input_error([&] { list_frames(tmp.path()); }).find("cover.png: an image without a frame number"),
+  EXPECT_NE(input_error([&] { perception::list_frame_images(tmp.path()); }).find("cover.png: an image without a frame number"),
             std::string::npos);
   test::TempDir empty("predict");
-  EXPECT_NE(input_error([&] { list_frames(empty.path()); }).find("no images"), std::string::npos);
+  EXPECT_NE(input_error([&] { perception::list_frame_images(empty.path()); }).find("no images"), std::string::npos);
 }
 
 TEST(OnlinePredict, TracksNeedIds) {
@@ -114,15 +116,15 @@ TEST(OnlinePredict, TracksNeedIds) {
 TEST(OnlinePredict, EgoPosesFile) {
   test::TempDir tmp("predict");
   test::write_text(tmp / "p.txt", "# frame yaw x z\n1 0.1 2 -3\n\n2 0.2 4.5 -3\n");
-  const auto p = read_ego_poses(tmp / "p.txt");
+  const auto p = perception::read_ego_poses_by_frame(tmp / "p.txt");
   ASSERT_EQ(p.size(), 2u);
   EXPECT_DOUBLE_EQ(p.at(2).x, 4.5);
   EXPECT_DOUBLE_EQ(p.at(1).z, -3);
   test::write_text(tmp / "bad.txt", "# h\n1 0 0 0\n2 0 x 0\n");
-  EXPECT_NE(input_error([&] { read_ego_poses(tmp / "bad.txt"); }).find("bad.txt:3: x 'x' is not a finite number"),
+  EXPECT_NE(input_error([&] { perception::read_ego_poses_by_frame(tmp / "bad.txt"); }).find("bad.txt:3: x 'x' is not a finite number"),
             std::string::npos);
   test::write_text(tmp / "short.txt", "1 0 0\n");
-  EXPECT_NE(input_error([&] { read_ego_poses(tmp / "short.txt"); }).find("short.txt:1: expected 'frame yaw x z'"),
+  EXPECT_NE(input_error([&] { perception::read_ego_poses_by_frame(tmp / "short.txt"); }).find("short.txt:1: expected 'frame yaw x z'"),
             std::string::npos);
   std::vector<Track> tracks(1);
   tracks[0].frames = {1, 2, 3};
@@ -156,14 +158,14 @@ TEST(OnlinePredict, DisFlowOfATranslatedTexture) {
   std::vector<Track> tracks(1);
   tracks[0].frames = {1, 4};  // 1 has no predecessor: it reuses the pair (1, 2); 4 is the pair (3, 4)
   tracks[0].boxes = {{80, 48, 40, 30}, {80, 48, 40, 30}};
-  compute_flow_features(tracks, list_frames(d.frames), d.frames);
+  compute_flow_features(tracks, perception::list_frame_images(d.frames), d.frames);
   for (const auto& o : tracks[0].flow)
     for (int c = 0; c < 25; ++c) {
       EXPECT_NEAR(o[2 * c], 2.0, 0.3) << c;
       EXPECT_NEAR(o[2 * c + 1], 0.0, 0.3) << c;
     }
   tracks[0].frames = {2, 9};
-  EXPECT_NE(input_error([&] { compute_flow_features(tracks, list_frames(d.frames), d.frames); }).find("frame 9"),
+  EXPECT_NE(input_error([&] { compute_flow_features(tracks, perception::list_frame_images(d.frames), d.frames); }).find("frame 9"),
             std::string::npos);
 }
 
@@ -255,8 +257,8 @@ TEST(OnlinePredict, FromATrackStoreWithItsOwnFutureAsTruth) {
   v.height = 96;
   set.videos = {v};
   set.tracks = tracks_from_detections(read_detections(d.gt), v, d.gt.string());
-  attach_ego_poses(set.tracks, read_ego_poses(d.poses), d.poses.string());
-  compute_flow_features(set.tracks, list_frames(d.frames), d.frames);
+  attach_ego_poses(set.tracks, perception::read_ego_poses_by_frame(d.poses), d.poses.string());
+  compute_flow_features(set.tracks, perception::list_frame_images(d.frames), d.frames);
   write_track_store(tmp / "store", set);
 
   torch::manual_seed(1);

@@ -1,62 +1,25 @@
 #include "fvl/online/video_input.hpp"
 
 #include <algorithm>
-#include <cctype>
-#include <charconv>
 #include <cmath>
-#include <fstream>
-#include <limits>
 #include <set>
-#include <sstream>
 
 #include <fmt/format.h>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/progress.hpp"
-#include "fvl/data/kitti.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/online/online_predictor.hpp"
 #include "fvl/perception/flow.hpp"
 #include "fvl/perception/frame_source.hpp"
+#include "fvl/perception/odometry.hpp"
 #include "fvl/perception/roi_pool.hpp"
 #include "fvl/perception/tracker.hpp"
 
 namespace fvl {
 
 namespace fs = std::filesystem;
-
-std::map<int, fs::path> list_frames(const fs::path& dir) {
-  std::error_code ec;
-  if (!fs::is_directory(dir, ec)) throw InputError(dir.string(), "not a folder of frames");
-  static const std::set<std::string> kImage{".png", ".jpg", ".jpeg", ".bmp", ".ppm"};
-  std::map<int, fs::path> frames;
-  for (const auto& e : fs::directory_iterator(dir)) {
-    std::string ext = e.path().extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-    if (!e.is_regular_file() || !kImage.count(ext)) continue;
-    const std::string stem = e.path().stem().string();
-    std::size_t b = stem.size();
-    while (b > 0 && std::isdigit(static_cast<unsigned char>(stem[b - 1]))) --b;
-    int number = 0;
-    const auto r = std::from_chars(stem.data() + b, stem.data() + stem.size(), number);
-    if (b == stem.size() || r.ec != std::errc())
-      throw InputError(e.path().string(), "an image without a frame number at the end of its name (000001.png)");
-    const auto [it, inserted] = frames.emplace(number, e.path());
-    if (!inserted)
-      throw InputError(dir.string(), fmt::format("frame {} twice: {} and {}", number, it->second.filename().string(),
-                                                 e.path().filename().string()));
-  }
-  if (frames.empty()) throw InputError(dir.string(), "no images (.png, .jpg, .bmp, .ppm) in the folder");
-  return frames;
-}
-
-cv::Mat read_frame(const fs::path& file) {
-  cv::Mat img = cv::imread(file.string(), cv::IMREAD_COLOR);
-  if (img.empty()) throw InputError(file.string(), "cannot read the image");
-  return img;
-}
 
 std::vector<Track> tracks_from_detections(const std::vector<Detection>& detections, const VideoInfo& video,
                                           const std::string& where) {
@@ -85,58 +48,6 @@ std::vector<Track> tracks_from_detections(const std::vector<Detection>& detectio
     tracks.push_back(std::move(t));
   }
   return tracks;
-}
-
-namespace {
-
-std::vector<std::string> fields(const std::string& line) {
-  std::vector<std::string> out;
-  std::istringstream in(line);
-  for (std::string f; in >> f;) out.push_back(f);
-  return out;
-}
-
-double number(const std::string& s, const std::string& where, const char* what) {
-  double v = 0;
-  const auto r = std::from_chars(s.data(), s.data() + s.size(), v);
-  if (r.ec != std::errc() || r.ptr != s.data() + s.size() || !std::isfinite(v))
-    throw InputError(where, fmt::format("{} '{}' is not a finite number", what, s));
-  return v;
-}
-
-// KITTI oxts records are frames 0, 1, ... in order.
-std::map<int, Pose2> oxts_poses(const fs::path& path) {
-  const auto poses = kitti::oxts_to_poses(kitti::read_oxts(path));
-  std::map<int, Pose2> out;
-  for (std::size_t i = 0; i < poses.size(); ++i) out[static_cast<int>(i)] = poses[i];
-  return out;
-}
-
-}  // namespace
-
-std::map<int, Pose2> read_ego_poses(const fs::path& file) {
-  std::error_code ec;
-  if (fs::is_directory(file, ec)) return oxts_poses(file);
-  std::ifstream in(file);
-  if (!in) throw InputError(file.string(), "cannot open the ego-pose file");
-  std::map<int, Pose2> out;
-  std::string line;
-  for (long n = 1; std::getline(in, line); ++n) {
-    const auto f = fields(line);
-    if (f.empty() || f[0][0] == '#') continue;
-    if (f.size() >= 6 && out.empty()) return oxts_poses(file);  // KITTI oxts: 30 numbers a line
-    const std::string where = fmt::format("{}:{}", file.string(), n);
-    if (f.size() != 4) throw InputError(where, fmt::format("expected 'frame yaw x z', got {} fields", f.size()));
-    const double frame = number(f[0], where, "frame");
-    if (frame != std::floor(frame)) throw InputError(where, "the frame number is not an integer");
-    // Beyond int's range the cast below is undefined.
-    if (std::abs(frame) > std::numeric_limits<int>::max()) throw InputError(where, "the frame number is out of range");
-    const Pose2 p{number(f[1], where, "yaw"), number(f[2], where, "x"), number(f[3], where, "z")};
-    if (!out.emplace(static_cast<int>(frame), p).second)
-      throw InputError(where, fmt::format("frame {} appears twice", static_cast<int>(frame)));
-  }
-  if (out.empty()) throw InputError(file.string(), "no poses in the file");
-  return out;
 }
 
 void attach_ego_poses(std::vector<Track>& tracks, const std::map<int, Pose2>& poses, const std::string& where) {
@@ -237,10 +148,11 @@ PictureResult predict_drive(const DriveFiles& files, const std::vector<std::shar
   if (models.empty()) throw InputError("--model", "no model given");
   if (files.fps < 0 || !std::isfinite(files.fps))
     throw InputError("--fps", fmt::format("must be positive, got {}", files.fps));
-  // A video file, or the images of a folder by their frame numbers (list_frames).
-  perception::FrameSource frames = perception::is_video_file(files.frames)
-                                       ? perception::FrameSource::from_video(files.frames)
-                                       : perception::FrameSource::from_files(list_frames(files.frames), files.frames);
+  // A video file, or the images of a folder by their frame numbers (gaps allowed).
+  perception::FrameSource frames =
+      perception::is_video_file(files.frames)
+          ? perception::FrameSource::from_video(files.frames)
+          : perception::FrameSource::from_files(perception::list_frame_images(files.frames), files.frames);
   VideoInfo video;
   video.name = files.video.empty() ? perception::default_video_name(files.frames) : files.video;
   video.width = frames.width();
@@ -308,7 +220,7 @@ PictureResult predict_drive(const DriveFiles& files, const std::vector<std::shar
                                                  "'frame yaw x z' file such as the simulator's ego_poses.txt, or "
                                                  "KITTI oxts), or use a model without E");
   }
-  if (!files.poses.empty()) attach_ego_poses(tracks, read_ego_poses(files.poses), files.poses.string());
+  if (!files.poses.empty()) attach_ego_poses(tracks, perception::read_ego_poses_by_frame(files.poses), files.poses.string());
   flow = flow && !store_flow;  // a store's O_t is used as extracted
   std::int64_t flow_frames = 0;
   if (flow) {

@@ -3,10 +3,11 @@
 // (boxes with track ids), an optional ego-pose file, and the flow feature O_t computed from the
 // frames. Library calls, so that the demo and the CLI share them.
 //
-// Frame numbers: an image's number is the run of digits at the end of its file stem
-// (000001.png -> 1, frame_0042.jpg -> 42), the numbering of the detection file (MOT files are
-// 1-based like the simulator's frames/000001.png; KITTI's image_02/NNNN/000000.png and its label
-// and detector files are 0-based).
+// The frames are read as `fvl extract` reads them (perception/frame_source.hpp: a folder by
+// perception::list_frame_images, gaps allowed, or a video file). Frame numbers: an image's number
+// is the run of digits at the end of its file stem (000001.png -> 1, frame_0042.jpg -> 42), the
+// numbering of the detection file (MOT files are 1-based like the simulator's frames/000001.png;
+// KITTI's image_02/NNNN/000000.png and its label and detector files are 0-based).
 //
 // O_t follows the one convention of data/track.hpp, as the simulator and `fvl extract` do: the
 // motion from frame t-1 to frame t on frame t's grid (perception::FlowEstimator::causal_flow, DIS
@@ -34,26 +35,12 @@ namespace fvl {
 
 class ProgressBar;
 
-/// The images of a folder (.png, .jpg, .jpeg, .bmp, .ppm) by frame number. An image without a
-/// number, two images with one number, or no image at all is an InputError naming the folder.
-std::map<int, std::filesystem::path> list_frames(const std::filesystem::path& dir);
-
-/// Reads an image as BGR 8-bit; InputError naming the file when it cannot.
-cv::Mat read_frame(const std::filesystem::path& file);
-
 /// Tracks of one video from detections that carry track ids (MOT ground truth, a tracker's
 /// output): one Track per id, frames in order, gaps kept (a window never bridges them). A
 /// detection with id -1 needs a tracker first: an InputError naming `where` that says so. Two
 /// boxes of one id in one frame are an InputError too.
 std::vector<Track> tracks_from_detections(const std::vector<Detection>& detections, const VideoInfo& video,
                                           const std::string& where);
-
-/// Ego poses per frame number. Text, one frame per line, '#' comments and empty lines skipped:
-///   "frame yaw x z"  (the simulator's ego_poses.txt: the paper's ground frame, radians, metres)
-/// or, when the path is a KITTI oxts folder or tracking-benchmark oxts/NNNN.txt (lines of 30
-/// numbers), the oxts records of frames 0, 1, ... through data/kitti.hpp's oxts_to_poses.
-/// Errors name the file and line.
-std::map<int, Pose2> read_ego_poses(const std::filesystem::path& file);
 
 /// Sets every track's ego poses from `poses`; a track frame without a pose is an InputError
 /// naming `where` and the frame.
@@ -72,13 +59,13 @@ void compute_flow_features(std::vector<Track>& tracks, perception::FrameSource& 
 
 /// The files of one recorded drive for `fvl predict`.
 struct DriveFiles {
-  std::filesystem::path frames;      ///< folder of images (list_frames), or a video file (frames 1, 2, ...)
+  std::filesystem::path frames;      ///< folder of images (perception::list_frame_images), or a video file (frames 1, 2, ...)
   /// A track store (`fvl extract --out`): the video's tracks with their O_t and ego poses as
   /// extracted, each track's own later boxes its true future. Replaces `detections` and `poses`.
   std::filesystem::path store;
   std::filesystem::path detections;  ///< boxes with track ids (MOT), or detections (id -1, KITTI detector) to track
   std::filesystem::path truth;       ///< optional: true boxes with track ids (MOT), drawn as the true future
-  std::filesystem::path poses;       ///< optional: ego poses (read_ego_poses); needed by -E models and Conv1D
+  std::filesystem::path poses;       ///< optional: ego poses (perception::read_ego_poses_by_frame); needed by -E models and Conv1D
   std::string video;                 ///< the video's name; empty: the frames folder's (its parent's when it is "frames")
   double fps = 0;                    ///< frames per second; 0: the video file's, else 10
 };

@@ -35,44 +35,6 @@ EgoSource parse_ego_source(const std::string& s, const std::string& where) {
   throw InputError(where, "unknown ego-motion source '" + s + "' (auto, odometry, vo, none)");
 }
 
-FrameList list_frames(const fs::path& dir) {
-  if (!fs::is_directory(dir)) throw InputError(dir.string(), "no such folder of frames");
-  std::vector<fs::path> files;
-  for (const auto& e : fs::directory_iterator(dir)) {
-    if (!e.is_regular_file()) continue;
-    std::string ext = e.path().extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-    if (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp" || ext == ".ppm" || ext == ".pgm" ||
-        ext == ".tif" || ext == ".tiff" || ext == ".webp")
-      files.push_back(e.path());
-  }
-  std::sort(files.begin(), files.end());
-  if (files.empty()) throw InputError(dir.string(), "no images (png, jpg, bmp, ppm, tif) in the folder");
-  FrameList out;
-  out.files = files;
-  bool numbered = true;
-  for (const fs::path& f : files) {
-    const std::string stem = f.stem().string();
-    std::size_t k = stem.size();
-    while (k > 0 && std::isdigit(static_cast<unsigned char>(stem[k - 1]))) --k;
-    if (k == stem.size() || stem.size() - k > 9) {
-      numbered = false;
-      break;
-    }
-    out.numbers.push_back(std::stoi(stem.substr(k)));
-  }
-  if (numbered)
-    for (std::size_t i = 1; i < out.numbers.size(); ++i)
-      if (out.numbers[i] != out.numbers[i - 1] + 1)
-        throw InputError(files[i].string(), fmt::format("frame {} follows frame {}: frames must be consecutive",
-                                                        out.numbers[i], out.numbers[i - 1]));
-  if (!numbered) {
-    out.numbers.resize(files.size());
-    for (std::size_t i = 0; i < files.size(); ++i) out.numbers[i] = static_cast<int>(i) + 1;
-  }
-  return out;
-}
-
 std::vector<std::uint8_t> fill_track_gaps(Trajectory& t, int max_gap) {
   std::vector<std::uint8_t> interpolated(t.frames.size(), 0);
   if (max_gap <= 0 || t.frames.size() < 2) return interpolated;

@@ -16,6 +16,7 @@
 #include "fvl/geometry/roi_grid.hpp"
 #include "fvl/perception/detector.hpp"
 #include "fvl/perception/flow.hpp"
+#include "fvl/perception/frame_source.hpp"
 #include "fvl/perception/odometry.hpp"
 #include "fvl/perception/tracker.hpp"
 #include "fvl/perception/visual_odometry.hpp"
@@ -70,14 +71,6 @@ struct ExtractOptions {
   /// reading VideoInput::detections.
   std::optional<DetectorOptions> detector;
 };
-
-/// A video's images: the files with an image extension, sorted by name; frame numbers from the
-/// digits at the end of each name (000001.png -> 1, KITTI's 000000.png -> 0), else 1, 2, ... .
-struct FrameList {
-  std::vector<std::filesystem::path> files;
-  std::vector<int> numbers;  ///< strictly increasing
-};
-FrameList list_frames(const std::filesystem::path& dir);
 
 /// Inserts linearly interpolated boxes where `t` skips at most `max_gap` frames in a row; longer
 /// gaps stay (the track is then two runs, never bridged). Returns, per frame of the filled

@@ -1,7 +1,10 @@
 #include "fvl/perception/frame_source.hpp"
 
 #include <algorithm>
+#include <cctype>
+#include <charconv>
 #include <cmath>
+#include <set>
 
 #include <fmt/format.h>
 #include <opencv2/imgcodecs.hpp>
@@ -10,7 +13,6 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/data/video_folder.hpp"
-#include "fvl/perception/extract.hpp"
 
 namespace fvl::perception {
 
@@ -29,6 +31,56 @@ struct FrameSource::Video {
     next = 0;
   }
 };
+
+std::map<int, fs::path> list_frame_images(const fs::path& dir) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) throw InputError(dir.string(), "no such folder of frames");
+  static const std::set<std::string> kImage{".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm", ".tif", ".tiff", ".webp"};
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    std::string ext = e.path().extension().string();
+    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+    if (e.is_regular_file() && kImage.count(ext)) files.push_back(e.path());
+  }
+  if (files.empty()) throw InputError(dir.string(), "no images (png, jpg, bmp, ppm, pgm, tif, webp) in the folder");
+  std::sort(files.begin(), files.end());
+  // The number ending each name, or none.
+  std::vector<std::optional<int>> numbers;
+  for (const fs::path& f : files) {
+    const std::string stem = f.stem().string();
+    std::size_t b = stem.size();
+    while (b > 0 && std::isdigit(static_cast<unsigned char>(stem[b - 1]))) --b;
+    int number = 0;
+    const auto r = std::from_chars(stem.data() + b, stem.data() + stem.size(), number);
+    numbers.push_back(b < stem.size() && r.ec == std::errc() ? std::optional<int>(number) : std::nullopt);
+  }
+  std::map<int, fs::path> frames;
+  if (std::none_of(numbers.begin(), numbers.end(), [](const auto& n) { return n.has_value(); })) {
+    for (std::size_t i = 0; i < files.size(); ++i) frames.emplace(static_cast<int>(i) + 1, files[i]);
+    return frames;
+  }
+  for (std::size_t i = 0; i < files.size(); ++i) {
+    if (!numbers[i])
+      throw InputError(files[i].string(), "an image without a frame number at the end of its name (000001.png)");
+    const auto [it, inserted] = frames.emplace(*numbers[i], files[i]);
+    if (!inserted)
+      throw InputError(dir.string(), fmt::format("frame {} twice: {} and {}", *numbers[i], it->second.filename().string(),
+                                                 files[i].filename().string()));
+  }
+  return frames;
+}
+
+FrameList list_frames(const fs::path& dir) {
+  FrameList out;
+  for (const auto& [number, file] : list_frame_images(dir)) {
+    if (!out.numbers.empty() && number != out.numbers.back() + 1)
+      throw InputError(file.string(), fmt::format("frame {} follows frame {}: frames must be consecutive", number,
+                                                  out.numbers.back()));
+    out.numbers.push_back(number);
+    out.files.push_back(file);
+  }
+  return out;
+}
 
 FrameSource::FrameSource() = default;
 FrameSource::FrameSource(FrameSource&&) noexcept = default;

@@ -4,8 +4,7 @@
 // `fvl predict` take `--frames DIR` and `--video FILE` alike.
 //
 // Frames are addressed by index (0, 1, ... in order) and carry a frame number, the numbering of
-// the detection files: a folder's from its file names (perception::list_frames, or the caller's
-// listing), a video's 1, 2, ... (MOT's 1-based numbering, as `fvl detect --video` writes it).
+// the detection files: a folder's from its file names (list_frame_images below), a video's 1, 2, ... (MOT's 1-based numbering, as `fvl detect --video` writes it).
 // A video decodes forward only: reading indices in increasing order costs one decode each, the
 // last frame read is kept, and going back re-opens the file and decodes from the start.
 
@@ -20,14 +19,31 @@
 
 namespace fvl::perception {
 
+/// The images of a folder by frame number: the one listing rule of every command that reads a
+/// folder of frames (fvl extract, vo, perception-eval, predict). Files with an image extension
+/// (.png .jpg .jpeg .bmp .ppm .pgm .tif .tiff .webp, any case), each numbered by the digits that
+/// end its name (000001.png -> 1, frame_0042.jpg -> 42, KITTI's 000000.png -> 0); a folder where
+/// no name ends in digits is numbered 1, 2, ... in name order. Gaps are allowed. InputError naming
+/// the folder or the file: no such folder, no image, an image without a number among numbered
+/// ones, two images with one number.
+std::map<int, std::filesystem::path> list_frame_images(const std::filesystem::path& dir);
+
+/// The images of a folder as consecutive frames, what extraction and VO need (their flow and
+/// motion run over each pair t-1, t): list_frame_images, and a gap is an InputError naming the
+/// file after it.
+struct FrameList {
+  std::vector<std::filesystem::path> files;
+  std::vector<int> numbers;  ///< strictly increasing, consecutive
+};
+FrameList list_frames(const std::filesystem::path& dir);
+
 class FrameSource {
  public:
-  /// A folder of images (perception::list_frames: sorted by name, numbered by the digits ending
-  /// each name, else 1, 2, ...) or a video file. InputError naming the path when it is neither,
-  /// cannot be opened, or holds no frame.
+  /// A folder of images (list_frames: consecutive frames) or a video file. InputError naming the
+  /// path when it is neither, cannot be opened, or holds no frame.
   static FrameSource open(const std::filesystem::path& path);
-  /// The images of a folder as the caller listed them, by frame number (e.g. online's
-  /// list_frames, which allows gaps). `dir` names the folder in errors.
+  /// The images of a folder as the caller listed them, by frame number (list_frame_images, which
+  /// allows gaps, for fvl predict). `dir` names the folder in errors.
   static FrameSource from_files(const std::map<int, std::filesystem::path>& files, const std::filesystem::path& dir);
   /// A video file; its frames are counted by decoding it once (container frame counts are not
   /// always right).

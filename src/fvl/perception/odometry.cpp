@@ -10,6 +10,7 @@
 #include <numbers>
 #include <sstream>
 
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "fvl/core/error.hpp"
@@ -35,6 +36,22 @@ std::vector<std::string> split_fields(const std::string& line, char sep) {
     }
   }
   return out;
+}
+
+// Calls f(fields, where) for each line of a text file that is neither empty nor a '#' comment:
+// its fields split at commas when it has one, else at white space; `where` is "file:line".
+template <class F>
+void for_each_record(const std::filesystem::path& path, F&& f) {
+  const std::string text = read_file(path);
+  std::istringstream in(text);
+  std::string line;
+  long n = 0;
+  while (std::getline(in, line)) {
+    ++n;
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    f(split_fields(line, line.find(',') != std::string::npos ? ',' : ' '), at_line(path.string(), n));
+  }
 }
 
 double parse_number(const std::string& s, const std::string& where) {
@@ -129,45 +146,70 @@ std::vector<Pose2> rebase_on_first(const std::vector<Pose2>& poses) {
   return out;
 }
 
-std::vector<Pose2> read_ground_pose_file(const std::filesystem::path& path) {
-  const std::string text = read_file(path);
-  std::istringstream in(text);
-  std::string line;
-  std::vector<Pose2> poses;
-  long n = 0, last_frame = 0;
-  while (std::getline(in, line)) {
-    ++n;
-    const auto first = line.find_first_not_of(" \t\r");
-    if (first == std::string::npos || line[first] == '#') continue;
-    const std::string where = at_line(path.string(), n);
-    const std::vector<std::string> f = split_fields(line, line.find(',') != std::string::npos ? ',' : ' ');
-    if (f.size() != 4) throw InputError(where, "expected 4 numbers (frame yaw x z), got " + std::to_string(f.size()));
-    const double frame = parse_number(f[0], where);
+namespace {
+
+struct GroundPoseLine {
+  int frame = 0;
+  Pose2 pose;
+  std::string where;  ///< file:line
+};
+
+double pose_number(const std::string& s, const std::string& where, const char* what) {
+  try {
+    return parse_number(s, where);
+  } catch (const InputError&) {
+    throw InputError(where, fmt::format("{} '{}' is not a finite number", what, s));
+  }
+}
+
+// The "frame yaw x z" lines of a ground-pose file, in file order: '#' comment lines and empty
+// lines skipped, fields space or comma separated, frames whole numbers within int.
+std::vector<GroundPoseLine> read_ground_pose_lines(const std::filesystem::path& path) {
+  std::vector<GroundPoseLine> out;
+  for_each_record(path, [&](const std::vector<std::string>& f, const std::string& where) {
+    if (f.size() != 4) throw InputError(where, fmt::format("expected 'frame yaw x z', got {} fields", f.size()));
+    const double frame = pose_number(f[0], where, "frame");
     if (frame != std::floor(frame)) throw InputError(where, "frame '" + f[0] + "' is not a whole number");
     // Frame numbers are ints everywhere else; beyond that the cast below is undefined.
     if (std::abs(frame) > std::numeric_limits<int>::max()) throw InputError(where, "frame '" + f[0] + "' is out of range");
-    if (!poses.empty() && static_cast<long>(frame) != last_frame + 1)
-      throw InputError(where, "frame " + f[0] + " follows frame " + std::to_string(last_frame) +
-                                  ": frames must be consecutive");
-    last_frame = static_cast<long>(frame);
-    poses.push_back({parse_number(f[1], where), parse_number(f[2], where), parse_number(f[3], where)});
+    out.push_back({static_cast<int>(frame),
+                   {pose_number(f[1], where, "yaw"), pose_number(f[2], where, "x"), pose_number(f[3], where, "z")},
+                   where});
+  });
+  if (out.empty()) throw InputError(path.string(), "no poses in the file");
+  return out;
+}
+
+}  // namespace
+
+std::vector<Pose2> read_ground_pose_file(const std::filesystem::path& path) {
+  std::vector<Pose2> poses;
+  int last_frame = 0;
+  for (const GroundPoseLine& l : read_ground_pose_lines(path)) {
+    if (!poses.empty() && static_cast<long>(l.frame) != static_cast<long>(last_frame) + 1)
+      throw InputError(l.where, fmt::format("frame {} follows frame {}: frames must be consecutive", l.frame, last_frame));
+    last_frame = l.frame;
+    poses.push_back(l.pose);
   }
-  if (poses.empty()) throw InputError(path.string(), "no poses in the file");
   return poses;
 }
 
+std::map<int, Pose2> read_ego_poses_by_frame(const std::filesystem::path& path) {
+  std::map<int, Pose2> out;
+  if (looks_like_oxts(path)) {
+    // KITTI oxts records are frames 0, 1, ... in order.
+    const auto poses = kitti::oxts_to_poses(kitti::read_oxts(path));
+    for (std::size_t i = 0; i < poses.size(); ++i) out[static_cast<int>(i)] = poses[i];
+    return out;
+  }
+  for (const GroundPoseLine& l : read_ground_pose_lines(path))
+    if (!out.emplace(l.frame, l.pose).second) throw InputError(l.where, fmt::format("frame {} appears twice", l.frame));
+  return out;
+}
+
 std::vector<CameraPose> read_pose_file(const std::filesystem::path& path) {
-  const std::string text = read_file(path);
-  std::istringstream in(text);
-  std::string line;
   std::vector<CameraPose> poses;
-  long n = 0;
-  while (std::getline(in, line)) {
-    ++n;
-    const auto first = line.find_first_not_of(" \t\r");
-    if (first == std::string::npos || line[first] == '#') continue;
-    const std::string where = at_line(path.string(), n);
-    std::vector<std::string> f = split_fields(line, line.find(',') != std::string::npos ? ',' : ' ');
+  for_each_record(path, [&](const std::vector<std::string>& f, const std::string& where) {
     std::vector<double> v;
     for (const auto& s : f) v.push_back(parse_number(s, where));
     CameraPose p;
@@ -189,7 +231,7 @@ std::vector<CameraPose> read_pose_file(const std::filesystem::path& path) {
       throw InputError(where, "expected 12 (3x4), 16 (4x4) or 8 (TUM) numbers, got " + std::to_string(v.size()));
     }
     poses.push_back(p);
-  }
+  });
   if (poses.empty()) throw InputError(path.string(), "no poses in the file");
   return poses;
 }

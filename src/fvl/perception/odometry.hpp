@@ -15,6 +15,7 @@
 
 #include <Eigen/Core>
 #include <filesystem>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -76,6 +77,12 @@ std::vector<Pose2> integrate_can(const std::vector<CanRecord>& records, const st
 /// folder (one record per frame), a ground-pose file (one per frame). The poses start at (0, 0, 0). `frames` is the number of frames wanted; a file with fewer
 /// poses is an error naming the file.
 std::vector<Pose2> read_ego_poses(const std::filesystem::path& path, int frames, double fps, double pitch_rad = 0);
+
+/// Ego poses by frame number, for frames numbered as a detection file numbers them (fvl predict
+/// --poses): a ground-pose file's "frame yaw x z" lines as written (any frames, each once, not
+/// re-based), or KITTI oxts (a folder, or a file of 30-number records) as frames 0, 1, ... through
+/// data/kitti.hpp's oxts_to_poses. Errors name the file and line.
+std::map<int, Pose2> read_ego_poses_by_frame(const std::filesystem::path& path);
 
 // ---------------------------------------------------------------------------------------------
 // Camera intrinsics
