@@ -30,7 +30,7 @@ TEST(ModelConfig, NamesOfAllLearnedRows) {
   EXPECT_EQ(ModelConfig::from_cli_name("xo", 8, 10, 10).display_name(), "RNN-ED-XO");
   EXPECT_EQ(ModelConfig::from_cli_name("RNN-ED-XOE", 8, 10, 10).display_name(), "RNN-ED-XOE");
   auto c = ModelConfig::from_cli_name("Conv1D", 8, 10, 10);
-  EXPECT_EQ(c.kind, "conv1d");
+  EXPECT_EQ(c.kind, ModelKind::Conv1D);
   EXPECT_EQ(c.display_name(), "Conv1D");
   EXPECT_EQ(c.cli_name(), "conv1d");
   EXPECT_EQ(ModelConfig::from_cli_name("xoe", 8, 10, 10).cli_name(), "xoe");
@@ -56,13 +56,13 @@ TEST(ModelConfig, JsonRoundTripAndErrorsNameTheKey) {
   auto j = c.to_json();
   EXPECT_EQ(j.dump(), R"({"future":6,"hidden":16,"kind":"rnn_ed","past":8,"variant":"xo"})");
   auto d = ModelConfig::from_json(j, "ckpt/model.json");
-  EXPECT_EQ(d.kind, "rnn_ed");
+  EXPECT_EQ(d.kind, ModelKind::RnnEd);
   EXPECT_EQ(d.variant, Variant::XO);
   EXPECT_EQ(d.hidden, 16);
   EXPECT_EQ(d.past, 8);
   EXPECT_EQ(d.future, 6);
   auto conv = ModelConfig::from_json(ModelConfig::from_cli_name("conv1d", 8, 10, 10).to_json(), "m");
-  EXPECT_EQ(conv.kind, "conv1d");
+  EXPECT_EQ(conv.kind, ModelKind::Conv1D);
 
   auto bad = j;
   bad["variant"] = "xq";

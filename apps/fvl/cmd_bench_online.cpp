@@ -129,7 +129,7 @@ double frame_mflop(const ModelConfig& c, HistoryMode mode) {
 void run(const OnlineBenchOptions& o) {
   const int threads = compute_threads();
   const auto config = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
-  if (config.kind != "rnn_ed") throw InputError("--variant", "the online benchmark times RNN-ED: x, xe, xo or xoe");
+  if (config.kind != ModelKind::RnnEd) throw InputError("--variant", "the online benchmark times RNN-ED: x, xe, xo or xoe");
   if (o.frames < 1 || o.rounds < 1) throw InputError("--frames", "frames and rounds must be positive");
   std::printf("fvl bench online: %s, hidden %d, %d past, %d future frames, %d threads, %s; %d timed frames per figure, best of %d\n",
               config.display_name().c_str(), o.hidden, o.past, o.future, threads,

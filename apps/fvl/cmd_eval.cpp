@@ -191,7 +191,7 @@ void run(const EvalOptions& o) {
   std::vector<EgoSource> row_sources;
   std::vector<std::shared_ptr<Predictor>> wrapped;  // keeps the sourced predictors alive
   for (std::size_t i = 0; i < names.size(); ++i) {
-    const bool reads_e = !loaded[i].empty() && reads_planned_ego(*loaded[i].front());
+    const bool reads_e = !loaded[i].empty() && loaded[i].front()->uses_planned_ego();
     for (EgoSource src : reads_e ? sources : std::vector<EgoSource>{EgoSource::Planned}) {
       ModelRuns r;
       for (std::size_t k = 0; k < loaded[i].size(); ++k) {

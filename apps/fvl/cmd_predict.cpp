@@ -89,7 +89,7 @@ void run(PredictOptions o) {
   PictureOptions po;
   // E of the -E models: a recorded drive has no plan, so by default the ego-motion predictor's
   // (given, or the shipped one for KITTI's camera); planned = the recorded future poses (an oracle).
-  const bool reads_e = std::any_of(models.begin(), models.end(), [](const auto& m) { return reads_planned_ego(*m); });
+  const bool reads_e = std::any_of(models.begin(), models.end(), [](const auto& m) { return m->uses_planned_ego(); });
   std::string ego_file = o.ego_model;
   if (ego_file.empty() && fs::exists(models_dir() / "kitti" / "ego.pt")) ego_file = (models_dir() / "kitti" / "ego.pt").string();
   if (o.ego == "auto") {

@@ -187,7 +187,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
   }
 
   DatasetOptions dataset = filter_from_json(config.data_filter, config.data).dataset();
-  dataset.needs_flow = config.model.kind == "conv1d" || uses_flow(config.model.variant);
+  dataset.needs_flow = config.model.reads_flow();
   const TrackSet set = load_dataset(config.data, dataset);
   const TrainingData data = prepare_training_data(set, config.data_options, config.train.seed, config.data);
   const std::string name = config.model.display_name();
@@ -206,7 +206,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
                 "%d)\n",
                 config.train.batch, comm->world_size(), config.train.batch * comm->world_size(),
                 config.train.batch * comm->world_size());
-  if (uses_ego(config.model.variant) && config.model.kind == "rnn_ed")
+  if (config.model.reads_planned_ego())
     std::printf("  future ego-motion E: %s%s\n", to_string(config.data_options.ego).c_str(),
                 config.data_options.ego == EgoSource::Predicted ? (" by " + config.data_options.ego_model).c_str() : "");
   if (!config.init.empty()) std::printf("  starting from the weights of %s\n", config.init.c_str());

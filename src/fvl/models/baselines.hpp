@@ -13,6 +13,7 @@ namespace fvl {
 class LinearBaseline : public Predictor {
  public:
   std::string name() const override { return "Linear"; }
+  int min_past() const override { return 2; }  // a line needs two points
   torch::Tensor predict(const WindowBatch& batch, int future) override;
 };
 
@@ -32,6 +33,7 @@ class LinearBaseline : public Predictor {
 class ConstAccelBaseline : public Predictor {
  public:
   std::string name() const override { return "ConstAccel"; }
+  int min_past() const override { return 3; }  // a second difference needs three points
   torch::Tensor predict(const WindowBatch& batch, int future) override;
 };
 

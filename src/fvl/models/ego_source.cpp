@@ -38,15 +38,6 @@ std::string ego_source_suffix(EgoSource source) {
   return "";
 }
 
-bool reads_planned_ego(const Predictor& p) {
-  if (const auto* l = dynamic_cast<const LearnedPredictor*>(&p)) {
-    const ModelConfig& c = l->model()->config();
-    return c.kind == "rnn_ed" && uses_ego(c.variant);
-  }
-  if (const auto* w = dynamic_cast<const EgoSourcedPredictor*>(&p)) return reads_planned_ego(*w->inner());
-  return p.uses_ego();
-}
-
 WindowBatch with_ego_source(const WindowBatch& batch, EgoSource source, EgoPredictor* ego, int future) {
   if (source == EgoSource::Planned) return batch;
   WindowBatch b = batch;
@@ -83,7 +74,7 @@ torch::Tensor EgoSourcedPredictor::predict(const WindowBatch& batch, int future)
 
 std::shared_ptr<Predictor> with_ego_source(std::shared_ptr<Predictor> predictor, EgoSource source,
                                            std::shared_ptr<EgoPredictor> ego) {
-  if (source == EgoSource::Planned || !reads_planned_ego(*predictor)) return predictor;
+  if (source == EgoSource::Planned || !predictor->uses_planned_ego()) return predictor;
   return std::make_shared<EgoSourcedPredictor>(std::move(predictor), source, std::move(ego));
 }
 

@@ -39,6 +39,8 @@ class EgoSourcedPredictor : public Predictor {
   bool uses_flow() const override { return inner_->uses_flow(); }
   /// Reads the batch's ego poses (past_ego) for predicted; none reads nothing of the car.
   bool uses_ego() const override { return source_ == EgoSource::Predicted; }
+  /// What the inner model reads (this wrapper then feeds it the E of its source).
+  bool uses_planned_ego() const override { return inner_->uses_planned_ego(); }
   torch::Tensor predict(const WindowBatch& batch, int future) override;
   const std::shared_ptr<Predictor>& inner() const { return inner_; }
   EgoSource source() const { return source_; }
@@ -52,10 +54,6 @@ class EgoSourcedPredictor : public Predictor {
 /// `predictor` fed E from `source` (planned, or a predictor that reads no E: itself).
 std::shared_ptr<Predictor> with_ego_source(std::shared_ptr<Predictor> predictor, EgoSource source,
                                            std::shared_ptr<EgoPredictor> ego);
-
-/// Whether `p` reads the future ego-motion E (RNN-ED-XE/XOE; not Conv1D, which reads the past
-/// ego-motion only, nor the baselines).
-bool reads_planned_ego(const Predictor& p);
 
 /// " pred-E", " no-E" or "": what a row name gets for its source.
 std::string ego_source_suffix(EgoSource source);

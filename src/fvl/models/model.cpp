@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <stdexcept>
 
 #include <fmt/format.h>
 
@@ -48,6 +49,24 @@ Variant parse_variant_at(const std::string& s, const std::string& where) {
 
 Variant parse_variant(const std::string& s) { return parse_variant_at(s, "variant"); }
 
+std::string to_string(ModelKind k) {
+  switch (k) {
+    case ModelKind::RnnEd: return "rnn_ed";
+    case ModelKind::Conv1D: return "conv1d";
+  }
+  return "?";
+}
+
+ModelKind parse_model_kind(const std::string& s, const std::string& where) {
+  for (ModelKind k : {ModelKind::RnnEd, ModelKind::Conv1D})
+    if (s == to_string(k)) return k;
+  throw InputError(where, fmt::format("unknown model kind '{}'; expected rnn_ed or conv1d", s));
+}
+
+bool ModelConfig::reads_flow() const { return kind == ModelKind::Conv1D || uses_flow(variant); }
+bool ModelConfig::reads_planned_ego() const { return kind == ModelKind::RnnEd && uses_ego(variant); }
+bool ModelConfig::reads_past_ego() const { return kind == ModelKind::Conv1D; }
+
 std::string to_string(Variant v) {
   switch (v) {
     case Variant::X: return "x";
@@ -59,19 +78,19 @@ std::string to_string(Variant v) {
 }
 
 std::string ModelConfig::display_name() const {
-  return kind == "conv1d" ? "Conv1D" : "RNN-ED-" + upper(to_string(variant));
+  return kind == ModelKind::Conv1D ? "Conv1D" : "RNN-ED-" + upper(to_string(variant));
 }
 
-std::string ModelConfig::cli_name() const { return kind == "conv1d" ? "conv1d" : to_string(variant); }
+std::string ModelConfig::cli_name() const { return kind == ModelKind::Conv1D ? "conv1d" : to_string(variant); }
 
 ModelConfig ModelConfig::from_cli_name(const std::string& name, int hidden, int past, int future) {
   ModelConfig c;
   auto l = lower(name);
   if (l.rfind("rnn-ed-", 0) == 0) l = l.substr(7);  // the table names work too
   if (l == "conv1d") {
-    c.kind = "conv1d";
+    c.kind = ModelKind::Conv1D;
   } else if (l == "x" || l == "xe" || l == "xo" || l == "xoe") {
-    c.kind = "rnn_ed";
+    c.kind = ModelKind::RnnEd;
     c.variant = parse_variant(l);
   } else {
     throw InputError("--model", fmt::format("unknown model '{}'; expected x, xe, xo, xoe or conv1d", name));
@@ -84,8 +103,8 @@ ModelConfig ModelConfig::from_cli_name(const std::string& name, int hidden, int 
 }
 
 nlohmann::json ModelConfig::to_json() const {
-  nlohmann::json j = {{"kind", kind}, {"hidden", hidden}, {"past", past}, {"future", future}};
-  if (kind == "rnn_ed") j["variant"] = to_string(variant);
+  nlohmann::json j = {{"kind", to_string(kind)}, {"hidden", hidden}, {"past", past}, {"future", future}};
+  if (kind == ModelKind::RnnEd) j["variant"] = to_string(variant);
   return j;
 }
 
@@ -100,10 +119,8 @@ ModelConfig ModelConfig::from_json(const nlohmann::json& j, const std::string& w
   ModelConfig c;
   if (!j.contains("kind") || !j.at("kind").is_string())
     throw InputError(where + ":kind", "missing or not a string (\"rnn_ed\" or \"conv1d\")");
-  c.kind = j.at("kind").get<std::string>();
-  if (c.kind != "rnn_ed" && c.kind != "conv1d")
-    throw InputError(where + ":kind", fmt::format("unknown model kind '{}'; expected rnn_ed or conv1d", c.kind));
-  if (c.kind == "rnn_ed") {
+  c.kind = parse_model_kind(j.at("kind").get<std::string>(), where + ":kind");
+  if (c.kind == ModelKind::RnnEd) {
     if (!j.contains("variant") || !j.at("variant").is_string())
       throw InputError(where + ":variant", "missing or not a string (x, xe, xo or xoe)");
     c.variant = parse_variant_at(j.at("variant").get<std::string>(), where + ":variant");
@@ -117,9 +134,11 @@ ModelConfig ModelConfig::from_json(const nlohmann::json& j, const std::string& w
 
 std::shared_ptr<FutureModel> make_model(const ModelConfig& config) {
   check_sizes(config.hidden, config.past, config.future, config.display_name());
-  if (config.kind == "rnn_ed") return std::make_shared<RnnEd>(config);
-  if (config.kind == "conv1d") return std::make_shared<Conv1D>(config);
-  throw InputError("model", fmt::format("unknown model kind '{}'; expected rnn_ed or conv1d", config.kind));
+  switch (config.kind) {
+    case ModelKind::RnnEd: return std::make_shared<RnnEd>(config);
+    case ModelKind::Conv1D: return std::make_shared<Conv1D>(config);
+  }
+  throw std::logic_error("make_model: a ModelKind without a model");
 }
 
 torch::Tensor target_offsets(const WindowBatch& batch) {
@@ -141,15 +160,24 @@ LearnedPredictor::LearnedPredictor(std::shared_ptr<FutureModel> model) : model_(
 
 std::string LearnedPredictor::name() const { return model_->config().display_name(); }
 
-bool LearnedPredictor::uses_flow() const {
-  const auto& c = model_->config();
-  return c.kind == "conv1d" || fvl::uses_flow(c.variant);
-}
+bool LearnedPredictor::uses_flow() const { return model_->config().reads_flow(); }
 
 bool LearnedPredictor::uses_ego() const {
   const auto& c = model_->config();
-  return c.kind == "conv1d" || fvl::uses_ego(c.variant);
+  return c.reads_planned_ego() || c.reads_past_ego();
 }
+
+bool LearnedPredictor::uses_planned_ego() const { return model_->config().reads_planned_ego(); }
+
+int LearnedPredictor::min_past() const {
+  const auto& c = model_->config();
+  if (c.kind != ModelKind::RnnEd) return 0;  // Conv1D's convolutions take tau frames
+  // The encoders run over any number of frames; but O of a video's first frame comes from the
+  // pair (1, 2) (data/track.hpp), so a model reading O at a track's first frame would see frame 2.
+  return std::min(c.past, c.reads_flow() ? 2 : 1);
+}
+
+std::shared_ptr<RnnEd> LearnedPredictor::streaming_model() const { return std::dynamic_pointer_cast<RnnEd>(model_); }
 
 torch::Tensor LearnedPredictor::predict(const WindowBatch& batch, int future) {
   const auto& c = model_->config();

@@ -23,12 +23,25 @@ bool uses_ego(Variant v);
 Variant parse_variant(const std::string& s);
 std::string to_string(Variant v);
 
+/// The learned model families. A new one is a FutureModel in its own file, a value here, its
+/// names in to_string / parse_model_kind and its case in make_model (model.cpp).
+enum class ModelKind { RnnEd, Conv1D };
+/// "rnn_ed", "conv1d": the checkpoints' model "kind".
+std::string to_string(ModelKind k);
+/// The reverse; InputError naming `where` for another name.
+ModelKind parse_model_kind(const std::string& s, const std::string& where);
+
 struct ModelConfig {
-  std::string kind = "rnn_ed";  ///< "rnn_ed" or "conv1d"
-  Variant variant = Variant::XOE;  ///< for rnn_ed; conv1d uses X, O and the past ego-motion
+  ModelKind kind = ModelKind::RnnEd;
+  Variant variant = Variant::XOE;  ///< for RnnEd; Conv1D uses X, O and the past ego-motion
   int hidden = 512;                ///< GRU hidden size (rnn_ed) / channel width (conv1d)
   int past = 10, future = 10;      ///< tau, delta
 
+  /// The inputs the model reads: O; the planned future ego-motion E (RNN-ED-XE/XOE); the past
+  /// ego-motion (Conv1D).
+  bool reads_flow() const;
+  bool reads_planned_ego() const;
+  bool reads_past_ego() const;
   /// Table row name: "RNN-ED-XOE", "Conv1D".
   std::string display_name() const;
   /// "xoe", "conv1d": the name `--model` and `--models` take.
@@ -61,6 +74,11 @@ class LearnedPredictor : public Predictor {
   std::string name() const override;
   bool uses_flow() const override;
   bool uses_ego() const override;
+  bool uses_planned_ego() const override;
+  int trained_past() const override { return model_->config().past; }
+  int trained_future() const override { return model_->config().future; }
+  int min_past() const override;
+  std::shared_ptr<RnnEd> streaming_model() const override;
   torch::Tensor predict(const WindowBatch& batch, int future) override;
   const std::shared_ptr<FutureModel>& model() const { return model_; }
 

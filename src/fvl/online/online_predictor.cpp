@@ -11,7 +11,6 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/data/ego_windows.hpp"
-#include "fvl/models/baselines.hpp"
 #include "fvl/models/inputs.hpp"
 #include "fvl/models/model.hpp"
 #include "fvl/models/rnn_ed.hpp"
@@ -102,41 +101,27 @@ OnlinePredictor::Impl::Impl(std::shared_ptr<Predictor> model, const OnlineOption
   if (opt_.past < 0 || opt_.future < 0)
     throw InputError("online predictor", "past and future frames must be positive (0: the model's)");
   const std::string name = model_->name();
-  if (auto* learned = dynamic_cast<LearnedPredictor*>(model_.get())) {
-    const ModelConfig& c = learned->model()->config();
-    if ((opt_.past && opt_.past != c.past) || (opt_.future && opt_.future != c.future))
+  // A learned model takes only the tau and delta it was trained on; the others any (10 if not given).
+  if (const int past = model_->trained_past(), future = model_->trained_future(); past > 0) {
+    if ((opt_.past && opt_.past != past) || (opt_.future && opt_.future != future))
       throw InputError(name, fmt::format("the model was trained on {} past and {} future frames; asked for {} and {}",
-                                         c.past, c.future, opt_.past ? opt_.past : c.past,
-                                         opt_.future ? opt_.future : c.future));
-    tau_ = c.past;
-    delta_ = c.future;
-    if (c.kind == "conv1d") {
-      need_flow_ = need_pose_ = true;
-    } else {
-      need_flow_ = uses_flow(c.variant);
-      need_plan_ = uses_ego(c.variant);
-      if (!opt_.reencode_window || opt_.history == HistoryMode::Streaming) {
-        rnn_ = std::dynamic_pointer_cast<RnnEd>(learned->model());
-        if (!rnn_) throw std::logic_error(name + ": an rnn_ed model that is not an RnnEd");
-        // O of a video's first frame comes from the pair (1, 2) (data/track.hpp): a prediction at
-        // a track's first frame would see frame 2, so models reading O start at the second.
-        min_early_ = need_flow_ ? 2 : 1;
-      } else if (opt_.warm_up == WarmUp::Early) {
-        throw InputError(name, "early predictions need the staggered-state Window mode (not reencode_window)");
-      }
-    }
+                                         past, future, opt_.past ? opt_.past : past, opt_.future ? opt_.future : future));
+    tau_ = past;
+    delta_ = future;
   } else {
     tau_ = opt_.past ? opt_.past : 10;
     delta_ = opt_.future ? opt_.future : 10;
-    need_flow_ = model_->uses_flow();
-    need_plan_ = reads_planned_ego(*model_);
-    need_pose_ = model_->uses_ego() && !need_plan_;
-    if (dynamic_cast<LinearBaseline*>(model_.get())) min_early_ = 2;
-    if (dynamic_cast<ConstAccelBaseline*>(model_.get())) min_early_ = 3;
-    if (dynamic_cast<ConstAccelBaseline*>(model_.get()) && tau_ < 3)
-      throw InputError(name, "ConstAccel needs at least 3 past frames");
-    if (dynamic_cast<LinearBaseline*>(model_.get()) && tau_ < 2)
-      throw InputError(name, "Linear needs at least 2 past frames");
+  }
+  need_flow_ = model_->uses_flow();
+  need_plan_ = model_->uses_planned_ego();
+  need_pose_ = model_->uses_ego() && !need_plan_;  // the past ego-motion (Conv1D)
+  min_early_ = model_->min_past();
+  if (tau_ < min_early_) throw InputError(name, fmt::format("{} needs at least {} past frames", name, min_early_));
+  if (auto rnn = model_->streaming_model()) {
+    if (!opt_.reencode_window || opt_.history == HistoryMode::Streaming)
+      rnn_ = std::move(rnn);
+    else if (opt_.warm_up == WarmUp::Early)
+      throw InputError(name, "early predictions need the staggered-state Window mode (not reencode_window)");
   }
   if (opt_.warm_up == WarmUp::Wait) min_early_ = 0;
   out_.future = delta_;

@@ -398,7 +398,7 @@ ModelConfig checkpoint_model(const json& header, const fs::path& file) {
 
 void check_model_matches(const ModelConfig& found, const ModelConfig& wanted, const fs::path& file,
                          const std::string& asked) {
-  const bool same = found.kind == wanted.kind && (found.kind != "rnn_ed" || found.variant == wanted.variant) &&
+  const bool same = found.kind == wanted.kind && (found.kind != ModelKind::RnnEd || found.variant == wanted.variant) &&
                     found.hidden == wanted.hidden && found.past == wanted.past && found.future == wanted.future;
   if (same) return;
   throw InputError(file.string(), fmt::format("checkpoint is {}, but {} was asked{}", describe_model(found), describe_model(wanted),

@@ -164,14 +164,14 @@ WindowBatch flip_horizontal(const WindowBatch& b) {
 }
 
 void check_model_inputs(const ModelConfig& config, const WindowBatch& batch, const std::string& where) {
-  const bool conv = config.kind == "conv1d";
-  const bool flow = conv || uses_flow(config.variant);
-  const bool ego = conv || uses_ego(config.variant);
+  const bool past_ego = config.reads_past_ego();
+  const bool flow = config.reads_flow();
+  const bool ego = config.reads_planned_ego() || past_ego;
   const std::string name = config.display_name();
   if (flow && !batch.has_flow())
     throw InputError(where, name + " needs the flow feature O, but not every track here has flow (train RNN-ED-X or "
                                    "RNN-ED-XE, or extract flow into a track store)");
-  if (ego && (!batch.has_ego() || (conv && !batch.past_ego.defined())))
+  if (ego && (!batch.has_ego() || (past_ego && !batch.past_ego.defined())))
     throw InputError(where, name + " needs the ego-motion E, but not every track here has ego poses (train RNN-ED-X "
                                    "or RNN-ED-XO, or use data with poses: KITTI with oxts, a track store with "
                                    "ego_motion)");
