@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "command.hpp"
+#include "options.hpp"
 #include "fvl/core/paths.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
@@ -305,8 +306,7 @@ void add_options(CLI::App* sub, BenchOptions& o) {
   sub->add_option("--variant", o.variant, "RNN-ED variant: x, xe, xo, xoe (the reference is xoe)");
   sub->add_option("--hidden", o.hidden, "GRU hidden size")->check(CLI::PositiveNumber);
   sub->add_option("--batch", o.batch, "Training batch size")->check(CLI::PositiveNumber);
-  sub->add_option("--past", o.past, "tau, observed frames")->check(CLI::PositiveNumber);
-  sub->add_option("--future", o.future, "delta, predicted frames")->check(CLI::PositiveNumber);
+  add_horizon_options(sub, o.past, o.future);
   sub->add_option("--repeats", o.repeats, "Timed calls per measurement (mean, after one warm-up)")->check(CLI::PositiveNumber);
   sub->add_option("--rounds", o.rounds, "Measurements per figure; the best is reported (the machine may be shared)")->check(CLI::PositiveNumber);
   sub->add_flag("!--no-reference", o.reference, "Skip the Python reference");

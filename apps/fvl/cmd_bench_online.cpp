@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "command.hpp"
+#include "options.hpp"
 #include "fvl/core/paths.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
@@ -236,8 +237,7 @@ RegisterCommand reg(91, [](CLI::App& app) {
   auto* sub = bench->add_subcommand("online", "Online predictor: ms per frame with 1, 10, 20 live tracks (Streaming, Window), beside the Python reference");
   sub->add_option("--variant", o.variant, "RNN-ED variant: x, xe, xo, xoe (the reference is xoe)")->capture_default_str();
   sub->add_option("--hidden", o.hidden, "GRU hidden size")->check(CLI::PositiveNumber)->capture_default_str();
-  sub->add_option("--past", o.past, "tau, observed frames")->check(CLI::PositiveNumber);
-  sub->add_option("--future", o.future, "delta, predicted frames")->check(CLI::PositiveNumber);
+  add_horizon_options(sub, o.past, o.future);
   sub->add_option("--frames", o.frames, "Timed frames per figure")->check(CLI::PositiveNumber)->capture_default_str();
   sub->add_option("--rounds", o.rounds, "Measurements per figure; the best is reported (the machine may be shared)")
       ->check(CLI::PositiveNumber)->capture_default_str();

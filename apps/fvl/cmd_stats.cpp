@@ -3,6 +3,7 @@
 #include <memory>
 
 #include "command.hpp"
+#include "options.hpp"
 #include "fvl/data/dataset.hpp"
 #include "fvl/data/dataset_stats.hpp"
 
@@ -18,8 +19,7 @@ fvl::cli::RegisterCommand reg(25, [](CLI::App& app) {
   auto* cmd = app.add_subcommand("stats", "Dataset statistics (track lengths, ego yaw, trajectory lengths) as text and pictures");
   cmd->add_option("--data", o->data, "Track store or KITTI tracking folder")->required();
   cmd->add_option("--out", o->out, "Folder for the pictures and stats.json")->required();
-  cmd->add_option("--past", o->past, "Observed frames per window (tau)")->check(CLI::PositiveNumber);
-  cmd->add_option("--future", o->future, "Predicted frames per window (delta)")->check(CLI::PositiveNumber);
+  fvl::cli::add_horizon_options(cmd, o->past, o->future);
   cmd->callback([o] {
     const fvl::TrackSet set = fvl::load_dataset(o->data);
     fvl::WindowSpec spec;

@@ -266,8 +266,7 @@ RegisterCommand reg(40, [](CLI::App& app) {
   cmd->add_option("--hidden", args->hidden, "GRU hidden size / Conv1D width")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  cmd->add_option("--past", args->past, "tau: observed frames")->capture_default_str()->check(CLI::Range(2, 1000));
-  cmd->add_option("--future", args->future, "delta: predicted frames")->capture_default_str()->check(CLI::Range(1, 1000));
+  add_horizon_options(cmd, args->past, args->future);
   cmd->add_option("--stride", args->stride, "Frames between consecutive windows")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);

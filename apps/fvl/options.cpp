@@ -38,10 +38,14 @@ void add_data_options(CLI::App* cmd, DataOptions& o) {
   cmd->add_option("--sequences", o.sequences, "KITTI: sequences to read, comma separated (default: all in label_02/)");
 }
 
-void add_window_options(CLI::App* cmd, WindowSpec& spec) {
+void add_horizon_options(CLI::App* cmd, int& past, int& future) {
   // Two frames at least: one frame has no motion for any model to extend.
-  cmd->add_option("--past", spec.past, "Observed frames tau")->check(CLI::Range(2, 1000))->capture_default_str();
-  cmd->add_option("--future", spec.future, "Predicted frames delta")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--past", past, "tau: observed frames per window")->check(CLI::Range(2, 1000))->capture_default_str();
+  cmd->add_option("--future", future, "delta: predicted frames per window")->check(CLI::Range(1, 1000))->capture_default_str();
+}
+
+void add_window_options(CLI::App* cmd, WindowSpec& spec) {
+  add_horizon_options(cmd, spec.past, spec.future);
   cmd->add_option("--stride", spec.stride, "Frames between window starts")->check(CLI::PositiveNumber)->capture_default_str();
 }
 

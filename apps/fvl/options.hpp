@@ -24,7 +24,10 @@ struct DataOptions {
 
 /// --data (required), --classes, --max-truncation, --max-occlusion, --sequences.
 void add_data_options(CLI::App* cmd, DataOptions& o);
-/// --past, --future, --stride.
+/// --past (tau) and --future (delta): the one declaration of the window shape's options, for every
+/// command that takes them.
+void add_horizon_options(CLI::App* cmd, int& past, int& future);
+/// --past, --future (add_horizon_options), --stride.
 void add_window_options(CLI::App* cmd, WindowSpec& spec);
 
 /// The detector's settings as `fvl detect` and `fvl extract` take them.
