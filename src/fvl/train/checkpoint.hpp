@@ -1,6 +1,6 @@
 #pragma once
 // What evaluation needs from training runs: the best model of a run as a Predictor.
-// (The training issue owns the checkpoint format; this is its public face.)
+// (The checkpoint format itself is train/checkpoint_file.hpp; this is its public face.)
 
 #include <filesystem>
 #include <memory>
