@@ -15,6 +15,7 @@
 #include "fvl/eval/ego_eval.hpp"
 #include "fvl/models/ego_model.hpp"
 #include "fvl/models/ego_source.hpp"
+#include "fvl/models/inputs.hpp"
 #include "fvl/models/rnn_ed.hpp"
 #include "fvl/online/online_predictor.hpp"
 #include "fvl/online/replay.hpp"
@@ -185,6 +186,31 @@ sim::SimSettings drives() {
   s.render = false;
   s.stats = false;
   return s;
+}
+
+TEST(EgoModel, LossScaleIsTheBaselinesError) {
+  // A car that brakes and turns harder: the baseline errs in yaw and position.
+  TrackSet set = video_of(drive(40, 1.5, 0.0, -0.03), "brake");
+  std::vector<Pose2> turn = drive(20, 1.0, 0.0);
+  for (const Pose2& p : drive(21, 1.0, 0.06, 0, turn.back())) turn.push_back(p);
+  turn.erase(turn.begin() + 20);
+  append(set, video_of(turn, "turn"));
+  const EgoWindows s = make_ego_windows(set, WindowSpec{10, 10, 1});
+  const auto scale = ego_loss_scale(s);
+  ASSERT_EQ(scale.sizes(), (std::vector<int64_t>{3}));
+  EXPECT_FLOAT_EQ(scale[1].item<float>(), scale[2].item<float>());
+  // By definition the baseline's yaw and position errors, divided by it, have mean square 1 each:
+  // the untrained model (the baseline) weighs yaw and position alike.
+  const auto e = (model_inputs::normalise_ego(ConstantVelocityEgo().predict(s.past, 10)) -
+                  model_inputs::normalise_ego(s.future)) / scale;
+  EXPECT_NEAR(e.select(2, 0).square().mean().item<double>(), 1.0, 1e-4);
+  EXPECT_NEAR(e.slice(2, 1, 3).square().sum(2).mean().item<double>(), 1.0, 1e-4);
+  EXPECT_GT(scale[0].item<float>(), 1e-3);
+  EXPECT_GT(scale[1].item<float>(), 1e-3);
+  // Constant motion: the baseline is exact and the scale stays at its floor, not zero.
+  const auto exact = ego_loss_scale(make_ego_windows(video_of(drive(40, 1.2, 0.02), "v"), WindowSpec{10, 10, 1}));
+  EXPECT_FLOAT_EQ(exact[0].item<float>(), 1e-3f);
+  EXPECT_FLOAT_EQ(exact[1].item<float>(), 1e-3f);
 }
 
 TEST(EgoModel, TrainingOnTheSimulatorBeatsZeroMotion) {

@@ -1,10 +1,12 @@
 #include "fvl/train/ego_train.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <numbers>
 #include <limits>
 #include <random>
+#include <stdexcept>
 
 #include <fmt/format.h>
 #include <torch/torch.h>
@@ -51,11 +53,24 @@ EgoTrainingData prepare_ego_training_data(const TrackSet& set, const EgoConfig& 
     d.train.videos.insert(d.train.videos.end(), videos.begin(), videos.end());
     d.train.frames.insert(d.train.frames.end(), frames.begin(), frames.end());
   }
+  d.loss_scale = ego_loss_scale(d.train);
   return d;
 }
 
-torch::Tensor ego_loss(const torch::Tensor& predicted_normalised, const torch::Tensor& target_raw) {
-  return (predicted_normalised - model_inputs::normalise_ego(target_raw)).norm(2, -1).mean();
+torch::Tensor ego_loss_scale(const EgoWindows& samples) {
+  if (samples.size() == 0) throw std::invalid_argument("ego_loss_scale: no samples");
+  const auto future = static_cast<int>(samples.future.size(1));
+  const auto e = model_inputs::normalise_ego(constant_velocity_ego(samples.past, future)) -
+                 model_inputs::normalise_ego(samples.future);
+  const auto yaw = torch::atan2(torch::sin(e.select(2, 0)), torch::cos(e.select(2, 0)));
+  const double s_yaw = std::max(1e-3, std::sqrt(yaw.square().mean().item<double>()));
+  const double s_pos = std::max(1e-3, std::sqrt(e.slice(2, 1, 3).square().sum(2).mean().item<double>()));
+  return torch::tensor({static_cast<float>(s_yaw), static_cast<float>(s_pos), static_cast<float>(s_pos)});
+}
+
+torch::Tensor ego_loss(const torch::Tensor& predicted_normalised, const torch::Tensor& target_raw,
+                       const torch::Tensor& scale) {
+  return ((predicted_normalised - model_inputs::normalise_ego(target_raw)) / scale).norm(2, -1).mean();
 }
 
 namespace {
@@ -64,14 +79,14 @@ struct Figures {
   double loss = 0, yaw_deg = 0, pos_m = 0;
 };
 
-Figures evaluate_on(EgoModel& model, const EgoWindows& w) {
+Figures evaluate_on(EgoModel& model, const EgoWindows& w, const torch::Tensor& scale) {
   Figures f;
   if (w.size() == 0) return f;
   torch::NoGradGuard no_grad;
   const bool was_training = model.is_training();
   model.eval();
   const auto pn = model.forward_normalised(w.past);
-  f.loss = ego_loss(pn, w.future).item<double>();
+  f.loss = ego_loss(pn, w.future, scale).item<double>();
   const auto m = static_cast<float>(model_inputs::kEgoMetres);
   const auto p = pn * torch::tensor({1.0f, m, m});
   const auto last = p.select(1, -1) - w.future.select(1, -1);
@@ -144,6 +159,7 @@ std::shared_ptr<EgoModel> load_ego_model(const fs::path& checkpoint) {
 EgoRunResult train_ego_run(const fs::path& dir, const EgoConfig& config, const EgoTrainOptions& options,
                            const EgoTrainingData& data, const std::string& data_path, bool overwrite) {
   if (data.train.size() == 0) throw InputError(data_path, "no training samples for the ego-motion predictor");
+  const torch::Tensor scale = data.loss_scale.defined() ? data.loss_scale : ego_loss_scale(data.train);
   const fs::path best = dir / "best.pt", last = dir / "last.pt";
   fs::create_directories(dir);
   if (fs::exists(best) || fs::exists(last)) {
@@ -159,7 +175,9 @@ EgoRunResult train_ego_run(const fs::path& dir, const EgoConfig& config, const E
                         {{"train_videos", data.train_videos},
                          {"val_videos", data.val_videos},
                          {"train_samples", data.train.size()},
-                         {"val_samples", data.val.size()}}}};
+                         {"val_samples", data.val.size()}}},
+                       {"loss_scale",
+                        {{"yaw_rad", scale[0].item<double>()}, {"position_m", scale[1].item<double>() * model_inputs::kEgoMetres}}}};
   write_file_atomic(dir / "config.json", record.dump(2) + "\n");
 
   torch::manual_seed(options.seed);
@@ -183,7 +201,7 @@ EgoRunResult train_ego_run(const fs::path& dir, const EgoConfig& config, const E
     for (std::int64_t b = 0; b < n; b += options.batch) {
       const auto idx = perm.slice(0, b, std::min(n, b + options.batch));
       const auto loss = ego_loss(model->forward_normalised(data.train.past.index_select(0, idx)),
-                                 data.train.future.index_select(0, idx));
+                                 data.train.future.index_select(0, idx), scale);
       adam.zero_grad();
       loss.backward();
       adam.step();
@@ -193,7 +211,7 @@ EgoRunResult train_ego_run(const fs::path& dir, const EgoConfig& config, const E
     EgoEpoch e;
     e.epoch = epoch;
     e.train_loss = sum / static_cast<double>(std::max<std::int64_t>(1, batches));
-    const Figures v = evaluate_on(*model, data.val.size() ? data.val : data.train);
+    const Figures v = evaluate_on(*model, data.val.size() ? data.val : data.train, scale);
     e.val_loss = data.val.size() ? v.loss : std::numeric_limits<double>::quiet_NaN();
     e.val_yaw_deg = v.yaw_deg;
     e.val_pos_m = v.pos_m;

@@ -3,8 +3,13 @@
 // Samples are the video time steps with tau past and delta future poses (data/ego_windows.hpp);
 // the validation split is whole train videos (choose_validation_videos, as for the box models).
 // Adam, mini-batches of a seeded permutation, the mean over samples and steps of the Euclidean
-// norm of the normalised [yaw, x / 10 m, z / 10 m] error (1 m of position and 0.1 rad of yaw
-// weigh alike); the epoch with the lowest validation loss is kept.
+// norm of the [yaw, x, z] error with yaw and position each divided by the constant-velocity
+// baseline's RMS error on the training samples (ego_loss_scale): the model learns a correction to
+// that baseline, and each part weighs by how much there is to correct. A fixed exchange rate
+// (1 m = 0.1 rad) made a 1 deg yaw error weigh as 0.17 m, a small share of the loss, and the
+// trained yaw depended on the seed (demo world, 3 seeds, yaw error at 1 s: 0.39 +- 0.11 deg with
+// it, 0.37 +- 0.03 with this scale; constant velocity 0.77; README). The epoch with the lowest
+// validation loss (the same scale) is kept.
 //
 //   DIR/config.json  the run's settings and data (format "fvl-train-ego-run")
 //   DIR/best.pt      the model of the best validation epoch: an fvl checkpoint, model kind "ego"
@@ -41,6 +46,8 @@ struct EgoTrainOptions {
 struct EgoTrainingData {
   EgoWindows train, val;
   std::vector<std::string> train_videos, val_videos;
+  /// [3] float32 (ego_loss_scale of `train`), the loss's divisor of the normalised error.
+  torch::Tensor loss_scale;
 };
 
 /// The Train side of `set`'s split, as samples, divided by video. `where` prefixes errors (no
@@ -48,8 +55,16 @@ struct EgoTrainingData {
 EgoTrainingData prepare_ego_training_data(const TrackSet& set, const EgoConfig& config, const EgoTrainOptions& options,
                                           const std::string& where);
 
-/// The training loss (header comment) of predicted and true E, both raw [B, delta, 3].
-torch::Tensor ego_loss(const torch::Tensor& predicted_normalised, const torch::Tensor& target_raw);
+/// The loss's divisor per channel of the normalised E (models/inputs.hpp): [s_yaw, s_pos, s_pos],
+/// s_yaw the RMS over samples and steps of the constant-velocity baseline's yaw error, s_pos that of
+/// its position error (x and z together, so position stays Euclidean); at least 1e-3 each, so a
+/// set of straight drives at one speed (no baseline error) does not divide by zero.
+torch::Tensor ego_loss_scale(const EgoWindows& samples);
+
+/// The training loss (header comment) of predicted (normalised) and true (raw) E, [B, delta, 3],
+/// with `scale` from ego_loss_scale.
+torch::Tensor ego_loss(const torch::Tensor& predicted_normalised, const torch::Tensor& target_raw,
+                       const torch::Tensor& scale);
 
 struct EgoEpoch {
   int epoch = 0;
