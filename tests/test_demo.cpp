@@ -1,5 +1,6 @@
 // fvl demo end to end at toy sizes: every stage runs (simulate, extract from rendered frames,
-// five trainings per training seed, eval with pictures, predict), and a second run skips what is done.
+// five trainings and the ego-motion predictor per training seed, eval with pictures, predict), and a
+// second run skips what is done.
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -24,6 +25,7 @@ TEST(Demo, RunsEveryStageThenSkipsThem) {
   std::vector<std::string> stages{"simulate", "extract", "simulate-train", "eval", "predict"};
   for (const char* m : {"conv1d", "x", "xe", "xo", "xoe"})
     for (int seed : {1, 2}) stages.push_back(fmt::format("train-{}-seed{}", m, seed));
+  for (int seed : {1, 2}) stages.push_back(fmt::format("ego-seed{}", seed));
   for (const auto& stage : stages)
     EXPECT_TRUE(fs::exists(dir / "demo" / ".stages" / (stage + ".done"))) << stage;
   // Table II with all seven rows, from the extracted test videos.
@@ -37,6 +39,11 @@ TEST(Demo, RunsEveryStageThenSkipsThem) {
   EXPECT_EQ(table.at("rows").at(6).at("runs"), 2) << table.dump();
   EXPECT_FALSE(table.at("comparisons").empty());
   EXPECT_EQ(table.at("online_drift").size(), 8u);  // X, XE, XO, XOE, two runs each
+  // The -E models also with predicted and no E (Table II's pred-E and no-E rows), and the ego
+  // predictors' own table against constant velocity.
+  EXPECT_EQ(table.at("ego_sources"), (std::vector<std::string>{"planned", "predicted", "none"})) << table.dump();
+  EXPECT_NE(table.dump().find("pred-E"), std::string::npos) << table.dump();
+  EXPECT_NE(table.at("ego_motion").dump().find("ConstVel"), std::string::npos) << table.at("ego_motion").dump();
   EXPECT_FALSE(fs::is_empty(dir / "demo" / "plots"));
   // The models learned from the further, unrendered videos' true features; the table is on the
   // extracted test videos.

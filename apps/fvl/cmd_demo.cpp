@@ -170,13 +170,28 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                     {}});
     }
   }
+  // The future ego-motion predictor, one per seed: what feeds RNN-ED-XE/XOE in a car without a
+  // planner (Table II's pred-E rows). After the box models, which do not depend on it.
+  std::string ego_runs;
+  for (int k = 1; k <= p.seeds; ++k) {
+    const std::string dir = (fs::path(runs) / fmt::format("seed{}", k) / "ego").string();
+    ego_runs += (k > 1 ? "," : "") + dir;
+    st.push_back({fmt::format("ego-seed{}", k),
+                  {"train", "--data", train_store, "--model", "ego", "--seed", std::to_string(k), "--overwrite",
+                   "--out", dir},
+                  fmt::format("train the future ego-motion predictor (Ego-GRU) on the training drives' poses, seed {} "
+                              "of {}",
+                              k, p.seeds),
+                  {}});
+  }
   st.push_back({"eval",
                 {"eval", "--data", store, "--models", "linear,constaccel,conv1d,x,xe,xo,xoe", "--checkpoints",
-                 run_sets, "--compare", "x", "--online-drift", "--json", (out / "eval.json").string(), "--plots",
-                 (out / "plots").string()},
+                 run_sets, "--ego", "planned,predicted,none", "--ego-model", ego_runs, "--compare", "x",
+                 "--online-drift", "--json", (out / "eval.json").string(), "--plots", (out / "plots").string()},
                 "Table II on the test videos extracted from frames: Easy / Challenging / All, FDE / ADE / FIOU, mean ± "
-                "std over the training seeds; each model against RNN-ED-X with a paired bootstrap interval; how far "
-                "the online Streaming mode drifts from the window model",
+                "std over the training seeds; the -E models with the planned, the predicted (seed k's ego predictor) "
+                "and no future ego-motion; each model against RNN-ED-X with a paired bootstrap interval; the ego "
+                "predictor's own error; how far the online Streaming mode drifts from the window model",
                 {}});
   Stage predict{"predict", {}, "draw past boxes, the predictions of RNN-ED-XOE and Conv1D and the true future "
                                 "on a test video", {}};
@@ -214,6 +229,8 @@ void print_estimate(const DemoPlan& plan, const DemoPlan& quick) {
   auto train_frames = [](const DemoPlan& d) {
     return (d.train_videos > 0 ? d.train_videos : 0.7 * d.videos) * (d.min_seconds + d.max_seconds) / 2 / d.train_stride;
   };
+  // The ego predictor's samples are every frame of the training drives (its own epochs, stride 1).
+  const double ego = train_frames(plan) * plan.train_stride / (train_frames(quick) * quick.train_stride);
   const double data = frames / qframes,
                learn = train_frames(plan) / train_frames(quick) * plan.epochs / quick.epochs *
                        std::pow(double(plan.hidden) / quick.hidden, 2);
@@ -222,7 +239,10 @@ void print_estimate(const DemoPlan& plan, const DemoPlan& quick) {
   for (const auto& s : make_stages(quick)) {
     const double t = stage_seconds(qout, s.name);
     complete = complete && t > 0;
-    total += t * (s.name.rfind("train-", 0) == 0 ? learn : s.name == "predict" ? 1.0 : data);
+    total += t * (s.name.rfind("train-", 0) == 0 ? learn
+                  : s.name.rfind("ego-", 0) == 0 ? ego
+                  : s.name == "predict"          ? 1.0
+                                                 : data);
   }
   if (!complete) {
     std::printf("  No finished quick run in %s to time this machine by: run `fvl demo` first for an estimate.\n",
