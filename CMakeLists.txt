@@ -15,8 +15,9 @@ option(FVL_FUZZ "Build only the libFuzzer targets of fuzz/ (clang; make fuzz)" O
 
 add_compile_options(-Wall -Wextra)
 if(FVL_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
-  add_link_options(-fsanitize=address,undefined)
+  # A UBSan report aborts the test (by default it only prints, and the test passes).
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined)
 endif()
 
 # The fuzz build (make fuzz) is a build of its own: fuzz/ compiles the sources it needs.

@@ -25,9 +25,10 @@ deps:
 bench: build
 	$(BUILD)/fvl bench all
 
-# Address and undefined-behaviour sanitizers over the whole test suite.
+# Address and undefined-behaviour sanitizers over the whole test suite (tests/CMakeLists.txt sets
+# their options; a report fails the test). The benchmarks are not built: no test runs them.
 asan:
-	$(MAKE) test BUILD=build-asan CMAKE_FLAGS="-DFVL_SANITIZE=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo"
+	$(MAKE) test BUILD=build-asan CMAKE_FLAGS="-DFVL_SANITIZE=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo -DFVL_BUILD_BENCH=OFF"
 
 # libFuzzer targets, one per parser, under ASan and UBSan (fuzz/README.md): builds build-fuzz with
 # clang, then runs each target FUZZ_SECONDS seconds and prints executions, exec/s and findings.

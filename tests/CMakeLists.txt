@@ -24,3 +24,18 @@ if(TARGET test_models_gru_kernels)
   add_test(NAME test_models_gru_kernels_no_avx512 COMMAND test_models_gru_kernels --gtest_color=no)
   set_tests_properties(test_models_gru_kernels_no_avx512 PROPERTIES ENVIRONMENT FVL_NO_AVX512=1 TIMEOUT 900)
 endif()
+
+# make asan: the sanitizers' settings for every test and the fvl processes the tests start, which
+# inherit them. Leaks: lsan.supp (what libtorch, OpenCV and OpenMP allocate once and keep).
+if(FVL_SANITIZE)
+  get_property(fvl_tests DIRECTORY PROPERTY TESTS)
+  set(fvl_sanitizer_env
+      "ASAN_OPTIONS=detect_stack_use_after_return=0:check_initialization_order=1:strict_init_order=1"
+      "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1"
+      "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp:print_suppressions=0")
+  foreach(t ${fvl_tests})
+    # Several times slower under the sanitizers.
+    set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT ${fvl_sanitizer_env})
+    set_property(TEST ${t} PROPERTY TIMEOUT 3600)
+  endforeach()
+endif()
