@@ -54,7 +54,8 @@ Video make_video(int frames, int margin, unsigned seed) {
     t.width = kWidth;
     t.height = kHeight;
     double cx = 100 + 40 * s[0], cy = 150 + 5 * s[0], w = 60, h = 40, vx = 3 * noise(rng), vy = noise(rng);
-    for (int f = s[1]; f <= s[2]; ++f) {
+    // A span is cut at the video's last frame (short videos: the poses end there).
+    for (int f = s[1]; f <= std::min(s[2], frames); ++f) {
       vx += 0.5 * noise(rng);
       vy += 0.2 * noise(rng);
       cx += vx;

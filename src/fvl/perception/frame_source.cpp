@@ -23,7 +23,9 @@ struct FrameSource::Video {
 
   void reopen(const fs::path& file) {
     capture.release();
-    if (!capture.open(file.string(), cv::CAP_ANY) || !capture.isOpened())
+    // FFmpeg alone: on a file it cannot open, CAP_ANY goes on to V4L2, GStreamer and gphoto2,
+    // which probes the USB bus for a camera (half a second, warnings, and gphoto2 leaks).
+    if (!capture.open(file.string(), cv::CAP_FFMPEG) || !capture.isOpened())
       throw InputError(file.string(), "cannot open the video (OpenCV VideoCapture)");
     next = 0;
   }
