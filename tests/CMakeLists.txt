@@ -26,13 +26,12 @@ if(TARGET test_models_gru_kernels)
 endif()
 
 # make asan: the sanitizers' settings for every test and the fvl processes the tests start, which
-# inherit them. Leaks: lsan.supp (what libtorch, OpenCV and OpenMP allocate once and keep).
+# inherit them. LeakSanitizer runs too, with no suppressions.
 if(FVL_SANITIZE)
   get_property(fvl_tests DIRECTORY PROPERTY TESTS)
   set(fvl_sanitizer_env
       "ASAN_OPTIONS=detect_stack_use_after_return=0:check_initialization_order=1:strict_init_order=1"
-      "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1"
-      "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp:print_suppressions=0")
+      "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
   foreach(t ${fvl_tests})
     # Several times slower under the sanitizers.
     set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT ${fvl_sanitizer_env})
