@@ -36,3 +36,17 @@ endforeach()
 string(JOIN "|" graph ${graph})
 add_test(NAME test_layering COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_SOURCE_DIR}/src/fvl "-DGRAPH=${graph}"
                                     -P ${CMAKE_CURRENT_SOURCE_DIR}/check_layers.cmake)
+
+# make asan: the sanitizers' settings for every test and the fvl processes the tests start, which
+# inherit them. LeakSanitizer runs too, with no suppressions.
+if(FVL_SANITIZE)
+  get_property(fvl_tests DIRECTORY PROPERTY TESTS)
+  set(fvl_sanitizer_env
+      "ASAN_OPTIONS=detect_stack_use_after_return=0:check_initialization_order=1:strict_init_order=1"
+      "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
+  foreach(t ${fvl_tests})
+    # Several times slower under the sanitizers.
+    set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT ${fvl_sanitizer_env})
+    set_property(TEST ${t} PROPERTY TIMEOUT 3600)
+  endforeach()
+endif()
