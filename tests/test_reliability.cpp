@@ -395,7 +395,11 @@ TEST(WriteFailure, TrainNamesTheFileAndKeepsTheLastCheckpoint) {
   ASSERT_EQ(run_to_end(train_args(run, 2), dir / "first.log"), 0) << log_of(dir / "first.log");
   const auto before = read_file(run / "last.pt");
   CliProcess::Options o;
-  o.file_size_limit = static_cast<long>(before.size()) - 100;  // room for config.json and loss.csv
+  // Half of last.pt: room for config.json, loss.csv and best.pt (the model alone), not for last.pt
+  // (model and training state). Not "a little less than last.pt": its size varies from run to
+  // run by a few hundred bytes (torch's archive pads its records), so epoch 3's could come out
+  // smaller than epoch 2's and fit.
+  o.file_size_limit = static_cast<long>(before.size()) / 2;
   CliProcess p(train_args(run, 4, true), dir / "second.log", o);
   EXPECT_EQ(p.wait(), 2) << p.output();
   const std::string log = p.output();
