@@ -53,7 +53,6 @@ EgoTrainingData prepare_ego_training_data(const TrackSet& set, const EgoConfig& 
     d.train.videos.insert(d.train.videos.end(), videos.begin(), videos.end());
     d.train.frames.insert(d.train.frames.end(), frames.begin(), frames.end());
   }
-  d.loss_scale = ego_loss_scale(d.train);
   return d;
 }
 
@@ -159,7 +158,7 @@ std::shared_ptr<EgoModel> load_ego_model(const fs::path& checkpoint) {
 EgoRunResult train_ego_run(const fs::path& dir, const EgoConfig& config, const EgoTrainOptions& options,
                            const EgoTrainingData& data, const std::string& data_path, bool overwrite) {
   if (data.train.size() == 0) throw InputError(data_path, "no training samples for the ego-motion predictor");
-  const torch::Tensor scale = data.loss_scale.defined() ? data.loss_scale : ego_loss_scale(data.train);
+  const torch::Tensor scale = ego_loss_scale(data.train);
   const fs::path best = dir / "best.pt", last = dir / "last.pt";
   fs::create_directories(dir);
   if (fs::exists(best) || fs::exists(last)) {

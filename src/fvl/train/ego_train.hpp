@@ -46,8 +46,6 @@ struct EgoTrainOptions {
 struct EgoTrainingData {
   EgoWindows train, val;
   std::vector<std::string> train_videos, val_videos;
-  /// [3] float32 (ego_loss_scale of `train`), the loss's divisor of the normalised error.
-  torch::Tensor loss_scale;
 };
 
 /// The Train side of `set`'s split, as samples, divided by video. `where` prefixes errors (no
