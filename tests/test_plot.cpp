@@ -120,6 +120,17 @@ TEST(Palette, OkabeItoDistinctAndWrapping) {
   EXPECT_EQ(palette(19), palette(3));
 }
 
+TEST(Palette, DashesTellApartTheSeriesThatShareAColour) {
+  for (std::size_t i = 0; i < 8; ++i) EXPECT_EQ(dash_for(i), Dash::Solid) << i;
+  for (std::size_t i = 8; i < 16; ++i) EXPECT_EQ(dash_for(i), Dash::Dashed) << i;
+  for (std::size_t i = 16; i < 24; ++i) EXPECT_EQ(dash_for(i), Dash::Dotted) << i;
+  EXPECT_EQ(dash_for(24), Dash::Solid);
+  // No two of the first 24 series look alike.
+  for (std::size_t i = 0; i < 24; ++i)
+    for (std::size_t j = i + 1; j < 24; ++j)
+      EXPECT_FALSE(palette(i) == palette(j) && dash_for(i) == dash_for(j)) << i << " " << j;
+}
+
 TEST(NiceTicks, HandWorkedSteps) {
   // [0, 10], at most 6: step 1 gives 11 ticks, 2 gives 6.
   Ticks t = nice_ticks(0, 10, 6);
@@ -202,6 +213,54 @@ TEST(Figure, PngHasTheSizeAndTheLineWhereTheAxesSay) {
     for (int x = 0; x < img.cols; ++x) dark_below += distance(img, x, y, {34, 34, 34}) < 100;
   EXPECT_GT(dark_left, 200);
   EXPECT_GT(dark_below, 200);
+}
+
+/// Along the row of data y = `y`, from data x 1 to 9: how many pixels have colour `c`, and how
+/// many runs of them there are (one for a solid line, many for a dashed one).
+std::pair<int, int> stroke_along(const cv::Mat& img, const PlotArea& a, double y, const Color& c) {
+  int on = 0, runs = 0;
+  bool prev = false;
+  for (int x = static_cast<int>(a.px(1)); x <= static_cast<int>(a.px(9)); ++x) {
+    const bool hit = distance(img, x, a.py(y), c) <= 60;
+    on += hit;
+    runs += hit && !prev;
+    prev = hit;
+  }
+  return {on, runs};
+}
+
+TEST(Figure, SeriesPastThePaletteAreDashedThenDotted) {
+  test::TempDir tmp("plot");
+  Figure fig("", "x", "y");
+  for (int i = 0; i < 17; ++i) fig.line("", v({0, 10}), v({double(2 * i), double(2 * i)}));
+  const fs::path png = demo_path(tmp, "dashes.png");
+  fig.save(png);
+  const cv::Mat img = cv::imread(png.string(), cv::IMREAD_COLOR);
+  ASSERT_FALSE(img.empty());
+  const PlotArea a = fig.plot_area();
+  const int length = static_cast<int>(a.px(9)) - static_cast<int>(a.px(1)) + 1;
+  const auto [solid_on, solid_runs] = stroke_along(img, a, 0, palette(0));
+  const auto [dashed_on, dashed_runs] = stroke_along(img, a, 16, palette(8));
+  const auto [dotted_on, dotted_runs] = stroke_along(img, a, 32, palette(16));
+  EXPECT_EQ(solid_on, length);
+  EXPECT_EQ(solid_runs, 1);
+  // A dash every 12 px, a dot every 4.5 px; each is partly gap (the round ends of the 2.2 px
+  // stroke and the anti-aliasing take some of the gap).
+  EXPECT_GT(dashed_runs, length / 14);
+  EXPECT_GT(dashed_on, length * 4 / 10);
+  EXPECT_LT(dashed_on, length * 85 / 100);
+  EXPECT_GT(dotted_runs, 2 * dashed_runs);
+  EXPECT_GT(dotted_on, length / 5);
+  EXPECT_LT(dotted_on, length * 85 / 100);
+
+  // The SVG carries the same pieces: the dashed series is many short polylines.
+  const fs::path svg = tmp / "dashes.svg";
+  fig.save(svg);
+  const std::string s = read_file(svg);
+  EXPECT_TRUE(well_formed_xml(s));
+  std::size_t polylines = 0;
+  for (std::size_t at = s.find("<polyline"); at != std::string::npos; at = s.find("<polyline", at + 1)) ++polylines;
+  EXPECT_GT(polylines, static_cast<std::size_t>(dashed_runs + dotted_runs));
 }
 
 TEST(Figure, NanBreaksTheLine) {

@@ -628,6 +628,35 @@ std::vector<std::vector<cv::Point2d>> runs_of(const Figure::Series& s, const Plo
   return runs;
 }
 
+/// The pieces of a polyline that a dash pattern strokes: (on, off) lengths in output pixels,
+/// walked along the arc length, so a dash turns corners. Solid: the polyline itself.
+std::vector<std::vector<cv::Point2d>> dash_pieces(const std::vector<cv::Point2d>& run, Dash dash, const Style& st) {
+  if (dash == Dash::Solid || run.size() < 2) return {run};
+  // The round ends of the stroke lengthen each dash by its width, so gaps are longer than they look.
+  const double on = (dash == Dash::Dashed ? 6.5 : 0.6) * st.s, off = (dash == Dash::Dashed ? 5.5 : 3.9) * st.s;
+  std::vector<std::vector<cv::Point2d>> pieces;
+  bool drawing = true;
+  double left = on;  // of the current dash or gap
+  pieces.push_back({run[0]});
+  for (std::size_t i = 1; i < run.size(); ++i) {
+    cv::Point2d p = run[i - 1];
+    const cv::Point2d q = run[i];
+    double seg = std::hypot(q.x - p.x, q.y - p.y);
+    while (seg > left) {
+      p += (q - p) * (left / seg);
+      seg -= left;
+      if (drawing) pieces.back().push_back(p);
+      else pieces.push_back({p});
+      drawing = !drawing;
+      left = drawing ? on : off;
+    }
+    left -= seg;
+    if (drawing) pieces.back().push_back(q);
+  }
+  if (drawing && pieces.back().size() < 2) pieces.pop_back();  // a dash that began at the very end
+  return pieces;
+}
+
 struct BarRect {
   double x, y, w, h;
 };
@@ -832,7 +861,8 @@ Layout layout_figure(const FigureSpec& f) {
   for (const auto& s : f.series) {
     if (s.bars) continue;
     for (const auto& run : runs_of(s, a)) {
-      if (run.size() >= 2) items.push_back(PathItem{run, s.color, st.line_width});
+      if (run.size() < 2) continue;
+      for (auto& piece : dash_pieces(run, s.dash, st)) items.push_back(PathItem{std::move(piece), s.color, st.line_width});
     }
   }
   for (const auto& s : f.series) {
@@ -898,7 +928,8 @@ Layout layout_figure(const FigureSpec& f) {
         const double side = st.legend * 0.85;
         items.push_back(RectItem{sx + (L.sample - side) / 2, cy - side / 2, side, side, s.color, std::nullopt, 0});
       } else {
-        items.push_back(PathItem{{{sx, cy}, {sx + L.sample, cy}}, s.color, st.line_width});
+        for (auto& piece : dash_pieces({{sx, cy}, {sx + L.sample, cy}}, s.dash, st))
+          items.push_back(PathItem{std::move(piece), s.color, st.line_width});
         if (s.markers) items.push_back(DotItem{sx + L.sample / 2, cy, st.marker, s.color, kBackground, 1.2 * st.s});
       }
       items.push_back(TextItem{L.texts[k], sx + L.sample + st.gap, cy + L.text_size * kCapHeight / 2, L.text_size,
@@ -1014,6 +1045,11 @@ Scene layout_table(const std::string& title_in, const std::vector<std::string>& 
 
 Color palette(std::size_t index) { return kPalette[index % std::size(kPalette)]; }
 
+Dash dash_for(std::size_t index) {
+  constexpr Dash kDashes[] = {Dash::Solid, Dash::Dashed, Dash::Dotted};
+  return kDashes[index / std::size(kPalette) % std::size(kDashes)];
+}
+
 Ticks nice_ticks(double lo, double hi, int max_ticks) {
   Ticks t;
   if (!std::isfinite(lo) || !std::isfinite(hi)) return t;
@@ -1061,7 +1097,7 @@ Figure::Figure(std::string title, std::string xlabel, std::string ylabel)
     : title_(std::move(title)), xlabel_(std::move(xlabel)), ylabel_(std::move(ylabel)) {}
 
 Figure& Figure::line(std::string label, std::vector<double> x, std::vector<double> y, std::optional<Color> color,
-                     bool markers) {
+                     bool markers, std::optional<Dash> dash) {
   if (x.size() != y.size())
     throw std::invalid_argument(fmt::format("plot line \"{}\": {} x values but {} y values", label, x.size(), y.size()));
   Series s;
@@ -1069,6 +1105,7 @@ Figure& Figure::line(std::string label, std::vector<double> x, std::vector<doubl
   s.x = std::move(x);
   s.y = std::move(y);
   s.color = color.value_or(palette(series_.size()));
+  s.dash = dash.value_or(dash_for(series_.size()));
   s.markers = markers;
   series_.push_back(std::move(s));
   return *this;

@@ -16,6 +16,12 @@ using Color = std::array<unsigned char, 3>;
 /// A qualitative palette (distinct, colour-blind-safe order); index wraps.
 Color palette(std::size_t index);
 
+/// How a line is stroked. Series beyond the palette's eight colours repeat a colour, so they
+/// differ in dash instead: dash_for(i) is solid for i < 8, dashed for 8..15, dotted for 16..23,
+/// and wraps after that (24 distinct styles).
+enum class Dash { Solid, Dashed, Dotted };
+Dash dash_for(std::size_t index);
+
 /// Axis ticks: the multiples of the smallest "nice" step (1, 2 or 5 times a power of ten) that
 /// put at most `max_ticks` (at least 2) ticks in [lo, hi], with their labels, as many decimals
 /// as the step needs ("0.02", "5", "-10"; scientific such as "2e6" for very large or small values).
@@ -41,9 +47,11 @@ class Figure {
  public:
   Figure(std::string title, std::string xlabel, std::string ylabel);
 
-  /// A polyline through (x[i], y[i]); NaN points break the line. Colour from the palette if unset.
+  /// A polyline through (x[i], y[i]); NaN points break the line. Colour and dash from the
+  /// series' index (palette(), dash_for()) if unset.
   Figure& line(std::string label, std::vector<double> x, std::vector<double> y,
-               std::optional<Color> color = std::nullopt, bool markers = false);
+               std::optional<Color> color = std::nullopt, bool markers = false,
+               std::optional<Dash> dash = std::nullopt);
   /// A histogram of `values` in `bins` equal bins over `range` (default: min..max of the values).
   /// Several histograms on one figure share the bins of the first and are drawn side by side.
   Figure& histogram(std::string label, const std::vector<double>& values, int bins,
@@ -62,6 +70,7 @@ class Figure {
     std::string label;
     std::vector<double> x, y;  // lines: points; histograms: bin left edges and counts
     Color color;
+    Dash dash = Dash::Solid;
     bool markers = false, bars = false;
     double bin_width = 0;
   };

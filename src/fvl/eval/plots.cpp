@@ -40,7 +40,7 @@ plot::Figure horizon_figure(const EvaluationTable& t, Case c, bool iou, double f
     if (s.count == 0 || v.empty()) continue;
     std::vector<double> x(v.size());
     for (std::size_t i = 0; i < v.size(); ++i) x[i] = double(i + 1) / fps;
-    fig.line(t.rows[m].model, x, v, plot::palette(m), true);
+    fig.line(t.rows[m].model, x, v, plot::palette(m), true, plot::dash_for(m));
   }
   return fig;
 }
