@@ -13,6 +13,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/core/random.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/models/inputs.hpp"
 #include "fvl/train/checkpoint.hpp"
@@ -193,7 +194,7 @@ EgoRunResult train_ego_run(const fs::path& dir, const EgoConfig& config, const E
     // A seeded permutation (torch's generator is seeded too, but this keeps the order independent of it).
     std::vector<std::int64_t> order(static_cast<std::size_t>(n));
     for (std::int64_t i = 0; i < n; ++i) order[static_cast<std::size_t>(i)] = i;
-    for (std::size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[rng() % i]);
+    portable_shuffle(order.begin(), order.end(), rng);
     const auto perm = torch::tensor(order, torch::kLong);
     double sum = 0;
     std::int64_t batches = 0;

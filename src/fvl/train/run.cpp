@@ -12,6 +12,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/core/random.hpp"
 #include "fvl/core/lock.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/train/checkpoint.hpp"
@@ -24,18 +25,9 @@ using nlohmann::json;
 
 namespace {
 
-// Seeded Fisher-Yates with an unbiased draw (the standard distributions differ between libraries).
-template <class T>
-void seeded_shuffle(std::vector<T>& v, std::uint64_t seed) {
+void seeded_shuffle(auto& v, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
-  for (std::size_t i = v.size(); i > 1; --i) {
-    const std::uint64_t n = i;
-    const std::uint64_t limit = std::numeric_limits<std::uint64_t>::max() - std::numeric_limits<std::uint64_t>::max() % n;
-    std::uint64_t x;
-    do x = rng();
-    while (x >= limit);
-    std::swap(v[i - 1], v[x % n]);
-  }
+  portable_shuffle(v.begin(), v.end(), rng);
 }
 
 // Distinct streams of randomness for the validation split and the window sample.

@@ -8,6 +8,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/core/random.hpp"
 #include "fvl/core/plot.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
@@ -26,16 +27,6 @@ json num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 double num(const json& j, const char* key) {
   const auto it = j.find(key);
   return it == j.end() || it->is_null() ? kNaN : it->get<double>();
-}
-
-// Unbiased integer in [0, n) (std::uniform_int_distribution differs between standard libraries,
-// and a checkpoint's shuffle must continue the same way wherever it is resumed).
-std::uint64_t uniform_below(std::mt19937_64& rng, std::uint64_t n) {
-  const std::uint64_t limit = std::numeric_limits<std::uint64_t>::max() - std::numeric_limits<std::uint64_t>::max() % n;
-  std::uint64_t x;
-  do x = rng();
-  while (x >= limit);
-  return x % n;
 }
 
 std::string fmt_num(double v, const char* spec) {
@@ -188,8 +179,7 @@ torch::Tensor Trainer::next_permutation() {
   const std::int64_t n = train_.size();
   torch::Tensor perm = torch::arange(n, torch::kLong);
   auto* p = perm.data_ptr<std::int64_t>();
-  for (std::int64_t i = n - 1; i > 0; --i)
-    std::swap(p[i], p[uniform_below(rng_, static_cast<std::uint64_t>(i + 1))]);
+  portable_shuffle(p, p + n, rng_);
   return perm;
 }
 
