@@ -139,7 +139,7 @@ TEST(FuzzRegressions, NumbersBeyondIntAreErrorsNotUndefinedCasts) {
   TempDir dir("fvl-fuzz-ints");
   const fs::path labels = dir / "0000.txt", poses = dir / "ego_poses.txt", camera = dir / "camera.json";
   fvl::test::write_text(labels, "1e300 0 Car 0 0 0 10 10 20 20 1 1 1 0 0 10 0\n");
-  EXPECT_NE(input_error([&] { fvl::kitti::read_labels(labels); }).find("0000.txt:1: field 'frame' is out of range"), std::string::npos);
+  EXPECT_NE(input_error([&] { fvl::kitti::read_labels(labels); }).find("0000.txt:1: field 'frame': expected an integer"), std::string::npos);
   fvl::test::write_text(poses, "9223372036854775807 0 0 0\n1e300 0 0 0\n");
   EXPECT_NE(input_error([&] { fvl::perception::read_ground_pose_file(poses); }).find("ego_poses.txt:1: frame"), std::string::npos);
   fvl::test::write_text(camera, R"({"fx": 500, "fy": 500, "cx": 320, "cy": 240, "width": 1e300, "height": 375})");

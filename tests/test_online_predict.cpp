@@ -121,7 +121,7 @@ TEST(OnlinePredict, EgoPosesFile) {
   EXPECT_DOUBLE_EQ(p.at(2).x, 4.5);
   EXPECT_DOUBLE_EQ(p.at(1).z, -3);
   test::write_text(tmp / "bad.txt", "# h\n1 0 0 0\n2 0 x 0\n");
-  EXPECT_NE(input_error([&] { perception::read_ego_poses_by_frame(tmp / "bad.txt"); }).find("bad.txt:3: x 'x' is not a finite number"),
+  EXPECT_NE(input_error([&] { perception::read_ego_poses_by_frame(tmp / "bad.txt"); }).find("bad.txt:3: x: expected a number, got \"x\""),
             std::string::npos);
   test::write_text(tmp / "short.txt", "1 0 0\n");
   EXPECT_NE(input_error([&] { perception::read_ego_poses_by_frame(tmp / "short.txt"); }).find("short.txt:1: expected 'frame yaw x z'"),

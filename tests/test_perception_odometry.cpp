@@ -128,7 +128,7 @@ TEST(PoseFile, ErrorsNameFileAndLine) {
   EXPECT_NE(where_of([&] { read_pose_file(dir / "q.txt"); }).find("q.txt:1: the 3x3 part is not a rotation"),
             std::string::npos);
   test::write_text(dir / "r.txt", "1 0 0 0 0 1 0 x 0 0 1 0\n");
-  EXPECT_NE(where_of([&] { read_pose_file(dir / "r.txt"); }).find("r.txt:1: 'x' is not a number"), std::string::npos);
+  EXPECT_NE(where_of([&] { read_pose_file(dir / "r.txt"); }).find("r.txt:1: expected a number, got \"x\""), std::string::npos);
 }
 
 TEST(Can, StraightAndCircle) {

@@ -16,6 +16,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/core/text.hpp"
 
 // A figure is laid out once into a Scene, a list of shapes and texts in output pixels; the PNG
 // back end rasterises the scene with OpenCV (2x supersampled, then area-downscaled, which
@@ -410,8 +411,7 @@ std::string encode_svg(const Scene& scene) {
 enum class Format { Png, Svg };
 
 Format format_of(const std::filesystem::path& path) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  const std::string ext = lowercase(path.extension().string());
   if (ext == ".png") return Format::Png;
   if (ext == ".svg") return Format::Svg;
   throw InputError(path.string(), ext.empty() ? "no picture format: name the file .png or .svg"

@@ -8,6 +8,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/core/text.hpp"
 
 // What is accepted (one record per line; blank lines and lines starting with '#' are skipped; CRLF
 // line ends and a UTF-8 byte-order mark are tolerated; fields are separated by commas, with blanks
@@ -70,39 +71,22 @@ std::vector<std::string_view> split_fields(std::string_view line) {
   return out;
 }
 
-std::string quoted(std::string_view s) { return "\"" + std::string(s.substr(0, 40)) + (s.size() > 40 ? "...\"" : "\""); }
-
 /// Parses one line's fields, naming the field at fault in errors.
 class FieldReader {
  public:
   FieldReader(const std::vector<std::string_view>& fields, const std::string& where)
       : fields_(fields), where_(where) {}
 
-  double real(std::size_t i, const char* name) const {
-    std::string_view s = fields_[i];
-    if (!s.empty() && s.front() == '+') s.remove_prefix(1);
-    double v = 0;
-    const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
-    if (s.empty() || ec == std::errc::invalid_argument || end != s.data() + s.size())
-      throw InputError(where_, std::string("field ") + std::to_string(i + 1) + " (" + name + "): expected a number, got " +
-                                   quoted(fields_[i]));
-    if (ec == std::errc::result_out_of_range || !std::isfinite(v))
-      throw InputError(where_, std::string("field ") + std::to_string(i + 1) + " (" + name + ") is " +
-                                   (std::isnan(v) ? "NaN" : "not finite") + ": " + quoted(fields_[i]));
-    return v;
-  }
-
-  int integer(std::size_t i, const char* name) const {
-    const double v = real(i, name);
-    if (v != std::floor(v) || std::abs(v) > std::numeric_limits<int>::max())
-      throw InputError(where_, std::string("field ") + std::to_string(i + 1) + " (" + name +
-                                   "): expected an integer, got " + quoted(fields_[i]));
-    return static_cast<int>(v);
-  }
+  double real(std::size_t i, const char* name) const { return parse_number(fields_[i], where_, label(i, name)); }
+  int integer(std::size_t i, const char* name) const { return parse_integer(fields_[i], where_, label(i, name)); }
 
   [[noreturn]] void fail(const std::string& message) const { throw InputError(where_, message); }
 
  private:
+  static std::string label(std::size_t i, const char* name) {
+    return "field " + std::to_string(i + 1) + " (" + name + ")";
+  }
+
   const std::vector<std::string_view>& fields_;
   const std::string& where_;
 };

@@ -12,6 +12,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/text.hpp"
 
 namespace fvl::kitti {
 namespace fs = std::filesystem;
@@ -25,27 +26,7 @@ std::vector<std::string> split_ws(const std::string& line) {
   return out;
 }
 
-double parse_number(const std::string& tok, const std::string& where, const char* field) {
-  std::size_t used = 0;
-  double v;
-  try {
-    v = std::stod(tok, &used);
-  } catch (const std::exception&) {
-    throw InputError(where, fmt::format("field '{}' is not a number: '{}'", field, tok));
-  }
-  if (used != tok.size()) throw InputError(where, fmt::format("field '{}' is not a number: '{}'", field, tok));
-  if (!std::isfinite(v)) throw InputError(where, fmt::format("field '{}' is not finite: '{}'", field, tok));
-  return v;
-}
-
-int parse_int(const std::string& tok, const std::string& where, const char* field) {
-  const double v = parse_number(tok, where, field);
-  if (v != std::floor(v)) throw InputError(where, fmt::format("field '{}' must be an integer: '{}'", field, tok));
-  // The cast of a double beyond int's range is undefined.
-  if (std::abs(v) > std::numeric_limits<int>::max())
-    throw InputError(where, fmt::format("field '{}' is out of range: '{}'", field, tok));
-  return static_cast<int>(v);
-}
+std::string field(const char* name) { return fmt::format("field '{}'", name); }
 
 }  // namespace
 
@@ -61,15 +42,15 @@ std::vector<Label> read_labels(const fs::path& file) {
     if (f.size() != 17 && f.size() != 18)  // 18: with a trailing detection score
       throw InputError(where, fmt::format("expected 17 space-separated fields, got {}", f.size()));
     Label l;
-    l.frame = parse_int(f[0], where, "frame");
-    l.track_id = parse_int(f[1], where, "track_id");
+    l.frame = parse_integer(f[0], where, field("frame"));
+    l.track_id = parse_integer(f[1], where, field("track_id"));
     l.type = f[2];
-    l.truncated = parse_number(f[3], where, "truncated");
-    l.occluded = parse_int(f[4], where, "occluded");
-    l.alpha = parse_number(f[5], where, "alpha");
-    const double x1 = parse_number(f[6], where, "x1"), y1 = parse_number(f[7], where, "y1");
-    const double x2 = parse_number(f[8], where, "x2"), y2 = parse_number(f[9], where, "y2");
-    for (int k = 10; k < 17; ++k) parse_number(f[k], where, "3-D box");
+    l.truncated = parse_number(f[3], where, field("truncated"));
+    l.occluded = parse_integer(f[4], where, field("occluded"));
+    l.alpha = parse_number(f[5], where, field("alpha"));
+    const double x1 = parse_number(f[6], where, field("x1")), y1 = parse_number(f[7], where, field("y1"));
+    const double x2 = parse_number(f[8], where, field("x2")), y2 = parse_number(f[9], where, field("y2"));
+    for (int k = 10; k < 17; ++k) parse_number(f[k], where, field("3-D box"));
     if (l.frame < 0) throw InputError(where, "negative frame number");
     if (l.type != "DontCare" && (x2 <= x1 || y2 <= y1))
       throw InputError(where, fmt::format("box has non-positive size: x1 {} y1 {} x2 {} y2 {}", x1, y1, x2, y2));
@@ -104,7 +85,7 @@ Calib read_calib(const fs::path& file) {
     if (f.empty() || (f[0] != "P2" && !(f[0] == "P0" && !found_p2))) continue;
     const std::string where = at_line(file.string(), n);
     if (f.size() != 13) throw InputError(where, fmt::format("{} needs 12 numbers, got {}", f[0], f.size() - 1));
-    for (int k = 0; k < 12; ++k) c.P2[k] = parse_number(f[k + 1], where, f[0].c_str());
+    for (int k = 0; k < 12; ++k) c.P2[k] = parse_number(f[k + 1], where, field(f[0].c_str()));
     if (!(c.P2[0] > 0) || !(c.P2[5] > 0)) throw InputError(where, f[0] + " focal lengths must be positive");
     found = true;
     found_p2 = found_p2 || f[0] == "P2";
@@ -143,12 +124,12 @@ std::vector<Oxts> read_oxts(const fs::path& path) {
     const auto f = split_ws(text[i]);
     if (f.size() < 6) throw InputError(where, fmt::format("an oxts record needs at least 6 fields (lat lon alt roll pitch yaw), got {}", f.size()));
     Oxts o;
-    o.lat = parse_number(f[0], where, "lat");
-    o.lon = parse_number(f[1], where, "lon");
-    o.alt = parse_number(f[2], where, "alt");
-    o.roll = parse_number(f[3], where, "roll");
-    o.pitch = parse_number(f[4], where, "pitch");
-    o.yaw = parse_number(f[5], where, "yaw");
+    o.lat = parse_number(f[0], where, field("lat"));
+    o.lon = parse_number(f[1], where, field("lon"));
+    o.alt = parse_number(f[2], where, field("alt"));
+    o.roll = parse_number(f[3], where, field("roll"));
+    o.pitch = parse_number(f[4], where, field("pitch"));
+    o.yaw = parse_number(f[5], where, field("yaw"));
     if (std::abs(o.lat) > 90 || std::abs(o.lon) > 180) throw InputError(where, "latitude/longitude out of range");
     out.push_back(o);
   }

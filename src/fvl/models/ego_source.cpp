@@ -7,13 +7,13 @@
 #include <torch/torch.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/text.hpp"
 #include "fvl/models/model.hpp"
 
 namespace fvl {
 
 EgoSource parse_ego_source(const std::string& s, const std::string& where) {
-  std::string l = s;
-  std::transform(l.begin(), l.end(), l.begin(), [](unsigned char c) { return std::tolower(c); });
+  const std::string l = lowercase(s);
   if (l == "planned") return EgoSource::Planned;
   if (l == "predicted") return EgoSource::Predicted;
   if (l == "none") return EgoSource::None;

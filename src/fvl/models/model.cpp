@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/text.hpp"
 #include "fvl/models/conv1d.hpp"
 #include "fvl/models/inputs.hpp"
 #include "fvl/models/rnn_ed.hpp"
@@ -14,11 +15,6 @@
 namespace fvl {
 
 namespace {
-
-std::string lower(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
-  return s;
-}
 
 std::string upper(std::string s) {
   std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::toupper(c); });
@@ -38,7 +34,7 @@ bool uses_ego(Variant v) { return v == Variant::XE || v == Variant::XOE; }
 
 namespace {
 Variant parse_variant_at(const std::string& s, const std::string& where) {
-  const auto l = lower(s);
+  const auto l = lowercase(s);
   if (l == "x") return Variant::X;
   if (l == "xe") return Variant::XE;
   if (l == "xo") return Variant::XO;
@@ -85,7 +81,7 @@ std::string ModelConfig::cli_name() const { return kind == ModelKind::Conv1D ? "
 
 ModelConfig ModelConfig::from_cli_name(const std::string& name, int hidden, int past, int future) {
   ModelConfig c;
-  auto l = lower(name);
+  auto l = lowercase(name);
   if (l.rfind("rnn-ed-", 0) == 0) l = l.substr(7);  // the table names work too
   if (l == "conv1d") {
     c.kind = ModelKind::Conv1D;

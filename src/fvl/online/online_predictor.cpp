@@ -10,6 +10,7 @@
 #include <torch/torch.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/text.hpp"
 #include "fvl/data/ego_windows.hpp"
 #include "fvl/models/inputs.hpp"
 #include "fvl/models/model.hpp"
@@ -18,8 +19,7 @@
 namespace fvl {
 
 HistoryMode parse_history_mode(const std::string& s, const std::string& where) {
-  std::string l = s;
-  std::transform(l.begin(), l.end(), l.begin(), [](unsigned char c) { return std::tolower(c); });
+  const std::string l = lowercase(s);
   if (l == "streaming") return HistoryMode::Streaming;
   if (l == "window") return HistoryMode::Window;
   throw InputError(where, fmt::format("unknown history mode '{}'; expected streaming or window", s));

@@ -12,6 +12,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/text.hpp"
 #include "fvl/data/video_folder.hpp"
 
 namespace fvl::perception {
@@ -40,8 +41,7 @@ std::map<int, fs::path> list_frame_images(const fs::path& dir) {
   static const std::set<std::string> kImage{".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm", ".tif", ".tiff", ".webp"};
   std::vector<fs::path> files;
   for (const auto& e : fs::directory_iterator(dir)) {
-    std::string ext = e.path().extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+    const std::string ext = lowercase(e.path().extension().string());
     if (e.is_regular_file() && kImage.count(ext)) files.push_back(e.path());
   }
   if (files.empty()) throw InputError(dir.string(), "no images (png, jpg, bmp, ppm, pgm, tif, webp) in the folder");

@@ -15,6 +15,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/core/text.hpp"
 #include "fvl/data/kitti.hpp"
 
 namespace fvl::perception {
@@ -52,19 +53,6 @@ void for_each_record(const std::filesystem::path& path, F&& f) {
     if (first == std::string::npos || line[first] == '#') continue;
     f(split_fields(line, line.find(',') != std::string::npos ? ',' : ' '), at_line(path.string(), n));
   }
-}
-
-double parse_number(const std::string& s, const std::string& where) {
-  std::size_t used = 0;
-  double v;
-  try {
-    v = std::stod(s, &used);
-  } catch (const std::exception&) {
-    throw InputError(where, "'" + s + "' is not a number");
-  }
-  if (used != s.size()) throw InputError(where, "'" + s + "' is not a number");
-  if (!std::isfinite(v)) throw InputError(where, "value is not finite");
-  return v;
 }
 
 // A KITTI oxts folder (data/*.txt) or file: lines of 30 numbers.
@@ -154,26 +142,15 @@ struct GroundPoseLine {
   std::string where;  ///< file:line
 };
 
-double pose_number(const std::string& s, const std::string& where, const char* what) {
-  try {
-    return parse_number(s, where);
-  } catch (const InputError&) {
-    throw InputError(where, fmt::format("{} '{}' is not a finite number", what, s));
-  }
-}
-
 // The "frame yaw x z" lines of a ground-pose file, in file order: '#' comment lines and empty
 // lines skipped, fields space or comma separated, frames whole numbers within int.
 std::vector<GroundPoseLine> read_ground_pose_lines(const std::filesystem::path& path) {
   std::vector<GroundPoseLine> out;
   for_each_record(path, [&](const std::vector<std::string>& f, const std::string& where) {
     if (f.size() != 4) throw InputError(where, fmt::format("expected 'frame yaw x z', got {} fields", f.size()));
-    const double frame = pose_number(f[0], where, "frame");
-    if (frame != std::floor(frame)) throw InputError(where, "frame '" + f[0] + "' is not a whole number");
-    // Frame numbers are ints everywhere else; beyond that the cast below is undefined.
-    if (std::abs(frame) > std::numeric_limits<int>::max()) throw InputError(where, "frame '" + f[0] + "' is out of range");
-    out.push_back({static_cast<int>(frame),
-                   {pose_number(f[1], where, "yaw"), pose_number(f[2], where, "x"), pose_number(f[3], where, "z")},
+    const int frame = parse_integer(f[0], where, "frame");
+    out.push_back({frame,
+                   {parse_number(f[1], where, "yaw"), parse_number(f[2], where, "x"), parse_number(f[3], where, "z")},
                    where});
   });
   if (out.empty()) throw InputError(path.string(), "no poses in the file");
@@ -273,8 +250,7 @@ std::vector<CanRecord> read_can_csv(const std::filesystem::path& path) {
     if (columns == 0) {  // the header
       columns = f.size();
       for (std::size_t i = 0; i < f.size(); ++i) {
-        std::string name = f[i];
-        std::transform(name.begin(), name.end(), name.begin(), [](unsigned char c) { return std::tolower(c); });
+        const std::string name = lowercase(f[i]);
         const int col = static_cast<int>(i);
         if (name == "time" || name == "timestamp" || name == "t") time_col = col;
         else if (name == "speed" || name == "speed_mps") { speed_col = col; speed_factor = 1; }

@@ -1,0 +1,116 @@
+// The core helpers every layer shares: the number parser, lower-casing and the seeded draws.
+
+#include <algorithm>
+#include <cstdint>
+#include <numeric>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "fvl/core/random.hpp"
+#include "fvl/core/text.hpp"
+#include "support/test_support.hpp"
+
+namespace fvl {
+namespace {
+
+using test::input_error;
+
+TEST(Text, Lowercase) {
+  EXPECT_EQ(lowercase("Frame.PNG"), "frame.png");
+  EXPECT_EQ(lowercase("RNN-ED-XOE"), "rnn-ed-xoe");
+  EXPECT_EQ(lowercase(""), "");
+  EXPECT_EQ(lowercase("\xc3\x89t\xc3\xa9"), "\xc3\x89t\xc3\xa9");  // bytes beyond ASCII unchanged
+}
+
+TEST(Text, NumbersAreTheWholeTokenAndFinite) {
+  EXPECT_EQ(to_number("1.5"), 1.5);
+  EXPECT_EQ(to_number("+2"), 2.0);
+  EXPECT_EQ(to_number("-3e2"), -300.0);
+  EXPECT_EQ(to_number("0.1"), 0.1);  // correctly rounded, as strtod
+  EXPECT_EQ(to_number("1e-320"), 1e-320);  // subnormal: still a finite number
+  for (const char* bad : {"", "+", "-", "1.5x", " 1", "1 ", "1,5", "0x10", "nan", "NaN", "inf", "-inf", "1e999", "++1"})
+    EXPECT_FALSE(to_number(bad).has_value()) << '"' << bad << '"';
+}
+
+TEST(Text, Integers) {
+  EXPECT_EQ(to_integer("3"), 3);
+  EXPECT_EQ(to_integer("+3"), 3);
+  EXPECT_EQ(to_integer("3.0"), 3);
+  EXPECT_EQ(to_integer("3e0"), 3);
+  EXPECT_EQ(to_integer("-2147483647"), -2147483647);
+  EXPECT_EQ(to_integer("2147483647"), 2147483647);
+  for (const char* bad : {"1.5", "2147483648", "1e300", "x", ""})
+    EXPECT_FALSE(to_integer(bad).has_value()) << '"' << bad << '"';
+}
+
+TEST(Text, ParseErrorsNameThePlaceAndTheField) {
+  EXPECT_EQ(parse_number("2.5", "f.txt:3", "field 2 (x)"), 2.5);
+  EXPECT_EQ(input_error([] { parse_number("1O", "f.txt:3", "field 2 (x)"); }),
+            "f.txt:3: field 2 (x): expected a number, got \"1O\"");
+  EXPECT_EQ(input_error([] { parse_number("inf", "f.txt:3", "field 2 (x)"); }),
+            "f.txt:3: field 2 (x) is not finite: \"inf\"");
+  EXPECT_EQ(input_error([] { parse_number("nan", "f.txt:3", "field 2 (x)"); }), "f.txt:3: field 2 (x) is NaN: \"nan\"");
+  EXPECT_EQ(input_error([] { parse_number("1e999", "f.txt:3"); }), "f.txt:3: is not finite: \"1e999\"");
+  EXPECT_EQ(input_error([] { parse_number("x", "f.txt:3"); }), "f.txt:3: expected a number, got \"x\"");
+  EXPECT_EQ(input_error([] { parse_integer("1.5", "f.txt:4", "frame"); }),
+            "f.txt:4: frame: expected an integer, got \"1.5\"");
+  EXPECT_EQ(parse_integer("-7", "f.txt:4", "frame"), -7);
+  // A long token is cut, so a line of junk does not bury the place.
+  const std::string junk(200, 'z');
+  const std::string e = input_error([&] { parse_number(junk, "f.txt:5", "field 1"); });
+  EXPECT_EQ(e, "f.txt:5: field 1: expected a number, got \"" + std::string(40, 'z') + "...\"");
+}
+
+// --- seeded draws ----------------------------------------------------------------------------
+
+TEST(Random, UniformBelowIsInRangeAndUnbiased) {
+  std::mt19937_64 rng(1);
+  std::vector<int> count(3, 0);
+  for (int i = 0; i < 30000; ++i) {
+    const auto k = uniform_below(rng, 3);
+    ASSERT_LT(k, 3u);
+    ++count[k];
+  }
+  for (int c : count) EXPECT_NEAR(c, 10000, 400);  // > 6 sigma
+  EXPECT_EQ(uniform_below(rng, 1), 0u);
+  // n just above 2^63: half the draws are rejected, the rest are still in range.
+  const std::uint64_t big = (std::uint64_t{1} << 63) + 1;
+  for (int i = 0; i < 100; ++i) EXPECT_LT(uniform_below(rng, big), big);
+}
+
+TEST(Random, ShuffleIsAPermutationFixedByTheSeed) {
+  std::vector<int> v(10);
+  std::iota(v.begin(), v.end(), 0);
+  std::mt19937_64 rng(42);
+  portable_shuffle(v.begin(), v.end(), rng);
+  std::vector<int> sorted = v;
+  std::sort(sorted.begin(), sorted.end());
+  for (int i = 0; i < 10; ++i) EXPECT_EQ(sorted[i], i);
+  // mt19937_64's output is fixed by the standard, so is this order, with any standard library:
+  // a training run's shuffle and validation split mean the same windows everywhere.
+  std::vector<int> again(10);
+  std::iota(again.begin(), again.end(), 0);
+  std::mt19937_64 rng2(42);
+  for (auto i = again.size(); i > 1; --i) {
+    const std::uint64_t n = i, limit = UINT64_MAX - UINT64_MAX % n;
+    std::uint64_t x;
+    do x = rng2();
+    while (x >= limit);
+    std::swap(again[i - 1], again[x % n]);
+  }
+  EXPECT_EQ(v, again);
+  EXPECT_EQ(v, (std::vector<int>{1, 7, 9, 0, 3, 8, 4, 2, 5, 6}));
+  // Empty and one-element ranges draw nothing.
+  std::vector<int> none, one{5};
+  std::mt19937_64 a(3), b(3);
+  portable_shuffle(none.begin(), none.end(), a);
+  portable_shuffle(one.begin(), one.end(), a);
+  EXPECT_EQ(a(), b());
+  EXPECT_EQ(one, std::vector<int>{5});
+}
+
+}  // namespace
+}  // namespace fvl
