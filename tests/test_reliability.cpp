@@ -332,6 +332,8 @@ INSTANTIATE_TEST_SUITE_P(Points, KillTrain,
                                          KillCase{"MidEpoch", "train step:14"},
                                          KillCase{"DuringCheckpointWrite", "commit last.pt:2"},
                                          KillCase{"DuringBestWrite", "commit best.pt:2", true},
+                                         // The final epoch's last.pt is whole, its loss curve not.
+                                         KillCase{"BeforeTheFinalLossCurve", "commit loss.csv:4"},
                                          KillCase{"RandomMoment", "", true}),
                          case_name);
 

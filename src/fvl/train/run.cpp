@@ -354,7 +354,13 @@ RunResult train_run(const fs::path& dir, const RunConfig& config, const Training
   }
   // After the restore, so every replica starts from rank 0's state (equal already, bit for bit).
   trainer.distribute(control.collective);
-  if (writer) write_file_atomic(dir / "config.json", record.dump(2) + "\n");
+  if (writer) {
+    write_file_atomic(dir / "config.json", record.dump(2) + "\n");
+    // A kill between an epoch's last.pt and its loss curve leaves the curve an epoch behind, and
+    // a run killed so in its final epoch has no epoch left to rewrite it: the checkpoint's history
+    // is the truth, so the curve is rewritten from it.
+    if (control.resume) write_loss_curve(dir, trainer.history(), config.model.display_name(), trainer.best_epoch());
+  }
 
   int session_epochs = 0;
   while (!trainer.finished() && (control.stop_after == 0 || session_epochs < control.stop_after)) {
