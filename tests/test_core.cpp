@@ -1,6 +1,12 @@
 // The core helpers every layer shares: the number parser, lower-casing and the seeded draws.
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <mutex>
+#include <set>
+#include <stdexcept>
+#include <thread>
 #include <cstdint>
 #include <numeric>
 #include <random>
@@ -9,6 +15,7 @@
 
 #include <gtest/gtest.h>
 
+#include "fvl/core/jobs.hpp"
 #include "fvl/core/random.hpp"
 #include "fvl/core/text.hpp"
 #include "support/test_support.hpp"
@@ -110,6 +117,66 @@ TEST(Random, ShuffleIsAPermutationFixedByTheSeed) {
   portable_shuffle(one.begin(), one.end(), a);
   EXPECT_EQ(a(), b());
   EXPECT_EQ(one, std::vector<int>{5});
+}
+
+// --- the job pool ----------------------------------------------------------------------------
+
+TEST(Jobs, EveryIndexOnceOnAsManyThreadsAsAsked) {
+  for (int jobs : {1, 3, 0, 50}) {
+    std::mutex m;
+    std::vector<int> runs(20, 0);
+    std::set<std::thread::id> threads;
+    run_jobs(20, jobs, [&](int i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));  // so every thread gets work
+      std::lock_guard g(m);
+      ++runs[static_cast<std::size_t>(i)];
+      threads.insert(std::this_thread::get_id());
+    });
+    for (int r : runs) EXPECT_EQ(r, 1) << "jobs " << jobs;
+    EXPECT_GE(threads.size(), 1u);
+    if (jobs == 1) {
+      EXPECT_EQ(threads.size(), 1u);
+      EXPECT_EQ(*threads.begin(), std::this_thread::get_id());  // the caller's thread does the work
+    }
+    if (jobs == 3) {
+      EXPECT_LE(threads.size(), 3u);
+    }
+    if (jobs == 50) {
+      EXPECT_LE(threads.size(), 20u);
+    }
+  }
+  run_jobs(0, 4, [](int) { FAIL() << "no task for count 0"; });
+  EXPECT_EQ(job_threads(20, 3), 3);
+  EXPECT_EQ(job_threads(2, 3), 2);
+  EXPECT_EQ(job_threads(0, 3), 1);
+  EXPECT_EQ(job_threads(1000, 0), static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+}
+
+TEST(Jobs, TheFirstErrorStopsNewTasksAndIsRethrown) {
+  std::atomic<int> started{0};
+  try {
+    run_jobs(1000, 2, [&](int i) {
+      ++started;
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      if (i == 3) throw std::runtime_error("video 3 failed");
+    });
+    FAIL() << "no exception";
+  } catch (const std::runtime_error& e) {
+    EXPECT_STREQ(e.what(), "video 3 failed");
+  }
+  // Indices 0-3, and the few the other thread began while index 3 failed.
+  EXPECT_LT(started.load(), 100);
+  EXPECT_GE(started.load(), 4);
+  // Later errors of tasks already running are dropped, the first is kept.
+  try {
+    run_jobs(2, 2, [](int i) {
+      if (i == 1) std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      throw std::runtime_error(i == 0 ? "first" : "second");
+    });
+    FAIL() << "no exception";
+  } catch (const std::runtime_error& e) {
+    EXPECT_STREQ(e.what(), "first");
+  }
 }
 
 }  // namespace

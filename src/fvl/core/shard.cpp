@@ -1,29 +1,22 @@
 #include "fvl/core/shard.hpp"
 
-#include <charconv>
 #include <cstdlib>
 #include <optional>
 
 #include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/text.hpp"
 
 namespace fvl {
 
 std::string Shard::tag() const { return fmt::format("shard-{}-of-{}", index, count); }
 
 namespace {
-std::optional<int> parse_int(const std::string& s) {
-  int v = 0;
-  const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
-  if (ec != std::errc() || end != s.data() + s.size() || s.empty()) return std::nullopt;
-  return v;
-}
-
 std::optional<int> env_int(const char* name) {
   const char* v = std::getenv(name);
   if (!v || !*v) return std::nullopt;
-  const auto n = parse_int(v);
+  const auto n = to_integer(v);
   if (!n || *n < 0) throw InputError(name, fmt::format("expected a non-negative integer, got '{}'", v));
   return n;
 }
@@ -66,7 +59,7 @@ Shard resolve_shard(const std::string& spec, const std::string& option) {
   if (spec.empty()) return from_environment(std::nullopt).value_or(Shard{});
   const auto slash = spec.find('/');
   if (slash == std::string::npos) {
-    const auto count = parse_int(spec);
+    const auto count = to_integer(spec);
     if (!count || *count < 1) throw InputError(option, fmt::format("expected I/N or N, got '{}'", spec));
     if (*count == 1) return {0, 1, option};
     if (auto s = from_environment(count)) return *s;
@@ -75,7 +68,7 @@ Shard resolve_shard(const std::string& spec, const std::string& option) {
                                          "JOB_COMPLETION_INDEX): give I/{}",
                                          spec, spec));
   }
-  const auto index = parse_int(spec.substr(0, slash)), count = parse_int(spec.substr(slash + 1));
+  const auto index = to_integer(spec.substr(0, slash)), count = to_integer(spec.substr(slash + 1));
   if (!index || !count) throw InputError(option, fmt::format("expected I/N (e.g. 0/4), got '{}'", spec));
   return checked(*index, *count, option);
 }

@@ -6,7 +6,6 @@
 #include <chrono>
 #include <map>
 #include <mutex>
-#include <thread>
 
 #include <fmt/format.h>
 #include <opencv2/core/utility.hpp>
@@ -14,6 +13,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/core/jobs.hpp"
 #include "fvl/core/lock.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
@@ -269,64 +269,60 @@ std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, 
   std::vector<VideoOutcome> outcomes(videos.size());
   std::atomic<int> stopped_by{0};  // the signal of a stop request (core/stop.hpp)
   std::mutex store_mutex;
-  std::atomic<std::size_t> next{0};
-  jobs = std::max(1, std::min<int>(jobs, static_cast<int>(videos.size())));
+  jobs = job_threads(static_cast<int>(videos.size()), jobs);
   // Parallel videos each get one OpenCV thread; a single video gets them all.
   const int cv_threads = cv::getNumThreads();
   if (jobs > 1) cv::setNumThreads(1);
 
-  auto worker = [&] {
-    for (std::size_t i = next++; i < videos.size() && !stop_requested(); i = next++) {
-      const VideoInput& v = videos[i];
-      VideoOutcome& o = outcomes[i];
-      o.name = v.name;
+  // A video's failure is its outcome, not an exception: the other videos go on.
+  run_jobs(static_cast<int>(videos.size()), jobs, [&](int index) {
+    if (stop_requested()) return;
+    const auto i = static_cast<std::size_t>(index);
+    const VideoInput& v = videos[i];
+    VideoOutcome& o = outcomes[i];
+    o.name = v.name;
+    {
+      std::lock_guard lock(store_mutex);
+      if (!replace && writer.has_video(v.name)) {
+        o.status = VideoOutcome::Skipped;
+        o.message = "already in the store";
+        return;
+      }
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    try {
+      int total = 0;
+      try {
+        total = FrameSource::open(v.frames).size() * (options.detector ? 2 : 1);
+      } catch (const InputError&) {
+      }
+      ProgressBar bar(v.name, total, "frames");
+      ExtractedVideo r = extract_video(v, options, &bar);
+      bar.finish(fmt::format("{} tracks", r.tracks.size()));
       {
         std::lock_guard lock(store_mutex);
-        if (!replace && writer.has_video(v.name)) {
-          o.status = VideoOutcome::Skipped;
-          o.message = "already in the store";
-          continue;
-        }
+        writer.add_video(r.info, r.tracks, replace);
       }
-      const auto t0 = std::chrono::steady_clock::now();
-      try {
-        int total = 0;
-        try {
-          total = FrameSource::open(v.frames).size() * (options.detector ? 2 : 1);
-        } catch (const InputError&) {
-        }
-        ProgressBar bar(v.name, total, "frames");
-        ExtractedVideo r = extract_video(v, options, &bar);
-        bar.finish(fmt::format("{} tracks", r.tracks.size()));
-        {
-          std::lock_guard lock(store_mutex);
-          writer.add_video(r.info, r.tracks, replace);
-        }
-        o.status = VideoOutcome::Done;
-        o.tracks = static_cast<int>(r.tracks.size());
-        o.frames = total / (options.detector ? 2 : 1);
-        o.message = fmt::format("{} tracks, ego: {}{}, camera: {}", r.tracks.size(), r.ego_source,
-                                r.vo_held_frames ? fmt::format(" ({} frames held)", r.vo_held_frames) : "",
-                                r.camera_source);
-        if (options.detector)
-          o.message += fmt::format(", {} detections ({:.1f} ms a frame)", r.detections,
-                                   1000 * r.seconds.detect / std::max(1, o.frames));
-        o.stages = r.seconds;
-      } catch (const Stopped& e) {
-        o.status = VideoOutcome::Failed;
-        o.message = "stopped";
-        stopped_by = e.signal();
-      } catch (const std::exception& e) {
-        o.status = VideoOutcome::Failed;
-        o.message = e.what();
-      }
-      o.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      o.status = VideoOutcome::Done;
+      o.tracks = static_cast<int>(r.tracks.size());
+      o.frames = total / (options.detector ? 2 : 1);
+      o.message = fmt::format("{} tracks, ego: {}{}, camera: {}", r.tracks.size(), r.ego_source,
+                              r.vo_held_frames ? fmt::format(" ({} frames held)", r.vo_held_frames) : "",
+                              r.camera_source);
+      if (options.detector)
+        o.message += fmt::format(", {} detections ({:.1f} ms a frame)", r.detections,
+                                 1000 * r.seconds.detect / std::max(1, o.frames));
+      o.stages = r.seconds;
+    } catch (const Stopped& e) {
+      o.status = VideoOutcome::Failed;
+      o.message = "stopped";
+      stopped_by = e.signal();
+    } catch (const std::exception& e) {
+      o.status = VideoOutcome::Failed;
+      o.message = e.what();
     }
-  };
-  std::vector<std::thread> pool;
-  for (int j = 1; j < jobs; ++j) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
+    o.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  });
   cv::setNumThreads(cv_threads);
   if (stop_requested()) {
     const auto done = std::count_if(outcomes.begin(), outcomes.end(), [](const VideoOutcome& o) {

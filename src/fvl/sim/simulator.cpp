@@ -1,9 +1,7 @@
 #include "fvl/sim/simulator.hpp"
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
-#include <condition_variable>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -13,7 +11,6 @@
 #include <mutex>
 #include <optional>
 #include <set>
-#include <thread>
 
 #include <fmt/format.h>
 #include <opencv2/imgcodecs.hpp>
@@ -21,6 +18,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/core/jobs.hpp"
 #include "fvl/core/lock.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
@@ -427,71 +425,31 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
 
   std::int64_t total_frames = 0;
   for (int i : todo) total_frames += video_frames(settings.scenario, settings.seed, i);
-  int jobs = settings.jobs > 0 ? settings.jobs : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  jobs = std::max(1, std::min(jobs, count));
-
+  const int jobs = job_threads(count, settings.jobs);
   std::vector<std::optional<VideoResult>> results(static_cast<std::size_t>(count));
-  std::atomic<int> next{0};
   std::mutex mutex;
-  std::condition_variable cv;
-  int finished = 0;
-  std::exception_ptr error;
-  std::atomic<bool> stop{false};
-  auto worker = [&] {
-    for (;;) {
-      const int k = next++;
-      if (k >= count || stop) return;
-      const int i = todo[static_cast<std::size_t>(k)];
-      try {
-        throw_if_stop_requested("");
-        const bool files = settings.render && (settings.render_videos < 0 || i < settings.render_videos);
-        VideoResult r = produce_video(settings, i, files ? out / "videos" / video_name(i) : fs::path());
-        r.summary["split"] = to_string(set.videos[static_cast<std::size_t>(i)].split);
-        std::lock_guard guard(mutex);
-        // The summary first: a video the store lists always has one, so a re-run never redoes
-        // it (a summary without tracks, from a kill between the two writes, is simply redone).
-        written.push_back(r.summary);
-        write_file_atomic(meta_path, metadata(written).dump(2) + "\n");
-        writer.add_video(set.videos[static_cast<std::size_t>(i)], r.tracks, writer.has_video(video_name(i)));
-        results[static_cast<std::size_t>(k)] = std::move(r);
-        ++finished;
-      } catch (...) {
-        std::lock_guard guard(mutex);
-        if (!error) error = std::current_exception();
-        stop = true;
-        ++finished;
-      }
-      cv.notify_all();
-    }
-  };
+  int videos_done = 0;
   ProgressBar bar("simulate", total_frames, "frames");
-  std::vector<std::thread> threads;
-  for (int j = 0; j < jobs && count > 0; ++j) threads.emplace_back(worker);
-  {
-    std::unique_lock guard(mutex);
-    int reported = 0;
-    std::int64_t frames_done = 0;
-    while (reported < count && !error) {
-      cv.wait(guard, [&] { return finished > reported || error; });
-      for (; reported < finished; ++reported) {}
-      std::int64_t now = 0;
-      int videos_done = 0;
-      for (const auto& r : results)
-        if (r) now += r->frames, ++videos_done;
-      bar.advance(now - frames_done, fmt::format("{}/{} videos", videos_done, count));
-      frames_done = now;
-    }
-  }
-  for (std::thread& t : threads) t.join();
-  if (error) {
-    try {
-      std::rethrow_exception(error);
-    } catch (const Stopped& e) {
-      const std::size_t done = carried.size() + static_cast<std::size_t>(std::count_if(
-                                                    results.begin(), results.end(), [](const auto& r) { return r.has_value(); }));
-      throw Stopped(e.signal(), fmt::format("{} of {} videos are in {}; run the same command again to simulate the rest",
-                                            done, carried.size() + todo.size(), (out / "store").string()));
-    }
+  try {
+    run_jobs(count, jobs, [&](int k) {
+      const int i = todo[static_cast<std::size_t>(k)];
+      throw_if_stop_requested("");
+      const bool files = settings.render && (settings.render_videos < 0 || i < settings.render_videos);
+      VideoResult r = produce_video(settings, i, files ? out / "videos" / video_name(i) : fs::path());
+      r.summary["split"] = to_string(set.videos[static_cast<std::size_t>(i)].split);
+      std::lock_guard guard(mutex);
+      // The summary first: a video the store lists always has one, so a re-run never redoes
+      // it (a summary without tracks, from a kill between the two writes, is simply redone).
+      written.push_back(r.summary);
+      write_file_atomic(meta_path, metadata(written).dump(2) + "\n");
+      writer.add_video(set.videos[static_cast<std::size_t>(i)], r.tracks, writer.has_video(video_name(i)));
+      bar.advance(r.frames, fmt::format("{}/{} videos", ++videos_done, count));
+      results[static_cast<std::size_t>(k)] = std::move(r);
+    });
+  } catch (const Stopped& e) {
+    const std::size_t done = carried.size() + static_cast<std::size_t>(videos_done);
+    throw Stopped(e.signal(), fmt::format("{} of {} videos are in {}; run the same command again to simulate the rest",
+                                          done, carried.size() + todo.size(), (out / "store").string()));
   }
   bar.finish();
 

@@ -1,6 +1,5 @@
 #include "fvl/train/distributed.hpp"
 
-#include <charconv>
 #include <cstdlib>
 #include <optional>
 #include <thread>
@@ -14,6 +13,7 @@
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/text.hpp"
 
 #ifndef USE_C10D_GLOO
 #error "libtorch without c10d Gloo: fvl's distributed training needs USE_C10D_GLOO (torch_cpu's CMake target)"
@@ -31,11 +31,10 @@ std::optional<std::string> env(const char* name) {
 int env_int(const char* name, int fallback, int min, int max) {
   const auto v = env(name);
   if (!v) return fallback;
-  int x = 0;
-  const auto [end, ec] = std::from_chars(v->data(), v->data() + v->size(), x);
-  if (ec != std::errc() || end != v->data() + v->size() || x < min || x > max)
+  const auto x = to_integer(*v);
+  if (!x || *x < min || *x > max)
     throw InputError(name, fmt::format("expected an integer in {}..{}, got '{}'", min, max, *v));
-  return x;
+  return *x;
 }
 
 std::string ranks_text(const std::vector<int>& ranks) {
