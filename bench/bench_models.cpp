@@ -11,6 +11,7 @@
 #include "fvl/models/gemm.hpp"
 #include "fvl/models/gru_kernels.hpp"
 #include "fvl/models/rnn_ed.hpp"
+#include "fvl/models/workload.hpp"
 
 namespace {
 
@@ -19,14 +20,7 @@ constexpr int kHidden = 512, kBatch = 64, kPast = 10, kFuture = 10;
 
 WindowBatch batch(int64_t b) {
   torch::manual_seed(0);
-  WindowBatch w;
-  w.image_size = torch::tensor({1242.f, 375.f}).repeat({b, 1});
-  w.past_boxes = torch::rand({b, kPast, 4}) * torch::tensor({1242.f, 375.f, 300.f, 150.f}) + 10;
-  w.past_flow = torch::randn({b, kPast, 50}) * 5;
-  w.planned_ego = torch::randn({b, kFuture, 3});
-  w.past_ego = torch::randn({b, kPast, 3});
-  w.future_boxes = w.past_boxes.select(1, -1).unsqueeze(1) + torch::randn({b, kFuture, 4}) * 10;
-  return w;
+  return random_windows(b, kPast, kFuture);
 }
 
 std::shared_ptr<RnnEd> model(bool fused = true) {

@@ -12,6 +12,7 @@
 
 #include "command.hpp"
 #include "options.hpp"
+#include "reference_peer.hpp"
 #include "fvl/core/paths.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
@@ -19,6 +20,7 @@
 #include "fvl/core/threads.hpp"
 #include "fvl/models/gemm.hpp"
 #include "fvl/models/rnn_ed.hpp"
+#include "fvl/models/workload.hpp"
 #include "fvl/perception/detector.hpp"
 
 #include <opencv2/core/utility.hpp>
@@ -49,36 +51,6 @@ double seconds(F&& f, int repeats) {
   return std::chrono::duration<double>(Clock::now() - start).count() / repeats;
 }
 
-WindowBatch synthetic_batch(int64_t b, int past, int future) {
-  WindowBatch w;
-  w.image_size = torch::tensor({1242.f, 375.f}).repeat({b, 1});
-  w.past_boxes = torch::rand({b, past, 4}) * torch::tensor({1242.f, 375.f, 300.f, 150.f}) + 10;
-  w.past_flow = torch::randn({b, past, 50}) * 5;
-  w.planned_ego = torch::randn({b, future, 3});
-  w.past_ego = torch::randn({b, past, 3});
-  w.future_boxes = w.past_boxes.select(1, -1).unsqueeze(1) + torch::randn({b, future, 4}) * 10;
-  return w;
-}
-
-WindowBatch first(const WindowBatch& w, int64_t n) {
-  WindowBatch s;
-  s.image_size = w.image_size.slice(0, 0, n);
-  s.past_boxes = w.past_boxes.slice(0, 0, n);
-  s.past_flow = w.past_flow.slice(0, 0, n);
-  s.planned_ego = w.planned_ego.slice(0, 0, n);
-  s.past_ego = w.past_ego.slice(0, 0, n);
-  s.future_boxes = w.future_boxes.slice(0, 0, n);
-  return s;
-}
-
-// Forward multiply-adds x 2 of one window, the paper's encoders and decoder (the embeddings of
-// 4, 50 and 3 inputs and phi_out are negligible and left out).
-double forward_flop(const ModelConfig& c) {
-  const double h = c.hidden, gru = 2 * (h * 3 * h + h * 3 * h);
-  const int streams = uses_flow(c.variant) ? 2 : 1;
-  return streams * c.past * gru + 2 * h * h + c.future * (2 * h * h + gru);
-}
-
 struct Measured {
   double train_step_ms = 0, train_samples_per_s = 0;
   std::vector<std::pair<int, double>> predict_ms, online_ms;
@@ -89,11 +61,11 @@ Measured measure(const BenchOptions& o, bool fused, bool do_train, bool do_predi
   auto config = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
   auto model = std::make_shared<RnnEd>(config);
   model->set_fused(fused);
-  auto batch = synthetic_batch(std::max(o.batch, 20), o.past, o.future);
+  auto batch = random_windows(std::max(o.batch, 20), o.past, o.future);
   Measured m;
   if (do_train) {
     model->train();
-    auto b = first(batch, o.batch);
+    auto b = batch.slice(0, o.batch);
     auto target = target_offsets(b);
     torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(5e-4));
     double best = 1e30;
@@ -115,7 +87,7 @@ Measured measure(const BenchOptions& o, bool fused, bool do_train, bool do_predi
     model->eval();
     torch::InferenceMode guard;
     for (int n : {1, 10, 20}) {
-      auto b = first(batch, n);
+      auto b = batch.slice(0, n);
       double best = 1e30, best_online = 1e30;
       // One frame of the online predictor: one encoder step per stream per track from kept
       // hidden states, then the decoder.
@@ -157,60 +129,6 @@ json to_json(const Measured& m, bool train, bool predict) {
   return j;
 }
 
-// Runs the Python reference; nullopt with the reason when it cannot run.
-std::optional<json> run_reference(const BenchOptions& o, int threads, std::string& why) {
-  if (!fs::exists("/usr/bin/python3")) {
-    why = "/usr/bin/python3 not found";
-    return std::nullopt;
-  }
-  if (!fs::exists(o.reference_script)) {
-    why = o.reference_script + " not found";
-    return std::nullopt;
-  }
-  if (std::system("/usr/bin/python3 -c 'import torch' >/dev/null 2>&1") != 0) {
-    why = "python3-torch is not installed (scripts/install-deps.sh installs it)";
-    return std::nullopt;
-  }
-  json best;
-  for (int r = 0; r < o.rounds; ++r) {
-    const auto cmd = fmt::format(
-        "OPENBLAS_NUM_THREADS=1 /usr/bin/python3 '{}' --threads {} --hidden {} --batch {} --past {} "
-        "--future {} --repeats {} 2>&1",
-        o.reference_script, threads, o.hidden, o.batch, o.past, o.future, o.repeats);
-    std::FILE* p = ::popen(cmd.c_str(), "r");
-    if (!p) {
-      why = "cannot start " + cmd;
-      return std::nullopt;
-    }
-    std::string out;
-    char buf[4096];
-    while (std::fgets(buf, sizeof buf, p)) out += buf;
-    const int rc = ::pclose(p);
-    const auto brace = out.rfind('{');
-    if (rc != 0 || brace == std::string::npos) {
-      why = fmt::format("the reference failed (exit {}): {}", rc, out.substr(0, 400));
-      return std::nullopt;
-    }
-    json j = json::parse(out.substr(brace), nullptr, false);
-    if (j.is_discarded()) {
-      why = "unreadable reference output: " + out.substr(0, 400);
-      return std::nullopt;
-    }
-    // Best of the rounds, per figure.
-    if (best.is_null()) {
-      best = j;
-    } else {
-      for (auto& [k, v] : j.items()) {
-        if (!v.is_number() || !best.contains(k)) continue;
-        const bool higher_better = k.find("per_s") != std::string::npos;
-        const double a = best[k].get<double>(), b = v.get<double>();
-        if (k.find("_ms") != std::string::npos || higher_better) best[k] = higher_better ? std::max(a, b) : std::min(a, b);
-      }
-    }
-  }
-  return best;
-}
-
 // The 1-minute load average, or -1: a shared machine makes every figure here pessimistic.
 double load_average() {
   std::ifstream in("/proc/loadavg");
@@ -244,7 +162,7 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
   json result;
   result["config"] = {{"model", config.display_name()}, {"hidden", o.hidden}, {"batch", o.batch}, {"past", o.past},
                       {"future", o.future}, {"threads", threads}, {"repeats", o.repeats}, {"rounds", o.rounds},
-                      {"avx512", kernels::avx512()}, {"forward_mflop_per_sample", forward_flop(config) / 1e6},
+                      {"avx512", kernels::avx512()}, {"forward_mflop_per_sample", rnn_ed_flop(config, config.past) / 1e6},
                       {"load_average_before", load_before}};
   bar.set_status("fvl fused");
   result["fvl"] = to_json(measure(o, true, train, predict, bar), train, predict);
@@ -255,7 +173,8 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
   std::string why;
   if (o.reference) {
     bar.set_status("Python reference");
-    if (auto ref = run_reference(o, threads, why)) result["reference"] = *ref;
+    const PeerRun peer{o.reference_script, threads, o.hidden, o.batch, o.past, o.future, o.repeats};
+    if (auto ref = run_reference_peer(peer, o.rounds, why)) result["reference"] = *ref;
     bar.advance(o.rounds);
   } else {
     why = "--no-reference";
@@ -290,9 +209,9 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
   }
   if (!ratios.is_null()) result["fused_vs_reference"] = ratios;
   if (train) {
-    const double flop = 3 * forward_flop(config) * f["train_samples_per_s"].get<double>();
+    const double flop = 3 * rnn_ed_flop(config, config.past) * f["train_samples_per_s"].get<double>();
     std::printf("\ntraining arithmetic: %.0f MFLOP forward per sample, x3 with backward: %.0f GFLOP/s sustained\n",
-                forward_flop(config) / 1e6, flop / 1e9);
+                rnn_ed_flop(config, config.past) / 1e6, flop / 1e9);
     result["fvl"]["train_gflop_per_s"] = flop / 1e9;
   }
   if (!r.is_object()) std::printf("Python reference not run: %s\n", why.c_str());

@@ -13,6 +13,7 @@
 
 #include "command.hpp"
 #include "options.hpp"
+#include "reference_peer.hpp"
 #include "fvl/core/paths.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
@@ -21,6 +22,7 @@
 #include "fvl/models/baselines.hpp"
 #include "fvl/models/gemm.hpp"
 #include "fvl/models/rnn_ed.hpp"
+#include "fvl/models/workload.hpp"
 #include "fvl/online/online_predictor.hpp"
 
 namespace fvl::cli {
@@ -85,48 +87,6 @@ double frame_ms(const std::shared_ptr<Predictor>& model, const OnlineOptions& op
   return best;
 }
 
-WindowBatch synthetic_windows(int64_t b, int past, int future) {
-  WindowBatch w;
-  w.image_size = torch::tensor({1280.f, 640.f}).repeat({b, 1});
-  w.past_boxes = torch::rand({b, past, 4}) * torch::tensor({1280.f, 640.f, 300.f, 150.f}) + 10;
-  w.past_flow = torch::randn({b, past, 50}) * 5;
-  w.planned_ego = torch::randn({b, future, 3});
-  w.past_ego = torch::randn({b, past, 3});
-  return w;
-}
-
-std::optional<json> run_reference(const OnlineBenchOptions& o, int threads, std::string& why) {
-  if (!fs::exists("/usr/bin/python3")) return why = "/usr/bin/python3 not found", std::nullopt;
-  if (!fs::exists(o.reference_script)) return why = o.reference_script + " not found", std::nullopt;
-  if (std::system("/usr/bin/python3 -c 'import torch' >/dev/null 2>&1") != 0)
-    return why = "python3-torch is not installed (scripts/install-deps.sh installs it)", std::nullopt;
-  // Its prediction timing uses the first 1, 10, 20 windows of its batch; few training repeats.
-  const auto cmd = fmt::format(
-      "OPENBLAS_NUM_THREADS=1 /usr/bin/python3 '{}' --threads {} --hidden {} --batch 20 --past {} --future {} "
-      "--repeats {} 2>&1",
-      o.reference_script, threads, o.hidden, o.past, o.future, std::max(3, o.frames / 3));
-  std::FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) return why = "cannot start " + cmd, std::nullopt;
-  std::string out;
-  char buf[4096];
-  while (std::fgets(buf, sizeof buf, p)) out += buf;
-  const int rc = ::pclose(p);
-  const auto brace = out.rfind('{');
-  if (rc != 0 || brace == std::string::npos)
-    return why = fmt::format("the reference failed (exit {}): {}", rc, out.substr(0, 400)), std::nullopt;
-  json j = json::parse(out.substr(brace), nullptr, false);
-  if (j.is_discarded()) return why = "unreadable reference output: " + out.substr(0, 400), std::nullopt;
-  return j;
-}
-
-// Multiply-adds x 2 of the GRU products per frame and track (the embeddings are negligible).
-double frame_mflop(const ModelConfig& c, HistoryMode mode) {
-  const double h = c.hidden, gru = 2 * (h * 3 * h + h * 3 * h);
-  const int streams = uses_flow(c.variant) ? 2 : 1;
-  const double encoder_rows = mode == HistoryMode::Window ? c.past : 1;
-  return (streams * encoder_rows * gru + 2 * h * h + c.future * (2 * h * h + gru)) / 1e6;
-}
-
 void run(const OnlineBenchOptions& o) {
   const int threads = compute_threads();
   const auto config = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
@@ -176,7 +136,7 @@ void run(const OnlineBenchOptions& o) {
     }
     {
       bar.set_status(fmt::format("{} windows, offline forward", n));
-      auto b = synthetic_windows(n, o.past, o.future);
+      auto b = random_windows(n, o.past, o.future, 1280, 640);
       torch::InferenceMode guard;
       double best = 1e30;
       for (int r = 0; r < o.rounds; ++r) {
@@ -193,7 +153,9 @@ void run(const OnlineBenchOptions& o) {
   std::string why = "--no-reference";
   if (o.reference) {
     bar.set_status("Python reference");
-    if (auto ref = run_reference(o, threads, why)) result["reference"] = *ref;
+    // Its prediction timing uses the first 1, 10, 20 windows of its batch; few training repeats.
+    const PeerRun peer{o.reference_script, threads, o.hidden, 20, o.past, o.future, std::max(3, o.frames / 3)};
+    if (auto ref = run_reference_peer(peer, 1, why)) result["reference"] = *ref;
     bar.advance();
   }
   bar.finish();
@@ -218,7 +180,7 @@ void run(const OnlineBenchOptions& o) {
   }
   const json& r20 = result["20_tracks"];
   for (HistoryMode m : {HistoryMode::Streaming, HistoryMode::Window}) {
-    const double mflop = 20 * frame_mflop(config, m);
+    const double mflop = 20 * rnn_ed_flop(config, m == HistoryMode::Window ? config.past : 1) / 1e6;
     const double ms = r20[m == HistoryMode::Streaming ? "streaming_ms" : "window_ms"].get<double>();
     std::printf("%s, 20 tracks: %.0f MFLOP per frame, %.1f GFLOP/s sustained\n", to_string(m).c_str(), mflop,
                 mflop / ms);
