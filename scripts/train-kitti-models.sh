@@ -8,7 +8,8 @@
 # 2. RNN-ED-X, -XE, -XO, -XOE and Conv1D (hidden 128) on it, 20 epochs, two trainings at a time.
 # 3. RNN-ED-X fine-tuned on the real KITTI tracking labels of ../shared (boxes only; KITTI's
 #    tracking set has no odometry, so the E and O models stay simulator-only).
-# 4. The future ego-motion predictor (fvl train --model ego, hidden 64, 10 epochs) on the same drives' poses.
+# 4. The future ego-motion predictor (fvl train --model ego with its defaults: hidden 64, 30 epochs,
+#    stride 1) on the same drives' poses.
 # 5. Each best model written to OUT/models/<name>.pt (fvl checkpoint --convert: the model alone);
 #    copy them to models/kitti/ to ship them.
 #
@@ -54,7 +55,7 @@ done
 # The future ego-motion predictor (fvl predict's E without a planner) on the same drives' poses.
 for s in $SEEDS; do
   grep -qs "^best epoch" "$OUT/logs/ego-sim-s$s.log" ||
-    $FVL --threads 2 --quiet train --data "$OUT/sim/store" --model ego --hidden 64 --epochs 10 --stride 2 \
+    $FVL --threads 2 --quiet train --data "$OUT/sim/store" --model ego \
       --seed "$s" --overwrite --out "$OUT/runs/ego-sim-s$s" > "$OUT/logs/ego-sim-s$s.log" 2>&1
 done
 

@@ -19,6 +19,7 @@
 #include "fvl/core/io.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/models/model.hpp"
+#include "fvl/models/workload.hpp"
 #include "fvl/train/distributed.hpp"
 #include "fvl/train/trainer.hpp"
 #include "options.hpp"
@@ -37,18 +38,6 @@ struct DistBenchOptions {
   bool worker = false;
 };
 
-WindowBatch synthetic_windows(std::int64_t n, int past, int future) {
-  torch::manual_seed(1);
-  WindowBatch w;
-  w.image_size = torch::tensor({1280.f, 640.f}).repeat({n, 1});
-  w.past_boxes = torch::rand({n, past, 4}) * torch::tensor({1280.f, 640.f, 300.f, 150.f}) + 10;
-  w.past_flow = torch::randn({n, past, 50}) * 5;
-  w.planned_ego = torch::randn({n, future, 3});
-  w.past_ego = torch::randn({n, past, 3});
-  w.future_boxes = w.past_boxes.select(1, -1).unsqueeze(1) + torch::randn({n, future, 4}) * 10;
-  return w;
-}
-
 // One rank (or the single process): trains `epochs` epochs, times the last; rank 0 prints a JSON line.
 void worker(const DistBenchOptions& o) {
   const DistributedEnv env = distributed_env_from_environment();
@@ -60,7 +49,8 @@ void worker(const DistBenchOptions& o) {
   TrainOptions t;
   t.epochs = o.epochs;
   t.batch = o.batch;
-  Trainer trainer(make_model(cfg), t, synthetic_windows(o.windows, o.past, o.future), WindowBatch{});
+  torch::manual_seed(1);  // every rank the same windows
+  Trainer trainer(make_model(cfg), t, random_windows(o.windows, o.past, o.future, 1280, 640), WindowBatch{});
   trainer.distribute(comm);
   double seconds = 0, reduce = 0;
   std::int64_t steps = 0;
