@@ -190,6 +190,46 @@ TEST(SimScenario, DeterministicPerSeed) {
   EXPECT_TRUE(differs);
 }
 
+TEST(SimScenario, TheOddsDecideWhatHappens) {
+  // The named odds are the ones the scenario draws with: set to 0 or 1, every video obeys them.
+  ScenarioSpec spec;
+  spec.min_seconds = spec.max_seconds = 20;  // long enough an approach for a leading vehicle
+  spec.odds.straight = 1;
+  spec.odds.left = spec.odds.right = 0;
+  spec.odds.start_stopped = 0;
+  spec.odds.leading = 1;
+  spec.odds.conflicting = 0;
+  int leads = 0, checked = 0;
+  for (int i = 0; i < 12; ++i) {
+    const SimulatedVideo v = simulate_video(spec, 5, i);
+    // Straight wherever the approach has it (a T-junction's stem has only turns).
+    if (v.world.find_route(v.plan.arm, Turn::Straight) >= 0) {
+      EXPECT_EQ(v.plan.turn, Turn::Straight) << i;
+      ++checked;
+    }
+    EXPECT_FALSE(v.plan.start_stopped) << i;
+    EXPECT_FALSE(v.plan.yield) << i;
+    leads += v.plan.lead;  // placed unless the street ahead is too short
+  }
+  EXPECT_GE(leads, 8);
+  EXPECT_GE(checked, 8);
+  checked = 0;
+  spec.odds = ScenarioOdds{};
+  spec.min_seconds = spec.max_seconds = 4;
+  spec.odds.straight = spec.odds.right = 0;
+  spec.odds.left = 1;
+  spec.odds.leading = 0;
+  for (int i = 0; i < 12; ++i) {
+    const SimulatedVideo v = simulate_video(spec, 5, i);
+    if (v.world.find_route(v.plan.arm, Turn::Left) >= 0) {
+      EXPECT_EQ(v.plan.turn, Turn::Left) << i;
+      ++checked;
+    }
+    EXPECT_FALSE(v.plan.lead) << i;
+  }
+  EXPECT_GE(checked, 8);
+}
+
 TEST(SimScenario, EgoPlansAreCarriedOut) {
   // Over a handful of videos the camera car's heading change matches its planned turn, and a
   // planned stop makes it stand still for a while.
