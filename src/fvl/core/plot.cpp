@@ -765,88 +765,60 @@ Ticks x_ticks(const PlotArea& a, const Style& st, double plot_w) {
   return t;
 }
 
-Layout layout_figure(const FigureSpec& f) {
-  const Style st(f.width, f.height);
-  Layout out;
-  PlotArea& a = out.area;
-  data_ranges(f, a);
-  // Labels too long for the figure shrink a little, then are cut with "...".
-  double title_size = st.title, xlabel_size = st.label, ylabel_size = st.label;
-  const std::string title = fit_text(sanitize(f.title), title_size, true, f.width - 2 * st.pad);
-  const std::string xlabel = fit_text(sanitize(f.xlabel), xlabel_size, false, f.width - 2 * st.pad);
-  std::string ylabel = sanitize(f.ylabel);
-
-  // Vertical margins, then the y ticks (their labels' width sets the left margin).
-  const double top = st.pad + (title.empty() ? 0.5 * st.tick : title_size * 1.25 + st.gap);
-  const double bottom = st.pad + (xlabel.empty() ? 0 : st.label * 1.2 + st.gap) + st.tick * 1.15 + st.tick_len + st.gap;
-  a.top = top;
-  a.height = std::max(10.0, f.height - top - bottom);
-  const Ticks yt = y_ticks(a, st, a.height);
-  double ylab_w = 0;
-  for (const auto& l : yt.labels) ylab_w = std::max(ylab_w, text_width(l, st.tick));
-  a.left = st.pad + (ylabel.empty() ? 0 : st.label * 1.2 + st.gap) + ylab_w + st.tick_len + st.gap * 0.8;
-  double right = st.pad + st.tick;  // room for the last x tick label's overhang
-  a.width = std::max(10.0, f.width - a.left - right);
-  ylabel = fit_text(ylabel, ylabel_size, false, a.height + bottom * 0.5);
-
-  // Legend: inside, in the corner where it hides the least data; outside on the right when every
-  // corner would hide some and the figure is wide enough.
-  const Legend L = measure_legend(f, st);
+/// Where the legend goes: inside, in the corner where it hides the least data; outside on the
+/// right (narrowing the axes, `a`) when every corner would hide some and the figure is wide enough.
+std::pair<double, double> place_legend(const FigureSpec& f, const Style& st, const Legend& L, PlotArea& a) {
   double lx = 0, ly = 0;
-  if (!L.entries.empty()) {
-    const auto bars = bar_rects(f, a);
-    const double inset = st.gap;
-    struct Corner {
-      double x, y;
-    };
-    const Corner corners[] = {
-        {a.left + a.width - inset - L.w, a.top + inset},             // top right
-        {a.left + inset, a.top + inset},                             // top left
-        {a.left + a.width - inset - L.w, a.top + a.height - inset - L.h},  // bottom right
-        {a.left + inset, a.top + a.height - inset - L.h},            // bottom left
-    };
-    double best = std::numeric_limits<double>::infinity();
-    for (const auto& c : corners) {
-      const double score = legend_overlap(f, a, bars, c.x, c.y, L.w, L.h, st.marker + 2 * st.s);
-      if (score < best) {
-        best = score;
-        lx = c.x;
-        ly = c.y;
-      }
-    }
-    const bool fits_inside = L.w < a.width - 2 * inset && L.h < a.height - 2 * inset;
-    const double outside_w = a.width - L.w - 1.5 * st.gap;
-    if ((best > 0 || !fits_inside) && outside_w >= 0.55 * f.width) {
-      right = st.pad + L.w + 1.5 * st.gap;
-      a.width = f.width - a.left - right;
-      lx = a.left + a.width + 1.5 * st.gap;
-      ly = a.top;
+  const auto bars = bar_rects(f, a);
+  const double inset = st.gap;
+  struct Corner {
+    double x, y;
+  };
+  const Corner corners[] = {
+      {a.left + a.width - inset - L.w, a.top + inset},             // top right
+      {a.left + inset, a.top + inset},                             // top left
+      {a.left + a.width - inset - L.w, a.top + a.height - inset - L.h},  // bottom right
+      {a.left + inset, a.top + a.height - inset - L.h},            // bottom left
+  };
+  double best = std::numeric_limits<double>::infinity();
+  for (const auto& c : corners) {
+    const double score = legend_overlap(f, a, bars, c.x, c.y, L.w, L.h, st.marker + 2 * st.s);
+    if (score < best) {
+      best = score;
+      lx = c.x;
+      ly = c.y;
     }
   }
-  const Ticks xt = x_ticks(a, st, a.width);
+  const bool fits_inside = L.w < a.width - 2 * inset && L.h < a.height - 2 * inset;
+  const double outside_w = a.width - L.w - 1.5 * st.gap;
+  if ((best > 0 || !fits_inside) && outside_w >= 0.55 * f.width) {
+    const double right = st.pad + L.w + 1.5 * st.gap;
+    a.width = f.width - a.left - right;
+    lx = a.left + a.width + 1.5 * st.gap;
+    ly = a.top;
+  }
+  return {lx, ly};
+}
 
-  Scene& sc = out.scene;
-  sc.width = f.width;
-  sc.height = f.height;
-  sc.title = title;
-  auto& items = sc.items;
+/// Grid lines under the data, at the ticks (horizontal only under bars, which they would cut).
+void draw_grid(const FigureSpec& f, const Style& st, const PlotArea& a, const Ticks& xt, const Ticks& yt,
+               std::vector<Item>& items) {
   const double x_end = a.left + a.width, y_end = a.top + a.height;
-
-  // Grid under the data.
   for (double v : yt.values) {
     const double y = a.py(v);
     if (y < a.top - 0.5 || y > y_end + 0.5) continue;
     items.push_back(PathItem{{{a.left, y}, {x_end, y}}, kGrid, st.grid});
   }
-  // Vertical grid lines would cut through bars: histograms have horizontal ones only.
   const bool any_bars = std::any_of(f.series.begin(), f.series.end(), [](const auto& s) { return s.bars; });
   for (double v : xt.values) {
     const double x = a.px(v);
     if (any_bars || x < a.left - 0.5 || x > x_end + 0.5) continue;
     items.push_back(PathItem{{{x, a.top}, {x, y_end}}, kGrid, st.grid});
   }
+}
 
-  // Data: bars, then lines over them, markers on top.
+/// The data: bars, then lines over them, markers on top.
+void draw_data(const FigureSpec& f, const Style& st, const PlotArea& a, std::vector<Item>& items) {
   const auto bars = bar_rects(f, a);
   for (std::size_t si = 0; si < f.series.size(); ++si) {
     const auto& s = f.series[si];
@@ -873,8 +845,11 @@ Layout layout_figure(const FigureSpec& f) {
       for (const auto& p : run) items.push_back(DotItem{p.x, p.y, st.marker, s.color, kBackground, 1.2 * st.s});
     }
   }
+}
 
-  // Axes: left and bottom spines, outward ticks, labels.
+/// The left and bottom spines, outward ticks and their labels (and minor ticks on a log axis).
+void draw_axes(const Style& st, const PlotArea& a, const Ticks& xt, const Ticks& yt, std::vector<Item>& items) {
+  const double x_end = a.left + a.width, y_end = a.top + a.height;
   items.push_back(PathItem{{{a.left, a.top}, {a.left, y_end}, {x_end, y_end}}, kInk, 1.1 * st.s});
   for (std::size_t i = 0; i < yt.values.size(); ++i) {
     const double y = a.py(yt.values[i]);
@@ -902,6 +877,65 @@ Layout layout_figure(const FigureSpec& f) {
     items.push_back(TextItem{xt.labels[i], x, y_end + st.tick_len + st.gap * 0.5 + st.tick * kCapHeight + st.s, st.tick,
                              Anchor::Middle, false, false, kTickInk});
   }
+}
+
+/// The legend box at (lx, ly): a sample of each series (its dash and marker, or a bar swatch) and
+/// its label.
+void draw_legend(const FigureSpec& f, const Style& st, const Legend& L, double lx, double ly, std::vector<Item>& items) {
+  items.push_back(RectItem{lx, ly, L.w, L.h, kBackground, kFrame, 1.0 * st.s});
+  for (std::size_t k = 0; k < L.entries.size(); ++k) {
+    const auto& s = f.series[L.entries[k]];
+    const double cy = ly + st.gap * 0.7 + L.row * (k + 0.5);
+    const double sx = lx + st.gap;
+    if (s.bars) {
+      const double side = st.legend * 0.85;
+      items.push_back(RectItem{sx + (L.sample - side) / 2, cy - side / 2, side, side, s.color, std::nullopt, 0});
+    } else {
+      for (auto& piece : dash_pieces({{sx, cy}, {sx + L.sample, cy}}, s.dash, st))
+        items.push_back(PathItem{std::move(piece), s.color, st.line_width});
+      if (s.markers) items.push_back(DotItem{sx + L.sample / 2, cy, st.marker, s.color, kBackground, 1.2 * st.s});
+    }
+    items.push_back(TextItem{L.texts[k], sx + L.sample + st.gap, cy + L.text_size * kCapHeight / 2, L.text_size,
+                             Anchor::Start});
+  }
+}
+
+Layout layout_figure(const FigureSpec& f) {
+  const Style st(f.width, f.height);
+  Layout out;
+  PlotArea& a = out.area;
+  data_ranges(f, a);
+  // Labels too long for the figure shrink a little, then are cut with "...".
+  double title_size = st.title, xlabel_size = st.label, ylabel_size = st.label;
+  const std::string title = fit_text(sanitize(f.title), title_size, true, f.width - 2 * st.pad);
+  const std::string xlabel = fit_text(sanitize(f.xlabel), xlabel_size, false, f.width - 2 * st.pad);
+  std::string ylabel = sanitize(f.ylabel);
+
+  // Vertical margins, then the y ticks (their labels' width sets the left margin).
+  const double top = st.pad + (title.empty() ? 0.5 * st.tick : title_size * 1.25 + st.gap);
+  const double bottom = st.pad + (xlabel.empty() ? 0 : st.label * 1.2 + st.gap) + st.tick * 1.15 + st.tick_len + st.gap;
+  a.top = top;
+  a.height = std::max(10.0, f.height - top - bottom);
+  const Ticks yt = y_ticks(a, st, a.height);
+  double ylab_w = 0;
+  for (const auto& l : yt.labels) ylab_w = std::max(ylab_w, text_width(l, st.tick));
+  a.left = st.pad + (ylabel.empty() ? 0 : st.label * 1.2 + st.gap) + ylab_w + st.tick_len + st.gap * 0.8;
+  const double right = st.pad + st.tick;  // room for the last x tick label's overhang
+  a.width = std::max(10.0, f.width - a.left - right);
+  ylabel = fit_text(ylabel, ylabel_size, false, a.height + bottom * 0.5);
+
+  const Legend L = measure_legend(f, st);
+  const auto [lx, ly] = L.entries.empty() ? std::pair<double, double>{0, 0} : place_legend(f, st, L, a);
+  const Ticks xt = x_ticks(a, st, a.width);
+
+  Scene& sc = out.scene;
+  sc.width = f.width;
+  sc.height = f.height;
+  sc.title = title;
+  auto& items = sc.items;
+  draw_grid(f, st, a, xt, yt, items);
+  draw_data(f, st, a, items);
+  draw_axes(st, a, xt, yt, items);
   if (!xlabel.empty())
     items.push_back(TextItem{xlabel, std::clamp(a.left + a.width / 2, st.pad + text_width(xlabel, xlabel_size) / 2,
                                                 f.width - st.pad - text_width(xlabel, xlabel_size) / 2),
@@ -916,26 +950,7 @@ Layout layout_figure(const FigureSpec& f) {
     if (tx - tw / 2 < st.pad || tx + tw / 2 > f.width - st.pad) tx = f.width / 2.0;
     items.push_back(TextItem{title, tx, st.pad + title_size * 0.85, title_size, Anchor::Middle, true});
   }
-
-  // Legend box.
-  if (!L.entries.empty()) {
-    items.push_back(RectItem{lx, ly, L.w, L.h, kBackground, kFrame, 1.0 * st.s});
-    for (std::size_t k = 0; k < L.entries.size(); ++k) {
-      const auto& s = f.series[L.entries[k]];
-      const double cy = ly + st.gap * 0.7 + L.row * (k + 0.5);
-      const double sx = lx + st.gap;
-      if (s.bars) {
-        const double side = st.legend * 0.85;
-        items.push_back(RectItem{sx + (L.sample - side) / 2, cy - side / 2, side, side, s.color, std::nullopt, 0});
-      } else {
-        for (auto& piece : dash_pieces({{sx, cy}, {sx + L.sample, cy}}, s.dash, st))
-          items.push_back(PathItem{std::move(piece), s.color, st.line_width});
-        if (s.markers) items.push_back(DotItem{sx + L.sample / 2, cy, st.marker, s.color, kBackground, 1.2 * st.s});
-      }
-      items.push_back(TextItem{L.texts[k], sx + L.sample + st.gap, cy + L.text_size * kCapHeight / 2, L.text_size,
-                               Anchor::Start});
-    }
-  }
+  if (!L.entries.empty()) draw_legend(f, st, L, lx, ly, items);
   return out;
 }
 
