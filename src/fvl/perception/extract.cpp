@@ -79,12 +79,12 @@ std::string stage_speed_summary(const StageSeconds& s, int frames) {
                      fps(s.read), fps(s.track), fps(s.flow), fps(s.pool), fps(s.vo), fps(s.total));
 }
 
-ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& options, ProgressBar* progress) {
-  const auto t_start = Clock::now();
-  ExtractedVideo out;
-  FrameSource frames = FrameSource::open(input.frames);
-  const int n = frames.size();
-  out.frames = n;
+namespace {
+
+// The boxes of every frame: detected, or read from the video's detections file (which must not
+// name a frame the video does not have).
+std::vector<Detection> video_detections(const VideoInput& input, const ExtractOptions& options,
+                                        FrameSource& frames, ProgressBar* progress, ExtractedVideo& out) {
   const int first = frames.numbers().front(), last = frames.numbers().back();
   std::vector<Detection> detections;
   if (options.detector) {
@@ -102,6 +102,111 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
                                      input.frames.string()));
   }
   out.detections = static_cast<int>(detections.size());
+  return detections;
+}
+
+// SORT's tracks of the video (gaps filled), those long enough kept, and for each frame index the
+// (kept track, position in it) pairs whose flow feature that frame gives.
+struct VideoTracks {
+  std::vector<Trajectory> all;
+  std::vector<std::vector<std::uint8_t>> interpolated;  // per track of `all`
+  std::vector<std::size_t> kept;                         // indices into `all`
+  std::vector<std::vector<std::pair<int, int>>> at_frame;
+};
+
+VideoTracks track_video(const std::vector<Detection>& detections, int first, int last, int n,
+                        const ExtractOptions& options) {
+  VideoTracks v;
+  v.all = track_detections(detections, first, last, options.sort, options.backfill);
+  for (Trajectory& t : v.all) v.interpolated.push_back(fill_track_gaps(t, options.fill_gaps));
+  for (std::size_t k = 0; k < v.all.size(); ++k)
+    if (static_cast<int>(v.all[k].frames.size()) >= std::max(1, options.min_track_frames)) v.kept.push_back(k);
+  v.at_frame.resize(static_cast<std::size_t>(n));
+  for (std::size_t k = 0; k < v.kept.size(); ++k) {
+    const Trajectory& t = v.all[v.kept[k]];
+    for (std::size_t j = 0; j < t.frames.size(); ++j)
+      v.at_frame[static_cast<std::size_t>(t.frames[j] - first)].push_back({static_cast<int>(k), static_cast<int>(j)});
+  }
+  return v;
+}
+
+// Where the car's ego-motion comes from: the odometry file's poses, visual odometry (scaled by
+// the odometry's steps when there is a file), or none.
+struct EgoInputs {
+  EgoSource source = EgoSource::None;
+  std::vector<Pose2> odometry;  // per frame, when read
+  std::optional<VisualOdometry> vo;
+};
+
+EgoInputs ego_inputs(const VideoInput& input, const ExtractOptions& options, const CameraInfo& cam, int n,
+                     ExtractedVideo& out) {
+  EgoInputs e;
+  e.source = options.ego;
+  if (e.source == EgoSource::Auto) e.source = input.odometry ? EgoSource::Odometry : EgoSource::Vo;
+  if (e.source == EgoSource::Odometry && !input.odometry)
+    throw InputError(input.name, "--ego odometry needs an odometry file");
+  const double pitch = cam.pitch_deg * M_PI / 180.0;
+  const auto t0 = Clock::now();
+  if (input.odometry && e.source != EgoSource::None) e.odometry = read_ego_poses(*input.odometry, n, cam.fps, pitch);
+  out.seconds.vo += since(t0);
+  if (e.source == EgoSource::Vo) {
+    VoOptions vo_options = options.vo;
+    if (input.camera) {
+      vo_options.camera_height_m = cam.height_m;
+      vo_options.pitch_rad = pitch;
+    }
+    e.vo.emplace(cam.camera, vo_options);
+  }
+  return e;
+}
+
+// The video's ego poses once every frame is in, and what they came from.
+void finish_ego(const VideoInput& input, EgoInputs& e, ExtractedVideo& out) {
+  if (e.vo) {
+    out.ego = e.vo->ground_poses();
+    for (const auto& s : e.vo->status()) out.vo_held_frames += s.kind == VoFrameStatus::Held;
+    out.ego_source = "visual odometry" + std::string(e.odometry.empty() ? "" : " scaled by odometry");
+  } else if (e.source == EgoSource::Odometry) {
+    out.ego = e.odometry;
+    out.ego_source = "odometry " + input.odometry->string();
+  } else {
+    out.ego_source = "none";
+  }
+}
+
+// The kept tracks as the store holds them: boxes, the frames filled by interpolation, O_t and the
+// ego pose of each frame.
+void assemble_tracks(const VideoInput& input, VideoTracks& v, std::vector<std::vector<FlowFeature>>& flow, int n,
+                     int first, ExtractedVideo& out) {
+  for (std::size_t k = 0; k < v.kept.size(); ++k) {
+    const Trajectory& t = v.all[v.kept[k]];
+    Track track;
+    track.video = input.name;
+    track.id = t.id;
+    track.width = out.info.width;
+    track.height = out.info.height;
+    track.fps = out.info.fps;
+    track.frames = t.frames;
+    track.boxes = t.boxes;
+    const auto& filled = v.interpolated[v.kept[k]];
+    if (std::find(filled.begin(), filled.end(), 1) != filled.end()) track.interpolated = filled;
+    if (n > 1) track.flow = std::move(flow[k]);
+    if (!out.ego.empty())
+      for (int f : t.frames) track.ego.push_back(out.ego[static_cast<std::size_t>(f - first)]);
+    out.tracks.push_back(std::move(track));
+  }
+}
+
+}  // namespace
+
+ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& options, ProgressBar* progress) {
+  const auto t_start = Clock::now();
+  ExtractedVideo out;
+  FrameSource frames = FrameSource::open(input.frames);
+  const int n = frames.size();
+  out.frames = n;
+  const int first = frames.numbers().front(), last = frames.numbers().back();
+  const std::vector<Detection> detections = video_detections(input, options, frames, progress, out);
 
   auto t_read = Clock::now();
   cv::Mat current = frames.read(0, /*gray=*/true);
@@ -116,44 +221,11 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
 
   // Tracks first: SORT needs only the boxes.
   const auto t_track = Clock::now();
-  std::vector<Trajectory> trajectories = track_detections(detections, first, last, options.sort, options.backfill);
-  std::vector<std::vector<std::uint8_t>> interpolated;
-  for (Trajectory& t : trajectories) interpolated.push_back(fill_track_gaps(t, options.fill_gaps));
+  VideoTracks tracks = track_video(detections, first, last, n, options);
   out.seconds.track = since(t_track);
-  std::vector<const Trajectory*> kept;
-  std::vector<const std::vector<std::uint8_t>*> kept_interpolated;
-  for (std::size_t k = 0; k < trajectories.size(); ++k)
-    if (static_cast<int>(trajectories[k].frames.size()) >= std::max(1, options.min_track_frames)) {
-      kept.push_back(&trajectories[k]);
-      kept_interpolated.push_back(&interpolated[k]);
-    }
-  // Per frame index: (track, position in track) to pool.
-  std::vector<std::vector<std::pair<int, int>>> at_frame(n);
-  for (std::size_t k = 0; k < kept.size(); ++k)
-    for (std::size_t j = 0; j < kept[k]->frames.size(); ++j)
-      at_frame[kept[k]->frames[j] - first].push_back({static_cast<int>(k), static_cast<int>(j)});
-  std::vector<std::vector<FlowFeature>> flow(kept.size());
-  for (std::size_t k = 0; k < kept.size(); ++k) flow[k].resize(kept[k]->frames.size());
-
-  // Ego-motion source.
-  EgoSource ego = options.ego;
-  if (ego == EgoSource::Auto) ego = input.odometry ? EgoSource::Odometry : EgoSource::Vo;
-  if (ego == EgoSource::Odometry && !input.odometry)
-    throw InputError(input.name, "--ego odometry needs an odometry file");
-  const double pitch = cam.pitch_deg * M_PI / 180.0;
-  std::vector<Pose2> odometry_poses;
-  const auto t_odometry = Clock::now();
-  if (input.odometry && ego != EgoSource::None) odometry_poses = read_ego_poses(*input.odometry, n, cam.fps, pitch);
-  out.seconds.vo += since(t_odometry);
-  std::optional<VisualOdometry> vo;
-  if (ego == EgoSource::Vo) {
-    VoOptions vo_options = options.vo;
-    if (input.camera) {
-      vo_options.camera_height_m = cam.height_m;
-      vo_options.pitch_rad = pitch;
-    }
-    vo.emplace(cam.camera, vo_options);
-  }
+  std::vector<std::vector<FlowFeature>> flow(tracks.kept.size());
+  for (std::size_t k = 0; k < tracks.kept.size(); ++k) flow[k].resize(tracks.all[tracks.kept[k]].frames.size());
+  EgoInputs ego = ego_inputs(input, options, cam, n, out);
 
   FlowEstimator estimator(options.flow);
   // The map of frame i (data/track.hpp): the motion from frame i-1 to frame i, on frame i.
@@ -174,13 +246,14 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
   };
   auto pool_frame = [&](int i, const cv::Mat& f) {
     const auto t0 = Clock::now();
-    for (const auto& [k, j] : at_frame[i]) flow[k][j] = roi_pool_feature(f, kept[k]->boxes[j], options.roi);
+    for (const auto& [k, j] : tracks.at_frame[static_cast<std::size_t>(i)])
+      flow[k][j] = roi_pool_feature(f, tracks.all[tracks.kept[k]].boxes[j], options.roi);
     out.seconds.pool += since(t0);
   };
 
-  if (vo) {
+  if (ego.vo) {
     const auto t0 = Clock::now();
-    vo->add_frame(current);
+    ego.vo->add_frame(current);
     out.seconds.vo += since(t0);
   }
   if (progress) progress->advance(1);
@@ -193,46 +266,20 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
     const cv::Mat f = flow_of_frame(i, current, next);
     pool_frame(i, f);
     if (i == 1) pool_frame(0, f);  // the first frame has no predecessor: it reuses the pair (0, 1)
-    if (vo) {
+    if (ego.vo) {
       const auto t0 = Clock::now();
       std::optional<double> step;
-      if (!odometry_poses.empty())
-        step = std::hypot(odometry_poses[i].x - odometry_poses[i - 1].x, odometry_poses[i].z - odometry_poses[i - 1].z);
-      vo->add_frame(next, step);
+      if (!ego.odometry.empty())
+        step = std::hypot(ego.odometry[i].x - ego.odometry[i - 1].x, ego.odometry[i].z - ego.odometry[i - 1].z);
+      ego.vo->add_frame(next, step);
       out.seconds.vo += since(t0);
     }
     current = std::move(next);
     if (progress) progress->advance(1);
   }
 
-  if (vo) {
-    out.ego = vo->ground_poses();
-    for (const auto& s : vo->status()) out.vo_held_frames += s.kind == VoFrameStatus::Held;
-    out.ego_source = "visual odometry" + std::string(odometry_poses.empty() ? "" : " scaled by odometry");
-  } else if (ego == EgoSource::Odometry) {
-    out.ego = odometry_poses;
-    out.ego_source = "odometry " + input.odometry->string();
-  } else {
-    out.ego_source = "none";
-  }
-
-  for (std::size_t k = 0; k < kept.size(); ++k) {
-    const Trajectory& t = *kept[k];
-    Track track;
-    track.video = input.name;
-    track.id = t.id;
-    track.width = width;
-    track.height = height;
-    track.fps = cam.fps;
-    track.frames = t.frames;
-    track.boxes = t.boxes;
-    const auto& filled = *kept_interpolated[k];
-    if (std::find(filled.begin(), filled.end(), 1) != filled.end()) track.interpolated = filled;
-    if (n > 1) track.flow = std::move(flow[k]);
-    if (!out.ego.empty())
-      for (int f : t.frames) track.ego.push_back(out.ego[f - first]);
-    out.tracks.push_back(std::move(track));
-  }
+  finish_ego(input, ego, out);
+  assemble_tracks(input, tracks, flow, n, first, out);
   out.seconds.total = since(t_start);
   return out;
 }
