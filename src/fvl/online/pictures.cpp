@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include <fmt/format.h>
 
@@ -48,6 +49,117 @@ double best_frame_score(const std::vector<draw::TrackScene>& tracks, std::size_t
   return score;
 }
 
+namespace {
+
+// The true future of a tracked box: its own track's (the tracks are the truth), that of the truth
+// track it overlaps most (tracks from detections), or none.
+class TrueFuture {
+ public:
+  TrueFuture(const VideoInfo& video, const PictureOptions& options, const VideoReplay& replay, int delta)
+      : options_(options), replay_(replay), delta_(delta) {
+    for (const Track& t : options.truth_tracks)
+      if (t.video == video.name) truth_.push_back(&t);
+    truth_replay_.emplace(truth_, std::vector<Pose2>{}, 0, -1, 0);
+  }
+
+  std::vector<Box> operator()(const Box& now, int id, int frame) const {
+    if (options_.truth == PictureOptions::Truth::None) return {};
+    if (options_.truth == PictureOptions::Truth::FromTracks) return replay_.history(id, frame, 1, delta_).future;
+    const Track* best = nullptr;
+    double best_iou = options_.truth_iou;
+    for (const Track* t : truth_) {
+      const auto it = std::lower_bound(t->frames.begin(), t->frames.end(), frame);
+      if (it == t->frames.end() || *it != frame) continue;
+      const double v = iou(now, t->boxes[std::size_t(it - t->frames.begin())]);
+      if (v >= best_iou) best_iou = v, best = t;
+    }
+    return best ? truth_replay_->history(best->id, frame, 1, delta_).future : std::vector<Box>{};
+  }
+
+ private:
+  const PictureOptions& options_;
+  const VideoReplay& replay_;
+  int delta_;
+  std::vector<const Track*> truth_;
+  std::optional<VideoReplay> truth_replay_;
+};
+
+// The best frames to show, kept drawn: at most one per tau frames (the better one wins), twice as
+// many as asked so that the nearness rule still leaves enough.
+class BestFrames {
+ public:
+  BestFrames(int wanted, int tau) : keep_(static_cast<std::size_t>(std::max(0, wanted)) * 2), tau_(tau) {}
+  bool wanted() const { return keep_ > 0; }
+
+  void offer(double score, int frame, const cv::Mat& image) {
+    const auto near = [&](const Candidate& c) { return std::abs(c.frame - frame) < tau_; };
+    const bool beaten =
+        std::any_of(candidates_.begin(), candidates_.end(), [&](const Candidate& c) { return near(c) && c.score >= score; });
+    if (score <= 0 || beaten || (candidates_.size() >= keep_ && score <= candidates_.back().score)) return;
+    candidates_.erase(std::remove_if(candidates_.begin(), candidates_.end(), near), candidates_.end());
+    if (candidates_.size() == keep_) candidates_.pop_back();
+    candidates_.push_back({score, frame, image.clone()});
+    std::stable_sort(candidates_.begin(), candidates_.end(),
+                     [](const Candidate& a, const Candidate& b) { return a.score > b.score; });
+  }
+
+  /// Writes the `count` best as <dir>/<frame>.png, best first.
+  std::vector<std::pair<int, fs::path>> write(const fs::path& dir, int count) const {
+    std::vector<std::pair<int, fs::path>> out;
+    for (const Candidate& c : candidates_) {
+      if (static_cast<int>(out.size()) >= count) break;
+      const fs::path png = dir / fmt::format("{:06d}.png", c.frame);
+      draw::write_png(png, c.image);
+      out.emplace_back(c.frame, png);
+    }
+    return out;
+  }
+
+ private:
+  struct Candidate {
+    double score;
+    int frame;
+    cv::Mat image;
+  };
+  std::size_t keep_;
+  int tau_;
+  std::vector<Candidate> candidates_;
+};
+
+// predictions.csv's rows of one prediction: one per future step, with the true box when known.
+void append_csv_rows(std::string& csv, int frame, const std::string& model, int id, const OnlinePredictions& p, int k,
+                     const std::vector<Box>& truth) {
+  const auto boxes = p.boxes_of(static_cast<std::size_t>(k));
+  for (int i = 0; i < p.future; ++i) {
+    const Box& b = boxes[static_cast<std::size_t>(i)];
+    csv += fmt::format("{},{},{},{},{},{},{:.2f},{:.2f},{:.2f},{:.2f}", frame, model, id, p.observed[k],
+                       int(p.warming_up[k]), i + 1, b.cx, b.cy, b.w, b.h);
+    if (i < static_cast<int>(truth.size())) {
+      const Box& y = truth[static_cast<std::size_t>(i)];
+      csv += fmt::format(",{:.2f},{:.2f},{:.2f},{:.2f}\n", y.cx, y.cy, y.w, y.h);
+    } else {
+      csv += ",,,,\n";
+    }
+  }
+}
+
+// The drawn video: MP4, or Motion JPEG when this OpenCV has no MP4 encoder; opened at the first frame.
+void write_video_frame(std::unique_ptr<draw::VideoFile>& file, const VideoInfo& video, const fs::path& out,
+                       const cv::Mat& img, PictureResult& result) {
+  if (!file) {
+    try {
+      result.video = out / (video.name + ".mp4");
+      file = std::make_unique<draw::VideoFile>(result.video, img.size(), video.fps);
+    } catch (const InputError&) {
+      result.video = out / (video.name + ".avi");
+      file = std::make_unique<draw::VideoFile>(result.video, img.size(), video.fps);
+    }
+  }
+  file->write(img);
+}
+
+}  // namespace
+
 PictureResult draw_predictions(const VideoInfo& video, const std::vector<Track>& tracks, const FrameLoader& load,
                                const std::vector<std::shared_ptr<Predictor>>& models, const PictureOptions& options,
                                ProgressBar* progress) {
@@ -79,25 +191,7 @@ PictureResult draw_predictions(const VideoInfo& video, const std::vector<Track>&
   // Run from the tracks' first frame so that states are warm when the range starts.
   auto [track_first, track_last] = frame_range(mine);
   VideoReplay replay(mine, video_poses(tracks, track_first, track_last), track_first, track_last, delta);
-
-  std::vector<const Track*> truth_of_video;
-  for (const Track& t : options.truth_tracks)
-    if (t.video == video.name) truth_of_video.push_back(&t);
-  const VideoReplay truth_replay(truth_of_video, {}, 0, -1, 0);
-  // The true future of a track at `frame`: its own, or that of the best-matching truth track.
-  auto true_future = [&](const Box& now, int id, int frame) -> std::vector<Box> {
-    if (options.truth == PictureOptions::Truth::None) return {};
-    if (options.truth == PictureOptions::Truth::FromTracks) return replay.history(id, frame, 1, delta).future;
-    const Track* best = nullptr;
-    double best_iou = options.truth_iou;
-    for (const Track* t : truth_of_video) {
-      const auto it = std::lower_bound(t->frames.begin(), t->frames.end(), frame);
-      if (it == t->frames.end() || *it != frame) continue;
-      const double v = iou(now, t->boxes[std::size_t(it - t->frames.begin())]);
-      if (v >= best_iou) best_iou = v, best = t;
-    }
-    return best ? truth_replay.history(best->id, frame, 1, delta).future : std::vector<Box>{};
-  };
+  const TrueFuture true_future(video, options, replay, delta);
 
   draw::Scene scene;
   // The legend says where an -E model's E came from ("RNN-ED-XOE (predicted E)").
@@ -111,15 +205,7 @@ PictureResult draw_predictions(const VideoInfo& video, const std::vector<Track>&
   std::unique_ptr<draw::VideoFile> mp4;
   std::string csv = "frame,model,track,observed,warming_up,step,cx,cy,w,h,true_cx,true_cy,true_w,true_h\n";
   double best_score = -1;
-  // Candidates for the best frames, kept drawn: at most one per tau frames (the better one wins),
-  // a few more than asked.
-  struct Candidate {
-    double score;
-    int frame;
-    cv::Mat image;
-  };
-  std::vector<Candidate> candidates;
-  const std::size_t keep = static_cast<std::size_t>(std::max(0, options.best_frames)) * 2;
+  BestFrames best(options.best_frames, tau);
   std::vector<const OnlinePredictions*> preds(online.size());
   while (auto frame = replay.next()) {
     throw_if_stop_requested(fmt::format("predictions stopped at frame {} of {}..{}; the frames drawn so far are in {} "
@@ -129,6 +215,8 @@ PictureResult draw_predictions(const VideoInfo& video, const std::vector<Track>&
     if (frame->number < first || frame->number > last) continue;
     scene.tracks.clear();
     scene.caption = fmt::format("{}  frame {}  t = {:.1f} s", video.name, frame->number, frame->number / video.fps);
+    // Tracks every model predicts and whose true future is known, and how far they move: the
+    // showcase frame has the most of them.
     int complete = 0;
     double motion = 0;
     for (const auto& tb : frame->tracks) {
@@ -137,28 +225,17 @@ PictureResult draw_predictions(const VideoInfo& video, const std::vector<Track>&
       ts.id = tb.id;
       ts.past = h.past;
       ts.truth = true_future(tb.box, tb.id, frame->number);
-      const std::vector<Box>& truth = ts.truth;
       for (std::size_t m = 0; m < online.size(); ++m) {
         const int k = preds[m]->index_of(tb.id);
         if (k < 0) continue;
         const auto boxes = preds[m]->boxes_of(k);
         ts.predictions.push_back({m, {boxes.begin(), boxes.end()}, preds[m]->warming_up[k] != 0});
         ++result.predictions;
-        for (int i = 0; i < preds[m]->future; ++i) {
-          const Box& b = boxes[i];
-          csv += fmt::format("{},{},{},{},{},{},{:.2f},{:.2f},{:.2f},{:.2f}", frame->number, online[m].name(), tb.id,
-                             preds[m]->observed[k], int(preds[m]->warming_up[k]), i + 1, b.cx, b.cy, b.w, b.h);
-          if (i < static_cast<int>(truth.size())) {
-            const Box& y = truth[i];
-            csv += fmt::format(",{:.2f},{:.2f},{:.2f},{:.2f}\n", y.cx, y.cy, y.w, y.h);
-          } else {
-            csv += ",,,,\n";
-          }
-        }
+        append_csv_rows(csv, frame->number, online[m].name(), tb.id, *preds[m], k, ts.truth);
       }
-      if (ts.predictions.size() == online.size() && static_cast<int>(truth.size()) == delta) {
+      if (ts.predictions.size() == online.size() && static_cast<int>(ts.truth.size()) == delta) {
         ++complete;
-        motion += center_distance(truth.back(), h.past.back());
+        motion += center_distance(ts.truth.back(), h.past.back());
       }
       scene.tracks.push_back(std::move(ts));
     }
@@ -168,31 +245,8 @@ PictureResult draw_predictions(const VideoInfo& video, const std::vector<Track>&
                        fmt::format("the image is {} x {}, the tracks' video {} x {}", img.cols, img.rows, video.width,
                                    video.height));
     draw::draw_scene(img, scene, options.style);
-    if (keep > 0) {
-      const double score = best_frame_score(scene.tracks, online.size(), delta, img.size());
-      const auto near = [&](const Candidate& c) { return std::abs(c.frame - frame->number) < tau; };
-      const bool beaten = std::any_of(candidates.begin(), candidates.end(),
-                                      [&](const Candidate& c) { return near(c) && c.score >= score; });
-      if (score > 0 && !beaten && (candidates.size() < keep || score > candidates.back().score)) {
-        candidates.erase(std::remove_if(candidates.begin(), candidates.end(), near), candidates.end());
-        if (candidates.size() == keep) candidates.pop_back();
-        candidates.push_back({score, frame->number, img.clone()});
-        std::stable_sort(candidates.begin(), candidates.end(),
-                         [](const Candidate& a, const Candidate& b) { return a.score > b.score; });
-      }
-    }
-    if (options.video) {
-      if (!mp4) {
-        try {
-          result.video = options.out / (video.name + ".mp4");
-          mp4 = std::make_unique<draw::VideoFile>(result.video, img.size(), video.fps);
-        } catch (const InputError&) {  // no MP4 encoder in this OpenCV: Motion JPEG
-          result.video = options.out / (video.name + ".avi");
-          mp4 = std::make_unique<draw::VideoFile>(result.video, img.size(), video.fps);
-        }
-      }
-      mp4->write(img);
-    }
+    if (best.wanted()) best.offer(best_frame_score(scene.tracks, online.size(), delta, img.size()), frame->number, img);
+    if (options.video) write_video_frame(mp4, video, options.out, img, result);
     const bool png = options.png && (result.frames % options.png_every == 0);
     const fs::path png_path = options.out / "frames" / fmt::format("{:06d}.png", frame->number);
     if (png) {
@@ -216,12 +270,7 @@ PictureResult draw_predictions(const VideoInfo& video, const std::vector<Track>&
     mp4->close();
     result.codec = mp4->codec();
   }
-  for (const Candidate& c : candidates) {
-    if (static_cast<int>(result.best.size()) >= options.best_frames) break;
-    const fs::path png = options.out / "best" / fmt::format("{:06d}.png", c.frame);
-    draw::write_png(png, c.image);
-    result.best.emplace_back(c.frame, png);
-  }
+  result.best = best.write(options.out / "best", options.best_frames);
   result.csv = options.out / "predictions.csv";
   write_file_atomic(result.csv, csv);
   return result;
