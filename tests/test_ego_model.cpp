@@ -32,7 +32,14 @@ using test::input_error;
 using test::run_cli;
 using test::TempDir;
 
-std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+// Appended, not "'" + p.string() + "'": gcc 12 warns falsely (-Wstringop-overflow) on
+// operator+(const char*, string&&) here.
+std::string q(const fs::path& p) {
+  std::string s = "'";
+  s += p.string();
+  s += '\'';
+  return s;
+}
 
 // World poses of a car at speed v (m/frame, + a per frame) and yaw rate w (rad/frame), from p0.
 std::vector<Pose2> drive(int frames, double v, double w, double a = 0, Pose2 p = {0.3, 5, -2}) {
@@ -427,6 +434,22 @@ TEST(EgoCli, TrainEvalAndSources) {
   for (const char* row : {"RNN-ED-XE ", "RNN-ED-XE pred-E", "RNN-ED-XE no-E", "Ego-GRU", "ConstVel", "Zero",
                           "position +0.5 s", "position +1.0 s"})
     EXPECT_NE(r.output.find(row), std::string::npos) << row << "\n" << r.output;
+  // Constant velocity as the predictor: nothing to load, in training and evaluation alike; its
+  // table has it once, beside zero motion.
+  r = run_cli("train --data " + q(store) + " --model xe --ego predicted --ego-model constvel" + common + " --out " +
+              q(dir / "cv" / "xe"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("future ego-motion E: predicted"), std::string::npos) << r.output;
+  r = run_cli("eval --data " + q(store) + " --models xe --checkpoints " + q(dir / "cv") +
+              " --ego planned,predicted --ego-model constvel");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("RNN-ED-XE pred-E"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("pred-E: ConstVel"), std::string::npos) << r.output;
+  const auto table = r.output.substr(r.output.find("Future ego-motion E on"));
+  EXPECT_NE(table.find("\nConstVel "), std::string::npos) << table;
+  EXPECT_EQ(table.find("\nConstVel ", table.find("\nConstVel ") + 1), std::string::npos) << table;
+  EXPECT_NE(table.find("\nZero "), std::string::npos) << table;
+
   // The wrong kinds, by name.
   r = run_cli("eval --data " + q(store) + " --models xe --checkpoint xe=" + q(dir / "ego"));
   EXPECT_NE(r.exit_code, 0);

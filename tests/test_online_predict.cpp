@@ -302,6 +302,25 @@ TEST(OnlinePredict, FromATrackStoreWithItsOwnFutureAsTruth) {
             std::string::npos);
 }
 
+TEST(OnlinePredict, TheCliPredictsEgoMotionUnlessAskedForThePlan) {
+  // A recorded drive has no plan: fvl predict feeds an -E model E predicted from the past poses
+  // (constant velocity unless --ego-model is given) and says so; --ego planned is the oracle.
+  test::TempDir tmp("predict-cli");
+  const Drive d = make_drive(tmp.path(), 24);
+  const std::string common = fmt::format("predict --frames {} --detections {} --poses {} --model {} --no-video --no-png",
+                                         d.frames.string(), d.gt.string(), d.poses.string(),
+                                         (test::source_dir() / "models" / "kitti" / "rnn-ed-xe.pt").string());
+  auto r = test::run_cli(common + " --out " + (tmp / "auto").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("future ego-motion E: predicted from the past poses by ConstVel"), std::string::npos)
+      << r.output;
+  r = test::run_cli(common + " --ego planned --out " + (tmp / "planned").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("future ego-motion E: planned"), std::string::npos) << r.output;
+  for (const char* run : {"auto", "planned"})
+    EXPECT_NE(read_file(tmp / run / "predictions.csv").find(",RNN-ED-XE,"), std::string::npos) << run;
+}
+
 TEST(OnlinePredict, BestFrameScorePrefersNearVehiclesTheModelsDisagreeOn) {
   const cv::Size image(1000, 400);
   const auto track = [](double cx, double h, double model_dx) {

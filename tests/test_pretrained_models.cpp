@@ -12,7 +12,6 @@
 #include "fvl/core/paths.hpp"
 #include "fvl/train/checkpoint.hpp"
 #include "fvl/train/checkpoint_file.hpp"
-#include "fvl/train/ego_train.hpp"
 #include "support/test_support.hpp"
 
 using namespace fvl;
@@ -47,13 +46,6 @@ TEST(PretrainedModels, LoadAsTheModelTheirNameSays) {
     EXPECT_EQ(c.future, 10) << s.file;
     EXPECT_EQ(load_predictor(shipped(s.file), s.model)->name(), s.row);
   }
-  // The future ego-motion predictor fvl predict --ego auto feeds the -E models.
-  ASSERT_TRUE(fs::exists(shipped("ego.pt")));
-  bytes += fs::file_size(shipped("ego.pt"));
-  const auto ego = load_ego_model(shipped("ego.pt"));
-  EXPECT_EQ(ego->config().hidden, 64);
-  EXPECT_EQ(ego->config().past, 10);
-  EXPECT_EQ(ego->config().future, 10);
   EXPECT_LT(bytes, 10u << 20) << "the shipped models should stay under 10 MB in all";
   // fvl predict finds them where the build says.
   EXPECT_TRUE(fs::equivalent(models_dir(), test::source_dir() / "models"));
@@ -69,7 +61,6 @@ TEST(PretrainedModels, BeatConstAccelOnTheirCameraFromAnUnseenSeed) {
   std::string args = fmt::format("eval --data {} --split all --models constaccel", (dir / "sim" / "store").string());
   for (const auto& s : kShipped) args += fmt::format(",{}", s.model);
   for (const auto& s : kShipped) args += fmt::format(" --checkpoint {}={}", s.model, shipped(s.file).string());
-  args += " --ego-model " + shipped("ego.pt").string();
   args += " --json " + (dir / "eval.json").string();
   r = test::run_cli(args);
   ASSERT_EQ(r.exit_code, 0) << r.output;
@@ -83,14 +74,6 @@ TEST(PretrainedModels, BeatConstAccelOnTheirCameraFromAnUnseenSeed) {
     ASSERT_TRUE(fde.count(s.row)) << s.row << "\n" << r.output;
     EXPECT_LT(fde.at(s.row), 0.8 * fde.at("ConstAccel")) << s.row << "\n" << r.output;
   }
-  // The ego predictor beats constant velocity at 1 s, in yaw and in position.
-  std::map<std::string, nlohmann::json> at_1s;
-  for (const auto& row : table.at("ego_motion").at("rows"))
-    for (const auto& h : row.at("horizons"))
-      if (h.at("seconds").get<double>() == 1.0) at_1s[row.at("model")] = h.at("mean");
-  ASSERT_TRUE(at_1s.count("Ego-GRU") && at_1s.count("ConstVel")) << r.output;
-  for (const char* k : {"yaw_mean_deg", "pos_mean_m"})
-    EXPECT_LT(at_1s["Ego-GRU"].at(k).get<double>(), 0.7 * at_1s["ConstVel"].at(k).get<double>()) << k << "\n" << r.output;
 }
 
 }  // namespace

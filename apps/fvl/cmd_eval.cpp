@@ -154,23 +154,20 @@ void run(const EvalOptions& o) {
     if (std::count(sources.begin(), sources.end(), src) == 0) sources.push_back(src);
   }
   if (sources.empty()) throw InputError("--ego", "no ego-motion source given (planned, predicted, none)");
-  std::vector<std::shared_ptr<EgoModel>> ego_models;
-  for (const auto& f : o.ego_models) ego_models.push_back(load_ego_model(f));
-  const bool predicted = std::count(sources.begin(), sources.end(), EgoSource::Predicted) > 0;
-  if (predicted && ego_models.empty())
-    throw InputError("--ego predicted", "needs --ego-model FILE (an ego-motion predictor: fvl train --model ego)");
   // The ego-motion predictors feed the -E models' predicted E: run i of a row with as many runs as
   // there are predictors uses predictor i (seed with seed), any other row the first; all of them
   // are the runs of the ego table's row.
   std::vector<std::shared_ptr<EgoPredictor>> egos;
-  for (const auto& m : ego_models) egos.push_back(std::make_shared<LearnedEgo>(m));
+  for (const auto& f : o.ego_models) egos.push_back(load_ego_predictor(f));
+  const bool predicted = std::count(sources.begin(), sources.end(), EgoSource::Predicted) > 0;
+  if (predicted && egos.empty())
+    throw InputError("--ego predicted", "needs --ego-model FILE (an ego-motion predictor: fvl train --model ego)");
   const std::shared_ptr<EgoPredictor> ego = egos.empty() ? nullptr : egos.front();
-  for (const auto& m : ego_models)
-    if (m->config().past != o.spec.past || m->config().future != o.spec.future)
+  for (const auto& e : egos)
+    if (e->past() > 0 && (e->past() != o.spec.past || e->future() != o.spec.future))
       throw InputError("--ego-model", fmt::format("{} was trained on past {} future {}, the evaluation uses past {} "
                                                   "future {}",
-                                                  m->config().describe(), m->config().past, m->config().future,
-                                                  o.spec.past, o.spec.future));
+                                                  e->describe(), e->past(), e->future(), o.spec.past, o.spec.future));
   // The models first: a missing checkpoint is reported before a large dataset is read.
   std::vector<std::vector<std::shared_ptr<Predictor>>> loaded;
   bool needs_flow = false;
@@ -231,25 +228,21 @@ void run(const EvalOptions& o) {
     std::printf("\nfuture ego-motion E of the -E rows: %s",
                 fmt::format("{}", fmt::join(o.ego, ", ")).c_str());
     if (ego)
-      std::printf(" (pred-E: %s, %s%s)", ego_models.front()->config().describe().c_str(),
+      std::printf(" (pred-E: %s, %s%s)", ego->describe().c_str(),
                   fmt::format("{}", fmt::join(o.ego_models, ", ")).c_str(),
                   egos.size() > 1 ? "; run i of a row of as many runs uses the i-th" : "");
     std::printf("; no-E: zeros\n");
     j["ego_sources"] = o.ego;
   }
-  if (!ego_models.empty()) {
+  if (!egos.empty()) {
     // The ego-motion predictor against its baselines, on every video time step of the split.
     const EgoWindows samples = make_ego_windows(set, o.spec);
-    std::vector<std::unique_ptr<EgoPredictor>> ego_rows;
     std::vector<EgoRuns> ego_table_rows(1);
-    for (const auto& m : ego_models) {
-      ego_rows.push_back(std::make_unique<LearnedEgo>(m));
-      ego_table_rows[0].runs.push_back(ego_rows.back().get());
-    }
-    ego_rows.push_back(std::make_unique<ConstantVelocityEgo>());
-    ego_table_rows.push_back({"", {ego_rows.back().get()}});
-    ego_rows.push_back(std::make_unique<ZeroEgo>());
-    ego_table_rows.push_back({"", {ego_rows.back().get()}});
+    for (const auto& e : egos) ego_table_rows[0].runs.push_back(e.get());
+    ConstantVelocityEgo constant_velocity;
+    ZeroEgo zero;
+    if (ego->name() != constant_velocity.name()) ego_table_rows.push_back({"", {&constant_velocity}});
+    ego_table_rows.push_back({"", {&zero}});
     const EgoEvalTable et = evaluate_ego(ego_table_rows, samples, fmt::format("{} [{} split]", o.data.path, o.split));
     std::printf("\n%s", et.format_text().c_str());
     j["ego_motion"] = et.to_json();
@@ -315,7 +308,7 @@ RegisterCommand reg(40, [](CLI::App& app) {
                   "poses: row 'pred-E'), none (zeros: 'no-E')")
       ->delimiter(',');
   cmd->add_option("--ego-model", opts->ego_models,
-                  "Ego-motion predictor(s) (fvl train --model ego: checkpoint or run folder): the table of its error "
+                  "Ego-motion predictor(s) (fvl train --model ego: checkpoint or run folder; or constvel): the table of its error "
                   "against constant velocity and zero motion (several: runs, mean ± std); the first feeds --ego predicted")
       ->delimiter(',');
   cmd->add_flag("--online-drift", opts->online_drift,

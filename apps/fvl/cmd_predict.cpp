@@ -87,29 +87,21 @@ void run(PredictOptions o) {
   std::vector<std::shared_ptr<Predictor>> models;
   for (const auto& m : o.models) models.push_back(model_of(m));
   PictureOptions po;
-  // E of the -E models: a recorded drive has no plan, so by default the ego-motion predictor's
-  // (given, or the shipped one for KITTI's camera); planned = the recorded future poses (an oracle).
+  // E of the -E models: a recorded drive has no plan, so by default E is predicted from the past
+  // poses, by --ego-model or else by constant velocity and yaw rate (on the real KITTI videos'
+  // visual odometry it beat the Ego-GRU trained on the simulator's true poses, README); planned =
+  // the recorded future poses (an oracle).
   const bool reads_e = std::any_of(models.begin(), models.end(), [](const auto& m) { return m->uses_planned_ego(); });
-  std::string ego_file = o.ego_model;
-  if (ego_file.empty() && fs::exists(models_dir() / "kitti" / "ego.pt")) ego_file = (models_dir() / "kitti" / "ego.pt").string();
-  if (o.ego == "auto") {
-    po.ego = ego_file.empty() ? EgoSource::Planned : EgoSource::Predicted;
-  } else {
-    po.ego = parse_ego_source(o.ego, "--ego");
-  }
-  if (po.ego == EgoSource::Predicted) {
-    if (ego_file.empty())
-      throw InputError("--ego predicted", "no ego-motion predictor: give --ego-model FILE (fvl train --model ego)");
-    po.ego_model = std::make_shared<LearnedEgo>(load_ego_model(ego_file));
-  }
+  const std::string ego_file = o.ego_model.empty() ? "constvel" : o.ego_model;
+  po.ego = o.ego == "auto" ? EgoSource::Predicted : parse_ego_source(o.ego, "--ego");
+  if (po.ego == EgoSource::Predicted) po.ego_model = load_ego_predictor(ego_file);
   if (reads_e) {
     if (po.ego == EgoSource::Predicted)
       std::printf("future ego-motion E: predicted from the past poses by %s (%s)\n",
                   po.ego_model->name().c_str(), ego_file.c_str());
     else if (po.ego == EgoSource::Planned)
       std::printf("future ego-motion E: planned = the recorded future poses (an oracle: a car without a planner has "
-                  "no such plan%s)\n",
-                  o.ego == "auto" ? "; no ego-motion predictor found (--ego-model)" : "");
+                  "no such plan)\n");
     else
       std::printf("future ego-motion E: none (zeros: the -E models predict as if the car stood still)\n");
   }
@@ -167,12 +159,12 @@ RegisterCommand reg(60, [](CLI::App& app) {
       ->check(CLI::IsMember({"streaming", "window"}))
       ->capture_default_str();
   cmd->add_option("--ego", o.ego,
-                  "Future ego-motion E of the -E models: auto (predicted when an ego-motion predictor is available: "
-                  "--ego-model, or the shipped models/kitti/ego.pt; else planned), planned (the recorded future poses: "
-                  "an oracle), predicted (from the past poses), none (zeros). Printed, and in the legend")
+                  "Future ego-motion E of the -E models: auto = predicted (from the past poses, by --ego-model, else "
+                  "by constant velocity and yaw rate), planned (the recorded future poses: an oracle), none (zeros). "
+                  "Printed, and in the legend")
       ->check(CLI::IsMember({"auto", "planned", "predicted", "none"}))
       ->capture_default_str();
-  cmd->add_option("--ego-model", o.ego_model, "The ego-motion predictor (fvl train --model ego) for --ego predicted");
+  cmd->add_option("--ego-model", o.ego_model, "The ego-motion predictor for --ego predicted: a checkpoint or run folder (fvl train --model ego), or constvel (constant velocity and yaw rate)");
   cmd->add_flag("--early", o.early, "Also predict for tracks seen fewer than tau frames (drawn thinner)");
   cmd->add_option("--first", o.first, "First frame to draw (0: the first with a box)");
   cmd->add_option("--last", o.last, "Last frame to draw (0: the last with a box)");

@@ -21,7 +21,14 @@
 
 namespace fvl::cli {
 namespace {
+
 namespace fs = std::filesystem;
+
+// --ego-model as the run records it: a checkpoint path made absolute (a resumed run may start in
+// another folder), or the name of a predictor that needs no file.
+std::string ego_model_spec(const std::string& s) {
+  return s == kConstantVelocityEgoName ? s : fs::absolute(s).lexically_normal().string();
+}
 
 struct TrainArgs {
   DataOptions data;
@@ -162,7 +169,8 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     if (given("--max-windows")) d.max_windows = a.max_windows;
     if (given("--flip")) d.flip = a.flip;
     if (given("--ego")) d.ego = parse_ego_source(a.ego, "--ego");
-    if (given("--ego-model")) d.ego_model = fs::absolute(a.ego_model).lexically_normal().string();
+    if (given("--ego-model"))
+      d.ego_model = ego_model_spec(a.ego_model);
   } else {
     if (a.data.path.empty()) throw InputError("--data", "required: a track store or a KITTI tracking folder");
     if (a.model.empty()) throw InputError("--model", "required: x, xe, xo, xoe or conv1d");
@@ -181,7 +189,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     config.data_options.max_windows = a.max_windows;
     config.data_options.flip = a.flip;
     config.data_options.ego = parse_ego_source(a.ego, "--ego");
-    if (!a.ego_model.empty()) config.data_options.ego_model = fs::absolute(a.ego_model).lexically_normal().string();
+    if (!a.ego_model.empty()) config.data_options.ego_model = ego_model_spec(a.ego_model);
     if (config.data_options.ego == EgoSource::Predicted && a.ego_model.empty())
       throw InputError("--ego predicted", "needs --ego-model FILE (an ego-motion predictor: fvl train --model ego)");
   }
@@ -257,7 +265,7 @@ RegisterCommand reg(40, [](CLI::App& app) {
                   "Future ego-motion E of -E models: planned (the recorded future poses, the paper's), predicted (the "
                   "ego-motion predictor of --ego-model, from the past poses) or none (zeros)")
       ->capture_default_str();
-  cmd->add_option("--ego-model", args->ego_model, "The ego-motion predictor (checkpoint or run folder) for --ego predicted");
+  cmd->add_option("--ego-model", args->ego_model, "The ego-motion predictor for --ego predicted: a checkpoint or run folder (fvl train --model ego), or constvel (constant velocity and yaw rate)");
   cmd->add_option("--out", args->out, "Run folder to write (eval: --checkpoints PARENT finds PARENT/<model>)")
       ->required();
   cmd->add_option("--epochs", args->epochs, "Epochs (the paper: 40)")->capture_default_str()->check(CLI::PositiveNumber);

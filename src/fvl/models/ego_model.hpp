@@ -76,6 +76,8 @@ class EgoPredictor {
  public:
   virtual ~EgoPredictor() = default;
   virtual std::string name() const = 0;
+  /// name() and, for a learned one, its size ("Ego-GRU hidden 64").
+  virtual std::string describe() const { return name(); }
   /// tau the predictor was trained on (0: any)
   virtual int past() const { return 0; }
   /// delta it predicts (0: any)
@@ -100,6 +102,7 @@ class LearnedEgo : public EgoPredictor {
  public:
   explicit LearnedEgo(std::shared_ptr<EgoModel> model, std::string name = EgoConfig::kDisplayName);
   std::string name() const override { return name_; }
+  std::string describe() const override { return model_->config().describe(); }
   int past() const override { return model_->config().past; }
   int future() const override { return model_->config().future; }
   /// Throws InputError when `future` is not the model's delta.

@@ -125,6 +125,11 @@ bool is_ego_checkpoint(const fs::path& checkpoint) {
   }
 }
 
+std::shared_ptr<EgoPredictor> load_ego_predictor(const std::string& spec) {
+  if (spec == kConstantVelocityEgoName) return std::make_shared<ConstantVelocityEgo>();
+  return std::make_shared<LearnedEgo>(load_ego_model(spec));
+}
+
 std::shared_ptr<EgoModel> load_ego_model(const fs::path& checkpoint) {
   fs::path file = checkpoint;
   if (fs::is_directory(checkpoint)) {

@@ -88,6 +88,13 @@ void save_ego_model(const std::filesystem::path& file, const EgoModel& model, co
 /// mode. A box model's checkpoint is an InputError naming the file and saying what it is.
 std::shared_ptr<EgoModel> load_ego_model(const std::filesystem::path& checkpoint);
 
+/// The ego-motion predictor `spec` names (--ego-model): "constvel", constant velocity and yaw rate
+/// (nothing to train or load: on the real KITTI videos' visual odometry it beat the Ego-GRU
+/// trained on the simulator's true poses), or a checkpoint file or run folder as load_ego_model
+/// reads it.
+std::shared_ptr<EgoPredictor> load_ego_predictor(const std::string& spec);
+inline constexpr const char* kConstantVelocityEgoName = "constvel";
+
 /// Whether a checkpoint file or run folder holds an ego-motion predictor (reads the header only;
 /// false for a missing or unreadable file).
 bool is_ego_checkpoint(const std::filesystem::path& checkpoint);

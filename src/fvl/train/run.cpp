@@ -207,7 +207,7 @@ TrainingData prepare_training_data(const TrackSet& set, const TrainDataOptions& 
     std::shared_ptr<EgoPredictor> ego;
     if (options.ego == EgoSource::Predicted) {
       if (options.ego_model.empty()) throw InputError("--ego predicted", "needs --ego-model FILE (fvl train --model ego)");
-      ego = std::make_shared<LearnedEgo>(load_ego_model(options.ego_model));
+      ego = load_ego_predictor(options.ego_model);
     }
     data.train = with_ego_source(data.train, options.ego, ego.get(), options.spec.future);
     if (!val_w.empty()) data.val = with_ego_source(data.val, options.ego, ego.get(), options.spec.future);
