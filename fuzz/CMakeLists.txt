@@ -21,7 +21,7 @@ set(SRC ${CMAKE_SOURCE_DIR}/src/fvl)
 
 # The parsers and what they call; instrumented for coverage (fuzzer-no-link) as well.
 add_library(fvl_fuzz_parsers STATIC
-  ${SRC}/core/io.cpp ${SRC}/core/stop.cpp
+  ${SRC}/core/io.cpp ${SRC}/core/stop.cpp ${SRC}/core/text.cpp
   ${SRC}/data/detections.cpp ${SRC}/data/flo.cpp ${SRC}/data/kitti.cpp ${SRC}/data/npz.cpp ${SRC}/data/store.cpp
   ${SRC}/data/track.cpp
   ${SRC}/geometry/box.cpp ${SRC}/geometry/camera.cpp ${SRC}/geometry/ego_motion.cpp
