@@ -34,6 +34,14 @@ using test::TempDir;
 
 // Appended, not "'" + p.string() + "'": gcc 12 warns falsely (-Wstringop-overflow) on
 // operator+(const char*, string&&) here.
+EgoConfig ego_config(int hidden, int past, int future) {
+  EgoConfig c;
+  c.hidden = hidden;
+  c.past = past;
+  c.future = future;
+  return c;
+}
+
 std::string q(const fs::path& p) {
   std::string s = "'";
   s += p.string();
@@ -98,7 +106,7 @@ TEST(EgoModel, ShapesAndParameters) {
   // Fewer poses (an online video warming up) still work; a wrong layout is an InputError.
   EXPECT_EQ(m.forward(torch::randn({2, 3, 3})).sizes(), (std::vector<std::int64_t>{2, 4, 3}));
   EXPECT_NE(input_error([&] { m.forward(torch::randn({2, 6, 4})); }), "");
-  EXPECT_NE(input_error([&] { EgoModel bad(EgoConfig{8, 1, 4}); }), "");
+  EXPECT_NE(input_error([&] { EgoModel bad(ego_config(8, 1, 4)); }), "");
 }
 
 TEST(EgoModel, BaselinesAreExactOnConstantMotion) {
@@ -109,7 +117,7 @@ TEST(EgoModel, BaselinesAreExactOnConstantMotion) {
     const auto cv = ConstantVelocityEgo().predict(s.past, 10);
     EXPECT_LT((cv - s.future).abs().max().item<double>(), 1e-4) << "v " << v << " w " << w;
     // The untrained model is the baseline (phi_out starts at zero).
-    EgoModel m(EgoConfig{8, 10, 10});
+    EgoModel m(ego_config(8, 10, 10));
     EXPECT_LT((m.forward(s.past) - cv).abs().max().item<double>(), 1e-5);
     const auto zero = ZeroEgo().predict(s.past, 10);
     if (v == 0.0)
@@ -132,7 +140,7 @@ TEST(EgoModel, IsCausal) {
   std::vector<Pose2> poses = drive(30, 1.0, 0.03, 0.02);
   const EgoWindows before = make_ego_windows(video_of(poses, "v"), spec);
   torch::manual_seed(3);
-  EgoModel m(EgoConfig{16, 10, 10});
+  EgoModel m(ego_config(16, 10, 10));
   {  // a trained model is not the baseline: perturb phi_out so the network's own output counts
     torch::NoGradGuard g;
     for (auto& p : m.parameters()) p.add_(torch::randn_like(p) * 0.1);
@@ -258,7 +266,7 @@ TEST(EgoModel, TrainingOnTheSimulatorBeatsZeroMotion) {
 TEST(EgoModel, CheckpointRoundTripAndWrongKind) {
   TempDir dir("fvl-ego-ck");
   torch::manual_seed(4);
-  EgoModel m(EgoConfig{12, 10, 10});
+  EgoModel m(ego_config(12, 10, 10));
   {
     torch::NoGradGuard g;
     for (auto& p : m.parameters()) p.add_(torch::randn_like(p) * 0.1);

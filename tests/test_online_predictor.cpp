@@ -223,8 +223,7 @@ TEST(OnlinePredictor, BaselinesAndConv1DEqualTheOfflineModelOnEveryWindow) {
     const Video v = make_video(40, delta, 14);
     for (auto model : std::vector<std::shared_ptr<Predictor>>{std::make_shared<LinearBaseline>(), std::make_shared<ConstAccelBaseline>()}) {
       auto o = options(HistoryMode::Streaming);
-      o.past = tau;
-      o.future = delta;
+      o.horizon = Horizon{tau, delta};
       OnlinePredictor online(model, o);
       const auto c = compare(online, *model, v, tau, delta);
       EXPECT_EQ(c.matched, kWindows5x4) << model->name();
@@ -247,8 +246,7 @@ TEST(OnlinePredictor, BaselinesAndConv1DEqualTheOfflineModelOnEveryWindow) {
 TEST(OnlinePredictor, TracksComeAndGoAndAnIdSeenAgainStartsOver) {
   auto model = std::make_shared<LinearBaseline>();
   auto o = options(HistoryMode::Streaming);
-  o.past = 3;
-  o.future = 2;
+  o.horizon = Horizon{3, 2};
   OnlinePredictor online(model, o);
   auto frame = [](int n, std::vector<int> ids) {
     OnlineFrame f;
@@ -386,8 +384,7 @@ TEST(OnlinePredictor, EarlyPredictionsAreFlaggedAndUseWhatWasSeen) {
   for (auto [model, first] : std::vector<std::pair<std::shared_ptr<Predictor>, int>>{
            {std::make_shared<LinearBaseline>(), 2}, {std::make_shared<ConstAccelBaseline>(), 3}}) {
     auto o = options(HistoryMode::Streaming, WarmUp::Early);
-    o.past = tau;
-    o.future = delta;
+    o.horizon = Horizon{tau, delta};
     OnlinePredictor online(model, o);
     for (int f = 1; f <= tau; ++f) {
       OnlineFrame fr;
@@ -473,8 +470,9 @@ TEST(OnlinePredictor, MissingOrMalformedInputsNameTheFrame) {
   EXPECT_NE(input_error([&] { OnlinePredictor(std::make_shared<LinearBaseline>(), OnlineOptions{}); }).find("image size"),
             std::string::npos);
   auto o = options(HistoryMode::Streaming);
-  o.past = 7;
-  EXPECT_NE(input_error([&] { OnlinePredictor(learned("x", 8, tau, delta), o); }).find("trained on 5 past and 4 future"),
+  o.horizon = Horizon{7, delta};
+  EXPECT_NE(input_error([&] { OnlinePredictor(learned("x", 8, tau, delta), o); })
+                .find("RNN-ED-X: the model was trained on past 5 future 4, but the online predictor uses past 7 future 4"),
             std::string::npos);
   EXPECT_EQ(parse_history_mode("Window"), HistoryMode::Window);
   EXPECT_NE(input_error([] { parse_history_mode("both"); }).find("--history: unknown history mode 'both'"), std::string::npos);

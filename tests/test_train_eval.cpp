@@ -157,7 +157,7 @@ TEST(TrainEval, AFolderHoldingAnotherModelIsAnErrorNamingTheFile) {
   r = run_cli(f.eval("--models xe --checkpoints " + q(f.dir / "other")));
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find((f.dir / "other" / "xe" / "best.pt").string() +
-                          ": checkpoint was trained on windows of past 5 future 3, but the evaluation uses past 4 "
+                          ": checkpoint was trained on past 5 future 3, but the evaluation (--past, --future) uses past 4 "
                           "future 3"),
             std::string::npos)
       << r.output;

@@ -38,6 +38,27 @@ std::vector<int> range(int a, int b) {
   return r;
 }
 
+TEST(Horizon, OneTypeOneRule) {
+  const Horizon h{8, 5};
+  EXPECT_EQ(h.length(), 13);
+  EXPECT_EQ(h.text(), "past 8 future 5");
+  EXPECT_EQ(Horizon{}, (Horizon{10, 10}));
+  // A WindowSpec is a horizon and a stride; brace-initialised as before.
+  const WindowSpec spec{8, 5, 2};
+  EXPECT_EQ(spec.horizon(), h);
+  EXPECT_EQ(spec.stride, 2);
+  const WindowSpec from_h{h, 3};
+  EXPECT_EQ(from_h.past, 8);
+  EXPECT_EQ(from_h.stride, 3);
+  EXPECT_NO_THROW(check_horizon(h, spec, "m.pt", "checkpoint", "the evaluation"));
+  try {
+    check_horizon(h, Horizon{}, "m.pt", "checkpoint", "the evaluation");
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_STREQ(e.what(), "m.pt: checkpoint was trained on past 8 future 5, but the evaluation uses past 10 future 10");
+  }
+}
+
 TEST(Windows, CountsOnOneRun) {
   const WindowSpec spec{10, 10, 1};
   const auto w = make_windows({make_track(range(0, 25))}, spec);

@@ -97,10 +97,7 @@ std::shared_ptr<Predictor> load_run(const std::string& name, const fs::path& whe
   std::shared_ptr<Predictor> predictor = load_predictor(where, name);  // another model: an error naming the file
   const fs::path file = fs::is_directory(where) ? best_checkpoint(where) : where;
   const ModelConfig found = checkpoint_model(read_checkpoint_header(file), file);
-  if (found.past != o.spec.past || found.future != o.spec.future)
-    throw InputError(file.string(), fmt::format("checkpoint was trained on windows of past {} future {}, but the "
-                                                "evaluation uses past {} future {} (--past, --future)",
-                                                found.past, found.future, o.spec.past, o.spec.future));
+  check_horizon(found, o.spec, file.string(), "checkpoint", "the evaluation (--past, --future)");
   if (o.hidden > 0 && found.hidden != o.hidden)
     throw InputError(file.string(), fmt::format("checkpoint is {}, but --hidden {} was asked", describe_model(found),
                                                 o.hidden));
@@ -164,10 +161,7 @@ void run(const EvalOptions& o) {
     throw InputError("--ego predicted", "needs --ego-model FILE (an ego-motion predictor: fvl train --model ego)");
   const std::shared_ptr<EgoPredictor> ego = egos.empty() ? nullptr : egos.front();
   for (const auto& e : egos)
-    if (e->past() > 0 && (e->past() != o.spec.past || e->future() != o.spec.future))
-      throw InputError("--ego-model", fmt::format("{} was trained on past {} future {}, the evaluation uses past {} "
-                                                  "future {}",
-                                                  e->describe(), e->past(), e->future(), o.spec.past, o.spec.future));
+    if (e->past() > 0) check_horizon({e->past(), e->future()}, o.spec, "--ego-model", e->describe(), "the evaluation");
   // The models first: a missing checkpoint is reported before a large dataset is read.
   std::vector<std::vector<std::shared_ptr<Predictor>>> loaded;
   bool needs_flow = false;

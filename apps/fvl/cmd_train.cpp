@@ -184,7 +184,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     config.train.select = parse_selection(a.select, "--select");
     config.train.loss = parse_loss(a.loss, "--loss");
     if (!a.init.empty()) config.init = fs::absolute(a.init).lexically_normal().string();
-    config.data_options.spec = WindowSpec{a.past, a.future, a.stride};
+    config.data_options.spec = WindowSpec{config.model.horizon(), a.stride};  // the model's tau and delta
     config.data_options.val_fraction = a.val_fraction;
     config.data_options.max_windows = a.max_windows;
     config.data_options.flip = a.flip;

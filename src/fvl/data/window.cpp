@@ -6,6 +6,14 @@
 
 namespace fvl {
 
+std::string Horizon::text() const { return "past " + std::to_string(past) + " future " + std::to_string(future); }
+
+void check_horizon(const Horizon& trained, const Horizon& asked, const std::string& where, const std::string& what,
+                   const std::string& asker) {
+  if (trained == asked) return;
+  throw InputError(where, what + " was trained on " + trained.text() + ", but " + asker + " uses " + asked.text());
+}
+
 std::vector<Window> make_windows(const std::vector<Track>& tracks, const WindowSpec& spec) {
   if (spec.past < 1 || spec.future < 1 || spec.stride < 1)
     throw InputError("", "window past, future and stride must be at least 1");

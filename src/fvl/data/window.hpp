@@ -3,6 +3,7 @@
 // A window never bridges a gap in frame ids: a missing frame splits a track into runs.
 
 #include <span>
+#include <string>
 #include <vector>
 
 #include <torch/types.h>
@@ -11,11 +12,26 @@
 
 namespace fvl {
 
-struct WindowSpec {
+/// The paper's tau and delta, in the one type every holder of them is: a model's configuration
+/// (ModelConfig, EgoConfig) is the horizon it was trained for, a WindowSpec the horizon its
+/// windows are cut to, and check_horizon() the one rule for where they meet.
+struct Horizon {
   int past = 10;    ///< tau: observed frames, t0-tau+1 .. t0 (1 s at 10 fps)
   int future = 10;  ///< delta: predicted frames, t0+1 .. t0+delta
-  int stride = 1;   ///< frames between the starts of consecutive windows of a run
   int length() const { return past + future; }
+  const Horizon& horizon() const { return *this; }
+  bool operator==(const Horizon&) const = default;
+  /// "past 10 future 10"
+  std::string text() const;
+};
+
+/// InputError at `where` unless `trained` is `asked`: "<what> was trained on past 10 future 10,
+/// but <asker> uses past 8 future 10".
+void check_horizon(const Horizon& trained, const Horizon& asked, const std::string& where, const std::string& what,
+                   const std::string& asker);
+
+struct WindowSpec : Horizon {
+  int stride = 1;   ///< frames between the starts of consecutive windows of a run
 };
 
 /// A window: track `track` of its TrackSet, frames [start, start + spec.length()) of that track.

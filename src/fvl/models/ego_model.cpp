@@ -34,7 +34,7 @@ torch::Tensor denormalise_ego(const torch::Tensor& e) {
 
 std::string EgoConfig::describe() const {
   std::string s = fmt::format("{} hidden {}", kDisplayName, hidden);
-  if (past != 10 || future != 10) s += fmt::format(" past {} future {}", past, future);
+  if (horizon() != Horizon{}) s += ' ' + text();
   return s;
 }
 

@@ -32,11 +32,13 @@
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
+#include "fvl/data/window.hpp"
+
 namespace fvl {
 
-struct EgoConfig {
+/// The ego-motion predictor's size and (as a Horizon) the tau and delta it is trained for.
+struct EgoConfig : Horizon {
   int hidden = 64;              ///< GRU hidden size
-  int past = 10, future = 10;   ///< tau, delta
 
   /// "Ego-GRU": its row name in tables.
   static constexpr const char* kDisplayName = "Ego-GRU";

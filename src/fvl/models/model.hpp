@@ -31,11 +31,12 @@ std::string to_string(ModelKind k);
 /// The reverse; InputError naming `where` for another name.
 ModelKind parse_model_kind(const std::string& s, const std::string& where);
 
-struct ModelConfig {
+/// A learned box model: its family, streams and size, and (as a Horizon) the tau and delta it is
+/// trained for.
+struct ModelConfig : Horizon {
   ModelKind kind = ModelKind::RnnEd;
   Variant variant = Variant::XOE;  ///< for RnnEd; Conv1D uses X, O and the past ego-motion
   int hidden = 512;                ///< GRU hidden size (rnn_ed) / channel width (conv1d)
-  int past = 10, future = 10;      ///< tau, delta
 
   /// The inputs the model reads: O; the planned future ego-motion E (RNN-ED-XE/XOE); the past
   /// ego-motion (Conv1D).

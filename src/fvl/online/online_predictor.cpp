@@ -98,20 +98,17 @@ OnlinePredictor::Impl::Impl(std::shared_ptr<Predictor> model, const OnlineOption
   if (!model_) throw std::invalid_argument("OnlinePredictor: null model");
   if (opt_.width <= 0 || opt_.height <= 0)
     throw InputError("online predictor", fmt::format("the image size must be positive, got {} x {}", opt_.width, opt_.height));
-  if (opt_.past < 0 || opt_.future < 0)
-    throw InputError("online predictor", "past and future frames must be positive (0: the model's)");
+  if (opt_.horizon && (opt_.horizon->past < 1 || opt_.horizon->future < 1))
+    throw InputError("online predictor", "past and future frames must be at least 1, got " + opt_.horizon->text());
   const std::string name = model_->name();
   // A learned model takes only the tau and delta it was trained on; the others any (10 if not given).
-  if (const int past = model_->trained_past(), future = model_->trained_future(); past > 0) {
-    if ((opt_.past && opt_.past != past) || (opt_.future && opt_.future != future))
-      throw InputError(name, fmt::format("the model was trained on {} past and {} future frames; asked for {} and {}",
-                                         past, future, opt_.past ? opt_.past : past, opt_.future ? opt_.future : future));
-    tau_ = past;
-    delta_ = future;
-  } else {
-    tau_ = opt_.past ? opt_.past : 10;
-    delta_ = opt_.future ? opt_.future : 10;
+  Horizon h = opt_.horizon.value_or(Horizon{});
+  if (const Horizon trained{model_->trained_past(), model_->trained_future()}; trained.past > 0) {
+    if (opt_.horizon) check_horizon(trained, *opt_.horizon, name, "the model", "the online predictor");
+    h = trained;
   }
+  tau_ = h.past;
+  delta_ = h.future;
   need_flow_ = model_->uses_flow();
   need_plan_ = model_->uses_planned_ego();
   need_pose_ = model_->uses_ego() && !need_plan_;  // the past ego-motion (Conv1D)

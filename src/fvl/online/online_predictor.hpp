@@ -67,9 +67,9 @@ struct OnlineOptions {
   int width = 0, height = 0;  ///< image size, pixels (required)
   HistoryMode history = HistoryMode::Window;
   WarmUp warm_up = WarmUp::Wait;
-  /// tau, delta. 0: the learned model's own (10, 10 for the baselines); a learned model with other
-  /// values is an InputError.
-  int past = 0, future = 0;
+  /// tau and delta for a model that takes any (the baselines; unset: 10 and 10). A learned model
+  /// has its own: another value is an InputError.
+  std::optional<Horizon> horizon;
   /// Window mode of RNN-ED by re-encoding the last tau inputs through the offline forward pass
   /// (tau sequential encoder steps per frame) instead of staggered states; same predictions. For
   /// the benchmark that chose the default.

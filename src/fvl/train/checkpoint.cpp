@@ -213,7 +213,7 @@ torch::jit::Module mirror(const torch::nn::Module& m, const std::shared_ptr<torc
 
 std::string describe_model(const ModelConfig& c) {
   std::string s = c.display_name() + " hidden " + std::to_string(c.hidden);
-  if (c.past != 10 || c.future != 10) s += fmt::format(" past {} future {}", c.past, c.future);
+  if (c.horizon() != Horizon{}) s += ' ' + c.text();
   return s;
 }
 
@@ -399,7 +399,7 @@ ModelConfig checkpoint_model(const json& header, const fs::path& file) {
 void check_model_matches(const ModelConfig& found, const ModelConfig& wanted, const fs::path& file,
                          const std::string& asked) {
   const bool same = found.kind == wanted.kind && (found.kind != ModelKind::RnnEd || found.variant == wanted.variant) &&
-                    found.hidden == wanted.hidden && found.past == wanted.past && found.future == wanted.future;
+                    found.hidden == wanted.hidden && found.horizon() == wanted.horizon();
   if (same) return;
   throw InputError(file.string(), fmt::format("checkpoint is {}, but {} was asked{}", describe_model(found), describe_model(wanted),
                                               asked.empty() ? "" : " (" + asked + ")"));

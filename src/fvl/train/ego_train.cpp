@@ -32,7 +32,7 @@ json EgoTrainOptions::to_json() const {
 EgoTrainingData prepare_ego_training_data(const TrackSet& set, const EgoConfig& config, const EgoTrainOptions& options,
                                           const std::string& where) {
   const TrackSet train_side = set.subset(Split::Train);
-  const EgoWindows all = make_ego_windows(train_side, WindowSpec{config.past, config.future, options.stride});
+  const EgoWindows all = make_ego_windows(train_side, WindowSpec{config.horizon(), options.stride});
   if (all.size() == 0)
     throw InputError(where, fmt::format("no video on the train side has the camera car's poses at {} past + {} future "
                                         "consecutive frames (the ego-motion predictor learns from ego poses: KITTI "
