@@ -57,10 +57,10 @@ EgoWindows make_ego_windows(const TrackSet& set, const WindowSpec& spec) {
       for (std::size_t s = run_begin; s + len <= i; s += spec.stride) {
         std::vector<Pose2> p;
         for (int k = 0; k < tau; ++k) p.push_back(poses[s + k].second);
-        for (const Pose2& q : past_ego_motion(p)) past.insert(past.end(), {float(q.yaw), float(q.x), float(q.z)});
+        for (const Pose2& q : past_ego_motion(p)) put_floats(q, &*past.insert(past.end(), 3, 0.f));
         std::vector<Pose2> f;
         for (int k = tau - 1; k < len; ++k) f.push_back(poses[s + k].second);
-        for (const Pose2& q : planned_ego_motion(f)) future.insert(future.end(), {float(q.yaw), float(q.x), float(q.z)});
+        for (const Pose2& q : planned_ego_motion(f)) put_floats(q, &*future.insert(future.end(), 3, 0.f));
         w.videos.push_back(video);
         w.frames.push_back(poses[s + tau - 1].first);
       }

@@ -72,19 +72,13 @@ WindowBatch make_batch(const std::vector<Track>& tracks, std::span<const Window>
   float* O = all_flow ? b.past_flow.data_ptr<float>() : nullptr;
   float* E = all_ego ? b.planned_ego.data_ptr<float>() : nullptr;
   float* P = all_ego ? b.past_ego.data_ptr<float>() : nullptr;
-  auto put_box = [](float* dst, const Box& box) {
-    dst[0] = static_cast<float>(box.cx);
-    dst[1] = static_cast<float>(box.cy);
-    dst[2] = static_cast<float>(box.w);
-    dst[3] = static_cast<float>(box.h);
-  };
   for (std::int64_t k = 0; k < n; ++k) {
     const Window& w = windows[k];
     const Track& t = tracks[w.track];
     if (w.start < 0 || w.start + spec.length() > static_cast<int>(t.size()))
       throw InputError("video " + t.video + ", track " + std::to_string(t.id), "window runs past the track's end");
-    for (int i = 0; i < tau; ++i) put_box(X + (k * tau + i) * 4, t.boxes[w.start + i]);
-    for (int i = 0; i < delta; ++i) put_box(Y + (k * delta + i) * 4, t.boxes[w.start + tau + i]);
+    for (int i = 0; i < tau; ++i) put_floats(t.boxes[w.start + i], X + (k * tau + i) * 4);
+    for (int i = 0; i < delta; ++i) put_floats(t.boxes[w.start + tau + i], Y + (k * delta + i) * 4);
     S[k * 2] = static_cast<float>(t.width);
     S[k * 2 + 1] = static_cast<float>(t.height);
     if (O)
@@ -94,20 +88,9 @@ WindowBatch make_batch(const std::vector<Track>& tracks, std::span<const Window>
       // Future: E_{t0+i}, i = 1..delta, by the paper's composition of pairwise motions.
       const std::vector<Pose2> future(t.ego.begin() + t0, t.ego.begin() + t0 + delta + 1);
       const auto e = planned_ego_motion(future);
-      for (int i = 0; i < delta; ++i) {
-        float* d = E + (k * delta + i) * 3;
-        d[0] = static_cast<float>(e[i].yaw);
-        d[1] = static_cast<float>(e[i].x);
-        d[2] = static_cast<float>(e[i].z);
-      }
+      for (int i = 0; i < delta; ++i) put_floats(e[i], E + (k * delta + i) * 3);
       // Past: the pose at t0-tau+1+i in the frame at t0, i.e. the inverse of its motion to t0.
-      for (int i = 0; i < tau; ++i) {
-        const Pose2 rel = relative_motion(t.ego[t0], t.ego[w.start + i]);
-        float* d = P + (k * tau + i) * 3;
-        d[0] = static_cast<float>(rel.yaw);
-        d[1] = static_cast<float>(rel.x);
-        d[2] = static_cast<float>(rel.z);
-      }
+      for (int i = 0; i < tau; ++i) put_floats(relative_motion(t.ego[t0], t.ego[w.start + i]), P + (k * tau + i) * 3);
     }
   }
   return b;

@@ -28,6 +28,13 @@ struct Box {
   friend bool operator==(const Box&, const Box&) = default;
 };
 
+/// Writes cx, cy, w, h at `d` as floats, the order of every box tensor; returns d + 4.
+inline float* put_floats(const Box& b, float* d) {
+  d[0] = static_cast<float>(b.cx), d[1] = static_cast<float>(b.cy), d[2] = static_cast<float>(b.w),
+  d[3] = static_cast<float>(b.h);
+  return d + 4;
+}
+
 /// Intersection over union; 0 when the boxes are disjoint or either has zero area.
 double iou(const Box& a, const Box& b);
 

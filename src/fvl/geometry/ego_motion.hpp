@@ -13,6 +13,13 @@ struct Pose2 {
   double yaw = 0, x = 0, z = 0;
 };
 
+/// Writes yaw, x, z at `d` as floats, the order of every ego-motion tensor (E, past_ego); returns
+/// d + 3.
+inline float* put_floats(const Pose2& p, float* d) {
+  d[0] = static_cast<float>(p.yaw), d[1] = static_cast<float>(p.x), d[2] = static_cast<float>(p.z);
+  return d + 3;
+}
+
 /// The rotation R(yaw) acting on [x, z] (x forward, z right): rotates forward towards -z (left)
 /// for positive yaw.
 struct Rot2 {

@@ -276,7 +276,7 @@ const OnlinePredictions& OnlinePredictor::Impl::step(const OnlineFrame& f) {
     for (int i = 0; i < k; ++i) past.push_back(poses_[(pose_count_ - k + i) % ring_]);
     auto pe = torch::empty({1, k, 3});
     float* p = pe.data_ptr<float>();
-    for (const Pose2& q : past_ego_motion(past)) *p++ = float(q.yaw), *p++ = float(q.x), *p++ = float(q.z);
+    for (const Pose2& q : past_ego_motion(past)) p = put_floats(q, p);
     const auto e = opt_.ego_model->predict(pe, delta_).to(torch::kFloat64).contiguous();
     const double* d = e.data_ptr<double>();
     plan_.resize(delta_);
@@ -331,9 +331,7 @@ void OnlinePredictor::Impl::step_rnn(const OnlineFrame& f) {
   scratch_x_.resize(n * 4);
   scratch_idx_.resize(n);
   for (int64_t k = 0; k < n; ++k) {
-    const Box& b = f.tracks[k].box;
-    float* d = scratch_x_.data() + k * 4;
-    d[0] = float(b.cx), d[1] = float(b.cy), d[2] = float(b.w), d[3] = float(b.h);
+    put_floats(f.tracks[k].box, scratch_x_.data() + k * 4);
     scratch_idx_[k] = slot_[k];
   }
   const auto idx = torch::from_blob(scratch_idx_.data(), {n}, torch::kLong);
@@ -373,8 +371,7 @@ void OnlinePredictor::Impl::step_rnn(const OnlineFrame& f) {
   if (reads_e_) {
     auto plan = torch::empty({1, delta_, 3});
     float* p = plan.data_ptr<float>();
-    for (int i = 0; i < delta_; ++i)
-      p[3 * i] = float(plan_[i].yaw), p[3 * i + 1] = float(plan_[i].x), p[3 * i + 2] = float(plan_[i].z);
+    for (int i = 0; i < delta_; ++i) p = put_floats(plan_[i], p);
     e = model_inputs::normalise_ego(plan).expand({rows, delta_, 3});
   }
   const auto offsets = rnn_->decode(H0, e).contiguous();  // [rows, delta, 4] normalised
@@ -399,9 +396,7 @@ void OnlinePredictor::Impl::step_window(const OnlineFrame& f) {
   // Store this frame's observation at ring position (observed - 1) mod tau.
   for (int k = 0; k < n; ++k) {
     const std::size_t pos = std::size_t(slot_[k]) * tau_ + (observed_[k] - 1) % tau_;
-    const Box& b = f.tracks[k].box;
-    float* d = ring_boxes_.data() + pos * 4;
-    d[0] = float(b.cx), d[1] = float(b.cy), d[2] = float(b.w), d[3] = float(b.h);
+    put_floats(f.tracks[k].box, ring_boxes_.data() + pos * 4);
     if (need_flow_) std::copy(f.flow[k].begin(), f.flow[k].end(), ring_flow_.data() + pos * kFlowDim);
   }
   // Groups of tracks predicted together: those with a whole window (past = tau), then, for Early,
@@ -435,8 +430,7 @@ void OnlinePredictor::Impl::step_window(const OnlineFrame& f) {
     if (static_cast<int>(plan_.size()) == delta_) {
       auto plan = torch::empty({1, delta_, 3});
       float* p = plan.data_ptr<float>();
-      for (int i = 0; i < delta_; ++i)
-        p[3 * i] = float(plan_[i].yaw), p[3 * i + 1] = float(plan_[i].x), p[3 * i + 2] = float(plan_[i].z);
+      for (int i = 0; i < delta_; ++i) p = put_floats(plan_[i], p);
       b.planned_ego = plan.expand({m, delta_, 3});
     }
     if (pose_count_ >= past && f.ego_pose) {
@@ -444,10 +438,7 @@ void OnlinePredictor::Impl::step_window(const OnlineFrame& f) {
       auto pe = torch::empty({1, past, 3});
       float* p = pe.data_ptr<float>();
       const Pose2& now = *f.ego_pose;
-      for (int i = 0; i < past; ++i) {
-        const Pose2 rel = relative_motion(now, poses_[(pose_count_ - past + i) % ring_]);
-        p[3 * i] = float(rel.yaw), p[3 * i + 1] = float(rel.x), p[3 * i + 2] = float(rel.z);
-      }
+      for (int i = 0; i < past; ++i) p = put_floats(relative_motion(now, poses_[(pose_count_ - past + i) % ring_]), p);
       b.past_ego = pe.expand({m, past, 3});
     }
     const auto boxes = model_->predict(b, delta_).contiguous();  // [m, delta, 4] pixels
