@@ -9,7 +9,8 @@
 # 3. RNN-ED-X fine-tuned on the real KITTI tracking labels of ../shared (boxes only; KITTI's
 #    tracking set has no odometry, so the E and O models stay simulator-only).
 # 4. The future ego-motion predictor (fvl train --model ego with its defaults: hidden 64, 30 epochs,
-#    stride 1) on the same drives' poses.
+#    stride 1) on the same drives' poses, as OUT/models/ego.pt. It is not shipped: on real KITTI
+#    visual odometry it is worse than constant velocity (models/kitti/README.md).
 # 5. Each best model written to OUT/models/<name>.pt (fvl checkpoint --convert: the model alone);
 #    copy them to models/kitti/ to ship them.
 #
