@@ -92,7 +92,7 @@ void run(PredictOptions o) {
   // visual odometry it beat the Ego-GRU trained on the simulator's true poses, README); planned =
   // the recorded future poses (an oracle).
   const bool reads_e = std::any_of(models.begin(), models.end(), [](const auto& m) { return m->uses_planned_ego(); });
-  const std::string ego_file = o.ego_model.empty() ? "constvel" : o.ego_model;
+  const std::string ego_file = o.ego_model.empty() ? kConstantVelocityEgoName : o.ego_model;
   po.ego = o.ego == "auto" ? EgoSource::Predicted : parse_ego_source(o.ego, "--ego");
   if (po.ego == EgoSource::Predicted) po.ego_model = load_ego_predictor(ego_file);
   if (reads_e) {
