@@ -82,4 +82,40 @@ TEST(RealVideo, DetectorToDrawnPredictions) {
   EXPECT_NE(r.output.find("RNN-ED-XO"), std::string::npos) << r.output;
 }
 
+TEST(RealVideo, PredictWithNothingButFramesRunsTheExtractionFirst) {
+  if (!fs::exists(sequence() / "image_02" / "000029.jpg") || !fs::exists(default_detector_model()))
+    GTEST_SKIP() << "needs " << sequence().string() << " and the detector (the shared folder, FVL_SHARED_DIR)";
+  test::TempDir dir("fvl-real-predict");
+  const fs::path frames = dir / "drive" / "frames";
+  fs::create_directories(frames);
+  for (int f = 0; f < 30; ++f) {
+    const std::string name = fmt::format("{:06d}.jpg", f);
+    fs::create_symlink(sequence() / "image_02" / name, frames / name);
+  }
+  const std::string args = fmt::format("predict --frames {} --camera {} --no-video --out {}", frames.string(),
+                                       (sequence() / "calib.txt").string(), (dir / "pred").string());
+  auto r = test::run_cli(args);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("no --detections or --store: detecting, tracking and extracting drive"), std::string::npos)
+      << r.output;
+  // The store is kept, with the ego poses of the visual odometry, so the -E model ran with E
+  // predicted from them.
+  const TrackSet store = read_track_store(dir / "pred" / "store");
+  ASSERT_EQ(store.videos.size(), 1u);
+  EXPECT_EQ(store.videos[0].name, "drive");
+  ASSERT_FALSE(store.tracks.empty());
+  for (const Track& t : store.tracks) EXPECT_TRUE(t.has_flow() && t.has_ego()) << t.id;
+  EXPECT_NE(r.output.find("future ego-motion E: predicted from the past poses by ConstVel"), std::string::npos)
+      << r.output;
+  EXPECT_NE(read_file(dir / "pred" / "predictions.csv").find(",RNN-ED-XOE,"), std::string::npos);
+  // Run again: the store is redone, not added to.
+  r = test::run_cli(args);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(read_track_store(dir / "pred" / "store").tracks.size(), store.tracks.size());
+  // --poses belongs to --detections or --store.
+  r = test::run_cli(args + " --poses " + (dir / "nope.txt").string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--poses: needs --detections"), std::string::npos) << r.output;
+}
+
 }  // namespace

@@ -7,6 +7,7 @@
 #include <fmt/ranges.h>
 
 #include "command.hpp"
+#include "options.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/core/lock.hpp"
 #include "fvl/core/paths.hpp"
@@ -15,6 +16,7 @@
 #include "fvl/models/ego_source.hpp"
 #include "fvl/train/ego_train.hpp"
 #include "fvl/online/video_input.hpp"
+#include "fvl/perception/extract.hpp"
 #include "fvl/perception/frame_source.hpp"
 #include "fvl/train/checkpoint.hpp"
 
@@ -33,6 +35,9 @@ struct PredictOptions {
   bool intermediate = false;
   int best_frames = 0;
   std::string ego = "auto", ego_model;
+  // Without --detections or --store: fvl extract's pipeline into OUT/store first.
+  std::string camera;
+  DetectorCliOptions detector;
 };
 
 namespace fs = std::filesystem;
@@ -70,6 +75,33 @@ std::shared_ptr<Predictor> model_of(const std::string& name) {
   return std::shared_ptr<Predictor>(load_predictor(name));
 }
 
+// No boxes given: the video goes through fvl extract's pipeline with its defaults (the detector,
+// SORT, DIS flow and O_t, the visual odometry for the ego poses) into OUT/store, which the
+// prediction then reads, and which is kept for fvl eval or another fvl predict --store.
+void extract_first(PredictOptions& o) {
+  if (!o.files.poses.empty())
+    throw InputError("--poses", "needs --detections (or --store): without them the video is extracted here with "
+                                "visual odometry; for the car's own odometry run fvl extract --odometry, then --store");
+  perception::VideoInput v;
+  v.frames = o.files.frames;
+  v.name = o.files.video.empty() ? perception::default_video_name(v.frames) : o.files.video;
+  if (!o.camera.empty()) v.camera = o.camera;
+  if (o.files.fps > 0) v.fps = o.files.fps;
+  perception::ExtractOptions options;
+  options.detector = o.detector.resolve("--detector");
+  const fs::path store = fs::path(o.out) / "store";
+  std::printf("no --detections or --store: detecting, tracking and extracting %s into %s first (fvl extract's "
+              "pipeline: %s, SORT, DIS flow, visual odometry%s)\n",
+              v.name.c_str(), store.c_str(), options.detector->model.filename().c_str(),
+              o.camera.empty() ? "; no --camera: an 80 deg field of view 1.5 m above the road" : "");
+  const auto outcomes = perception::run_extraction({v}, options, store, 1, /*replace=*/true, "");
+  const perception::VideoOutcome& r = outcomes.front();
+  if (r.status == perception::VideoOutcome::Failed) throw InputError(v.name, "extraction failed: " + r.message);
+  std::printf("  %s\n", r.message.c_str());
+  o.files.store = store;
+  o.files.video = v.name;
+}
+
 void run(PredictOptions o) {
   if (!o.files.store.empty() && !is_track_store(o.files.store))
     throw InputError(o.files.store.string(), "--store: not a track store (no store.json)");
@@ -83,6 +115,7 @@ void run(PredictOptions o) {
     throw InputError(o.files.frames.string(), "--frames takes a folder of images (a video file: --video)");
   }
   const OutputLock lock(o.out);
+  if (o.files.store.empty() && o.files.detections.empty()) extract_first(o);
   if (o.models.empty()) o.models = default_models(o);
   std::vector<std::shared_ptr<Predictor>> models;
   for (const auto& m : o.models) models.push_back(model_of(m));
@@ -136,7 +169,9 @@ RegisterCommand reg(60, [](CLI::App& app) {
                                           "--video numbers them)");
   cmd->add_option("--detections", o.files.detections,
                   "Boxes, MOT text (frame,id,x,y,w,h,...) or KITTI detector output: with track ids (gt.txt, a "
-                  "tracker's output) or without (id -1: tracked here with SORT)");
+                  "tracker's output) or without (id -1: tracked here with SORT). Without --detections or --store the "
+                  "video is extracted first into OUT/store with fvl extract's pipeline (--detector, SORT, DIS flow, "
+                  "visual odometry with --camera)");
   cmd->add_option("--store", o.files.store,
                   "Or a track store (fvl extract --out): its tracks, O_t and ego poses as extracted, each track's "
                   "later boxes drawn as its true future; --video-name picks the video when it holds several");
@@ -150,6 +185,10 @@ RegisterCommand reg(60, [](CLI::App& app) {
                   "Ego poses of the camera car ('frame yaw x z' lines, e.g. ego_poses.txt, or KITTI oxts); needed "
                   "by -E models and Conv1D");
   cmd->add_option("--video-name", o.files.video, "Name in captions and of the video file (default: the folder's)");
+  cmd->add_option("--camera", o.camera,
+                  "Without --detections or --store: the camera (camera.json or KITTI calib) for the visual odometry "
+                  "of the extraction run first");
+  add_detector_options(cmd, o.detector, "--detector", "det-");
   cmd->add_option("--fps", o.files.fps, "Frame rate (0: the video file's, else 10)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
