@@ -9,6 +9,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "fvl/core/io.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/perception/extract.hpp"
@@ -16,6 +17,7 @@
 
 using namespace fvl;
 using namespace fvl::perception;
+using fvl::test::input_error;
 namespace fs = std::filesystem;
 
 namespace {
@@ -180,6 +182,36 @@ TEST(Extract, Cli) {
                                 (dir / "store3").string()));
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.output.find("unknown flow method"), std::string::npos) << r.output;
+}
+
+TEST(Extract, ARerunWithOtherSettingsIsRefusedAndChangesNothing) {
+  test::TempDir dir;
+  write_video(dir / "videos/a");
+  write_video(dir / "videos/b");
+  auto videos = discover_videos(dir / "videos");
+  const std::vector<VideoInput> first{videos[0]}, second{videos[1]};
+  ExtractOptions options = quick_options();
+  run_extraction(first, options, dir / "store", 1);
+  ASSERT_TRUE(fs::exists(dir / "store" / "extract.json"));
+  const std::string store_json = read_file(dir / "store" / "store.json");
+  // The same settings add the next video; other ones would mix two pipelines in one store.
+  ExtractOptions other = options;
+  other.fill_gaps = options.fill_gaps + 2;
+  const std::string e = input_error([&] { run_extraction(second, other, dir / "store", 1); });
+  EXPECT_NE(e.find("extract.json: the store's videos were extracted with other settings (fill_gaps: "), std::string::npos)
+      << e;
+  EXPECT_NE(e.find("--replace"), std::string::npos) << e;
+  EXPECT_EQ(read_file(dir / "store" / "store.json"), store_json);
+  other = options;
+  other.flow.dis_preset = options.flow.dis_preset == "fast" ? "medium" : "fast";
+  EXPECT_NE(input_error([&] { run_extraction(second, other, dir / "store", 1); }).find("(flow: "), std::string::npos);
+  auto out = run_extraction(second, options, dir / "store", 1);
+  EXPECT_EQ(out[0].status, VideoOutcome::Done);
+  EXPECT_EQ(read_track_store(dir / "store").videos.size(), 2u);
+  // --replace redoes the run's videos and records its settings.
+  out = run_extraction(second, other, dir / "store", 1, /*replace=*/true);
+  EXPECT_EQ(out[0].status, VideoOutcome::Done);
+  EXPECT_NE(read_file(dir / "store" / "extract.json").find(flow_spec(other.flow)), std::string::npos);
 }
 
 TEST(Extract, CliOnTheSimulatorsLayout) {

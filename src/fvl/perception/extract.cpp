@@ -284,6 +284,74 @@ ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& opti
   return out;
 }
 
+nlohmann::json extraction_settings(const ExtractOptions& o) {
+  using nlohmann::json;
+  json detector = nullptr;  // detection files
+  if (o.detector) {
+    const DetectorOptions& d = *o.detector;
+    detector = {{"model", d.model.filename().string()}, {"layout", to_string(d.layout)},
+                {"input_size", d.input_size},          {"num_classes", d.num_classes},
+                {"score_threshold", d.score_threshold}, {"nms_iou", d.nms_iou},
+                {"classes", d.classes}};
+  }
+  const VoOptions& v = o.vo;
+  return {{"sort", {{"iou_threshold", o.sort.iou_threshold}, {"min_hits", o.sort.min_hits},
+                    {"max_age", o.sort.max_age}, {"min_score", o.sort.min_score},
+                    {"report_detection_box", o.sort.report_detection_box}}},
+          {"backfill", o.backfill},
+          {"min_track_frames", o.min_track_frames},
+          {"fill_gaps", o.fill_gaps},
+          {"flow", flow_spec(o.flow)},
+          {"roi", {{"context", o.roi.context}, {"cells", o.roi.cells}, {"samples", o.roi.samples}}},
+          {"vo", {{"method", vo_method_name(v)}, {"features", v.features}, {"ratio", v.ratio},
+                  {"corners", v.corners}, {"ransac_threshold_px", v.ransac_threshold_px},
+                  {"min_inliers", v.min_inliers}, {"still_px", v.still_px}, {"max_hold", v.max_hold},
+                  {"camera_height_m", v.camera_height_m}, {"pitch_rad", v.pitch_rad}}},
+          {"ego", static_cast<int>(o.ego)},
+          {"detector", detector}};
+}
+
+namespace {
+
+// The store's record of the settings its videos were extracted with, extract.json (a shard's
+// extract.<part>.json): written with the run's first video, checked by every later run that would
+// add to a store holding videos. Every writer's record is checked, so shards run with other
+// settings are refused too. --replace redoes the run's videos and records its settings.
+fs::path settings_file(const fs::path& store_dir, const std::string& store_part) {
+  return store_dir / (store_part.empty() ? "extract.json" : "extract." + store_part + ".json");
+}
+
+void check_extraction_settings(const fs::path& store_dir, const ExtractOptions& options, bool replace) {
+  using nlohmann::json;
+  const json now = extraction_settings(options);
+  if (!replace && is_track_store(store_dir)) {
+    for (const auto& e : fs::directory_iterator(store_dir)) {
+      const std::string name = e.path().filename().string();
+      if (!e.is_regular_file() || name.rfind("extract", 0) != 0 || e.path().extension() != ".json") continue;
+      json before;
+      try {
+        before = json::parse(read_file(e.path())).value("settings", json());
+      } catch (const json::exception& x) {
+        throw InputError(e.path().string(), std::string("not valid JSON: ") + x.what());
+      }
+      if (before == now) continue;
+      std::string first = "settings";
+      for (const auto& [key, value] : now.items())
+        if (!before.is_object() || !before.contains(key) || before.at(key) != value) {
+          first = key;
+          break;
+        }
+      const std::string then = before.is_object() && before.contains(first) ? before.at(first).dump() : "?";
+      throw InputError(e.path().string(),
+                       fmt::format("the store's videos were extracted with other settings ({}: {} then, {} now): "
+                                   "extract into another --out, or --replace to redo them",
+                                   first, then, now.contains(first) ? now.at(first).dump() : "?"));
+    }
+  }
+}
+
+}  // namespace
+
 std::vector<VideoInput> discover_videos(const fs::path& dir) {
   if (!fs::is_directory(dir)) throw InputError(dir.string(), "no such folder of videos");
   std::vector<VideoInput> out;
@@ -312,7 +380,9 @@ std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, 
                                          const std::string& store_part) {
   const OutputLock lock(store_dir, store_part);
   remove_stale_temp_files(store_dir);
+  check_extraction_settings(store_dir, options, replace);
   TrackStoreWriter writer(store_dir, store_part);
+  bool recorded = false;  // the settings file, written with the first video (under store_mutex)
   std::vector<VideoOutcome> outcomes(videos.size());
   std::atomic<int> stopped_by{0};  // the signal of a stop request (core/stop.hpp)
   std::mutex store_mutex;
@@ -349,6 +419,11 @@ std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, 
       {
         std::lock_guard lock(store_mutex);
         writer.add_video(r.info, r.tracks, replace);
+        if (!recorded) {
+          const nlohmann::json record{{"format", "fvl-extract-settings"}, {"settings", extraction_settings(options)}};
+          write_file_atomic(settings_file(store_dir, store_part), record.dump(2) + "\n");
+          recorded = true;
+        }
       }
       o.status = VideoOutcome::Done;
       o.tracks = static_cast<int>(r.tracks.size());

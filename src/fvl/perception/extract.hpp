@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "fvl/data/detections.hpp"
 #include "fvl/data/track.hpp"
 #include "fvl/geometry/roi_grid.hpp"
@@ -102,6 +104,12 @@ struct ExtractedVideo {
   int frames = 0;
   StageSeconds seconds;
 };
+
+/// The settings that decide what extract_video writes (SORT, gap filling, flow, the ROI grid, the
+/// visual odometry, the ego source, the detector), as run_extraction records them in the store
+/// (extract.json) so that a re-run with other settings is refused instead of mixing two
+/// pipelines' tracks in one store.
+nlohmann::json extraction_settings(const ExtractOptions& options);
 
 /// Runs the pipeline on one video. Throws InputError naming the file at fault (an unreadable
 /// frame, a missing or malformed detections file, a frame of another size). With a detector the
