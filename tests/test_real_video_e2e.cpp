@@ -22,17 +22,22 @@ namespace {
 
 fs::path sequence() { return shared_dir() / "data" / "kitti-raw" / "residential-268"; }
 
+// A frames folder `dir` of the sequence's frames first..last - 1, as links (nothing copied).
+void link_frames(const fs::path& dir, int first, int last) {
+  fs::create_directories(dir);
+  for (int f = first; f < last; ++f) {
+    const std::string name = fmt::format("{:06d}.jpg", f);
+    fs::create_symlink(sequence() / "image_02" / name, dir / name);
+  }
+}
+
 TEST(RealVideo, DetectorToDrawnPredictions) {
   if (!fs::exists(sequence() / "image_02" / "000199.jpg") || !fs::exists(default_detector_model()))
     GTEST_SKIP() << "needs " << sequence().string() << " and the detector (the shared folder, FVL_SHARED_DIR)";
   test::TempDir dir("fvl-real");
   // Frames 140..199: parked cars passing on both sides, an oncoming car.
   const fs::path frames = dir / "residential" / "image_02";
-  fs::create_directories(frames);
-  for (int f = 140; f < 200; ++f) {
-    const std::string name = fmt::format("{:06d}.jpg", f);
-    fs::create_symlink(sequence() / "image_02" / name, frames / name);
-  }
+  link_frames(frames, 140, 200);
   auto r = test::run_cli(fmt::format("extract --frames {} --camera {} --train-fraction 0 --out {}", frames.string(),
                                      (sequence() / "calib.txt").string(), (dir / "store").string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
@@ -87,11 +92,7 @@ TEST(RealVideo, PredictWithNothingButFramesRunsTheExtractionFirst) {
     GTEST_SKIP() << "needs " << sequence().string() << " and the detector (the shared folder, FVL_SHARED_DIR)";
   test::TempDir dir("fvl-real-predict");
   const fs::path frames = dir / "drive" / "frames";
-  fs::create_directories(frames);
-  for (int f = 0; f < 30; ++f) {
-    const std::string name = fmt::format("{:06d}.jpg", f);
-    fs::create_symlink(sequence() / "image_02" / name, frames / name);
-  }
+  link_frames(frames, 0, 30);
   const std::string args = fmt::format("predict --frames {} --camera {} --no-video --out {}", frames.string(),
                                        (sequence() / "calib.txt").string(), (dir / "pred").string());
   auto r = test::run_cli(args);

@@ -321,9 +321,8 @@ fs::path settings_file(const fs::path& store_dir, const std::string& store_part)
   return store_dir / (store_part.empty() ? "extract.json" : "extract." + store_part + ".json");
 }
 
-void check_extraction_settings(const fs::path& store_dir, const ExtractOptions& options, bool replace) {
+void check_extraction_settings(const fs::path& store_dir, const nlohmann::json& now, bool replace) {
   using nlohmann::json;
-  const json now = extraction_settings(options);
   if (!replace && is_track_store(store_dir)) {
     for (const auto& e : fs::directory_iterator(store_dir)) {
       const std::string name = e.path().filename().string();
@@ -380,7 +379,8 @@ std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, 
                                          const std::string& store_part) {
   const OutputLock lock(store_dir, store_part);
   remove_stale_temp_files(store_dir);
-  check_extraction_settings(store_dir, options, replace);
+  const nlohmann::json settings = extraction_settings(options);
+  check_extraction_settings(store_dir, settings, replace);
   TrackStoreWriter writer(store_dir, store_part);
   bool recorded = false;  // the settings file, written with the first video (under store_mutex)
   std::vector<VideoOutcome> outcomes(videos.size());
@@ -420,7 +420,7 @@ std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, 
         std::lock_guard lock(store_mutex);
         writer.add_video(r.info, r.tracks, replace);
         if (!recorded) {
-          const nlohmann::json record{{"format", "fvl-extract-settings"}, {"settings", extraction_settings(options)}};
+          const nlohmann::json record{{"format", "fvl-extract-settings"}, {"settings", settings}};
           write_file_atomic(settings_file(store_dir, store_part), record.dump(2) + "\n");
           recorded = true;
         }
