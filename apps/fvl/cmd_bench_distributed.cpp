@@ -18,6 +18,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/text.hpp"
 #include "fvl/models/model.hpp"
 #include "fvl/models/workload.hpp"
 #include "fvl/train/distributed.hpp"
@@ -122,7 +123,10 @@ json measure(const DistBenchOptions& o, int world) {
 void run(const DistBenchOptions& o) {
   if (o.worker) return worker(o);
   std::vector<int> worlds;
-  for (const auto& w : split_list(o.world_sizes)) worlds.push_back(std::stoi(w));
+  for (const auto& w : split_list(o.world_sizes)) {
+    worlds.push_back(parse_integer(w, "--world-sizes", "a world size"));
+    if (worlds.back() < 1) throw InputError("--world-sizes", fmt::format("a world size must be at least 1, got {}", w));
+  }
   std::printf("data-parallel training, RNN-ED-%s hidden %d, batch %d per rank, %d synthetic windows, 1 thread per "
               "rank, ranks over loopback (c10d Gloo); epoch %d of %d timed\n",
               o.variant.c_str(), o.hidden, o.batch, o.windows, o.epochs, o.epochs);

@@ -9,6 +9,7 @@
 #include <opencv2/video/tracking.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/text.hpp"
 
 namespace fvl::perception {
 
@@ -38,10 +39,10 @@ FlowOptions parse_flow_spec(const std::string& spec, const std::string& default_
   if (const auto at = spec.find('@'); at != std::string::npos) {
     name = spec.substr(0, at);
     const std::string scale = spec.substr(at + 1);
-    char* end = nullptr;
-    f.scale = std::strtod(scale.c_str(), &end);
-    if (scale.empty() || *end != '\0' || !(f.scale > 0 && f.scale <= 1))
+    const auto value = to_number(scale);
+    if (!value || !(*value > 0 && *value <= 1))
       throw InputError(where, fmt::format("'{}': the scale after @ must be in (0, 1]", spec));
+    f.scale = *value;
   }
   f.dis_preset = default_preset;
   if (name.rfind("dis-", 0) == 0) {
