@@ -29,7 +29,7 @@ endif()
 find_package(Torch REQUIRED)
 # libtorch's Gloo backend of torch.distributed (c10d::ProcessGroupGloo) includes Gloo's headers.
 find_package(Gloo CONFIG REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d features2d optflow dnn freetype)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio video calib3d features2d optflow dnn freetype highgui)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)

@@ -30,7 +30,9 @@ fvl_layer(models PUBLIC data PRIVATE core)
 fvl_layer(eval PUBLIC core data models PRIVATE geometry)
 # Training reports the validation FDE with eval's metrics.
 fvl_layer(train PUBLIC data models PRIVATE core eval)
-fvl_layer(online PUBLIC core data geometry models PRIVATE perception)
+fvl_layer(online PUBLIC core data geometry models)
+# The one way from camera frames to predictions: perception, the online predictor, the sinks.
+fvl_layer(pipeline PUBLIC core data geometry perception models online)
 
 # Third-party libraries. libtorch's inline parallel_for is compiled with OpenMP, so the two go
 # together (and every layer on the precompiled header below sees the same flags).
@@ -52,6 +54,7 @@ target_link_libraries(fvl_eval PUBLIC fvl_torch ${json} PRIVATE fmt::fmt)
 # libtorch's Gloo backend of torch.distributed (c10d::ProcessGroupGloo) includes Gloo's headers.
 target_link_libraries(fvl_train PUBLIC fvl_torch ${json} PRIVATE fmt::fmt gloo PkgConfig::LIBZIP)
 target_link_libraries(fvl_online PUBLIC fvl_opencv ${json} PRIVATE fvl_torch fmt::fmt)
+target_link_libraries(fvl_pipeline PUBLIC fvl_opencv ${json} PRIVATE fvl_torch fmt::fmt)
 
 # Only core/paths.cpp sees the path: other files then compile alike in any checkout.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/fvl/core/paths.cpp PROPERTIES
@@ -63,7 +66,7 @@ target_precompile_headers(fvl_data PRIVATE <torch/torch.h> <opencv2/core.hpp> <n
 function(fvl_reuse_pch target)
   target_precompile_headers(${target} REUSE_FROM fvl_data)
 endfunction()
-foreach(layer sim perception models eval train online)
+foreach(layer sim perception models eval train online pipeline)
   fvl_reuse_pch(fvl_${layer})
 endforeach()
 

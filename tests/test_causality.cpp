@@ -6,8 +6,11 @@
 //   - extraction from rendered frames (frames, detections and odometry changed after t0): SORT,
 //     gap filling, DIS flow and visual odometry, the past ego-motion Conv1D reads included;
 //   - visual odometry alone (the poses of the first t0 frames);
-//   - `fvl predict`'s O_t from frames (compute_flow_features on a folder cut after t0);
-//   - the online replay of a store (OnlineFrames and the predictions of X, XO and Conv1D models).
+//   - the live pipeline (pipeline/perception.hpp: the detector's boxes, SORT with back-filling and
+//     gap filling, DIS flow and O_t, visual odometry), frame by frame, on frames cut after t0;
+//   - the online replay of a store (OnlineFrames and the predictions of every model that does not
+//     read the plan: X, XO and Conv1D, whose past ego-motion is causal), tracks with a gap that
+//     the tracker filled only after t0 included.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -26,8 +29,10 @@
 #include "fvl/models/model.hpp"
 #include "fvl/online/online_predictor.hpp"
 #include "fvl/online/replay.hpp"
-#include "fvl/online/video_input.hpp"
 #include "fvl/perception/extract.hpp"
+#include "fvl/pipeline/extract.hpp"
+#include "fvl/pipeline/perception.hpp"
+#include "fvl/perception/track_builder.hpp"
 #include "fvl/perception/visual_odometry.hpp"
 #include "fvl/sim/simulator.hpp"
 #include "support/test_support.hpp"
@@ -234,7 +239,7 @@ TEST(Causality, ExtractionFromFramesChangedAfterT0) {
   auto extract = [&](const fs::path& d) {
     perception::VideoInput in{"v", d / "frames", d / "detections.txt", d / "odometry.txt", d / "camera.json",
                               std::nullopt};
-    return perception::extract_video(in, options).tracks;
+    return pipeline::extract_video(in, options).tracks;
   };
   const auto full = extract(v.dir);
   bool any_flow = false, any_ego = false;
@@ -277,36 +282,87 @@ TEST(Causality, VisualOdometryPosesUpToT0) {
   }
 }
 
-TEST(Causality, PredictFlowFromFramesCutAfterT0) {
-  test::TempDir dir("fvl-causal-predict");
+TEST(Causality, LivePipelineOnFramesCutAfterT0) {
+  // What the live pipeline delivers at each frame up to t0 must not change when the frames after
+  // t0 do not exist yet: the car's view. Boxes filled in a gap that ends after t0 come after t0.
+  test::TempDir dir("fvl-causal-live");
   const RenderedVideo v = render_one(dir.path());
-  VideoInfo info{"v", v.settings.scenario.camera.width, v.settings.scenario.camera.height, 10, "test", Split::Test};
-  auto truth = tracks_from_detections(read_detections(v.dir / "gt.txt"), info, "gt.txt");
-  const int t0 = busiest_t0(truth);
-  ASSERT_GT(t0, 0);
-  auto cut = truth;
-  for (Track& t : cut) {
-    while (!t.frames.empty() && t.frames.back() > t0) t.frames.pop_back(), t.boxes.pop_back();
-  }
-  std::erase_if(cut, [](const Track& t) { return t.frames.empty(); });
-  fs::create_directories(dir / "cut");
+  perception::VideoInput full{"v", v.dir / "frames", v.dir / "detections.txt", std::nullopt, v.dir / "camera.json",
+                              std::nullopt};
+  pipeline::PerceptionOptions o;
+  o.extract.ego = perception::EgoSource::Vo;
+  o.keep_tracks = false;
+  const auto all = [&](const perception::VideoInput& in) {
+    pipeline::LivePerception live(in, o);
+    std::vector<pipeline::Perceived> out;
+    while (auto p = live.next()) out.push_back(std::move(*p));
+    return out;
+  };
+  const auto a = all(full);
+  ASSERT_GT(static_cast<int>(a.size()), kT0);
+  fs::create_directories(dir / "cut" / "frames");
   for (const auto& e : fs::directory_iterator(v.dir / "frames"))
-    if (std::stoi(e.path().stem().string()) <= t0) fs::copy_file(e.path(), dir / "cut" / e.path().filename());
-  compute_flow_features(truth, perception::list_frame_images(v.dir / "frames"), v.dir / "frames");
-  compute_flow_features(cut, perception::list_frame_images(dir / "cut"), dir / "cut");
-  EXPECT_GE(expect_same_inputs(truth, cut, t0, false), 3);
+    if (std::stoi(e.path().stem().string()) <= kT0) fs::copy_file(e.path(), dir / "cut" / "frames" / e.path().filename());
+  std::istringstream lines(read_file(v.dir / "detections.txt"));
+  std::string cut_det;
+  for (std::string row; std::getline(lines, row);)
+    if (std::stoi(row.substr(0, row.find(','))) <= kT0) cut_det += row + "\n";
+  test::write_text(dir / "cut" / "detections.txt", cut_det);
+  perception::VideoInput cut = full;
+  cut.frames = dir / "cut" / "frames";
+  cut.detections = dir / "cut" / "detections.txt";
+  const auto b = all(cut);
+  ASSERT_EQ(static_cast<int>(b.size()), kT0);
+  int boxes = 0;
+  for (int i = 0; i < kT0; ++i) {
+    const pipeline::Perceived &pa = a[static_cast<std::size_t>(i)], &pb = b[static_cast<std::size_t>(i)];
+    ASSERT_EQ(pa.frame.number, pb.frame.number);
+    ASSERT_EQ(pa.tracks.size(), pb.tracks.size()) << "frame " << pa.frame.number;
+    for (std::size_t k = 0; k < pa.tracks.size(); ++k) {
+      const auto &ta = pa.tracks[k], &tb = pb.tracks[k];
+      EXPECT_EQ(ta.id, tb.id);
+      EXPECT_TRUE(ta.box == tb.box) << "frame " << pa.frame.number;
+      EXPECT_EQ(ta.filled, tb.filled) << "frame " << pa.frame.number;
+      ASSERT_TRUE(ta.flow && tb.flow);
+      EXPECT_TRUE(*ta.flow == *tb.flow) << "O, frame " << pa.frame.number;
+      EXPECT_EQ(ta.filled_flow, tb.filled_flow) << "frame " << pa.frame.number;
+      ++boxes;
+    }
+    ASSERT_TRUE(pa.pose && pb.pose);
+    EXPECT_EQ(pa.pose->x, pb.pose->x) << "frame " << pa.frame.number;
+    EXPECT_EQ(pa.pose->z, pb.pose->z) << "frame " << pa.frame.number;
+    EXPECT_EQ(pa.pose->yaw, pb.pose->yaw) << "frame " << pa.frame.number;
+  }
+  EXPECT_GT(boxes, 20);
 }
 
 TEST(Causality, OnlineReplayOfAStoreCutAfterT0) {
   const sim::SimSettings s = small_world();
   const sim::SimulatedVideo video = sim::simulate_video(s.scenario, s.seed, 1);
-  const auto full = sim::tracks_of(video, s);
+  auto full = sim::tracks_of(video, s);
+  // Tracks missed at frames kT0 - 1 and kT0 and seen again at kT0 + 1, their gap filled then (as
+  // perception::TrackBuilder fills it): in the store, boxes interpolated with a box of frame
+  // kT0 + 1. The cut video, at kT0, has not seen that frame: no box of the gap.
+  int gapped = 0;
+  for (Track& t : full) {
+    const auto at = std::find(t.frames.begin(), t.frames.end(), kT0 - 2);
+    const std::size_t i = static_cast<std::size_t>(at - t.frames.begin());
+    if (at == t.frames.end() || i + 3 >= t.size() || t.frames[i + 3] != kT0 + 1) continue;
+    t.interpolated.assign(t.size(), 0);
+    for (std::size_t g : {i + 1, i + 2}) {
+      t.boxes[g] = perception::interpolate_box(t.boxes[i], t.boxes[i + 3], double(g - i) / 3);
+      t.interpolated[g] = 1;
+    }
+    ++gapped;
+  }
+  ASSERT_GT(gapped, 0) << "no track runs through frame " << kT0 + 1;
   std::vector<Track> cut;
   for (Track t : full) {
     std::size_t keep = 0;
-    while (keep < t.size() && t.frames[keep] <= kT0) ++keep;
+    while (keep < t.size() && t.frames[keep] <= kT0 && !t.is_interpolated(keep)) ++keep;
     if (keep == 0) continue;
     t.frames.resize(keep), t.boxes.resize(keep), t.flow.resize(keep), t.ego.resize(keep);
+    t.interpolated.clear();
     cut.push_back(std::move(t));
   }
   auto pointers = [](const std::vector<Track>& v) {
@@ -328,10 +384,11 @@ TEST(Causality, OnlineReplayOfAStoreCutAfterT0) {
       o.height = s.scenario.camera.height;
       o.history = mode;
       o.warm_up = WarmUp::Early;
-      OnlinePredictor pa(model, o), pb(model, o);
       const auto [first, last] = frame_range(pointers(full));
       VideoReplay ra(pointers(full), video_poses(full, first, last), first, last, 10);
       VideoReplay rb(pointers(cut), video_poses(cut, first, kT0), first, kT0, 10);
+      o.max_gap = ra.max_gap();
+      OnlinePredictor pa(model, o), pb(model, o);
       while (true) {
         const auto fa = ra.next();
         const auto fb = rb.next();
@@ -352,7 +409,7 @@ TEST(Causality, OnlineReplayOfAStoreCutAfterT0) {
         }
         const OnlinePredictions& a = pa.step(*fa);
         const OnlinePredictions& b = pb.step(*fb);
-        if (model->uses_ego()) continue;  // the plan comes from the future by definition
+        if (model->uses_planned_ego()) continue;  // the plan comes from the future by definition
         ASSERT_EQ(a.ids, b.ids) << model->name() << " frame " << fa->number;
         for (std::size_t k = 0; k < a.boxes.size(); ++k)
           EXPECT_TRUE(a.boxes[k] == b.boxes[k]) << model->name() << " frame " << fa->number;

@@ -15,6 +15,7 @@
 #include "fvl/models/model.hpp"
 #include "fvl/models/rnn_ed.hpp"
 #include "fvl/online/online_predictor.hpp"
+#include "fvl/perception/track_builder.hpp"
 
 using namespace fvl;
 
@@ -241,6 +242,96 @@ TEST(OnlinePredictor, BaselinesAndConv1DEqualTheOfflineModelOnEveryWindow) {
     EXPECT_EQ(c.matched, kWindows10x10);
     EXPECT_LT(c.max_diff, kTolerancePx);
   }
+}
+
+TEST(OnlinePredictor, TracksWithAFilledGapGoOnAsTheOfflineWindowsReadThem) {
+  // Track 5 misses frame 21; its tracker fills the box at frame 22, when it sees it again (a box
+  // interpolated with frame 22's, Track::interpolated). The offline windows read the filled box as
+  // an input (never as the last one); online, the track is absent at 21, comes back at 22 with the
+  // filled box, and goes on: every window's prediction as offline, for each kind of model.
+  const int tau = 5, delta = 4;
+  Video v = make_video(40, delta, 16);
+  Track& t = *std::find_if(v.tracks.begin(), v.tracks.end(), [](const Track& x) { return x.id == 5; });
+  const auto at = std::find(t.frames.begin(), t.frames.end(), 22) - t.frames.begin();
+  ASSERT_EQ(t.frames[at - 1], 20);
+  t.frames.insert(t.frames.begin() + at, 21);
+  t.boxes.insert(t.boxes.begin() + at, perception::interpolate_box(t.boxes[at - 1], t.boxes[at], 0.5));
+  FlowFeature o{};
+  for (std::size_t c = 0; c < o.size(); ++c) o[c] = 0.5f * (t.flow[at - 1][c] + t.flow[at][c]);
+  t.flow.insert(t.flow.begin() + at, o);
+  t.ego.insert(t.ego.begin() + at, v.poses[21]);
+  t.interpolated.assign(t.frames.size(), 0);
+  t.interpolated[at] = 1;
+
+  // The frames as the car has them: the filled box comes with frame 22.
+  auto causal = [&](int f) {
+    OnlineFrame fr = frame_of(v, f, delta);
+    fr.tracks.clear();
+    fr.flow.clear();
+    for (auto it = v.tracks.rbegin(); it != v.tracks.rend(); ++it) {
+      const auto pos = std::find(it->frames.begin(), it->frames.end(), f);
+      if (pos == it->frames.end()) continue;
+      const std::size_t i = static_cast<std::size_t>(pos - it->frames.begin());
+      if (it->is_interpolated(i)) continue;
+      TrackedBox b{it->id, it->boxes[i]};
+      std::vector<FlowFeature> filled_flow;
+      for (std::size_t g = i; g > 0 && it->is_interpolated(g - 1); --g) {
+        b.filled.insert(b.filled.begin(), it->boxes[g - 1]);
+        filled_flow.insert(filled_flow.begin(), it->flow[g - 1]);
+      }
+      fr.tracks.push_back(b);
+      fr.flow.push_back(it->flow[i]);
+      fr.filled_flow.push_back(filled_flow);
+    }
+    return fr;
+  };
+  std::vector<std::pair<std::shared_ptr<Predictor>, HistoryMode>> models{
+      {learned("xoe", 16, tau, delta), HistoryMode::Window},
+      {learned("x", 16, tau, delta), HistoryMode::Window},
+      {std::make_shared<LinearBaseline>(), HistoryMode::Window}};
+  for (auto& [model, mode] : models) {
+    auto opt = options(mode);
+    if (!model->trained_past()) opt.horizon = Horizon{tau, delta};
+    opt.max_gap = 1;
+    OnlinePredictor online(model, opt);
+    const auto ref = offline(*model, v, tau, delta);
+    int matched = 0, across = 0;
+    double worst = 0;
+    for (int f = 1; f <= v.frames; ++f) {
+      const auto& p = online.step(causal(f));
+      for (std::size_t k = 0; k < p.size(); ++k) {
+        const auto it = ref.find({p.ids[k], f});
+        if (it == ref.end()) continue;
+        ++matched;
+        across += p.ids[k] == 5 && f >= 22 && f < 21 + tau;
+        worst = std::max(worst, max_diff(p.boxes_of(k), it->second));
+      }
+      if (f == 21) {
+        EXPECT_EQ(p.index_of(5), -1) << "nothing of track 5 is known at frame 21";
+      }
+    }
+    EXPECT_EQ(matched, static_cast<int>(ref.size())) << model->name() << ": every offline window, online too";
+    EXPECT_EQ(across, tau - 1) << model->name() << ": the windows over the filled frame";
+    EXPECT_LT(worst, kTolerancePx) << model->name();
+  }
+  // Without max_gap the track starts over at frame 22, and a gap not matching its fills is an error.
+  OnlinePredictor strict(models[2].first, [&] {
+    auto opt = options(HistoryMode::Window);
+    opt.horizon = Horizon{tau, delta};
+    return opt;
+  }());
+  for (int f = 1; f <= 22; ++f) strict.step(causal(f));
+  EXPECT_EQ(strict.step(causal(23)).index_of(5), -1) << "track 5 restarted at frame 22";
+  OnlinePredictor lenient(models[2].first, [&] {
+    auto opt = options(HistoryMode::Window);
+    opt.horizon = Horizon{tau, delta};
+    opt.max_gap = 3;
+    return opt;
+  }());
+  for (int f = 1; f <= 19; ++f) lenient.step(causal(f));
+  OnlineFrame bad = causal(22);  // frames 20 and 21 missing, one filled box
+  const auto e = test::input_error([&] { lenient.step(bad); });
+  EXPECT_NE(e.find("track 5: 1 filled boxes for a gap of 2 frames"), std::string::npos) << e;
 }
 
 TEST(OnlinePredictor, TracksComeAndGoAndAnIdSeenAgainStartsOver) {

@@ -13,10 +13,13 @@
 #include "fvl/core/error.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/perception/extract.hpp"
+#include "fvl/perception/track_builder.hpp"
+#include "fvl/pipeline/extract.hpp"
 #include "support/test_support.hpp"
 
 using namespace fvl;
 using namespace fvl::perception;
+using namespace fvl::pipeline;
 using fvl::test::input_error;
 namespace fs = std::filesystem;
 

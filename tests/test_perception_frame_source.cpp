@@ -12,10 +12,12 @@
 #include "fvl/core/progress.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/models/baselines.hpp"
-#include "fvl/online/video_input.hpp"
 #include "fvl/perception/extract.hpp"
+#include "fvl/pipeline/extract.hpp"
+#include "fvl/pipeline/predict.hpp"
 #include "fvl/perception/frame_source.hpp"
 #include "support/test_support.hpp"
+#include "support/texture_frames.hpp"
 
 using namespace fvl;
 using namespace fvl::perception;
@@ -23,23 +25,13 @@ namespace fs = std::filesystem;
 
 namespace {
 
+const perception::ExtractOptions kDefaultPerception;
+
 constexpr int kW = 320, kH = 192, kFrames = 16;
 
-// A smooth texture (video codecs keep it) sliding 2 px a frame, a brighter "car" box moving
-// right 4 px a frame; its detections in MOT text (1-based frames).
-cv::Mat frame_image(int i) {
-  static const cv::Mat texture = [] {
-    cv::Mat m(kH, kW + 64, CV_8UC3);
-    cv::RNG rng(7);
-    rng.fill(m, cv::RNG::UNIFORM, 0, 256);
-    cv::GaussianBlur(m, m, {0, 0}, 4);
-    cv::normalize(m, m, 20, 235, cv::NORM_MINMAX);
-    return m;
-  }();
-  cv::Mat img = texture(cv::Rect(2 * i, 0, kW, kH)).clone();
-  cv::rectangle(img, cv::Rect(40 + 4 * i, 90, 60, 40), cv::Scalar(250, 250, 250), cv::FILLED);
-  return img;
-}
+// The sliding texture with its "car" box moving right 4 px a frame; its detections in MOT text
+// (1-based frames).
+cv::Mat frame_image(int i) { return test::sliding_texture_frame(i, {kW, kH}, 32, 40, 4); }
 
 void write_pngs(const fs::path& dir) {
   fs::create_directories(dir);
@@ -161,8 +153,8 @@ TEST(FrameSource, ExtractFromMp4AsFromFrames) {
   folder.frames = dir / "frames";
   video.frames = dir / "drive.mp4";
   folder.detections = video.detections = dir / "detections.txt";
-  const ExtractedVideo a = extract_video(folder, o);
-  const ExtractedVideo b = extract_video(video, o);
+  const pipeline::ExtractedVideo a = pipeline::extract_video(folder, o);
+  const pipeline::ExtractedVideo b = pipeline::extract_video(video, o);
   EXPECT_EQ(b.info.width, kW);
   EXPECT_EQ(b.info.height, kH);
   EXPECT_DOUBLE_EQ(b.info.fps, 10);
@@ -179,7 +171,7 @@ TEST(FrameSource, ExtractFromMp4AsFromFrames) {
   EXPECT_LT(err, 1.0) << codec;
   // The frame rate from the command line wins over the file's.
   video.fps = 5;
-  EXPECT_DOUBLE_EQ(extract_video(video, o).info.fps, 5);
+  EXPECT_DOUBLE_EQ(pipeline::extract_video(video, o).info.fps, 5);
 
   // The CLI: --video, and --frames given a file is an error naming it.
   const auto r = test::run_cli(fmt::format("extract --video {} --detections {} --ego none --min-hits 1 --out {}",
@@ -204,17 +196,17 @@ TEST(FrameSource, PredictFromMp4AsFromFrames) {
   test::write_text(dir / "detections.txt", detections_text());
   const std::string codec = write_mp4(dir / "drive.mp4", 10);
   if (codec.empty()) GTEST_SKIP() << "this OpenCV build writes no MP4 (neither avc1 nor mp4v)";
-  const std::vector<std::shared_ptr<Predictor>> models{std::make_shared<LinearBaseline>()};
-  DriveFiles files;
+  const pipeline::PredictOptions models{{std::make_shared<LinearBaseline>()}};
+  pipeline::DriveFiles files;
   files.detections = dir / "detections.txt";
-  PictureOptions po;
+  pipeline::PictureOptions po;
   po.video = false;
   files.frames = dir / "frames";
   po.out = dir / "from_frames";
-  const auto a = predict_drive(files, models, po);
+  const auto a = pipeline::predict_drive(files, models, po, kDefaultPerception).pictures;
   files.frames = dir / "drive.mp4";
   po.out = dir / "from_video";
-  const auto b = predict_drive(files, models, po);
+  const auto b = pipeline::predict_drive(files, models, po, kDefaultPerception).pictures;
   EXPECT_GT(a.frames, 0);
   EXPECT_EQ(b.frames, a.frames);
   EXPECT_GT(a.predictions, 0);

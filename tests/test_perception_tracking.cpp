@@ -1,7 +1,9 @@
-// Assignment (Hungarian), SORT and the MOT metrics on hand-made cases.
+// Assignment (Hungarian), SORT, the track builder against the batch rule, and the MOT metrics on
+// hand-made cases.
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <map>
 #include <numeric>
 #include <random>
 
@@ -10,6 +12,7 @@
 #include "fvl/core/io.hpp"
 #include "fvl/perception/assignment.hpp"
 #include "fvl/perception/mot_metrics.hpp"
+#include "fvl/perception/track_builder.hpp"
 #include "fvl/perception/tracker.hpp"
 #include "support/test_support.hpp"
 
@@ -197,6 +200,155 @@ TEST(Sort, RejectsBadOptions) {
   EXPECT_THROW(Sort{o}, std::invalid_argument);
   Sort s;
   EXPECT_THROW(s.update({{0, 0, 1, 1}}, {0.5, 0.5}), std::invalid_argument);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The track builder: SORT's frames assembled as they come, against the batch rule over the whole
+// video (every match of a confirmed id, or only the reported ones, then the gaps filled).
+
+namespace {
+
+// The batch rule, written out independently of the builder: SORT over all frames, the reported
+// and the tentative matches of each id kept apart, merged for confirmed ids (backfill), then
+// fill_track_gaps, then the short ones dropped.
+struct Batch {
+  std::vector<Trajectory> tracks;
+  std::vector<std::vector<std::uint8_t>> interpolated;
+};
+Batch batch_rule(const std::vector<std::vector<Box>>& frames, const TrackBuilderOptions& o, int min_frames) {
+  Sort sort(o.sort);
+  std::map<int, std::map<int, Box>> reported, tentative;
+  for (std::size_t f = 0; f < frames.size(); ++f) {
+    const int frame = static_cast<int>(f) + 1;
+    const auto out = sort.update(frames[f]);
+    for (const TrackedObject& m : sort.matched()) {
+      const bool is_reported =
+          std::any_of(out.begin(), out.end(), [&](const TrackedObject& r) { return r.id == m.id; });
+      (is_reported ? reported : tentative)[m.id][frame] = m.box;
+    }
+  }
+  Batch b;
+  for (auto& [id, boxes] : reported) {
+    if (o.backfill) boxes.insert(tentative[id].begin(), tentative[id].end());
+    Trajectory t{id, {}, {}};
+    for (const auto& [f, box] : boxes) t.frames.push_back(f), t.boxes.push_back(box);
+    auto flags = fill_track_gaps(t, o.fill_gaps);
+    if (static_cast<int>(t.frames.size()) < std::max(1, min_frames)) continue;
+    b.tracks.push_back(std::move(t));
+    b.interpolated.push_back(std::move(flags));
+  }
+  return b;
+}
+
+// A busy scene: objects crossing at constant speed with box noise, detections missed at random
+// (so tracks coast, break and restart), false positives.
+std::vector<std::vector<Box>> random_scene(unsigned seed, int frames) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> n(0, 1);
+  struct Object {
+    double cx, cy, vx, vy, w, h;
+    int from, to;
+  };
+  std::vector<Object> objects;
+  for (int k = 0; k < 7; ++k) {
+    const int from = static_cast<int>(u(rng) * frames * 0.6) + 1;
+    objects.push_back({100 + 700 * u(rng), 100 + 300 * u(rng), 8 * n(rng), 3 * n(rng), 40 + 60 * u(rng),
+                       30 + 40 * u(rng), from, from + 10 + static_cast<int>(u(rng) * frames)});
+  }
+  std::vector<std::vector<Box>> out(static_cast<std::size_t>(frames));
+  for (int f = 1; f <= frames; ++f) {
+    for (const Object& o : objects) {
+      if (f < o.from || f > o.to || u(rng) < 0.15) continue;
+      const double t = f - o.from;
+      out[f - 1].push_back({o.cx + o.vx * t + n(rng), o.cy + o.vy * t + n(rng), o.w + n(rng), o.h + n(rng)});
+    }
+    if (u(rng) < 0.2) out[f - 1].push_back({900 * u(rng) + 50, 400 * u(rng) + 50, 30, 25});
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST(TrackBuilder, FrameByFrameEqualsTheBatchRuleBoxForBox) {
+  int compared = 0, filled = 0;
+  for (unsigned seed = 1; seed <= 6; ++seed) {
+    const auto scene = random_scene(seed, 80);
+    for (bool backfill : {true, false})
+      for (int fill : {0, 1, 3})
+        for (int min_hits : {1, 3})
+          for (int max_age : {1, 3}) {
+            TrackBuilderOptions o;
+            o.sort.min_hits = min_hits;
+            o.sort.max_age = max_age;
+            o.backfill = backfill;
+            o.fill_gaps = fill;
+            TrackBuilder builder(o);
+            for (std::size_t f = 0; f < scene.size(); ++f) builder.update(static_cast<int>(f) + 1, scene[f]);
+            const std::vector<Track> built = builder.finish(2);
+            const Batch ref = batch_rule(scene, o, 2);
+            const std::string what = ::testing::PrintToString(std::make_tuple(seed, backfill, fill, min_hits, max_age));
+            ASSERT_EQ(built.size(), ref.tracks.size()) << what;
+            for (std::size_t k = 0; k < built.size(); ++k) {
+              EXPECT_EQ(built[k].id, ref.tracks[k].id) << what;
+              EXPECT_EQ(built[k].frames, ref.tracks[k].frames) << what;
+              EXPECT_EQ(built[k].boxes, ref.tracks[k].boxes) << what;  // bit for bit
+              const bool any = std::find(ref.interpolated[k].begin(), ref.interpolated[k].end(), 1) != ref.interpolated[k].end();
+              EXPECT_EQ(built[k].interpolated, any ? ref.interpolated[k] : std::vector<std::uint8_t>{}) << what;
+              filled += static_cast<int>(std::count(built[k].interpolated.begin(), built[k].interpolated.end(), 1));
+              ++compared;
+            }
+          }
+  }
+  EXPECT_GT(compared, 300);
+  EXPECT_GT(filled, 50) << "the scenes must have gaps to fill";
+}
+
+TEST(TrackBuilder, GapsAreFilledOnlyWhenTheTrackIsSeenAgain) {
+  // One object, missed at frames 6 and 7, seen again at 8: the builder fills 6 and 7 at frame 8.
+  TrackBuilderOptions o;
+  o.sort.min_hits = 1;
+  o.sort.max_age = 3;
+  o.fill_gaps = 3;
+  TrackBuilder b(o);
+  for (int f = 1; f <= 10; ++f) {
+    std::vector<Box> boxes;
+    if (f != 6 && f != 7) boxes.push_back({100.0 + 10 * f, 200, 40, 30});
+    const auto& u = b.update(f, boxes);
+    if (f == 6 || f == 7) {
+      EXPECT_TRUE(u.empty()) << "frame " << f;
+      EXPECT_EQ(b.entries(1).back().frame, 5) << "nothing of a missed frame is known at it";
+      continue;
+    }
+    ASSERT_EQ(u.size(), 1u);
+    EXPECT_EQ(u[0].filled, f == 8 ? 2 : 0) << "frame " << f;
+    EXPECT_TRUE(u[0].confirmed);
+  }
+  const auto& e = b.entries(1);
+  ASSERT_EQ(e.size(), 10u);
+  EXPECT_TRUE(e[5].interpolated && e[6].interpolated && !e[7].interpolated);
+  // Linear between the boxes of frames 5 and 8 (the filtered boxes: SORT reports its estimate).
+  EXPECT_EQ(e[5].box, interpolate_box(e[4].box, e[7].box, 1.0 / 3));
+  EXPECT_EQ(e[6].box, interpolate_box(e[4].box, e[7].box, 2.0 / 3));
+  b.set_flow(1, 6, FlowFeature{});
+  EXPECT_TRUE(b.entries(1)[5].has_flow);
+  EXPECT_THROW(b.set_flow(1, 11, FlowFeature{}), std::out_of_range);
+  EXPECT_THROW(b.update(12, {}), std::invalid_argument) << "frames must be consecutive";
+}
+
+TEST(TrackBuilder, RetainBoundsTheMemoryOfAnEndlessDrive) {
+  TrackBuilderOptions o;
+  o.retain = 12;
+  TrackBuilder b(o);
+  const auto scene = random_scene(9, 400);
+  std::size_t most = 0;
+  for (std::size_t f = 0; f < scene.size(); ++f) {
+    for (const TrackUpdate& u : b.update(static_cast<int>(f) + 1, scene[f])) most = std::max(most, b.entries(u.id).size());
+  }
+  EXPECT_LE(most, 12u);
+  EXPECT_GE(most, 10u);
+  // Tracks that ended long ago are forgotten.
+  EXPECT_THROW(b.entries(1), std::out_of_range);
 }
 
 // ---------------------------------------------------------------------------------------------

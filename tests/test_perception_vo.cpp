@@ -3,6 +3,7 @@
 // (every method; the road-plane scale with a pitched camera and other heights; a stop with a car
 // crossing in front), `fvl vo` end to end, and the real KITTI odometry sequence 01 of the shared
 // folder (skipped when absent).
+#include <algorithm>
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
@@ -11,12 +12,14 @@
 #include <random>
 
 #include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
 
 #include <fmt/format.h>
 #include <opencv2/imgcodecs.hpp>
 
 #include "fvl/core/paths.hpp"
 #include "fvl/perception/accuracy.hpp"
+#include "fvl/perception/flow.hpp"
 #include "fvl/perception/visual_odometry.hpp"
 #include "support/test_support.hpp"
 
@@ -306,7 +309,7 @@ TEST(VisualOdometry, EveryMethodFollowsTheDrive) {
   const PinholeCamera K = PinholeCamera::from_fov(320, 192, 80);
   const Drive d = render_drive(K, 10, 0.8, 0);
   const double truth = d.truth.back().C.norm();
-  for (const char* name : {"klt-plane", "klt-homography", "orb-plane", "orb-homography"}) {
+  for (const char* name : {"klt-plane", "klt-homography", "orb-plane", "orb-homography", "flow-plane", "flow-homography"}) {
     VoOptions o = parse_vo_method(name);
     o.camera_height_m = kHeight;
     VisualOdometry vo(K, o);
@@ -316,6 +319,111 @@ TEST(VisualOdometry, EveryMethodFollowsTheDrive) {
     EXPECT_NEAR(g.back().yaw, 6 * kDeg, 1.2 * kDeg) << name;
     EXPECT_LT(std::abs(g.back().z), 0.15 * truth) << name;
   }
+}
+
+// --- add_frame's steps, each on its own -------------------------------------------------------
+
+TEST(VoSteps, PredictedCornerPositionsFollowTheRoadAndTheRotation) {
+  // A camera 1.5 m above a flat road, stepping 1 m forward: a road point ahead at 10 m moves
+  // down in the image as the homography says; a point at the horizon stays put.
+  const PinholeCamera K = PinholeCamera::from_fov(640, 320, 80);
+  const double cx = K.cx - 0.5, cy = K.cy - 0.5;
+  const Eigen::Vector3d n(0, 1, 0);  // the road's downward normal, camera frame (no pitch)
+  const Eigen::Vector3d road(1.0, kHeight, 10.0);  // a road point 10 m ahead, 1 m right
+  const cv::Point2f on_road(float(K.fx * road.x() / road.z() + cx), float(K.fy * road.y() / road.z() + cy));
+  const cv::Point2f sky(float(cx + 50), float(cy - 60));
+  const auto g = predict_corner_positions({on_road, sky}, K, Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, 1),
+                                          n, kHeight, {640, 320});
+  const Eigen::Vector3d q = road - Eigen::Vector3d(0, 0, 1);  // 9 m ahead after the step
+  EXPECT_NEAR(g[0].x, K.fx * q.x() / q.z() + cx, 1e-3);
+  EXPECT_NEAR(g[0].y, K.fy * q.y() / q.z() + cy, 1e-3);
+  EXPECT_NEAR(g[1].x, sky.x, 1e-3) << "far points move with the rotation alone (none here)";
+  EXPECT_NEAR(g[1].y, sky.y, 1e-3);
+  // A guess outside the image keeps the corner's own position.
+  const auto out = predict_corner_positions({on_road}, K, Eigen::Matrix3d::Identity(), Eigen::Vector3d(0, 0, 9.5), n,
+                                            kHeight, {640, 320});
+  EXPECT_EQ(out[0], on_road);
+}
+
+TEST(VoSteps, KltMatchesATranslatedTextureAndDropsWhatLeaves) {
+  cv::Mat big(200, 300, CV_8U);
+  cv::RNG(3).fill(big, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(big, big, {0, 0}, 1.5);
+  const cv::Mat a = big(cv::Rect(20, 20, 240, 160)).clone(), b = big(cv::Rect(17, 18, 240, 160)).clone();  // +3, +2 px
+  std::vector<cv::Mat> pa, pb;
+  cv::buildOpticalFlowPyramid(a, pa, {15, 15}, 3);
+  cv::buildOpticalFlowPyramid(b, pb, {15, 15}, 3);
+  std::vector<cv::Point2f> corners;
+  cv::goodFeaturesToTrack(a, corners, 200, 0.01, 8);
+  corners.push_back({238.5f, 80});  // leaves the image (+3 px)
+  const VoMatches m = match_klt(pa, pb, corners, corners, a.size());
+  ASSERT_GT(m.reference.size(), 100u);
+  EXPECT_LT(m.reference.size(), corners.size());
+  // Every kept match passed the forward-backward check (1 px); most are sub-pixel exact.
+  std::vector<double> error;
+  for (std::size_t i = 0; i < m.reference.size(); ++i) {
+    const cv::Point2f d = m.current[i] - m.reference[i] - cv::Point2f(3, 2);
+    EXPECT_LT(cv::norm(d), 1.0) << "match " << i;
+    error.push_back(cv::norm(d));
+  }
+  std::nth_element(error.begin(), error.begin() + error.size() / 2, error.end());
+  EXPECT_LT(error[error.size() / 2], 0.05) << "the median match error";
+}
+
+TEST(VoSteps, PointsCarriedThroughTheCausalMap) {
+  // The motion t-1 -> t on frame t's grid: p - q = (4 + 0.01 x, -2) at p. A point q lands at the
+  // p solving p = q + flow(p), not at q + flow(q).
+  cv::Mat flow(100, 200, CV_32FC2);
+  for (int y = 0; y < flow.rows; ++y)
+    for (int x = 0; x < flow.cols; ++x) flow.at<cv::Vec2f>(y, x) = {4 + 0.01f * x, -2};
+  std::vector<cv::Point2f> pts{{50, 50}, {198, 50}, {10, 1}};
+  std::vector<unsigned char> alive;
+  advance_by_flow(pts, alive, flow);
+  ASSERT_EQ(alive.size(), 3u);
+  EXPECT_TRUE(alive[0]);
+  const double px = (50 + 4) / (1 - 0.01);  // p = q + 4 + 0.01 p
+  EXPECT_NEAR(pts[0].x, px, 1e-3);
+  EXPECT_NEAR(pts[0].y, 48, 1e-4);
+  EXPECT_FALSE(alive[1]) << "carried out of the image";
+  EXPECT_FALSE(alive[2]) << "carried above the top row";
+  advance_by_flow(pts, alive, flow);  // a dead point stays dead
+  EXPECT_FALSE(alive[1]);
+  cv::Mat unknown(100, 200, CV_32FC2, cv::Scalar(1e10, 0));
+  advance_by_flow(pts, alive, unknown);
+  EXPECT_FALSE(alive[0]) << "Middlebury's unknown marker";
+}
+
+TEST(VoSteps, SpeedTrendFollowsAcceleratingCarsAndIgnoresABadPair) {
+  // 1.0, 1.1, ..., 1.4 m per frame at frames 1..5, and one pair 3 times too fast: the trend is the
+  // line through the good ones, at frame 5.
+  std::vector<std::pair<int, double>> w{{1, 1.0}, {2, 1.1}, {3, 3.3}, {4, 1.3}, {5, 1.4}};
+  EXPECT_NEAR(fit_speed_trend(w, 5), 1.4, 1e-9);
+  // Few agreeing values: their mean; and never beyond the measurements' range by more than 10%.
+  EXPECT_NEAR(fit_speed_trend({{4, 1.0}, {5, 1.1}}, 5), 1.05, 1e-9);
+  EXPECT_NEAR(fit_speed_trend({{1, 1.0}, {2, 1.0}, {3, 1.0}, {4, 2.0}}, 9), 1.0, 1e-9);
+  EXPECT_EQ(fit_speed_trend({}, 1), 0);
+}
+
+TEST(VisualOdometry, FlowTrackerWithTheCallersMapsEqualsItsOwn) {
+  // The pipeline hands the VO the map it computed for O_t; without one the VO computes the same.
+  const PinholeCamera K = PinholeCamera::from_fov(320, 192, 80);
+  const Drive d = render_drive(K, 8, 0.8, 0);
+  VoOptions o = parse_vo_method("flow-plane");
+  o.camera_height_m = kHeight;
+  VisualOdometry own(K, o), given(K, o);
+  FlowEstimator dis;
+  for (std::size_t i = 0; i < d.frames.size(); ++i) {
+    own.add_frame(d.frames[i]);
+    const cv::Mat map = i > 0 ? dis.causal_flow(to_gray8(d.frames[i - 1]), to_gray8(d.frames[i])) : cv::Mat();
+    given.add_frame(d.frames[i], std::nullopt, i > 0 ? &map : nullptr);
+  }
+  for (std::size_t i = 0; i < d.frames.size(); ++i) {
+    EXPECT_EQ(own.poses()[i].C, given.poses()[i].C) << i;
+    EXPECT_EQ(own.poses()[i].R, given.poses()[i].R) << i;
+  }
+  const cv::Mat wrong(10, 10, CV_32FC2, cv::Scalar(0, 0));
+  EXPECT_NE(test::input_error([&] { given.add_frame(d.frames[0], std::nullopt, &wrong); }).find("a flow map of 10 x 10"),
+            std::string::npos);
 }
 
 TEST(VisualOdometry, StandstillDoesNotDriftWhileACarCrosses) {

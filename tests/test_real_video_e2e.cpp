@@ -1,8 +1,9 @@
 // The whole chain on real video, as a dashcam user runs it (README, "Your own dashcam video"):
 // 60 real KITTI frames (../shared/data/kitti-raw/residential-268) -> YOLOX-Nano -> SORT -> DIS
 // flow -> O_t -> visual odometry with the camera of calib.txt -> track store -> fvl predict with
-// the shipped models (no --model) -> drawn frames, and fvl eval on the store. Skips when the
-// shared folder is absent.
+// the shipped models (no --model) -> drawn frames, and fvl eval on the store; fvl predict on the
+// frames alone, live, against the replay of the store it wrote. Skips when the shared folder is
+// absent.
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -97,7 +98,7 @@ TEST(RealVideo, PredictWithNothingButFramesRunsTheExtractionFirst) {
                                        (sequence() / "calib.txt").string(), (dir / "pred").string());
   auto r = test::run_cli(args);
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_NE(r.output.find("no --detections or --store: detecting, tracking and extracting drive"), std::string::npos)
+  EXPECT_NE(r.output.find("no --detections or --store: detecting and tracking with yolox_nano.onnx"), std::string::npos)
       << r.output;
   // The store is kept, with the ego poses of the visual odometry, so the -E model ran with E
   // predicted from them.
@@ -108,7 +109,14 @@ TEST(RealVideo, PredictWithNothingButFramesRunsTheExtractionFirst) {
   for (const Track& t : store.tracks) EXPECT_TRUE(t.has_flow() && t.has_ego()) << t.id;
   EXPECT_NE(r.output.find("future ego-motion E: predicted from the past poses by ConstVel"), std::string::npos)
       << r.output;
-  EXPECT_NE(read_file(dir / "pred" / "predictions.csv").find(",RNN-ED-XOE,"), std::string::npos);
+  const std::string live = read_file(dir / "pred" / "predictions.csv");
+  EXPECT_NE(live.find(",RNN-ED-XOE,"), std::string::npos);
+  // The predictions made frame by frame as the frames came are those of the store the run wrote,
+  // replayed: the live path saw nothing the store does not hold, and nothing from a later frame.
+  r = test::run_cli(fmt::format("predict --frames {} --store {} --no-video --no-png --out {}", frames.string(),
+                                (dir / "pred" / "store").string(), (dir / "replay").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(live, read_file(dir / "replay" / "predictions.csv"));
   // Run again: the store is redone, not added to.
   r = test::run_cli(args);
   ASSERT_EQ(r.exit_code, 0) << r.output;

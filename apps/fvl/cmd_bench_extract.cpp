@@ -16,6 +16,7 @@
 #include "fvl/core/paths.hpp"
 #include "fvl/perception/extract.hpp"
 #include "fvl/perception/frame_source.hpp"
+#include "fvl/pipeline/extract.hpp"
 
 namespace fvl::cli {
 namespace {
@@ -42,9 +43,9 @@ void time_case(const char* title, perception::VideoInput input, perception::Extr
   std::printf("%s\n", title);
   for (const auto& spec : flows) {
     options.flow = perception::parse_flow_spec(spec);
-    const auto r = perception::extract_video(input, options);
+    const auto r = pipeline::extract_video(input, options, nullptr, /*concurrent=*/false);
     std::printf("  %-18s %d frames, %zu tracks: %s\n", spec.c_str(), r.frames, r.tracks.size(),
-                perception::stage_speed_summary(r.seconds, r.frames).c_str());
+                pipeline::stage_speed_summary(r.seconds, r.frames).c_str());
   }
 }
 

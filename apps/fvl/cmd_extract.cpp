@@ -7,6 +7,7 @@
 #include "fvl/data/store.hpp"
 #include "fvl/perception/extract.hpp"
 #include "fvl/perception/frame_source.hpp"
+#include "fvl/pipeline/extract.hpp"
 #include "options.hpp"
 
 namespace {
@@ -90,9 +91,11 @@ void run(Args& a) {
                shard.count, shard.source, mine.size(), videos.size(), shard.index, shard.count);
     videos = std::move(mine);
   }
-  const auto outcomes = run_extraction(videos, a.opt, a.out, a.jobs, a.replace, shard.sharded() ? shard.tag() : "");
+  const auto outcomes =
+      fvl::pipeline::run_extraction(videos, a.opt, a.out, a.jobs, a.replace, shard.sharded() ? shard.tag() : "");
   int failed = 0, done = 0, skipped = 0, frames = 0;
-  fvl::perception::StageSeconds stages;
+  fvl::pipeline::StageSeconds stages;
+  using fvl::pipeline::VideoOutcome;
   for (const auto& o : outcomes) {
     if (o.status == VideoOutcome::Done) stages += o.stages, frames += o.frames;
     const char* s = o.status == VideoOutcome::Done ? "done" : o.status == VideoOutcome::Skipped ? "skipped" : "FAILED";
@@ -103,7 +106,7 @@ void run(Args& a) {
   }
   fmt::print("{} videos: {} extracted, {} already in {}, {} failed\n", outcomes.size(), done, skipped, a.out, failed);
   // Per stage, on one video's thread (with --jobs J, J videos run at once).
-  if (frames > 0) fmt::print("speed per stage: {}\n", fvl::perception::stage_speed_summary(stages, frames));
+  if (frames > 0) fmt::print("speed per stage: {}\n", fvl::pipeline::stage_speed_summary(stages, frames));
   if (failed) throw fvl::InputError("fvl extract", fmt::format("{} of {} videos failed (listed above)", failed, outcomes.size()));
 }
 
@@ -125,7 +128,9 @@ fvl::cli::RegisterCommand reg(40, [](CLI::App& app) {
   c->add_flag("--detect", a->detect, "Run the detector (--detector, default YOLOX-Nano) also in --videos mode");
   c->add_option("--odometry", a->odometry, "Ego poses: pose file (3x4/4x4/TUM), CAN CSV (speed, yaw rate) or KITTI oxts");
   c->add_option("--camera", a->camera, "camera.json or KITTI calib (default: 80 deg horizontal FOV, 1.5 m height)");
-  c->add_option("--flow-dir", a->flow_dir, "Precomputed flow, <frame stem>.flo for the pair (t, t+1) (FlowNet2, RAFT)");
+  c->add_option("--flow-dir", a->flow_dir,
+                "Precomputed flow (FlowNet2, RAFT): <frame stem>.flo is the map of frame t, the motion from frame t-1 "
+                "to frame t on frame t's pixels, e.g. -flow(frame t, frame t-1); the first frame's file is not read");
   c->add_option("--video-name", a->name, "Name of the video in the store (default: the frames folder's name)");
   c->add_option("--videos", a->videos, "Folder of video folders (multi-video mode)");
   c->add_option("--out", a->out, "Track store folder (created; videos already in it are skipped)")->required();

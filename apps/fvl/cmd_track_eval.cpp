@@ -15,7 +15,7 @@
 #include "fvl/data/detections.hpp"
 #include "fvl/data/kitti.hpp"
 #include "fvl/perception/mot_metrics.hpp"
-#include "fvl/perception/tracker.hpp"
+#include "fvl/perception/track_builder.hpp"
 
 namespace {
 

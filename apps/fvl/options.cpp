@@ -79,6 +79,10 @@ void add_detector_options(CLI::App* cmd, DetectorCliOptions& o, const std::strin
                   "Detector: square network input (0: 416 for YOLOX, else 640)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--" + prefix + "rect", o.detector.rect,
+                  "Detector: letterbox to the smallest rectangle of whole strides that holds the frame (true) or "
+                  "to the square (false)")
+      ->capture_default_str();
 }
 
 }  // namespace fvl::cli

@@ -64,7 +64,7 @@ extern "C" char** environ;
 CliProcess::CliProcess(const std::vector<std::string>& args, const fs::path& log, const Options& options)
     : log_(log) {
   // Everything the child needs is built before fork: after it only async-signal-safe calls.
-  std::vector<std::string> argv_s{cli_path().string()};
+  std::vector<std::string> argv_s{options.program.empty() ? cli_path().string() : options.program.string()};
   argv_s.insert(argv_s.end(), args.begin(), args.end());
   std::vector<char*> argv;
   for (auto& a : argv_s) argv.push_back(a.data());

@@ -68,6 +68,7 @@ class CliProcess {
   struct Options {
     std::vector<std::string> env;  ///< "NAME=value" added to the environment
     long file_size_limit = -1;     ///< RLIMIT_FSIZE in bytes, with SIGXFSZ ignored (writes fail with EFBIG)
+    std::filesystem::path program; ///< another program than fvl (a server a test talks to)
   };
   CliProcess(const std::vector<std::string>& args, const std::filesystem::path& log, const Options& options);
   CliProcess(const std::vector<std::string>& args, const std::filesystem::path& log)

@@ -19,6 +19,8 @@ class ProgressBar {
   /// Advances by `n`; `status` (e.g. "loss 0.0213") is shown after the figures.
   void advance(std::int64_t n = 1, const std::string& status = "");
   void set_status(const std::string& status);
+  /// The total, once known (0: unknown).
+  void set_total(std::int64_t total) { total_ = total; }
   /// Prints the final line (once); called by the destructor if not before.
   void finish(const std::string& status = "");
 

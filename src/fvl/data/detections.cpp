@@ -4,7 +4,10 @@
 #include <charconv>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <string_view>
+
+#include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
@@ -232,6 +235,35 @@ void write_mot(const std::filesystem::path& file, std::vector<Detection> detecti
     text += '\n';
   }
   write_file_atomic(file, text);
+}
+
+std::vector<Track> tracks_from_detections(const std::vector<Detection>& detections, const VideoInfo& video,
+                                          const std::string& where) {
+  std::map<int, std::map<int, Box>> by_id;  // id -> frame -> box
+  for (const Detection& d : detections) {
+    if (d.id < 0)
+      throw InputError(where, fmt::format("frame {}: a detection without a track id (-1). These boxes need tracking "
+                                          "first (SORT, `fvl extract`); `fvl predict` takes boxes with track ids, "
+                                          "e.g. MOT ground truth (gt.txt) or a tracker's output",
+                                          d.frame));
+    const auto [it, inserted] = by_id[d.id].emplace(d.frame, d.box);
+    if (!inserted) throw InputError(where, fmt::format("frame {}: track {} has two boxes", d.frame, d.id));
+  }
+  std::vector<Track> tracks;
+  for (const auto& [id, boxes] : by_id) {
+    Track t;
+    t.video = video.name;
+    t.id = id;
+    t.width = video.width;
+    t.height = video.height;
+    t.fps = video.fps;
+    for (const auto& [f, b] : boxes) {
+      t.frames.push_back(f);
+      t.boxes.push_back(b);
+    }
+    tracks.push_back(std::move(t));
+  }
+  return tracks;
 }
 
 }  // namespace fvl

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "fvl/data/track.hpp"
 #include "fvl/geometry/box.hpp"
 
 namespace fvl {
@@ -37,5 +38,12 @@ std::vector<Detection> read_detections(const std::filesystem::path& file,
 /// Writes MOT Challenge text atomically: `frame,id,x,y,w,h,score,class,visibility` per line,
 /// sorted by frame then id.
 void write_mot(const std::filesystem::path& file, std::vector<Detection> detections);
+
+/// Tracks of one video from boxes that carry track ids (MOT ground truth, a tracker's output):
+/// one Track per id, frames in order, gaps kept (a window never bridges them). A box with id -1
+/// needs a tracker first: an InputError naming `where` that says so. Two boxes of one id in one
+/// frame are an InputError too.
+std::vector<Track> tracks_from_detections(const std::vector<Detection>& detections, const VideoInfo& video,
+                                          const std::string& where);
 
 }  // namespace fvl

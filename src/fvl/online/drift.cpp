@@ -38,16 +38,18 @@ OnlineDrift measure_online_drift(const std::shared_ptr<Predictor>& model, const 
     for (const Track& t : set.tracks)
       if (t.video == video.name) tracks.push_back(&t), copies.push_back(t);
     if (tracks.empty()) continue;
+    const auto [first, last] = frame_range(tracks);
     OnlineOptions options;
     options.width = video.width;
     options.height = video.height;
     options.history = HistoryMode::Window;
     OnlinePredictor window(model, options);
+    const int delta = window.future();
+    VideoReplay replay(tracks, video_poses(copies, first, last), first, last, delta);
+    options.max_gap = replay.max_gap();  // tracks go on over their filled gaps, as the windows do
+    window = OnlinePredictor(model, options);
     options.history = HistoryMode::Streaming;
     OnlinePredictor streaming(model, options);
-    const int delta = window.future();
-    const auto [first, last] = frame_range(tracks);
-    VideoReplay replay(tracks, video_poses(copies, first, last), first, last, delta);
     std::map<int, const Track*> by_id;
     for (const Track* t : tracks) by_id[t->id] = t;
     while (const auto frame = replay.next()) {

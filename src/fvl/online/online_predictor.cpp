@@ -61,6 +61,14 @@ class OnlinePredictor::Impl {
   void end_all();
   int acquire_slot();
   void grow(int capacity);
+  void zero_state(int slot);
+  void catch_up(const OnlineFrame& f);
+  // Advances the encoder states of `m` tracks (their slots, and their observation counts with
+  // this input included) by one input each (pixels: m boxes, m flow features or none); returns
+  // the new states [m * S, hidden] of the X and O streams.
+  std::pair<torch::Tensor, torch::Tensor> advance_rnn(int64_t m, const int64_t* slots, const int* observed,
+                                                      const float* boxes, const float* flow);
+  void store_ring(int slot, int observed, const Box& box, const FlowFeature* flow);
   void step_rnn(const OnlineFrame& f);
   void step_window(const OnlineFrame& f);
   void emit(const OnlineFrame& f);
@@ -74,6 +82,7 @@ class OnlinePredictor::Impl {
 
   // Per frame, per input track (reused buffers).
   std::vector<int> slot_, observed_;
+  std::vector<int> catching_up_;   // tracks that go on after a filled gap (indices into the frame's)
   std::vector<int> row_;           // row of the track's prediction in result_, or -1
   std::vector<float> result_;      // [rows, delta, 4] pixels
   mutable std::vector<int> sorted_ids_;  // validate()'s duplicate check
@@ -86,8 +95,9 @@ class OnlinePredictor::Impl {
 
   // RNN state per slot: [capacity, S, hidden], S = 1 (Streaming) or tau (Window).
   torch::Tensor hx_, ho_;
-  std::vector<float> scratch_x_, scratch_o_;
-  std::vector<int64_t> scratch_idx_, scratch_rows_;
+  std::vector<float> scratch_x_, scratch_o_, scratch_fx_, scratch_fo_;
+  std::vector<int64_t> scratch_idx_, scratch_rows_, scratch_fidx_;
+  std::vector<int> scratch_fobs_;
   torch::Tensor image_size_;  // [1, 2]
 
   OnlinePredictions out_;
@@ -157,6 +167,19 @@ void OnlinePredictor::Impl::validate(const OnlineFrame& f) const {
     const auto dup = std::adjacent_find(ids.begin(), ids.end());
     if (dup != ids.end()) throw InputError(where, fmt::format("track id {} appears twice", *dup));
   }
+  for (std::size_t k = 0; k < f.tracks.size(); ++k) {
+    const TrackedBox& t = f.tracks[k];
+    for (const Box& b : t.filled)
+      if (!b.finite() || b.w <= 0 || b.h <= 0)
+        throw InputError(where, fmt::format("track {}: a filled box ({}, {}, {}, {}) is not finite or has non-positive "
+                                            "size", t.id, b.cx, b.cy, b.w, b.h));
+    if (t.filled.empty()) continue;
+    const auto it = live_.find(t.id);
+    const int missing = it == live_.end() ? -1 : f.number - it->second.seen - 1;
+    if (missing >= 0 && missing != static_cast<int>(t.filled.size()))
+      throw InputError(where, fmt::format("track {}: {} filled boxes for a gap of {} frames (last seen in frame {})",
+                                          t.id, t.filled.size(), missing, it->second.seen));
+  }
   if (need_flow_) {
     if (f.flow.empty() && !f.tracks.empty())
       throw InputError(where, name + " reads the flow feature O of every track, and the frame has none "
@@ -168,6 +191,20 @@ void OnlinePredictor::Impl::validate(const OnlineFrame& f) const {
     for (std::size_t k = 0; k < f.flow.size(); ++k)
       for (float v : f.flow[k])
         if (!std::isfinite(v)) throw InputError(where, fmt::format("track {}: flow feature is not finite", f.tracks[k].id));
+    if (!f.filled_flow.empty() && f.filled_flow.size() != f.tracks.size())
+      throw InputError(where, fmt::format("filled flow features for {} tracks, {} tracks", f.filled_flow.size(),
+                                          f.tracks.size()));
+    for (std::size_t k = 0; k < f.tracks.size(); ++k) {
+      const std::size_t have = f.filled_flow.empty() ? 0 : f.filled_flow[k].size();
+      if (have != f.tracks[k].filled.size() && (need_flow_ || have > 0))
+        throw InputError(where, fmt::format("track {}: {} flow features for {} filled boxes", f.tracks[k].id, have,
+                                            f.tracks[k].filled.size()));
+      if (have)
+        for (const FlowFeature& o : f.filled_flow[k])
+          for (float v : o)
+            if (!std::isfinite(v))
+              throw InputError(where, fmt::format("track {}: a filled box's flow feature is not finite", f.tracks[k].id));
+    }
   }
   if (need_plan_) {
     if (f.planned_ego.empty())
@@ -186,6 +223,9 @@ void OnlinePredictor::Impl::validate(const OnlineFrame& f) const {
                                             : " reads the past ego-motion, and the frame has no ego pose (odometry)"));
   if (f.ego_pose && (!std::isfinite(f.ego_pose->yaw) || !std::isfinite(f.ego_pose->x) || !std::isfinite(f.ego_pose->z)))
     throw InputError(where, "the ego pose is not finite");
+  for (const Pose2& p : f.skipped_poses)
+    if (!std::isfinite(p.yaw) || !std::isfinite(p.x) || !std::isfinite(p.z))
+      throw InputError(where, "a skipped frame's ego pose is not finite");
 }
 
 void OnlinePredictor::Impl::reset() {
@@ -224,42 +264,65 @@ int OnlinePredictor::Impl::acquire_slot() {
   return s;
 }
 
+void OnlinePredictor::Impl::zero_state(int slot) {
+  if (!rnn_) return;
+  const int64_t row = hx_.size(1) * hx_.size(2);
+  std::memset(hx_.data_ptr<float>() + slot * row, 0, row * sizeof(float));
+  if (ho_.defined()) std::memset(ho_.data_ptr<float>() + slot * row, 0, row * sizeof(float));
+}
+
 const OnlinePredictions& OnlinePredictor::Impl::step(const OnlineFrame& f) {
   validate(f);
   torch::InferenceMode guard;
-  if (started_ && f.number != last_frame_ + 1) end_all();  // a dropped frame: no window bridges it
+  const int skipped = started_ ? f.number - last_frame_ - 1 : 0;
   started_ = true;
   last_frame_ = f.number;
+  if (skipped > 0) {
+    // Dropped camera frames: the car's pose history goes on through their poses, or starts over.
+    if (static_cast<int>(f.skipped_poses.size()) == skipped && pose_count_ > 0) {
+      for (const Pose2& p : f.skipped_poses) poses_[pose_count_++ % ring_] = p;
+    } else {
+      pose_count_ = 0;
+    }
+  }
 
-  // Live tracks: continue, start, and (below) end.
+  // Live tracks: continue (after a filled gap too), start, and (below) end.
   const std::size_t n = f.tracks.size();
   slot_.resize(n);
   observed_.resize(n);
+  catching_up_.clear();
   for (std::size_t k = 0; k < n; ++k) {
-    auto [it, inserted] = live_.try_emplace(f.tracks[k].id);
+    const TrackedBox& tb = f.tracks[k];
+    auto [it, inserted] = live_.try_emplace(tb.id);
     Live& t = it->second;
     if (inserted) {
       t.slot = acquire_slot();
       t.observed = 0;
-      if (rnn_) {
-        const int64_t row = hx_.size(1) * hx_.size(2);
-        std::memset(hx_.data_ptr<float>() + t.slot * row, 0, row * sizeof(float));
-        if (ho_.defined()) std::memset(ho_.data_ptr<float>() + t.slot * row, 0, row * sizeof(float));
+      zero_state(t.slot);
+    } else {
+      const int missing = f.number - t.seen - 1;
+      if (missing > 0 && !(missing <= opt_.max_gap && static_cast<int>(tb.filled.size()) == missing)) {
+        t.observed = 0;  // a gap not filled: a new track in the same slot
+        zero_state(t.slot);
+      } else if (missing > 0) {
+        catching_up_.push_back(static_cast<int>(k));
       }
     }
-    t.observed += 1;
     t.seen = f.number;
     slot_[k] = t.slot;
-    observed_[k] = t.observed;
+    observed_[k] = t.observed;  // the filled frames and this one are added below
   }
   for (auto it = live_.begin(); it != live_.end();) {
-    if (it->second.seen != f.number) {
+    if (f.number - it->second.seen > opt_.max_gap) {
       free_.push_back(it->second.slot);
       it = live_.erase(it);
     } else {
       ++it;
     }
   }
+  if (!catching_up_.empty()) catch_up(f);
+  for (std::size_t k = 0; k < n; ++k) observed_[k] = ++live_.at(f.tracks[k].id).observed;
+
   // The car's poses of consecutive frames (a frame without one restarts the history).
   if (f.ego_pose) {
     poses_[pose_count_ % ring_] = *f.ego_pose;
@@ -311,31 +374,58 @@ void OnlinePredictor::Impl::emit(const OnlineFrame& f) {
   }
 }
 
+// --- Filled gaps: the states advanced through the filled frames -------------------------------
+void OnlinePredictor::Impl::catch_up(const OnlineFrame& f) {
+  std::size_t depth = 0;
+  for (int k : catching_up_) depth = std::max(depth, f.tracks[k].filled.size());
+  // Step d (from the deepest) feeds each track the filled box d frames before this one.
+  for (std::size_t d = depth; d >= 1; --d) {
+    scratch_fidx_.clear();
+    scratch_fobs_.clear();
+    scratch_fx_.clear();
+    scratch_fo_.clear();
+    for (int k : catching_up_) {
+      const TrackedBox& tb = f.tracks[k];
+      if (tb.filled.size() < d) continue;
+      const std::size_t j = tb.filled.size() - d;
+      Live& t = live_.at(tb.id);
+      t.observed += 1;
+      const FlowFeature* o = need_flow_ ? &f.filled_flow[k][j] : nullptr;
+      if (rnn_) {
+        scratch_fidx_.push_back(t.slot);
+        scratch_fobs_.push_back(t.observed);
+        scratch_fx_.resize(scratch_fx_.size() + 4);
+        put_floats(tb.filled[j], scratch_fx_.data() + scratch_fx_.size() - 4);
+        if (o) scratch_fo_.insert(scratch_fo_.end(), o->begin(), o->end());
+      } else {
+        store_ring(t.slot, t.observed, tb.filled[j], o);
+      }
+    }
+    if (rnn_ && !scratch_fidx_.empty())
+      advance_rnn(static_cast<int64_t>(scratch_fidx_.size()), scratch_fidx_.data(), scratch_fobs_.data(),
+                  scratch_fx_.data(), need_flow_ ? scratch_fo_.data() : nullptr);
+  }
+}
+
 // --- RNN-ED: kept encoder states --------------------------------------------------------------
-void OnlinePredictor::Impl::step_rnn(const OnlineFrame& f) {
-  const int64_t n = static_cast<int64_t>(f.tracks.size()), H = rnn_->hidden();
+std::pair<torch::Tensor, torch::Tensor> OnlinePredictor::Impl::advance_rnn(int64_t n, const int64_t* slots,
+                                                                           const int* observed, const float* boxes,
+                                                                           const float* flow) {
+  const int64_t H = rnn_->hidden();
   const bool window = opt_.history == HistoryMode::Window;
   const int64_t S = window ? tau_ : 1;
-
   // Window: the state that starts at this frame (the track's k-th, 0-based) is sub-state k mod tau.
   if (window) {
     float* px = hx_.data_ptr<float>();
     float* po = ho_.defined() ? ho_.data_ptr<float>() : nullptr;
     for (int64_t k = 0; k < n; ++k) {
-      const int64_t off = (slot_[k] * S + (observed_[k] - 1) % tau_) * H;
+      const int64_t off = (slots[k] * S + (observed[k] - 1) % tau_) * H;
       std::memset(px + off, 0, H * sizeof(float));
       if (po) std::memset(po + off, 0, H * sizeof(float));
     }
   }
-
-  scratch_x_.resize(n * 4);
-  scratch_idx_.resize(n);
-  for (int64_t k = 0; k < n; ++k) {
-    put_floats(f.tracks[k].box, scratch_x_.data() + k * 4);
-    scratch_idx_[k] = slot_[k];
-  }
-  const auto idx = torch::from_blob(scratch_idx_.data(), {n}, torch::kLong);
-  auto x = model_inputs::normalise_boxes(torch::from_blob(scratch_x_.data(), {n, 1, 4}), image_size_).view({n, 4});
+  const auto idx = torch::from_blob(const_cast<int64_t*>(slots), {n}, torch::kLong);
+  auto x = model_inputs::normalise_boxes(torch::from_blob(const_cast<float*>(boxes), {n, 1, 4}), image_size_).view({n, 4});
   // One encoder step per stream; in Window mode every sub-state reads the same input.
   auto advance = [&](torch::Tensor& pool, RnnEd::Stream stream, const torch::Tensor& input) {
     auto h = pool.index_select(0, idx).view({n * S, H});
@@ -346,12 +436,30 @@ void OnlinePredictor::Impl::step_rnn(const OnlineFrame& f) {
   };
   auto h_x = advance(hx_, RnnEd::Stream::X, x);
   torch::Tensor h_o;
+  if (flow) {
+    auto o = model_inputs::normalise_flow(torch::from_blob(const_cast<float*>(flow), {n, 1, kFlowDim}), image_size_)
+                 .view({n, kFlowDim});
+    h_o = advance(ho_, RnnEd::Stream::O, o);
+  }
+  return {h_x, h_o};
+}
+
+void OnlinePredictor::Impl::step_rnn(const OnlineFrame& f) {
+  const int64_t n = static_cast<int64_t>(f.tracks.size());
+  const bool window = opt_.history == HistoryMode::Window;
+  const int64_t S = window ? tau_ : 1;
+  scratch_x_.resize(n * 4);
+  scratch_idx_.resize(n);
+  for (int64_t k = 0; k < n; ++k) {
+    put_floats(f.tracks[k].box, scratch_x_.data() + k * 4);
+    scratch_idx_[k] = slot_[k];
+  }
   if (need_flow_) {
     scratch_o_.resize(n * kFlowDim);
     for (int64_t k = 0; k < n; ++k) std::copy(f.flow[k].begin(), f.flow[k].end(), scratch_o_.data() + k * kFlowDim);
-    auto o = model_inputs::normalise_flow(torch::from_blob(scratch_o_.data(), {n, 1, kFlowDim}), image_size_).view({n, kFlowDim});
-    h_o = advance(ho_, RnnEd::Stream::O, o);
   }
+  auto [h_x, h_o] = advance_rnn(n, scratch_idx_.data(), observed_.data(), scratch_x_.data(),
+                                need_flow_ ? scratch_o_.data() : nullptr);
 
   // Which tracks are decoded, and from which sub-state: the one started tau frames ago (or, while
   // warming up, the one started at the track's first frame).
@@ -391,14 +499,16 @@ void OnlinePredictor::Impl::step_rnn(const OnlineFrame& f) {
 }
 
 // --- Window models: the last tau observations -------------------------------------------------
+// A track's observation number `observed` (from 1) goes to ring position (observed - 1) mod tau.
+void OnlinePredictor::Impl::store_ring(int slot, int observed, const Box& box, const FlowFeature* flow) {
+  const std::size_t pos = std::size_t(slot) * tau_ + (observed - 1) % tau_;
+  put_floats(box, ring_boxes_.data() + pos * 4);
+  if (flow) std::copy(flow->begin(), flow->end(), ring_flow_.data() + pos * kFlowDim);
+}
+
 void OnlinePredictor::Impl::step_window(const OnlineFrame& f) {
   const int n = static_cast<int>(f.tracks.size());
-  // Store this frame's observation at ring position (observed - 1) mod tau.
-  for (int k = 0; k < n; ++k) {
-    const std::size_t pos = std::size_t(slot_[k]) * tau_ + (observed_[k] - 1) % tau_;
-    put_floats(f.tracks[k].box, ring_boxes_.data() + pos * 4);
-    if (need_flow_) std::copy(f.flow[k].begin(), f.flow[k].end(), ring_flow_.data() + pos * kFlowDim);
-  }
+  for (int k = 0; k < n; ++k) store_ring(slot_[k], observed_[k], f.tracks[k].box, need_flow_ ? &f.flow[k] : nullptr);
   // Groups of tracks predicted together: those with a whole window (past = tau), then, for Early,
   // one group per shorter history length.
   std::vector<int> members;

@@ -3,10 +3,16 @@
 // their flow features O_t and the car's planned ego-motion E when the model reads them)
 // and returns, for every live track, its predicted boxes Y_{t+1..t+delta}.
 //
-// Track life: a track is live while its id appears in consecutive frames. A track whose id is
-// absent from a frame has ended and is dropped; an id seen again later is a new track, from zero
-// state, exactly as the offline windows never bridge a missing frame (data/window.hpp). A jump in
-// the frame number (a dropped camera frame) ends every track for the same reason.
+// Track life: a track is live while its id appears in consecutive frames, exactly as the offline
+// windows never bridge a missing frame (data/window.hpp). A track whose id is absent from a frame
+// is held for up to `max_gap` frames (OnlineOptions; 0: it has ended at once): if it comes back
+// with its gap filled (TrackedBox::filled: the boxes of the missed frames, interpolated by the
+// tracker once it saw the track again, perception/track_builder.hpp), it goes on as if it had
+// been seen in every frame, its states advanced through the filled frames first, as the offline
+// windows read a track with gap-filled boxes; without them, or after a longer gap, it is a new
+// track, from zero state. A jump in the frame number (dropped camera frames) is a gap of every
+// track, of the same rules; the car's poses of the skipped frames come in
+// OnlineFrame::skipped_poses, or its pose history starts over.
 //
 // History modes of RNN-ED (the Method's encoders start from h_0 = 0 at the window's first frame):
 //  - Window (default): exactly the offline model's tau-frame window at every frame, the paper's
@@ -80,12 +86,18 @@ struct OnlineOptions {
   /// Predicted needs every frame's ego_pose instead of a plan.
   EgoSource ego = EgoSource::Planned;
   std::shared_ptr<EgoPredictor> ego_model;
+  /// Frames a track may miss and still go on when it comes back with the gap filled (see the
+  /// header comment); 0 ends a track at the first frame it misses.
+  int max_gap = 0;
 };
 
 /// One tracked box of a frame.
 struct TrackedBox {
   int id = 0;  ///< the tracker's id, unique within the frame
   Box box;     ///< X_t, pixels
+  /// The track's boxes of the frames it missed just before this one, filled in by its tracker at
+  /// this frame (oldest first: frames number - filled.size() .. number - 1); empty otherwise.
+  std::vector<Box> filled = {};
 };
 
 /// What the car has at one camera frame.
@@ -93,11 +105,16 @@ struct OnlineFrame {
   int number = 0;                   ///< frame number; consecutive frames differ by one
   std::vector<TrackedBox> tracks;   ///< the live tracks' boxes
   std::vector<FlowFeature> flow;    ///< O_t per track, in the order of `tracks`; empty when not computed
+  /// With `flow`: per track, the O_t of its filled boxes (one per TrackedBox::filled box).
+  std::vector<std::vector<FlowFeature>> filled_flow;
   /// The planned ego-motion E_{t+1..t+delta}: the car's pose at t+i in its frame at t
   /// (geometry/ego_motion.hpp: planned_ego_motion() of the planned poses). Empty when none.
   std::vector<Pose2> planned_ego;
   /// The car's pose at this frame in any fixed frame (odometry); Conv1D's past ego-motion.
   std::optional<Pose2> ego_pose;
+  /// After a jump in the frame number: the car's poses of the skipped frames, oldest first
+  /// (interpolated by the caller), so that its pose history goes on; empty: it starts over.
+  std::vector<Pose2> skipped_poses;
 };
 
 /// The predictions of one frame: one entry per live track that has one, in input order.

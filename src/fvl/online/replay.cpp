@@ -82,14 +82,26 @@ std::optional<OnlineFrame> VideoReplay::next() {
   for (std::size_t k = 0; k < tracks_.size(); ++k) {
     const Track& t = *tracks_[k];
     if (cursor_[k] < t.frames.size() && t.frames[cursor_[k]] == frame_) {
-      at.push_back({k, cursor_[k]});
-      all_flow = all_flow && t.has_flow();
+      // An interpolated box used a later frame: the track is absent now, and its box comes with
+      // the frame that ended the gap.
+      if (!t.is_interpolated(cursor_[k])) {
+        at.push_back({k, cursor_[k]});
+        all_flow = all_flow && t.has_flow();
+      }
       ++cursor_[k];
     }
   }
   for (auto [k, i] : at) {
-    f.tracks.push_back({tracks_[k]->id, tracks_[k]->boxes[i]});
-    if (all_flow) f.flow.push_back(tracks_[k]->flow[i]);
+    const Track& t = *tracks_[k];
+    TrackedBox b{t.id, t.boxes[i]};
+    std::size_t g = i;
+    while (g > 0 && t.is_interpolated(g - 1) && t.frames[g - 1] == t.frames[g] - 1) --g;
+    b.filled.assign(t.boxes.begin() + g, t.boxes.begin() + i);
+    if (all_flow) {
+      f.flow.push_back(t.flow[i]);
+      f.filled_flow.emplace_back(t.flow.begin() + g, t.flow.begin() + i);
+    }
+    f.tracks.push_back(std::move(b));
   }
   if (!poses_.empty()) {
     f.ego_pose = poses_[frame_ - first_];
@@ -97,6 +109,16 @@ std::optional<OnlineFrame> VideoReplay::next() {
   }
   ++frame_;
   return f;
+}
+
+int VideoReplay::max_gap() const {
+  int longest = 0;
+  for (const Track* t : tracks_)
+    for (std::size_t i = 0, run = 0; i < t->size(); ++i) {
+      run = t->is_interpolated(i) ? run + 1 : 0;
+      longest = std::max(longest, static_cast<int>(run));
+    }
+  return longest;
 }
 
 VideoReplay::History VideoReplay::history(int id, int frame, int past, int future) const {

@@ -37,7 +37,14 @@ class VideoReplay {
   int first() const { return first_; }
   int last() const { return last_; }
   /// The next frame, or nullopt after `last`. Flow is filled when every track present has it.
+  /// Causal, as a car would have had the frame: a track whose box at this frame was
+  /// interpolated (Track::interpolated: its tracker filled a gap with a later frame's box) is
+  /// absent at this frame, and its filled boxes come with the frame that ended the gap
+  /// (TrackedBox::filled), so an online predictor with OnlineOptions::max_gap >= max_gap() reads
+  /// exactly the offline windows' inputs.
   std::optional<OnlineFrame> next();
+  /// The longest run of interpolated boxes of the tracks.
+  int max_gap() const;
 
   /// Track `id`'s boxes at frames f - past + 1 .. f of its current run (as many as it has), and
   /// the true future f + 1 .. f + future while the run continues.

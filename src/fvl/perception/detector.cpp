@@ -39,17 +39,23 @@ namespace {
 constexpr int kYoloxStrides[3] = {8, 16, 32};
 }  // namespace
 
-int yolox_rows(int size) {
+int yolox_rows(int size) { return yolox_rows(size, size); }
+
+int yolox_rows(int width, int height) {
   int n = 0;
-  for (int s : kYoloxStrides) n += (size / s) * (size / s);
+  for (int s : kYoloxStrides) n += (width / s) * (height / s);
   return n;
 }
 
 YoloLayout detect_yolo_layout(const cv::Mat& output, int input_size, int num_classes) {
+  return detect_yolo_layout(output, input_size, input_size, num_classes);
+}
+
+YoloLayout detect_yolo_layout(const cv::Mat& output, int width, int height, int num_classes) {
   if (output.depth() != CV_32F || output.dims != 3 || output.size[0] != 1)
     throw std::invalid_argument("decode_yolo: expected a float (1, rows, columns) tensor");
   const int a = output.size[1], b = output.size[2], K = num_classes;
-  if (b == 5 + K && input_size > 0 && a == yolox_rows(input_size)) return YoloLayout::Yolox;
+  if (b == 5 + K && width > 0 && height > 0 && a == yolox_rows(width, height)) return YoloLayout::Yolox;
   if (b == 5 + K) return YoloLayout::V5;
   if (a == 4 + K || b == 4 + K) return YoloLayout::V8;
   throw std::invalid_argument("decode_yolo: output (1, " + std::to_string(a) + ", " + std::to_string(b) +
@@ -64,11 +70,24 @@ Letterbox letterbox_for(int width, int height, int size, bool top_left) {
   return lb;
 }
 
-cv::Mat letterbox(const cv::Mat& image, int size, Letterbox& lb, bool top_left) {
+cv::Mat letterbox(const cv::Mat& image, int size, Letterbox& lb, bool top_left, bool rect, int stride) {
   lb = letterbox_for(image.cols, image.rows, size, top_left);
   cv::Mat bgr = image;
   if (image.channels() == 1) cv::cvtColor(image, bgr, cv::COLOR_GRAY2BGR);
-  cv::Mat out(size, size, CV_8UC3, cv::Scalar(114, 114, 114));
+  int out_w = size, out_h = size;
+  if (rect) {
+    // The scaled image rounded up to whole strides; centred padding shrinks to what is left.
+    const auto whole = [&](double v) { return std::min(size, stride * static_cast<int>(std::ceil(v / stride - 1e-9))); };
+    out_w = whole(image.cols * lb.scale);
+    out_h = whole(image.rows * lb.scale);
+    if (!top_left) {
+      lb.pad_x = 0.5 * (out_w - image.cols * lb.scale);
+      lb.pad_y = 0.5 * (out_h - image.rows * lb.scale);
+    }
+    lb.input_width = out_w;
+    lb.input_height = out_h;
+  }
+  cv::Mat out(out_h, out_w, CV_8UC3, cv::Scalar(114, 114, 114));
   // Centred: resize to the rounded scaled size and place it at the (rounded) padding; the mapping
   // uses the same scale and padding, so a box maps back to within half a pixel. Top-left: as
   // YOLOX's own pre-processing, the size truncated (int(w r)) and the box divided by r.
@@ -78,7 +97,7 @@ cv::Mat letterbox(const cv::Mat& image, int size, Letterbox& lb, bool top_left) 
   const int x0 = static_cast<int>(std::lround(lb.pad_x - 0.01)), y0 = static_cast<int>(std::lround(lb.pad_y - 0.01));
   cv::Mat resized;
   cv::resize(bgr, resized, {w, h}, 0, 0, cv::INTER_LINEAR);
-  resized.copyTo(out(cv::Rect(x0, y0, std::min(w, size - x0), std::min(h, size - y0))));
+  resized.copyTo(out(cv::Rect(x0, y0, std::min(w, out_w - x0), std::min(h, out_h - y0))));
   lb.pad_x = x0;
   lb.pad_y = y0;
   return out;
@@ -101,13 +120,16 @@ std::vector<int> non_maximum_suppression(const std::vector<Box>& boxes, const st
 
 std::vector<Detection> decode_yolo(const cv::Mat& output, const Letterbox& lb, const DetectorOptions& options,
                                    int frame, int image_width, int image_height) {
-  const YoloLayout found = detect_yolo_layout(output, options.input_size, options.num_classes);
+  const int in_w = lb.input_width > 0 ? lb.input_width : options.input_size;
+  const int in_h = lb.input_height > 0 ? lb.input_height : options.input_size;
+  const YoloLayout found = detect_yolo_layout(output, in_w, in_h, options.num_classes);
   YoloLayout layout = options.layout == YoloLayout::Auto ? found : options.layout;
   // A YOLOX tensor has the v5 shape; one asked for as YOLOX must have its grid's row count.
   if (layout == YoloLayout::Yolox && found != YoloLayout::Yolox)
-    throw std::invalid_argument("decode_yolo: a YOLOX output at input " + std::to_string(options.input_size) + " has " +
-                                std::to_string(yolox_rows(options.input_size)) + " rows of 5 + K, got (1, " +
-                                std::to_string(output.size[1]) + ", " + std::to_string(output.size[2]) + ")");
+    throw std::invalid_argument("decode_yolo: a YOLOX output at input " + std::to_string(in_w) + " x " +
+                                std::to_string(in_h) + " has " + std::to_string(yolox_rows(in_w, in_h)) +
+                                " rows of 5 + K, got (1, " + std::to_string(output.size[1]) + ", " +
+                                std::to_string(output.size[2]) + ")");
   if (layout == YoloLayout::V5 && found == YoloLayout::V8)
     throw std::invalid_argument("decode_yolo: a YOLOv5 output has 5 + K columns");
   if (layout == YoloLayout::V8 && found != YoloLayout::V8)
@@ -123,13 +145,13 @@ std::vector<Detection> decode_yolo(const cv::Mat& output, const Letterbox& lb, c
     if (layout != YoloLayout::Yolox) return {at(i, 0), at(i, 1), at(i, 2), at(i, 3)};
     int r = i;
     for (int s : kYoloxStrides) {
-      const int g = options.input_size / s;
-      if (r < g * g) {
-        const int gx = r % g, gy = r / g;
+      const int gw = in_w / s, gh = in_h / s;
+      if (r < gw * gh) {
+        const int gx = r % gw, gy = r / gw;
         return {(at(i, 0) + gx) * s, (at(i, 1) + gy) * s, std::exp(double(at(i, 2))) * s,
                 std::exp(double(at(i, 3))) * s};
       }
-      r -= g * g;
+      r -= gw * gh;
     }
     return {};  // unreachable: n == yolox_rows
   };
@@ -225,7 +247,7 @@ Detector& Detector::operator=(Detector&&) noexcept = default;
 std::vector<Detection> Detector::detect(const cv::Mat& image, int frame) {
   const bool yolox = options_.layout == YoloLayout::Yolox;
   Letterbox lb;
-  const cv::Mat input = letterbox(image, options_.input_size, lb, yolox);
+  const cv::Mat input = letterbox(image, options_.input_size, lb, yolox, options_.rect);
   return decode_yolo(impl_->forward(input, options_.layout), lb, options_, frame, image.cols, image.rows);
 }
 

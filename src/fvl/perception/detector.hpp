@@ -48,18 +48,28 @@ struct DetectorOptions {
   double nms_iou = 0.45;  ///< NMS between boxes of one class only (class-aware)
   /// Classes kept; COCO's vehicles: car 2, bus 5, truck 7 (motorcycle 3 on request). Empty keeps all.
   std::vector<int> classes{2, 5, 7};
+  /// Letterbox to the smallest rectangle of whole strides (32 px) that holds the scaled image
+  /// instead of the input_size square (YOLOv5's rectangular inference): a 1242 x 375 KITTI frame
+  /// at 416 is a 416 x 128 input, a third of the square's pixels and work, and the network sees
+  /// the same image (it is fully convolutional; the square's extra rows are grey padding).
+  bool rect = false;
 };
 
-/// The YOLOX grid rows for an input of `size`: sum of (size / s)^2 over s = 8, 16, 32.
+/// The YOLOX grid rows for an input of `size`: sum of (size / s)^2 over s = 8, 16, 32; and for a
+/// `width` x `height` input: sum of (width / s) (height / s).
 int yolox_rows(int size);
+int yolox_rows(int width, int height);
 
-/// The layout of an output tensor (1, a, b) for an input of `input_size` and K classes, as the
-/// header comment says; std::invalid_argument for a tensor of no layout.
+/// The layout of an output tensor (1, a, b) for an input of `input_size` (or `width` x `height`)
+/// and K classes, as the header comment says; std::invalid_argument for a tensor of no layout.
 YoloLayout detect_yolo_layout(const cv::Mat& output, int input_size, int num_classes);
+YoloLayout detect_yolo_layout(const cv::Mat& output, int width, int height, int num_classes);
 
 /// How an image maps into the letterboxed network input: input = image * scale + pad.
 struct Letterbox {
   double scale = 1, pad_x = 0, pad_y = 0;
+  /// The network input's size (0: the input_size square).
+  int input_width = 0, input_height = 0;
   /// The box back in image pixels.
   Box to_image(const Box& input_box) const {
     return {(input_box.cx - pad_x) / scale, (input_box.cy - pad_y) / scale, input_box.w / scale, input_box.h / scale};
@@ -67,8 +77,10 @@ struct Letterbox {
 };
 /// Centred (YOLOv5/v8) or at the top-left (YOLOX, `top_left`).
 Letterbox letterbox_for(int width, int height, int size, bool top_left = false);
-/// The image resized (aspect kept) and padded with grey 114 to size x size, BGR.
-cv::Mat letterbox(const cv::Mat& image, int size, Letterbox& lb, bool top_left = false);
+/// The image resized (aspect kept) and padded with grey 114 to size x size, BGR; with `rect`, to
+/// the smallest multiple of `stride` in each direction that holds the resized image.
+cv::Mat letterbox(const cv::Mat& image, int size, Letterbox& lb, bool top_left = false, bool rect = false,
+                  int stride = 32);
 
 /// Decodes a raw output tensor (see the header comment; options.layout, Auto by shape with
 /// options.input_size, which must then be set) into detections in image pixels, after the score

@@ -1,9 +1,9 @@
 #pragma once
-// The paper's input pipeline (Experiments, "Dataset"), per video: detections -> SORT tracks ->
-// dense flow of each pair of frames -> ROI pooling of O_t at each track box -> ego poses (visual
-// odometry, or the user's odometry) -> tracks in the track store (data/store.hpp). And the
-// runner over many videos: one progress bar per video, videos in parallel (--jobs), a failing
-// video reported and skipped while the others finish, videos already in the store skipped.
+// What the paper's input pipeline (Experiments, "Dataset") reads of a video and how it is set:
+// detections -> SORT tracks -> dense flow of each pair of frames -> ROI pooling of O_t at each
+// track box -> ego poses (visual odometry, or the user's odometry). The pipeline itself, frame by
+// frame, is pipeline/perception.hpp; `fvl extract` (pipeline/extract.hpp) writes its tracks to a
+// track store.
 
 #include <filesystem>
 #include <cstdint>
@@ -22,10 +22,6 @@
 #include "fvl/perception/odometry.hpp"
 #include "fvl/perception/tracker.hpp"
 #include "fvl/perception/visual_odometry.hpp"
-
-namespace fvl {
-class ProgressBar;
-}
 
 namespace fvl::perception {
 
@@ -74,74 +70,15 @@ struct ExtractOptions {
   std::optional<DetectorOptions> detector;
 };
 
-/// Inserts linearly interpolated boxes where `t` skips at most `max_gap` frames in a row; longer
-/// gaps stay (the track is then two runs, never bridged). Returns, per frame of the filled
-/// trajectory, 1 where the box was interpolated (Track::interpolated: such a box used a later
-/// frame, so no window ends there).
-std::vector<std::uint8_t> fill_track_gaps(Trajectory& t, int max_gap);
-
-/// Seconds each stage of the pipeline took on one video (wall clock, on the extracting thread).
-struct StageSeconds {
-  double detect = 0;  ///< the detector pass, its frame decoding included (0 with detection files)
-  double read = 0;    ///< decoding the frames for flow and odometry (grey)
-  double track = 0;   ///< SORT and gap filling
-  double flow = 0;    ///< dense flow of each pair (0 with precomputed .flo files: their reading is in `read`)
-  double pool = 0;    ///< ROI pooling of O_t at the track boxes
-  double vo = 0;      ///< visual odometry, or reading the odometry file
-  double total = 0;   ///< the whole video, the above and the rest (tracks assembled)
-  StageSeconds& operator+=(const StageSeconds& o);
-};
-
-/// What extracting one video gave.
-struct ExtractedVideo {
-  VideoInfo info;
-  std::vector<Track> tracks;
-  std::vector<Pose2> ego;            ///< per frame (empty with EgoSource::None)
-  std::string ego_source;            ///< "visual odometry", "odometry <file>", ...
-  std::string camera_source;
-  int vo_held_frames = 0;            ///< frames where VO held its motion
-  int detections = 0;                ///< boxes detected or read
-  int frames = 0;
-  StageSeconds seconds;
-};
-
-/// The settings that decide what extract_video writes (SORT, gap filling, flow, the ROI grid, the
+/// The settings that decide what the extraction writes (SORT, gap filling, flow, the ROI grid, the
 /// visual odometry, the ego source, the detector), as run_extraction records them in the store
 /// (extract.json) so that a re-run with other settings is refused instead of mixing two
 /// pipelines' tracks in one store.
 nlohmann::json extraction_settings(const ExtractOptions& options);
 
-/// Runs the pipeline on one video. Throws InputError naming the file at fault (an unreadable
-/// frame, a missing or malformed detections file, a frame of another size). With a detector the
-/// progress advances twice per frame (detection pass, then flow and odometry).
-ExtractedVideo extract_video(const VideoInput& input, const ExtractOptions& options, ProgressBar* progress = nullptr);
-
 /// The videos under `dir`, one folder each laid out as data/video_folder.hpp describes (a folder
 /// without frames is skipped): frames, detections, and when present odometry, camera and flow/;
 /// motion/ is not used (it is the true flow). Sorted by name.
 std::vector<VideoInput> discover_videos(const std::filesystem::path& dir);
-
-struct VideoOutcome {
-  std::string name;
-  enum Status { Done, Skipped, Failed } status = Done;
-  std::string message;  ///< the error for Failed; a summary for Done
-  int tracks = 0, frames = 0;
-  double seconds = 0;
-  StageSeconds stages;  ///< of a Done video
-};
-
-/// "detect 14.2, read 310, SORT 9000, flow 25.1, O_t 2100, VO 40.3; whole 8.1 frames/s": each
-/// stage's frames per second over `frames` frames, then the whole pipeline's.
-std::string stage_speed_summary(const StageSeconds& s, int frames);
-
-/// Extracts every video not yet in the store at `store_dir` (unless `replace`), `jobs` at a time,
-/// adding each to the store as soon as it is done (so an interrupted run keeps what it finished).
-/// A video that fails is reported in its outcome and the others go on. `store_part` names this
-/// process's metadata file when several write the store at once (TrackStoreWriter; a shard's tag).
-/// Holds the store's lock (core/lock.hpp) and removes the temporaries killed runs left in it; a
-/// stop request (core/stop.hpp) abandons the videos in progress and throws Stopped.
-std::vector<VideoOutcome> run_extraction(const std::vector<VideoInput>& videos, const ExtractOptions& options,
-                                         const std::filesystem::path& store_dir, int jobs, bool replace = false,
-                                         const std::string& store_part = "");
 
 }  // namespace fvl::perception

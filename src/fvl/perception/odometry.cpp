@@ -104,24 +104,32 @@ Eigen::Matrix3d level_from_camera(double pitch_rad) {
   return Eigen::AngleAxisd(-pitch_rad, Eigen::Vector3d::UnitX()).toRotationMatrix();
 }
 
+GroundPoses::GroundPoses(double pitch_rad) : L_(level_from_camera(pitch_rad)) {}
+
+Pose2 GroundPoses::add(const CameraPose& p) {
+  if (!started_) {
+    // Vehicle frame (level, camera axes) in the world: R_v = R_c L^T, centre C (the camera's; the
+    // offset between camera and vehicle origin is a constant that relative poses barely feel).
+    R0_ = p.R * L_.transpose();
+    C0_ = p.C;
+  }
+  const Eigen::Matrix3d M = R0_.transpose() * p.R * L_.transpose();  // vehicle t in vehicle 0
+  const Eigen::Vector3d c = R0_.transpose() * (p.C - C0_);
+  // Heading = the vehicle's forward axis M e_z; Pose2 heading is (cos yaw, -sin yaw) in (x, z)
+  // = (camera z, camera x), so yaw = atan2(-M(0,2), M(2,2)).
+  Pose2 out{std::atan2(-M(0, 2), M(2, 2)), c.z(), c.x()};
+  // Unwrapped, so a full turn stays continuous.
+  if (started_) out.yaw = last_yaw_ + wrap_angle(out.yaw - last_yaw_);
+  started_ = true;
+  last_yaw_ = out.yaw;
+  return out;
+}
+
 std::vector<Pose2> ground_poses(const std::vector<CameraPose>& camera_poses, double pitch_rad) {
   std::vector<Pose2> out;
-  if (camera_poses.empty()) return out;
-  const Eigen::Matrix3d L = level_from_camera(pitch_rad);
-  // Vehicle frame (level, camera axes) in the world: R_v = R_c L^T, centre C (the camera's; the
-  // offset between camera and vehicle origin is a constant that relative poses barely feel).
-  const Eigen::Matrix3d R0 = camera_poses.front().R * L.transpose();
-  const Eigen::Vector3d C0 = camera_poses.front().C;
   out.reserve(camera_poses.size());
-  for (const CameraPose& p : camera_poses) {
-    const Eigen::Matrix3d M = R0.transpose() * p.R * L.transpose();  // vehicle t in vehicle 0
-    const Eigen::Vector3d c = R0.transpose() * (p.C - C0);
-    // Heading = the vehicle's forward axis M e_z; Pose2 heading is (cos yaw, -sin yaw) in (x, z)
-    // = (camera z, camera x), so yaw = atan2(-M(0,2), M(2,2)).
-    out.push_back({std::atan2(-M(0, 2), M(2, 2)), c.z(), c.x()});
-  }
-  // Unwrap, so a full turn stays continuous.
-  for (std::size_t i = 1; i < out.size(); ++i) out[i].yaw = out[i - 1].yaw + wrap_angle(out[i].yaw - out[i - 1].yaw);
+  GroundPoses g(pitch_rad);
+  for (const CameraPose& p : camera_poses) out.push_back(g.add(p));
   return out;
 }
 

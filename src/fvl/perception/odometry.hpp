@@ -42,6 +42,20 @@ Eigen::Matrix3d level_from_camera(double pitch_rad);
 /// (camera x), yaw = heading angle, positive to the left. The first pose is (0, 0, 0).
 std::vector<Pose2> ground_poses(const std::vector<CameraPose>& camera_poses, double pitch_rad = 0);
 
+/// ground_poses() one pose at a time, as a live drive delivers them: the n-th add() returns the
+/// n-th pose ground_poses() gives for the first n poses (the first one (0, 0, 0)).
+class GroundPoses {
+ public:
+  explicit GroundPoses(double pitch_rad = 0);
+  Pose2 add(const CameraPose& pose);
+
+ private:
+  Eigen::Matrix3d L_, R0_;
+  Eigen::Vector3d C0_;
+  bool started_ = false;
+  double last_yaw_ = 0;
+};
+
 /// Reads a pose text file (3x4, 4x4 or TUM lines, see the header comment). Throws InputError
 /// naming the file and line on a malformed line or a matrix that is not a rotation.
 std::vector<CameraPose> read_pose_file(const std::filesystem::path& path);

@@ -3,7 +3,6 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
-#include <map>
 #include <stdexcept>
 
 #include "fvl/perception/assignment.hpp"
@@ -162,53 +161,6 @@ std::vector<TrackedObject> Sort::update(const std::vector<Box>& detections_in, c
   std::sort(out.begin(), out.end(), [](const TrackedObject& a, const TrackedObject& b) { return a.id < b.id; });
   std::sort(matched_.begin(), matched_.end(), [](const TrackedObject& a, const TrackedObject& b) { return a.id < b.id; });
   return out;
-}
-
-std::vector<Trajectory> track_detections(const std::vector<Detection>& detections, int first_frame,
-                                         int last_frame, const SortOptions& options, bool backfill) {
-  std::map<int, std::vector<const Detection*>> by_frame;
-  for (const Detection& d : detections) by_frame[d.frame].push_back(&d);
-  Sort sort(options);
-  std::map<int, Trajectory> reported, tentative;  // by id
-  for (int frame = first_frame; frame <= last_frame; ++frame) {
-    std::vector<Box> boxes;
-    std::vector<double> scores;
-    if (auto it = by_frame.find(frame); it != by_frame.end())
-      for (const Detection* d : it->second) {
-        boxes.push_back(d->box);
-        scores.push_back(d->score);
-      }
-    const std::vector<TrackedObject> out = sort.update(boxes, scores);
-    std::size_t k = 0;
-    for (const TrackedObject& m : sort.matched()) {
-      // matched() and the output are both sorted by id, the output a subset.
-      const bool is_reported = k < out.size() && out[k].id == m.id;
-      if (is_reported) ++k;
-      Trajectory& t = is_reported ? reported[m.id] : tentative[m.id];
-      t.id = m.id;
-      t.frames.push_back(frame);
-      t.boxes.push_back(m.box);
-    }
-  }
-  std::vector<Trajectory> result;
-  for (auto& [id, t] : reported) {
-    if (backfill)
-      if (auto it = tentative.find(id); it != tentative.end()) {
-        // Merge the tentative frames in, keeping frames increasing.
-        Trajectory merged;
-        merged.id = id;
-        std::size_t a = 0, b = 0;
-        const Trajectory& u = it->second;
-        while (a < t.frames.size() || b < u.frames.size()) {
-          const bool take_a = b >= u.frames.size() || (a < t.frames.size() && t.frames[a] < u.frames[b]);
-          merged.frames.push_back(take_a ? t.frames[a] : u.frames[b]);
-          merged.boxes.push_back(take_a ? t.boxes[a++] : u.boxes[b++]);
-        }
-        t = std::move(merged);
-      }
-    result.push_back(std::move(t));
-  }
-  return result;
 }
 
 }  // namespace fvl::perception

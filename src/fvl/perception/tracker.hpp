@@ -72,11 +72,4 @@ struct Trajectory {
   std::vector<Box> boxes;
 };
 
-/// Runs SORT over a whole video's detections, frames `first_frame`..`last_frame` (frames without
-/// detections still advance the tracker). With `backfill`, a confirmed track also keeps the frames
-/// where it was matched while still tentative (the min_hits frames before its confirmation), which
-/// an offline extractor can afford; without, the output is exactly SORT's online output.
-std::vector<Trajectory> track_detections(const std::vector<Detection>& detections, int first_frame,
-                                         int last_frame, const SortOptions& options, bool backfill);
-
 }  // namespace fvl::perception

@@ -4,8 +4,8 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <random>
-
 
 #include <fmt/format.h>
 #include <opencv2/calib3d.hpp>
@@ -16,6 +16,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/perception/flow.hpp"
+#include "fvl/perception/roi_pool.hpp"
 
 namespace fvl::perception {
 
@@ -205,17 +206,23 @@ std::optional<double> plane_distance(const std::vector<RoadPoint>& pts, const Ei
 VoOptions parse_vo_method(const std::string& name, VoOptions base, const std::string& where) {
   const auto dash = name.find('-');
   const std::string tracker = name.substr(0, dash), scale = dash == std::string::npos ? "" : name.substr(dash + 1);
+  const auto unknown = [&] {
+    return InputError(where, "unknown VO method '" + name +
+                                 "' (klt-plane, klt-homography, orb-plane, orb-homography, flow-plane, flow-homography)");
+  };
   if (tracker == "klt") base.tracker = VoTracker::Klt;
   else if (tracker == "orb") base.tracker = VoTracker::Orb;
-  else throw InputError(where, "unknown VO method '" + name + "' (klt-plane, klt-homography, orb-plane, orb-homography)");
+  else if (tracker == "flow") base.tracker = VoTracker::Flow;
+  else throw unknown();
   if (scale == "plane") base.scale = VoScale::RoadPlane;
   else if (scale == "homography") base.scale = VoScale::PairHomography;
-  else throw InputError(where, "unknown VO method '" + name + "' (klt-plane, klt-homography, orb-plane, orb-homography)");
+  else throw unknown();
   return base;
 }
 
 std::string vo_method_name(const VoOptions& o) {
-  return std::string(o.tracker == VoTracker::Klt ? "klt" : "orb") + (o.scale == VoScale::RoadPlane ? "-plane" : "-homography");
+  const char* tracker = o.tracker == VoTracker::Klt ? "klt" : o.tracker == VoTracker::Orb ? "orb" : "flow";
+  return std::string(tracker) + (o.scale == VoScale::RoadPlane ? "-plane" : "-homography");
 }
 
 RelativeMotion estimate_relative_motion(const std::vector<cv::Point2f>& first, const std::vector<cv::Point2f>& second,
@@ -295,8 +302,12 @@ struct VisualOdometry::Impl {
   // The reference frame: the last frame registered.
   std::vector<cv::KeyPoint> ref_keys;
   cv::Mat ref_desc, ref_gray;
-  std::vector<cv::Point2f> ref_corners;  // KLT
+  std::vector<cv::Point2f> ref_corners;  // KLT, Flow
   std::vector<cv::Mat> ref_pyramid;      // KLT
+  std::vector<cv::Point2f> ref_carried;  // Flow: the reference corners carried to the last frame
+  std::vector<unsigned char> ref_alive;  // Flow: still inside the image
+  std::optional<FlowEstimator> flow;     // Flow without the caller's maps
+  cv::Mat previous_gray;                 // Flow without the caller's maps
   int ref_index = 0;
   double travelled_since_ref = 0;  // from odometry step lengths
   bool have_travelled = false;
@@ -348,10 +359,103 @@ std::vector<cv::Point2f> detect_corners(const cv::Mat& gray, const cv::Mat& road
 
 }  // namespace
 
+std::vector<cv::Point2f> predict_corner_positions(const std::vector<cv::Point2f>& corners, const PinholeCamera& camera,
+                                                  const Eigen::Matrix3d& R, const Eigen::Vector3d& C,
+                                                  const Eigen::Vector3d& n, double height, cv::Size image) {
+  const double cx = camera.cx - 0.5, cy = camera.cy - 0.5;
+  std::vector<cv::Point2f> guess;
+  guess.reserve(corners.size());
+  for (const cv::Point2f& p : corners) {
+    const Eigen::Vector3d x((p.x - cx) / camera.fx, (p.y - cy) / camera.fy, 1.0);
+    const double along = n.dot(x);
+    Eigen::Vector3d X = along > 0.02 ? Eigen::Vector3d(x * height / along) : Eigen::Vector3d(x * 1e6);
+    if (X.z() > 80) X = x * 1e6;  // far: the rotation alone
+    const Eigen::Vector3d q = R.transpose() * (X - C);
+    cv::Point2f g = p;
+    if (q.z() > 0.5) g = cv::Point2f(float(camera.fx * q.x() / q.z() + cx), float(camera.fy * q.y() / q.z() + cy));
+    if (!(g.x >= 0 && g.y >= 0 && g.x < image.width && g.y < image.height)) g = p;
+    guess.push_back(g);
+  }
+  return guess;
+}
+
+VoMatches match_klt(const std::vector<cv::Mat>& reference_pyramid, const std::vector<cv::Mat>& pyramid,
+                    const std::vector<cv::Point2f>& corners, const std::vector<cv::Point2f>& guess, cv::Size image) {
+  std::vector<cv::Point2f> fwd = guess, back = corners;
+  std::vector<unsigned char> ok_f, ok_b;
+  std::vector<float> err;
+  const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.03);
+  cv::calcOpticalFlowPyrLK(reference_pyramid, pyramid, corners, fwd, ok_f, err, kKltWindow, kKltLevels, term,
+                           cv::OPTFLOW_USE_INITIAL_FLOW);
+  cv::calcOpticalFlowPyrLK(pyramid, reference_pyramid, fwd, back, ok_b, err, kKltWindow, kKltLevels, term,
+                           cv::OPTFLOW_USE_INITIAL_FLOW);
+  VoMatches m;
+  for (std::size_t i = 0; i < fwd.size(); ++i)
+    if (ok_f[i] && ok_b[i] && cv::norm(back[i] - corners[i]) < 1.0 && fwd[i].x >= 0 && fwd[i].y >= 0 &&
+        fwd[i].x < image.width && fwd[i].y < image.height) {
+      m.reference.push_back(corners[i]);
+      m.current.push_back(fwd[i]);
+    }
+  return m;
+}
+
+void advance_by_flow(std::vector<cv::Point2f>& points, std::vector<unsigned char>& alive, const cv::Mat& flow) {
+  if (flow.type() != CV_32FC2) throw std::invalid_argument("advance_by_flow: needs a CV_32FC2 map");
+  alive.resize(points.size(), 1);
+  const auto inside = [&](const cv::Point2f& p) {
+    return p.x >= 0 && p.y >= 0 && p.x <= flow.cols - 1 && p.y <= flow.rows - 1;
+  };
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (!alive[i]) continue;
+    const cv::Point2f q = points[i];
+    if (!inside(q)) {
+      alive[i] = 0;
+      continue;
+    }
+    // The map holds p - q at p: solve p = q + flow(p) from p = q + flow(q).
+    cv::Point2f p = q;
+    bool ok = true;
+    for (int it = 0; it < 4 && ok; ++it) {
+      if (!inside(p)) {
+        ok = false;
+        break;
+      }
+      const cv::Vec2f d = bilinear(flow, p.x, p.y);
+      if (!std::isfinite(d[0]) || !std::isfinite(d[1]) || std::abs(d[0]) > 1e9 || std::abs(d[1]) > 1e9) ok = false;
+      else p = q + cv::Point2f(d[0], d[1]);
+    }
+    alive[i] = ok && inside(p);
+    points[i] = p;
+  }
+}
+
+double fit_speed_trend(const std::vector<std::pair<int, double>>& window, int index) {
+  std::vector<double> v;
+  for (const auto& w : window) v.push_back(w.second);
+  if (v.empty()) return 0;
+  const double med = median(v);
+  double sw = 0, st_ = 0, sv = 0, stt = 0, stv = 0;
+  for (const auto& [f, speed] : window)
+    if (std::abs(speed - med) < 0.2 * med) {
+      const double t = f - index;
+      sw += 1, st_ += t, sv += speed, stt += t * t, stv += t * speed;
+    }
+  double estimate = med;
+  if (sw >= 3 && sw * stt - st_ * st_ > 1e-9) {
+    const double slope = (sw * stv - st_ * sv) / (sw * stt - st_ * st_);
+    estimate = (sv - slope * st_) / sw;
+  } else if (sw > 0) {
+    estimate = sv / sw;
+  }
+  // The trend may not leave the range of the measurements by more than a tenth.
+  const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
+  return std::clamp(estimate, 0.9 * *lo, 1.1 * *hi);
+}
+
 VisualOdometry::VisualOdometry(const PinholeCamera& camera, VoOptions options)
     : camera_(camera), options_(options), impl_(std::make_unique<Impl>()) {
   if (options_.tracker == VoTracker::Orb) impl_->orb = cv::ORB::create(options_.features);
-  if (options_.tracker == VoTracker::Klt) {
+  if (options_.tracker != VoTracker::Orb) {
     impl_->road = road_mask(camera_, options_);
     impl_->road_box = cv::boundingRect(impl_->road);
     cv::bitwise_not(impl_->road, impl_->rest);
@@ -364,53 +468,36 @@ VisualOdometry& VisualOdometry::operator=(VisualOdometry&&) noexcept = default;
 
 std::vector<Pose2> VisualOdometry::ground_poses() const { return perception::ground_poses(poses_, options_.pitch_rad); }
 
-const CameraPose& VisualOdometry::add_frame(const cv::Mat& image, std::optional<double> step_length_m) {
+// This frame becomes the reference (its corners detected only then: a held frame needs none).
+void VisualOdometry::make_reference(const cv::Mat& gray, std::vector<cv::Mat>& pyramid, std::vector<cv::KeyPoint>& keys,
+                                    const cv::Mat& desc, int index) {
   Impl& s = *impl_;
-  const cv::Mat gray = to_gray8(image);
-  const bool klt = options_.tracker == VoTracker::Klt;
-  std::vector<cv::KeyPoint> keys;
-  cv::Mat desc;
-  std::vector<cv::Mat> pyramid;
-  if (klt) cv::buildOpticalFlowPyramid(gray, pyramid, kKltWindow, kKltLevels);
-  else s.orb->detectAndCompute(gray, cv::noArray(), keys, desc);
-  const int index = static_cast<int>(poses_.size());
-  VoFrameStatus st;
-  // This frame becomes the reference (its corners detected only then: a held frame needs none).
-  auto make_reference = [&] {
-    if (klt) {
-      if (gray.size() != s.road.size())
-        throw InputError("visual odometry", fmt::format("a frame of {} x {} for a camera of {} x {}", gray.cols,
-                                                        gray.rows, s.road.cols, s.road.rows));
-      s.ref_corners = detect_corners(gray, s.road, s.road_box, s.rest, options_);
-      s.ref_pyramid = pyramid;
-    } else {
-      s.ref_keys = std::move(keys);
-      s.ref_desc = desc;
-    }
-    s.ref_gray = gray;
-    s.ref_index = index;
-    s.travelled_since_ref = 0;
-    s.have_travelled = false;
-    s.held = 0;
-  };
-
-  if (poses_.empty()) {
-    poses_.push_back(CameraPose{});
-    make_reference();
-    status_.push_back(st);
-    return poses_.back();
+  if (options_.tracker == VoTracker::Orb) {
+    s.ref_keys = std::move(keys);
+    s.ref_desc = desc;
+  } else {
+    if (gray.size() != s.road.size())
+      throw InputError("visual odometry", fmt::format("a frame of {} x {} for a camera of {} x {}", gray.cols, gray.rows,
+                                                      s.road.cols, s.road.rows));
+    s.ref_corners = detect_corners(gray, s.road, s.road_box, s.rest, options_);
+    s.ref_pyramid = pyramid;
+    s.ref_carried = s.ref_corners;
+    s.ref_alive.assign(s.ref_corners.size(), 1);
   }
-  if (step_length_m) {
-    s.travelled_since_ref += *step_length_m;
-    s.have_travelled = true;
-  }
-  const int gap = index - s.ref_index;
-  const double cx = camera_.cx - 0.5, cy = camera_.cy - 0.5;
+  s.ref_gray = gray;
+  s.ref_index = index;
+  s.travelled_since_ref = 0;
+  s.have_travelled = false;
+  s.held = 0;
+}
 
-  std::vector<cv::Point2f> p_ref, p_cur;
-  if (klt && s.ref_corners.size() >= 8) {
-    // Each corner's start: where the last step (repeated over the gap) takes it, through the road
-    // plane below the horizon, through the rotation alone above it.
+// The matches between the reference frame and this one (`gap` frames later).
+VoMatches VisualOdometry::match(const cv::Mat& gray, const std::vector<cv::Mat>& pyramid,
+                                const std::vector<cv::KeyPoint>& keys, const cv::Mat& desc, int gap) {
+  Impl& s = *impl_;
+  VoMatches m;
+  if (options_.tracker == VoTracker::Klt && s.ref_corners.size() >= 8) {
+    // Each corner's start: where the last step (repeated over the gap) takes it.
     Eigen::Matrix3d Rg = Eigen::Matrix3d::Identity();
     Eigen::Vector3d Cg = Eigen::Vector3d::Zero();
     if (s.step_known)
@@ -420,63 +507,122 @@ const CameraPose& VisualOdometry::add_frame(const cv::Mat& image, std::optional<
       }
     const Eigen::Vector3d n = s.normals.empty() ? level_from_camera(options_.pitch_rad).transpose() * Eigen::Vector3d::UnitY()
                                                 : s.normals.back().first;
-    std::vector<cv::Point2f> guess;
-    guess.reserve(s.ref_corners.size());
-    for (const cv::Point2f& p : s.ref_corners) {
-      const Eigen::Vector3d x((p.x - cx) / camera_.fx, (p.y - cy) / camera_.fy, 1.0);
-      const double along = n.dot(x);
-      Eigen::Vector3d X = along > 0.02 ? Eigen::Vector3d(x * options_.camera_height_m / along) : Eigen::Vector3d(x * 1e6);
-      if (X.z() > 80) X = x * 1e6;  // far: the rotation alone
-      const Eigen::Vector3d q = Rg.transpose() * (X - Cg);
-      cv::Point2f g = p;
-      if (q.z() > 0.5) g = cv::Point2f(float(camera_.fx * q.x() / q.z() + cx), float(camera_.fy * q.y() / q.z() + cy));
-      if (!(g.x >= 0 && g.y >= 0 && g.x < gray.cols && g.y < gray.rows)) g = p;
-      guess.push_back(g);
-    }
-    std::vector<cv::Point2f> fwd = guess, back = s.ref_corners;
-    std::vector<unsigned char> ok_f, ok_b;
-    std::vector<float> err;
-    const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.03);
-    cv::calcOpticalFlowPyrLK(s.ref_pyramid, pyramid, s.ref_corners, fwd, ok_f, err, kKltWindow, kKltLevels, term,
-                             cv::OPTFLOW_USE_INITIAL_FLOW);
-    cv::calcOpticalFlowPyrLK(pyramid, s.ref_pyramid, fwd, back, ok_b, err, kKltWindow, kKltLevels, term,
-                             cv::OPTFLOW_USE_INITIAL_FLOW);
-    for (std::size_t i = 0; i < fwd.size(); ++i)
-      if (ok_f[i] && ok_b[i] && cv::norm(back[i] - s.ref_corners[i]) < 1.0 && fwd[i].x >= 0 && fwd[i].y >= 0 &&
-          fwd[i].x < gray.cols && fwd[i].y < gray.rows) {
-        p_ref.push_back(s.ref_corners[i]);
-        p_cur.push_back(fwd[i]);
+    const auto guess = predict_corner_positions(s.ref_corners, camera_, Rg, Cg, n, options_.camera_height_m, gray.size());
+    return match_klt(s.ref_pyramid, pyramid, s.ref_corners, guess, gray.size());
+  }
+  if (options_.tracker == VoTracker::Flow) {
+    for (std::size_t i = 0; i < s.ref_corners.size(); ++i)
+      if (s.ref_alive[i]) {
+        m.reference.push_back(s.ref_corners[i]);
+        m.current.push_back(s.ref_carried[i]);
       }
-  } else if (!klt && !desc.empty() && !s.ref_desc.empty() && keys.size() >= 2 && s.ref_keys.size() >= 2) {
+    return m;
+  }
+  if (options_.tracker == VoTracker::Orb && !desc.empty() && !s.ref_desc.empty() && keys.size() >= 2 &&
+      s.ref_keys.size() >= 2) {
     std::vector<std::vector<cv::DMatch>> knn;
     s.matcher.knnMatch(s.ref_desc, desc, knn, 2);
     for (const auto& k : knn)
       if (k.size() == 2 && k[0].distance < options_.ratio * k[1].distance) {
-        p_ref.push_back(s.ref_keys[k[0].queryIdx].pt);
-        p_cur.push_back(keys[k[0].trainIdx].pt);
+        m.reference.push_back(s.ref_keys[k[0].queryIdx].pt);
+        m.current.push_back(keys[k[0].trainIdx].pt);
       }
     // ORB keypoints sit on their pyramid level's pixel grid; the Lucas-Kanade tracker refines
     // each match to a sub-pixel position from the match as its initial guess, and drops those
     // it cannot follow (they were often wrong matches).
-    if (p_ref.size() >= 8 && !s.ref_gray.empty()) {
-      std::vector<cv::Point2f> refined = p_cur;
+    if (m.reference.size() >= 8 && !s.ref_gray.empty()) {
+      std::vector<cv::Point2f> refined = m.current;
       std::vector<unsigned char> ok;
       std::vector<float> err;
-      cv::calcOpticalFlowPyrLK(s.ref_gray, gray, p_ref, refined, ok, err, cv::Size(15, 15), 2,
+      cv::calcOpticalFlowPyrLK(s.ref_gray, gray, m.reference, refined, ok, err, cv::Size(15, 15), 2,
                                cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.01),
                                cv::OPTFLOW_USE_INITIAL_FLOW);
       std::size_t k = 0;
-      for (std::size_t i = 0; i < p_ref.size(); ++i)
-        if (ok[i] && cv::norm(refined[i] - p_cur[i]) < 2.0) {
-          p_ref[k] = p_ref[i];
-          p_cur[k] = refined[i];
+      for (std::size_t i = 0; i < m.reference.size(); ++i)
+        if (ok[i] && cv::norm(refined[i] - m.current[i]) < 2.0) {
+          m.reference[k] = m.reference[i];
+          m.current[k] = refined[i];
           ++k;
         }
-      p_ref.resize(k);
-      p_cur.resize(k);
+      m.reference.resize(k);
+      m.current.resize(k);
     }
   }
-  st.matches = static_cast<int>(p_ref.size());
+  return m;
+}
+
+// The length of the step to this frame (`gap` frames after the reference), metres: odometry's
+// when it gives one, else the road plane's (RoadPlane: the trend of the recent measurements;
+// PairHomography: the median of the last three), else the last speed held.
+double VisualOdometry::step_length(const RelativeMotion& m, int index, int gap, VoFrameStatus& st) {
+  Impl& s = *impl_;
+  if (s.have_travelled) return s.travelled_since_ref;
+  if (options_.scale == VoScale::PairHomography) {
+    if (m.ground_scale) {
+      // Median of the last three per-frame measurements: the ground fit has outliers.
+      s.recent_speeds.push_back(*m.ground_scale / gap);
+      if (s.recent_speeds.size() > 3) s.recent_speeds.erase(s.recent_speeds.begin());
+      s.speed = median(s.recent_speeds);
+      s.speed_known = true;
+      st.scale_from_ground = true;
+    }
+    return s.speed * gap;  // else hold the last speed (or the initial guess)
+  }
+  if (m.ground_scale) {
+    s.speed_window.push_back({index, *m.ground_scale / gap});
+    st.scale_from_ground = true;
+  }
+  while (!s.speed_window.empty() && s.speed_window.front().first <= index - std::max(1, options_.scale_window))
+    s.speed_window.erase(s.speed_window.begin());
+  if (!s.speed_window.empty()) {
+    // A bad pair is off by far more than the car's acceleration over half a second.
+    s.speed = fit_speed_trend(s.speed_window, index);
+    s.speed_known = true;
+  }
+  return s.speed * gap;
+}
+
+const CameraPose& VisualOdometry::add_frame(const cv::Mat& image, std::optional<double> step_length_m,
+                                            const cv::Mat* causal_flow) {
+  Impl& s = *impl_;
+  const cv::Mat gray = to_gray8(image);
+  std::vector<cv::KeyPoint> keys;
+  cv::Mat desc;
+  std::vector<cv::Mat> pyramid;
+  if (options_.tracker == VoTracker::Klt) cv::buildOpticalFlowPyramid(gray, pyramid, kKltWindow, kKltLevels);
+  else if (options_.tracker == VoTracker::Orb) s.orb->detectAndCompute(gray, cv::noArray(), keys, desc);
+  const int index = static_cast<int>(poses_.size());
+  VoFrameStatus st;
+
+  if (poses_.empty()) {
+    poses_.push_back(CameraPose{});
+    make_reference(gray, pyramid, keys, desc, index);
+    s.previous_gray = gray;
+    status_.push_back(st);
+    return poses_.back();
+  }
+  if (options_.tracker == VoTracker::Flow) {
+    // The reference's corners carried one frame further, through this frame's map.
+    cv::Mat own;
+    if (!causal_flow) {
+      if (!s.flow) s.flow.emplace();
+      own = s.flow->causal_flow(s.previous_gray, gray);
+      causal_flow = &own;
+    }
+    if (causal_flow->size() != gray.size())
+      throw InputError("visual odometry", fmt::format("a flow map of {} x {} for a frame of {} x {}", causal_flow->cols,
+                                                      causal_flow->rows, gray.cols, gray.rows));
+    advance_by_flow(s.ref_carried, s.ref_alive, *causal_flow);
+  }
+  s.previous_gray = gray;
+  if (step_length_m) {
+    s.travelled_since_ref += *step_length_m;
+    s.have_travelled = true;
+  }
+  const int gap = index - s.ref_index;
+
+  const VoMatches matches = match(gray, pyramid, keys, desc, gap);
+  st.matches = static_cast<int>(matches.reference.size());
   // The road normal pooled over the last frames (RoadPlane), weighted by support.
   std::optional<Eigen::Vector3d> pooled;
   if (!s.normals.empty()) {
@@ -484,7 +630,7 @@ const CameraPose& VisualOdometry::add_frame(const cv::Mat& image, std::optional<
     for (const auto& [nn, w] : s.normals) acc += w * nn;
     pooled = acc.normalized();
   }
-  const RelativeMotion m = estimate_relative_motion(p_ref, p_cur, camera_, options_, pooled);
+  const RelativeMotion m = estimate_relative_motion(matches.reference, matches.current, camera_, options_, pooled);
   st.inliers = m.inliers;
   st.road_points = m.road_points;
   const CameraPose& ref_pose = poses_[s.ref_index];
@@ -504,53 +650,7 @@ const CameraPose& VisualOdometry::add_frame(const cv::Mat& image, std::optional<
       p.C = ref_pose.C + ref_pose.R * dir * s.travelled_since_ref;
       st.kind = VoFrameStatus::Tracked;
     } else {
-      double length;
-      if (s.have_travelled) {
-        length = s.travelled_since_ref;
-      } else if (options_.scale == VoScale::PairHomography) {
-        if (m.ground_scale) {
-          // Median of the last three per-frame measurements: the ground fit has outliers.
-          s.recent_speeds.push_back(*m.ground_scale / gap);
-          if (s.recent_speeds.size() > 3) s.recent_speeds.erase(s.recent_speeds.begin());
-          s.speed = median(s.recent_speeds);
-          s.speed_known = true;
-          st.scale_from_ground = true;
-        }
-        length = s.speed * gap;  // else hold the last speed (or the initial guess)
-      } else {
-        if (m.ground_scale) {
-          s.speed_window.push_back({index, *m.ground_scale / gap});
-          st.scale_from_ground = true;
-        }
-        while (!s.speed_window.empty() && s.speed_window.front().first <= index - std::max(1, options_.scale_window))
-          s.speed_window.erase(s.speed_window.begin());
-        if (!s.speed_window.empty()) {
-          // The speeds near the window's median (a bad pair is off by far more than the car's
-          // acceleration over half a second), fitted by a line evaluated at this frame: no lag
-          // when the car speeds up or brakes.
-          std::vector<double> v;
-          for (const auto& w : s.speed_window) v.push_back(w.second);
-          const double med = median(v);
-          double sw = 0, st_ = 0, sv = 0, stt = 0, stv = 0;
-          for (const auto& [f, speed] : s.speed_window)
-            if (std::abs(speed - med) < 0.2 * med) {
-              const double t = f - index;
-              sw += 1, st_ += t, sv += speed, stt += t * t, stv += t * speed;
-            }
-          double estimate = med;
-          if (sw >= 3 && sw * stt - st_ * st_ > 1e-9) {
-            const double slope = (sw * stv - st_ * sv) / (sw * stt - st_ * st_);
-            estimate = (sv - slope * st_) / sw;
-          } else if (sw > 0) {
-            estimate = sv / sw;
-          }
-          // The trend may not leave the range of the measurements by more than a tenth.
-          const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
-          s.speed = std::clamp(estimate, 0.9 * *lo, 1.1 * *hi);
-          s.speed_known = true;
-        }
-        length = s.speed * gap;
-      }
+      const double length = step_length(m, index, gap, st);
       if (m.road_plane) {
         s.normals.push_back({m.road_plane->head<3>(), std::max(1, m.road_points)});
         if (static_cast<int>(s.normals.size()) > std::max(1, options_.scale_window)) s.normals.erase(s.normals.begin());
@@ -566,7 +666,7 @@ const CameraPose& VisualOdometry::add_frame(const cv::Mat& image, std::optional<
       st.kind = VoFrameStatus::Tracked;
     }
     poses_.push_back(p);
-    make_reference();
+    make_reference(gray, pyramid, keys, desc, index);
   } else {
     // Hold: repeat the last step from the previous pose.
     const CameraPose& prev = poses_.back();
@@ -576,7 +676,8 @@ const CameraPose& VisualOdometry::add_frame(const cv::Mat& image, std::optional<
     if (step_length_m && s.step_t.norm() > 0) p.C = prev.C + prev.R * s.step_t.normalized() * *step_length_m;
     poses_.push_back(p);
     st.kind = VoFrameStatus::Held;
-    if (++s.held > options_.max_hold) make_reference();  // the reference is too old to match: start again here
+    // The reference is too old to match: start again here.
+    if (++s.held > options_.max_hold) make_reference(gray, pyramid, keys, desc, index);
   }
   status_.push_back(st);
   return poses_.back();

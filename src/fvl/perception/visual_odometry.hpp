@@ -7,7 +7,10 @@
 //   backward (a match whose backward track misses its start by more than a pixel is dropped),
 //   each start guessed from the last step's road-plane homography so fast road motion at the
 //   bottom of the image stays inside the pyramid's reach; about 4x cheaper than ORB;
-// - ORB features with Lowe's ratio test, refined to sub-pixel by Lucas-Kanade.
+// - ORB features with Lowe's ratio test, refined to sub-pixel by Lucas-Kanade;
+// - the dense flow already computed for O_t (the pipeline's causal map of each frame, the motion
+//   t-1 -> t on frame t: data/track.hpp): the reference frame's corners are carried from frame to
+//   frame through the maps, which costs no image pyramid and no Lucas-Kanade of its own.
 // The scale comes from
 // - the road plane (the default): road-region inliers triangulated with the unit baseline, a
 //   plane fitted to them by RANSAC (normal within 12 degrees of the mount's), the road normal
@@ -40,7 +43,7 @@
 
 namespace fvl::perception {
 
-enum class VoTracker { Klt, Orb };
+enum class VoTracker { Klt, Orb, Flow };
 enum class VoScale { RoadPlane, PairHomography };
 
 struct VoOptions {
@@ -66,7 +69,8 @@ struct VoOptions {
 };
 
 /// "klt-plane" (the default), "klt-homography", "orb-plane", "orb-homography" (the first
-/// version): the tracker and the scale of `base`. InputError naming `where` otherwise.
+/// version), "flow-plane", "flow-homography": the tracker and the scale of `base`. InputError
+/// naming `where` otherwise.
 VoOptions parse_vo_method(const std::string& name, VoOptions base = {}, const std::string& where = "--vo");
 /// The name parse_vo_method takes for these options.
 std::string vo_method_name(const VoOptions& options);
@@ -102,6 +106,39 @@ struct VoFrameStatus {
   int road_points = 0;   ///< road-plane inliers (RoadPlane)
 };
 
+// The steps of VisualOdometry::add_frame, each on its own (and tested so).
+
+/// Point matches between a reference frame and the current one (same order).
+struct VoMatches {
+  std::vector<cv::Point2f> reference, current;
+};
+
+/// Where the last step, repeated `gap` times (the camera's rotation R and centre C after them, in
+/// the reference camera's frame), takes each corner of the reference frame: through the road
+/// plane (normal `road_normal` in the camera's frame, the camera `height` above it) below the
+/// horizon, through the rotation alone above it and beyond 80 m; a corner whose guess leaves the
+/// image keeps its position. Lucas-Kanade starts there, so fast road motion stays in its reach.
+std::vector<cv::Point2f> predict_corner_positions(const std::vector<cv::Point2f>& corners, const PinholeCamera& camera,
+                                                  const Eigen::Matrix3d& R, const Eigen::Vector3d& C,
+                                                  const Eigen::Vector3d& road_normal, double height, cv::Size image);
+
+/// Pyramidal Lucas-Kanade from the reference corners (starting at `guess`) and back; a match is
+/// kept when both directions succeed, the backward track ends within a pixel of its start and the
+/// forward one inside the image.
+VoMatches match_klt(const std::vector<cv::Mat>& reference_pyramid, const std::vector<cv::Mat>& pyramid,
+                    const std::vector<cv::Point2f>& corners, const std::vector<cv::Point2f>& guess, cv::Size image);
+
+/// Carries points of frame t-1 to frame t through frame t's causal map (the motion t-1 -> t on
+/// frame t's grid, CV_32FC2): the p with p - flow(p) = q, by three fixed-point steps from
+/// q + flow(q). A point that leaves the image, or whose map is unknown there, is no longer alive.
+void advance_by_flow(std::vector<cv::Point2f>& points, std::vector<unsigned char>& alive, const cv::Mat& causal_flow);
+
+/// The car's speed (metres per frame) at frame `index` from the recent per-frame measurements
+/// (frame, speed): those within 20% of their median, fitted by a line evaluated at `index` (no
+/// lag when the car speeds up or brakes), the mean or the median with too few for a line, and
+/// kept within 10% of the measurements' range.
+double fit_speed_trend(const std::vector<std::pair<int, double>>& window, int index);
+
 class VisualOdometry {
  public:
   VisualOdometry(const PinholeCamera& camera, VoOptions options = {});
@@ -110,9 +147,11 @@ class VisualOdometry {
   VisualOdometry& operator=(VisualOdometry&&) noexcept;
 
   /// Adds the next frame (8-bit grey or BGR); `step_length_m`, when known from odometry, is the
-  /// distance travelled since the previous frame. Returns the camera pose in the first camera's
-  /// frame.
-  const CameraPose& add_frame(const cv::Mat& image, std::optional<double> step_length_m = std::nullopt);
+  /// distance travelled since the previous frame. The Flow tracker reads `causal_flow`, the frame's
+  /// map of the motion from the previous frame (CV_32FC2, the image's size); without one it
+  /// computes it (DIS medium). Returns the camera pose in the first camera's frame.
+  const CameraPose& add_frame(const cv::Mat& image, std::optional<double> step_length_m = std::nullopt,
+                              const cv::Mat* causal_flow = nullptr);
 
   const std::vector<CameraPose>& poses() const { return poses_; }
   const std::vector<VoFrameStatus>& status() const { return status_; }
@@ -127,6 +166,13 @@ class VisualOdometry {
   std::unique_ptr<Impl> impl_;
   std::vector<CameraPose> poses_;
   std::vector<VoFrameStatus> status_;
+
+  // add_frame's steps.
+  VoMatches match(const cv::Mat& gray, const std::vector<cv::Mat>& pyramid, const std::vector<cv::KeyPoint>& keys,
+                  const cv::Mat& desc, int gap);
+  void make_reference(const cv::Mat& gray, std::vector<cv::Mat>& pyramid, std::vector<cv::KeyPoint>& keys,
+                      const cv::Mat& desc, int index);
+  double step_length(const RelativeMotion& m, int index, int gap, VoFrameStatus& st);
 };
 
 }  // namespace fvl::perception

@@ -1,11 +1,15 @@
-// `fvl predict`'s library side on tiny generated drives: frames by number, tracks from MOT boxes
-// with ids (SORT for boxes without), ego poses, O_t by ROI pooling of a known flow field
-// and of DIS flow on a translated texture, and predict_drive end to end.
+// `fvl predict`'s pipeline on tiny generated drives: frames by number, tracks from MOT boxes with
+// ids (SORT for boxes without), ego poses, O_t by ROI pooling of a known flow field and of DIS flow
+// on a translated texture, predict_drive end to end, and the live predictions against the replay
+// of the store the same perception writes.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <fstream>
 #include <random>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
 
 #include <fmt/format.h>
 #include <opencv2/imgcodecs.hpp>
@@ -17,17 +21,27 @@
 #include "fvl/models/baselines.hpp"
 #include "fvl/models/model.hpp"
 #include "fvl/data/store.hpp"
-#include "fvl/online/pictures.hpp"
-#include "fvl/online/video_input.hpp"
+#include "fvl/data/video_folder.hpp"
+#include "fvl/perception/flow.hpp"
 #include "fvl/perception/frame_source.hpp"
 #include "fvl/perception/odometry.hpp"
-#include "fvl/perception/tracker.hpp"
+#include "fvl/perception/roi_pool.hpp"
+#include "fvl/perception/track_builder.hpp"
+#include "fvl/pipeline/extract.hpp"
+#include "fvl/pipeline/live_output.hpp"
+#include "fvl/pipeline/predict.hpp"
+#include "fvl/sim/simulator.hpp"
 #include "support/test_support.hpp"
 
 using namespace fvl;
+using namespace fvl::pipeline;
 namespace fs = std::filesystem;
 
 namespace {
+
+// The detector path's settings, where a test takes none (a named object: GCC 12 warns of a
+// maybe-uninitialized string in a braced temporary passed by reference).
+const perception::ExtractOptions kDefaultPerception;
 
 using fvl::test::input_error;
 
@@ -126,15 +140,6 @@ TEST(OnlinePredict, EgoPosesFile) {
   test::write_text(tmp / "short.txt", "1 0 0\n");
   EXPECT_NE(input_error([&] { perception::read_ego_poses_by_frame(tmp / "short.txt"); }).find("short.txt:1: expected 'frame yaw x z'"),
             std::string::npos);
-  std::vector<Track> tracks(1);
-  tracks[0].frames = {1, 2, 3};
-  tracks[0].boxes.resize(3);
-  EXPECT_NE(input_error([&] { attach_ego_poses(tracks, p, "p.txt"); }).find("p.txt: no ego pose for frame 3"),
-            std::string::npos);
-  tracks[0].frames = {1, 2};
-  tracks[0].boxes.resize(2);
-  attach_ego_poses(tracks, p, "p.txt");
-  EXPECT_DOUBLE_EQ(tracks[0].ego[1].yaw, 0.2);
 }
 
 TEST(OnlinePredict, PooledFlowIsTheCellMeanOfTheField) {
@@ -143,7 +148,7 @@ TEST(OnlinePredict, PooledFlowIsTheCellMeanOfTheField) {
   for (int y = 0; y < flow.rows; ++y)
     for (int x = 0; x < flow.cols; ++x) flow.at<cv::Vec2f>(y, x) = {float(x), float(2 * y - 1)};
   const Box box{50, 40, 50, 25};  // x 20..80, y 25..55 after the 1.2 context: cells 12 x 6 px
-  const auto o = pool_flow(flow, box);
+  const auto o = perception::roi_pool_feature(flow, box);
   // Cell (r, c) centre in pixel-index coordinates: (20 + 12 c + 6 - 0.5, 25 + 6 r + 3 - 0.5).
   for (int r = 0; r < 5; ++r)
     for (int c = 0; c < 5; ++c) {
@@ -155,17 +160,35 @@ TEST(OnlinePredict, PooledFlowIsTheCellMeanOfTheField) {
 TEST(OnlinePredict, DisFlowOfATranslatedTexture) {
   test::TempDir tmp("predict");
   const Drive d = make_drive(tmp.path(), 4);
-  std::vector<Track> tracks(1);
-  tracks[0].frames = {1, 4};  // 1 has no predecessor: it reuses the pair (1, 2); 4 is the pair (3, 4)
-  tracks[0].boxes = {{80, 48, 40, 30}, {80, 48, 40, 30}};
-  compute_flow_features(tracks, perception::list_frame_images(d.frames), d.frames);
-  for (const auto& o : tracks[0].flow)
-    for (int c = 0; c < 25; ++c) {
-      EXPECT_NEAR(o[2 * c], 2.0, 0.3) << c;
-      EXPECT_NEAR(o[2 * c + 1], 0.0, 0.3) << c;
+  // One box with an id at frames 1 and 4: 1 has no predecessor and reuses the pair (1, 2); 4 is
+  // the pair (3, 4).
+  test::write_text(tmp / "boxes.txt", "1,5,60,33,40,30,1,-1,-1\n4,5,60,33,40,30,1,-1,-1\n");
+  perception::VideoInput in;
+  in.name = "drive";
+  in.frames = d.frames;
+  in.detections = tmp / "boxes.txt";
+  PerceptionOptions po;
+  po.tracked_input = true;
+  po.extract.ego = perception::EgoSource::None;
+  for (bool concurrent : {false, true}) {
+    po.concurrent = concurrent;
+    LivePerception live(in, po);
+    int boxes = 0;
+    while (const auto p = live.next()) {
+      for (const LiveTrack& t : p->tracks) {
+        ASSERT_TRUE(t.flow) << "frame " << p->frame.number;
+        for (int c = 0; c < 25; ++c) {
+          EXPECT_NEAR((*t.flow)[2 * c], 2.0, 0.3) << c;
+          EXPECT_NEAR((*t.flow)[2 * c + 1], 0.0, 0.3) << c;
+        }
+        ++boxes;
+      }
     }
-  tracks[0].frames = {2, 9};
-  EXPECT_NE(input_error([&] { compute_flow_features(tracks, perception::list_frame_images(d.frames), d.frames); }).find("frame 9"),
+    EXPECT_EQ(boxes, 2);
+  }
+  test::write_text(tmp / "late.txt", "2,5,60,33,40,30,1,-1,-1\n9,5,60,33,40,30,1,-1,-1\n");
+  in.detections = tmp / "late.txt";
+  EXPECT_NE(input_error([&] { LivePerception live(in, po); }).find("a detection in frame 9, outside the frames 1..4"),
             std::string::npos);
 }
 
@@ -183,10 +206,10 @@ TEST(OnlinePredict, PredictDriveDrawsEveryModelAndTheTruth) {
   files.truth = d.gt;
   PictureOptions po;
   po.out = tmp / "out";
-  EXPECT_NE(input_error([&] { predict_drive(files, models, po); }).find("--poses: RNN-ED-XOE reads the ego-motion"),
+  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kDefaultPerception); }).find("--poses: RNN-ED-XOE reads the ego-motion"),
             std::string::npos);
   files.poses = d.poses;
-  const auto r = predict_drive(files, models, po);
+  const auto r = predict_drive(files, {models}, po, kDefaultPerception).pictures;
   EXPECT_EQ(r.frames, 24);
   // Car 3 has 10 frames from frame 10 on (15 frames); car 8's second run, 8..22, from 17 on (6).
   EXPECT_EQ(r.predictions, 3 * (15 + 6));
@@ -228,9 +251,11 @@ TEST(OnlinePredict, DetectionsWithoutIdsAreTrackedBySort) {
   PictureOptions po;
   po.out = tmp / "out";
   po.video = false;
-  const auto r = predict_drive(files, {std::make_shared<LinearBaseline>()}, po);
-  // One SORT trajectory (its online output); a prediction at each of its frames from the 10th on.
-  const auto sorted = perception::track_detections(read_detections(tmp / "det.txt"), 1, 16, {}, false);
+  const PredictOptions linear{{std::make_shared<LinearBaseline>()}};
+  const auto r = predict_drive(files, linear, po, kDefaultPerception).pictures;
+  // One SORT trajectory (back-filled, as fvl extract keeps it); a prediction at each of its frames
+  // from the 10th on.
+  const auto sorted = perception::track_detections(read_detections(tmp / "det.txt"), 1, 16, {}, true);
   ASSERT_EQ(sorted.size(), 1u);
   const int first = sorted[0].frames.front(), n = static_cast<int>(sorted[0].frames.size());
   EXPECT_EQ(sorted[0].frames.back() - first + 1, n) << "no gaps";
@@ -241,8 +266,14 @@ TEST(OnlinePredict, DetectionsWithoutIdsAreTrackedBySort) {
       << csv.substr(0, 300);
   test::write_text(tmp / "mixed.txt", "1,-1,10,10,20,10,0.9,-1,-1\n2,4,10,10,20,10,1,-1,-1\n");
   files.detections = tmp / "mixed.txt";
-  const auto e = input_error([&] { predict_drive(files, {std::make_shared<LinearBaseline>()}, po); });
+  const auto e = input_error([&] { predict_drive(files, linear, po, kDefaultPerception); });
   EXPECT_NE(e.find("mixed.txt: some boxes have track ids and some have none"), std::string::npos) << e;
+  // A pose file must have every frame's pose.
+  files.detections = tmp / "det.txt";
+  test::write_text(tmp / "poses.txt", "# frame yaw x z\n1 0 0 0\n2 0 1 0\n");
+  files.poses = tmp / "poses.txt";
+  EXPECT_NE(input_error([&] { predict_drive(files, linear, po, kDefaultPerception); }).find("poses.txt: no ego pose for frame 3"),
+            std::string::npos);
 }
 
 TEST(OnlinePredict, FromATrackStoreWithItsOwnFutureAsTruth) {
@@ -257,8 +288,18 @@ TEST(OnlinePredict, FromATrackStoreWithItsOwnFutureAsTruth) {
   v.height = 96;
   set.videos = {v};
   set.tracks = tracks_from_detections(read_detections(d.gt), v, d.gt.string());
-  attach_ego_poses(set.tracks, perception::read_ego_poses_by_frame(d.poses), d.poses.string());
-  compute_flow_features(set.tracks, perception::list_frame_images(d.frames), d.frames);
+  const auto poses = perception::read_ego_poses_by_frame(d.poses);
+  const auto frames = perception::list_frame_images(d.frames);
+  perception::FlowEstimator dis;
+  for (Track& t : set.tracks)
+    for (int f : t.frames) {
+      t.ego.push_back(poses.at(f));
+      // The map of frame f: the motion f-1 -> f (frame 1: the pair 1 -> 2).
+      const int a = f > 1 ? f - 1 : 1;
+      const cv::Mat flow = dis.causal_flow(cv::imread(frames.at(a).string(), cv::IMREAD_GRAYSCALE),
+                                           cv::imread(frames.at(a + 1).string(), cv::IMREAD_GRAYSCALE));
+      t.flow.push_back(perception::roi_pool_feature(flow, t.boxes[t.flow.size()]));
+    }
   write_track_store(tmp / "store", set);
 
   torch::manual_seed(1);
@@ -273,7 +314,7 @@ TEST(OnlinePredict, FromATrackStoreWithItsOwnFutureAsTruth) {
   po.video = false;
   po.png = false;
   po.best_frames = 3;
-  const auto r = predict_drive(files, models, po);
+  const auto r = predict_drive(files, {models}, po, kDefaultPerception).pictures;
   EXPECT_EQ(r.predictions, 2 * (15 + 6));
   // The truth is the track's own later boxes.
   const std::string csv = read_file(r.csv);
@@ -289,16 +330,16 @@ TEST(OnlinePredict, FromATrackStoreWithItsOwnFutureAsTruth) {
 
   // Wrong uses name what is wrong.
   files.video = "nope";
-  EXPECT_NE(input_error([&] { predict_drive(files, models, po); }).find("no video 'nope' in the store"),
+  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kDefaultPerception); }).find("no video 'nope' in the store"),
             std::string::npos);
   files.video.clear();
   files.detections = d.gt;
-  EXPECT_NE(input_error([&] { predict_drive(files, models, po); }).find("give no --detections or --poses"),
+  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kDefaultPerception); }).find("give no --detections or --poses"),
             std::string::npos);
   files.detections.clear();
   for (Track& t : set.tracks) t.ego.clear();
   write_track_store(tmp / "store", set);
-  EXPECT_NE(input_error([&] { predict_drive(files, models, po); }).find("has no ego poses in the store"),
+  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kDefaultPerception); }).find("has no ego poses in the store"),
             std::string::npos);
 }
 
@@ -346,4 +387,80 @@ TEST(OnlinePredict, BestFrameScorePrefersNearVehiclesTheModelsDisagreeOn) {
   auto partial = track(300, 100, 0);
   partial.predictions[0].warming_up = true;
   EXPECT_EQ(best_frame_score({partial}, 1, 10, image), 0.0);
+}
+
+namespace {
+
+// A rendered video of a small busy world (noisy detections without ids, odometry, camera).
+fs::path render_small_video(const fs::path& root) {
+  sim::SimSettings s;
+  s.seed = 5;
+  s.scenario.min_seconds = s.scenario.max_seconds = 6;
+  s.scenario.camera.width = 480;
+  s.scenario.camera.height = 240;
+  s.scenario.traffic_density = 2.0;
+  s.stats = false;
+  const fs::path dir = root / "video";
+  sim::produce_video(s, 1, dir);
+  return dir;
+}
+
+}  // namespace
+
+TEST(OnlinePredict, LivePredictionsEqualTheReplayOfTheStoreOfTheSamePerception) {
+  // The live pipeline (SORT with back-filling and gap filling, DIS flow, O_t) predicts each frame
+  // as it comes; the store of the same perception, replayed frame by frame, must give the same
+  // predictions to the digit: the live path sees nothing the store does not, and the replay
+  // feeds no box before the frame that made it (a gap's boxes come with the frame that ended it).
+  ProgressBar::set_enabled(false);
+  test::TempDir tmp("predict-live");
+  const fs::path v = render_small_video(tmp.path());
+  const VideoFolder folder{v};
+  perception::VideoInput in{"video", folder.frames(), folder.detections(), std::nullopt, folder.camera(), std::nullopt};
+  const ExtractedVideo x = extract_video(in, kDefaultPerception, nullptr);
+  int filled = 0;
+  for (const Track& t : x.tracks) filled += static_cast<int>(std::count(t.interpolated.begin(), t.interpolated.end(), 1));
+  ASSERT_GT(filled, 0) << "the video must have gaps filled for the test to mean anything";
+  TrackSet set;
+  set.videos = {x.info};
+  set.tracks = x.tracks;
+  write_track_store(tmp / "store", set);
+
+  torch::manual_seed(2);
+  PredictOptions p;
+  p.models = {std::make_shared<LinearBaseline>(), std::make_shared<ConstAccelBaseline>(),
+              std::make_shared<LearnedPredictor>(make_model(ModelConfig::from_cli_name("x", 16, 10, 10))),
+              std::make_shared<LearnedPredictor>(make_model(ModelConfig::from_cli_name("xo", 16, 10, 10)))};
+  PictureOptions po;
+  po.png = po.video = false;
+  DriveFiles live;
+  live.frames = folder.frames();
+  live.detections = folder.detections();
+  live.camera = *folder.camera();
+  po.out = tmp / "live";
+  JsonLines lines(tmp / "live.jsonl");
+  const auto a = predict_drive(live, p, po, kDefaultPerception, {&lines});
+  DriveFiles replay;
+  replay.frames = folder.frames();
+  replay.store = tmp / "store";
+  po.out = tmp / "replay";
+  const auto b = predict_drive(replay, p, po, kDefaultPerception);
+  EXPECT_GT(a.pictures.predictions, 50);
+  EXPECT_EQ(read_file(a.pictures.csv), read_file(b.pictures.csv));
+
+  // The JSON Lines: one object per frame, with each prediction as in the CSV.
+  std::istringstream jl(read_file(tmp / "live.jsonl"));
+  int frames = 0, predictions = 0;
+  for (std::string line; std::getline(jl, line); ++frames) {
+    const auto j = nlohmann::json::parse(line);
+    EXPECT_EQ(j.at("frame").get<int>(), frames + 1);
+    EXPECT_GE(j.at("latency_ms").get<double>(), 0.0);
+    for (const auto& t : j.at("tracks"))
+      for (const auto& [model, pred] : t.at("predictions").items()) {
+        ++predictions;
+        EXPECT_EQ(pred.at("boxes").size(), 10u) << model;
+      }
+  }
+  EXPECT_EQ(frames, a.stats.frames);
+  EXPECT_EQ(predictions, a.pictures.predictions);
 }
