@@ -310,7 +310,7 @@ void run(const DemoPlan& plan) {
   std::printf(
       "\nfvl demo finished in %s. Where everything went:\n"
       "  %-28s rendered videos: frames, detections.txt, gt.txt, ego poses, camera.json\n"
-      "  %-28s dataset statistics (paper Fig. 2) as PNG/SVG\n"
+      "  %-28s dataset statistics (paper Fig. 3) as PNG/SVG\n"
       "  %-28s tracks extracted from the frames (test set of the table)\n"
       "  %-28s one run folder per training seed and model: best.pt, loss.csv, loss.png\n"
       "  %-28s Table II as JSON\n"

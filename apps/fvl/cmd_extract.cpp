@@ -125,7 +125,9 @@ fvl::cli::RegisterCommand reg(40, [](CLI::App& app) {
   c->add_flag("--detect", a->detect, "Run the detector (--detector, default YOLOX-Nano) also in --videos mode");
   c->add_option("--odometry", a->odometry, "Ego poses: pose file (3x4/4x4/TUM), CAN CSV (speed, yaw rate) or KITTI oxts");
   c->add_option("--camera", a->camera, "camera.json or KITTI calib (default: 80 deg horizontal FOV, 1.5 m height)");
-  c->add_option("--flow-dir", a->flow_dir, "Precomputed flow, <frame stem>.flo for the pair (t, t+1) (FlowNet2, RAFT)");
+  c->add_option("--flow-dir", a->flow_dir,
+                "Precomputed flow (FlowNet2, RAFT): <frame stem>.flo of frame t holds the motion from frame t-1 to t "
+                "on frame t's grid (e.g. the flow from t to t-1, negated), never a later frame's");
   c->add_option("--video-name", a->name, "Name of the video in the store (default: the frames folder's name)");
   c->add_option("--videos", a->videos, "Folder of video folders (multi-video mode)");
   c->add_option("--out", a->out, "Track store folder (created; videos already in it are skipped)")->required();

@@ -1,4 +1,4 @@
-// fvl stats: dataset statistics like the paper's Fig. 2 for a track store or a KITTI folder.
+// fvl stats: dataset statistics like the paper's Fig. 3 for a track store or a KITTI folder.
 #include <cstdio>
 #include <memory>
 

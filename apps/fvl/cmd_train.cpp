@@ -253,7 +253,8 @@ RegisterCommand reg(40, [](CLI::App& app) {
   auto args = std::make_shared<TrainArgs>();
   CLI::App* cmd = app.add_subcommand(
       "train",
-      "Train a learned model (Adam, RMSE of normalised offsets, best validation epoch kept) into a run folder:\n"
+      "Train a learned model (Adam on the per-step Euclidean loss of the normalised offsets, or --loss rmse; the\n"
+      "best validation epoch kept) into a run folder:\n"
       "best.pt, last.pt (resume), config.json, loss.csv, loss.png. The validation split is a seeded share\n"
       "of the TRAIN videos; test videos are never seen.");
   add_data_options(cmd, args->data);

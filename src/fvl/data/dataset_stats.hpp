@@ -1,5 +1,5 @@
 #pragma once
-// Statistics of a dataset like the paper's Fig. 2 (HEV-I statistics), for any TrackSet (simulated,
+// Statistics of a dataset like the paper's Fig. 3 (HEV-I statistics), for any TrackSet (simulated,
 // KITTI, extracted):
 //   (a) track lengths: frames per track;
 //   (b) ego yaw: the camera car's yaw change over each prediction horizon, psi of E_{t0+delta}

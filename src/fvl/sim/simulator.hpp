@@ -38,7 +38,7 @@
 //                              t-1 -> t on frame t (Middlebury .flo), for frames 2 .. N; the folder
 //                              can be given to fvl extract as precomputed flow
 //     video.mp4 (or .avi)      with --video: the frames as a video file
-//   OUT/stats/                 dataset statistics like the paper's Fig. 2 (data/dataset_stats.hpp)
+//   OUT/stats/                 dataset statistics like the paper's Fig. 3 (data/dataset_stats.hpp)
 //
 // Ground-truth boxes are kept when the clipped box is at least min_width x min_height pixels and
 // at least min_visible of the vehicle is visible (sim/visibility.hpp).
