@@ -43,7 +43,7 @@ target_link_libraries(fvl_opencv INTERFACE ${OpenCV_LIBS})
 target_include_directories(fvl_opencv SYSTEM INTERFACE ${OpenCV_INCLUDE_DIRS})
 
 set(json nlohmann_json::nlohmann_json)
-target_link_libraries(fvl_core PRIVATE fvl_torch fvl_opencv fmt::fmt)
+target_link_libraries(fvl_core PUBLIC ${json} PRIVATE fvl_torch fvl_opencv fmt::fmt)
 target_link_libraries(fvl_data PUBLIC fvl_torch fvl_opencv ${json} PRIVATE fmt::fmt PkgConfig::LIBZIP)
 target_link_libraries(fvl_sim PUBLIC fvl_opencv ${json} PRIVATE fmt::fmt)
 target_link_libraries(fvl_perception PUBLIC fvl_opencv Eigen3::Eigen PRIVATE ${json} fmt::fmt)
@@ -56,6 +56,17 @@ target_link_libraries(fvl_online PUBLIC fvl_opencv ${json} PRIVATE fvl_torch fmt
 # Only core/paths.cpp sees the path: other files then compile alike in any checkout.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/fvl/core/paths.cpp PROPERTIES
   COMPILE_DEFINITIONS "FVL_SHARED_DIR=\"${FVL_SHARED_DIR}\";FVL_MODELS_DIR=\"${FVL_MODELS_DIR}\"")
+
+# The version and the git commit (core/version.hpp): only core/version.cpp sees them, so a new
+# commit recompiles one file. The commit header is rewritten at every build when it changed.
+set(build_commit ${CMAKE_BINARY_DIR}/generated/fvl_build_commit.h)
+add_custom_target(fvl_build_commit
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_SOURCE_DIR} -DOUT=${build_commit} -P ${CMAKE_SOURCE_DIR}/cmake/build_commit.cmake
+  BYPRODUCTS ${build_commit}
+  COMMENT "fvl_build_commit.h: the git commit of fvl --version" VERBATIM)
+add_dependencies(fvl_core fvl_build_commit)
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/fvl/core/version.cpp PROPERTIES
+  COMPILE_DEFINITIONS "FVL_VERSION=\"${PROJECT_VERSION}\"" INCLUDE_DIRECTORIES ${CMAKE_BINARY_DIR}/generated)
 
 # libtorch's headers dominate compile time; compile them once, in data (the lowest layer with
 # libtorch, OpenCV and JSON). Every target above it reuses that header: fvl_reuse_pch(target).

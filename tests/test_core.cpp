@@ -15,9 +15,12 @@
 
 #include <gtest/gtest.h>
 
+#include <nlohmann/json.hpp>
+
 #include "fvl/core/jobs.hpp"
 #include "fvl/core/random.hpp"
 #include "fvl/core/text.hpp"
+#include "fvl/core/version.hpp"
 #include "support/test_support.hpp"
 
 namespace fvl {
@@ -177,6 +180,24 @@ TEST(Jobs, TheFirstErrorStopsNewTasksAndIsRethrown) {
   } catch (const std::runtime_error& e) {
     EXPECT_STREQ(e.what(), "first");
   }
+}
+
+TEST(Version, EveryResultIsStampedWithTheVersionAndCommit) {
+  const BuildInfo& b = build_info();
+  EXPECT_FALSE(b.version.empty());
+  EXPECT_EQ(std::count(b.version.begin(), b.version.end(), '.'), 2) << b.version;  // CMakeLists.txt's x.y.z
+  // A git checkout gives the full hash, "-dirty" after it when edited; a tree outside git "unknown".
+  if (b.commit != "unknown") {
+    ASSERT_GE(b.commit.size(), 40u) << b.commit;
+    EXPECT_TRUE(std::all_of(b.commit.begin(), b.commit.begin() + 40, [](char c) { return std::isxdigit(c); }));
+    EXPECT_TRUE(b.commit.size() == 40 || b.commit.substr(40) == "-dirty") << b.commit;
+  }
+  EXPECT_EQ(version_line().rfind("fvl " + b.version + " (commit " + b.commit.substr(0, 12), 0), 0u) << version_line();
+  nlohmann::json j = {{"table", 1}};
+  stamp_build(j);
+  EXPECT_EQ(j.at("fvl_version"), b.version);
+  EXPECT_EQ(j.at("fvl_commit"), b.commit);
+  EXPECT_EQ(j.at("table"), 1);
 }
 
 }  // namespace

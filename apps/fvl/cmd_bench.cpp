@@ -15,9 +15,9 @@
 #include "reference_peer.hpp"
 #include "fvl/core/paths.hpp"
 #include "fvl/core/error.hpp"
-#include "fvl/core/io.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/threads.hpp"
+#include "fvl/core/version.hpp"
 #include "fvl/models/gemm.hpp"
 #include "fvl/models/rnn_ed.hpp"
 #include "fvl/models/workload.hpp"
@@ -216,7 +216,7 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
   }
   if (!r.is_object()) std::printf("Python reference not run: %s\n", why.c_str());
   if (!o.json_path.empty()) {
-    write_file_atomic(o.json_path, result.dump(2) + "\n");
+    write_result_json(o.json_path, result);
     std::printf("wrote %s\n", o.json_path.c_str());
   }
 }
@@ -277,7 +277,7 @@ void run_detector_bench(const DetectorBenchOptions& o) {
   }
   cv::setNumThreads(cv_threads);
   if (!o.json_path.empty()) {
-    write_file_atomic(o.json_path, result.dump(2) + "\n");
+    write_result_json(o.json_path, result);
     std::printf("wrote %s\n", o.json_path.c_str());
   }
 }

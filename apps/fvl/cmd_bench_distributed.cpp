@@ -16,9 +16,9 @@
 
 #include "command.hpp"
 #include "fvl/core/error.hpp"
-#include "fvl/core/io.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/text.hpp"
+#include "fvl/core/version.hpp"
 #include "fvl/models/model.hpp"
 #include "fvl/models/workload.hpp"
 #include "fvl/train/distributed.hpp"
@@ -146,7 +146,7 @@ void run(const DistBenchOptions& o) {
                 results.back()["samples_per_second"].get<double>() / results.front()["samples_per_second"].get<double>(),
                 results.back()["world_size"].get<double>() / results.front()["world_size"].get<double>());
   if (!o.json_path.empty()) {
-    write_file_atomic(o.json_path, json{{"benchmark", "distributed"}, {"results", results}}.dump(2) + "\n");
+    write_result_json(o.json_path, json{{"benchmark", "distributed"}, {"results", results}});
     std::printf("wrote %s\n", o.json_path.c_str());
   }
 }

@@ -16,9 +16,9 @@
 #include "reference_peer.hpp"
 #include "fvl/core/paths.hpp"
 #include "fvl/core/error.hpp"
-#include "fvl/core/io.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/threads.hpp"
+#include "fvl/core/version.hpp"
 #include "fvl/models/baselines.hpp"
 #include "fvl/models/gemm.hpp"
 #include "fvl/models/rnn_ed.hpp"
@@ -187,7 +187,7 @@ void run(const OnlineBenchOptions& o) {
   }
   if (!have_ref) std::printf("Python reference not run: %s\n", why.c_str());
   if (!o.json_path.empty()) {
-    write_file_atomic(o.json_path, result.dump(2) + "\n");
+    write_result_json(o.json_path, result);
     std::printf("wrote %s\n", o.json_path.c_str());
   }
 }

@@ -27,6 +27,14 @@ void run(const CheckpointOptions& o) {
   std::printf("%s: %s, %lld parameters (format version %d, %s)\n", file.c_str(), describe_model(config).c_str(),
               static_cast<long long>(count), ck.header.value("version", 0),
               ck.has_training_state ? "a training state: fvl train --resume reads it" : "a model");
+  const auto text = [&](const char* key) {
+    const auto it = ck.header.find(key);
+    return it != ck.header.end() && it->is_string() ? it->get<std::string>() : std::string();
+  };
+  if (!text("fvl_version").empty())
+    std::printf("  written by: fvl %s (commit %s)\n", text("fvl_version").c_str(), text("fvl_commit").c_str());
+  else
+    std::printf("  written by: an fvl before 0.5.0 (no version recorded)\n");
   if (ck.header.contains("epoch")) std::printf("  epoch:      %d\n", ck.header.at("epoch").get<int>());
   if (ck.header.contains("stats")) std::printf("  validation: %s\n", ck.header.at("stats").dump().c_str());
   if (ck.header.contains("train")) std::printf("  training:   %s\n", ck.header.at("train").dump().c_str());

@@ -10,7 +10,6 @@
 
 #include "command.hpp"
 #include "fvl/core/error.hpp"
-#include "fvl/core/io.hpp"
 #include "fvl/data/ego_windows.hpp"
 #include "fvl/eval/ego_eval.hpp"
 #include "fvl/eval/evaluate.hpp"
@@ -18,6 +17,7 @@
 #include "fvl/train/ego_train.hpp"
 #include "fvl/eval/plots.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/version.hpp"
 #include "fvl/models/baselines.hpp"
 #include "fvl/online/drift.hpp"
 #include "fvl/train/checkpoint.hpp"
@@ -32,7 +32,7 @@ struct EvalOptions {
   WindowSpec spec;
   std::string models = "linear,constaccel";
   std::string split = "test";
-  std::string json_path = "fvl-eval.json";
+  std::string json_path;
   std::vector<std::string> checkpoints;  ///< --checkpoints DIR[,DIR...]: run folders DIR/<model>/, one set per seed
   std::vector<std::string> checkpoint;   ///< --checkpoint NAME=PATH, repeatable (several runs of one model)
   std::vector<std::string> compare;      ///< --compare NAME: paired bootstrap of every other row against it
@@ -264,7 +264,7 @@ void run(const EvalOptions& o) {
     j["online_drift"] = drift;
   }
   if (!o.json_path.empty()) {
-    write_file_atomic(o.json_path, j.dump(2) + "\n");
+    write_result_json(o.json_path, j);
     std::printf("\nwrote %s\n", o.json_path.c_str());
   }
   if (!o.plots_dir.empty()) {
@@ -313,7 +313,7 @@ RegisterCommand reg(40, [](CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--split", opts->split, "Which videos to evaluate: test, train or all")
       ->check(CLI::IsMember({"test", "train", "all"}))->capture_default_str();
-  cmd->add_option("--json", opts->json_path, "Write the table as JSON here (empty: don't)")->capture_default_str();
+  cmd->add_option("--json", opts->json_path, "Also write the table as JSON to this file (with the fvl version and commit)");
   cmd->add_option("--plots", opts->plots_dir,
                   "Write pictures here: error against horizon per model (all, easy, challenging), IoU against "
                   "horizon, and Table II as table.png, each PNG and SVG");

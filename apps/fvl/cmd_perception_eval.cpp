@@ -13,9 +13,9 @@
 
 #include "command.hpp"
 #include "fvl/core/error.hpp"
-#include "fvl/core/io.hpp"
 #include "fvl/core/plot.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/version.hpp"
 #include "fvl/data/video_folder.hpp"
 #include "fvl/perception/accuracy.hpp"
 #include "fvl/perception/extract.hpp"
@@ -26,7 +26,7 @@ namespace fs = std::filesystem;
 using namespace fvl::perception;
 
 struct Args {
-  std::string videos, json = "fvl-perception-eval.json", table;
+  std::string videos, json, table;
   std::vector<std::string> names, flows{"dis"}, vo_methods{"klt-plane"};
   std::string dis_preset = "medium";
   int max_videos = 0, max_frames = 0, horizon = 10;
@@ -217,7 +217,7 @@ void run(const Args& a) {
   if (!a.json.empty()) {
     nlohmann::json j = {{"videos", a.videos}, {"opencv_threads", cv::getNumThreads()}, {"max_frames", a.max_frames},
                         {"per_video", per_video}, {"all", all}};
-    fvl::write_file_atomic(a.json, j.dump(2) + "\n");
+    fvl::write_result_json(a.json, j);
     std::printf("wrote %s\n", a.json.c_str());
   }
   if (!a.table.empty()) {
@@ -261,7 +261,7 @@ fvl::cli::RegisterCommand reg(46, [](CLI::App& app) {
                 "klt-homography, orb-plane, orb-homography (ORB matches, one pair's road homography: the first version)")
       ->capture_default_str();
   c->add_flag("--no-vo", a->no_vo, "Measure the flow only");
-  c->add_option("--json", a->json, "Write the figures here (empty: don't)")->capture_default_str();
+  c->add_option("--json", a->json, "Also write the figures as JSON to this file (with the fvl version and commit)");
   c->add_option("--table", a->table, "Also draw the tables as pictures (.png or .svg; the ego table gets -ego)");
   c->callback([a] { run(*a); });
 });

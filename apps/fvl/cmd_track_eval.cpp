@@ -9,9 +9,9 @@
 
 #include "command.hpp"
 #include "fvl/core/error.hpp"
-#include "fvl/core/io.hpp"
 #include "fvl/core/plot.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/version.hpp"
 #include "fvl/data/detections.hpp"
 #include "fvl/data/kitti.hpp"
 #include "fvl/perception/mot_metrics.hpp"
@@ -23,7 +23,7 @@ namespace fs = std::filesystem;
 using namespace fvl::perception;
 
 struct Args {
-  std::string kitti, detections, split = "val", json = "fvl-track-eval.json", table;
+  std::string kitti, detections, split = "val", json, table;
   std::vector<std::string> sequences;
   SortOptions sort;
   KittiMotProtocol protocol;
@@ -123,7 +123,7 @@ void run(const Args& a) {
                               {"protocol", protocol},
                               {"per_sequence", per_sequence},
                               {"all", to_json(total)}};
-    fvl::write_file_atomic(a.json, j.dump(2) + "\n");
+    fvl::write_result_json(a.json, j);
     std::printf("wrote %s\n", a.json.c_str());
   }
   if (!a.table.empty()) {
@@ -149,7 +149,7 @@ fvl::cli::RegisterCommand reg(45, [](CLI::App& app) {
   c->add_option("--min-score", a->sort.min_score, "Ignore detections scoring below this");
   c->add_option("--min-height", a->protocol.min_height, "Unmatched hypotheses this high or lower (px) are dropped")
       ->capture_default_str();
-  c->add_option("--json", a->json, "Write the figures here (empty: don't)")->capture_default_str();
+  c->add_option("--json", a->json, "Also write the figures as JSON to this file (with the fvl version and commit)");
   c->add_option("--table", a->table, "Also draw the table as a picture (.png or .svg)");
   c->callback([a] { run(*a); });
 });

@@ -9,6 +9,7 @@
 #include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/core/threads.hpp"
+#include "fvl/core/version.hpp"
 
 namespace fvl::cli {
 std::vector<Registered>& registry() {
@@ -29,6 +30,7 @@ int main(int argc, char** argv) {
   auto& g = global_options();
   app.add_option("--threads", g.threads, "Compute threads (0 = all cores)")->check(CLI::NonNegativeNumber);
   app.add_flag("--quiet", g.quiet, "No progress bars");
+  app.set_version_flag("--version", fvl::version_line(), "The version and the git commit fvl was built from");
   app.parse_complete_callback([&g] {
     fvl::ProgressBar::set_enabled(!g.quiet);
     fvl::configure_threads(g.threads);

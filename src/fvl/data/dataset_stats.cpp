@@ -8,8 +8,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "fvl/core/io.hpp"
 #include "fvl/core/plot.hpp"
+#include "fvl/core/version.hpp"
 #include "fvl/geometry/ego_motion.hpp"
 
 namespace fvl {
@@ -145,7 +145,7 @@ void DatasetStats::save(const std::filesystem::path& dir) const {
        traj_range, true);
   draw("trajectory_test", "(d) Future trajectory lengths, test", "pixels", {{"test", &test_trajectory}}, 30,
        traj_range, true);
-  write_file_atomic(dir / "stats.json", to_json().dump(2) + "\n");
+  write_result_json(dir / "stats.json", to_json());
 }
 
 }  // namespace fvl

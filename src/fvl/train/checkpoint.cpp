@@ -20,6 +20,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/core/version.hpp"
 #include "fvl/train/checkpoint_file.hpp"
 
 namespace fvl {
@@ -233,6 +234,7 @@ void write_module_checkpoint(const fs::path& file, json header, const torch::nn:
   header["parameters"] = tensor_list(params);
   header["buffers"] = tensor_list(buffers);
   header["tensors_fnv1a64"] = hex64(tensors_checksum(params, buffers));
+  stamp_build(header);
   torch::jit::ExtraFilesMap extra{{kHeaderFile, header.dump(1)}};
   if (training_state) {
     std::ostringstream state;

@@ -15,6 +15,7 @@
 #include "fvl/core/io.hpp"
 #include "fvl/core/random.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/version.hpp"
 #include "fvl/models/inputs.hpp"
 #include "fvl/train/checkpoint.hpp"
 #include "fvl/train/checkpoint_file.hpp"
@@ -183,7 +184,7 @@ EgoRunResult train_ego_run(const fs::path& dir, const EgoConfig& config, const E
                          {"val_samples", data.val.size()}}},
                        {"loss_scale",
                         {{"yaw_rad", scale[0].item<double>()}, {"position_m", scale[1].item<double>() * model_inputs::kEgoMetres}}}};
-  write_file_atomic(dir / "config.json", record.dump(2) + "\n");
+  write_result_json(dir / "config.json", record);
 
   torch::manual_seed(options.seed);
   auto model = std::make_shared<EgoModel>(config);

@@ -15,6 +15,7 @@
 #include "fvl/core/random.hpp"
 #include "fvl/core/lock.hpp"
 #include "fvl/core/stop.hpp"
+#include "fvl/core/version.hpp"
 #include "fvl/train/checkpoint.hpp"
 #include "fvl/train/checkpoint_file.hpp"
 #include "fvl/train/ego_train.hpp"
@@ -355,7 +356,7 @@ RunResult train_run(const fs::path& dir, const RunConfig& config, const Training
   // After the restore, so every replica starts from rank 0's state (equal already, bit for bit).
   trainer.distribute(control.collective);
   if (writer) {
-    write_file_atomic(dir / "config.json", record.dump(2) + "\n");
+    write_result_json(dir / "config.json", record);
     // A kill between an epoch's last.pt and its loss curve leaves the curve an epoch behind, and
     // a run killed so in its final epoch has no epoch left to rewrite it: the checkpoint's history
     // is the truth, so the curve is rewritten from it.
