@@ -39,10 +39,20 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 find_package(OpenMP REQUIRED)
 
-# Where the read-only shared data (KITTI tracks, the reference benchmark) lives.
-set(FVL_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH "Path of the shared data folder")
-# The pretrained models shipped in the repository (models/kitti: fvl predict's default).
-set(FVL_MODELS_DIR "${CMAKE_SOURCE_DIR}/models" CACHE PATH "Path of the shipped pretrained models")
+# The data folder the tests read when FVL_DATA_DIR is not set (docs/DATA.md; tests that need it
+# skip when it is absent). Only the tests see it: fvl itself takes --data-dir or FVL_DATA_DIR.
+set(FVL_TEST_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH "Data folder of the tests (docs/DATA.md)")
+
+# What fvl ships beside its binary, found at run time from the binary's own place (core/paths.hpp):
+# <prefix>/share/fvl/{models,bench}. The build folder mirrors that layout with links to the
+# source tree, so build/fvl runs as the installed one does.
+set(FVL_SHARE_FOLDERS models bench)
+foreach(d ${FVL_SHARE_FOLDERS})
+  file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/share/fvl)
+  if(NOT EXISTS ${CMAKE_BINARY_DIR}/share/fvl/${d})
+    file(CREATE_LINK ${CMAKE_SOURCE_DIR}/${d} ${CMAKE_BINARY_DIR}/share/fvl/${d} SYMBOLIC)
+  endif()
+endforeach()
 
 add_subdirectory(src)
 add_subdirectory(apps)

@@ -44,7 +44,7 @@ foreach(name ${FVL_FUZZ_TARGETS})
   target_link_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)
 endforeach()
 
-# Writes the seed corpora from each format's writer and from samples of ../shared (run.sh runs it).
+# Writes the seed corpora from each format's writer and from samples of the data folder, docs/DATA.md (run.sh runs it).
 add_executable(fuzz_make_seeds make_seeds.cpp)
 target_link_libraries(fuzz_make_seeds PRIVATE fvl_fuzz_parsers)
 

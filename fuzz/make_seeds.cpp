@@ -1,8 +1,8 @@
-// Writes the seed corpora of the fuzz targets: fuzz_make_seeds <out> [<shared>] makes <out>/<target>/
+// Writes the seed corpora of the fuzz targets: fuzz_make_seeds <out> [<data>] makes <out>/<target>/
 // with inputs from each format's own writer in fvl (write_mot, write_pose_file, write_npz,
 // write_track_store, write_flo) or, for formats fvl only reads, text in the layout its writers use
 // (the simulator's ego_poses.txt and camera.json), and small samples (the first lines) of the real
-// files in ../shared. The corpus is made again on each `make fuzz`, never committed.
+// files in the data folder (docs/DATA.md). The corpus is made again on each `make fuzz`, never committed.
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -71,21 +71,21 @@ cv::Mat make_flow(int w, int h) {
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::cerr << "usage: fuzz_make_seeds <out> [<shared>]\n";
+    std::cerr << "usage: fuzz_make_seeds <out> [<data>]\n";
     return 2;
   }
   out_root = argv[1];
-  const fs::path shared = argc > 2 ? fs::path(argv[2]) : fs::path();
+  const fs::path data = argc > 2 ? fs::path(argv[2]) : fs::path();
   const fs::path scratch = out_root / ".scratch";
   fs::create_directories(scratch);
-  const fs::path kt = shared / "data/kitti-tracking";
+  const fs::path kt = data / "kitti-tracking";
 
   // KITTI tracking labels, calib; oxts (30 numbers a line, as the raw data's oxts/data/*.txt).
   for (const char* seq : {"0000", "0001", "0013"}) sample("kitti_labels", kt / "label_02" / (std::string(seq) + ".txt"), 40, seq);
   put("kitti_labels", "scored", "3 7 Car 0 1 -1.5 100 120 220 200 1.5 1.6 3.9 1 1.6 20 -1.57 0.93\n");
   for (const char* seq : {"0000", "0019"}) sample("kitti_calib", kt / "calib" / (std::string(seq) + ".txt"), 20, seq);
-  sample("kitti_calib", shared / "data/kitti-raw/avenue-91/calib.txt", 20, "raw-avenue");
-  sample("kitti_calib", shared / "data/kitti-odometry/01/calib.txt", 20, "odometry-01");
+  sample("kitti_calib", data / "kitti-raw/avenue-91/calib.txt", 20, "raw-avenue");
+  sample("kitti_calib", data / "kitti-odometry/01/calib.txt", 20, "odometry-01");
   put("kitti_calib", "no-colon", "P2 721.5 0 609.5 44.8 0 721.5 172.8 0.2 0 0 1 0.003\n");
   {
     std::string oxts;
@@ -121,7 +121,7 @@ int main(int argc, char** argv) {
     }
     fvl::perception::write_pose_file(scratch / "poses.txt", poses);
     put("pose_file", "written", fvl::read_file(scratch / "poses.txt"));
-    sample("pose_file", shared / "data/kitti-odometry/01/poses.txt", 5, "kitti-odometry-01");
+    sample("pose_file", data / "kitti-odometry/01/poses.txt", 5, "kitti-odometry-01");
     put("pose_file", "4x4", "1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1\n1 0 0 0.1 0 1 0 0 0 0 1 1.2 0 0 0 1\n");
     put("pose_file", "tum", "# timestamp tx ty tz qx qy qz qw\n0.0 0 0 0 0 0 0 1\n0.1 0.01 0 1.0 0 0.0249974 0 0.9996875\n");
   }

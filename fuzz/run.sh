@@ -11,13 +11,14 @@ build=$(cd "${1:?usage: fuzz/run.sh <build-fuzz> <seconds> [target...]}" && pwd)
 seconds=${2:-60}
 shift 2 || shift $#
 here=$(cd "$(dirname "$0")" && pwd)
-shared=${FVL_SHARED_DIR:-$here/../../shared}
+# Real files for seeds: the data folder of docs/DATA.md, when there is one.
+data=${FVL_DATA_DIR:-$here/../../shared/data}
 targets=("$@")
 [[ ${#targets[@]} -gt 0 ]] || read -r -a targets <<<"$(tr ';' ' ' <"$build/fuzz_targets.txt")"
 
 seeds=$build/seeds
 rm -rf "$seeds"
-"$build/fuzz/fuzz_make_seeds" "$seeds" "$shared" >/dev/null || exit 1
+"$build/fuzz/fuzz_make_seeds" "$seeds" "$data" >/dev/null || exit 1
 mkdir -p "$build/findings" "$build/logs"
 
 status=0

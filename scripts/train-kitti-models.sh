@@ -6,7 +6,7 @@
 #
 # 1. The built-in world rendered for that camera, true features only (no frames): 300 videos.
 # 2. RNN-ED-X, -XE, -XO, -XOE and Conv1D (hidden 128) on it, 20 epochs, two trainings at a time.
-# 3. RNN-ED-X fine-tuned on the real KITTI tracking labels of ../shared (boxes only; KITTI's
+# 3. RNN-ED-X fine-tuned on the real KITTI tracking labels (boxes only; KITTI's
 #    tracking set has no odometry, so the E and O models stay simulator-only).
 # 4. The future ego-motion predictor (fvl train --model ego with its defaults: hidden 64, 30 epochs,
 #    stride 1) on the same drives' poses, as OUT/models/ego.pt. It is not shipped: on real KITTI
@@ -15,16 +15,18 @@
 #    copy them to models/kitti/ to ship them.
 #
 # SEEDS="1 2 3" trains every model once per seed (OUT/runs/<model>-s<seed>; Table II over seeds);
-# the shipped files are the first seed's. FVL, FVL_SHARED_DIR override the binary and ../shared.
+# the shipped files are the first seed's. FVL overrides the binary; FVL_DATA_DIR is the data folder
+# with kitti-tracking/ (label_02/, calib/; docs/DATA.md says what to download).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 FVL=${FVL:-build/fvl}
-SHARED=${FVL_SHARED_DIR:-../shared}
+DATA=${FVL_DATA_DIR:-}
+[[ -n $DATA ]] || { echo "train-kitti-models: set FVL_DATA_DIR to the folder with kitti-tracking/ (docs/DATA.md)" >&2; exit 2; }
 OUT=${1:-out/kitti-models}
 SEEDS=${SEEDS:-1}
-CALIB=$SHARED/data/kitti-tracking/calib/0000.txt
-KITTI=$SHARED/data/kitti-tracking
-[[ -f $CALIB ]] || { echo "train-kitti-models: $CALIB not found (set FVL_SHARED_DIR)" >&2; exit 2; }
+KITTI=$DATA/kitti-tracking
+CALIB=$KITTI/calib/0000.txt
+[[ -f $CALIB ]] || { echo "train-kitti-models: $CALIB not found (FVL_DATA_DIR; docs/DATA.md)" >&2; exit 2; }
 mkdir -p "$OUT/runs" "$OUT/models" "$OUT/logs"
 
 [[ -f $OUT/sim/store/store.json ]] ||

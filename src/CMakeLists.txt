@@ -53,10 +53,6 @@ target_link_libraries(fvl_eval PUBLIC fvl_torch ${json} PRIVATE fmt::fmt)
 target_link_libraries(fvl_train PUBLIC fvl_torch ${json} PRIVATE fmt::fmt gloo PkgConfig::LIBZIP)
 target_link_libraries(fvl_online PUBLIC fvl_opencv ${json} PRIVATE fvl_torch fmt::fmt)
 
-# Only core/paths.cpp sees the path: other files then compile alike in any checkout.
-set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/fvl/core/paths.cpp PROPERTIES
-  COMPILE_DEFINITIONS "FVL_SHARED_DIR=\"${FVL_SHARED_DIR}\";FVL_MODELS_DIR=\"${FVL_MODELS_DIR}\"")
-
 # The version and the git commit (core/version.hpp): only core/version.cpp sees them, so a new
 # commit recompiles one file. The commit header is rewritten at every build when it changed.
 set(build_commit ${CMAKE_BINARY_DIR}/generated/fvl_build_commit.h)

@@ -14,7 +14,7 @@ using test::run_cli;
 using test::TempDir;
 
 TEST(CliEval, KittiValidationBaselines) {
-  if (!fs::exists(test::kitti_dir() / "label_02")) GTEST_SKIP() << "no KITTI data in ../shared";
+  if (!fs::exists(test::kitti_dir() / "label_02")) GTEST_SKIP() << test::missing_data("kitti-tracking/label_02");
   TempDir tmp;
   const auto json_path = tmp / "eval.json";
   const auto r = run_cli("eval --data '" + test::kitti_dir().string() + "' --models linear,constaccel --json '" + json_path.string() + "'");

@@ -1,4 +1,4 @@
-// Detection files: the real PointRCNN output in ../shared, MOT Challenge variants, the MOT writer's
+// Detection files: the real PointRCNN output of the data folder (docs/DATA.md), MOT Challenge variants, the MOT writer's
 // round trip, and every bad-input path naming the file and line.
 #include <gtest/gtest.h>
 
@@ -23,7 +23,7 @@ std::size_t count_lines(const fs::path& p) {
 
 TEST(PointRcnn, ReadsTheRealFile) {
   const fs::path file = pointrcnn_dir() / "0000.txt";
-  if (!fs::exists(file)) GTEST_SKIP() << "no " << file;
+  if (!fs::exists(file)) GTEST_SKIP() << test::missing_data(fs::relative(file, test::data_dir()));
   const auto dets = read_detections(file);
   // Every line but 0000.txt:614 (frame 115, x1 = x2 = 1241: clipped to nothing at the border).
   ASSERT_EQ(dets.size(), count_lines(file) - 1);
@@ -52,7 +52,7 @@ TEST(PointRcnn, ReadsTheRealFile) {
 }
 
 TEST(PointRcnn, ReadsEverySequence) {
-  if (!fs::exists(pointrcnn_dir())) GTEST_SKIP() << "no " << pointrcnn_dir();
+  if (!fs::exists(pointrcnn_dir())) GTEST_SKIP() << test::missing_data("kitti-tracking/pointrcnn_car");
   std::size_t total = 0, lines = 0, files = 0;
   for (const auto& e : fs::directory_iterator(pointrcnn_dir())) {
     if (e.path().extension() != ".txt") continue;
@@ -71,7 +71,7 @@ TEST(PointRcnn, ReadsEverySequence) {
 
 TEST(PointRcnn, NotMot) {
   const fs::path file = pointrcnn_dir() / "0001.txt";
-  if (!fs::exists(file)) GTEST_SKIP() << "no " << file;
+  if (!fs::exists(file)) GTEST_SKIP() << test::missing_data(fs::relative(file, test::data_dir()));
   try {
     read_detections(file, DetectionFormat::Mot);
     FAIL() << "a KITTI file read as MOT";

@@ -171,7 +171,7 @@ TEST(EvalPlots, BadInput) {
 }
 
 TEST(EvalPlots, CliWritesThePicturesOnKitti) {
-  if (!fs::exists(test::kitti_dir() / "label_02")) GTEST_SKIP() << "no KITTI data in ../shared";
+  if (!fs::exists(test::kitti_dir() / "label_02")) GTEST_SKIP() << test::missing_data("kitti-tracking/label_02");
   test::TempDir tmp("evalplots");
   const auto r = test::run_cli("eval --data '" + test::kitti_dir().string() +
                                "' --models linear,constaccel --json '' --plots '" + (tmp / "plots").string() + "'");

@@ -1,4 +1,4 @@
-// The KITTI tracking reader on the real files in ../shared, and on small files made here.
+// The KITTI tracking reader on the real files of the data folder (docs/DATA.md), and on small files made here.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -15,7 +15,7 @@ namespace fs = std::filesystem;
 using test::TempDir;
 
 #define REQUIRE_KITTI() \
-  if (!fs::exists(test::kitti_dir() / "label_02")) GTEST_SKIP() << "no KITTI data in ../shared"
+  if (!fs::exists(test::kitti_dir() / "label_02")) GTEST_SKIP() << test::missing_data("kitti-tracking/label_02")
 
 TEST(Kitti, ReadsRealLabels) {
   REQUIRE_KITTI();
@@ -47,7 +47,7 @@ TEST(Kitti, LoadsTheStandardSplitWithVehicleClasses) {
   EXPECT_EQ(test, 11);
   for (const auto& t : set.tracks) {
     EXPECT_TRUE(t.label == "Car" || t.label == "Van" || t.label == "Truck") << t.label;
-    EXPECT_FALSE(t.has_ego());  // no oxts in ../shared
+    EXPECT_FALSE(t.has_ego());  // no oxts in the data folder's kitti-tracking
   }
   // The README: about 20,000 windows of 10 + 10 frames at stride 1 over all sequences.
   const auto windows = make_windows(set.tracks, WindowSpec{});

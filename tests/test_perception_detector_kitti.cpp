@@ -1,8 +1,8 @@
-// The shared YOLOX-Nano on real KITTI frames (../shared/data/kitti-raw): the near cars one sees
+// The shipped YOLOX-Nano on real KITTI frames (kitti-raw of the data folder, docs/DATA.md): the near cars one sees
 // in chosen frames are found, and nothing is detected on the sky or on empty road. The expected
 // boxes were written down by looking at the frames (with a pixel grid drawn over them), before
-// running the detector: approximate, hence IoU > 0.5 rather than a tight match. Skips when the
-// shared folder is absent.
+// running the detector: approximate, hence IoU > 0.5 rather than a tight match. Skips when the data
+// folder lacks the frames.
 #include <gtest/gtest.h>
 
 #include <fmt/format.h>
@@ -22,21 +22,20 @@ namespace fs = std::filesystem;
 
 namespace {
 
-fs::path raw_dir() { return shared_dir() / "data" / "kitti-raw"; }
+fs::path raw_dir() { return test::data_dir() / "kitti-raw"; }
 
 fs::path frame_file(const std::string& sequence, int frame) {
   return raw_dir() / sequence / "image_02" / fmt::format("{:06d}.jpg", frame);
 }
 
 bool have_data() {
-  return fs::exists(default_detector_model()) && fs::exists(frame_file("residential-268", 0)) &&
+  return fs::exists(frame_file("residential-268", 0)) &&
          fs::exists(frame_file("avenue-91", 60));
 }
 
 #define SKIP_WITHOUT_DATA()                                                                                  \
   if (!have_data())                                                                                          \
-  GTEST_SKIP() << "needs " << default_detector_model().string() << " and " << raw_dir().string() \
-               << " (the shared folder, FVL_SHARED_DIR)"
+  GTEST_SKIP() << test::missing_data("kitti-raw/residential-268 and kitti-raw/avenue-91")
 
 struct Car {
   const char* what;

@@ -420,7 +420,7 @@ TEST(MotMetrics, SumsOverSequences) {
 TEST(TrackEval, CliOnAKittiSequence) {
   const auto kitti = test::kitti_dir();
   if (!std::filesystem::exists(kitti / "label_02/0001.txt") || !std::filesystem::exists(kitti / "pointrcnn_car/0001.txt"))
-    GTEST_SKIP() << "no KITTI data in " << kitti;
+    GTEST_SKIP() << test::missing_data("kitti-tracking");
   test::TempDir dir;
   const auto r = test::run_cli("--quiet track-eval --kitti " + kitti.string() + " --sequences 0001 --json " +
                                (dir / "e.json").string());

@@ -1,8 +1,8 @@
 // Monocular visual odometry: the relative-pose core on projected synthetic points, then the whole
 // VO on frames ray-traced from a textured road between two textured walls along a known path
 // (every method; the road-plane scale with a pitched camera and other heights; a stop with a car
-// crossing in front), `fvl vo` end to end, and the real KITTI odometry sequence 01 of the shared
-// folder (skipped when absent).
+// crossing in front), `fvl vo` end to end, and the real KITTI odometry sequence 01 of the data
+// folder (docs/DATA.md; skipped when absent).
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
@@ -396,8 +396,8 @@ TEST(VisualOdometryKitti, RealSequence01PositionErrorAtOneSecond) {
   // The real KITTI odometry sequence 01 (51 frames of a highway ramp, true poses, P0 calib, the
   // camera 1.65 m above the road) as perception-eval reads it: no motion field, the ego-motion
   // only. The bound is the default method's measured error with margin (README, VO methods).
-  const fs::path seq = shared_dir() / "data" / "kitti-odometry" / "01";
-  if (!fs::exists(seq / "poses.txt")) GTEST_SKIP() << "no " << seq.string() << " (the shared folder, FVL_SHARED_DIR)";
+  const fs::path seq = test::data_dir() / "kitti-odometry" / "01";
+  if (!fs::exists(seq / "poses.txt")) GTEST_SKIP() << test::missing_data("kitti-odometry/01/poses.txt");
   AccuracyOptions o;
   const VideoAccuracy r = evaluate_video_accuracy(seq, o);
   EXPECT_FALSE(r.has_flow);

@@ -1,7 +1,8 @@
 // The pretrained models shipped in models/kitti (fvl predict's default): each loads as the model
 // its name says, with the shipped configuration, and predicts better than ConstAccel on the built-in
-// world rendered for KITTI's camera, from a seed they were not trained on. This needs no shared
-// data: tests/data/kitti-calib-p2.txt is the camera's projection line (KITTI raw, 2011-09-26).
+// world rendered for KITTI's camera, from a seed they were not trained on; the default detector
+// ships beside them. This needs no data folder: tests/data/kitti-calib-p2.txt is the camera's
+// projection line (KITTI raw, 2011-09-26).
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -9,6 +10,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "fvl/core/io.hpp"
 #include "fvl/core/paths.hpp"
 #include "fvl/train/checkpoint.hpp"
 #include "fvl/train/checkpoint_file.hpp"
@@ -47,8 +49,20 @@ TEST(PretrainedModels, LoadAsTheModelTheirNameSays) {
     EXPECT_EQ(load_predictor(shipped(s.file), s.model)->name(), s.row);
   }
   EXPECT_LT(bytes, 10u << 20) << "the shipped models should stay under 10 MB in all";
-  // fvl predict finds them where the build says.
+  // fvl predict finds them beside the build, as an installed fvl finds them beside itself.
   EXPECT_TRUE(fs::equivalent(models_dir(), test::source_dir() / "models"));
+}
+
+TEST(PretrainedModels, TheDefaultDetectorShipsWithItsLicence) {
+  // fvl detect, extract and predict run YOLOX-Nano on frames when no --model is given.
+  const fs::path onnx = default_detector_model();
+  ASSERT_TRUE(fs::is_regular_file(onnx)) << onnx;
+  EXPECT_TRUE(fs::equivalent(onnx, test::source_dir() / "models/yolox-nano/yolox_nano.onnx"));
+  EXPECT_EQ(fs::file_size(onnx), 3660092u) << "models/yolox-nano/README.md gives its size and sha256";
+  const std::string licence = read_file(onnx.parent_path() / "LICENSE");
+  EXPECT_NE(licence.find("Apache License"), std::string::npos);
+  EXPECT_NE(licence.find("Version 2.0"), std::string::npos);
+  EXPECT_TRUE(fs::exists(onnx.parent_path() / "README.md"));
 }
 
 TEST(PretrainedModels, BeatConstAccelOnTheirCameraFromAnUnseenSeed) {

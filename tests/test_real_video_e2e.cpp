@@ -1,8 +1,8 @@
 // The whole chain on real video, as a dashcam user runs it (README, "Your own dashcam video"):
-// 60 real KITTI frames (../shared/data/kitti-raw/residential-268) -> YOLOX-Nano -> SORT -> DIS
-// flow -> O_t -> visual odometry with the camera of calib.txt -> track store -> fvl predict with
-// the shipped models (no --model) -> drawn frames, and fvl eval on the store. Skips when the
-// shared folder is absent.
+// 60 real KITTI frames (kitti-raw/residential-268 of the data folder, docs/DATA.md) -> YOLOX-Nano
+// -> SORT -> DIS flow -> O_t -> visual odometry with the camera of calib.txt -> track store -> fvl
+// predict with the shipped models (no --model) -> drawn frames, and fvl eval on the store. Skips
+// when the data folder lacks the frames.
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -20,7 +20,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-fs::path sequence() { return shared_dir() / "data" / "kitti-raw" / "residential-268"; }
+fs::path sequence() { return test::data_dir() / "kitti-raw" / "residential-268"; }
 
 // A frames folder `dir` of the sequence's frames first..last - 1, as links (nothing copied).
 void link_frames(const fs::path& dir, int first, int last) {
@@ -32,8 +32,8 @@ void link_frames(const fs::path& dir, int first, int last) {
 }
 
 TEST(RealVideo, DetectorToDrawnPredictions) {
-  if (!fs::exists(sequence() / "image_02" / "000199.jpg") || !fs::exists(default_detector_model()))
-    GTEST_SKIP() << "needs " << sequence().string() << " and the detector (the shared folder, FVL_SHARED_DIR)";
+  if (!fs::exists(sequence() / "image_02" / "000199.jpg"))
+    GTEST_SKIP() << test::missing_data("kitti-raw/residential-268");
   test::TempDir dir("fvl-real");
   // Frames 140..199: parked cars passing on both sides, an oncoming car.
   const fs::path frames = dir / "residential" / "image_02";
@@ -88,8 +88,8 @@ TEST(RealVideo, DetectorToDrawnPredictions) {
 }
 
 TEST(RealVideo, PredictWithNothingButFramesRunsTheExtractionFirst) {
-  if (!fs::exists(sequence() / "image_02" / "000029.jpg") || !fs::exists(default_detector_model()))
-    GTEST_SKIP() << "needs " << sequence().string() << " and the detector (the shared folder, FVL_SHARED_DIR)";
+  if (!fs::exists(sequence() / "image_02" / "000029.jpg"))
+    GTEST_SKIP() << test::missing_data("kitti-raw/residential-268");
   test::TempDir dir("fvl-real-predict");
   const fs::path frames = dir / "drive" / "frames";
   link_frames(frames, 0, 30);

@@ -1,5 +1,5 @@
 // `fvl bench train|predict|all`: training samples/s and prediction latency of RNN-ED at the
-// paper's shapes, beside the Python reference (../shared/bench/reference_rnn_ed.py) run in the
+// paper's shapes, beside the Python reference (bench/reference_rnn_ed.py, installed in share/fvl/bench) run in the
 // same invocation, as ratios. A benchmark, not a test: it prints figures.
 #include <cstdio>
 #include <filesystem>
@@ -38,7 +38,7 @@ struct BenchOptions {
   int hidden = 512, batch = 64, past = 10, future = 10;
   int repeats = 10, rounds = 2;
   bool reference = true, cells = true;
-  std::string reference_script = (fvl::shared_dir() / "bench" / "reference_rnn_ed.py").string();
+  std::string reference_script = (fvl::share_dir() / "bench" / "reference_rnn_ed.py").string();
   std::string json_path;
 };
 
@@ -238,33 +238,32 @@ void add_options(CLI::App* sub, BenchOptions& o) {
 // image already decoded) on a real KITTI frame, at each OpenCV thread count asked for.
 struct DetectorBenchOptions {
   std::string model;
-  std::string frame = (fvl::shared_dir() / "data" / "kitti-raw" / "residential-268" / "image_02" / "000000.jpg").string();
+  std::string frame;  ///< empty: kKittiFrame of the data folder
   std::vector<int> threads{1, 2};
   int frames = 20, rounds = 2;
   std::string json_path;
 };
 
+constexpr const char* kKittiFrame = "kitti-raw/residential-268/image_02/000000.jpg";
+
 void run_detector_bench(const DetectorBenchOptions& o) {
   std::error_code ec;
-  if (!fs::exists(o.frame, ec)) {
-    std::printf("fvl bench detector: skipped, no frame %s (the shared KITTI frames; --frame FILE)\n", o.frame.c_str());
+  const std::string frame = o.frame.empty() ? (data_dir() / kKittiFrame).string() : o.frame;
+  if (o.frame.empty() && (data_dir().empty() || !fs::exists(frame, ec))) {
+    std::printf("fvl bench detector: skipped: %s; or give --frame FILE\n", missing_data_hint(kKittiFrame).c_str());
     return;
   }
-  if (o.model.empty() && !fs::exists(default_detector_model(), ec)) {
-    std::printf("fvl bench detector: skipped, no model %s (--model PATH.onnx)\n", default_detector_model().c_str());
-    return;
-  }
-  const cv::Mat image = cv::imread(o.frame, cv::IMREAD_COLOR);
-  if (image.empty()) throw InputError(o.frame, "cannot read the image");
+  const cv::Mat image = cv::imread(frame, cv::IMREAD_COLOR);
+  if (image.empty()) throw InputError(frame, "cannot read the image");
   perception::DetectorOptions options;
   options.model = perception::resolve_detector_model(o.model);
   perception::Detector detector(options);
   const auto& r = detector.options();
   std::printf("fvl bench detector: %s (%s at %d x %d) on %s (%d x %d); %d timed frames per figure, best of %d\n",
-              r.model.c_str(), perception::to_string(r.layout).c_str(), r.input_size, r.input_size, o.frame.c_str(),
+              r.model.c_str(), perception::to_string(r.layout).c_str(), r.input_size, r.input_size, frame.c_str(),
               image.cols, image.rows, o.frames, o.rounds);
   const int cv_threads = cv::getNumThreads();
-  json result = {{"model", r.model.string()}, {"frame", o.frame}, {"input_size", r.input_size}};
+  json result = {{"model", r.model.string()}, {"frame", frame}, {"input_size", r.input_size}};
   std::size_t boxes = 0;
   for (int t : o.threads) {
     cv::setNumThreads(t);
@@ -300,8 +299,8 @@ RegisterCommand reg(90, [](CLI::App& app) {
   }
   static DetectorBenchOptions d;
   auto* sub = bench->add_subcommand("detector", "Detector ms per frame on a real KITTI frame at 1 and 2 threads");
-  sub->add_option("--model", d.model, "ONNX model (default: the shared YOLOX-Nano)");
-  sub->add_option("--frame", d.frame, "Image to detect on")->capture_default_str();
+  sub->add_option("--model", d.model, "ONNX model (default: the shipped YOLOX-Nano)");
+  sub->add_option("--frame", d.frame, std::string("Image to detect on (default: ") + kKittiFrame + " of the data folder)");
   sub->add_option("--threads-list", d.threads, "OpenCV thread counts to time")->delimiter(',')->capture_default_str();
   sub->add_option("--frames", d.frames, "Timed frames per figure (mean, after one warm-up)")
       ->check(CLI::PositiveNumber)->capture_default_str();

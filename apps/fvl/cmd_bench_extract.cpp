@@ -1,6 +1,6 @@
 // `fvl bench extract`: the feature extraction's speed per stage (detector, frame decoding, SORT,
 // dense flow, O_t pooling, visual odometry), in frames per second, on the two settings the
-// project's goal names: real KITTI video (1242 x 375, ../shared) with the detector, and a
+// project's goal names: real KITTI video (1242 x 375, the data folder's) with the detector, and a
 // simulated 1280 x 640 video from its detection file. Each --flow setting is timed on the same
 // frames, side by side (the machine may be shared: compare within one run).
 #include <cstdio>
@@ -55,9 +55,9 @@ void run(const ExtractBenchOptions& o) {
   fs::create_directories(work);
   std::printf("fvl bench extract: the first %d frames of each video, per stage in frames/s (wall clock, %s)\n", o.frames,
               "OpenCV's threads as fvl --threads sets them");
-  // Real video, detector on: residential-268 of ../shared/data/kitti-raw.
-  const fs::path raw = shared_dir() / "data" / "kitti-raw" / "residential-268";
-  if (fs::exists(raw / "image_02") && fs::exists(default_detector_model())) {
+  // Real video, detector on: residential-268 of the data folder's kitti-raw (docs/DATA.md).
+  const fs::path raw = data_dir() / "kitti-raw" / "residential-268";
+  if (!data_dir().empty() && fs::exists(raw / "image_02")) {
     perception::VideoInput v;
     v.name = "residential-268";
     v.frames = first_frames(raw / "image_02", o.frames, work / "kitti");
@@ -69,7 +69,7 @@ void run(const ExtractBenchOptions& o) {
     time_case("KITTI residential-268, 1242 x 375: YOLOX-Nano + SORT + flow + VO (camera from calib.txt)", v, options,
               o.flows);
   } else {
-    std::printf("KITTI: skipped, no %s or no detector (the shared folder)\n", raw.c_str());
+    std::printf("KITTI: skipped: %s\n", missing_data_hint("kitti-raw/residential-268").c_str());
   }
   // Simulated video from its detection file, as `fvl demo` extracts it.
   const std::string self = fs::canonical("/proc/self/exe").string();

@@ -1,7 +1,7 @@
 // `fvl bench online`: per-frame latency of the online predictor with 1, 10 and 20 live tracks,
 // RNN-ED at the paper's shapes (hidden 512, 10 + 10 frames), in both history modes (and the
 // re-encoding alternative to Window's staggered states), beside the offline forward pass and the
-// Python reference's prediction latency (../shared/bench/reference_rnn_ed.py) run in the same
+// Python reference's prediction latency (bench/reference_rnn_ed.py, installed in share/fvl/bench) run in the same
 // invocation. A benchmark: it prints figures, it asserts nothing.
 #include <chrono>
 #include <cstdio>
@@ -37,7 +37,7 @@ struct OnlineBenchOptions {
   int hidden = 512, past = 10, future = 10;
   int frames = 60, rounds = 3;
   bool reference = true;
-  std::string reference_script = (fvl::shared_dir() / "bench" / "reference_rnn_ed.py").string();
+  std::string reference_script = (fvl::share_dir() / "bench" / "reference_rnn_ed.py").string();
   std::string json_path;
 };
 

@@ -317,7 +317,8 @@ void run(const DemoPlan& plan) {
       "  %-28s error against horizon per model, Table II as a picture\n"
       "  %-28s frames with past, predicted and true boxes (best/: the 3 that show the most), an animation\n"
       "Next: `fvl eval --help`, `fvl train --help`; `fvl demo --full` for the paper-sized experiment;\n"
-      "`fvl eval --data ../shared/data/kitti-tracking` for the baselines on real KITTI tracks.\n",
+      "`fvl eval --data KITTI/kitti-tracking` for the baselines on real KITTI tracks (docs/DATA.md: what to\n"
+      "download).\n",
       format_duration(total).c_str(), (out / "sim/videos").c_str(), (out / "sim/stats").c_str(),
       (out / "store").c_str(), (out / "runs").c_str(), (out / "eval.json").c_str(), (out / "plots").c_str(),
       (out / "predictions").c_str());

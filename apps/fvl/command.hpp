@@ -3,6 +3,7 @@
 // central list to edit. `order` sorts them in `fvl --help`.
 
 #include <functional>
+#include <string>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -37,6 +38,7 @@ inline CLI::App* bench_command(CLI::App& app) {
 struct GlobalOptions {
   int threads = 0;     ///< 0 = all cores
   bool quiet = false;  ///< no progress bars
+  std::string data_dir;  ///< --data-dir (core/paths.hpp's data_dir)
 };
 GlobalOptions& global_options();
 

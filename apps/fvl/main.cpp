@@ -6,6 +6,7 @@
 
 #include "command.hpp"
 #include "fvl/core/error.hpp"
+#include "fvl/core/paths.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/core/threads.hpp"
@@ -30,10 +31,14 @@ int main(int argc, char** argv) {
   auto& g = global_options();
   app.add_option("--threads", g.threads, "Compute threads (0 = all cores)")->check(CLI::NonNegativeNumber);
   app.add_flag("--quiet", g.quiet, "No progress bars");
+  app.add_option("--data-dir", g.data_dir,
+                 "The data folder (KITTI parts laid out as docs/DATA.md says) for the commands that look for data "
+                 "themselves (fvl bench); default: the environment variable FVL_DATA_DIR");
   app.set_version_flag("--version", fvl::version_line(), "The version and the git commit fvl was built from");
   app.parse_complete_callback([&g] {
     fvl::ProgressBar::set_enabled(!g.quiet);
     fvl::configure_threads(g.threads);
+    if (!g.data_dir.empty()) fvl::set_data_dir(g.data_dir);
   });
   auto& commands = registry();
   std::stable_sort(commands.begin(), commands.end(),
@@ -42,7 +47,7 @@ int main(int argc, char** argv) {
   // An unknown command gets its own name back, not CLI11's "A subcommand is required".
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--threads") ++i;
+    if (a == "--threads" || a == "--data-dir") ++i;
     if (a.starts_with("-")) continue;
     bool known = false;
     for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; })) known = known || sub->check_name(a);

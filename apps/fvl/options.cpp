@@ -59,7 +59,7 @@ perception::DetectorOptions DetectorCliOptions::resolve(const std::string& model
 void add_detector_options(CLI::App* cmd, DetectorCliOptions& o, const std::string& model_option,
                           const std::string& prefix) {
   cmd->add_option(model_option, o.model,
-                  "Detector: ONNX model, a YOLOX, YOLOv5/v7 or YOLOv8/v11 export (default: the shared YOLOX-Nano)");
+                  "Detector: ONNX model, a YOLOX, YOLOv5/v7 or YOLOv8/v11 export (default: the shipped YOLOX-Nano, models/yolox-nano)");
   cmd->add_option("--" + prefix + "score", o.detector.score_threshold,
                   "Detector: keep boxes scoring (objectness x class) at least this")
       ->capture_default_str()

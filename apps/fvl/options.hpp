@@ -32,7 +32,7 @@ void add_window_options(CLI::App* cmd, WindowSpec& spec);
 
 /// The detector's settings as `fvl detect` and `fvl extract` take them.
 struct DetectorCliOptions {
-  std::string model;  ///< empty: the shared YOLOX-Nano (core/paths.hpp)
+  std::string model;  ///< empty: the shipped YOLOX-Nano (core/paths.hpp)
   std::string layout = "auto";
   perception::DetectorOptions detector;
   /// The options with the model resolved (InputError when it is absent) and the layout parsed.

@@ -1,5 +1,5 @@
 #pragma once
-// The Python PyTorch peer our speed is measured against (../shared/bench/reference_rnn_ed.py),
+// The Python PyTorch peer our speed is measured against (bench/reference_rnn_ed.py, installed in share/fvl/bench),
 // run by fvl bench and fvl bench online with Debian's python3 and python3-torch.
 
 #include <optional>

@@ -1,7 +1,5 @@
 #include "support/test_support.hpp"
 
-#include "fvl/core/paths.hpp"
-
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/resource.h>
@@ -10,6 +8,7 @@
 
 #include <array>
 #include <cerrno>
+#include <cstdlib>
 #include <chrono>
 #include <sstream>
 #include <thread>
@@ -31,9 +30,17 @@ TempDir::~TempDir() {
   fs::remove_all(path_, ec);
 }
 
-fs::path shared_dir() { return fvl::shared_dir(); }
+fs::path data_dir() {
+  const char* env = std::getenv("FVL_DATA_DIR");
+  return fs::path(env && *env ? env : FVL_TEST_DATA_DIR);
+}
 fs::path source_dir() { return fs::path(FVL_SOURCE_DIR); }
-fs::path kitti_dir() { return shared_dir() / "data" / "kitti-tracking"; }
+fs::path kitti_dir() { return data_dir() / "kitti-tracking"; }
+
+std::string missing_data(const fs::path& what) {
+  return "needs " + (data_dir() / what).string() +
+         ": real KITTI data, not in the repository; get it as docs/DATA.md says and set FVL_DATA_DIR to its folder";
+}
 
 void write_text(const fs::path& path, const std::string& text) {
   if (!path.parent_path().empty()) fs::create_directories(path.parent_path());

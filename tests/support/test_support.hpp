@@ -1,5 +1,5 @@
 #pragma once
-// Shared helpers of the unit tests: scratch folders, the shared data, running the CLI.
+// Shared helpers of the unit tests: scratch folders, the data folder, running the CLI.
 
 #include <exception>
 #include <filesystem>
@@ -40,12 +40,17 @@ class TempDir {
   std::filesystem::path path_;
 };
 
-/// ../shared of the source tree (KITTI data, the reference benchmark).
-std::filesystem::path shared_dir();
+/// The data folder of docs/DATA.md (real KITTI samples): FVL_DATA_DIR, else the build's
+/// FVL_TEST_DATA_DIR (a CMake setting; by default shared/data beside the source tree). Tests
+/// that need it skip when it is absent, with missing_data()'s message.
+std::filesystem::path data_dir();
 /// The source tree (scripts/, tests/data/).
 std::filesystem::path source_dir();
-/// ../shared/data/kitti-tracking; tests that need it skip when it is absent.
+/// data_dir()/kitti-tracking (labels, calib, detections).
 std::filesystem::path kitti_dir();
+/// The skip message of a test that needs `what` (a path under data_dir()): where it looked, and
+/// how to give it (docs/DATA.md, FVL_DATA_DIR).
+std::string missing_data(const std::filesystem::path& what);
 
 /// Writes text to a file (creating folders).
 void write_text(const std::filesystem::path& path, const std::string& text);

@@ -27,7 +27,7 @@
 //   class an integer (-1 unknown); visibility in [0, 1] or -1 (unknown).
 //
 //   KITTI detector output, exactly 15 fields, `frame,type,x1,y1,x2,y2,score,h,w,l,X,Y,Z,ry,alpha`
-//   (PointRCNN's in ../shared/data/kitti-tracking/pointrcnn_car): frame a non-negative integer,
+//   (PointRCNN's in kitti-tracking/pointrcnn_car, docs/DATA.md): frame a non-negative integer,
 //   type an integer class code (2 = car), every field finite, x2 >= x1 and y2 >= y1. A box of
 //   zero width or height is the detector's 3-D box projected outside the image and clipped to its
 //   border (5 of the 48,553 PointRCNN lines, e.g. 0000.txt:614 with x1 = x2 = 1241): such a line

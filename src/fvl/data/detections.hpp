@@ -2,7 +2,7 @@
 // Per-frame object detections (or ground-truth boxes) in the text formats users hold:
 // - MOT Challenge: `frame,id,x,y,w,h,score,cls,vis[,...]`, comma separated, 1-based frames,
 //   (x, y) the top-left corner; detections have id -1, ground truth a track id.
-// - KITTI-style detector output as in ../shared/data/kitti-tracking/pointrcnn_car:
+// - KITTI-style detector output as in kitti-tracking/pointrcnn_car (docs/DATA.md):
 //   `frame,type,x1,y1,x2,y2,score,h,w,l,X,Y,Z,rotation_y,alpha`, 0-based frames.
 
 #include <filesystem>

@@ -1,6 +1,6 @@
 #pragma once
 // KITTI multi-object tracking: label_02 ground-truth tracks, calib files, and the GPS/IMU oxts
-// files of a sequence turned into ego poses. See ../shared/data/kitti-tracking/README.md.
+// files of a sequence turned into ego poses. See docs/DATA.md for the layout.
 
 #include <array>
 #include <filesystem>

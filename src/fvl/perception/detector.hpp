@@ -4,7 +4,7 @@
 // (class-aware) non-maximum suppression, keep the vehicle classes.
 //
 // Output layouts decoded (the batch dimension first, size 1; K classes, 80 for COCO):
-// - YOLOX (Megvii's export, e.g. ../shared/models/yolox-nano): (1, N, 5 + K) raw grid rows
+// - YOLOX (Megvii's export, e.g. the shipped models/yolox-nano): (1, N, 5 + K) raw grid rows
 //   [tx, ty, tw, th, objectness, class scores...] with sigmoids applied to the scores only;
 //   N = sum over the strides s = 8, 16, 32 of (S / s)^2 for input size S (3549 at 416), each
 //   grid row-major. Decoded cx = (tx + gx) s, cy = (ty + gy) s, w = exp(tw) s, h = exp(th) s.
