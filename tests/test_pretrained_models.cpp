@@ -51,6 +51,7 @@ TEST(PretrainedModels, LoadAsTheModelTheirNameSays) {
   EXPECT_LT(bytes, 10u << 20) << "the shipped models should stay under 10 MB in all";
   // fvl predict finds them beside the build, as an installed fvl finds them beside itself.
   EXPECT_TRUE(fs::equivalent(models_dir(), test::source_dir() / "models"));
+  for (const char* f : {"LICENSE.md", "README.md"}) EXPECT_TRUE(fs::exists(test::source_dir() / "models/kitti" / f)) << f;
 }
 
 TEST(PretrainedModels, TheDefaultDetectorShipsWithItsLicence) {
