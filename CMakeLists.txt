@@ -44,9 +44,9 @@ find_package(OpenMP REQUIRED)
 set(FVL_TEST_DATA_DIR "${CMAKE_SOURCE_DIR}/../shared/data" CACHE PATH "Data folder of the tests (docs/DATA.md)")
 
 # What fvl ships beside its binary, found at run time from the binary's own place (core/paths.hpp):
-# <prefix>/share/fvl/{models,bench}. The build folder mirrors that layout with links to the
+# <prefix>/share/fvl/{models,bench,python}. The build folder mirrors that layout with links to the
 # source tree, so build/fvl runs as the installed one does.
-set(FVL_SHARE_FOLDERS models bench)
+set(FVL_SHARE_FOLDERS models bench python)
 foreach(d ${FVL_SHARE_FOLDERS})
   file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/share/fvl)
   if(NOT EXISTS ${CMAKE_BINARY_DIR}/share/fvl/${d})

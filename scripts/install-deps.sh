@@ -8,8 +8,8 @@ packages=(
   libeigen3-dev libcli11-dev nlohmann-json3-dev libfmt-dev libzip-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   python3-numpy
-  # PyTorch in Python: a test opens fvl's checkpoints with torch.jit.load, and the benchmarks'
-  # Python peer (../shared/bench/reference_rnn_ed.py) runs on it.
+  # PyTorch in Python: a test opens fvl's checkpoints with torch.jit.load; the benchmarks' Python
+  # peer (bench/reference_rnn_ed.py) and python/fvl_torch.py run on it.
   python3-torch
   fonts-dejavu-core
 )

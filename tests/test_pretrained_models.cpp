@@ -1,17 +1,23 @@
 // The pretrained models shipped in models/kitti (fvl predict's default): each loads as the model
 // its name says, with the shipped configuration, and predicts better than ConstAccel on the built-in
-// world rendered for KITTI's camera, from a seed they were not trained on; the default detector
+// world rendered for KITTI's camera, from a seed they were not trained on; python/fvl_torch.py
+// gives their outputs within 1e-5 (the inputs made here and written as .npz, which
+// tests/python/compare_fvl_torch.py reads; skipped without python3-torch); the default detector
 // ships beside them. This needs no data folder: tests/data/kitti-calib-p2.txt is the camera's
 // projection line (KITTI raw, 2011-09-26).
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <iterator>
+#include <sstream>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
+#include <torch/torch.h>
 
 #include "fvl/core/io.hpp"
 #include "fvl/core/paths.hpp"
+#include "fvl/data/npz.hpp"
 #include "fvl/train/checkpoint.hpp"
 #include "fvl/train/checkpoint_file.hpp"
 #include "support/test_support.hpp"
@@ -33,6 +39,33 @@ constexpr Shipped kShipped[] = {{"rnn-ed-x.pt", "x", "RNN-ED-X"},
                                 {"conv1d.pt", "conv1d", "Conv1D"}};
 
 fs::path shipped(const char* file) { return test::source_dir() / "models" / "kitti" / file; }
+
+/// A tensor as a float32 .npy array.
+NpyArray npy(const torch::Tensor& t) {
+  const torch::Tensor c = t.contiguous().to(torch::kFloat);
+  return NpyArray::from_floats(std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel()),
+                               std::vector<std::int64_t>(c.sizes().begin(), c.sizes().end()));
+}
+
+/// B windows of a 1242 x 375 camera (KITTI's, the shipped models'): boxes drifting frame to frame,
+/// flow of a few pixels, a car turning and driving 5 to 15 m/s.
+WindowBatch windows(int b, int past, int future) {
+  torch::manual_seed(7);
+  WindowBatch w;
+  const auto start = torch::stack({torch::rand({b}) * 1000 + 120, torch::rand({b}) * 150 + 110,
+                                   torch::rand({b}) * 250 + 20, torch::rand({b}) * 150 + 20}, 1);
+  const auto step = torch::randn({b, 1, 4}) * torch::tensor({6.0f, 2.0f, 3.0f, 2.0f});
+  w.past_boxes = start.unsqueeze(1) + step * torch::arange(past).to(torch::kFloat).view({1, past, 1}) +
+                 torch::randn({b, past, 4});
+  w.image_size = torch::tensor({1242.0f, 375.0f}).repeat({b, 1});
+  w.past_flow = torch::randn({b, past, 50}) * 4;
+  const auto speed = torch::rand({b, 1}) * 1.0 + 0.5, yaw_rate = torch::randn({b, 1}) * 0.03;
+  const auto ahead = torch::arange(1, future + 1).to(torch::kFloat).unsqueeze(0);
+  w.planned_ego = torch::stack({yaw_rate * ahead, speed * ahead, 0.5 * yaw_rate * speed * ahead * ahead}, 2);
+  const auto behind = torch::arange(-past + 1, 1).to(torch::kFloat).unsqueeze(0);  // last row 0
+  w.past_ego = torch::stack({yaw_rate * behind, speed * behind, 0.5 * yaw_rate * speed * behind * behind}, 2);
+  return w;
+}
 
 TEST(PretrainedModels, LoadAsTheModelTheirNameSays) {
   std::uintmax_t bytes = 0;
@@ -64,6 +97,47 @@ TEST(PretrainedModels, TheDefaultDetectorShipsWithItsLicence) {
   EXPECT_NE(licence.find("Apache License"), std::string::npos);
   EXPECT_NE(licence.find("Version 2.0"), std::string::npos);
   EXPECT_TRUE(fs::exists(onnx.parent_path() / "README.md"));
+}
+
+TEST(PretrainedModels, PythonModuleMatchesTheCppModels) {
+  if (std::system("/usr/bin/python3 -c 'import torch, numpy' >/dev/null 2>&1") != 0)
+    GTEST_SKIP() << "python3-torch is not installed (scripts/install-deps.sh installs it)";
+  test::TempDir dir("fvl-python-torch");
+  std::string args;
+  for (const auto& s : kShipped) {
+    const fs::path ck = shipped(s.file);
+    const auto model = load_model(ck);
+    const ModelConfig& c = model->config();
+    const WindowBatch w = windows(9, c.past, c.future);
+    torch::NoGradGuard no_grad;
+    const torch::Tensor offsets = model->forward(w);
+    NpzArchive a;
+    a["past_boxes"] = npy(w.past_boxes);
+    a["image_size"] = npy(w.image_size);
+    if (c.reads_flow()) a["past_flow"] = npy(w.past_flow);
+    if (c.reads_planned_ego()) a["planned_ego"] = npy(w.planned_ego);
+    if (c.reads_past_ego()) a["past_ego"] = npy(w.past_ego);
+    a["offsets"] = npy(offsets);
+    a["boxes"] = npy(offsets_to_boxes(offsets, w));
+    const fs::path npz = dir / (ck.stem().string() + ".npz");
+    write_npz(npz, a);
+    args += fmt::format(" '{}' '{}'", ck.string(), npz.string());
+  }
+  const auto r = test::run_shell(fmt::format("/usr/bin/python3 '{}' '{}'{}",
+                                             (test::source_dir() / "tests/python/compare_fvl_torch.py").string(),
+                                             (test::source_dir() / "python").string(), args));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::printf("largest differences, network output and boxes, in normalised image units:\n%s", r.output.c_str());
+  std::istringstream lines(r.output);
+  std::string path, name;
+  double d_offsets = 0, d_boxes = 0;
+  std::size_t n = 0;
+  while (lines >> path >> name >> d_offsets >> d_boxes) {
+    ++n;
+    EXPECT_LT(d_offsets, 1e-5) << name << " (" << path << "): the network's output";
+    EXPECT_LT(d_boxes, 1e-5) << name << " (" << path << "): the boxes over the image size";
+  }
+  EXPECT_EQ(n, std::size(kShipped)) << r.output;
 }
 
 TEST(PretrainedModels, BeatConstAccelOnTheirCameraFromAnUnseenSeed) {
