@@ -21,7 +21,7 @@ set(SRC ${CMAKE_SOURCE_DIR}/src/fvl)
 
 # The parsers and what they call; instrumented for coverage (fuzzer-no-link) as well.
 add_library(fvl_fuzz_parsers STATIC
-  ${SRC}/core/io.cpp ${SRC}/core/stop.cpp ${SRC}/core/text.cpp
+  ${SRC}/core/io.cpp ${SRC}/core/launcher.cpp ${SRC}/core/stop.cpp ${SRC}/core/text.cpp
   ${SRC}/data/detections.cpp ${SRC}/data/flo.cpp ${SRC}/data/kitti.cpp ${SRC}/data/npz.cpp ${SRC}/data/store.cpp
   ${SRC}/data/track.cpp
   ${SRC}/geometry/box.cpp ${SRC}/geometry/camera.cpp ${SRC}/geometry/ego_motion.cpp
@@ -37,7 +37,7 @@ target_link_libraries(fvl_fuzz_parsers PUBLIC ${OpenCV_LIBS} Eigen3::Eigen nlohm
                                               fmt::fmt PkgConfig::LIBZIP)
 
 set(FVL_FUZZ_TARGETS kitti_labels kitti_calib kitti_oxts detections pose_file ground_pose can_csv
-                     camera_json npz store flo)
+                     camera_json npz store flo slurm_nodelist)
 foreach(name ${FVL_FUZZ_TARGETS})
   add_executable(fuzz_${name} fuzz_${name}.cpp)
   target_link_libraries(fuzz_${name} PRIVATE fvl_fuzz_parsers)

@@ -134,6 +134,11 @@ int main(int argc, char** argv) {
     put("ground_pose", "commas", "0,0.0,0.0,0.0\n1,0.1,1.0,0.0\n");
   }
 
+  // Slurm host lists, as srun sets SLURM_STEP_NODELIST.
+  put("slurm_nodelist", "one", "node17");
+  put("slurm_nodelist", "ranges", "gpu[007-008,011],cpu5,rack[2-3]-ib");
+  put("slurm_nodelist", "list", "a,b,c");
+
   // CAN logs, each header spelling read_can_csv knows.
   put("can_csv", "mps", "time,speed,yaw_rate\n0.0,10.0,0.0\n0.1,10.5,0.01\n0.2,11.0,0.02\n");
   put("can_csv", "kmh-deg", "# logged\ntimestamp,speed_kmh,yaw_rate_deg,gear\n100.0,36,1.5,3\n100.05,36.2,1.4,3\n");

@@ -9,8 +9,11 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   python3-numpy
   # PyTorch in Python: a test opens fvl's checkpoints with torch.jit.load; the benchmarks' Python
-  # peer (bench/reference_rnn_ed.py) and python/fvl_torch.py run on it.
+  # peer (bench/reference_rnn_ed.py) and python/fvl_torch.py run on it; its torchrun launches
+  # data-parallel fvl train (a test).
   python3-torch
+  # Open MPI's mpirun: a launcher of data-parallel fvl train, which a test starts 2 ranks with.
+  openmpi-bin
   fonts-dejavu-core
 )
 # More for one target (make fuzz: clang and libFuzzer), as arguments.

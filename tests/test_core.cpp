@@ -1,4 +1,5 @@
-// The core helpers every layer shares: the number parser, lower-casing and the seeded draws.
+// The core helpers every layer shares: the number parser, lower-casing, the seeded draws, the job
+// pool, the launchers' ranks, the version stamp and where fvl finds what it ships.
 
 #include <algorithm>
 #include <atomic>
@@ -18,6 +19,8 @@
 #include <nlohmann/json.hpp>
 
 #include "fvl/core/jobs.hpp"
+#include "fvl/core/launcher.hpp"
+#include "fvl/core/paths.hpp"
 #include "fvl/core/random.hpp"
 #include "fvl/core/text.hpp"
 #include "fvl/core/version.hpp"
@@ -182,6 +185,112 @@ TEST(Jobs, TheFirstErrorStopsNewTasksAndIsRethrown) {
   }
 }
 
+/// No launcher variables at all: what an interactive shell has.
+test::ScopedEnv no_launcher() {
+  return {{"RANK", nullptr},          {"WORLD_SIZE", nullptr},           {"LOCAL_RANK", nullptr},
+          {"LOCAL_WORLD_SIZE", nullptr}, {"OMPI_COMM_WORLD_RANK", nullptr}, {"OMPI_COMM_WORLD_SIZE", nullptr},
+          {"OMPI_COMM_WORLD_LOCAL_RANK", nullptr}, {"OMPI_COMM_WORLD_LOCAL_SIZE", nullptr}, {"PMI_RANK", nullptr},
+          {"PMI_SIZE", nullptr},      {"MPI_LOCALRANKID", nullptr},      {"MPI_LOCALNRANKS", nullptr},
+          {"SLURM_PROCID", nullptr},  {"SLURM_NTASKS", nullptr},         {"SLURM_STEP_NUM_TASKS", nullptr},
+          {"SLURM_LOCALID", nullptr}, {"SLURM_STEP_NUM_NODES", nullptr}, {"SLURM_STEP_NODELIST", nullptr},
+          {"SLURM_JOB_NODELIST", nullptr}, {"SLURM_NODELIST", nullptr}};
+}
+
+TEST(Launcher, EachLaunchersVariables) {
+  auto clean = no_launcher();
+  EXPECT_FALSE(launch_rank_from_environment().has_value());
+  {
+    test::ScopedEnv e{{"OMPI_COMM_WORLD_RANK", "1"}, {"OMPI_COMM_WORLD_SIZE", "4"}, {"OMPI_COMM_WORLD_LOCAL_RANK", "1"},
+                      {"OMPI_COMM_WORLD_LOCAL_SIZE", "2"}};
+    const auto r = launch_rank_from_environment();
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->launcher, "Open MPI");
+    EXPECT_EQ(r->rank, 1);
+    EXPECT_EQ(r->world_size, 4);
+    EXPECT_EQ(r->local_rank, 1);
+    EXPECT_FALSE(r->single_machine);  // 2 of the 4 ranks here
+  }
+  {
+    test::ScopedEnv e{{"PMI_RANK", "0"}, {"PMI_SIZE", "2"}, {"MPI_LOCALNRANKS", "2"}};
+    const auto r = launch_rank_from_environment();
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->launcher, "MPICH");
+    EXPECT_EQ(r->world_size, 2);
+    EXPECT_TRUE(r->single_machine);
+  }
+  {
+    // srun: a job step of 8 tasks on 2 nodes; rank 0 runs on the step's first node.
+    test::ScopedEnv e{{"SLURM_PROCID", "5"},  {"SLURM_NTASKS", "8"},         {"SLURM_STEP_NUM_TASKS", "8"},
+                      {"SLURM_LOCALID", "1"}, {"SLURM_STEP_NUM_NODES", "2"}, {"SLURM_STEP_NODELIST", "gpu[007-008]"},
+                      {"SLURM_JOB_NODELIST", "gpu[001-010]"}};
+    const auto r = launch_rank_from_environment();
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->launcher, "srun");
+    EXPECT_EQ(r->rank, 5);
+    EXPECT_EQ(r->world_size, 8);
+    EXPECT_EQ(r->local_rank, 1);
+    EXPECT_FALSE(r->single_machine);
+    EXPECT_EQ(r->first_host, "gpu007");
+  }
+  {
+    // A batch script is not a step: its SLURM_PROCID 0 of SLURM_NTASKS is one process, not a launch.
+    test::ScopedEnv e{{"SLURM_PROCID", "0"}, {"SLURM_NTASKS", "8"}};
+    EXPECT_FALSE(launch_rank_from_environment().has_value());
+  }
+  {
+    // mpirun inside a Slurm allocation: the MPI ranks, not the batch step's.
+    test::ScopedEnv e{{"OMPI_COMM_WORLD_RANK", "3"}, {"OMPI_COMM_WORLD_SIZE", "4"}, {"SLURM_PROCID", "0"},
+                      {"SLURM_NTASKS", "1"}};
+    EXPECT_EQ(launch_rank_from_environment()->rank, 3);
+    // torchrun's variables, when exported, come first.
+    test::ScopedEnv t{{"RANK", "2"}, {"WORLD_SIZE", "3"}, {"LOCAL_WORLD_SIZE", "3"}};
+    EXPECT_EQ(launch_rank_from_environment()->launcher, "torchrun");
+    EXPECT_EQ(launch_rank_from_environment()->rank, 2);
+    EXPECT_TRUE(launch_rank_from_environment()->single_machine);
+  }
+}
+
+TEST(Launcher, MalformedVariablesNameThemselves) {
+  auto clean = no_launcher();
+  {
+    test::ScopedEnv e{{"OMPI_COMM_WORLD_RANK", "one"}, {"OMPI_COMM_WORLD_SIZE", "2"}};
+    EXPECT_EQ(input_error([] { launch_rank_from_environment(); }),
+              "OMPI_COMM_WORLD_RANK: expected an integer of at least 0, got 'one'");
+  }
+  {
+    test::ScopedEnv e{{"PMI_RANK", "2"}, {"PMI_SIZE", "2"}};
+    EXPECT_EQ(input_error([] { launch_rank_from_environment(); }), "PMI_RANK: is 2, outside 0..1 (PMI_SIZE is 2)");
+  }
+  {
+    test::ScopedEnv e{{"WORLD_SIZE", "2"}};
+    EXPECT_EQ(input_error([] { launch_rank_from_environment(); }), "RANK: is not set, but WORLD_SIZE is (torchrun)");
+  }
+  {
+    test::ScopedEnv e{{"RANK", "1"}};  // a sharded job may give the count itself (--shard N)
+    const auto r = launch_rank_from_environment();
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->world_size, 0);
+    EXPECT_EQ(r->size_variable, "WORLD_SIZE");
+  }
+  {
+    test::ScopedEnv e{{"SLURM_PROCID", "0"}, {"SLURM_STEP_NUM_TASKS", "0"}};
+    EXPECT_NE(input_error([] { launch_rank_from_environment(); }).find("SLURM_STEP_NUM_TASKS"), std::string::npos);
+  }
+}
+
+TEST(Launcher, TheFirstHostOfASlurmHostList) {
+  EXPECT_EQ(first_slurm_host("node17", "L"), "node17");
+  EXPECT_EQ(first_slurm_host("a,b,c", "L"), "a");
+  EXPECT_EQ(first_slurm_host("node[01-04,07],gpu5", "L"), "node01");
+  EXPECT_EQ(first_slurm_host("node[7,3-4]", "L"), "node7");
+  EXPECT_EQ(first_slurm_host("rack[2-3]-ib", "L"), "rack2-ib");
+  EXPECT_EQ(first_slurm_host("gpu5,node[01-04]", "L"), "gpu5");
+  for (const char* bad : {"", ",a", "node[", "node]", "node[a-b]", "n[1-2]x[3]", "n[[1]]", "n[1;2]"})
+    EXPECT_NE(input_error([&] { first_slurm_host(bad, "SLURM_STEP_NODELIST"); }).find("SLURM_STEP_NODELIST: not a Slurm host list"),
+              std::string::npos)
+        << '"' << bad << '"';
+}
+
 TEST(Version, EveryResultIsStampedWithTheVersionAndCommit) {
   const BuildInfo& b = build_info();
   EXPECT_FALSE(b.version.empty());
@@ -198,6 +307,26 @@ TEST(Version, EveryResultIsStampedWithTheVersionAndCommit) {
   EXPECT_EQ(j.at("fvl_version"), b.version);
   EXPECT_EQ(j.at("fvl_commit"), b.commit);
   EXPECT_EQ(j.at("table"), 1);
+}
+
+TEST(Paths, WhatFvlShipsIsFoundBesideTheProgramAndTheDataFolderIsAsked) {
+  // The build folder mirrors the install's share/fvl (tests run from build/tests).
+  EXPECT_TRUE(std::filesystem::equivalent(models_dir(), test::source_dir() / "models"));
+  EXPECT_TRUE(std::filesystem::exists(share_dir() / "bench" / "reference_rnn_ed.py"));
+  EXPECT_TRUE(std::filesystem::exists(share_dir() / "python" / "fvl_torch.py"));
+  {
+    test::ScopedEnv e{{"FVL_MODELS_DIR", "/somewhere/models"}};
+    EXPECT_EQ(models_dir(), std::filesystem::path("/somewhere/models"));
+    EXPECT_EQ(default_detector_model(), std::filesystem::path("/somewhere/models/yolox-nano/yolox_nano.onnx"));
+  }
+  {
+    test::ScopedEnv e{{"FVL_DATA_DIR", nullptr}};
+    EXPECT_TRUE(data_dir().empty());
+    EXPECT_NE(missing_data_hint("kitti-raw").find("--data-dir DIR or FVL_DATA_DIR=DIR"), std::string::npos);
+    test::ScopedEnv d{{"FVL_DATA_DIR", "/data/kitti"}};
+    EXPECT_EQ(data_dir(), std::filesystem::path("/data/kitti"));
+    EXPECT_NE(missing_data_hint("kitti-raw").find("kitti-raw is not in the data folder /data/kitti"), std::string::npos);
+  }
 }
 
 }  // namespace

@@ -26,33 +26,13 @@ using namespace fvl;
 
 namespace {
 
-/// Sets environment variables for the life of the object, restoring what was there.
-class ScopedEnv {
- public:
-  ScopedEnv(std::initializer_list<std::pair<const char*, const char*>> vars) {
-    for (const auto& [k, v] : vars) {
-      const char* old = std::getenv(k);
-      saved_.push_back({k, old ? std::optional<std::string>(old) : std::nullopt});
-      if (v) ::setenv(k, v, 1);
-      else ::unsetenv(k);
-    }
-  }
-  ~ScopedEnv() {
-    for (const auto& [k, v] : saved_) {
-      if (v) ::setenv(k.c_str(), v->c_str(), 1);
-      else ::unsetenv(k.c_str());
-    }
-  }
-
- private:
-  std::vector<std::pair<std::string, std::optional<std::string>>> saved_;
-};
-
 /// No launcher variables: what an interactive shell has.
-ScopedEnv clean_env() {
+test::ScopedEnv clean_env() {
   return {{"SLURM_ARRAY_TASK_ID", nullptr}, {"SLURM_ARRAY_TASK_MIN", nullptr}, {"SLURM_ARRAY_TASK_COUNT", nullptr},
           {"RANK", nullptr},                {"WORLD_SIZE", nullptr},           {"SLURM_PROCID", nullptr},
-          {"SLURM_NTASKS", nullptr},        {"JOB_COMPLETION_INDEX", nullptr}};
+          {"SLURM_NTASKS", nullptr},        {"SLURM_STEP_NUM_TASKS", nullptr}, {"OMPI_COMM_WORLD_RANK", nullptr},
+          {"OMPI_COMM_WORLD_SIZE", nullptr}, {"PMI_RANK", nullptr},            {"PMI_SIZE", nullptr},
+          {"JOB_COMPLETION_INDEX", nullptr}};
 }
 
 /// Every file under `dir`/tracks: name -> bytes.
@@ -91,7 +71,7 @@ TEST(Shard, FromTheOptionAndTheEnvironment) {
   EXPECT_NE(test::input_error([] { resolve_shard("4"); }).find("give I/4"), std::string::npos);
   {
     // A Slurm job array (--array=5-8): SLURM_PROCID is 0 of 1 in every task, the array numbers count.
-    ScopedEnv slurm{{"SLURM_ARRAY_TASK_ID", "7"}, {"SLURM_ARRAY_TASK_MIN", "5"}, {"SLURM_ARRAY_TASK_COUNT", "4"},
+    test::ScopedEnv slurm{{"SLURM_ARRAY_TASK_ID", "7"}, {"SLURM_ARRAY_TASK_MIN", "5"}, {"SLURM_ARRAY_TASK_COUNT", "4"},
                     {"SLURM_PROCID", "0"}, {"SLURM_NTASKS", "1"}};
     s = resolve_shard("");
     EXPECT_EQ(s.index, 2);
@@ -100,16 +80,16 @@ TEST(Shard, FromTheOptionAndTheEnvironment) {
     EXPECT_EQ(resolve_shard("1/2").index, 1);  // the option wins
   }
   {
-    ScopedEnv torchrun{{"RANK", "1"}, {"WORLD_SIZE", "2"}};
+    test::ScopedEnv torchrun{{"RANK", "1"}, {"WORLD_SIZE", "2"}};
     EXPECT_EQ(resolve_shard("").tag(), "shard-1-of-2");
   }
   {
-    ScopedEnv k8s{{"JOB_COMPLETION_INDEX", "3"}};
+    test::ScopedEnv k8s{{"JOB_COMPLETION_INDEX", "3"}};
     EXPECT_EQ(resolve_shard("5").tag(), "shard-3-of-5");
     EXPECT_NE(test::input_error([] { resolve_shard(""); }).find("JOB_COMPLETION_INDEX"), std::string::npos);
   }
   {
-    ScopedEnv bad{{"RANK", "x"}, {"WORLD_SIZE", "2"}};
+    test::ScopedEnv bad{{"RANK", "x"}, {"WORLD_SIZE", "2"}};
     EXPECT_NE(test::input_error([] { resolve_shard(""); }).find("RANK"), std::string::npos);
   }
 }
@@ -143,7 +123,7 @@ TEST(Shard, SimulateShardsUniteToTheUnshardedRun) {
   EXPECT_NE(r.output.find("simulated 3 videos"), std::string::npos) << r.output;
   {
     // The other shard as a Slurm array task would run it.
-    ScopedEnv slurm{{"SLURM_ARRAY_TASK_ID", "1"}, {"SLURM_ARRAY_TASK_COUNT", "2"}};
+    test::ScopedEnv slurm{{"SLURM_ARRAY_TASK_ID", "1"}, {"SLURM_ARRAY_TASK_COUNT", "2"}};
     r = test::run_cli("simulate --out '" + many.path().string() + "'" + args);
     ASSERT_EQ(r.exit_code, 0) << r.output;
     EXPECT_NE(r.output.find("simulated 2 videos"), std::string::npos) << r.output;

@@ -1,5 +1,7 @@
-// Data-parallel training over torch.distributed (c10d, Gloo) with 2 processes over loopback, as
-// torchrun would start them (RANK, WORLD_SIZE, LOCAL_RANK, MASTER_ADDR, MASTER_PORT):
+// Data-parallel training over torch.distributed (c10d, Gloo) with 2 processes over loopback,
+// started with torchrun's variables (RANK, WORLD_SIZE, LOCAL_RANK, MASTER_ADDR, MASTER_PORT), and
+// by the real launchers: Open MPI's mpirun and PyTorch's torchrun (with the flags that work on
+// Debian 12's Python 3.11):
 //   - 2 ranks with --batch B follow 1 process with --batch 2B on the same data order: the models
 //     after the same steps agree to float summation order (RNN-ED-XOE, all three streams; the
 //     Euclidean and the RMSE loss, a last step split unevenly over the ranks);
@@ -48,6 +50,9 @@ std::string rank_command(int rank, int port, const std::string& args) {
       "MASTER_PORT={1} timeout 600 '{2}' --quiet --threads 1 {3}",
       rank, port, test::cli_path().string(), args);
 }
+
+/// Whether a launcher program is installed (scripts/install-deps.sh installs both).
+bool have(const std::string& program) { return test::run_shell("command -v " + program + " >/dev/null").exit_code == 0; }
 
 /// Runs the two ranks' commands at once.
 std::pair<test::CommandResult, test::CommandResult> run_two(const std::string& rank0, const std::string& rank1) {
@@ -193,4 +198,58 @@ TEST_F(Distributed, AFailingOrKilledRankEndsTheOtherNamingIt) {
     EXPECT_EQ(r0.output.find("rank 0 died"), std::string::npos) << r0.output;
     EXPECT_LT(seconds, 120) << r0.output;
   }
+}
+
+// The launchers users have, as programs, not variables set by hand: each starts 2 ranks that
+// train as the 2 ranks above do (the model of 1 process with twice the batch).
+class Launchers : public Distributed {
+ protected:
+  /// One process with batch 16: what 2 ranks of batch 8 must end at.
+  static fs::path one_process() {
+    const fs::path out = path("one-euclidean");
+    if (!fs::exists(out / "last.pt")) {
+      const auto r = test::run_cli(fmt::format("--threads 1 {}", train_args(out.string(), 16, "--loss euclidean")));
+      EXPECT_EQ(r.exit_code, 0) << r.output;
+    }
+    return out / "last.pt";
+  }
+  static void expect_follows_one_process(const fs::path& run, const std::string& output) {
+    EXPECT_NE(output.find("train:      133 windows"), std::string::npos) << output;
+    EXPECT_NE(output.find("all-reduce of the gradients: 18 steps"), std::string::npos) << output;
+    const auto [diff, scale] = parameter_distance(run / "last.pt", one_process());
+    EXPECT_GT(scale, 0.05);
+    EXPECT_LT(diff, 2e-5 * std::max(1.0, scale)) << "2 ranks x 8 vs 1 x 16";
+  }
+};
+
+TEST_F(Launchers, MpirunStartsTwoRanks) {
+  if (!have("mpirun")) GTEST_SKIP() << "no mpirun (Debian's openmpi-bin; scripts/install-deps.sh installs it)";
+  // mpirun gives the ranks (OMPI_COMM_WORLD_*) and no rendezvous host: all ranks run here, so fvl
+  // meets on 127.0.0.1. Only the port is given, as for two jobs on one machine. As root (CI)
+  // Open MPI wants --allow-run-as-root; --oversubscribe lets 2 ranks share fewer cores.
+  const fs::path out = path("mpirun");
+  const auto r = test::run_shell(fmt::format(
+      "env -u RANK -u WORLD_SIZE -u MASTER_ADDR MASTER_PORT={} timeout 600 mpirun -np 2 --oversubscribe "
+      "--allow-run-as-root -x MASTER_PORT '{}' --quiet --threads 1 {} --loss euclidean",
+      free_port(), test::cli_path().string(), train_args(out.string(), 8)));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("data-parallel: 2 ranks (started by Open MPI; Gloo, rendezvous 127.0.0.1:"), std::string::npos)
+      << r.output;
+  expect_follows_one_process(out, r.output);
+}
+
+TEST_F(Launchers, TorchrunStartsTwoRanks) {
+  if (!have("torchrun")) GTEST_SKIP() << "no torchrun (Debian's python3-torch; scripts/install-deps.sh installs it)";
+  // torch 1.13's torchrun on Python 3.11 fails on the default --redirects/--tee of 0 (its Std enum
+  // no longer lists 0 when iterated); 1 (stdout) for both works. torchrun's agent hosts the store.
+  const fs::path out = path("torchrun");
+  const auto r = test::run_shell(fmt::format(
+      "env -u RANK -u WORLD_SIZE timeout 600 torchrun --nproc_per_node 2 --master_port {} --redirects 1 --tee 1 "
+      "--log_dir '{}' --no_python '{}' --quiet --threads 1 {} --loss euclidean",
+      free_port(), path("torchrun-logs").string(), test::cli_path().string(), train_args(out.string(), 8)));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("data-parallel: 2 ranks (started by torchrun; Gloo, rendezvous "), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("torchrun's store"), std::string::npos) << r.output;
+  expect_follows_one_process(out, r.output);
 }

@@ -107,7 +107,7 @@ void train_ego(const TrainArgs& a, const CLI::App& cmd) {
               data_path.c_str(), a.out.c_str(), a.out.c_str());
 }
 
-/// Data-parallel when the launcher (torchrun, srun) set WORLD_SIZE > 1 (train/distributed.hpp).
+/// Data-parallel when a launcher (torchrun, mpirun, srun) started more than one rank (train/distributed.hpp).
 void run(const TrainArgs& a, const CLI::App& cmd) {
   if (a.model == "ego") return train_ego(a, cmd);
   const DistributedEnv env = distributed_env_from_environment();
@@ -120,9 +120,9 @@ void run(const TrainArgs& a, const CLI::App& cmd) {
     std::fflush(stdout);
     if (!std::freopen("/dev/null", "w", stdout)) throw std::runtime_error("cannot silence stdout of rank > 0");
   }
-  std::printf("data-parallel: %d ranks (Gloo, rendezvous %s:%d%s), this is rank %d (local rank %d)\n", env.world_size,
-              env.master_addr.c_str(), env.master_port, env.agent_store ? ", torchrun's store" : "", env.rank,
-              env.local_rank);
+  std::printf("data-parallel: %d ranks (started by %s; Gloo, rendezvous %s:%d%s), this is rank %d (local rank %d)\n",
+              env.world_size, env.launcher.c_str(), env.master_addr.c_str(), env.master_port,
+              env.agent_store ? ", torchrun's store" : "", env.rank, env.local_rank);
   try {
     train(a, cmd, comm);
   } catch (const DistributedError&) {
@@ -301,7 +301,7 @@ RegisterCommand reg(40, [](CLI::App& app) {
   cmd->add_flag("--resume", args->resume, "Continue the run in --out from its last.pt, with its settings");
   cmd->add_flag("--overwrite", args->overwrite, "Start over in an --out that holds a run");
   cmd->add_option("--dist-timeout", args->dist_timeout,
-                  "Data-parallel (torchrun, or RANK/WORLD_SIZE/MASTER_ADDR/MASTER_PORT set): seconds a rendezvous or "
+                  "Data-parallel (torchrun, mpirun, mpiexec or srun started the ranks): seconds a rendezvous or "
                   "a collective may wait for the other ranks before the job ends with an error naming the rank; "
                   "--batch is per rank")
       ->capture_default_str()

@@ -42,6 +42,22 @@ std::string missing_data(const fs::path& what) {
          ": real KITTI data, not in the repository; get it as docs/DATA.md says and set FVL_DATA_DIR to its folder";
 }
 
+ScopedEnv::ScopedEnv(std::initializer_list<std::pair<const char*, const char*>> vars) {
+  for (const auto& [k, v] : vars) {
+    const char* old = std::getenv(k);
+    saved_.push_back({k, old ? std::optional<std::string>(old) : std::nullopt});
+    if (v) ::setenv(k, v, 1);
+    else ::unsetenv(k);
+  }
+}
+
+ScopedEnv::~ScopedEnv() {
+  for (auto it = saved_.rbegin(); it != saved_.rend(); ++it) {
+    if (it->second) ::setenv(it->first.c_str(), it->second->c_str(), 1);
+    else ::unsetenv(it->first.c_str());
+  }
+}
+
 void write_text(const fs::path& path, const std::string& text) {
   if (!path.parent_path().empty()) fs::create_directories(path.parent_path());
   std::ofstream(path, std::ios::binary) << text;

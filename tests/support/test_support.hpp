@@ -4,6 +4,8 @@
 #include <exception>
 #include <filesystem>
 #include <functional>
+#include <initializer_list>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -51,6 +53,19 @@ std::filesystem::path kitti_dir();
 /// The skip message of a test that needs `what` (a path under data_dir()): where it looked, and
 /// how to give it (docs/DATA.md, FVL_DATA_DIR).
 std::string missing_data(const std::filesystem::path& what);
+
+/// Sets environment variables for the life of the object (a null value unsets one), restoring what
+/// was there.
+class ScopedEnv {
+ public:
+  ScopedEnv(std::initializer_list<std::pair<const char*, const char*>> vars);
+  ~ScopedEnv();
+  ScopedEnv(const ScopedEnv&) = delete;
+  ScopedEnv& operator=(const ScopedEnv&) = delete;
+
+ private:
+  std::vector<std::pair<std::string, std::optional<std::string>>> saved_;
+};
 
 /// Writes text to a file (creating folders).
 void write_text(const std::filesystem::path& path, const std::string& text);

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/launcher.hpp"
 #include "fvl/core/text.hpp"
 
 namespace fvl {
@@ -36,15 +37,12 @@ std::optional<Shard> from_environment(std::optional<int> count_given) {
     if (!count) throw InputError("SLURM_ARRAY_TASK_ID", "is set but SLURM_ARRAY_TASK_COUNT is not: give --shard N");
     return checked(*id - min, *count, "SLURM_ARRAY_TASK_ID");
   }
-  if (const auto rank = env_int("RANK")) {
-    const auto count = count_given ? count_given : env_int("WORLD_SIZE");
-    if (!count) throw InputError("RANK", "is set but WORLD_SIZE is not: give --shard N");
-    return checked(*rank, *count, "RANK");
-  }
-  // srun sets SLURM_PROCID in every task, also 0 of 1 in a plain batch script.
-  if (const auto procid = env_int("SLURM_PROCID")) {
-    const auto count = count_given ? count_given : env_int("SLURM_NTASKS");
-    if (count) return checked(*procid, *count, "SLURM_PROCID");
+  // torchrun, mpirun, mpiexec, srun (core/launcher.hpp).
+  if (const auto launch = launch_rank_from_environment()) {
+    const auto count = count_given ? count_given : launch->world_size > 0 ? std::optional(launch->world_size) : std::nullopt;
+    if (!count)
+      throw InputError(launch->rank_variable, fmt::format("is set but {} is not: give --shard N", launch->size_variable));
+    return checked(launch->rank, *count, launch->rank_variable);
   }
   if (const auto index = env_int("JOB_COMPLETION_INDEX")) {
     if (!count_given)
@@ -64,8 +62,8 @@ Shard resolve_shard(const std::string& spec, const std::string& option) {
     if (*count == 1) return {0, 1, option};
     if (auto s = from_environment(count)) return *s;
     throw InputError(option, fmt::format("'{}' gives the number of shards only, and no shard index is in the "
-                                         "environment (SLURM_ARRAY_TASK_ID, RANK, SLURM_PROCID, "
-                                         "JOB_COMPLETION_INDEX): give I/{}",
+                                         "environment (SLURM_ARRAY_TASK_ID, RANK, OMPI_COMM_WORLD_RANK, "
+                                         "PMI_RANK, SLURM_PROCID, JOB_COMPLETION_INDEX): give I/{}",
                                          spec, spec));
   }
   const auto index = to_integer(spec.substr(0, slash)), count = to_integer(spec.substr(slash + 1));

@@ -23,8 +23,8 @@ struct Shard {
 /// The shard a process takes. `spec` is the --shard option: "I/N", "N" (the index from the
 /// environment), or empty (the environment, else the whole list). The environment, first match:
 /// SLURM_ARRAY_TASK_ID - SLURM_ARRAY_TASK_MIN of SLURM_ARRAY_TASK_COUNT (a Slurm job array),
-/// RANK of WORLD_SIZE (torchrun), SLURM_PROCID of SLURM_NTASKS (srun), JOB_COMPLETION_INDEX
-/// (a Kubernetes indexed job, which gives no count: give it as --shard N). Bad values are an
+/// the rank and size a launcher gives (core/launcher.hpp: torchrun, mpirun, mpiexec, srun),
+/// JOB_COMPLETION_INDEX (a Kubernetes indexed job, which gives no count: give it as --shard N). Bad values are an
 /// InputError naming the option or the variable.
 Shard resolve_shard(const std::string& spec, const std::string& option = "--shard");
 

@@ -13,6 +13,7 @@
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/launcher.hpp"
 #include "fvl/core/text.hpp"
 
 #ifndef USE_C10D_GLOO
@@ -44,16 +45,27 @@ std::string ranks_text(const std::vector<int>& ranks) {
 
 DistributedEnv distributed_env_from_environment() {
   DistributedEnv e;
-  e.world_size = env_int("WORLD_SIZE", 1, 1, 1 << 20);
-  if (e.world_size == 1) return e;
-  if (!env("RANK")) throw InputError("RANK", fmt::format("WORLD_SIZE is {} but RANK is not set", e.world_size));
-  e.rank = env_int("RANK", 0, 0, e.world_size - 1);
-  e.local_rank = env_int("LOCAL_RANK", 0, 0, 1 << 20);
-  const auto addr = env("MASTER_ADDR");
-  if (!addr) throw InputError("MASTER_ADDR", "not set: the host of rank 0 (or of torchrun's agent)");
-  e.master_addr = *addr;
-  if (!env("MASTER_PORT")) throw InputError("MASTER_PORT", "not set: the port of the rendezvous store");
-  e.master_port = env_int("MASTER_PORT", 0, 1, 65535);
+  const auto launch = launch_rank_from_environment();
+  if (!launch || launch->world_size == 1) return e;
+  if (launch->world_size == 0)
+    throw InputError(launch->size_variable, fmt::format("is not set, but {} is: the number of ranks", launch->rank_variable));
+  e.rank = launch->rank;
+  e.world_size = launch->world_size;
+  e.local_rank = launch->local_rank;
+  e.launcher = launch->launcher;
+  if (const auto addr = env("MASTER_ADDR")) {
+    e.master_addr = *addr;
+  } else if (!launch->first_host.empty()) {
+    e.master_addr = launch->first_host;  // srun: rank 0 runs on the step's first node
+  } else if (launch->single_machine) {
+    e.master_addr = "127.0.0.1";
+  } else {
+    throw InputError("MASTER_ADDR", fmt::format("not set, and {} (ranks on several machines) does not say where rank 0 "
+                                                "runs: export MASTER_ADDR=<rank 0's host> to every rank{}",
+                                                launch->launcher,
+                                                launch->launcher == "Open MPI" ? " (mpirun -x MASTER_ADDR=HOST)" : ""));
+  }
+  e.master_port = env_int("MASTER_PORT", kDefaultMasterPort, 1, 65535);
   e.agent_store = env("TORCHELASTIC_USE_AGENT_STORE").value_or("") == "True";
   e.attempt = env("TORCHELASTIC_RESTART_COUNT").value_or("0");
   return e;

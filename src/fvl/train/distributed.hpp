@@ -1,13 +1,15 @@
 #pragma once
 // Data-parallel training over torch.distributed's C++ API (c10d): a Gloo process group whose
-// ranks meet through a c10d::TCPStore, configured from the environment torchrun and Slurm set:
+// ranks meet through a c10d::TCPStore, configured from the environment the launcher sets:
 //
-//   RANK, WORLD_SIZE   this process's rank and the number of processes (absent: one process)
-//   LOCAL_RANK         rank on this machine (reported only: fvl trains on the CPU)
+//   rank, world size,  from torchrun (RANK, WORLD_SIZE, LOCAL_RANK), Open MPI's mpirun, MPICH's
+//   local rank         mpiexec or srun: core/launcher.hpp (absent: one process)
 //   MASTER_ADDR/PORT   where the store is: hosted by rank 0's process, or, under torchrun
 //                      (TORCHELASTIC_USE_AGENT_STORE=True), by torchrun's agent, which every
 //                      rank then joins as a client under /worker/attempt_<restart count>, as
-//                      torch.distributed's env:// rendezvous does
+//                      torch.distributed's env:// rendezvous does. Without MASTER_ADDR: srun's
+//                      first node, or this machine when all ranks run on it; without
+//                      MASTER_PORT, 29500 (torchrun's default)
 //   GLOO_SOCKET_IFNAME the network interface for Gloo's connections (default: the host name's)
 //
 // Every operation has a timeout (c10d's: the store's and the process group's), so a rank that
@@ -30,14 +32,18 @@ struct DistributedEnv {
   int rank = 0, world_size = 1, local_rank = 0;
   std::string master_addr;
   int master_port = 0;
+  std::string launcher;      ///< core/launcher.hpp's name of it: "torchrun", "Open MPI", ...
   bool agent_store = false;  ///< torchrun's agent hosts the store
   std::string attempt = "0"; ///< TORCHELASTIC_RESTART_COUNT
 
   bool distributed() const { return world_size > 1; }
 };
 
-/// Reads the variables of the header comment. Without WORLD_SIZE (or with 1) the process trains
-/// alone. A missing or malformed variable is an InputError naming it.
+/// torchrun's default rendezvous port, fvl's too when MASTER_PORT is not set.
+inline constexpr int kDefaultMasterPort = 29500;
+
+/// Reads the variables of the header comment. Without a launcher (or a world of 1) the process
+/// trains alone. A missing or malformed variable is an InputError naming it.
 DistributedEnv distributed_env_from_environment();
 
 /// A collective failed or timed out, or the rendezvous did; the message names the rank(s).
