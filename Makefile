@@ -3,21 +3,26 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
 
-.PHONY: demo test build deps bench asan fuzz clean
+.PHONY: demo test build configure deps bench asan fuzz clean
 
 # The whole paper on the built-in world (fvl demo --help); stages already done are skipped.
 demo: build
 	$(BUILD)/fvl demo --out out/demo
 
-test: build
+# Builds fvl and the tests only (the benchmarks are not run by any test), then runs the suite
+# (CTEST_ARGS="-L unit" for the quick part).
+test: configure
+	cmake --build $(BUILD) -j$(JOBS) --target fvl_tests
 	cd $(BUILD) && ctest --output-on-failure -j$(JOBS) $(CTEST_ARGS)
 
+build: configure
+	cmake --build $(BUILD) -j$(JOBS)
+
 # Ninja: adding a source file rebuilds only that file (Make's generator rebuilds them all).
-build: deps
+configure: deps
 	@if grep -qs 'CMAKE_GENERATOR:INTERNAL=Unix Makefiles' $(BUILD)/CMakeCache.txt; then \
 	  echo "make: $(BUILD) was configured for Make; reconfiguring it for Ninja"; rm -rf $(BUILD)/CMakeCache.txt $(BUILD)/CMakeFiles; fi
 	cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release $(CMAKE_FLAGS) >/dev/null
-	cmake --build $(BUILD) -j$(JOBS)
 
 deps:
 	@bash scripts/install-deps.sh

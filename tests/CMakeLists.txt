@@ -1,29 +1,53 @@
 find_package(GTest REQUIRED)
-# One executable per test file, so a crash in one concern does not hide the others.
-add_library(fvl_test_support STATIC support/test_support.cpp)
+# One executable per test file, so a crash in one concern does not hide the others. The support is
+# an object library so that every test links its working-folder check (test_support.cpp).
+add_library(fvl_test_support OBJECT support/test_support.cpp)
 target_include_directories(fvl_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 # Paths of this checkout only in test_support.cpp, so the test files compile alike in any checkout.
 target_compile_definitions(fvl_test_support PRIVATE FVL_CLI_PATH="$<TARGET_FILE:fvl_cli>"
                                                     FVL_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
                                                     FVL_TEST_DATA_DIR="${FVL_TEST_DATA_DIR}")
-target_link_libraries(fvl_test_support PUBLIC fvl)
+target_link_libraries(fvl_test_support PUBLIC fvl GTest::gtest)
 
+# Labels: `ctest -L unit` runs the tests of one concern in-process (under a minute in all, -j2);
+# -L e2e those that run the fvl program end to end (simulate, extract, train, predict, install,
+# the launchers); -L slow the longest of them (a minute or more each on 2 quiet cores).
+set(FVL_E2E_TESTS
+    test_cli_eval test_ego_model test_eval_plots test_hevi_import test_install test_perception_accuracy
+    test_perception_detector_kitti test_perception_extract test_perception_frame_source test_perception_tracking
+    test_perception_vo test_pretrained_models test_shard test_sim_export test_train_cli test_train_eval)
+set(FVL_SLOW_TESTS test_cli_bad_inputs test_demo test_real_video_e2e test_reliability test_train_distributed)
+function(fvl_test_labels name)
+  if(name IN_LIST FVL_SLOW_TESTS)
+    set_tests_properties(${name} PROPERTIES LABELS "e2e;slow")
+  elseif(name IN_LIST FVL_E2E_TESTS)
+    set_tests_properties(${name} PROPERTIES LABELS e2e)
+  else()
+    set_tests_properties(${name} PROPERTIES LABELS unit)
+  endif()
+endfunction()
+
+# make test builds this target: fvl and every test, not the benchmarks.
+add_custom_target(fvl_tests)
+add_dependencies(fvl_tests fvl_cli)
 file(GLOB FVL_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 foreach(src ${FVL_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
+  add_dependencies(fvl_tests ${name})
   target_link_libraries(${name} PRIVATE fvl_test_support GTest::gtest GTest::gtest_main)
   fvl_reuse_pch(${name})
   add_dependencies(${name} fvl_cli)
   # One CTest entry per executable: every process pays libtorch's start-up once, not per test.
   add_test(NAME ${name} COMMAND ${name} --gtest_color=no)
   set_tests_properties(${name} PROPERTIES TIMEOUT 900)
+  fvl_test_labels(${name})
 endforeach()
 
 # The same kernel tests as on a CPU without AVX-512 (CI machines may lack it): the BLAS path only.
 if(TARGET test_models_gru_kernels)
   add_test(NAME test_models_gru_kernels_no_avx512 COMMAND test_models_gru_kernels --gtest_color=no)
-  set_tests_properties(test_models_gru_kernels_no_avx512 PROPERTIES ENVIRONMENT FVL_NO_AVX512=1 TIMEOUT 900)
+  set_tests_properties(test_models_gru_kernels_no_avx512 PROPERTIES ENVIRONMENT FVL_NO_AVX512=1 TIMEOUT 900 LABELS unit)
 endif()
 
 # The layering test: every #include "fvl/..." against the layer graph of src/CMakeLists.txt.
@@ -37,6 +61,7 @@ endforeach()
 string(JOIN "|" graph ${graph})
 add_test(NAME test_layering COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_SOURCE_DIR}/src/fvl "-DGRAPH=${graph}"
                                     -P ${CMAKE_CURRENT_SOURCE_DIR}/check_layers.cmake)
+set_tests_properties(test_layering PROPERTIES LABELS unit)
 
 # make asan: the sanitizers' settings for every test and the fvl processes the tests start, which
 # inherit them. LeakSanitizer runs too, with no suppressions.

@@ -1,5 +1,7 @@
 #include "support/test_support.hpp"
 
+#include <gtest/gtest.h>
+
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/resource.h>
@@ -14,6 +16,7 @@
 #include <thread>
 #include <cstdio>
 #include <fstream>
+#include <memory>
 #include <random>
 
 namespace fvl::test {
@@ -172,6 +175,30 @@ std::string CliProcess::output() const {
   ss << in.rdbuf();
   return ss.str();
 }
+
+namespace {
+// Every test program runs in a fresh temporary folder of its own, which must still be empty when
+// it ends: a test writes only into its TempDirs, and the fvl commands it runs only where they are
+// asked to (--out, --json), never into the folder they were started in.
+class OwnWorkingFolder : public ::testing::Environment {
+ public:
+  void SetUp() override {
+    dir_ = std::make_unique<TempDir>("fvl-cwd");
+    fs::current_path(dir_->path());
+  }
+  void TearDown() override {
+    std::string stray;
+    for (const auto& e : fs::directory_iterator(dir_->path())) stray.append(" ").append(e.path().filename().string());
+    EXPECT_TRUE(stray.empty()) << "written into the test's working folder, unasked:" << stray;
+    fs::current_path(fs::temp_directory_path());
+    dir_.reset();
+  }
+
+ private:
+  std::unique_ptr<TempDir> dir_;
+};
+[[maybe_unused]] const auto* const kOwnWorkingFolder = ::testing::AddGlobalTestEnvironment(new OwnWorkingFolder);
+}  // namespace
 
 bool wait_until(CliProcess& p, const std::function<bool()>& condition, double timeout_seconds) {
   const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_seconds);
