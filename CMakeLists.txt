@@ -74,3 +74,12 @@ endif()
 if(FVL_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+
+# cmake --install build --prefix P (make install PREFIX=P): P/bin/fvl and P/share/fvl, relocatable
+# (the binary finds share/fvl from its own place, and links only system libraries).
+include(GNUInstallDirs)
+install(TARGETS fvl_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/fvl/models)
+install(FILES bench/reference_rnn_ed.py DESTINATION ${CMAKE_INSTALL_DATADIR}/fvl/bench)
+install(FILES python/fvl_torch.py DESTINATION ${CMAKE_INSTALL_DATADIR}/fvl/python)
+install(FILES LICENSE NOTICE README.md CHANGELOG.md CITATION.cff DESTINATION ${CMAKE_INSTALL_DOCDIR})

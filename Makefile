@@ -3,7 +3,9 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
 
-.PHONY: demo test build configure deps bench asan fuzz clean
+PREFIX ?= /usr/local
+
+.PHONY: demo test build configure deps bench asan fuzz install clean
 
 # The whole paper on the built-in world (fvl demo --help); stages already done are skipped.
 demo: build
@@ -29,6 +31,11 @@ deps:
 
 bench: build
 	$(BUILD)/fvl bench all
+
+# PREFIX/bin/fvl and PREFIX/share/fvl (models, detector, Python module): relocatable, the binary
+# finds share/fvl from its own place.
+install: build
+	cmake --install $(BUILD) --prefix $(PREFIX)
 
 # Address and undefined-behaviour sanitizers over the whole test suite (tests/CMakeLists.txt sets
 # their options; a report fails the test). The benchmarks are not built: no test runs them.

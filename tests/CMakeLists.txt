@@ -6,6 +6,7 @@ target_include_directories(fvl_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 # Paths of this checkout only in test_support.cpp, so the test files compile alike in any checkout.
 target_compile_definitions(fvl_test_support PRIVATE FVL_CLI_PATH="$<TARGET_FILE:fvl_cli>"
                                                     FVL_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+                                                    FVL_BUILD_DIR="${CMAKE_BINARY_DIR}"
                                                     FVL_TEST_DATA_DIR="${FVL_TEST_DATA_DIR}")
 target_link_libraries(fvl_test_support PUBLIC fvl GTest::gtest)
 

@@ -38,6 +38,7 @@ fs::path data_dir() {
   return fs::path(env && *env ? env : FVL_TEST_DATA_DIR);
 }
 fs::path source_dir() { return fs::path(FVL_SOURCE_DIR); }
+fs::path build_dir() { return fs::path(FVL_BUILD_DIR); }
 fs::path kitti_dir() { return data_dir() / "kitti-tracking"; }
 
 std::string missing_data(const fs::path& what) {

@@ -48,6 +48,8 @@ class TempDir {
 std::filesystem::path data_dir();
 /// The source tree (scripts/, tests/data/).
 std::filesystem::path source_dir();
+/// The build folder the tests were built in (what `cmake --install` installs from).
+std::filesystem::path build_dir();
 /// data_dir()/kitti-tracking (labels, calib, detections).
 std::filesystem::path kitti_dir();
 /// The skip message of a test that needs `what` (a path under data_dir()): where it looked, and
