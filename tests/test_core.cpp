@@ -196,41 +196,38 @@ test::ScopedEnv no_launcher() {
           {"SLURM_JOB_NODELIST", nullptr}, {"SLURM_NODELIST", nullptr}};
 }
 
+/// What the launcher variables set now must read as.
+void expect_launch(const char* launcher, int rank, int world_size, int local_rank, bool single_machine,
+                   const char* first_host = "") {
+  const auto r = launch_rank_from_environment();
+  ASSERT_TRUE(r) << launcher;
+  EXPECT_EQ(r->launcher, launcher);
+  EXPECT_EQ(r->rank, rank) << launcher;
+  EXPECT_EQ(r->world_size, world_size) << launcher;
+  EXPECT_EQ(r->local_rank, local_rank) << launcher;
+  EXPECT_EQ(r->single_machine, single_machine) << launcher;
+  EXPECT_EQ(r->first_host, first_host) << launcher;
+}
+
 TEST(Launcher, EachLaunchersVariables) {
   auto clean = no_launcher();
   EXPECT_FALSE(launch_rank_from_environment().has_value());
   {
+    // 2 of the 4 ranks on this machine.
     test::ScopedEnv e{{"OMPI_COMM_WORLD_RANK", "1"}, {"OMPI_COMM_WORLD_SIZE", "4"}, {"OMPI_COMM_WORLD_LOCAL_RANK", "1"},
                       {"OMPI_COMM_WORLD_LOCAL_SIZE", "2"}};
-    const auto r = launch_rank_from_environment();
-    ASSERT_TRUE(r);
-    EXPECT_EQ(r->launcher, "Open MPI");
-    EXPECT_EQ(r->rank, 1);
-    EXPECT_EQ(r->world_size, 4);
-    EXPECT_EQ(r->local_rank, 1);
-    EXPECT_FALSE(r->single_machine);  // 2 of the 4 ranks here
+    expect_launch("Open MPI", 1, 4, 1, false);
   }
   {
     test::ScopedEnv e{{"PMI_RANK", "0"}, {"PMI_SIZE", "2"}, {"MPI_LOCALNRANKS", "2"}};
-    const auto r = launch_rank_from_environment();
-    ASSERT_TRUE(r);
-    EXPECT_EQ(r->launcher, "MPICH");
-    EXPECT_EQ(r->world_size, 2);
-    EXPECT_TRUE(r->single_machine);
+    expect_launch("MPICH", 0, 2, 0, true);
   }
   {
     // srun: a job step of 8 tasks on 2 nodes; rank 0 runs on the step's first node.
     test::ScopedEnv e{{"SLURM_PROCID", "5"},  {"SLURM_NTASKS", "8"},         {"SLURM_STEP_NUM_TASKS", "8"},
                       {"SLURM_LOCALID", "1"}, {"SLURM_STEP_NUM_NODES", "2"}, {"SLURM_STEP_NODELIST", "gpu[007-008]"},
                       {"SLURM_JOB_NODELIST", "gpu[001-010]"}};
-    const auto r = launch_rank_from_environment();
-    ASSERT_TRUE(r);
-    EXPECT_EQ(r->launcher, "srun");
-    EXPECT_EQ(r->rank, 5);
-    EXPECT_EQ(r->world_size, 8);
-    EXPECT_EQ(r->local_rank, 1);
-    EXPECT_FALSE(r->single_machine);
-    EXPECT_EQ(r->first_host, "gpu007");
+    expect_launch("srun", 5, 8, 1, false, "gpu007");
   }
   {
     // A batch script is not a step: its SLURM_PROCID 0 of SLURM_NTASKS is one process, not a launch.
@@ -241,12 +238,10 @@ TEST(Launcher, EachLaunchersVariables) {
     // mpirun inside a Slurm allocation: the MPI ranks, not the batch step's.
     test::ScopedEnv e{{"OMPI_COMM_WORLD_RANK", "3"}, {"OMPI_COMM_WORLD_SIZE", "4"}, {"SLURM_PROCID", "0"},
                       {"SLURM_NTASKS", "1"}};
-    EXPECT_EQ(launch_rank_from_environment()->rank, 3);
+    expect_launch("Open MPI", 3, 4, 0, false);
     // torchrun's variables, when exported, come first.
     test::ScopedEnv t{{"RANK", "2"}, {"WORLD_SIZE", "3"}, {"LOCAL_WORLD_SIZE", "3"}};
-    EXPECT_EQ(launch_rank_from_environment()->launcher, "torchrun");
-    EXPECT_EQ(launch_rank_from_environment()->rank, 2);
-    EXPECT_TRUE(launch_rank_from_environment()->single_machine);
+    expect_launch("torchrun", 2, 3, 0, true);
   }
 }
 

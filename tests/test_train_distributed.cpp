@@ -213,9 +213,19 @@ class Launchers : public Distributed {
     }
     return out / "last.pt";
   }
-  static void expect_follows_one_process(const fs::path& run, const std::string& output) {
-    EXPECT_NE(output.find("train:      133 windows"), std::string::npos) << output;
-    EXPECT_NE(output.find("all-reduce of the gradients: 18 steps"), std::string::npos) << output;
+  /// Runs `launch` (a launcher's command line that starts `fvl`, followed by fvl's training
+  /// arguments) and checks that `launcher`'s 2 ranks trained as 1 process with twice the batch,
+  /// and that the output says `also`.
+  static void expect_two_ranks(const std::string& launch, const std::string& launcher, const std::string& also,
+                               const fs::path& run) {
+    const auto r = test::run_shell(fmt::format("{} '{}' --quiet --threads 1 {} --loss euclidean", launch,
+                                               test::cli_path().string(), train_args(run.string(), 8)));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_NE(r.output.find("data-parallel: 2 ranks (started by " + launcher + "; Gloo, rendezvous "), std::string::npos)
+        << r.output;
+    EXPECT_NE(r.output.find(also), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("train:      133 windows"), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("all-reduce of the gradients: 18 steps"), std::string::npos) << r.output;
     const auto [diff, scale] = parameter_distance(run / "last.pt", one_process());
     EXPECT_GT(scale, 0.05);
     EXPECT_LT(diff, 2e-5 * std::max(1.0, scale)) << "2 ranks x 8 vs 1 x 16";
@@ -227,29 +237,18 @@ TEST_F(Launchers, MpirunStartsTwoRanks) {
   // mpirun gives the ranks (OMPI_COMM_WORLD_*) and no rendezvous host: all ranks run here, so fvl
   // meets on 127.0.0.1. Only the port is given, as for two jobs on one machine. As root (CI)
   // Open MPI wants --allow-run-as-root; --oversubscribe lets 2 ranks share fewer cores.
-  const fs::path out = path("mpirun");
-  const auto r = test::run_shell(fmt::format(
-      "env -u RANK -u WORLD_SIZE -u MASTER_ADDR MASTER_PORT={} timeout 600 mpirun -np 2 --oversubscribe "
-      "--allow-run-as-root -x MASTER_PORT '{}' --quiet --threads 1 {} --loss euclidean",
-      free_port(), test::cli_path().string(), train_args(out.string(), 8)));
-  ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_NE(r.output.find("data-parallel: 2 ranks (started by Open MPI; Gloo, rendezvous 127.0.0.1:"), std::string::npos)
-      << r.output;
-  expect_follows_one_process(out, r.output);
+  expect_two_ranks(fmt::format("env -u RANK -u WORLD_SIZE -u MASTER_ADDR MASTER_PORT={} timeout 600 mpirun -np 2 "
+                               "--oversubscribe --allow-run-as-root -x MASTER_PORT",
+                               free_port()),
+                   "Open MPI", "rendezvous 127.0.0.1:", path("mpirun"));
 }
 
 TEST_F(Launchers, TorchrunStartsTwoRanks) {
   if (!have("torchrun")) GTEST_SKIP() << "no torchrun (Debian's python3-torch; scripts/install-deps.sh installs it)";
   // torch 1.13's torchrun on Python 3.11 fails on the default --redirects/--tee of 0 (its Std enum
   // no longer lists 0 when iterated); 1 (stdout) for both works. torchrun's agent hosts the store.
-  const fs::path out = path("torchrun");
-  const auto r = test::run_shell(fmt::format(
-      "env -u RANK -u WORLD_SIZE timeout 600 torchrun --nproc_per_node 2 --master_port {} --redirects 1 --tee 1 "
-      "--log_dir '{}' --no_python '{}' --quiet --threads 1 {} --loss euclidean",
-      free_port(), path("torchrun-logs").string(), test::cli_path().string(), train_args(out.string(), 8)));
-  ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_NE(r.output.find("data-parallel: 2 ranks (started by torchrun; Gloo, rendezvous "), std::string::npos)
-      << r.output;
-  EXPECT_NE(r.output.find("torchrun's store"), std::string::npos) << r.output;
-  expect_follows_one_process(out, r.output);
+  expect_two_ranks(fmt::format("env -u RANK -u WORLD_SIZE timeout 600 torchrun --nproc_per_node 2 --master_port {} "
+                               "--redirects 1 --tee 1 --log_dir '{}' --no_python",
+                               free_port(), path("torchrun-logs").string()),
+                   "torchrun", "torchrun's store", path("torchrun"));
 }

@@ -10,20 +10,23 @@
 
 namespace fvl {
 
-namespace {
-std::optional<std::string> env(const char* name) {
+std::optional<std::string> env_value(const char* name) {
   const char* v = std::getenv(name);
   if (!v || !*v) return std::nullopt;
   return std::string(v);
 }
 
-std::optional<int> env_int(const char* name, int min) {
-  const auto v = env(name);
+std::optional<int> env_integer(const char* name, int min, int max) {
+  const auto v = env_value(name);
   if (!v) return std::nullopt;
   const auto x = to_integer(*v);
-  if (!x || *x < min) throw InputError(name, fmt::format("expected an integer of at least {}, got '{}'", min, *v));
+  if (!x || *x < min || *x > max)
+    throw InputError(name, max == INT_MAX ? fmt::format("expected an integer of at least {}, got '{}'", min, *v)
+                                          : fmt::format("expected an integer in {}..{}, got '{}'", min, max, *v));
   return x;
 }
+
+namespace {
 
 /// One launcher's variables: rank and size both, or neither.
 struct Names {
@@ -32,8 +35,8 @@ struct Names {
 };
 
 std::optional<LaunchRank> read(const Names& n) {
-  const auto rank = env_int(n.rank, 0);
-  const auto size = env_int(n.size, 1);
+  const auto rank = env_integer(n.rank, 0);
+  const auto size = env_integer(n.size, 1);
   if (!rank && !size) return std::nullopt;
   if (!rank) throw InputError(n.rank, fmt::format("is not set, but {} is ({})", n.size, n.launcher));
   if (size && *rank >= *size)
@@ -41,8 +44,8 @@ std::optional<LaunchRank> read(const Names& n) {
   LaunchRank r;
   r.rank = *rank;
   r.world_size = size.value_or(0);
-  r.local_rank = n.local_rank ? env_int(n.local_rank, 0).value_or(0) : 0;
-  r.single_machine = size == 1 || (size && n.local_size && env_int(n.local_size, 1) == size);
+  r.local_rank = n.local_rank ? env_integer(n.local_rank, 0).value_or(0) : 0;
+  r.single_machine = size == 1 || (size && n.local_size && env_integer(n.local_size, 1) == size);
   r.launcher = n.launcher;
   r.rank_variable = n.rank;
   r.size_variable = n.size;
@@ -59,12 +62,12 @@ std::optional<LaunchRank> launch_rank_from_environment() {
     return r;
   if (auto r = read({"MPICH", "PMI_RANK", "PMI_SIZE", "MPI_LOCALRANKID", "MPI_LOCALNRANKS"})) return r;
   // srun: only a job step has SLURM_STEP_NUM_TASKS; a batch script's SLURM_PROCID is not a launch.
-  if (env("SLURM_STEP_NUM_TASKS")) {
+  if (env_value("SLURM_STEP_NUM_TASKS")) {
     auto r = read({"srun", "SLURM_PROCID", "SLURM_STEP_NUM_TASKS", "SLURM_LOCALID", nullptr});
     if (r) {
-      r->single_machine = r->single_machine || env_int("SLURM_STEP_NUM_NODES", 1) == 1;
+      r->single_machine = r->single_machine || env_integer("SLURM_STEP_NUM_NODES", 1) == 1;
       for (const char* list : {"SLURM_STEP_NODELIST", "SLURM_JOB_NODELIST", "SLURM_NODELIST"})
-        if (const auto v = env(list)) {
+        if (const auto v = env_value(list)) {
           r->first_host = first_slurm_host(*v, list);
           break;
         }

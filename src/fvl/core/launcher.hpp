@@ -15,6 +15,7 @@
 // The launchers that give no address of rank 0 (mpirun, MPICH) leave the rendezvous host to
 // MASTER_ADDR, or to this machine when every rank runs on it (local size = world size).
 
+#include <climits>
 #include <optional>
 #include <string>
 
@@ -37,6 +38,12 @@ struct LaunchRank {
 /// that is set but malformed (not an integer, a rank outside 0..size-1, a size without a rank) is
 /// an InputError naming it.
 std::optional<LaunchRank> launch_rank_from_environment();
+
+/// The value of the environment variable `name`; nothing when it is unset or empty.
+std::optional<std::string> env_value(const char* name);
+/// Its value as an integer in min..max; nothing when unset or empty; an InputError naming the
+/// variable when it is anything else.
+std::optional<int> env_integer(const char* name, int min, int max = INT_MAX);
 
 /// The first host of a Slurm host list ("node[01-04,07],gpu5" -> "node01"; "a,b" -> "a"; "c" ->
 /// "c"), the host where a step's rank 0 runs. InputError naming `where` when it is malformed.

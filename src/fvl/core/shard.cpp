@@ -14,13 +14,6 @@ namespace fvl {
 std::string Shard::tag() const { return fmt::format("shard-{}-of-{}", index, count); }
 
 namespace {
-std::optional<int> env_int(const char* name) {
-  const char* v = std::getenv(name);
-  if (!v || !*v) return std::nullopt;
-  const auto n = to_integer(v);
-  if (!n || *n < 0) throw InputError(name, fmt::format("expected a non-negative integer, got '{}'", v));
-  return n;
-}
 
 Shard checked(int index, int count, const std::string& source) {
   if (count < 1) throw InputError(source, fmt::format("the number of shards must be at least 1, got {}", count));
@@ -31,9 +24,9 @@ Shard checked(int index, int count, const std::string& source) {
 
 /// The index and count the environment gives, if any.
 std::optional<Shard> from_environment(std::optional<int> count_given) {
-  if (const auto id = env_int("SLURM_ARRAY_TASK_ID")) {
-    const int min = env_int("SLURM_ARRAY_TASK_MIN").value_or(0);
-    const auto count = count_given ? count_given : env_int("SLURM_ARRAY_TASK_COUNT");
+  if (const auto id = env_integer("SLURM_ARRAY_TASK_ID", 0)) {
+    const int min = env_integer("SLURM_ARRAY_TASK_MIN", 0).value_or(0);
+    const auto count = count_given ? count_given : env_integer("SLURM_ARRAY_TASK_COUNT", 0);
     if (!count) throw InputError("SLURM_ARRAY_TASK_ID", "is set but SLURM_ARRAY_TASK_COUNT is not: give --shard N");
     return checked(*id - min, *count, "SLURM_ARRAY_TASK_ID");
   }
@@ -44,7 +37,7 @@ std::optional<Shard> from_environment(std::optional<int> count_given) {
       throw InputError(launch->rank_variable, fmt::format("is set but {} is not: give --shard N", launch->size_variable));
     return checked(launch->rank, *count, launch->rank_variable);
   }
-  if (const auto index = env_int("JOB_COMPLETION_INDEX")) {
+  if (const auto index = env_integer("JOB_COMPLETION_INDEX", 0)) {
     if (!count_given)
       throw InputError("JOB_COMPLETION_INDEX", "is set but gives no number of shards: give --shard N");
     return checked(*index, *count_given, "JOB_COMPLETION_INDEX");

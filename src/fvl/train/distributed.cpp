@@ -14,7 +14,6 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/launcher.hpp"
-#include "fvl/core/text.hpp"
 
 #ifndef USE_C10D_GLOO
 #error "libtorch without c10d Gloo: fvl's distributed training needs USE_C10D_GLOO (torch_cpu's CMake target)"
@@ -23,21 +22,6 @@
 namespace fvl {
 
 namespace {
-std::optional<std::string> env(const char* name) {
-  const char* v = std::getenv(name);
-  if (!v || !*v) return std::nullopt;
-  return std::string(v);
-}
-
-int env_int(const char* name, int fallback, int min, int max) {
-  const auto v = env(name);
-  if (!v) return fallback;
-  const auto x = to_integer(*v);
-  if (!x || *x < min || *x > max)
-    throw InputError(name, fmt::format("expected an integer in {}..{}, got '{}'", min, max, *v));
-  return *x;
-}
-
 std::string ranks_text(const std::vector<int>& ranks) {
   return fmt::format("{} {}", ranks.size() == 1 ? "rank" : "ranks", fmt::join(ranks, ", "));
 }
@@ -53,7 +37,7 @@ DistributedEnv distributed_env_from_environment() {
   e.world_size = launch->world_size;
   e.local_rank = launch->local_rank;
   e.launcher = launch->launcher;
-  if (const auto addr = env("MASTER_ADDR")) {
+  if (const auto addr = env_value("MASTER_ADDR")) {
     e.master_addr = *addr;
   } else if (!launch->first_host.empty()) {
     e.master_addr = launch->first_host;  // srun: rank 0 runs on the step's first node
@@ -65,9 +49,9 @@ DistributedEnv distributed_env_from_environment() {
                                                 launch->launcher,
                                                 launch->launcher == "Open MPI" ? " (mpirun -x MASTER_ADDR=HOST)" : ""));
   }
-  e.master_port = env_int("MASTER_PORT", kDefaultMasterPort, 1, 65535);
-  e.agent_store = env("TORCHELASTIC_USE_AGENT_STORE").value_or("") == "True";
-  e.attempt = env("TORCHELASTIC_RESTART_COUNT").value_or("0");
+  e.master_port = env_integer("MASTER_PORT", 1, 65535).value_or(kDefaultMasterPort);
+  e.agent_store = env_value("TORCHELASTIC_USE_AGENT_STORE").value_or("") == "True";
+  e.attempt = env_value("TORCHELASTIC_RESTART_COUNT").value_or("0");
   return e;
 }
 
