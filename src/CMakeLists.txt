@@ -45,7 +45,7 @@ target_link_libraries(fvl_opencv INTERFACE ${OpenCV_LIBS})
 target_include_directories(fvl_opencv SYSTEM INTERFACE ${OpenCV_INCLUDE_DIRS})
 
 set(json nlohmann_json::nlohmann_json)
-target_link_libraries(fvl_core PRIVATE fvl_torch fvl_opencv fmt::fmt)
+target_link_libraries(fvl_core PUBLIC ${json} PRIVATE fvl_torch fvl_opencv fmt::fmt)
 target_link_libraries(fvl_data PUBLIC fvl_torch fvl_opencv ${json} PRIVATE fmt::fmt PkgConfig::LIBZIP)
 target_link_libraries(fvl_sim PUBLIC fvl_opencv ${json} PRIVATE fmt::fmt)
 target_link_libraries(fvl_perception PUBLIC fvl_opencv Eigen3::Eigen PRIVATE ${json} fmt::fmt)
@@ -56,15 +56,73 @@ target_link_libraries(fvl_train PUBLIC fvl_torch ${json} PRIVATE fmt::fmt gloo P
 target_link_libraries(fvl_online PUBLIC fvl_opencv ${json} PRIVATE fvl_torch fmt::fmt)
 target_link_libraries(fvl_pipeline PUBLIC fvl_opencv ${json} PRIVATE fvl_torch fmt::fmt)
 
-# Only core/paths.cpp sees the path: other files then compile alike in any checkout.
-set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/fvl/core/paths.cpp PROPERTIES
-  COMPILE_DEFINITIONS "FVL_SHARED_DIR=\"${FVL_SHARED_DIR}\";FVL_MODELS_DIR=\"${FVL_MODELS_DIR}\"")
+# The version and the git commit (core/version.hpp): only core/version.cpp sees them, so a new
+# commit recompiles one file. The commit header is rewritten at every build when it changed.
+set(build_commit ${CMAKE_BINARY_DIR}/generated/fvl_build_commit.h)
+add_custom_target(fvl_build_commit
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_SOURCE_DIR} -DOUT=${build_commit} -P ${CMAKE_SOURCE_DIR}/cmake/build_commit.cmake
+  BYPRODUCTS ${build_commit}
+  COMMENT "fvl_build_commit.h: the git commit of fvl --version" VERBATIM)
+add_dependencies(fvl_core fvl_build_commit)
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/fvl/core/version.cpp PROPERTIES
+  COMPILE_DEFINITIONS "FVL_VERSION=\"${PROJECT_VERSION}\"" INCLUDE_DIRECTORIES ${CMAKE_BINARY_DIR}/generated)
 
 # libtorch's headers dominate compile time; compile them once, in data (the lowest layer with
 # libtorch, OpenCV and JSON). Every target above it reuses that header: fvl_reuse_pch(target).
+# Even precompiled they cost each translation unit that sees them several seconds (GCC
+# instantiates their templates again at the end of every one: an empty file with this header
+# takes 7 s), so only the sources that include libtorch, directly or through fvl's headers, use
+# it; the others (sim, perception, half the tests and apps) compile without.
+set(FVL_INCLUDE_ROOTS ${CMAKE_SOURCE_DIR}/src ${CMAKE_SOURCE_DIR}/tests ${CMAKE_SOURCE_DIR}/apps/fvl CACHE INTERNAL "")
+# Sets `out` to whether `file` includes libtorch, through the project's own headers as well.
+function(fvl_includes_torch out file)
+  get_property(known GLOBAL PROPERTY "FVL_TORCH:${file}" SET)
+  if(NOT known)
+    set_property(GLOBAL PROPERTY "FVL_TORCH:${file}" OFF)  # an include cycle ends here
+    file(STRINGS ${file} lines REGEX "^[ \t]*#[ \t]*include")
+    get_filename_component(here ${file} DIRECTORY)
+    set(found OFF)
+    foreach(line ${lines})
+      if(line MATCHES "<(torch|ATen|c10)/")
+        set(found ON)
+      elseif(line MATCHES "[<\"]([^>\"]+)[>\"]")
+        set(name ${CMAKE_MATCH_1})
+        foreach(root ${here} ${FVL_INCLUDE_ROOTS})
+          if(EXISTS ${root}/${name} AND NOT IS_DIRECTORY ${root}/${name})
+            fvl_includes_torch(sub ${root}/${name})
+            if(sub)
+              set(found ON)
+            endif()
+            break()
+          endif()
+        endforeach()
+      endif()
+      if(found)
+        break()
+      endif()
+    endforeach()
+    set_property(GLOBAL PROPERTY "FVL_TORCH:${file}" ${found})
+  endif()
+  get_property(value GLOBAL PROPERTY "FVL_TORCH:${file}")
+  set(${out} ${value} PARENT_SCOPE)
+endfunction()
+# The target's sources that do not include libtorch skip the precompiled header.
+function(fvl_skip_pch_without_torch target)
+  get_target_property(sources ${target} SOURCES)
+  get_target_property(dir ${target} SOURCE_DIR)
+  foreach(src ${sources})
+    get_filename_component(path ${src} ABSOLUTE BASE_DIR ${dir})
+    fvl_includes_torch(torch ${path})
+    if(NOT torch)
+      set_source_files_properties(${path} TARGET_DIRECTORY ${target} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+    endif()
+  endforeach()
+endfunction()
 target_precompile_headers(fvl_data PRIVATE <torch/torch.h> <opencv2/core.hpp> <nlohmann/json.hpp>)
+fvl_skip_pch_without_torch(fvl_data)
 function(fvl_reuse_pch target)
   target_precompile_headers(${target} REUSE_FROM fvl_data)
+  fvl_skip_pch_without_torch(${target})
 endfunction()
 foreach(layer sim perception models eval train online pipeline)
   fvl_reuse_pch(fvl_${layer})

@@ -1,7 +1,7 @@
 // `fvl bench online`: per-frame latency of the online predictor with 1, 10 and 20 live tracks,
 // RNN-ED at the paper's shapes (hidden 512, 10 + 10 frames), in both history modes (and the
 // re-encoding alternative to Window's staggered states), beside the offline forward pass and the
-// Python reference's prediction latency (../shared/bench/reference_rnn_ed.py) run in the same
+// Python reference's prediction latency (bench/reference_rnn_ed.py, installed in share/fvl/bench) run in the same
 // invocation. A benchmark: it prints figures, it asserts nothing.
 #include <chrono>
 #include <cstdio>
@@ -16,9 +16,9 @@
 #include "reference_peer.hpp"
 #include "fvl/core/paths.hpp"
 #include "fvl/core/error.hpp"
-#include "fvl/core/io.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/threads.hpp"
+#include "fvl/core/version.hpp"
 #include "fvl/models/baselines.hpp"
 #include "fvl/models/gemm.hpp"
 #include "fvl/models/rnn_ed.hpp"
@@ -37,7 +37,7 @@ struct OnlineBenchOptions {
   int hidden = 512, past = 10, future = 10;
   int frames = 60, rounds = 3;
   bool reference = true;
-  std::string reference_script = (fvl::shared_dir() / "bench" / "reference_rnn_ed.py").string();
+  std::string reference_script = (fvl::share_dir() / "bench" / "reference_rnn_ed.py").string();
   std::string json_path;
 };
 
@@ -187,7 +187,7 @@ void run(const OnlineBenchOptions& o) {
   }
   if (!have_ref) std::printf("Python reference not run: %s\n", why.c_str());
   if (!o.json_path.empty()) {
-    write_file_atomic(o.json_path, result.dump(2) + "\n");
+    write_result_json(o.json_path, result);
     std::printf("wrote %s\n", o.json_path.c_str());
   }
 }

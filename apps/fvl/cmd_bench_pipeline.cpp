@@ -1,5 +1,5 @@
 // `fvl bench pipeline`: the in-car assistant end to end on real KITTI video (1242 x 375, the
-// shared residential-268), YOLOX-Nano, SORT, DIS flow and O_t, visual odometry, RNN-ED-XOE and
+// residential-268 of the data folder), YOLOX-Nano, SORT, DIS flow and O_t, visual odometry, RNN-ED-XOE and
 // Conv1D predicted for every track. In one invocation, on the same frames: the stages one after
 // another on one thread; the concurrent pipeline as fast as it goes; and the concurrent pipeline
 // fed at the video's frame rate as a camera would (the latency a driver gets, and the frames
@@ -64,15 +64,17 @@ Case time_case(const std::string& name, const perception::VideoInput& input, pip
 }
 
 void run(PipelineBenchOptions& o) {
-  const fs::path raw = shared_dir() / "data" / "kitti-raw" / "residential-268";
+  const fs::path raw = data_dir() / "kitti-raw" / "residential-268";
   if (o.frames.empty()) {
+    if (data_dir().empty() || !fs::exists(raw / "image_02")) {
+      std::printf("fvl bench pipeline: skipped: %s (or --frames DIR for your own)\n",
+                  missing_data_hint("kitti-raw/residential-268").c_str());
+      return;
+    }
     o.frames = (raw / "image_02").string();
     if (o.perception.camera.empty()) o.perception.camera = (raw / "calib.txt").string();
   }
-  if (!fs::exists(o.frames)) {
-    std::printf("fvl bench pipeline: skipped, no %s (real KITTI frames; --frames DIR for your own)\n", o.frames.c_str());
-    return;
-  }
+  if (!fs::exists(o.frames)) throw InputError(o.frames, "--frames: no such folder or video file");
   const fs::path work = fs::temp_directory_path() / fmt::format("fvl-bench-pipeline-{}", ::getpid());
   fs::remove_all(work);
   perception::VideoInput input;
@@ -135,7 +137,7 @@ RegisterCommand reg(93, [](CLI::App& app) {
   auto* sub = bench->add_subcommand("pipeline",
                                     "The live pipeline end to end (detector, SORT, flow, VO, RNN-ED-XOE and Conv1D): "
                                     "frames/s and latency, one stage after another, concurrent, and at the frame rate");
-  sub->add_option("--frames", o.frames, "Frames (default: the real KITTI residential-268 of the shared folder)");
+  sub->add_option("--frames", o.frames, "Frames (default: the real KITTI residential-268 of the data folder, docs/DATA.md)");
   sub->add_option("--count", o.count, "Use the first N frames (0: all)")->check(CLI::NonNegativeNumber);
   sub->add_flag("!--no-realtime", o.realtime, "Leave out the run fed at the frame rate");
   sub->add_flag("!--no-sequential", o.sequential, "Leave out the one-stage-after-another run");

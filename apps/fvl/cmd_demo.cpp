@@ -310,14 +310,15 @@ void run(const DemoPlan& plan) {
   std::printf(
       "\nfvl demo finished in %s. Where everything went:\n"
       "  %-28s rendered videos: frames, detections.txt, gt.txt, ego poses, camera.json\n"
-      "  %-28s dataset statistics (paper Fig. 2) as PNG/SVG\n"
+      "  %-28s dataset statistics (paper Fig. 3) as PNG/SVG\n"
       "  %-28s tracks extracted from the frames (test set of the table)\n"
       "  %-28s one run folder per training seed and model: best.pt, loss.csv, loss.png\n"
       "  %-28s Table II as JSON\n"
       "  %-28s error against horizon per model, Table II as a picture\n"
       "  %-28s frames with past, predicted and true boxes (best/: the 3 that show the most), an animation\n"
       "Next: `fvl eval --help`, `fvl train --help`; `fvl demo --full` for the paper-sized experiment;\n"
-      "`fvl eval --data ../shared/data/kitti-tracking` for the baselines on real KITTI tracks.\n",
+      "`fvl eval --data KITTI/kitti-tracking` for the baselines on real KITTI tracks (docs/DATA.md: what to\n"
+      "download).\n",
       format_duration(total).c_str(), (out / "sim/videos").c_str(), (out / "sim/stats").c_str(),
       (out / "store").c_str(), (out / "runs").c_str(), (out / "eval.json").c_str(), (out / "plots").c_str(),
       (out / "predictions").c_str());

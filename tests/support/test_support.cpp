@@ -1,6 +1,6 @@
 #include "support/test_support.hpp"
 
-#include "fvl/core/paths.hpp"
+#include <gtest/gtest.h>
 
 #include <fcntl.h>
 #include <signal.h>
@@ -10,11 +10,13 @@
 
 #include <array>
 #include <cerrno>
+#include <cstdlib>
 #include <chrono>
 #include <sstream>
 #include <thread>
 #include <cstdio>
 #include <fstream>
+#include <memory>
 #include <random>
 
 namespace fvl::test {
@@ -31,9 +33,34 @@ TempDir::~TempDir() {
   fs::remove_all(path_, ec);
 }
 
-fs::path shared_dir() { return fvl::shared_dir(); }
+fs::path data_dir() {
+  const char* env = std::getenv("FVL_DATA_DIR");
+  return fs::path(env && *env ? env : FVL_TEST_DATA_DIR);
+}
 fs::path source_dir() { return fs::path(FVL_SOURCE_DIR); }
-fs::path kitti_dir() { return shared_dir() / "data" / "kitti-tracking"; }
+fs::path build_dir() { return fs::path(FVL_BUILD_DIR); }
+fs::path kitti_dir() { return data_dir() / "kitti-tracking"; }
+
+std::string missing_data(const fs::path& what) {
+  return "needs " + (data_dir() / what).string() +
+         ": real KITTI data, not in the repository; get it as docs/DATA.md says and set FVL_DATA_DIR to its folder";
+}
+
+ScopedEnv::ScopedEnv(std::initializer_list<std::pair<const char*, const char*>> vars) {
+  for (const auto& [k, v] : vars) {
+    const char* old = std::getenv(k);
+    saved_.push_back({k, old ? std::optional<std::string>(old) : std::nullopt});
+    if (v) ::setenv(k, v, 1);
+    else ::unsetenv(k);
+  }
+}
+
+ScopedEnv::~ScopedEnv() {
+  for (auto it = saved_.rbegin(); it != saved_.rend(); ++it) {
+    if (it->second) ::setenv(it->first.c_str(), it->second->c_str(), 1);
+    else ::unsetenv(it->first.c_str());
+  }
+}
 
 void write_text(const fs::path& path, const std::string& text) {
   if (!path.parent_path().empty()) fs::create_directories(path.parent_path());
@@ -149,6 +176,30 @@ std::string CliProcess::output() const {
   ss << in.rdbuf();
   return ss.str();
 }
+
+namespace {
+// Every test program runs in a fresh temporary folder of its own, which must still be empty when
+// it ends: a test writes only into its TempDirs, and the fvl commands it runs only where they are
+// asked to (--out, --json), never into the folder they were started in.
+class OwnWorkingFolder : public ::testing::Environment {
+ public:
+  void SetUp() override {
+    dir_ = std::make_unique<TempDir>("fvl-cwd");
+    fs::current_path(dir_->path());
+  }
+  void TearDown() override {
+    std::string stray;
+    for (const auto& e : fs::directory_iterator(dir_->path())) stray.append(" ").append(e.path().filename().string());
+    EXPECT_TRUE(stray.empty()) << "written into the test's working folder, unasked:" << stray;
+    fs::current_path(fs::temp_directory_path());
+    dir_.reset();
+  }
+
+ private:
+  std::unique_ptr<TempDir> dir_;
+};
+[[maybe_unused]] const auto* const kOwnWorkingFolder = ::testing::AddGlobalTestEnvironment(new OwnWorkingFolder);
+}  // namespace
 
 bool wait_until(CliProcess& p, const std::function<bool()>& condition, double timeout_seconds) {
   const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_seconds);

@@ -1,9 +1,11 @@
 #pragma once
-// Shared helpers of the unit tests: scratch folders, the shared data, running the CLI.
+// Shared helpers of the unit tests: scratch folders, the data folder, running the CLI.
 
 #include <exception>
 #include <filesystem>
 #include <functional>
+#include <initializer_list>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -40,12 +42,32 @@ class TempDir {
   std::filesystem::path path_;
 };
 
-/// ../shared of the source tree (KITTI data, the reference benchmark).
-std::filesystem::path shared_dir();
+/// The data folder of docs/DATA.md (real KITTI samples): FVL_DATA_DIR, else the build's
+/// FVL_TEST_DATA_DIR (a CMake setting; by default shared/data beside the source tree). Tests
+/// that need it skip when it is absent, with missing_data()'s message.
+std::filesystem::path data_dir();
 /// The source tree (scripts/, tests/data/).
 std::filesystem::path source_dir();
-/// ../shared/data/kitti-tracking; tests that need it skip when it is absent.
+/// The build folder the tests were built in (what `cmake --install` installs from).
+std::filesystem::path build_dir();
+/// data_dir()/kitti-tracking (labels, calib, detections).
 std::filesystem::path kitti_dir();
+/// The skip message of a test that needs `what` (a path under data_dir()): where it looked, and
+/// how to give it (docs/DATA.md, FVL_DATA_DIR).
+std::string missing_data(const std::filesystem::path& what);
+
+/// Sets environment variables for the life of the object (a null value unsets one), restoring what
+/// was there.
+class ScopedEnv {
+ public:
+  ScopedEnv(std::initializer_list<std::pair<const char*, const char*>> vars);
+  ~ScopedEnv();
+  ScopedEnv(const ScopedEnv&) = delete;
+  ScopedEnv& operator=(const ScopedEnv&) = delete;
+
+ private:
+  std::vector<std::pair<std::string, std::optional<std::string>>> saved_;
+};
 
 /// Writes text to a file (creating folders).
 void write_text(const std::filesystem::path& path, const std::string& text);

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/launcher.hpp"
 #include "fvl/core/text.hpp"
 
 namespace fvl {
@@ -13,13 +14,6 @@ namespace fvl {
 std::string Shard::tag() const { return fmt::format("shard-{}-of-{}", index, count); }
 
 namespace {
-std::optional<int> env_int(const char* name) {
-  const char* v = std::getenv(name);
-  if (!v || !*v) return std::nullopt;
-  const auto n = to_integer(v);
-  if (!n || *n < 0) throw InputError(name, fmt::format("expected a non-negative integer, got '{}'", v));
-  return n;
-}
 
 Shard checked(int index, int count, const std::string& source) {
   if (count < 1) throw InputError(source, fmt::format("the number of shards must be at least 1, got {}", count));
@@ -30,23 +24,20 @@ Shard checked(int index, int count, const std::string& source) {
 
 /// The index and count the environment gives, if any.
 std::optional<Shard> from_environment(std::optional<int> count_given) {
-  if (const auto id = env_int("SLURM_ARRAY_TASK_ID")) {
-    const int min = env_int("SLURM_ARRAY_TASK_MIN").value_or(0);
-    const auto count = count_given ? count_given : env_int("SLURM_ARRAY_TASK_COUNT");
+  if (const auto id = env_integer("SLURM_ARRAY_TASK_ID", 0)) {
+    const int min = env_integer("SLURM_ARRAY_TASK_MIN", 0).value_or(0);
+    const auto count = count_given ? count_given : env_integer("SLURM_ARRAY_TASK_COUNT", 0);
     if (!count) throw InputError("SLURM_ARRAY_TASK_ID", "is set but SLURM_ARRAY_TASK_COUNT is not: give --shard N");
     return checked(*id - min, *count, "SLURM_ARRAY_TASK_ID");
   }
-  if (const auto rank = env_int("RANK")) {
-    const auto count = count_given ? count_given : env_int("WORLD_SIZE");
-    if (!count) throw InputError("RANK", "is set but WORLD_SIZE is not: give --shard N");
-    return checked(*rank, *count, "RANK");
+  // torchrun, mpirun, mpiexec, srun (core/launcher.hpp).
+  if (const auto launch = launch_rank_from_environment()) {
+    const auto count = count_given ? count_given : launch->world_size > 0 ? std::optional(launch->world_size) : std::nullopt;
+    if (!count)
+      throw InputError(launch->rank_variable, fmt::format("is set but {} is not: give --shard N", launch->size_variable));
+    return checked(launch->rank, *count, launch->rank_variable);
   }
-  // srun sets SLURM_PROCID in every task, also 0 of 1 in a plain batch script.
-  if (const auto procid = env_int("SLURM_PROCID")) {
-    const auto count = count_given ? count_given : env_int("SLURM_NTASKS");
-    if (count) return checked(*procid, *count, "SLURM_PROCID");
-  }
-  if (const auto index = env_int("JOB_COMPLETION_INDEX")) {
+  if (const auto index = env_integer("JOB_COMPLETION_INDEX", 0)) {
     if (!count_given)
       throw InputError("JOB_COMPLETION_INDEX", "is set but gives no number of shards: give --shard N");
     return checked(*index, *count_given, "JOB_COMPLETION_INDEX");
@@ -64,8 +55,8 @@ Shard resolve_shard(const std::string& spec, const std::string& option) {
     if (*count == 1) return {0, 1, option};
     if (auto s = from_environment(count)) return *s;
     throw InputError(option, fmt::format("'{}' gives the number of shards only, and no shard index is in the "
-                                         "environment (SLURM_ARRAY_TASK_ID, RANK, SLURM_PROCID, "
-                                         "JOB_COMPLETION_INDEX): give I/{}",
+                                         "environment (SLURM_ARRAY_TASK_ID, RANK, OMPI_COMM_WORLD_RANK, "
+                                         "PMI_RANK, SLURM_PROCID, JOB_COMPLETION_INDEX): give I/{}",
                                          spec, spec));
   }
   const auto index = to_integer(spec.substr(0, slash)), count = to_integer(spec.substr(slash + 1));
