@@ -42,12 +42,7 @@ EgoConfig ego_config(int hidden, int past, int future) {
   return c;
 }
 
-std::string q(const fs::path& p) {
-  std::string s = "'";
-  s += p.string();
-  s += '\'';
-  return s;
-}
+std::string q(const fs::path& p) { return test::quoted(p); }
 
 // World poses of a car at speed v (m/frame, + a per frame) and yaw rate w (rad/frame), from p0.
 std::vector<Pose2> drive(int frames, double v, double w, double a = 0, Pose2 p = {0.3, 5, -2}) {

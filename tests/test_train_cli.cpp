@@ -17,7 +17,7 @@ namespace fs = std::filesystem;
 using test::run_cli;
 using test::TempDir;
 
-std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+std::string q(const fs::path& p) { return test::quoted(p); }
 
 TrackSet store_tracks() {
   TrackSet set = test::generated_tracks(6, 3, 30, 7, Split::Train, "train");

@@ -20,7 +20,7 @@ namespace fs = std::filesystem;
 using test::run_cli;
 using test::TempDir;
 
-std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+std::string q(const fs::path& p) { return test::quoted(p); }
 
 constexpr int kPast = 4, kFuture = 3;
 const std::string kWindow = " --past 4 --future 3";

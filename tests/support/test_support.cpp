@@ -42,6 +42,14 @@ void write_text(const fs::path& path, const std::string& text) {
 
 fs::path cli_path() { return fs::path(FVL_CLI_PATH); }
 
+std::string quoted(const std::filesystem::path& p) {
+  // Appended piece by piece: gcc 12 warns (-Wstringop-overflow, a false positive) on "'" + s + "'".
+  std::string s = "'";
+  s += p.string();
+  s += '\'';
+  return s;
+}
+
 CommandResult run_cli(const std::string& args) {
   return run_shell(std::string("'") + FVL_CLI_PATH + "' --quiet " + args);
 }

@@ -54,6 +54,8 @@ struct CommandResult {
   int exit_code = 0;
   std::string output;  ///< stdout and stderr together
 };
+/// `p` in single quotes, for the shell lines of run_cli.
+std::string quoted(const std::filesystem::path& p);
 /// Runs the built `fvl` binary with `args` (a shell-quoted string) and captures its output.
 CommandResult run_cli(const std::string& args);
 /// The built `fvl` binary (for commands run_cli cannot express: environment, several at once).
