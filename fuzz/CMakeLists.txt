@@ -36,7 +36,7 @@ target_link_options(fvl_fuzz_parsers PUBLIC -fsanitize=address,undefined)
 target_link_libraries(fvl_fuzz_parsers PUBLIC ${OpenCV_LIBS} Eigen3::Eigen nlohmann_json::nlohmann_json
                                               fmt::fmt PkgConfig::LIBZIP)
 
-set(FVL_FUZZ_TARGETS kitti_labels kitti_calib kitti_oxts detections pose_file ground_pose can_csv
+set(FVL_FUZZ_TARGETS kitti_labels kitti_tracks kitti_calib kitti_oxts detections pose_file ground_pose can_csv
                      camera_json npz store flo)
 foreach(name ${FVL_FUZZ_TARGETS})
   add_executable(fuzz_${name} fuzz_${name}.cpp)

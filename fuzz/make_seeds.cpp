@@ -83,6 +83,14 @@ int main(int argc, char** argv) {
   // KITTI tracking labels, calib; oxts (30 numbers a line, as the raw data's oxts/data/*.txt).
   for (const char* seq : {"0000", "0001", "0013"}) sample("kitti_labels", kt / "label_02" / (std::string(seq) + ".txt"), 40, seq);
   put("kitti_labels", "scored", "3 7 Car 0 1 -1.5 100 120 220 200 1.5 1.6 3.9 1 1.6 20 -1.57 0.93\n");
+  put("kitti_labels", "class-ids", "0 2 1 0 0 -1 10 20 50 60 -1 -1 -1 -1 -1 -1 -1 0.8 1\n1 2 car 0 0 -1 11 20 51 60 -1 -1 -1 -1 -1 -1 -1\n");
+  // Track files: labels, both shared trackers' results (19 fields), MOT results (write_mot's and MOT's 10 fields).
+  sample("kitti_tracks", kt / "label_02/0001.txt", 30, "labels-0001");
+  for (const char* tracker : {"YOLOX-SORT", "YOLOv3-SORT"})
+    sample("kitti_tracks", kt / "trackers" / tracker / "0001.txt", 30, tracker);
+  put("kitti_tracks", "class-ids", "0 2 1 -1 -1 -1 10 20 50 60 -1 -1 -1 -1 -1 -1 -1 0.8 1\n1 2 9 -1 -1 -1 11 20 51 60 -1 -1 -1 -1 -1 -1 -1 -1\n");
+  put("kitti_tracks", "mot-10", "1,3,794.2,47.5,71.2,174.8,0.9,-1,-1,-1\n2,3,796.0,47.9,71.0,174.1,0.8,-1,-1,-1\n1,4,10,20,30,40,1,-1,-1,-1\n");
+  put("kitti_tracks", "mot-gt", "1,1,10,20,30,40,1,3,0.9\n2,1,11,20,30,40,1,3,1\n3,2,50,60,10,20,0,1,0.2\n");
   for (const char* seq : {"0000", "0019"}) sample("kitti_calib", kt / "calib" / (std::string(seq) + ".txt"), 20, seq);
   sample("kitti_calib", shared / "data/kitti-raw/avenue-91/calib.txt", 20, "raw-avenue");
   sample("kitti_calib", shared / "data/kitti-odometry/01/calib.txt", 20, "odometry-01");

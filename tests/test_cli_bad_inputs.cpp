@@ -86,6 +86,7 @@ const BadInput kCases[] = {
     {"train --data {STORE} --model x --init {GARBAGE} --out {OUT}", "{GARBAGE}"},
     {"train --data {STORE} --model x --init {MISSING} --out {OUT}", "{MISSING}"},
     {"train --data {STORE} --model xe --out {OUT}", "ego"},
+    {"train --data {EMPTY} --tracks {BADTRACKS} --model x --out {OUT}", "{BADTRACKS}/0000.txt:2"},
     {"train --resume --out {EMPTY}", "{EMPTY}"},
     {"train --data {STORE} --model x --out {FILE}", "{FILE}"},
     // eval
@@ -100,6 +101,13 @@ const BadInput kCases[] = {
     {"eval --data {STORE} --models x --checkpoint x={NEWER}", "version 99"},
     {"eval --data {STORE} --models x --checkpoint x={GARBAGE}", "{GARBAGE}"},
     {"eval --data {STORE} --split sideways", "--split"},
+    {"eval --data {STORE} --tracks {TRACKS}", "--tracks"},
+    {"eval --data {STORE} --oxts {EMPTY}", "--oxts"},
+    {"eval --data {EMPTY} --tracks {MISSING}", "{MISSING}"},
+    {"eval --data {EMPTY} --tracks {EMPTY}", "{EMPTY}"},
+    {"eval --data {EMPTY} --tracks {BADTRACKS}", "{BADTRACKS}/0000.txt:2"},
+    {"eval --data {EMPTY} --tracks {TRACKS} --oxts {FILE}", "{FILE}"},
+    {"eval --data {EMPTY} --tracks {TRACKS} --oxts {EMPTY}", "{EMPTY}"},
     // predict
     {"predict --frames {MISSING} --detections {DET} --model linear --out {OUT}", "{MISSING}"},
     {"predict --frames {EMPTY} --detections {DET} --model linear --out {OUT}", "{EMPTY}"},
@@ -122,6 +130,7 @@ const BadInput kCases[] = {
     {"stats --data {MISSING} --out {OUT}", "{MISSING}"},
     {"stats --data {FILE} --out {OUT}", "{FILE}"},
     {"stats --data {STORE} --past 0 --out {OUT}", "--past"},
+    {"stats --data {EMPTY} --tracks {BADTRACKS} --out {OUT}", "{BADTRACKS}/0000.txt:2"},
     {"store merge {MISSING}", "{MISSING}"},
     {"store merge {EMPTY}", "{EMPTY}"},
     {"track-eval --kitti {MISSING}", "{MISSING}"},
@@ -179,6 +188,11 @@ class Fixtures {
     add("DET", d / "det.txt");
     test::write_text(d / "det_outside.txt", "1,-1,10,10,20,15,0.9,-1,-1,-1\n40,-1,11,10,20,15,0.9,-1,-1,-1\n");
     add("DET_OUTSIDE", d / "det_outside.txt");
+    // A tracker's results of one sequence, and a folder whose second line is cut short.
+    test::write_text(d / "tracks" / "0000.txt", "0 1 Car -1 -1 -1 1 1 9 9 -1 -1 -1 -1 -1 -1 -1 -1 1\n");
+    add("TRACKS", d / "tracks");
+    test::write_text(d / "badtracks" / "0000.txt", "0 1 Car -1 -1 -1 1 1 9 9 -1 -1 -1 -1 -1 -1 -1 -1 1\n1 1 Car\n");
+    add("BADTRACKS", d / "badtracks");
     write_track_store(d / "store", test::generated_tracks(3, 2, 30, 7, Split::Train, "v"));
     add("STORE", d / "store");
     add("CONV1D", test::source_dir() / "models" / "kitti" / "conv1d.pt");

@@ -1,7 +1,11 @@
-// `fvl eval` end to end: the Table II layout on KITTI, JSON output, and errors on bad input.
+// `fvl eval` end to end: the Table II layout on KITTI, JSON output, and errors on bad input; a
+// tracker's results as the track source of eval, train and stats (--tracks).
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <fstream>
+
+#include <fmt/format.h>
 
 #include <nlohmann/json.hpp>
 
@@ -52,6 +56,95 @@ TEST(CliEval, BadInputExitsNonZeroAndKeepsEarlierOutput) {
 
   const auto unknown = run_cli("eval --data '" + (tmp / "kitti").string() + "' --models bogus");
   EXPECT_NE(unknown.exit_code, 0);
+}
+
+std::string q(const fs::path& p) { return test::quoted(p); }
+
+// A tracker's results for KITTI sequences 0000 (train side) and 0001 (validation side): cars
+// moving and growing unevenly, in KITTI's results format (19 fields, as the shared trackers write
+// it) and the same boxes as MOT Challenge results; plus lines the loader must skip and count.
+void write_tracker_results(const fs::path& kitti_dir, const fs::path& mot_dir) {
+  for (int seq = 0; seq < 2; ++seq) {
+    std::string kitti, mot;
+    for (int id = 1; id <= 6; ++id) {
+      for (int f = 0; f < 40; ++f) {
+        const double t = f / 10.0, x1 = 100 + 60 * id + 25 * t * t * (id % 3) + 4 * std::sin(3 * t + id);
+        const double y1 = 150 + 5 * id + 3 * t, w = 40 + 6 * t * t + id, h = 30 + 3 * t + 2 * std::cos(2 * t);
+        kitti += fmt::format("{} {} Car -1.000000 -1 -1 {} {} {} {} -1 -1 -1 -1 -1 -1 -1 -1 1\n", f, id, x1, y1, x1 + w,
+                             y1 + h);
+        mot += fmt::format("{},{},{},{},{},{},1,-1,-1,-1\n", f + 1, id, x1, y1, w, h);
+      }
+    }
+    kitti += "3 9 Pedestrian -1 -1 -1 10 10 20 40 -1 -1 -1 -1 -1 -1 -1 -1 1\n";
+    test::write_text(kitti_dir / fmt::format("{:04d}.txt", seq), kitti);
+    test::write_text(mot_dir / fmt::format("{:04d}.txt", seq), mot);
+  }
+}
+
+TEST(CliTrackSources, EvalTrainAndStatsReadTrackerResults) {
+  TempDir tmp;
+  fs::create_directories(tmp / "kitti");
+  write_tracker_results(tmp / "tracker", tmp / "mot");
+  const std::string data = " --data " + q(tmp / "kitti");
+  auto r = run_cli("eval" + data + " --tracks " + q(tmp / "tracker") + " --models linear,constaccel --json " +
+                   q(tmp / "centre.json"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("2 files (KITTI tracking results), 482 lines: kept 480 boxes (480 Car); skipped 2 "
+                          "(2 of class Pedestrian)"),
+            std::string::npos)
+      << r.output;
+  // The same boxes as MOT Challenge results: the same table.
+  r = run_cli("eval" + data + " --tracks " + q(tmp / "mot") + " --models linear,constaccel --json " +
+              q(tmp / "mot.json"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("(MOT Challenge), 480 lines: kept 480 boxes (480 of unknown class)"), std::string::npos)
+      << r.output;
+  std::ifstream centre_in(tmp / "centre.json"), mot_in(tmp / "mot.json");
+  const auto centre = nlohmann::json::parse(centre_in), mot = nlohmann::json::parse(mot_in);
+  EXPECT_EQ(centre["windows"], 6 * 21);  // the validation sequence 0001: 6 tracks of 40 frames, 21 windows each
+  for (int k = 0; k < 2; ++k)
+    EXPECT_NEAR(centre["rows"][k]["all"]["fde"].get<double>(), mot["rows"][k]["all"]["fde"].get<double>(), 1e-6);
+
+  // fvl train records the track folders (absolute), so --resume reads the same tracks.
+  const fs::path run = tmp / "runs" / "x";
+  const std::string small = " --hidden 8 --batch 16 --past 4 --future 3 --stride 4 --seed 1 --val-fraction 0";
+  r = run_cli("train" + data + " --tracks " + q(tmp / "tracker") + "," + q(tmp / "mot") + " --model x --epochs 1 --out " +
+              q(run) + small);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("tracks from " + (tmp / "mot").string()), std::string::npos) << r.output;
+  std::ifstream config_in(run / "config.json");
+  const auto config = nlohmann::json::parse(config_in);
+  EXPECT_EQ(config["data_filter"]["tracks"].get<std::vector<std::string>>(),
+            (std::vector<std::string>{(tmp / "tracker").string(), (tmp / "mot").string()}));
+  r = run_cli("train --resume --epochs 2 --out " + q(run));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("resumed after epoch 1"), std::string::npos) << r.output;
+
+  r = run_cli("stats" + data + " --tracks " + q(tmp / "tracker") + " --out " + q(tmp / "stats"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("skipped 2 (2 of class Pedestrian)"), std::string::npos) << r.output;
+  EXPECT_TRUE(fs::exists(tmp / "stats" / "stats.json"));
+
+  // A malformed line: the file and line, what was expected, and nothing written.
+  test::write_text(tmp / "broken" / "0000.txt", "0 1 Car -1 -1 -1 1 1 9 9 -1 -1 -1 -1 -1 -1 -1 -1 1\n0 2 Car -1 -1\n");
+  test::write_text(tmp / "broken" / "0001.txt", "");
+  r = run_cli("eval" + data + " --tracks " + q(tmp / "broken") + " --json " + q(tmp / "broken.json"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("0000.txt:2: expected 17 space-separated fields"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(tmp / "broken.json"));
+}
+
+// The shared trackers' validation tracks, as the issue measured them by hand before fvl read them.
+TEST(CliTrackSources, SharedTrackersValidationWindows) {
+  const fs::path trackers = test::kitti_dir() / "trackers";
+  if (!fs::is_directory(trackers / "YOLOX-SORT")) GTEST_SKIP() << "no " << trackers;
+  TempDir tmp;
+  const auto r = run_cli("eval --data " + q(test::kitti_dir()) + " --tracks " + q(trackers / "YOLOX-SORT") +
+                         " --models linear,constaccel --json " + q(tmp / "eval.json"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream in(tmp / "eval.json");
+  const auto j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["windows"], 3678);
 }
 
 }  // namespace

@@ -171,7 +171,7 @@ void run(const EvalOptions& o) {
   }
   DatasetOptions dataset = o.data.dataset();
   dataset.needs_flow = needs_flow;
-  const TrackSet all = load_dataset(o.data.path, dataset);
+  const TrackSet all = load_data(o.data, dataset);
   const TrackSet set = select_split(all, parse_split_selection(o.split));
   const auto windows = make_windows(set.tracks, o.spec);
   const WindowBatch batch = make_batch(set.tracks, windows, o.spec);

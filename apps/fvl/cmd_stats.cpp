@@ -10,18 +10,19 @@
 namespace {
 
 struct Options {
-  std::string data, out;
+  fvl::cli::DataOptions data;
+  std::string out;
   int past = 10, future = 10;
 };
 
 fvl::cli::RegisterCommand reg(25, [](CLI::App& app) {
   auto o = std::make_shared<Options>();
   auto* cmd = app.add_subcommand("stats", "Dataset statistics (track lengths, ego yaw, trajectory lengths) as text and pictures");
-  cmd->add_option("--data", o->data, "Track store or KITTI tracking folder")->required();
+  fvl::cli::add_data_options(cmd, o->data);
   cmd->add_option("--out", o->out, "Folder for the pictures and stats.json")->required();
   fvl::cli::add_horizon_options(cmd, o->past, o->future);
   cmd->callback([o] {
-    const fvl::TrackSet set = fvl::load_dataset(o->data);
+    const fvl::TrackSet set = fvl::cli::load_data(o->data, o->data.dataset());
     fvl::WindowSpec spec;
     spec.past = o->past;
     spec.future = o->future;

@@ -41,9 +41,20 @@ struct TrainArgs {
   double dist_timeout = 300;
 };
 
+// Paths made absolute: a resumed run may start in another folder.
+std::string absolute_path(const std::string& p) { return p.empty() ? p : fs::absolute(p).lexically_normal().string(); }
+
 nlohmann::json filter_json(const DataOptions& d) {
-  return {{"classes", d.classes}, {"max_truncation", d.max_truncation}, {"max_occlusion", d.max_occlusion},
-          {"sequences", d.sequences}};
+  nlohmann::json j = {{"classes", d.classes}, {"max_truncation", d.max_truncation}, {"max_occlusion", d.max_occlusion},
+                      {"sequences", d.sequences}};
+  // Only when given: the config.json of a run on label_02/ stays as it was.
+  if (!d.tracks.empty()) {
+    std::vector<std::string> tracks;
+    for (const auto& t : d.tracks) tracks.push_back(absolute_path(t));
+    j["tracks"] = tracks;
+  }
+  if (!d.oxts.empty()) j["oxts"] = absolute_path(d.oxts);
+  return j;
 }
 
 DataOptions filter_from_json(const nlohmann::json& j, const std::string& path) {
@@ -53,6 +64,8 @@ DataOptions filter_from_json(const nlohmann::json& j, const std::string& path) {
   d.max_truncation = j.value("max_truncation", d.max_truncation);
   d.max_occlusion = j.value("max_occlusion", d.max_occlusion);
   d.sequences = j.value("sequences", d.sequences);
+  d.tracks = j.value("tracks", d.tracks);
+  d.oxts = j.value("oxts", d.oxts);
   return d;
 }
 
@@ -84,7 +97,9 @@ void train_ego(const TrainArgs& a, const CLI::App& cmd) {
   options.stride = a.stride;
   options.flip = a.flip;
   const std::string data_path = fs::absolute(a.data.path).lexically_normal().string();
-  const TrackSet set = load_dataset(data_path, a.data.dataset());
+  DataOptions data_options = a.data;
+  data_options.path = data_path;
+  const TrackSet set = load_data(data_options, data_options.dataset());
   const EgoTrainingData data = prepare_ego_training_data(set, config, options, data_path);
   std::printf("%s on %s: the camera car's future ego-motion E from its past %d poses\n", config.describe().c_str(),
               data_path.c_str(), config.past);
@@ -149,6 +164,8 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     if (given("--max-truncation")) filter.max_truncation = a.data.max_truncation;
     if (given("--max-occlusion")) filter.max_occlusion = a.data.max_occlusion;
     if (given("--sequences")) filter.sequences = a.data.sequences;
+    if (given("--tracks")) filter.tracks = a.data.tracks;
+    if (given("--oxts")) filter.oxts = a.data.oxts;
     config.data_filter = filter_json(filter);
     if (given("--model") || given("--hidden") || given("--past") || given("--future"))
       config.model = ModelConfig::from_cli_name(given("--model") ? a.model : config.model.cli_name(),
@@ -194,9 +211,10 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
       throw InputError("--ego predicted", "needs --ego-model FILE (an ego-motion predictor: fvl train --model ego)");
   }
 
-  DatasetOptions dataset = filter_from_json(config.data_filter, config.data).dataset();
+  const DataOptions data_options = filter_from_json(config.data_filter, config.data);
+  DatasetOptions dataset = data_options.dataset();
   dataset.needs_flow = config.model.reads_flow();
-  const TrackSet set = load_dataset(config.data, dataset);
+  const TrackSet set = load_data(data_options, dataset);
   const TrainingData data = prepare_training_data(set, config.data_options, config.train.seed, config.data);
   const std::string name = config.model.display_name();
   std::printf("%s (hidden %d) on %s\n", name.c_str(), config.model.hidden, config.data.c_str());

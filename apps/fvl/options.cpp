@@ -1,5 +1,7 @@
 #include "options.hpp"
 
+#include <cstdio>
+
 namespace fvl::cli {
 
 std::vector<std::string> split_list(const std::string& s) {
@@ -25,7 +27,17 @@ DatasetOptions DataOptions::dataset() const {
   d.kitti.filter.max_truncation = max_truncation;
   d.kitti.filter.max_occlusion = max_occlusion;
   d.kitti.sequences = split_list(sequences);
+  for (const auto& t : tracks) d.kitti.tracks.push_back(t);
+  d.kitti.oxts = oxts;
   return d;
+}
+
+TrackSet load_data(const DataOptions& o, DatasetOptions options) {
+  kitti::LoadSummary summary;
+  TrackSet set = load_dataset(o.path, options, &summary);
+  std::fputs(summary.text().c_str(), stdout);
+  std::fflush(stdout);  // before the progress bars of what follows, on stderr
+  return set;
 }
 
 void add_data_options(CLI::App* cmd, DataOptions& o) {
@@ -35,7 +47,16 @@ void add_data_options(CLI::App* cmd, DataOptions& o) {
       ->check(CLI::Range(0.0, 2.0))->capture_default_str();
   cmd->add_option("--max-occlusion", o.max_occlusion, "KITTI: drop labels occluded more than this (0 visible .. 3 unknown)")
       ->check(CLI::Range(0, 3))->capture_default_str();
-  cmd->add_option("--sequences", o.sequences, "KITTI: sequences to read, comma separated (default: all in label_02/)");
+  cmd->add_option("--sequences", o.sequences, "KITTI: sequences to read, comma separated (default: every <sequence>.txt of label_02/ or --tracks)");
+  cmd->add_option("--tracks", o.tracks,
+                  "KITTI: take the boxes from a tracker's results instead of label_02/: a folder of <sequence>.txt "
+                  "in KITTI's tracking format (17 fields; 18 with the score, 19 with one more) or MOT Challenge's "
+                  "(frames from 1), told apart by content; several folders (comma-separated): each sequence's "
+                  "tracks of all of them")
+      ->delimiter(',');
+  cmd->add_option("--oxts", o.oxts,
+                  "KITTI: the folder of the sequences' oxts (<sequence>.txt, as KITTI's data_tracking_oxts), when "
+                  "they are not in --data's oxts/: the ego poses of the sequences found there");
 }
 
 void add_horizon_options(CLI::App* cmd, int& past, int& future) {

@@ -18,12 +18,16 @@ struct DataOptions {
   double max_truncation = 2.0;
   int max_occlusion = 3;
   std::string sequences;
+  std::vector<std::string> tracks;  ///< --tracks: folders of a tracker's results, instead of label_02/
+  std::string oxts;                 ///< --oxts: the KITTI oxts folder, when not DATA/oxts
   /// The loader options these settings stand for.
   DatasetOptions dataset() const;
 };
 
-/// --data (required), --classes, --max-truncation, --max-occlusion, --sequences.
+/// --data (required), --classes, --max-truncation, --max-occlusion, --sequences, --tracks, --oxts.
 void add_data_options(CLI::App* cmd, DataOptions& o);
+/// Loads --data as `o` says and prints what the KITTI reader kept and skipped (nothing for a store).
+TrackSet load_data(const DataOptions& o, DatasetOptions options);
 /// --past (tau) and --future (delta): the one declaration of the window shape's options, for every
 /// command that takes them.
 void add_horizon_options(CLI::App* cmd, int& past, int& future);

@@ -1,6 +1,7 @@
 #pragma once
 // One entry point for the data a user points fvl at: a track store folder (store.json) or a KITTI
-// tracking folder (label_02/). Every command that takes --data goes through here.
+// tracking folder (label_02/, or a tracker's results beside it: kitti::LoadOptions::tracks).
+// Every command that takes --data goes through here.
 
 #include <filesystem>
 #include <string>
@@ -17,8 +18,11 @@ struct DatasetOptions {
   bool needs_flow = false;
 };
 
-/// Loads and validates; throws InputError naming the path when it is neither kind.
-TrackSet load_dataset(const std::filesystem::path& path, const DatasetOptions& options = {});
+/// Loads and validates; throws InputError naming the path when it is neither kind, or when KITTI's
+/// track folders or oxts are given for a track store. `summary` receives what a KITTI folder's
+/// reader kept and skipped (left empty for a track store).
+TrackSet load_dataset(const std::filesystem::path& path, const DatasetOptions& options = {},
+                      kitti::LoadSummary* summary = nullptr);
 
 /// "test", "train" or "all" from the command line.
 enum class SplitSelection { Train, Test, All };

@@ -192,9 +192,13 @@ std::vector<Detection> read_detections(const std::filesystem::path& file, Detect
     const FieldReader reader(fields, where);
     if (format == DetectionFormat::Mot) {
       out.push_back(parse_mot(reader, n));
+      out.back().line = lineno;
     } else {
       Detection d;
-      if (parse_kitti(reader, d)) out.push_back(d);
+      if (parse_kitti(reader, d)) {
+        d.line = lineno;
+        out.push_back(d);
+      }
     }
   }
   return out;

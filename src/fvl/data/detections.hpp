@@ -20,6 +20,7 @@ struct Detection {
   double score = 1.0;      ///< detector confidence
   int class_id = -1;       ///< MOT class / KITTI type code, -1 unknown
   double visibility = -1;  ///< visible fraction 0..1 (ground truth), -1 unknown
+  long line = 0;           ///< line of the file it was read from (0: not read from a file)
 };
 
 enum class DetectionFormat { Auto, Mot, KittiDetector };
