@@ -101,6 +101,7 @@ const BadInput kCases[] = {
     {"eval --data {STORE} --models x --checkpoint x={NEWER}", "version 99"},
     {"eval --data {STORE} --models x --checkpoint x={GARBAGE}", "{GARBAGE}"},
     {"eval --data {STORE} --split sideways", "--split"},
+    {"eval --data {STORE} --point middle", "--point"},
     {"eval --data {STORE} --tracks {TRACKS}", "--tracks"},
     {"eval --data {STORE} --oxts {EMPTY}", "--oxts"},
     {"eval --data {EMPTY} --tracks {MISSING}", "{MISSING}"},

@@ -1,5 +1,5 @@
 // `fvl eval` end to end: the Table II layout on KITTI, JSON output, and errors on bad input; a
-// tracker's results as the track source of eval, train and stats (--tracks).
+// tracker's results as the track source of eval, train and stats (--tracks), the metric point.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -102,8 +102,24 @@ TEST(CliTrackSources, EvalTrainAndStatsReadTrackerResults) {
   std::ifstream centre_in(tmp / "centre.json"), mot_in(tmp / "mot.json");
   const auto centre = nlohmann::json::parse(centre_in), mot = nlohmann::json::parse(mot_in);
   EXPECT_EQ(centre["windows"], 6 * 21);  // the validation sequence 0001: 6 tracks of 40 frames, 21 windows each
+  EXPECT_EQ(centre["point"], "centre");
   for (int k = 0; k < 2; ++k)
     EXPECT_NEAR(centre["rows"][k]["all"]["fde"].get<double>(), mot["rows"][k]["all"]["fde"].get<double>(), 1e-6);
+
+  // --point top-left: the corners' displacement, which adds the error of the size.
+  r = run_cli("eval" + data + " --tracks " + q(tmp / "tracker") + " --models linear,constaccel --point top-left --json " +
+              q(tmp / "corner.json"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("at the boxes' top-left corners"), std::string::npos) << r.output;
+  std::ifstream corner_in(tmp / "corner.json");
+  const auto corner = nlohmann::json::parse(corner_in);
+  EXPECT_EQ(corner["point"], "top-left");
+  for (int k = 0; k < 2; ++k) {
+    const double c = centre["rows"][k]["all"]["fde"], t = corner["rows"][k]["all"]["fde"];
+    EXPECT_GT(t, 0);
+    EXPECT_GT(std::abs(t - c), 1e-3) << k;
+    EXPECT_DOUBLE_EQ(centre["rows"][k]["all"]["fiou"].get<double>(), corner["rows"][k]["all"]["fiou"].get<double>());
+  }
 
   // fvl train records the track folders (absolute), so --resume reads the same tracks.
   const fs::path run = tmp / "runs" / "x";

@@ -38,6 +38,26 @@ TEST(Metrics, HandComputed) {
   EXPECT_DOUBLE_EQ(m.step_iou[0][0], (7.0 * 6.0) / (200.0 - 42.0));
 }
 
+// The authors' code measures FDE and ADE at the top-left corner (--point top-left): the centre
+// error plus half the size error, per axis.
+TEST(Metrics, AtTheTopLeftCorner) {
+  // Right centre, box 4 px too wide and 6 px too high: the corner is off by (2, 3).
+  const auto truth = boxes({{{100, 50, 20, 10}, {110, 50, 20, 10}}});
+  const auto pred = boxes({{{100, 50, 24, 16}, {113, 54, 20, 10}}});
+  const auto centre = compute_metrics(pred, truth);
+  const auto corner = compute_metrics(pred, truth, MetricPoint::TopLeft);
+  EXPECT_DOUBLE_EQ(centre.step_de[0][0], 0.0);
+  EXPECT_DOUBLE_EQ(corner.step_de[0][0], std::hypot(2.0, 3.0));
+  // Right size: the same displacement either way.
+  EXPECT_DOUBLE_EQ(centre.fde[0], 5.0);
+  EXPECT_DOUBLE_EQ(corner.fde[0], 5.0);
+  EXPECT_DOUBLE_EQ(corner.ade[0], (std::hypot(2.0, 3.0) + 5.0) / 2);
+  EXPECT_DOUBLE_EQ(corner.fiou[0], centre.fiou[0]);
+  EXPECT_EQ(parse_metric_point("top-left", "--point"), MetricPoint::TopLeft);
+  EXPECT_EQ(parse_metric_point("centre", "--point"), MetricPoint::Centre);
+  EXPECT_THROW(parse_metric_point("middle", "--point"), InputError);
+}
+
 TEST(Metrics, PerfectAndDisjoint) {
   const auto truth = boxes({{{50, 50, 20, 10}}, {{50, 50, 20, 10}}});
   const auto pred = boxes({{{50, 50, 20, 10}}, {{500, 50, 20, 10}}});

@@ -32,6 +32,7 @@ struct EvalOptions {
   WindowSpec spec;
   std::string models = "linear,constaccel";
   std::string split = "test";
+  std::string point = "centre";
   std::string json_path = "fvl-eval.json";
   std::vector<std::string> checkpoints;  ///< --checkpoints DIR[,DIR...]: run folders DIR/<model>/, one set per seed
   std::vector<std::string> checkpoint;   ///< --checkpoint NAME=PATH, repeatable (several runs of one model)
@@ -195,7 +196,7 @@ void run(const EvalOptions& o) {
       row_sources.push_back(src);
     }
   }
-  EvaluationTable table = evaluate(rows, batch, o.spec, label);
+  EvaluationTable table = evaluate(rows, batch, o.spec, label, parse_metric_point(o.point, "--point"));
   if (!o.compare.empty()) {
     std::vector<int> group;  // the track each window was cut from
     for (const Window& w : windows) group.push_back(w.track);
@@ -313,6 +314,12 @@ RegisterCommand reg(40, [](CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--split", opts->split, "Which videos to evaluate: test, train or all")
       ->check(CLI::IsMember({"test", "train", "all"}))->capture_default_str();
+  cmd->add_option("--point", opts->point,
+                  "Where FDE and ADE are measured: centre (the box centres, the paper's location) or top-left (the "
+                  "top-left corners, as the authors' released evaluation code does); the easy / challenging split "
+                  "follows ConstAccel's FDE at the same point")
+      ->check(CLI::IsMember({"centre", "top-left"}))
+      ->capture_default_str();
   cmd->add_option("--json", opts->json_path, "Write the table as JSON here (empty: don't)")->capture_default_str();
   cmd->add_option("--plots", opts->plots_dir,
                   "Write pictures here: error against horizon per model (all, easy, challenging), IoU against "

@@ -16,9 +16,9 @@
 
 namespace fvl {
 
-std::vector<bool> easy_mask(const WindowBatch& batch, int future, double* threshold) {
+std::vector<bool> easy_mask(const WindowBatch& batch, int future, double* threshold, MetricPoint point) {
   ConstAccelBaseline ca;
-  const auto m = compute_metrics(ca.predict(batch, future), batch.future_boxes);
+  const auto m = compute_metrics(ca.predict(batch, future), batch.future_boxes, point);
   double mean = 0;
   for (double f : m.fde) mean += f;
   mean = m.size() ? mean / static_cast<double>(m.size()) : 0.0;
@@ -72,20 +72,21 @@ double percentile(std::vector<double> v, double q) {
 }  // namespace
 
 EvaluationTable evaluate(const std::vector<Predictor*>& models, const WindowBatch& batch, const WindowSpec& spec,
-                         const std::string& dataset, std::int64_t chunk) {
+                         const std::string& dataset, MetricPoint point, std::int64_t chunk) {
   std::vector<ModelRuns> rows;
   for (Predictor* m : models) rows.push_back({"", {m}});
-  return evaluate(rows, batch, spec, dataset, chunk);
+  return evaluate(rows, batch, spec, dataset, point, chunk);
 }
 
 EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch& batch, const WindowSpec& spec,
-                         const std::string& dataset, std::int64_t chunk) {
+                         const std::string& dataset, MetricPoint point, std::int64_t chunk) {
   if (batch.size() == 0) throw InputError(dataset, "no test windows to evaluate (tracks shorter than past + future frames?)");
   EvaluationTable table;
   table.dataset = dataset;
   table.spec = spec;
+  table.point = point;
   table.windows = static_cast<std::size_t>(batch.size());
-  table.easy = easy_mask(batch, spec.future, &table.easy_threshold);
+  table.easy = easy_mask(batch, spec.future, &table.easy_threshold, point);
   const std::vector<bool>& easy = table.easy;
   std::vector<bool> hard(easy.size());
   for (std::size_t i = 0; i < easy.size(); ++i) hard[i] = !easy[i];
@@ -107,7 +108,7 @@ EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch
       const auto predicted = predict_in_chunks(*model, batch, spec.future, chunk);
       if (!torch::isfinite(predicted).all().item<bool>())
         throw InputError(dataset, model->name() + " predicted a NaN or infinite box");
-      const auto m = compute_metrics(predicted, batch.future_boxes);
+      const auto m = compute_metrics(predicted, batch.future_boxes, point);
       e.push_back(summarize(m, easy));
       c.push_back(summarize(m, hard));
       a.push_back(summarize(m));
@@ -208,7 +209,8 @@ std::string EvaluationTable::format_text() const {
   std::string out;
   out += fmt::format("{}: {} test windows of {} past + {} future frames (stride {})\n", dataset, windows, spec.past, spec.future, spec.stride);
   out += fmt::format("easy: ConstAccel FDE < {:.2f} px (its mean): {} windows; challenging: {} windows\n", easy_threshold, easy_count, challenging_count);
-  out += "metrics FDE / ADE in pixels, FIOU in [0, 1]\n\n";
+  out += fmt::format("metrics FDE / ADE in pixels at the boxes' {}, FIOU in [0, 1]\n\n",
+                     point == MetricPoint::TopLeft ? "top-left corners" : "centres");
   if (spread) out += "rows of several training runs: mean ± sample standard deviation over the runs\n";
   out += "\n";
   const std::string header =
@@ -260,7 +262,7 @@ nlohmann::json EvaluationTable::to_json() const {
   json comparisons_json = json::array();
   for (const auto& c : comparisons) comparisons_json.push_back(c.to_json());
   return {{"dataset", dataset}, {"past", spec.past}, {"future", spec.future}, {"stride", spec.stride},
-          {"windows", windows}, {"easy_threshold_px", easy_threshold}, {"easy_windows", easy_count},
+          {"point", to_string(point)}, {"windows", windows}, {"easy_threshold_px", easy_threshold}, {"easy_windows", easy_count},
           {"challenging_windows", challenging_count}, {"rows", rows_json}, {"comparisons", comparisons_json}};
 }
 

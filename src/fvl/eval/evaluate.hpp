@@ -1,7 +1,9 @@
 #pragma once
 // The paper's Table II: every model on the same test windows, split into easy and challenging
 // cases by the ConstAccel baseline: a window is easy when ConstAccel's FDE on it is below the
-// mean ConstAccel FDE over the test set, challenging otherwise.
+// mean ConstAccel FDE over the test set, challenging otherwise. FDE and ADE are measured at the
+// box centres, or at the top-left corners as the authors' code did (MetricPoint, metrics.hpp);
+// the easy / challenging split then uses ConstAccel's FDE at the same point.
 //
 // A learned model's figures depend on its training seed, so a row may hold several runs of one
 // model (one checkpoint per seed): each cell is then the mean over the runs with the sample
@@ -51,6 +53,7 @@ struct FdeComparison {
 struct EvaluationTable {
   std::string dataset;            ///< what was evaluated (path, split)
   WindowSpec spec;
+  MetricPoint point = MetricPoint::Centre;  ///< where FDE and ADE are measured
   std::size_t windows = 0;
   double easy_threshold = 0;      ///< mean ConstAccel FDE, pixels
   std::size_t easy_count = 0, challenging_count = 0;
@@ -66,15 +69,19 @@ struct EvaluationTable {
   nlohmann::json to_json() const;
 };
 
-/// Which windows are easy: ConstAccel FDE < its mean over `batch`. Returns the mask and threshold.
-std::vector<bool> easy_mask(const WindowBatch& batch, int future, double* threshold = nullptr);
+/// Which windows are easy: ConstAccel FDE (at `point`) < its mean over `batch`. Returns the mask
+/// and threshold.
+std::vector<bool> easy_mask(const WindowBatch& batch, int future, double* threshold = nullptr,
+                            MetricPoint point = MetricPoint::Centre);
 
 /// Runs each predictor on the batch (in chunks of `chunk` windows) and tabulates.
 EvaluationTable evaluate(const std::vector<Predictor*>& models, const WindowBatch& batch,
-                         const WindowSpec& spec, const std::string& dataset, std::int64_t chunk = 4096);
+                         const WindowSpec& spec, const std::string& dataset,
+                         MetricPoint point = MetricPoint::Centre, std::int64_t chunk = 4096);
 /// The same with rows of several runs each.
 EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch& batch, const WindowSpec& spec,
-                         const std::string& dataset, std::int64_t chunk = 4096);
+                         const std::string& dataset, MetricPoint point = MetricPoint::Centre,
+                         std::int64_t chunk = 4096);
 
 /// Paired bootstrap of the FDE difference. Windows are resampled by `group` (the track each window
 /// was cut from: overlapping windows of one track are not independent), all windows of a drawn

@@ -1,5 +1,6 @@
 #include "fvl/eval/metrics.hpp"
 
+#include <cmath>
 #include <limits>
 
 #include <torch/torch.h>
@@ -9,7 +10,15 @@
 
 namespace fvl {
 
-WindowMetrics compute_metrics(const torch::Tensor& predicted, const torch::Tensor& truth) {
+MetricPoint parse_metric_point(const std::string& s, const std::string& where) {
+  if (s == "centre") return MetricPoint::Centre;
+  if (s == "top-left") return MetricPoint::TopLeft;
+  throw InputError(where, "expected centre or top-left, got '" + s + "'");
+}
+
+const char* to_string(MetricPoint p) { return p == MetricPoint::TopLeft ? "top-left" : "centre"; }
+
+WindowMetrics compute_metrics(const torch::Tensor& predicted, const torch::Tensor& truth, MetricPoint point) {
   if (predicted.sizes() != truth.sizes() || predicted.dim() != 3 || predicted.size(2) != 4)
     throw InputError("", "predicted and true boxes must both be [B, delta, 4]");
   const auto p = predicted.to(torch::kFloat64).contiguous(), t = truth.to(torch::kFloat64).contiguous();
@@ -28,7 +37,9 @@ WindowMetrics compute_metrics(const torch::Tensor& predicted, const torch::Tenso
       const double* pb = P + (b * D + i) * 4;
       const double* tb = T + (b * D + i) * 4;
       const Box pbox{pb[0], pb[1], pb[2], pb[3]}, tbox{tb[0], tb[1], tb[2], tb[3]};
-      const double de = center_distance(pbox, tbox);
+      const double de = point == MetricPoint::Centre
+                            ? center_distance(pbox, tbox)
+                            : std::hypot(pbox.x1() - tbox.x1(), pbox.y1() - tbox.y1());
       m.step_de[b][i] = de;
       m.step_iou[b][i] = iou(pbox, tbox);
       sum += de;

@@ -31,9 +31,11 @@ std::string case_text(const EvaluationTable& t, Case c) {
 }  // namespace
 
 plot::Figure horizon_figure(const EvaluationTable& t, Case c, bool iou, double fps) {
-  plot::Figure fig(fmt::format("{} against the horizon, {}", iou ? "Box IoU" : "Centre error", case_text(t, c)),
+  const bool corner = t.point == MetricPoint::TopLeft;
+  plot::Figure fig(fmt::format("{} against the horizon, {}", iou ? "Box IoU" : corner ? "Top-left corner error" : "Centre error",
+                               case_text(t, c)),
                    fmt::format("horizon (s, {} frames at {:g} fps)", t.spec.future, fps),
-                   iou ? "mean IoU with the true box" : "mean centre error (px)");
+                   iou ? "mean IoU with the true box" : corner ? "mean top-left corner error (px)" : "mean centre error (px)");
   for (std::size_t m = 0; m < t.rows.size(); ++m) {
     const auto& s = summary_of(t.rows[m], c);
     const auto& v = iou ? s.step_iou : s.step_de;
