@@ -259,13 +259,17 @@ TEST(Run, JsonLinesOneObjectPerFrameAsSoonAsItIsDone) {
 }
 
 TEST(Run, ARealtimeReplayReportsTheFramesItDropped) {
-  // 60 frames "delivered" at 500 frames/s: more than the pipeline takes, so frames are dropped,
-  // each counted once (in the summary and in the JSON Lines), and the latency stays bounded.
+  // 60 frames "delivered" at 200 frames/s: more than the pipeline takes, so frames are dropped,
+  // each counted once (in the summary and in the JSON Lines), and the latency stays bounded. SORT
+  // coasts over up to 3 dropped frames and the gap is filled: RNN-ED-XO reads O_t of every filled
+  // box too, from the flow of the frame that ends the gap.
   test::TempDir tmp("fvl-run");
   const Clip c = write_clip(tmp / "clip", 60);
-  const auto r = test::run_cli(fmt::format("run --source {} --detections {} --realtime --fps 500 --model linear "
-                                           "--jsonl {}",
-                                           c.frames.string(), c.detections.string(), (tmp / "out.jsonl").string()));
+  const auto r = test::run_cli(fmt::format("run --source {} --detections {} --realtime --fps 200 --max-age 3 --model {} "
+                                           "--model linear --jsonl {}",
+                                           c.frames.string(), c.detections.string(),
+                                           (models_dir() / "kitti" / "rnn-ed-xo.pt").string(),
+                                           (tmp / "out.jsonl").string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto lines = json_lines(tmp / "out.jsonl");
   int dropped = 0;

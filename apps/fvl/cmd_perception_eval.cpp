@@ -258,7 +258,8 @@ fvl::cli::RegisterCommand reg(46, [](CLI::App& app) {
       ->capture_default_str();
   c->add_option("--vo", a->vo_methods,
                 "VO methods to measure side by side: klt-plane (the default: KLT tracks, road plane fitted over frames), "
-                "klt-homography, orb-plane, orb-homography (ORB matches, one pair's road homography: the first version)")
+                "klt-homography, orb-plane, orb-homography (ORB matches, one pair's road homography: the first version), "
+                "flow-plane, flow-homography (corners followed through DIS flow)")
       ->capture_default_str();
   c->add_flag("--no-vo", a->no_vo, "Measure the flow only");
   c->add_option("--json", a->json, "Also write the figures as JSON to this file (with the fvl version and commit)");

@@ -99,7 +99,7 @@ void add_perception_options(CLI::App* cmd, PerceptionCli& o) {
   cmd->add_option("--dis-preset", o.extract.flow.dis_preset, "DIS preset: ultrafast, fast, medium")->capture_default_str();
   cmd->add_option("--flow-scale", o.extract.flow.scale, "Compute flow on images resized by this factor (speed)")
       ->capture_default_str();
-  cmd->add_option("--vo-method", o.vo_method, "Visual odometry: klt-plane, klt-homography, orb-plane, orb-homography")
+  cmd->add_option("--vo-method", o.vo_method, "Visual odometry: klt-plane, klt-homography, orb-plane, orb-homography, flow-plane, flow-homography (the corners followed through the dense flow already computed)")
       ->capture_default_str();
   cmd->add_option("--iou-threshold", o.extract.sort.iou_threshold, "SORT: IoU a match needs")->capture_default_str();
   cmd->add_option("--min-hits", o.extract.sort.min_hits, "SORT: matched frames before a track is reported")

@@ -372,9 +372,11 @@ Perceived LivePerception::Impl::assemble(Boxes boxes, Motion motion) {
     maps.emplace_back(number, motion.map);
     while (static_cast<int>(maps.size()) > opt.extract.fill_gaps + 1) maps.pop_front();
   }
+  // A frame's own map; for a frame that was dropped (never processed), the map of the first frame
+  // processed after it, whose flow spans the dropped frames (per frame: divided by the span).
   auto map_of = [&](int frame) -> const cv::Mat* {
     for (const auto& [f, m] : maps)
-      if (f == frame) return m.get();
+      if (f >= frame) return m.get();
     return nullptr;
   };
   double pool_seconds = 0;
