@@ -134,6 +134,7 @@ void run(PipelineBenchOptions& o) {
 RegisterCommand reg(93, [](CLI::App& app) {
   CLI::App* bench = bench_command(app);
   static PipelineBenchOptions o;
+  o.perception = PerceptionCli::live();
   auto* sub = bench->add_subcommand("pipeline",
                                     "The live pipeline end to end (detector, SORT, flow, VO, RNN-ED-XOE and Conv1D): "
                                     "frames/s and latency, one stage after another, concurrent, and at the frame rate");

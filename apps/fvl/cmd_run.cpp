@@ -93,6 +93,7 @@ RegisterCommand reg(62, [](CLI::App& app) {
       "detector, SORT, flow, visual odometry and the online predictor; each frame's predictions as JSON Lines as soon "
       "as it is done");
   static RunCli o;
+  o.perception = PerceptionCli::live();
   cmd->add_option("--source", o.source,
                   "Frames: a camera device (/dev/video0, or 0), a stream URL (rtsp://, http://, udp://...), a video "
                   "file or a folder of images")

@@ -90,6 +90,14 @@ pipeline::PredictOptions resolve_models(const ModelChoice& o, bool ego_known, st
   return p;
 }
 
+PerceptionCli PerceptionCli::live() {
+  PerceptionCli o;
+  o.vo_method = "flow-plane";
+  o.detector.detector.rect = true;
+  o.extract.flow.scale = 0.75;
+  return o;
+}
+
 void add_perception_options(CLI::App* cmd, PerceptionCli& o) {
   cmd->add_option("--camera", o.camera,
                   "The camera (camera.json or KITTI calib) for the visual odometry (default: 80 deg horizontal field "
@@ -99,7 +107,9 @@ void add_perception_options(CLI::App* cmd, PerceptionCli& o) {
   cmd->add_option("--dis-preset", o.extract.flow.dis_preset, "DIS preset: ultrafast, fast, medium")->capture_default_str();
   cmd->add_option("--flow-scale", o.extract.flow.scale, "Compute flow on images resized by this factor (speed)")
       ->capture_default_str();
-  cmd->add_option("--vo-method", o.vo_method, "Visual odometry: klt-plane, klt-homography, orb-plane, orb-homography, flow-plane, flow-homography (the corners followed through the dense flow already computed)")
+  cmd->add_option("--vo-method", o.vo_method,
+                  "Visual odometry: klt-plane, klt-homography, orb-plane, orb-homography, flow-plane, flow-homography "
+                  "(the corners followed through the dense flow already computed)")
       ->capture_default_str();
   cmd->add_option("--iou-threshold", o.extract.sort.iou_threshold, "SORT: IoU a match needs")->capture_default_str();
   cmd->add_option("--min-hits", o.extract.sort.min_hits, "SORT: matched frames before a track is reported")

@@ -34,6 +34,12 @@ struct PerceptionCli {
   DetectorCliOptions detector;
   std::string flow = "dis", vo_method = "klt-plane";
   perception::ExtractOptions extract;  ///< SORT, filling, flow preset and scale
+
+  /// The defaults of the live mode (fvl run, fvl bench pipeline): camera rate on 2 cores. The
+  /// visual odometry follows its corners through the flow O_t is pooled from (flow-plane), the
+  /// detector letterboxes to a rectangle (1242 x 375 -> 416 x 128, not 416 x 416) and the flow is
+  /// computed at 0.75 of the frame size. docs/PIPELINE.md gives what each costs in accuracy.
+  static PerceptionCli live();
 };
 /// --camera, the detector's options, --flow, --dis-preset, --flow-scale, --vo-method, SORT's
 /// --iou-threshold, --min-hits, --max-age, --fill-gaps.
