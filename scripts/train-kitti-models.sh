@@ -41,7 +41,7 @@ train() {  # model seed [extra options]
     --seed "$s" --overwrite --out "$OUT/runs/$m-sim-s$s" "$@" > "$OUT/logs/$m-sim-s$s.log" 2>&1
 }
 
-# Two trainings at a time, one thread each: the fastest use of 2 cores (README, Training speed).
+# Two trainings at a time, one thread each: the fastest use of 2 cores (docs/METHODS.md, speed).
 jobs_list=()
 for s in $SEEDS; do for m in x xo xoe xe conv1d; do jobs_list+=("$m $s"); done; done
 for ((i = 0; i < ${#jobs_list[@]}; i += 2)); do

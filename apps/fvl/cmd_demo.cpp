@@ -41,7 +41,7 @@ namespace fs = std::filesystem;
 /// the same world (another seed, never rendered: they cost no rendering or extraction) and are
 /// tested on the tracks extracted from the rendered test videos, as from a dashcam. Why: trained on
 /// the 14 rendered training videos (2,433 windows; the paper: about 40,000) they overfit, and
-/// RNN-ED-X was worse than Linear; with more videos it is ahead of both on the mean (README).
+/// RNN-ED-X was worse than Linear; with more videos it is ahead of both on the mean (docs/RESULTS.md).
 struct DemoPlan {
   std::string out = "out/demo";
   bool full = false;

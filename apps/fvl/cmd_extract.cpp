@@ -157,7 +157,7 @@ fvl::cli::RegisterCommand reg(40, [](CLI::App& app) {
   c->add_option("--vo-method", a->vo_method,
                 "Visual odometry: klt-plane (KLT tracks, road plane fitted over frames), klt-homography, orb-plane, "
                 "orb-homography (the first version), flow-plane, flow-homography (corners followed through the dense flow "
-                "already computed for O_t); README, visual odometry")
+                "already computed for O_t); docs/METHODS.md, visual odometry")
       ->capture_default_str();
   c->add_option("--camera-height", a->opt.vo.camera_height_m, "Camera height above the road, m (VO scale), without --camera")
       ->capture_default_str();

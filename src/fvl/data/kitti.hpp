@@ -92,7 +92,7 @@ std::vector<Oxts> read_oxts(const std::filesystem::path& path);
 /// first record.
 std::vector<Pose2> oxts_to_poses(const std::vector<Oxts>& records);
 
-/// The standard split of the 21 training sequences (README): train and validation.
+/// The standard split of the 21 training sequences (docs/DATA.md): train and validation.
 const std::vector<std::string>& standard_train_sequences();
 const std::vector<std::string>& standard_validation_sequences();
 

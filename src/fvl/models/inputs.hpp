@@ -17,7 +17,7 @@
 // x and z keeps the ground plane isotropic.
 // Output: normalised offsets (Y - X_{t0}) / (W, H, W, H) (model.hpp). Predicting them 20x larger
 // (so that Adam's fixed-size steps move a box less) was measured and did not help: with 140
-// training videos the first-step error is 2.2 px either way (README "Training choices").
+// training videos the first-step error is 2.2 px either way (docs/METHODS.md, "Training choices").
 
 #include <string>
 

@@ -62,7 +62,7 @@ struct VoOptions {
   int scale_window = 5;
   /// The mount's normal's share in the road normal the step length is measured with (RoadPlane;
   /// 0: the fitted planes' alone, 1: the mount's alone). 0.3 measured best on the simulator and
-  /// on KITTI 01 (README, visual odometry).
+  /// on KITTI 01 (docs/RESULTS.md, visual odometry).
   double normal_prior = 0.3;
   /// Step length (m per frame) before any scale was measured: 1 m/frame = 36 km/h at 10 fps.
   double initial_step_m = 1.0;

@@ -8,7 +8,7 @@
 // that baseline, and each part weighs by how much there is to correct. A fixed exchange rate
 // (1 m = 0.1 rad) made a 1 deg yaw error weigh as 0.17 m, a small share of the loss, and the
 // trained yaw depended on the seed (demo world, 3 seeds, yaw error at 1 s: 0.39 +- 0.11 deg with
-// it, 0.37 +- 0.03 with this scale; constant velocity 0.77; README). The epoch with the lowest
+// it, 0.37 +- 0.03 with this scale; constant velocity 0.77; docs/RESULTS.md). The epoch with the lowest
 // validation loss (the same scale) is kept.
 //
 //   DIR/config.json  the run's settings and data (format "fvl-train-ego-run")

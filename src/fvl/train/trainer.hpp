@@ -8,7 +8,7 @@
 //                        steps is a constant factor, which Adam does not see);
 //   rmse                 sqrt(mean((Yhat - Y)^2)) over windows, steps and coordinates, fvl's
 //                        earlier choice (runs without a "loss" entry used it).
-// The Euclidean loss did better on held-out validation videos (README "Training choices":
+// The Euclidean loss did better on held-out validation videos (docs/METHODS.md, "Training choices":
 // All FDE 16.05 +- 0.47 against 18.25 +- 2.24 px for RNN-ED-X over two seeds), so it is the
 // default.
 //
