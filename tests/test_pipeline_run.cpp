@@ -19,6 +19,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/core/paths.hpp"
+#include "fvl/data/store.hpp"
 #include "fvl/data/video_folder.hpp"
 #include "fvl/pipeline/extract.hpp"
 #include "fvl/pipeline/perception.hpp"
@@ -312,7 +313,7 @@ TEST(Run, CtrlCClosesEveryOutput) {
   const Clip c = write_clip(tmp / "clip", 200);
   test::CliProcess p({"run", "--source", c.frames.string(), "--detections", c.detections.string(), "--realtime",
                       "--model", "linear", "--jsonl", (tmp / "out.jsonl").string(), "--mp4",
-                      (tmp / "out.avi").string()},
+                      (tmp / "out.avi").string(), "--store", (tmp / "store").string()},
                      tmp / "log.txt");
   ASSERT_TRUE(test::wait_until(p, [&] {
     std::ifstream in(tmp / "out.jsonl");
@@ -329,6 +330,11 @@ TEST(Run, CtrlCClosesEveryOutput) {
   int frames = 0;
   for (cv::Mat f; v.read(f);) ++frames;
   EXPECT_EQ(frames, static_cast<int>(lines.size()));
+  // The tracks seen until the stop are stored: the box's one track, up to the last frame done.
+  const TrackSet stored = read_track_store(tmp / "store");
+  ASSERT_EQ(stored.tracks.size(), 1u) << p.output();
+  EXPECT_GE(stored.tracks[0].frames.size(), 5u);
+  EXPECT_LE(stored.tracks[0].frames.back(), lines.back().at("frame").get<int>());
 }
 
 TEST(Run, ABadDeviceOrUrlIsOneLineAndStatus2) {

@@ -77,13 +77,14 @@ void run(RunCli& o) {
   if (!stats.ended_early.empty()) std::fprintf(log, "the frames ended early: %s\n", stats.ended_early.c_str());
   if (video && !o.mp4.empty()) std::fprintf(log, "video: %s (%d frames)\n", o.mp4.c_str(), video->frames());
   if (o.jsonl != "-") std::fprintf(log, "predictions: %s (%d lines)\n", o.jsonl.c_str(), stats.frames);
-  if (stats.stopped)
-    throw Stopped(stop_signal(), fmt::format("stopped after {} frames; the outputs are closed and whole", stats.frames));
+  // Ctrl-C is how a camera run ends: the tracks seen until then are stored too.
   if (!o.store.empty()) {
     const pipeline::ExtractedVideo x = in.finish();
     pipeline::store_video(o.store, x, pp.extract, /*replace=*/true);
     std::fprintf(log, "store: %s (%zu tracks)\n", o.store.c_str(), x.tracks.size());
   }
+  if (stats.stopped)
+    throw Stopped(stop_signal(), fmt::format("stopped after {} frames; the outputs are closed and whole", stats.frames));
 }
 
 RegisterCommand reg(62, [](CLI::App& app) {
