@@ -227,6 +227,8 @@ TEST(Pipeline, TheConcurrentStagesGiveTheSequentialResultBitForBit) {
 TEST(Run, JsonLinesOneObjectPerFrameAsSoonAsItIsDone) {
   test::TempDir tmp("fvl-run");
   const Clip c = write_clip(tmp / "clip", 24);
+  const double started =
+      std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
   const auto r = test::run_cli(fmt::format("run --source {} --detections {} --min-hits 1 --model linear --jsonl {}",
                                            c.frames.string(), c.detections.string(), (tmp / "out.jsonl").string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
@@ -239,6 +241,12 @@ TEST(Run, JsonLinesOneObjectPerFrameAsSoonAsItIsDone) {
     EXPECT_EQ(j.at("frame").get<int>(), static_cast<int>(i) + 1);
     EXPECT_NEAR(j.at("time").get<double>(), (i + 1) / 10.0, 1e-9);
     EXPECT_GE(j.at("latency_ms").get<double>(), 0);
+    // The wall-clock arrival: during the run, in the frames' order.
+    EXPECT_GE(j.at("arrival").get<double>(), started - 0.01);
+    EXPECT_LT(j.at("arrival").get<double>(), started + 600);
+    if (i > 0) {
+      EXPECT_GE(j.at("arrival").get<double>(), lines[i - 1].at("arrival").get<double>() - 0.002);
+    }
     ASSERT_EQ(j.at("tracks").size(), 1u) << "frame " << i + 1;
     const auto& t = j.at("tracks")[0];
     EXPECT_EQ(t.at("box").size(), 4u);

@@ -1,6 +1,7 @@
 #include "fvl/pipeline/live_output.hpp"
 
 #include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -51,6 +52,11 @@ std::string JsonLines::line(const FrameOutput& out, const RunInfo& info) {
   j["frame"] = p.frame.number;
   j["index"] = p.frame.index;
   j["time"] = std::round(p.frame.number / info.video.fps * 1e4) / 1e4;
+  // The arrival on the wall clock (Unix seconds), to line the predictions up with the car's logs.
+  const auto arrival = std::chrono::system_clock::now() -
+                       std::chrono::duration_cast<std::chrono::system_clock::duration>(
+                           std::chrono::steady_clock::now() - p.frame.arrival);
+  j["arrival"] = std::round(std::chrono::duration<double>(arrival.time_since_epoch()).count() * 1e3) / 1e3;
   j["latency_ms"] = std::round(out.latency * 1e4) / 10;  // 0.1 ms
   j["dropped"] = p.dropped_before;
   if (p.pose) j["pose"] = {p.pose->yaw, p.pose->x, p.pose->z};
