@@ -30,7 +30,7 @@
 #include "fvl/pipeline/extract.hpp"
 #include "fvl/pipeline/live_output.hpp"
 #include "fvl/pipeline/predict.hpp"
-#include "fvl/sim/simulator.hpp"
+#include "support/sim_video.hpp"
 #include "support/test_support.hpp"
 
 using namespace fvl;
@@ -389,24 +389,6 @@ TEST(OnlinePredict, BestFrameScorePrefersNearVehiclesTheModelsDisagreeOn) {
   EXPECT_EQ(best_frame_score({partial}, 1, 10, image), 0.0);
 }
 
-namespace {
-
-// A rendered video of a small busy world (noisy detections without ids, odometry, camera).
-fs::path render_small_video(const fs::path& root) {
-  sim::SimSettings s;
-  s.seed = 5;
-  s.scenario.min_seconds = s.scenario.max_seconds = 6;
-  s.scenario.camera.width = 480;
-  s.scenario.camera.height = 240;
-  s.scenario.traffic_density = 2.0;
-  s.stats = false;
-  const fs::path dir = root / "video";
-  sim::produce_video(s, 1, dir);
-  return dir;
-}
-
-}  // namespace
-
 TEST(OnlinePredict, LivePredictionsEqualTheReplayOfTheStoreOfTheSamePerception) {
   // The live pipeline (SORT with back-filling and gap filling, DIS flow, O_t) predicts each frame
   // as it comes; the store of the same perception, replayed frame by frame, must give the same
@@ -414,7 +396,7 @@ TEST(OnlinePredict, LivePredictionsEqualTheReplayOfTheStoreOfTheSamePerception) 
   // feeds no box before the frame that made it (a gap's boxes come with the frame that ended it).
   ProgressBar::set_enabled(false);
   test::TempDir tmp("predict-live");
-  const fs::path v = render_small_video(tmp.path());
+  const fs::path v = test::render_small_video(tmp.path(), 6);
   const VideoFolder folder{v};
   perception::VideoInput in{"video", folder.frames(), folder.detections(), std::nullopt, folder.camera(), std::nullopt};
   const ExtractedVideo x = extract_video(in, kDefaultPerception, nullptr);

@@ -24,7 +24,7 @@
 #include "fvl/pipeline/extract.hpp"
 #include "fvl/pipeline/perception.hpp"
 #include "fvl/pipeline/source.hpp"
-#include "fvl/sim/simulator.hpp"
+#include "support/sim_video.hpp"
 #include "support/test_support.hpp"
 #include "support/texture_frames.hpp"
 
@@ -174,15 +174,7 @@ TEST(Pipeline, TheConcurrentStagesGiveTheSequentialResultBitForBit) {
   // A rendered drive (noisy detections, the camera) with visual odometry: every frame's tracks,
   // filled gaps, O_t and pose, and the store the run ends with, are the same on the threads.
   test::TempDir tmp("fvl-pipeline");
-  sim::SimSettings s;
-  s.seed = 5;
-  s.scenario.min_seconds = s.scenario.max_seconds = 5;
-  s.scenario.camera.width = 480;
-  s.scenario.camera.height = 240;
-  s.scenario.traffic_density = 2.0;
-  s.stats = false;
-  sim::produce_video(s, 1, tmp / "video");
-  const VideoFolder folder{tmp / "video"};
+  const VideoFolder folder{test::render_small_video(tmp.path(), 5)};
   perception::VideoInput in{"video", folder.frames(), folder.detections(), std::nullopt, folder.camera(), std::nullopt};
   PerceptionOptions o;
   o.extract.ego = perception::EgoSource::Vo;
