@@ -8,8 +8,8 @@
 #include <ATen/Parallel.h>
 
 #include "fvl/core/threads.hpp"
-#include "fvl/models/gemm.hpp"
-#include "fvl/models/gru_kernels.hpp"
+#include "fvl/kernels/gemm.hpp"
+#include "fvl/kernels/gru_kernels.hpp"
 #include "fvl/models/rnn_ed.hpp"
 #include "fvl/models/workload.hpp"
 

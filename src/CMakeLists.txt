@@ -22,11 +22,13 @@ function(fvl_layer name)
 endfunction()
 
 fvl_layer(core)
+# The hot GEMM and GRU kernels: libtorch tensors in, nothing of fvl.
+fvl_layer(kernels)
 fvl_layer(geometry)
 fvl_layer(data PUBLIC geometry PRIVATE core)
 fvl_layer(sim PUBLIC core data geometry)
 fvl_layer(perception PUBLIC data geometry PRIVATE core)
-fvl_layer(models PUBLIC data PRIVATE core)
+fvl_layer(models PUBLIC data kernels PRIVATE core)
 fvl_layer(eval PUBLIC core data models PRIVATE geometry)
 # Training reports the validation FDE with eval's metrics.
 fvl_layer(train PUBLIC data models PRIVATE core eval)
@@ -46,6 +48,7 @@ target_include_directories(fvl_opencv SYSTEM INTERFACE ${OpenCV_INCLUDE_DIRS})
 
 set(json nlohmann_json::nlohmann_json)
 target_link_libraries(fvl_core PUBLIC ${json} PRIVATE fvl_torch fvl_opencv fmt::fmt)
+target_link_libraries(fvl_kernels PUBLIC fvl_torch)
 target_link_libraries(fvl_data PUBLIC fvl_torch fvl_opencv ${json} PRIVATE fmt::fmt PkgConfig::LIBZIP)
 target_link_libraries(fvl_sim PUBLIC fvl_opencv ${json} PRIVATE fmt::fmt)
 target_link_libraries(fvl_perception PUBLIC fvl_opencv Eigen3::Eigen PRIVATE ${json} fmt::fmt)

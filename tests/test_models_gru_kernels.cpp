@@ -8,9 +8,9 @@
 
 #include <ATen/Parallel.h>
 
-#include "fvl/models/fast_math.hpp"
-#include "fvl/models/gemm.hpp"
-#include "fvl/models/gru_kernels.hpp"
+#include "fvl/kernels/fast_math.hpp"
+#include "fvl/kernels/gemm.hpp"
+#include "fvl/kernels/gru_kernels.hpp"
 #include "fvl/models/rnn_ed.hpp"
 
 using namespace fvl;

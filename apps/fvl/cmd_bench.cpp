@@ -18,7 +18,7 @@
 #include "fvl/core/progress.hpp"
 #include "fvl/core/threads.hpp"
 #include "fvl/core/version.hpp"
-#include "fvl/models/gemm.hpp"
+#include "fvl/kernels/gemm.hpp"
 #include "fvl/models/rnn_ed.hpp"
 #include "fvl/models/workload.hpp"
 #include "fvl/perception/detector.hpp"

@@ -20,7 +20,7 @@
 #include "fvl/core/threads.hpp"
 #include "fvl/core/version.hpp"
 #include "fvl/models/baselines.hpp"
-#include "fvl/models/gemm.hpp"
+#include "fvl/kernels/gemm.hpp"
 #include "fvl/models/rnn_ed.hpp"
 #include "fvl/models/workload.hpp"
 #include "fvl/online/online_predictor.hpp"

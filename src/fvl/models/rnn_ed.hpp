@@ -51,7 +51,7 @@
 
 #include <memory>
 
-#include "fvl/models/gru_kernels.hpp"
+#include "fvl/kernels/gru_kernels.hpp"
 #include "fvl/models/model.hpp"
 
 namespace fvl {

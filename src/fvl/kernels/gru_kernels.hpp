@@ -30,7 +30,7 @@
 
 #include <torch/torch.h>
 
-#include "fvl/models/gemm.hpp"
+#include "fvl/kernels/gemm.hpp"
 
 namespace fvl::gru {
 

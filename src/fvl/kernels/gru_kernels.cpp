@@ -1,4 +1,4 @@
-#include "fvl/models/gru_kernels.hpp"
+#include "fvl/kernels/gru_kernels.hpp"
 
 #include <omp.h>
 
@@ -6,7 +6,7 @@
 #include <cstring>
 #include <functional>
 
-#include "fvl/models/fast_math.hpp"
+#include "fvl/kernels/fast_math.hpp"
 
 namespace fvl::gru {
 

@@ -1,4 +1,4 @@
-#include "fvl/models/gemm.hpp"
+#include "fvl/kernels/gemm.hpp"
 
 #include <immintrin.h>
 #include <malloc.h>
