@@ -22,17 +22,19 @@ function(fvl_layer name)
 endfunction()
 
 fvl_layer(core)
+# Pictures of results (PNG through OpenCV, SVG): apart from core, so core links no OpenCV.
+fvl_layer(plot PRIVATE core)
 # The hot GEMM and GRU kernels: libtorch tensors in, nothing of fvl.
 fvl_layer(kernels)
 fvl_layer(geometry)
-fvl_layer(data PUBLIC geometry PRIVATE core)
+fvl_layer(data PUBLIC geometry PRIVATE core plot)
 fvl_layer(sim PUBLIC core data geometry)
 fvl_layer(perception PUBLIC data geometry PRIVATE core)
 fvl_layer(models PUBLIC data kernels PRIVATE core)
-fvl_layer(eval PUBLIC core data models PRIVATE geometry)
+fvl_layer(eval PUBLIC core data models plot PRIVATE geometry)
 # Training reports the validation FDE with eval's metrics.
-fvl_layer(train PUBLIC data models PRIVATE core eval)
-fvl_layer(online PUBLIC core data geometry models)
+fvl_layer(train PUBLIC data models PRIVATE core eval plot)
+fvl_layer(online PUBLIC core data geometry models plot)
 # The one way from camera frames to predictions: perception, the online predictor, the sinks.
 fvl_layer(pipeline PUBLIC core data geometry perception models online)
 
@@ -47,7 +49,8 @@ target_link_libraries(fvl_opencv INTERFACE ${OpenCV_LIBS})
 target_include_directories(fvl_opencv SYSTEM INTERFACE ${OpenCV_INCLUDE_DIRS})
 
 set(json nlohmann_json::nlohmann_json)
-target_link_libraries(fvl_core PUBLIC ${json} PRIVATE fvl_torch fvl_opencv fmt::fmt)
+target_link_libraries(fvl_core PUBLIC ${json} PRIVATE fvl_torch fmt::fmt)
+target_link_libraries(fvl_plot PRIVATE fvl_opencv fmt::fmt)
 target_link_libraries(fvl_kernels PUBLIC fvl_torch)
 target_link_libraries(fvl_data PUBLIC fvl_torch fvl_opencv ${json} PRIVATE fmt::fmt PkgConfig::LIBZIP)
 target_link_libraries(fvl_sim PUBLIC fvl_opencv ${json} PRIVATE fmt::fmt)

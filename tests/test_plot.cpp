@@ -11,7 +11,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
-#include "fvl/core/plot.hpp"
+#include "fvl/plot/plot.hpp"
 #include "support/test_support.hpp"
 
 namespace fvl::plot {

@@ -13,7 +13,7 @@
 
 #include "command.hpp"
 #include "fvl/core/error.hpp"
-#include "fvl/core/plot.hpp"
+#include "fvl/plot/plot.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/version.hpp"
 #include "fvl/data/video_folder.hpp"

@@ -8,7 +8,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "fvl/core/plot.hpp"
+#include "fvl/plot/plot.hpp"
 #include "fvl/core/version.hpp"
 #include "fvl/geometry/ego_motion.hpp"
 

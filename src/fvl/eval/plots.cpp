@@ -5,7 +5,7 @@
 #include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
-#include "fvl/core/plot.hpp"
+#include "fvl/plot/plot.hpp"
 
 namespace fvl {
 

@@ -15,7 +15,7 @@
 #include <filesystem>
 #include <vector>
 
-#include "fvl/core/plot.hpp"
+#include "fvl/plot/plot.hpp"
 #include "fvl/eval/evaluate.hpp"
 
 namespace fvl {

@@ -14,7 +14,7 @@
 
 #include <opencv2/core.hpp>
 
-#include "fvl/core/plot.hpp"
+#include "fvl/plot/plot.hpp"
 #include "fvl/geometry/box.hpp"
 
 namespace fvl::draw {

@@ -9,7 +9,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/core/random.hpp"
-#include "fvl/core/plot.hpp"
+#include "fvl/plot/plot.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/eval/metrics.hpp"

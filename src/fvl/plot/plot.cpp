@@ -1,4 +1,4 @@
-#include "fvl/core/plot.hpp"
+#include "fvl/plot/plot.hpp"
 
 #include <fmt/format.h>
 
