@@ -55,10 +55,11 @@ target_link_libraries(fvl_kernels PUBLIC fvl_torch)
 target_link_libraries(fvl_data PUBLIC fvl_torch fvl_opencv ${json} PRIVATE fmt::fmt PkgConfig::LIBZIP)
 target_link_libraries(fvl_sim PUBLIC fvl_opencv ${json} PRIVATE fmt::fmt)
 target_link_libraries(fvl_perception PUBLIC fvl_opencv Eigen3::Eigen PRIVATE ${json} fmt::fmt)
-target_link_libraries(fvl_models PUBLIC fvl_torch ${json} PRIVATE fmt::fmt)
+# Checkpoints (checkpoint_file.hpp) are zip archives: libzip checks them before libtorch reads them.
+target_link_libraries(fvl_models PUBLIC fvl_torch ${json} PRIVATE fmt::fmt PkgConfig::LIBZIP)
 target_link_libraries(fvl_eval PUBLIC fvl_torch ${json} PRIVATE fmt::fmt)
 # libtorch's Gloo backend of torch.distributed (c10d::ProcessGroupGloo) includes Gloo's headers.
-target_link_libraries(fvl_train PUBLIC fvl_torch ${json} PRIVATE fmt::fmt gloo PkgConfig::LIBZIP)
+target_link_libraries(fvl_train PUBLIC fvl_torch ${json} PRIVATE fmt::fmt gloo)
 target_link_libraries(fvl_online PUBLIC fvl_opencv ${json} PRIVATE fvl_torch fmt::fmt)
 target_link_libraries(fvl_pipeline PUBLIC fvl_opencv ${json} PRIVATE fvl_torch fmt::fmt)
 

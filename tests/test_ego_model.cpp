@@ -20,8 +20,8 @@
 #include "fvl/online/online_predictor.hpp"
 #include "fvl/online/replay.hpp"
 #include "fvl/sim/simulator.hpp"
-#include "fvl/train/checkpoint.hpp"
-#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/models/checkpoint.hpp"
+#include "fvl/models/checkpoint_file.hpp"
 #include "fvl/train/ego_train.hpp"
 #include "support/test_support.hpp"
 

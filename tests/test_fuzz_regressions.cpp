@@ -18,7 +18,7 @@
 #include "fvl/data/npz.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/perception/odometry.hpp"
-#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/models/checkpoint_file.hpp"
 #include "../fuzz/store_tracks.hpp"
 #include "support/test_support.hpp"
 

@@ -8,7 +8,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/data/track.hpp"
 #include "fvl/models/conv1d.hpp"
-#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/models/checkpoint_file.hpp"
 #include "support/test_support.hpp"
 
 using namespace fvl;

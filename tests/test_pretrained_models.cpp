@@ -18,8 +18,8 @@
 #include "fvl/core/io.hpp"
 #include "fvl/core/paths.hpp"
 #include "fvl/data/npz.hpp"
-#include "fvl/train/checkpoint.hpp"
-#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/models/checkpoint.hpp"
+#include "fvl/models/checkpoint_file.hpp"
 #include "support/test_support.hpp"
 
 using namespace fvl;

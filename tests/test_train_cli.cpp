@@ -6,8 +6,8 @@
 
 #include "fvl/core/io.hpp"
 #include "fvl/data/store.hpp"
-#include "fvl/train/checkpoint.hpp"
-#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/models/checkpoint.hpp"
+#include "fvl/models/checkpoint_file.hpp"
 #include "support/test_support.hpp"
 #include "train_fixtures.hpp"
 

@@ -22,7 +22,7 @@
 #include <fmt/format.h>
 #include <torch/torch.h>
 
-#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/models/checkpoint_file.hpp"
 #include "support/test_support.hpp"
 
 namespace fs = std::filesystem;

@@ -10,7 +10,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/core/progress.hpp"
-#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/models/checkpoint_file.hpp"
 #include "fvl/train/run.hpp"
 #include "fvl/train/trainer.hpp"
 #include "support/test_support.hpp"

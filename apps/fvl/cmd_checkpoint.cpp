@@ -6,8 +6,8 @@
 
 #include "command.hpp"
 #include "fvl/core/error.hpp"
-#include "fvl/train/checkpoint.hpp"
-#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/models/checkpoint.hpp"
+#include "fvl/models/checkpoint_file.hpp"
 
 namespace fvl::cli {
 namespace {

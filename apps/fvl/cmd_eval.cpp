@@ -14,14 +14,13 @@
 #include "fvl/eval/ego_eval.hpp"
 #include "fvl/eval/evaluate.hpp"
 #include "fvl/models/ego_source.hpp"
-#include "fvl/train/ego_train.hpp"
+#include "fvl/models/checkpoint.hpp"
 #include "fvl/eval/plots.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/version.hpp"
 #include "fvl/models/baselines.hpp"
 #include "fvl/online/drift.hpp"
-#include "fvl/train/checkpoint.hpp"
-#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/models/checkpoint_file.hpp"
 #include "options.hpp"
 
 namespace fvl::cli {

@@ -8,8 +8,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/paths.hpp"
 #include "fvl/models/baselines.hpp"
-#include "fvl/train/checkpoint.hpp"
-#include "fvl/train/ego_train.hpp"
+#include "fvl/models/checkpoint.hpp"
 
 namespace fvl::cli {
 

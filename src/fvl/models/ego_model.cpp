@@ -39,12 +39,12 @@ std::string EgoConfig::describe() const {
 }
 
 nlohmann::json EgoConfig::to_json() const {
-  return {{"kind", "ego"}, {"hidden", hidden}, {"past", past}, {"future", future}};
+  return {{"kind", kKind}, {"hidden", hidden}, {"past", past}, {"future", future}};
 }
 
 EgoConfig EgoConfig::from_json(const nlohmann::json& j, const std::string& where) {
   if (!j.is_object()) throw InputError(where, "model config must be a JSON object");
-  if (j.value("kind", "") != "ego")
+  if (j.value("kind", "") != kKind)
     throw InputError(where + ":kind", fmt::format("expected an ego-motion predictor (kind \"ego\"), got {}",
                                                   j.contains("kind") ? j.at("kind").dump() : "none"));
   auto get_int = [&](const char* key) {

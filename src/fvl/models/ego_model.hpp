@@ -42,6 +42,8 @@ struct EgoConfig : Horizon {
 
   /// "Ego-GRU": its row name in tables.
   static constexpr const char* kDisplayName = "Ego-GRU";
+  /// "ego": the model kind its checkpoints record, which tells them from the box models'.
+  static constexpr const char* kKind = "ego";
   /// "Ego-GRU hidden 64" (and past/future when not 10/10).
   std::string describe() const;
   /// {"kind": "ego", "hidden", "past", "future"}: the "model" of its checkpoint header.

@@ -17,8 +17,8 @@
 #include "fvl/core/progress.hpp"
 #include "fvl/core/version.hpp"
 #include "fvl/models/inputs.hpp"
-#include "fvl/train/checkpoint.hpp"
-#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/models/checkpoint.hpp"
+#include "fvl/models/checkpoint_file.hpp"
 #include "fvl/train/run.hpp"
 
 namespace fvl {
@@ -107,60 +107,6 @@ std::string loss_csv(const std::vector<EgoEpoch>& history) {
 }
 
 }  // namespace
-
-void save_ego_model(const fs::path& file, const EgoModel& model, const json& extra) {
-  json header = extra.is_object() ? extra : json::object();
-  header["kind"] = "model";
-  header["model"] = model.config().to_json();
-  write_module_checkpoint(file, header, model);
-}
-
-bool is_ego_checkpoint(const fs::path& checkpoint) {
-  const fs::path file = fs::is_directory(checkpoint) ? best_checkpoint(checkpoint) : checkpoint;
-  try {
-    if (!fs::exists(file)) return false;
-    const json h = read_checkpoint_header(file);
-    return h.contains("model") && h.at("model").is_object() && h.at("model").value("kind", "") == "ego";
-  } catch (const InputError&) {
-    return false;
-  }
-}
-
-std::shared_ptr<EgoPredictor> load_ego_predictor(const std::string& spec) {
-  if (spec == kConstantVelocityEgoName) return std::make_shared<ConstantVelocityEgo>();
-  return std::make_shared<LearnedEgo>(load_ego_model(spec));
-}
-
-std::shared_ptr<EgoModel> load_ego_model(const fs::path& checkpoint) {
-  fs::path file = checkpoint;
-  if (fs::is_directory(checkpoint)) {
-    file = best_checkpoint(checkpoint);
-    if (!fs::exists(file))
-      throw InputError(checkpoint.string(), "not a training run folder: it has no best.pt (fvl train --model ego --out " +
-                                                checkpoint.string() + " writes one)");
-  } else if (!fs::exists(checkpoint)) {
-    throw InputError(checkpoint.string(), "no such ego-motion predictor checkpoint or training run folder");
-  }
-  CheckpointFile ck = read_checkpoint(file);
-  if (!ck.header.contains("model") || !ck.header.at("model").is_object())
-    throw InputError(file.string() + ":model", "checkpoint header has no model");
-  const json& m = ck.header.at("model");
-  if (m.value("kind", "") != "ego") {
-    std::string what = m.value("kind", "?");
-    try {
-      what = describe_model(ModelConfig::from_json(m, file.string()));
-    } catch (const InputError&) {
-    }
-    throw InputError(file.string(), fmt::format("checkpoint is {}, a box model, not a future ego-motion predictor "
-                                                "(fvl train --model ego writes one; box models go to --model/--checkpoints)",
-                                                what));
-  }
-  const EgoConfig config = EgoConfig::from_json(m, file.string() + ":model");
-  auto model = std::make_shared<EgoModel>(config);
-  load_module_tensors(*model, ck, config.describe());
-  model->eval();
-  return model;
-}
 
 EgoRunResult train_ego_run(const fs::path& dir, const EgoConfig& config, const EgoTrainOptions& options,
                            const EgoTrainingData& data, const std::string& data_path, bool overwrite) {

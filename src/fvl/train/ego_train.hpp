@@ -27,6 +27,7 @@
 
 #include "fvl/data/ego_windows.hpp"
 #include "fvl/data/track.hpp"
+#include "fvl/models/checkpoint.hpp"
 #include "fvl/models/ego_model.hpp"
 
 namespace fvl {
@@ -80,23 +81,5 @@ struct EgoRunResult {
 /// Trains in `dir` (a folder holding a run is refused unless `overwrite`). `data_path` is recorded.
 EgoRunResult train_ego_run(const std::filesystem::path& dir, const EgoConfig& config, const EgoTrainOptions& options,
                            const EgoTrainingData& data, const std::string& data_path, bool overwrite);
-
-/// Writes the model as an fvl checkpoint (model kind "ego") with `extra` in the header. Atomic.
-void save_ego_model(const std::filesystem::path& file, const EgoModel& model, const nlohmann::json& extra = {});
-
-/// Loads an ego-motion predictor from a checkpoint file or a run folder (its best.pt), in eval
-/// mode. A box model's checkpoint is an InputError naming the file and saying what it is.
-std::shared_ptr<EgoModel> load_ego_model(const std::filesystem::path& checkpoint);
-
-/// The ego-motion predictor `spec` names (--ego-model): "constvel", constant velocity and yaw rate
-/// (nothing to train or load: on the real KITTI videos' visual odometry it beat the Ego-GRU
-/// trained on the simulator's true poses), or a checkpoint file or run folder as load_ego_model
-/// reads it.
-std::shared_ptr<EgoPredictor> load_ego_predictor(const std::string& spec);
-inline constexpr const char* kConstantVelocityEgoName = "constvel";
-
-/// Whether a checkpoint file or run folder holds an ego-motion predictor (reads the header only;
-/// false for a missing or unreadable file).
-bool is_ego_checkpoint(const std::filesystem::path& checkpoint);
 
 }  // namespace fvl

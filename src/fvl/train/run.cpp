@@ -16,8 +16,8 @@
 #include "fvl/core/lock.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/core/version.hpp"
-#include "fvl/train/checkpoint.hpp"
-#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/models/checkpoint.hpp"
+#include "fvl/models/checkpoint_file.hpp"
 #include "fvl/train/ego_train.hpp"
 
 namespace fvl {

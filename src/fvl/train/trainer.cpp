@@ -13,7 +13,7 @@
 #include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/eval/metrics.hpp"
-#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/models/checkpoint_file.hpp"
 
 namespace fvl {
 namespace fs = std::filesystem;

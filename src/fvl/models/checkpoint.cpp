@@ -1,4 +1,4 @@
-#include "fvl/train/checkpoint.hpp"
+#include "fvl/models/checkpoint.hpp"
 
 #include <algorithm>
 #include <cctype>
@@ -21,7 +21,8 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/core/version.hpp"
-#include "fvl/train/checkpoint_file.hpp"
+#include "fvl/models/checkpoint_file.hpp"
+#include "fvl/models/ego_model.hpp"
 
 namespace fvl {
 namespace fs = std::filesystem;
@@ -389,10 +390,21 @@ CheckpointFile read_checkpoint(const fs::path& file) {
   return ck;
 }
 
+namespace {
+// The one place box models and the ego-motion predictor are told apart: the model kind the header
+// records.
+bool holds_ego_model(const json& header) {
+  if (!header.is_object() || !header.contains("model")) return false;
+  const json& m = header.at("model");
+  return m.is_object() && m.contains("kind") && m.at("kind").is_string() &&
+         m.at("kind").get<std::string>() == EgoConfig::kKind;
+}
+}  // namespace
+
 ModelConfig checkpoint_model(const json& header, const fs::path& file) {
   if (!header.is_object() || !header.contains("model")) throw InputError(file.string() + ":model", "checkpoint header has no model");
   const json& m = header.at("model");
-  if (m.is_object() && m.contains("kind") && m.at("kind").is_string() && m.at("kind").get<std::string>() == "ego")
+  if (holds_ego_model(header))
     throw InputError(file.string(), "checkpoint is a future ego-motion predictor (fvl train --model ego), not a box "
                                     "model: give it as --ego-model");
   return checking_header_types(file, [&] { return ModelConfig::from_json(m, file.string() + ":model"); });
@@ -501,6 +513,59 @@ std::unique_ptr<Predictor> load_predictor(const fs::path& checkpoint, const std:
                                                   describe_model(found), expected_model));
   }
   return load_predictor(checkpoint);
+}
+
+void save_ego_model(const fs::path& file, const EgoModel& model, const json& extra) {
+  json header = extra.is_object() ? extra : json::object();
+  header["kind"] = "model";
+  header["model"] = model.config().to_json();
+  write_module_checkpoint(file, header, model);
+}
+
+bool is_ego_checkpoint(const fs::path& checkpoint) {
+  const fs::path file = fs::is_directory(checkpoint) ? best_checkpoint(checkpoint) : checkpoint;
+  try {
+    if (!fs::exists(file)) return false;
+    return holds_ego_model(read_checkpoint_header(file));
+  } catch (const InputError&) {
+    return false;
+  }
+}
+
+std::shared_ptr<EgoPredictor> load_ego_predictor(const std::string& spec) {
+  if (spec == kConstantVelocityEgoName) return std::make_shared<ConstantVelocityEgo>();
+  return std::make_shared<LearnedEgo>(load_ego_model(spec));
+}
+
+std::shared_ptr<EgoModel> load_ego_model(const fs::path& checkpoint) {
+  fs::path file = checkpoint;
+  if (fs::is_directory(checkpoint)) {
+    file = best_checkpoint(checkpoint);
+    if (!fs::exists(file))
+      throw InputError(checkpoint.string(), "not a training run folder: it has no best.pt (fvl train --model ego --out " +
+                                                checkpoint.string() + " writes one)");
+  } else if (!fs::exists(checkpoint)) {
+    throw InputError(checkpoint.string(), "no such ego-motion predictor checkpoint or training run folder");
+  }
+  CheckpointFile ck = read_checkpoint(file);
+  if (!ck.header.contains("model") || !ck.header.at("model").is_object())
+    throw InputError(file.string() + ":model", "checkpoint header has no model");
+  const json& m = ck.header.at("model");
+  if (!holds_ego_model(ck.header)) {
+    std::string what = m.contains("kind") && m.at("kind").is_string() ? m.at("kind").get<std::string>() : "?";
+    try {
+      what = describe_model(ModelConfig::from_json(m, file.string()));
+    } catch (const InputError&) {
+    }
+    throw InputError(file.string(), fmt::format("checkpoint is {}, a box model, not a future ego-motion predictor "
+                                                "(fvl train --model ego writes one; box models go to --model/--checkpoints)",
+                                                what));
+  }
+  const EgoConfig config = EgoConfig::from_json(m, file.string() + ":model");
+  auto model = std::make_shared<EgoModel>(config);
+  load_module_tensors(*model, ck, config.describe());
+  model->eval();
+  return model;
 }
 
 }  // namespace fvl
