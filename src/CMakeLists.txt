@@ -141,3 +141,6 @@ add_library(fvl INTERFACE)
 get_property(layers GLOBAL PROPERTY FVL_LAYERS)
 list(TRANSFORM layers PREPEND fvl_)
 target_link_libraries(fvl INTERFACE ${layers} fvl_torch fvl_opencv ${json} fmt::fmt Eigen3::Eigen)
+# The model families register themselves from their own files (models/registry.hpp), which nothing
+# else calls: the models layer is linked whole, so that the linker drops none of them.
+target_link_options(fvl INTERFACE "LINKER:--whole-archive,$<TARGET_FILE:fvl_models>,--no-whole-archive")

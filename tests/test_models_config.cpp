@@ -1,9 +1,10 @@
-// ModelConfig names and JSON, make_model, the training target and its inverse, LearnedPredictor.
+// The model registry, ModelConfig names and JSON, make_model, the training target and its inverse, LearnedPredictor.
 #include <gtest/gtest.h>
 
 #include "fvl/core/error.hpp"
 #include "support/test_support.hpp"
 #include "fvl/models/model.hpp"
+#include "fvl/models/registry.hpp"
 
 using namespace fvl;
 
@@ -30,7 +31,7 @@ TEST(ModelConfig, NamesOfAllLearnedRows) {
   EXPECT_EQ(ModelConfig::from_cli_name("xo", 8, 10, 10).display_name(), "RNN-ED-XO");
   EXPECT_EQ(ModelConfig::from_cli_name("RNN-ED-XOE", 8, 10, 10).display_name(), "RNN-ED-XOE");
   auto c = ModelConfig::from_cli_name("Conv1D", 8, 10, 10);
-  EXPECT_EQ(c.kind, ModelKind::Conv1D);
+  EXPECT_EQ(c.kind, "conv1d");
   EXPECT_EQ(c.display_name(), "Conv1D");
   EXPECT_EQ(c.cli_name(), "conv1d");
   EXPECT_EQ(ModelConfig::from_cli_name("xoe", 8, 10, 10).cli_name(), "xoe");
@@ -44,7 +45,7 @@ TEST(ModelConfig, NamesOfAllLearnedRows) {
 
 TEST(ModelConfig, BadNamesAndSizesSayWhat) {
   EXPECT_EQ(input_error([] { ModelConfig::from_cli_name("lstm", 8, 10, 10); }),
-            "--model: unknown model 'lstm'; expected x, xe, xo, xoe or conv1d");
+            "--model: unknown model 'lstm'; expected conv1d, x, xe, xo or xoe");
   EXPECT_EQ(input_error([] { parse_variant("xy"); }),
             "variant: unknown RNN-ED variant 'xy'; expected x, xe, xo or xoe");
   EXPECT_NE(input_error([] { ModelConfig::from_cli_name("x", 0, 10, 10); }).find("hidden size must be positive"),
@@ -56,13 +57,13 @@ TEST(ModelConfig, JsonRoundTripAndErrorsNameTheKey) {
   auto j = c.to_json();
   EXPECT_EQ(j.dump(), R"({"future":6,"hidden":16,"kind":"rnn_ed","past":8,"variant":"xo"})");
   auto d = ModelConfig::from_json(j, "ckpt/model.json");
-  EXPECT_EQ(d.kind, ModelKind::RnnEd);
+  EXPECT_EQ(d.kind, "rnn_ed");
   EXPECT_EQ(d.variant, Variant::XO);
   EXPECT_EQ(d.hidden, 16);
   EXPECT_EQ(d.past, 8);
   EXPECT_EQ(d.future, 6);
   auto conv = ModelConfig::from_json(ModelConfig::from_cli_name("conv1d", 8, 10, 10).to_json(), "m");
-  EXPECT_EQ(conv.kind, ModelKind::Conv1D);
+  EXPECT_EQ(conv.kind, "conv1d");
 
   auto bad = j;
   bad["variant"] = "xq";
@@ -78,7 +79,7 @@ TEST(ModelConfig, JsonRoundTripAndErrorsNameTheKey) {
   bad = j;
   bad["kind"] = "transformer";
   EXPECT_EQ(input_error([&] { ModelConfig::from_json(bad, "m.json"); }),
-            "m.json:kind: unknown model kind 'transformer'; expected rnn_ed or conv1d");
+            "m.json:kind: unknown model kind 'transformer'; expected conv1d or rnn_ed");
   EXPECT_EQ(input_error([&] { ModelConfig::from_json(nlohmann::json::array(), "m.json"); }),
             "m.json: model config must be a JSON object");
 }
@@ -115,4 +116,47 @@ TEST(LearnedPredictor, PredictsBoxesInPixelsAndChecksTheHorizon) {
   EXPECT_TRUE(conv.uses_flow());
   EXPECT_TRUE(conv.uses_ego());
   EXPECT_EQ(conv.name(), "Conv1D");
+}
+
+namespace {
+class DuplicateRnnEd : public ModelFamily {
+ public:
+  std::string kind() const override { return "rnn_ed"; }
+  std::string name() const override { return "another RNN-ED"; }
+  ModelRole role() const override { return ModelRole::Learned; }
+  int order() const override { return 99; }
+  const std::vector<Member>& members() const override {
+    static const std::vector<Member> m = {{"other", "Other"}};
+    return m;
+  }
+};
+}  // namespace
+
+TEST(ModelRegistry, EveryFamilyOnceInTheOrderOfTableII) {
+  const std::string rows = model_name_list({ModelRole::Baseline, ModelRole::Learned}, ",");
+  EXPECT_EQ(rows.rfind("linear,constaccel,", 0), 0u) << rows;
+  EXPECT_NE(rows.find(",conv1d,x,xe,xo,xoe"), std::string::npos) << rows;
+  EXPECT_EQ(model_name_list({ModelRole::EgoMotion}), "ego");
+  EXPECT_EQ(find_model("RNN-ED-XOE")->cli(), "xoe");
+  EXPECT_EQ(find_model("conv1d")->display(), "Conv1D");
+  EXPECT_EQ(find_model("ego")->family->role(), ModelRole::EgoMotion);
+  EXPECT_FALSE(find_model("lstm").has_value());
+  EXPECT_EQ(find_model_family("rnn_ed")->name(), "RNN-ED");
+  EXPECT_EQ(find_model_family("transformer"), nullptr);
+  EXPECT_EQ(model_names(streaming_models()), "x, xe, xo or xoe");
+  EXPECT_THROW(register_model_family(std::make_unique<DuplicateRnnEd>()), std::logic_error);
+}
+
+TEST(ModelRegistry, DefaultsAreEachFamilysOwn) {
+  EXPECT_EQ(ModelConfig::defaults("conv1d").hidden, 128);  // Yagi et al.'s released widths
+  EXPECT_EQ(ModelConfig::defaults("xoe").hidden, 512);     // the paper's GRU size
+  EXPECT_EQ(ModelConfig::defaults("xoe").horizon(), Horizon{});
+  EXPECT_EQ(input_error([] { ModelConfig::defaults("ego"); }),
+            "--model: unknown model 'ego'; expected conv1d, x, xe, xo or xoe");
+  // Streaming is the family's: RNN-ED's model is a StreamingModel, Conv1D's is not.
+  EXPECT_NE(LearnedPredictor(make_model(ModelConfig::from_cli_name("xo", 8, 4, 3))).streaming_model(), nullptr);
+  EXPECT_EQ(LearnedPredictor(make_model(ModelConfig::from_cli_name("conv1d", 8, 10, 10))).streaming_model(), nullptr);
+  // The family's keys travel through JSON; the others do not appear.
+  EXPECT_FALSE(ModelConfig::from_cli_name("conv1d", 8, 10, 10).to_json().contains("variant"));
+  EXPECT_EQ(ModelConfig::from_json(ModelConfig::from_cli_name("xe", 8, 10, 10).to_json(), "m").cli_name(), "xe");
 }

@@ -44,7 +44,7 @@ class TinyModel : public FutureModel {
 
 inline ModelConfig tiny_config(Variant v = Variant::X, int hidden = 8, int past = 4, int future = 3) {
   ModelConfig c;
-  c.kind = ModelKind::RnnEd;
+  c.kind = "rnn_ed";
   c.variant = v;
   c.hidden = hidden;
   c.past = past;

@@ -19,6 +19,7 @@
 #include "fvl/core/threads.hpp"
 #include "fvl/core/version.hpp"
 #include "fvl/kernels/gemm.hpp"
+#include "fvl/models/registry.hpp"
 #include "fvl/models/rnn_ed.hpp"
 #include "fvl/models/workload.hpp"
 #include "fvl/perception/detector.hpp"
@@ -222,7 +223,7 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
 }
 
 void add_options(CLI::App* sub, BenchOptions& o) {
-  sub->add_option("--variant", o.variant, "RNN-ED variant: x, xe, xo, xoe (the reference is xoe)");
+  sub->add_option("--variant", o.variant, "RNN-ED variant: " + model_names(streaming_models(), ", ") + " (the reference is xoe)");
   sub->add_option("--hidden", o.hidden, "GRU hidden size")->check(CLI::PositiveNumber);
   sub->add_option("--batch", o.batch, "Training batch size")->check(CLI::PositiveNumber);
   add_horizon_options(sub, o.past, o.future);

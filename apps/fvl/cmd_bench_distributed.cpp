@@ -20,6 +20,7 @@
 #include "fvl/core/text.hpp"
 #include "fvl/core/version.hpp"
 #include "fvl/models/model.hpp"
+#include "fvl/models/registry.hpp"
 #include "fvl/models/workload.hpp"
 #include "fvl/train/distributed.hpp"
 #include "fvl/train/trainer.hpp"
@@ -158,7 +159,7 @@ RegisterCommand reg(92, [](CLI::App& app) {
   auto* sub = bench->add_subcommand(
       "distributed", "Data-parallel training (torch.distributed, Gloo): samples/s for world size 1 and 2, 1 thread per "
                      "rank, and the gradient all-reduce ms per step");
-  sub->add_option("--variant", o.variant, "RNN-ED variant: x, xe, xo, xoe")->capture_default_str();
+  sub->add_option("--variant", o.variant, "Learned model: " + model_name_list({ModelRole::Learned}, ", "))->capture_default_str();
   sub->add_option("--hidden", o.hidden, "GRU hidden size")->check(CLI::PositiveNumber)->capture_default_str();
   sub->add_option("--batch", o.batch, "Batch per rank")->check(CLI::PositiveNumber)->capture_default_str();
   sub->add_option("--windows", o.windows, "Training windows per epoch (all ranks together)")

@@ -21,6 +21,7 @@
 #include "fvl/core/version.hpp"
 #include "fvl/models/baselines.hpp"
 #include "fvl/kernels/gemm.hpp"
+#include "fvl/models/registry.hpp"
 #include "fvl/models/rnn_ed.hpp"
 #include "fvl/models/workload.hpp"
 #include "fvl/online/online_predictor.hpp"
@@ -90,7 +91,8 @@ double frame_ms(const std::shared_ptr<Predictor>& model, const OnlineOptions& op
 void run(const OnlineBenchOptions& o) {
   const int threads = compute_threads();
   const auto config = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
-  if (config.kind != ModelKind::RnnEd) throw InputError("--variant", "the online benchmark times RNN-ED: x, xe, xo or xoe");
+  if (!config.family().streams())
+    throw InputError("--variant", "the online benchmark times a streaming model: " + model_names(streaming_models()));
   if (o.frames < 1 || o.rounds < 1) throw InputError("--frames", "frames and rounds must be positive");
   std::printf("fvl bench online: %s, hidden %d, %d past, %d future frames, %d threads, %s; %d timed frames per figure, best of %d\n",
               config.display_name().c_str(), o.hidden, o.past, o.future, threads,
@@ -197,7 +199,8 @@ RegisterCommand reg(91, [](CLI::App& app) {
   CLI::App* bench = bench_command(app);
   static OnlineBenchOptions o;
   auto* sub = bench->add_subcommand("online", "Online predictor: ms per frame with 1, 10, 20 live tracks (Streaming, Window), beside the Python reference");
-  sub->add_option("--variant", o.variant, "RNN-ED variant: x, xe, xo, xoe (the reference is xoe)")->capture_default_str();
+  sub->add_option("--variant", o.variant, "Streaming model: " + model_names(streaming_models(), ", ") + " (the reference is xoe)")
+      ->capture_default_str();
   sub->add_option("--hidden", o.hidden, "GRU hidden size")->check(CLI::PositiveNumber)->capture_default_str();
   add_horizon_options(sub, o.past, o.future);
   sub->add_option("--frames", o.frames, "Timed frames per figure")->check(CLI::PositiveNumber)->capture_default_str();

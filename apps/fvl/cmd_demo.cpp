@@ -27,6 +27,7 @@
 #include "fvl/core/stop.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/data/video_folder.hpp"
+#include "fvl/models/registry.hpp"
 
 extern char** environ;
 
@@ -158,7 +159,8 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
   std::string run_sets;  // runs/seed1,runs/seed2,...: one set of run folders per training seed
   for (int k = 1; k <= p.seeds; ++k) run_sets += (k > 1 ? "," : "") + (fs::path(runs) / fmt::format("seed{}", k)).string();
   // Model by model, so that retraining one model (Conv1D last) redoes only its runs and what follows.
-  for (const char* m : {"x", "xe", "xo", "xoe", "conv1d"}) {
+  for (const ModelName& model : registered_models({ModelRole::Learned})) {
+    const std::string m = model.cli();
     for (int k = 1; k <= p.seeds; ++k) {
       const fs::path set = fs::path(runs) / fmt::format("seed{}", k);
       st.push_back({fmt::format("train-{}-seed{}", m, k),
@@ -178,7 +180,7 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
     const std::string dir = (fs::path(runs) / fmt::format("seed{}", k) / "ego").string();
     ego_runs += (k > 1 ? "," : "") + dir;
     st.push_back({fmt::format("ego-seed{}", k),
-                  {"train", "--data", train_store, "--model", "ego", "--seed", std::to_string(k), "--overwrite",
+                  {"train", "--data", train_store, "--model", registered_models({ModelRole::EgoMotion}).at(0).cli(), "--seed", std::to_string(k), "--overwrite",
                    "--out", dir},
                   fmt::format("train the future ego-motion predictor (Ego-GRU) on the training drives' poses, seed {} "
                               "of {}",
@@ -186,7 +188,7 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                   {}});
   }
   st.push_back({"eval",
-                {"eval", "--data", store, "--models", "linear,constaccel,conv1d,x,xe,xo,xoe", "--checkpoints",
+                {"eval", "--data", store, "--models", model_name_list({ModelRole::Baseline, ModelRole::Learned}, ","), "--checkpoints",
                  run_sets, "--ego", "planned,predicted,none", "--ego-model", ego_runs, "--compare", "x",
                  "--online-drift", "--json", (out / "eval.json").string(), "--plots", (out / "plots").string()},
                 "Table II on the test videos extracted from frames: Easy / Challenging / All, FDE / ADE / FIOU, mean ± "

@@ -18,7 +18,7 @@
 #include "fvl/eval/plots.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/version.hpp"
-#include "fvl/models/baselines.hpp"
+#include "fvl/models/registry.hpp"
 #include "fvl/online/drift.hpp"
 #include "fvl/models/checkpoint_file.hpp"
 #include "options.hpp"
@@ -46,9 +46,10 @@ struct EvalOptions {
 namespace fs = std::filesystem;
 
 // The learned models are the names `fvl train --model` takes; a run folder is named after its model.
-const std::vector<std::string> kLearned = {"x", "xe", "xo", "xoe", "conv1d"};
-
-bool is_learned(const std::string& name) { return std::count(kLearned.begin(), kLearned.end(), name) > 0; }
+bool is_learned(const std::string& name) {
+  const auto m = find_model(name);
+  return m && m->family->role() == ModelRole::Learned && m->cli() == name;
+}
 
 // "x (RNN-ED-X hidden 512), xoe (no best.pt)": what a --checkpoints folder offers.
 std::string describe_runs(const fs::path& dir) {
@@ -83,7 +84,7 @@ std::map<std::string, std::vector<fs::path>> explicit_checkpoints(const std::vec
       throw InputError("--checkpoint", "'" + item + "' is not NAME=PATH (e.g. xoe=runs/kitti-xoe)");
     const std::string name = item.substr(0, eq);
     if (!is_learned(name))
-      throw InputError("--checkpoint", "'" + name + "' is not a learned model (x, xe, xo, xoe, conv1d)");
+      throw InputError("--checkpoint", "'" + name + "' is not a learned model (" + model_name_list({ModelRole::Learned}, ", ") + ")");
     if (std::count(models.begin(), models.end(), name) == 0)
       throw InputError("--checkpoint", "'" + name + "' is not in --models");
     out[name].push_back(item.substr(eq + 1));  // several: runs of one model (seeds), one row
@@ -132,10 +133,11 @@ std::vector<std::shared_ptr<Predictor>> load_learned(const std::string& name, co
 
 std::vector<std::shared_ptr<Predictor>> make_predictors(const std::string& name, const EvalOptions& o,
                                                         const std::map<std::string, std::vector<fs::path>>& named) {
-  if (name == "linear") return {std::make_shared<LinearBaseline>()};
-  if (name == "constaccel") return {std::make_shared<ConstAccelBaseline>()};
+  if (const auto m = find_model(name); m && m->cli() == name && m->family->role() == ModelRole::Baseline)
+    return {m->family->make_baseline(m->member)};
   if (is_learned(name)) return load_learned(name, o, named);
-  throw InputError("--models", "unknown model '" + name + "' (known: linear, constaccel, x, xe, xo, xoe, conv1d)");
+  throw InputError("--models", "unknown model '" + name + "' (known: " +
+                                   model_name_list({ModelRole::Baseline, ModelRole::Learned}, ", ") + ")");
 }
 
 void run(const EvalOptions& o) {
@@ -248,8 +250,8 @@ void run(const EvalOptions& o) {
                 o.split.c_str());
     nlohmann::json drift = nlohmann::json::array();
     for (std::size_t i = 0; i < names.size(); ++i) {
-      if (names[i] == "linear" || names[i] == "constaccel" || names[i] == "conv1d") continue;  // no history mode
       for (const auto& p : loaded[i]) {
+        if (!p->streaming_model()) continue;  // no history mode
         ProgressBar bar("online drift " + p->name(), static_cast<std::int64_t>(0), "frames");
         const OnlineDrift d = measure_online_drift(p, set, &bar);
         bar.finish();
@@ -280,8 +282,8 @@ RegisterCommand reg(40, [](CLI::App& app) {
   add_data_options(cmd, opts->data);
   add_window_options(cmd, opts->spec);
   cmd->add_option("--models", opts->models,
-                  "Comma-separated models: linear, constaccel (baselines); x, xe, xo, xoe, conv1d (learned: need "
-                  "--checkpoints or --checkpoint)")
+                  "Comma-separated models: " + model_name_list({ModelRole::Baseline}, ", ") + " (baselines); " +
+                      model_name_list({ModelRole::Learned}, ", ") + " (learned: need --checkpoints or --checkpoint)")
       ->capture_default_str();
   cmd->add_option("--checkpoints", opts->checkpoints,
                   "Folder of training runs, one per learned model, named as fvl train --model names it: DIR/x/best.pt "

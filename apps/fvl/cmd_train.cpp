@@ -14,6 +14,7 @@
 #include "fvl/core/progress.hpp"
 #include "fvl/core/threads.hpp"
 #include "fvl/data/dataset.hpp"
+#include "fvl/models/registry.hpp"
 #include "options.hpp"
 #include "fvl/train/distributed.hpp"
 #include "fvl/train/ego_train.hpp"
@@ -33,7 +34,7 @@ std::string ego_model_spec(const std::string& s) {
 struct TrainArgs {
   DataOptions data;
   std::string model, out, select = "rmse", loss = "euclidean", init, ego = "planned", ego_model;
-  int epochs = 40, batch = 64, hidden = 512, past = 10, future = 10, stride = 1;
+  int epochs = 40, batch = 64, hidden = 0, past = 10, future = 10, stride = 1;
   double lr = 0.0005, val_fraction = 0.15;
   std::uint64_t seed = 0;
   std::int64_t max_windows = 0;
@@ -75,6 +76,14 @@ std::string join(const std::vector<std::string>& v) {
 }
 
 void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collective>& comm);
+
+// "RNN-ED 512, Conv1D 128, Ego-GRU 64": each learned family's width without --hidden.
+std::string hidden_defaults() {
+  std::vector<std::string> items;
+  for (const ModelFamily* f : model_families())
+    if (f->default_hidden() > 0) items.push_back(fmt::format("{} {}", f->name(), f->default_hidden()));
+  return fmt::format("{}", fmt::join(items, ", "));
+}
 
 // `--model ego`: the future ego-motion predictor (train/ego_train.hpp), one sample per video
 // time step. Options not given take the ego model's defaults (hidden 64, lr 0.001, 30 epochs).
@@ -124,7 +133,7 @@ void train_ego(const TrainArgs& a, const CLI::App& cmd) {
 
 /// Data-parallel when a launcher (torchrun, mpirun, srun) started more than one rank (train/distributed.hpp).
 void run(const TrainArgs& a, const CLI::App& cmd) {
-  if (a.model == "ego") return train_ego(a, cmd);
+  if (const auto m = find_model(a.model); m && m->family->role() == ModelRole::EgoMotion) return train_ego(a, cmd);
   const DistributedEnv env = distributed_env_from_environment();
   if (!env.distributed()) return train(a, cmd, nullptr);
   const auto timeout = std::chrono::milliseconds(static_cast<std::int64_t>(a.dist_timeout * 1000));
@@ -190,10 +199,12 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
       d.ego_model = ego_model_spec(a.ego_model);
   } else {
     if (a.data.path.empty()) throw InputError("--data", "required: a track store or a KITTI tracking folder");
-    if (a.model.empty()) throw InputError("--model", "required: x, xe, xo, xoe or conv1d");
+    if (a.model.empty()) throw InputError("--model", "required: " + model_name_list({ModelRole::Learned}));
     config.data = fs::absolute(a.data.path).lexically_normal().string();
     config.data_filter = filter_json(a.data);
-    config.model = ModelConfig::from_cli_name(a.model, a.hidden, a.past, a.future);
+    // Without --hidden, the model's own width (Conv1D: Yagi's).
+    config.model = ModelConfig::from_cli_name(a.model, given("--hidden") ? a.hidden : ModelConfig::defaults(a.model).hidden,
+                                              a.past, a.future);
     config.train.epochs = a.epochs;
     config.train.batch = a.batch;
     config.train.lr = a.lr;
@@ -262,7 +273,8 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
               dir.c_str(), dir.c_str(), dir.c_str(), dir.c_str(), dir.c_str(), dir.c_str());
   if (out.filename() == config.model.cli_name()) {
     const std::string parent = out.parent_path().empty() ? "." : out.parent_path().string();
-    std::printf("evaluate: fvl eval --data %s --models linear,constaccel,%s --checkpoints %s\n", config.data.c_str(),
+    std::printf("evaluate: fvl eval --data %s --models %s,%s --checkpoints %s\n", config.data.c_str(),
+                model_name_list({ModelRole::Baseline}, ",").c_str(),
                 config.model.cli_name().c_str(), parent.c_str());
   }
 }
@@ -278,8 +290,8 @@ RegisterCommand reg(40, [](CLI::App& app) {
   add_data_options(cmd, args->data);
   cmd->get_option("--data")->required(false);  // a resumed run knows its data
   cmd->add_option("--model", args->model,
-                  "x, xe, xo, xoe (RNN-ED streams) or conv1d; or ego: the future ego-motion predictor (from the past "
-                  "poses; hidden 64, lr 0.001, 30 epochs unless given)");
+                  model_name_list({ModelRole::Learned}) + "; or " + model_name_list({ModelRole::EgoMotion}) +
+                      ": the future ego-motion predictor (from the past poses; lr 0.001, 30 epochs unless given)");
   cmd->add_option("--ego", args->ego,
                   "Future ego-motion E of -E models: planned (the recorded future poses, the paper's), predicted (the "
                   "ego-motion predictor of --ego-model, from the past poses) or none (zeros)")
@@ -290,8 +302,7 @@ RegisterCommand reg(40, [](CLI::App& app) {
   cmd->add_option("--epochs", args->epochs, "Epochs (the paper: 40)")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--batch", args->batch, "Mini-batch size")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--lr", args->lr, "Adam learning rate")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--hidden", args->hidden, "GRU hidden size / Conv1D width")
-      ->capture_default_str()
+  cmd->add_option("--hidden", args->hidden, "GRU hidden size / Conv1D width (default: the model's own, " + hidden_defaults() + ")")
       ->check(CLI::PositiveNumber);
   add_horizon_options(cmd, args->past, args->future);
   cmd->add_option("--stride", args->stride, "Frames between consecutive windows")

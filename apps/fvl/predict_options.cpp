@@ -7,7 +7,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/paths.hpp"
-#include "fvl/models/baselines.hpp"
+#include "fvl/models/registry.hpp"
 #include "fvl/models/checkpoint.hpp"
 
 namespace fvl::cli {
@@ -16,8 +16,8 @@ namespace fs = std::filesystem;
 
 void add_model_options(CLI::App* cmd, ModelChoice& o) {
   cmd->add_option("--model", o.models,
-                  "A checkpoint (file or run folder), or linear / constaccel; repeat to compare models, each in its "
-                  "own colour (default: the pretrained KITTI-camera models of models/kitti, RNN-ED-XOE and Conv1D "
+                  "A checkpoint (file or run folder), or " + model_name_list({ModelRole::Baseline}, " / ") +
+                      "; repeat to compare models, each in its own colour (default: the pretrained KITTI-camera models of models/kitti, RNN-ED-XOE and Conv1D "
                   "when the car's ego-motion is known, else RNN-ED-XO and -X)");
   cmd->add_option("--ego", o.ego,
                   "Future ego-motion E of the -E models: auto = predicted (from the past poses, by --ego-model, else "
@@ -39,8 +39,8 @@ void add_model_options(CLI::App* cmd, ModelChoice& o) {
 namespace {
 
 std::shared_ptr<Predictor> model_of(const std::string& name) {
-  if (name == "linear") return std::make_shared<LinearBaseline>();
-  if (name == "constaccel") return std::make_shared<ConstAccelBaseline>();
+  if (const auto m = find_model(name); m && m->cli() == name && m->family->role() == ModelRole::Baseline)
+    return m->family->make_baseline(m->member);
   return std::shared_ptr<Predictor>(load_predictor(name));
 }
 

@@ -3,6 +3,7 @@
 #include <torch/torch.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/models/registry.hpp"
 
 namespace fvl {
 namespace {
@@ -40,5 +41,28 @@ torch::Tensor ConstAccelBaseline::predict(const WindowBatch& batch, int future) 
   const auto i = torch::arange(1, future + 1, torch::kFloat64).view({1, future, 1});
   return (last + v * i + 0.5 * a * i * i).to(torch::kFloat32);
 }
+
+namespace {
+
+// The paper's two baselines: nothing to train or load.
+class PaperBaselines : public ModelFamily {
+ public:
+  std::string kind() const override { return "baseline"; }
+  std::string name() const override { return "the paper's baselines"; }
+  ModelRole role() const override { return ModelRole::Baseline; }
+  int order() const override { return 10; }
+  const std::vector<Member>& members() const override {
+    static const std::vector<Member> m = {{"linear", "Linear"}, {"constaccel", "ConstAccel"}};
+    return m;
+  }
+  std::shared_ptr<Predictor> make_baseline(std::size_t member) const override {
+    if (member == 0) return std::make_shared<LinearBaseline>();
+    return std::make_shared<ConstAccelBaseline>();
+  }
+};
+
+const RegisterModelFamily<PaperBaselines> registered;
+
+}  // namespace
 
 }  // namespace fvl

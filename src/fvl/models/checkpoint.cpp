@@ -412,8 +412,8 @@ ModelConfig checkpoint_model(const json& header, const fs::path& file) {
 
 void check_model_matches(const ModelConfig& found, const ModelConfig& wanted, const fs::path& file,
                          const std::string& asked) {
-  const bool same = found.kind == wanted.kind && (found.kind != ModelKind::RnnEd || found.variant == wanted.variant) &&
-                    found.hidden == wanted.hidden && found.horizon() == wanted.horizon();
+  // The family's own keys (RNN-ED's variant) count as much as the size and the horizon.
+  const bool same = found.to_json() == wanted.to_json();
   if (same) return;
   throw InputError(file.string(), fmt::format("checkpoint is {}, but {} was asked{}", describe_model(found), describe_model(wanted),
                                               asked.empty() ? "" : " (" + asked + ")"));

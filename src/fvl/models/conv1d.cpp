@@ -7,6 +7,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/data/track.hpp"
 #include "fvl/models/inputs.hpp"
+#include "fvl/models/registry.hpp"
 
 namespace fvl {
 
@@ -72,5 +73,34 @@ torch::Tensor Conv1D::forward(const WindowBatch& batch) {
   auto y = out->forward(dec->forward(inter->forward(z)));  // [B, 4, max(tau, delta)]
   return y.narrow(2, 0, config_.future).transpose(1, 2).contiguous();
 }
+
+namespace {
+
+// Yagi et al.'s network: their released widths are hidden 128, fvl train's default for it.
+class Conv1DFamily : public ModelFamily {
+ public:
+  std::string kind() const override { return "conv1d"; }
+  std::string name() const override { return "Conv1D"; }
+  ModelRole role() const override { return ModelRole::Learned; }
+  int order() const override { return 20; }
+  const std::vector<Member>& members() const override {
+    static const std::vector<Member> m = {{"conv1d", "Conv1D"}};
+    return m;
+  }
+  int default_hidden() const override { return 128; }
+  ModelConfig defaults(std::size_t) const override {
+    ModelConfig c;
+    c.kind = kind();
+    c.hidden = default_hidden();
+    return c;
+  }
+  ModelInputs inputs(const ModelConfig&) const override { return {true, false, true}; }
+  // min_past 0: the convolutions take whole windows of tau frames.
+  std::shared_ptr<FutureModel> make(const ModelConfig& c) const override { return std::make_shared<Conv1D>(c); }
+};
+
+const RegisterModelFamily<Conv1DFamily> registered;
+
+}  // namespace
 
 }  // namespace fvl

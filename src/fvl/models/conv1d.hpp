@@ -25,8 +25,8 @@
 //
 // Widths: C is Yagi's deepest encoder width, so C = 128 is their released configuration exactly
 // (encoders 32, 64, 128, 128; inter 256, 256; deconvolutions 128, 64, 32, 32; output from 32).
-// The demo trains with --hidden 128; fvl train's default --hidden 512 (the paper's GRU size)
-// makes every layer 4x wider than Yagi's, so pass --hidden 128 for their model.
+// fvl train --model conv1d trains that width unless --hidden is given (its family's default,
+// registered in conv1d.cpp); --hidden 512, the paper's GRU size, makes every layer 4x wider.
 //
 // Parameters (BN weight and bias included; running statistics are buffers), stream input
 // channels a in {4, 50, 3}:

@@ -6,6 +6,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/models/inputs.hpp"
+#include "fvl/models/registry.hpp"
 
 namespace fvl {
 
@@ -143,5 +144,25 @@ torch::Tensor LearnedEgo::predict(const torch::Tensor& past_ego, int future) {
   torch::NoGradGuard no_grad;
   return model_->forward(past_ego);
 }
+
+namespace {
+
+// The future ego-motion predictor: trained by fvl train --model ego, given to --ego-model.
+class EgoFamily : public ModelFamily {
+ public:
+  std::string kind() const override { return EgoConfig::kKind; }
+  std::string name() const override { return EgoConfig::kDisplayName; }
+  ModelRole role() const override { return ModelRole::EgoMotion; }
+  int order() const override { return 90; }
+  const std::vector<Member>& members() const override {
+    static const std::vector<Member> m = {{"ego", EgoConfig::kDisplayName}};
+    return m;
+  }
+  int default_hidden() const override { return EgoConfig{}.hidden; }
+};
+
+const RegisterModelFamily<EgoFamily> registered;
+
+}  // namespace
 
 }  // namespace fvl

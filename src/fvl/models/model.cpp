@@ -1,25 +1,18 @@
 #include "fvl/models/model.hpp"
 
 #include <algorithm>
-#include <cctype>
 #include <stdexcept>
 
 #include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/text.hpp"
-#include "fvl/models/conv1d.hpp"
 #include "fvl/models/inputs.hpp"
-#include "fvl/models/rnn_ed.hpp"
+#include "fvl/models/registry.hpp"
 
 namespace fvl {
 
 namespace {
-
-std::string upper(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::toupper(c); });
-  return s;
-}
 
 void check_sizes(int hidden, int past, int future, const std::string& where) {
   if (hidden < 1) throw InputError(where, fmt::format("hidden size must be positive, got {}", hidden));
@@ -27,13 +20,27 @@ void check_sizes(int hidden, int past, int future, const std::string& where) {
   if (future < 1) throw InputError(where, fmt::format("future frames must be positive, got {}", future));
 }
 
+// "rnn_ed or conv1d": the kinds of the learned box families.
+std::string learned_kinds() {
+  std::vector<std::string> kinds;
+  for (const ModelFamily* f : model_families())
+    if (f->role() == ModelRole::Learned) kinds.push_back(f->kind());
+  std::string s;
+  for (std::size_t i = 0; i < kinds.size(); ++i) s += (i == 0 ? "" : i + 1 == kinds.size() ? " or " : ", ") + kinds[i];
+  return s;
+}
+
+const ModelFamily* learned_family(const std::string& kind) {
+  const ModelFamily* f = find_model_family(kind);
+  return f && f->role() == ModelRole::Learned ? f : nullptr;
+}
+
 }  // namespace
 
 bool uses_flow(Variant v) { return v == Variant::XO || v == Variant::XOE; }
 bool uses_ego(Variant v) { return v == Variant::XE || v == Variant::XOE; }
 
-namespace {
-Variant parse_variant_at(const std::string& s, const std::string& where) {
+Variant parse_variant(const std::string& s, const std::string& where) {
   const auto l = lowercase(s);
   if (l == "x") return Variant::X;
   if (l == "xe") return Variant::XE;
@@ -41,27 +48,6 @@ Variant parse_variant_at(const std::string& s, const std::string& where) {
   if (l == "xoe") return Variant::XOE;
   throw InputError(where, fmt::format("unknown RNN-ED variant '{}'; expected x, xe, xo or xoe", s));
 }
-}  // namespace
-
-Variant parse_variant(const std::string& s) { return parse_variant_at(s, "variant"); }
-
-std::string to_string(ModelKind k) {
-  switch (k) {
-    case ModelKind::RnnEd: return "rnn_ed";
-    case ModelKind::Conv1D: return "conv1d";
-  }
-  return "?";
-}
-
-ModelKind parse_model_kind(const std::string& s, const std::string& where) {
-  for (ModelKind k : {ModelKind::RnnEd, ModelKind::Conv1D})
-    if (s == to_string(k)) return k;
-  throw InputError(where, fmt::format("unknown model kind '{}'; expected rnn_ed or conv1d", s));
-}
-
-bool ModelConfig::reads_flow() const { return kind == ModelKind::Conv1D || uses_flow(variant); }
-bool ModelConfig::reads_planned_ego() const { return kind == ModelKind::RnnEd && uses_ego(variant); }
-bool ModelConfig::reads_past_ego() const { return kind == ModelKind::Conv1D; }
 
 std::string to_string(Variant v) {
   switch (v) {
@@ -73,24 +59,29 @@ std::string to_string(Variant v) {
   return "?";
 }
 
-std::string ModelConfig::display_name() const {
-  return kind == ModelKind::Conv1D ? "Conv1D" : "RNN-ED-" + upper(to_string(variant));
+const ModelFamily& ModelConfig::family() const {
+  if (const ModelFamily* f = learned_family(kind)) return *f;
+  throw std::logic_error("ModelConfig: no learned model family of kind '" + kind + "'");
 }
 
-std::string ModelConfig::cli_name() const { return kind == ModelKind::Conv1D ? "conv1d" : to_string(variant); }
+bool ModelConfig::reads_flow() const { return family().inputs(*this).flow; }
+bool ModelConfig::reads_planned_ego() const { return family().inputs(*this).planned_ego; }
+bool ModelConfig::reads_past_ego() const { return family().inputs(*this).past_ego; }
+
+std::string ModelConfig::display_name() const { return family().members().at(family().member_of(*this)).display; }
+std::string ModelConfig::cli_name() const { return family().members().at(family().member_of(*this)).cli; }
+
+ModelConfig ModelConfig::defaults(const std::string& name) {
+  const auto m = find_model(name);
+  if (!m || m->family->role() != ModelRole::Learned)
+    throw InputError("--model", fmt::format("unknown model '{}'; expected {}", name, model_name_list({ModelRole::Learned})));
+  ModelConfig c = m->family->defaults(m->member);
+  c.kind = m->family->kind();
+  return c;
+}
 
 ModelConfig ModelConfig::from_cli_name(const std::string& name, int hidden, int past, int future) {
-  ModelConfig c;
-  auto l = lowercase(name);
-  if (l.rfind("rnn-ed-", 0) == 0) l = l.substr(7);  // the table names work too
-  if (l == "conv1d") {
-    c.kind = ModelKind::Conv1D;
-  } else if (l == "x" || l == "xe" || l == "xo" || l == "xoe") {
-    c.kind = ModelKind::RnnEd;
-    c.variant = parse_variant(l);
-  } else {
-    throw InputError("--model", fmt::format("unknown model '{}'; expected x, xe, xo, xoe or conv1d", name));
-  }
+  ModelConfig c = defaults(name);
   check_sizes(hidden, past, future, "--model " + name);
   c.hidden = hidden;
   c.past = past;
@@ -99,8 +90,8 @@ ModelConfig ModelConfig::from_cli_name(const std::string& name, int hidden, int 
 }
 
 nlohmann::json ModelConfig::to_json() const {
-  nlohmann::json j = {{"kind", to_string(kind)}, {"hidden", hidden}, {"past", past}, {"future", future}};
-  if (kind == ModelKind::RnnEd) j["variant"] = to_string(variant);
+  nlohmann::json j = {{"kind", kind}, {"hidden", hidden}, {"past", past}, {"future", future}};
+  family().write_keys(*this, j);
   return j;
 }
 
@@ -112,15 +103,14 @@ ModelConfig ModelConfig::from_json(const nlohmann::json& j, const std::string& w
     if (!v.is_number_integer()) throw InputError(where + ":" + key, "must be an integer, got " + v.dump());
     return v.get<int>();
   };
-  ModelConfig c;
   if (!j.contains("kind") || !j.at("kind").is_string())
-    throw InputError(where + ":kind", "missing or not a string (\"rnn_ed\" or \"conv1d\")");
-  c.kind = parse_model_kind(j.at("kind").get<std::string>(), where + ":kind");
-  if (c.kind == ModelKind::RnnEd) {
-    if (!j.contains("variant") || !j.at("variant").is_string())
-      throw InputError(where + ":variant", "missing or not a string (x, xe, xo or xoe)");
-    c.variant = parse_variant_at(j.at("variant").get<std::string>(), where + ":variant");
-  }
+    throw InputError(where + ":kind", fmt::format("missing or not a string ({})", learned_kinds()));
+  const std::string kind = j.at("kind").get<std::string>();
+  const ModelFamily* f = learned_family(kind);
+  if (!f) throw InputError(where + ":kind", fmt::format("unknown model kind '{}'; expected {}", kind, learned_kinds()));
+  ModelConfig c = f->defaults(0);
+  c.kind = kind;
+  f->read_keys(c, j, where);
   c.hidden = get_int("hidden");
   c.past = get_int("past");
   c.future = get_int("future");
@@ -130,11 +120,7 @@ ModelConfig ModelConfig::from_json(const nlohmann::json& j, const std::string& w
 
 std::shared_ptr<FutureModel> make_model(const ModelConfig& config) {
   check_sizes(config.hidden, config.past, config.future, config.display_name());
-  switch (config.kind) {
-    case ModelKind::RnnEd: return std::make_shared<RnnEd>(config);
-    case ModelKind::Conv1D: return std::make_shared<Conv1D>(config);
-  }
-  throw std::logic_error("make_model: a ModelKind without a model");
+  return config.family().make(config);
 }
 
 torch::Tensor target_offsets(const WindowBatch& batch) {
@@ -165,15 +151,12 @@ bool LearnedPredictor::uses_ego() const {
 
 bool LearnedPredictor::uses_planned_ego() const { return model_->config().reads_planned_ego(); }
 
-int LearnedPredictor::min_past() const {
-  const auto& c = model_->config();
-  if (c.kind != ModelKind::RnnEd) return 0;  // Conv1D's convolutions take tau frames
-  // The encoders run over any number of frames; but O of a video's first frame comes from the
-  // pair (1, 2) (data/track.hpp), so a model reading O at a track's first frame would see frame 2.
-  return std::min(c.past, c.reads_flow() ? 2 : 1);
-}
+int LearnedPredictor::min_past() const { return model_->config().family().min_past(model_->config()); }
 
-std::shared_ptr<RnnEd> LearnedPredictor::streaming_model() const { return std::dynamic_pointer_cast<RnnEd>(model_); }
+// A family streams when its model implements the streaming step (RNN-ED).
+std::shared_ptr<StreamingModel> LearnedPredictor::streaming_model() const {
+  return std::dynamic_pointer_cast<StreamingModel>(model_);
+}
 
 torch::Tensor LearnedPredictor::predict(const WindowBatch& batch, int future) {
   const auto& c = model_->config();

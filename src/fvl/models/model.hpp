@@ -19,27 +19,23 @@ namespace fvl {
 enum class Variant { X, XE, XO, XOE };
 bool uses_flow(Variant v);
 bool uses_ego(Variant v);
-/// "x", "xe", "xo", "xoe" (any case) <-> Variant; errors name the bad value.
-Variant parse_variant(const std::string& s);
+/// "x", "xe", "xo", "xoe" (any case) <-> Variant; errors name `where` and the bad value.
+Variant parse_variant(const std::string& s, const std::string& where = "variant");
 std::string to_string(Variant v);
 
-/// The learned model families. A new one is a FutureModel in its own file, a value here, its
-/// names in to_string / parse_model_kind and its case in make_model (model.cpp).
-enum class ModelKind { RnnEd, Conv1D };
-/// "rnn_ed", "conv1d": the checkpoints' model "kind".
-std::string to_string(ModelKind k);
-/// The reverse; InputError naming `where` for another name.
-ModelKind parse_model_kind(const std::string& s, const std::string& where);
+class ModelFamily;
 
-/// A learned box model: its family, streams and size, and (as a Horizon) the tau and delta it is
-/// trained for.
+/// A learned box model: its family (models/registry.hpp), that family's settings, its size, and
+/// (as a Horizon) the tau and delta it is trained for.
 struct ModelConfig : Horizon {
-  ModelKind kind = ModelKind::RnnEd;
-  Variant variant = Variant::XOE;  ///< for RnnEd; Conv1D uses X, O and the past ego-motion
+  std::string kind = "rnn_ed";     ///< the family's kind: the checkpoints' model "kind" ("rnn_ed", "conv1d")
+  Variant variant = Variant::XOE;  ///< RNN-ED's streams (the rnn_ed family's key "variant")
   int hidden = 512;                ///< GRU hidden size (rnn_ed) / channel width (conv1d)
 
-  /// The inputs the model reads: O; the planned future ego-motion E (RNN-ED-XE/XOE); the past
-  /// ego-motion (Conv1D).
+  /// The registered family of `kind`; std::logic_error for a kind no learned family has.
+  const ModelFamily& family() const;
+  /// The inputs the model reads (its family says): O; the planned future ego-motion E
+  /// (RNN-ED-XE/XOE); the past ego-motion (Conv1D).
   bool reads_flow() const;
   bool reads_planned_ego() const;
   bool reads_past_ego() const;
@@ -47,8 +43,13 @@ struct ModelConfig : Horizon {
   std::string display_name() const;
   /// "xoe", "conv1d": the name `--model` and `--models` take.
   std::string cli_name() const;
-  /// Parses a --model name: x, xe, xo, xoe, conv1d.
+  /// The family's defaults for a --model name (a learned model's CLI or table name, any case):
+  /// Conv1D at Yagi's width 128, RNN-ED at the paper's 512; tau = delta = 10. An InputError
+  /// listing the learned models for another name.
+  static ModelConfig defaults(const std::string& name);
+  /// The same with the sizes given (each checked positive).
   static ModelConfig from_cli_name(const std::string& name, int hidden, int past, int future);
+  /// {"kind", "hidden", "past", "future"} and the family's own keys.
   nlohmann::json to_json() const;
   static ModelConfig from_json(const nlohmann::json& j, const std::string& where);
 };
@@ -60,7 +61,7 @@ class FutureModel : public torch::nn::Module {
   virtual const ModelConfig& config() const = 0;
 };
 
-/// Builds an untrained model (weights from the current torch seed).
+/// Builds an untrained model (its family's factory; weights from the current torch seed).
 std::shared_ptr<FutureModel> make_model(const ModelConfig& config);
 
 /// The training target: (Y - X_{t0}) / (W, H, W, H), [B, delta, 4].
@@ -79,7 +80,7 @@ class LearnedPredictor : public Predictor {
   int trained_past() const override { return model_->config().past; }
   int trained_future() const override { return model_->config().future; }
   int min_past() const override;
-  std::shared_ptr<RnnEd> streaming_model() const override;
+  std::shared_ptr<StreamingModel> streaming_model() const override;
   torch::Tensor predict(const WindowBatch& batch, int future) override;
   const std::shared_ptr<FutureModel>& model() const { return model_; }
 

@@ -11,7 +11,25 @@
 
 namespace fvl {
 
-class RnnEd;
+/// The streaming step a model family provides when its encoders can advance one frame at a time
+/// from kept states (RNN-ED): the online predictor's Streaming and staggered Window modes call it,
+/// batched over the N live tracks, on normalised inputs (models/inputs.hpp). After tau steps from
+/// zero states it equals the model's forward() on the window.
+class StreamingModel {
+ public:
+  enum class Stream { X, O };
+  virtual ~StreamingModel() = default;
+  /// The size of one stream's state (the GRU hidden size).
+  virtual int state_size() const = 0;
+  /// h_t = step(h_{t-1}, input): h [N, state_size()] (zeros for a new track), input [N, 4] (X) or
+  /// [N, 50] (O; only when the model reads O).
+  virtual torch::Tensor encode_step(Stream stream, const torch::Tensor& h, const torch::Tensor& input) = 0;
+  /// The decoder's start from the streams' states (h_o undefined without O).
+  virtual torch::Tensor fuse(const torch::Tensor& h_x, const torch::Tensor& h_o) = 0;
+  /// Normalised offsets [N, delta, 4] from fuse()'s result and the planned ego-motion e
+  /// [N, delta, 3] (undefined when the model does not read E).
+  virtual torch::Tensor decode(const torch::Tensor& H, const torch::Tensor& e) = 0;
+};
 
 /// A predictor says what it needs (the inputs it reads, the past it takes, whether it can run one
 /// step per frame), so that callers such as the online predictor ask it rather than its type.
@@ -33,9 +51,9 @@ class Predictor {
   /// The fewest past frames it predicts from (Linear 2, ConstAccel 3); 0: whole windows of tau
   /// frames only (Conv1D, any Predictor that does not say).
   virtual int min_past() const { return 0; }
-  /// The RNN-ED behind it, for callers that advance its encoders one step per frame (the online
+  /// Its streaming step, for callers that advance its encoders one step per frame (the online
   /// predictor's streaming and staggered window modes); null when it only predicts whole windows.
-  virtual std::shared_ptr<RnnEd> streaming_model() const { return nullptr; }
+  virtual std::shared_ptr<StreamingModel> streaming_model() const { return nullptr; }
   /// Predicted future boxes Y_{t0+1..t0+delta}: [B, delta, 4] cx, cy, w, h in pixels. Reads the
   /// batch's past (and, per uses_*, O and E), never its future_boxes. `future` = delta.
   virtual torch::Tensor predict(const WindowBatch& batch, int future) = 0;

@@ -56,9 +56,9 @@
 
 namespace fvl {
 
-class RnnEd : public FutureModel {
+class RnnEd : public FutureModel, public StreamingModel {
  public:
-  enum class Stream { X, O };
+  using Stream = StreamingModel::Stream;
 
   explicit RnnEd(const ModelConfig& config);
 
@@ -77,12 +77,12 @@ class RnnEd : public FutureModel {
   torch::Tensor encode(const torch::Tensor& x, const torch::Tensor& o);
   /// One encoder step h^S_t = GRU_S(phi_S(input), h^S_{t-1}): h [N, hidden] (zeros for a new
   /// track), input [N, 4] (X) or [N, 50] (O); returns h^S_t [N, hidden].
-  torch::Tensor encode_step(Stream stream, const torch::Tensor& h, const torch::Tensor& input);
+  torch::Tensor encode_step(Stream stream, const torch::Tensor& h, const torch::Tensor& input) override;
   /// H = phi_H(Average(h^X, h^O)); h_o undefined for the variants without O.
-  torch::Tensor fuse(const torch::Tensor& h_x, const torch::Tensor& h_o);
+  torch::Tensor fuse(const torch::Tensor& h_x, const torch::Tensor& h_o) override;
   /// The decoder from H [N, hidden] with the planned ego-motion e [N, delta, 3] (undefined without
   /// E): normalised offsets [N, delta, 4].
-  torch::Tensor decode(const torch::Tensor& H, const torch::Tensor& e);
+  torch::Tensor decode(const torch::Tensor& H, const torch::Tensor& e) override;
 
   /// Normalises the batch's inputs: X, O (or undefined), E (or undefined).
   struct Inputs {
@@ -91,6 +91,7 @@ class RnnEd : public FutureModel {
   Inputs normalised_inputs(const WindowBatch& batch) const;
 
   int hidden() const { return config_.hidden; }
+  int state_size() const override { return config_.hidden; }
 
   // The paper's modules; the O and E ones are empty (nullptr) in the variants without them.
   torch::nn::Linear phi_X{nullptr}, phi_O{nullptr}, phi_H{nullptr}, phi_Y{nullptr}, phi_e{nullptr},

@@ -14,7 +14,6 @@
 #include "fvl/data/ego_windows.hpp"
 #include "fvl/models/inputs.hpp"
 #include "fvl/models/model.hpp"
-#include "fvl/models/rnn_ed.hpp"
 
 namespace fvl {
 
@@ -47,7 +46,7 @@ class OnlinePredictor::Impl {
   bool need_flow_ = false, need_plan_ = false, need_pose_ = false;
   bool reads_e_ = false;  // the model reads E (need_plan_ when E is the frame's plan)
   int ring_ = 0;          // poses kept: max(tau, the ego-motion predictor's tau)
-  std::shared_ptr<RnnEd> rnn_;  // the stateful path; null: predictions from the ring buffers
+  std::shared_ptr<StreamingModel> rnn_;  // the stateful path; null: predictions from the ring buffers
   int min_early_ = 0;           // fewest frames an Early prediction needs (0: never early)
 
  private:
@@ -247,7 +246,7 @@ void OnlinePredictor::Impl::grow(int capacity) {
   if (rnn_) {
     const int64_t s = opt_.history == HistoryMode::Window ? tau_ : 1;
     auto enlarge = [&](torch::Tensor& pool) {
-      auto bigger = torch::zeros({capacity, s, rnn_->hidden()});
+      auto bigger = torch::zeros({capacity, s, rnn_->state_size()});
       if (pool.defined() && old > 0) bigger.slice(0, 0, old).copy_(pool);
       pool = bigger;
     };
@@ -411,7 +410,7 @@ void OnlinePredictor::Impl::catch_up(const OnlineFrame& f) {
 std::pair<torch::Tensor, torch::Tensor> OnlinePredictor::Impl::advance_rnn(int64_t n, const int64_t* slots,
                                                                            const int* observed, const float* boxes,
                                                                            const float* flow) {
-  const int64_t H = rnn_->hidden();
+  const int64_t H = rnn_->state_size();
   const bool window = opt_.history == HistoryMode::Window;
   const int64_t S = window ? tau_ : 1;
   // Window: the state that starts at this frame (the track's k-th, 0-based) is sub-state k mod tau.
@@ -427,19 +426,19 @@ std::pair<torch::Tensor, torch::Tensor> OnlinePredictor::Impl::advance_rnn(int64
   const auto idx = torch::from_blob(const_cast<int64_t*>(slots), {n}, torch::kLong);
   auto x = model_inputs::normalise_boxes(torch::from_blob(const_cast<float*>(boxes), {n, 1, 4}), image_size_).view({n, 4});
   // One encoder step per stream; in Window mode every sub-state reads the same input.
-  auto advance = [&](torch::Tensor& pool, RnnEd::Stream stream, const torch::Tensor& input) {
+  auto advance = [&](torch::Tensor& pool, StreamingModel::Stream stream, const torch::Tensor& input) {
     auto h = pool.index_select(0, idx).view({n * S, H});
     auto u = window ? input.unsqueeze(1).expand({n, S, input.size(1)}).reshape({n * S, input.size(1)}) : input;
     auto h1 = rnn_->encode_step(stream, h, u);
     pool.index_copy_(0, idx, h1.view({n, S, H}));
     return h1;
   };
-  auto h_x = advance(hx_, RnnEd::Stream::X, x);
+  auto h_x = advance(hx_, StreamingModel::Stream::X, x);
   torch::Tensor h_o;
   if (flow) {
     auto o = model_inputs::normalise_flow(torch::from_blob(const_cast<float*>(flow), {n, 1, kFlowDim}), image_size_)
                  .view({n, kFlowDim});
-    h_o = advance(ho_, RnnEd::Stream::O, o);
+    h_o = advance(ho_, StreamingModel::Stream::O, o);
   }
   return {h_x, h_o};
 }
