@@ -87,6 +87,8 @@ class RnnEd(_BoxModel):
     decoder   h_{t0+i} = GRU_Y(Average(phi_Y(h_{t0+i-1}), phi_e(E_{t0+i})), h_{t0+i-1}), h_t0 = H
     output    (Y_{t0+i} - X_t0) / (W, H, W, H) = phi_out(h_{t0+i})
     Every phi is linear + ReLU but phi_out (linear); the streams a variant lacks are not built.
+    With config "arch": "keras" (the authors' Keras code): ReLU GRU candidates, a zero first
+    decoder input in place of phi_Y(H), and tanh(phi_out(h)).
     """
 
     def __init__(self, config):
@@ -95,6 +97,10 @@ class RnnEd(_BoxModel):
         if variant not in ("x", "xe", "xo", "xoe"):
             raise ValueError(f"unknown RNN-ED variant {variant!r}")
         self.variant = variant
+        arch = config.get("arch", "fvl")
+        if arch not in ("fvl", "keras"):
+            raise ValueError(f"unknown RNN-ED architecture {arch!r}")
+        self.keras = arch == "keras"
         self.uses_flow, self.uses_ego = "o" in variant, "e" in variant
         h = self.hidden
         # Registered in the C++ model's order (rnn_ed.cpp), so the state dicts list alike.
@@ -113,27 +119,38 @@ class RnnEd(_BoxModel):
     def display_name(self):
         return "RNN-ED-" + self.variant.upper()
 
+    def _gru(self, cell, x, h):
+        if not self.keras:
+            return cell(x, h)
+        # GRUCell's gates with a ReLU candidate (nn.GRUCell has only tanh).
+        gi = nn.functional.linear(x, cell.weight_ih, cell.bias_ih).chunk(3, 1)
+        gh = nn.functional.linear(h, cell.weight_hh, cell.bias_hh).chunk(3, 1)
+        r, z = torch.sigmoid(gi[0] + gh[0]), torch.sigmoid(gi[1] + gh[1])
+        n = torch.relu(gi[2] + r * gh[2])
+        return (1 - z) * n + z * h
+
     def encode(self, x, o=None):
         """H from the normalised past boxes x [N, T, 4] (and flow o [N, T, 50])."""
         h_x = x.new_zeros(x.shape[0], self.hidden)
         for t in range(x.shape[1]):
-            h_x = self.gru_X(torch.relu(self.phi_X(x[:, t])), h_x)
+            h_x = self._gru(self.gru_X, torch.relu(self.phi_X(x[:, t])), h_x)
         if not self.uses_flow:
             return torch.relu(self.phi_H(h_x))
         h_o = o.new_zeros(o.shape[0], self.hidden)
         for t in range(o.shape[1]):
-            h_o = self.gru_O(torch.relu(self.phi_O(o[:, t])), h_o)
+            h_o = self._gru(self.gru_O, torch.relu(self.phi_O(o[:, t])), h_o)
         return torch.relu(self.phi_H((h_x + h_o) * 0.5))
 
     def decode(self, H, e=None):
         """Normalised offsets [N, delta, 4] from H [N, hidden] (and normalised E e [N, delta, 3])."""
         h, out = H, []
         for i in range(self.future):
-            f = torch.relu(self.phi_Y(h))
+            f = torch.zeros_like(h) if self.keras and i == 0 else torch.relu(self.phi_Y(h))
             if self.uses_ego:
                 f = (f + torch.relu(self.phi_e(e[:, i]))) * 0.5
-            h = self.gru_Y(f, h)
-            out.append(self.phi_out(h))
+            h = self._gru(self.gru_Y, f, h)
+            y = self.phi_out(h)
+            out.append(torch.tanh(y) if self.keras else y)
         return torch.stack(out, 1)
 
     def offsets(self, past_boxes, image_size, past_flow=None, planned_ego=None, past_ego=None):

@@ -61,6 +61,11 @@ TEST(ModelConfig, JsonRoundTripAndErrorsNameTheKey) {
   EXPECT_EQ(d.hidden, 16);
   EXPECT_EQ(d.past, 8);
   EXPECT_EQ(d.future, 6);
+  auto keras = c;
+  keras.arch = RnnEdArch::Keras;
+  EXPECT_EQ(keras.to_json().dump(), R"({"arch":"keras","future":6,"hidden":16,"kind":"rnn_ed","past":8,"variant":"xo"})");
+  EXPECT_EQ(ModelConfig::from_json(keras.to_json(), "m").arch, RnnEdArch::Keras);
+  EXPECT_EQ(d.arch, RnnEdArch::Fvl);  // no "arch": the checkpoints written before it
   auto conv = ModelConfig::from_json(ModelConfig::from_cli_name("conv1d", 8, 10, 10).to_json(), "m");
   EXPECT_EQ(conv.kind, ModelKind::Conv1D);
 
@@ -68,6 +73,12 @@ TEST(ModelConfig, JsonRoundTripAndErrorsNameTheKey) {
   bad["variant"] = "xq";
   EXPECT_EQ(input_error([&] { ModelConfig::from_json(bad, "ckpt/model.json"); }),
             "ckpt/model.json:variant: unknown RNN-ED variant 'xq'; expected x, xe, xo or xoe");
+  bad = j;
+  bad["arch"] = "lstm";
+  EXPECT_EQ(input_error([&] { ModelConfig::from_json(bad, "m.json"); }),
+            "m.json:arch: unknown RNN-ED architecture 'lstm'; expected fvl or keras");
+  bad["arch"] = 1;
+  EXPECT_EQ(input_error([&] { ModelConfig::from_json(bad, "m.json"); }), "m.json:arch: must be a string (fvl or keras)");
   bad = j;
   bad.erase("hidden");
   EXPECT_EQ(input_error([&] { ModelConfig::from_json(bad, "m.json"); }), "m.json:hidden: missing");

@@ -74,21 +74,36 @@ void check_gemm(int64_t M, int64_t N, int64_t K, bool a_transposed, bool b_trans
   EXPECT_TRUE(torch::equal(C.slice(1, N), C0.slice(1, N)));
 }
 
-// The plain implementation: a loop of torch::nn::GRUCell.
-Tensor reference_encoder(torch::nn::GRUCell cell, const Tensor& u, const Tensor& h0) {
+// One GRU step by its equations with a ReLU candidate (torch::nn::GRUCell has only tanh).
+Tensor relu_gru_step(torch::nn::GRUCell cell, const Tensor& x, const Tensor& h) {
+  auto gi = torch::nn::functional::linear(x, cell->weight_ih, cell->bias_ih).chunk(3, 1);
+  auto gh = torch::nn::functional::linear(h, cell->weight_hh, cell->bias_hh).chunk(3, 1);
+  Tensor r = torch::sigmoid(gi[0] + gh[0]), z = torch::sigmoid(gi[1] + gh[1]);
+  Tensor n = torch::relu(gi[2] + r * gh[2]);
+  return (1 - z) * n + z * h;
+}
+
+Tensor reference_step(torch::nn::GRUCell cell, const Tensor& x, const Tensor& h, gru::Activation act) {
+  return act == gru::Activation::Relu ? relu_gru_step(cell, x, h) : cell(x, h);
+}
+
+// The plain implementation: a loop of torch::nn::GRUCell (or its equations with ReLU).
+Tensor reference_encoder(torch::nn::GRUCell cell, const Tensor& u, const Tensor& h0,
+                         gru::Activation act = gru::Activation::Tanh) {
   Tensor h = h0;
-  for (int64_t t = 0; t < u.size(1); ++t) h = cell(u.select(1, t), h);
+  for (int64_t t = 0; t < u.size(1); ++t) h = reference_step(cell, u.select(1, t), h, act);
   return h;
 }
 
 Tensor reference_decoder(const Tensor& H, const Tensor& ue, torch::nn::Linear phi_Y,
-                         torch::nn::GRUCell cell, int64_t steps) {
+                         torch::nn::GRUCell cell, int64_t steps,
+                         gru::Activation act = gru::Activation::Tanh, bool zero_first_input = false) {
   Tensor h = H;
   std::vector<Tensor> out;
   for (int64_t i = 0; i < steps; ++i) {
-    Tensor f = torch::relu(phi_Y(h));
+    Tensor f = zero_first_input && i == 0 ? torch::zeros_like(h) : torch::relu(phi_Y(h));
     if (ue.defined()) f = (f + ue.select(1, i)) * 0.5;
-    h = cell(f, h);
+    h = reference_step(cell, f, h, act);
     out.push_back(h);
   }
   return torch::stack(out, 1);
@@ -100,7 +115,8 @@ std::vector<Tensor> grads_of(const Tensor& loss, const std::vector<Tensor>& wrt)
 }
 
 // Forward and every gradient of the fused encoders against the GRUCell loop.
-void check_encoders(torch::Dtype dtype, int streams, int64_t B, int64_t Tn, int64_t I, int64_t H, int threads) {
+void check_encoders(torch::Dtype dtype, int streams, int64_t B, int64_t Tn, int64_t I, int64_t H, int threads,
+                    gru::Activation act = gru::Activation::Tanh) {
   torch::manual_seed(11);
   const auto opt = torch::TensorOptions().dtype(dtype);
   std::vector<torch::nn::GRUCell> cells;
@@ -119,11 +135,11 @@ void check_encoders(torch::Dtype dtype, int streams, int64_t B, int64_t Tn, int6
       wrt.push_back(t);
   }
   gru::WeightCache cache;
-  auto fused = with_threads(threads, [&] { return gru::encoders(u, h0, views, &cache); });
+  auto fused = with_threads(threads, [&] { return gru::encoders(u, h0, views, &cache, act); });
   Tensor loss_f = torch::zeros({}, opt), loss_r = torch::zeros({}, opt);
   const double tol_fwd = dtype == torch::kFloat ? 2e-6 : 1e-13, tol_grad = dtype == torch::kFloat ? 5e-5 : 1e-11;
   for (int s = 0; s < streams; ++s) {
-    Tensor ref = reference_encoder(cells[s], u[s], h0[s]);
+    Tensor ref = reference_encoder(cells[s], u[s], h0[s], act);
     EXPECT_LT((fused[s] - ref).abs().max().item<double>(), tol_fwd) << "stream " << s;
     Tensor w = torch::randn({B, H}, opt);
     loss_f = loss_f + (fused[s] * w).sum();
@@ -135,7 +151,8 @@ void check_encoders(torch::Dtype dtype, int streams, int64_t B, int64_t Tn, int6
     EXPECT_LT(max_rel_diff(gf[i], gr[i]), tol_grad) << "input " << i << " (stream " << i / 6 << ", u h0 w_ih b_ih w_hh b_hh)";
 }
 
-void check_decoder(torch::Dtype dtype, bool with_e, int64_t B, int64_t H, int64_t steps, int threads) {
+void check_decoder(torch::Dtype dtype, bool with_e, int64_t B, int64_t H, int64_t steps, int threads,
+                   gru::Activation act = gru::Activation::Tanh, bool zero_first_input = false) {
   torch::manual_seed(12);
   const auto opt = torch::TensorOptions().dtype(dtype);
   torch::nn::GRUCell cell(H, H);
@@ -146,8 +163,10 @@ void check_decoder(torch::Dtype dtype, bool with_e, int64_t B, int64_t H, int64_
   Tensor ue = with_e ? torch::rand({B, steps, H}, opt).requires_grad_() : Tensor();
   gru::Cell view{cell->weight_ih, cell->bias_ih, cell->weight_hh, cell->bias_hh};
   gru::WeightCache cache;
-  Tensor fused = with_threads(threads, [&] { return gru::decoder(Hh, ue, phi_Y->weight, phi_Y->bias, view, steps, &cache); });
-  Tensor ref = reference_decoder(Hh, ue, phi_Y, cell, steps);
+  Tensor fused = with_threads(threads, [&] {
+    return gru::decoder(Hh, ue, phi_Y->weight, phi_Y->bias, view, steps, &cache, act, zero_first_input);
+  });
+  Tensor ref = reference_decoder(Hh, ue, phi_Y, cell, steps, act, zero_first_input);
   ASSERT_EQ(fused.sizes(), ref.sizes());
   EXPECT_LT((fused - ref).abs().max().item<double>(), dtype == torch::kFloat ? 2e-6 : 1e-13);
   Tensor w = torch::randn(ref.sizes(), opt);
@@ -235,6 +254,33 @@ TEST(GruKernels, DecoderMatchesGruCellAndAutogradInFloat) {
   kernels::set_avx512(true);
 }
 
+// The Keras architecture's kernels: ReLU candidates, and a decoder whose first input is zero.
+TEST(GruKernels, ReluEncodersMatchTheirEquationsAndAutograd) {
+  const auto relu = gru::Activation::Relu;
+  check_encoders(torch::kDouble, 2, 5, 4, 3, 6, 2, relu);
+  check_encoders(torch::kDouble, 1, 7, 3, 5, 4, 2, relu);
+  for (bool avx : {true, false}) {
+    kernels::set_avx512(avx);
+    check_encoders(torch::kFloat, 2, 9, 5, 7, 40, 2, relu);
+    check_encoders(torch::kFloat, 1, 19, 3, 50, 33, 1, relu);
+  }
+  kernels::set_avx512(true);
+}
+
+TEST(GruKernels, ReluDecoderWithZeroFirstInputMatchesItsEquationsAndAutograd) {
+  const auto relu = gru::Activation::Relu;
+  check_decoder(torch::kDouble, true, 5, 6, 4, 1, relu, true);
+  check_decoder(torch::kDouble, false, 5, 6, 4, 2, relu, true);
+  check_decoder(torch::kDouble, false, 4, 5, 3, 2, gru::Activation::Tanh, true);  // each choice alone
+  check_decoder(torch::kDouble, true, 4, 5, 3, 1, relu, false);
+  for (bool avx : {true, false}) {
+    kernels::set_avx512(avx);
+    check_decoder(torch::kFloat, true, 17, 40, 5, 2, relu, true);
+    check_decoder(torch::kFloat, false, 9, 33, 3, 1, relu, true);
+  }
+  kernels::set_avx512(true);
+}
+
 TEST(GruKernels, WithoutGradModeNothingIsRecordedAndResultsAgree) {
   torch::manual_seed(4);
   torch::nn::GRUCell cell(8, 8);
@@ -265,9 +311,13 @@ TEST(GruKernels, CacheFollowsParameterUpdates) {
 
 // The whole model: fused forward() against forward_reference(), and all parameter gradients.
 TEST(RnnEdFused, EveryVariantMatchesTheReferencePath) {
+  for (auto arch : {RnnEdArch::Fvl, RnnEdArch::Keras})
   for (const char* v : {"x", "xe", "xo", "xoe"}) {
+    SCOPED_TRACE(to_string(arch));
     torch::manual_seed(21);
-    auto m = std::make_shared<RnnEd>(ModelConfig::from_cli_name(v, 24, 5, 4));
+    auto config = ModelConfig::from_cli_name(v, 24, 5, 4);
+    config.arch = arch;
+    auto m = std::make_shared<RnnEd>(config);
     WindowBatch b;
     const int64_t B = 6;
     b.image_size = torch::tensor({640.f, 360.f}).repeat({B, 1});
@@ -289,8 +339,12 @@ TEST(RnnEdFused, EveryVariantMatchesTheReferencePath) {
 }
 
 TEST(RnnEdFused, OnlineStepsEqualTheBatchForward) {
+  for (auto arch : {RnnEdArch::Fvl, RnnEdArch::Keras}) {
+  SCOPED_TRACE(to_string(arch));
   torch::manual_seed(22);
-  auto m = std::make_shared<RnnEd>(ModelConfig::from_cli_name("xoe", 16, 4, 3));
+  auto config = ModelConfig::from_cli_name("xoe", 16, 4, 3);
+  config.arch = arch;
+  auto m = std::make_shared<RnnEd>(config);
   const int64_t N = 3;
   Tensor x = torch::rand({N, 4, 4}), o = torch::randn({N, 4, 50}), e = torch::randn({N, 3, 3});
   torch::InferenceMode guard;
@@ -302,6 +356,7 @@ TEST(RnnEdFused, OnlineStepsEqualTheBatchForward) {
   }
   EXPECT_LT((m->fuse(hx, ho) - H).abs().max().item<double>(), 1e-6);
   EXPECT_LT((m->decode(m->fuse(hx, ho), e) - m->decode(H, e)).abs().max().item<double>(), 1e-6);
+  }
 }
 
 TEST(Scratch, BlocksAreReusedOnlyOnceFree) {

@@ -137,6 +137,49 @@ TEST(RnnEd, EquationsByHandOnTheReferencePath) {
   EXPECT_NEAR(out[0][0][3].item<double>(), 0, 1e-6);
 }
 
+// The Keras architecture by hand, same layout: ReLU candidates (n = ReLU(W_in x), so a negative
+// pre-activation gives 0 where tanh gives a negative value), the first decoder input zero in
+// place of phi_Y(H) (phi_Y's weights do not matter to step 1), and tanh on the output; on the
+// fused and the reference path.
+TEST(RnnEd, KerasArchitectureByHand) {
+  auto config = ModelConfig::from_cli_name("xoe", 2, 1, 1);
+  config.arch = RnnEdArch::Keras;
+  auto m = std::make_shared<RnnEd>(config);
+  torch::NoGradGuard g;
+  for (auto& p : m->parameters()) p.fill_(0);
+  m->phi_X->weight.copy_(torch::tensor({{1.f, 0.f, 0.f, 0.f}, {0.f, 1.f, 0.f, 0.f}}));
+  m->phi_O->weight[0][0] = 1;
+  for (auto* gru : {&m->gru_X, &m->gru_O}) (*gru)->weight_ih.slice(0, 4, 6).copy_(torch::eye(2));
+  m->gru_Y->weight_ih.slice(0, 4, 6).copy_(torch::tensor({{1.f, 0.f}, {0.f, -1.f}}));
+  m->phi_H->weight.copy_(torch::eye(2));
+  m->phi_Y->weight.copy_(torch::eye(2) * 7);  // unused at the first decoder step
+  m->phi_e->weight.copy_(torch::tensor({{1.f, 0.f, 0.f}, {1.f, 0.f, 0.f}}));
+  m->phi_out->weight.copy_(torch::tensor({{1.f, 0.f}, {0.f, 1.f}, {1.f, 1.f}, {0.f, 0.f}}));
+
+  auto x = torch::tensor({{{0.4f, 0.2f, 0.f, 0.f}}});
+  auto o = torch::zeros({1, 1, 50});
+  o[0][0][0] = 0.6f;
+  auto e = torch::tensor({{{0.5f, 0.f, 0.f}}});
+  // Gates at s(0) = 1/2: h' = (n + h) / 2 with n = ReLU(W_in x).
+  const double H0 = (0.4 / 2 + 0.6 / 2) / 2, H1 = (0.2 / 2 + 0) / 2;
+  // f = Average(0, phi_e(E)) = (0.25, 0.25); gru_Y: n = ReLU(0.25, -0.25) = (0.25, 0).
+  const double y0 = (0.25 + H0) / 2, y1 = (0 + H1) / 2;
+  for (bool fused : {true, false}) {
+    m->set_fused(fused);
+    auto H = m->encode(x, o);
+    EXPECT_NEAR(H[0][0].item<double>(), H0, 1e-6) << fused;
+    EXPECT_NEAR(H[0][1].item<double>(), H1, 1e-6) << fused;
+    auto out = m->decode(H, e);
+    EXPECT_NEAR(out[0][0][0].item<double>(), std::tanh(y0), 1e-6) << fused;
+    EXPECT_NEAR(out[0][0][1].item<double>(), std::tanh(y1), 1e-6) << fused;
+    EXPECT_NEAR(out[0][0][2].item<double>(), std::tanh(y0 + y1), 1e-6) << fused;
+    EXPECT_NEAR(out[0][0][3].item<double>(), 0, 1e-6) << fused;
+  }
+  // The output layer bounds the offsets to (-1, 1) normalised image units.
+  m->phi_out->bias.fill_(50);
+  EXPECT_LE(m->decode(m->encode(x, o), e).max().item<double>(), 1.0);
+}
+
 // Gradient check of the decoder's input averaging f = Average(phi_Y(h), phi_e(E)): autograd
 // against central differences in double precision, with respect to E and to H.
 TEST(RnnEd, DecoderAveragingGradientCheck) {

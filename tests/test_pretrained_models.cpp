@@ -103,9 +103,17 @@ TEST(PretrainedModels, PythonModuleMatchesTheCppModels) {
   if (std::system("/usr/bin/python3 -c 'import torch, numpy' >/dev/null 2>&1") != 0)
     GTEST_SKIP() << "python3-torch is not installed (scripts/install-deps.sh installs it)";
   test::TempDir dir("fvl-python-torch");
+  std::vector<fs::path> checkpoints;
+  for (const auto& s : kShipped) checkpoints.push_back(shipped(s.file));
+  {  // and the Keras architecture (fvl train --arch keras), untrained
+    torch::manual_seed(5);
+    auto config = ModelConfig::from_cli_name("xoe", 32, 10, 10);
+    config.arch = RnnEdArch::Keras;
+    checkpoints.push_back(dir / "keras-xoe.pt");
+    write_checkpoint(checkpoints.back(), nlohmann::json::object(), *make_model(config));
+  }
   std::string args;
-  for (const auto& s : kShipped) {
-    const fs::path ck = shipped(s.file);
+  for (const fs::path& ck : checkpoints) {
     const auto model = load_model(ck);
     const ModelConfig& c = model->config();
     const WindowBatch w = windows(9, c.past, c.future);
@@ -137,7 +145,7 @@ TEST(PretrainedModels, PythonModuleMatchesTheCppModels) {
     EXPECT_LT(d_offsets, 1e-5) << name << " (" << path << "): the network's output";
     EXPECT_LT(d_boxes, 1e-5) << name << " (" << path << "): the boxes over the image size";
   }
-  EXPECT_EQ(n, std::size(kShipped)) << r.output;
+  EXPECT_EQ(n, checkpoints.size()) << r.output;
 }
 
 TEST(PretrainedModels, BeatConstAccelOnTheirCameraFromAnUnseenSeed) {

@@ -81,6 +81,37 @@ TEST(TrainCli, TrainsResumesAndLoads) {
   EXPECT_TRUE(torch::isfinite(y).all().item<bool>());
 }
 
+// --arch keras: the run and its checkpoints are the Keras architecture; a resume keeps it and
+// refuses another; Conv1D and unknown names are refused.
+TEST(TrainCli, KerasArchitectureIsPartOfTheRun) {
+  TempDir dir("fvl-train-cli");
+  write_track_store(dir / "store", store_tracks());
+  const fs::path run = dir / "runs" / "x";
+  const std::string common = " --past 4 --future 3 --stride 3 --batch 16 --seed 1 --hidden 8";
+  auto r = run_cli("train --data " + q(dir / "store") + " --model x --arch keras --epochs 1 --out " + q(run) + common);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("RNN-ED-X (hidden 8, arch keras)"), std::string::npos) << r.output;
+  EXPECT_EQ(read_checkpoint_header(run / "best.pt").at("model").at("arch"), "keras");
+  EXPECT_EQ(load_model(run / "best.pt")->config().arch, RnnEdArch::Keras);
+  r = run_cli("train --resume --out " + q(run) + " --epochs 2");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(read_checkpoint_header(run / "last.pt").at("model").at("arch"), "keras");
+  r = run_cli("train --resume --out " + q(run) + " --epochs 3 --arch fvl");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find(R"(the run was started with model {"arch":"keras",)"), std::string::npos) << r.output;
+
+  r = run_cli("train --data " + q(dir / "store") + " --model conv1d --arch keras --epochs 1 --out " +
+              q(dir / "runs" / "c") + common);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--arch: an option of the RNN-ED models (x, xe, xo, xoe), not of Conv1D"), std::string::npos)
+      << r.output;
+  r = run_cli("train --data " + q(dir / "store") + " --model x --arch lstm --epochs 1 --out " + q(dir / "runs" / "l") +
+              common);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("unknown RNN-ED architecture 'lstm'; expected fvl or keras"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "runs" / "l" / "last.pt"));
+}
+
 TEST(TrainCli, BadInputIsExitStatusTwoNamingThePlace) {
   TempDir dir("fvl-train-cli");
   write_track_store(dir / "store", store_tracks());

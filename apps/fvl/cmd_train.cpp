@@ -32,7 +32,7 @@ std::string ego_model_spec(const std::string& s) {
 
 struct TrainArgs {
   DataOptions data;
-  std::string model, out, select = "rmse", loss = "euclidean", init, ego = "planned", ego_model;
+  std::string model, out, select = "rmse", loss = "euclidean", init, ego = "planned", ego_model, arch = "fvl";
   int epochs = 40, batch = 64, hidden = 512, past = 10, future = 10, stride = 1;
   double lr = 0.0005, val_fraction = 0.15;
   std::uint64_t seed = 0;
@@ -81,7 +81,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
 void train_ego(const TrainArgs& a, const CLI::App& cmd) {
   const auto given = [&cmd](const char* name) { return cmd.get_option(name)->count() > 0; };
   if (a.resume) throw InputError("--resume", "an ego-motion predictor's run is not resumed (it takes minutes): start it again with --overwrite");
-  for (const char* o : {"--init", "--ego", "--ego-model", "--select", "--loss", "--max-windows"})
+  for (const char* o : {"--init", "--ego", "--ego-model", "--select", "--loss", "--max-windows", "--arch"})
     if (given(o)) throw InputError(o, "not an option of --model ego");
   if (a.data.path.empty()) throw InputError("--data", "required: a track store or a KITTI folder with ego poses");
   EgoConfig config;
@@ -167,11 +167,15 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     if (given("--tracks")) filter.tracks = a.data.tracks;
     if (given("--oxts")) filter.oxts = a.data.oxts;
     config.data_filter = filter_json(filter);
-    if (given("--model") || given("--hidden") || given("--past") || given("--future"))
+    if (given("--model") || given("--hidden") || given("--past") || given("--future")) {
+      const RnnEdArch arch = config.model.arch;
       config.model = ModelConfig::from_cli_name(given("--model") ? a.model : config.model.cli_name(),
                                                 given("--hidden") ? a.hidden : config.model.hidden,
                                                 given("--past") ? a.past : config.model.past,
                                                 given("--future") ? a.future : config.model.future);
+      config.model.arch = arch;
+    }
+    if (given("--arch")) config.model.arch = parse_rnn_ed_arch(a.arch, "--arch");
     if (given("--epochs")) config.train.epochs = a.epochs;
     if (given("--batch")) config.train.batch = a.batch;
     if (given("--lr")) config.train.lr = a.lr;
@@ -194,6 +198,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     config.data = fs::absolute(a.data.path).lexically_normal().string();
     config.data_filter = filter_json(a.data);
     config.model = ModelConfig::from_cli_name(a.model, a.hidden, a.past, a.future);
+    config.model.arch = parse_rnn_ed_arch(a.arch, "--arch");
     config.train.epochs = a.epochs;
     config.train.batch = a.batch;
     config.train.lr = a.lr;
@@ -211,13 +216,16 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
       throw InputError("--ego predicted", "needs --ego-model FILE (an ego-motion predictor: fvl train --model ego)");
   }
 
+  if (config.model.kind != ModelKind::RnnEd && config.model.arch != RnnEdArch::Fvl)
+    throw InputError("--arch", "an option of the RNN-ED models (x, xe, xo, xoe), not of " + config.model.display_name());
   const DataOptions data_options = filter_from_json(config.data_filter, config.data);
   DatasetOptions dataset = data_options.dataset();
   dataset.needs_flow = config.model.reads_flow();
   const TrackSet set = load_data(data_options, dataset);
   const TrainingData data = prepare_training_data(set, config.data_options, config.train.seed, config.data);
   const std::string name = config.model.display_name();
-  std::printf("%s (hidden %d) on %s\n", name.c_str(), config.model.hidden, config.data.c_str());
+  const std::string arch = config.model.arch == RnnEdArch::Fvl ? "" : ", arch " + to_string(config.model.arch);
+  std::printf("%s (hidden %d%s) on %s\n", name.c_str(), config.model.hidden, arch.c_str(), config.data.c_str());
   std::printf("  train:      %lld windows%s of %zu videos: %s\n", static_cast<long long>(data.train_windows),
               config.data_options.flip ? " (and their mirror images)" : "", data.train_videos.size(),
               join(data.train_videos).c_str());
@@ -290,6 +298,11 @@ RegisterCommand reg(40, [](CLI::App& app) {
   cmd->add_option("--epochs", args->epochs, "Epochs (the paper: 40)")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--batch", args->batch, "Mini-batch size")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--lr", args->lr, "Adam learning rate")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--arch", args->arch,
+                  "RNN-ED's architecture: fvl (tanh GRUs, phi_Y(H) as the decoder's first input, a linear output) or "
+                  "keras (as the authors' released Keras code: ReLU GRUs, a zero first decoder input, a tanh output; "
+                  "docs/METHODS.md)")
+      ->capture_default_str();
   cmd->add_option("--hidden", args->hidden, "GRU hidden size / Conv1D width")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);

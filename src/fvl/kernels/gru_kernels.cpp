@@ -23,7 +23,7 @@ namespace {
 // ---- Gate arithmetic --------------------------------------------------------------------------
 // Forward: gi, gh are the [3H] pre-activations x W_ih^T + b_ih and h W_hh^T + b_hh of one row.
 // Saved per row (ld 4H): r, z, n, gh_n.
-template <class T, bool kSave>
+template <class T, bool kSave, bool kRelu>
 [[gnu::always_inline]] inline void gates_forward_body(int64_t rows, int64_t H, const T* gi,
                                                       int64_t gi_ld, const T* gh, int64_t gh_ld,
                                                       const T* hp, int64_t hp_ld, T* hn,
@@ -39,7 +39,10 @@ template <class T, bool kSave>
       const T r = fast::sigmoid(gib[j] + ghb[j]);
       const T z = fast::sigmoid(gib[H + j] + ghb[H + j]);
       const T ghn = ghb[2 * H + j];
-      const T n = fast::tanh(gib[2 * H + j] + r * ghn);
+      const T an = gib[2 * H + j] + r * ghn;
+      T n;
+      if constexpr (kRelu) n = an > T(0) ? an : T(0);
+      else n = fast::tanh(an);
       hnb[j] = n + z * (hpb[j] - n);
       if constexpr (kSave) {
         sb[j] = r;
@@ -53,7 +56,7 @@ template <class T, bool kSave>
 
 // Backward of one step: dh (ld dh_ld) holds dL/dh_t on entry and dL/dh_{t-1} through the direct
 // path z * dh on exit; writes dL/d(gi) and dL/d(gh) (the n part of gh is scaled by r).
-template <class T>
+template <class T, bool kRelu>
 [[gnu::always_inline]] inline void gates_backward_body(int64_t rows, int64_t H, T* dh, int64_t dh_ld,
                                                        const T* saved, const T* hp, int64_t hp_ld,
                                                        T* dgi, int64_t dgi_ld, T* dgh, int64_t dgh_ld) {
@@ -67,7 +70,10 @@ template <class T>
     for (int64_t j = 0; j < H; ++j) {
       const T r = sb[j], z = sb[H + j], n = sb[2 * H + j], ghn = sb[3 * H + j];
       const T d = dhb[j];
-      const T dan = d * (T(1) - z) * (T(1) - n * n);
+      T dn;  // dn/da_n: 1 - n^2 for tanh, the step for ReLU (n > 0 exactly where a_n > 0)
+      if constexpr (kRelu) dn = n > T(0) ? T(1) : T(0);
+      else dn = T(1) - n * n;
+      const T dan = d * (T(1) - z) * dn;
       const T dar = dan * ghn * r * (T(1) - r);
       const T daz = d * (hpb[j] - n) * z * (T(1) - z);
       dgib[j] = dar;
@@ -81,40 +87,58 @@ template <class T>
   }
 }
 
-template <bool kSave>
+template <bool kSave, bool kRelu>
 __attribute__((target("avx512f,avx512dq"))) void gates_forward_avx512(
     int64_t rows, int64_t H, const float* gi, int64_t gi_ld, const float* gh, int64_t gh_ld,
     const float* hp, int64_t hp_ld, float* hn, int64_t hn_ld, float* saved) {
-  gates_forward_body<float, kSave>(rows, H, gi, gi_ld, gh, gh_ld, hp, hp_ld, hn, hn_ld, saved);
+  gates_forward_body<float, kSave, kRelu>(rows, H, gi, gi_ld, gh, gh_ld, hp, hp_ld, hn, hn_ld, saved);
 }
 
+template <bool kRelu>
 __attribute__((target("avx512f,avx512dq"))) void gates_backward_avx512(
     int64_t rows, int64_t H, float* dh, int64_t dh_ld, const float* saved, const float* hp,
     int64_t hp_ld, float* dgi, int64_t dgi_ld, float* dgh, int64_t dgh_ld) {
-  gates_backward_body<float>(rows, H, dh, dh_ld, saved, hp, hp_ld, dgi, dgi_ld, dgh, dgh_ld);
+  gates_backward_body<float, kRelu>(rows, H, dh, dh_ld, saved, hp, hp_ld, dgi, dgi_ld, dgh, dgh_ld);
 }
 
-template <class T>
-void gates_forward(int64_t rows, int64_t H, const T* gi, int64_t gi_ld, const T* gh, int64_t gh_ld,
-                   const T* hp, int64_t hp_ld, T* hn, int64_t hn_ld, T* saved) {
+template <class T, bool kRelu>
+void gates_forward_as(int64_t rows, int64_t H, const T* gi, int64_t gi_ld, const T* gh, int64_t gh_ld,
+                      const T* hp, int64_t hp_ld, T* hn, int64_t hn_ld, T* saved) {
   if constexpr (std::is_same_v<T, float>) {
     if (kernels::avx512()) {
-      if (saved) return gates_forward_avx512<true>(rows, H, gi, gi_ld, gh, gh_ld, hp, hp_ld, hn, hn_ld, saved);
-      return gates_forward_avx512<false>(rows, H, gi, gi_ld, gh, gh_ld, hp, hp_ld, hn, hn_ld, saved);
+      if (saved)
+        return gates_forward_avx512<true, kRelu>(rows, H, gi, gi_ld, gh, gh_ld, hp, hp_ld, hn, hn_ld, saved);
+      return gates_forward_avx512<false, kRelu>(rows, H, gi, gi_ld, gh, gh_ld, hp, hp_ld, hn, hn_ld, saved);
     }
   }
-  if (saved) return gates_forward_body<T, true>(rows, H, gi, gi_ld, gh, gh_ld, hp, hp_ld, hn, hn_ld, saved);
-  gates_forward_body<T, false>(rows, H, gi, gi_ld, gh, gh_ld, hp, hp_ld, hn, hn_ld, saved);
+  if (saved) return gates_forward_body<T, true, kRelu>(rows, H, gi, gi_ld, gh, gh_ld, hp, hp_ld, hn, hn_ld, saved);
+  gates_forward_body<T, false, kRelu>(rows, H, gi, gi_ld, gh, gh_ld, hp, hp_ld, hn, hn_ld, saved);
 }
 
 template <class T>
-void gates_backward(int64_t rows, int64_t H, T* dh, int64_t dh_ld, const T* saved, const T* hp,
-                    int64_t hp_ld, T* dgi, int64_t dgi_ld, T* dgh, int64_t dgh_ld) {
+void gates_forward(Activation act, int64_t rows, int64_t H, const T* gi, int64_t gi_ld, const T* gh,
+                   int64_t gh_ld, const T* hp, int64_t hp_ld, T* hn, int64_t hn_ld, T* saved) {
+  if (act == Activation::Relu)
+    return gates_forward_as<T, true>(rows, H, gi, gi_ld, gh, gh_ld, hp, hp_ld, hn, hn_ld, saved);
+  gates_forward_as<T, false>(rows, H, gi, gi_ld, gh, gh_ld, hp, hp_ld, hn, hn_ld, saved);
+}
+
+template <class T, bool kRelu>
+void gates_backward_as(int64_t rows, int64_t H, T* dh, int64_t dh_ld, const T* saved, const T* hp,
+                       int64_t hp_ld, T* dgi, int64_t dgi_ld, T* dgh, int64_t dgh_ld) {
   if constexpr (std::is_same_v<T, float>) {
     if (kernels::avx512())
-      return gates_backward_avx512(rows, H, dh, dh_ld, saved, hp, hp_ld, dgi, dgi_ld, dgh, dgh_ld);
+      return gates_backward_avx512<kRelu>(rows, H, dh, dh_ld, saved, hp, hp_ld, dgi, dgi_ld, dgh, dgh_ld);
   }
-  gates_backward_body<T>(rows, H, dh, dh_ld, saved, hp, hp_ld, dgi, dgi_ld, dgh, dgh_ld);
+  gates_backward_body<T, kRelu>(rows, H, dh, dh_ld, saved, hp, hp_ld, dgi, dgi_ld, dgh, dgh_ld);
+}
+
+template <class T>
+void gates_backward(Activation act, int64_t rows, int64_t H, T* dh, int64_t dh_ld, const T* saved,
+                    const T* hp, int64_t hp_ld, T* dgi, int64_t dgi_ld, T* dgh, int64_t dgh_ld) {
+  if (act == Activation::Relu)
+    return gates_backward_as<T, true>(rows, H, dh, dh_ld, saved, hp, hp_ld, dgi, dgi_ld, dgh, dgh_ld);
+  gates_backward_as<T, false>(rows, H, dh, dh_ld, saved, hp, hp_ld, dgi, dgi_ld, dgh, dgh_ld);
 }
 
 // ---- Work splitting ---------------------------------------------------------------------------
@@ -237,6 +261,7 @@ std::shared_ptr<const PackedB<T>> pack_activation(const T* data, int64_t rows, i
 template <class T>
 struct EncoderState {
   int64_t B = 0, Tn = 0, I = 0, H = 0;
+  Activation act = Activation::Tanh;
   Tensor u, b_ih, b_hh;
   std::shared_ptr<const PackedB<T>> wih_t, whh_t;
   Tensor gi, gh, hs, gates;  // [B, T, 3H], [B, 3H], [T + 1, B, H], [T, B, 4H] (if saved)
@@ -244,7 +269,8 @@ struct EncoderState {
 
 template <class T>
 std::vector<EncoderState<T>> encoders_forward(const std::vector<Tensor>& u, const std::vector<Tensor>& h0,
-                                              const std::vector<Cell>& cells, WeightCache* cache, bool save) {
+                                              const std::vector<Cell>& cells, WeightCache* cache, bool save,
+                                              Activation act) {
   const int threads = kernels::kernel_threads();
   const int S = int(u.size());
   std::vector<EncoderState<T>> st(S);
@@ -255,6 +281,7 @@ std::vector<EncoderState<T>> encoders_forward(const std::vector<Tensor>& u, cons
     e.Tn = e.u.size(1);
     e.I = e.u.size(2);
     e.H = cells[s].w_hh.size(1);
+    e.act = act;
     e.b_ih = cells[s].b_ih.contiguous();
     e.b_hh = cells[s].b_hh.contiguous();
     e.wih_t = pack_weight<T>(cells[s].w_ih, {}, true, cache, threads);
@@ -279,7 +306,7 @@ std::vector<EncoderState<T>> encoders_forward(const std::vector<Tensor>& u, cons
     for (int64_t t = 0; t < Tn; ++t) {
       const T* hp = hs + (t * B + b0) * H;
       gemm<T>(rows, hp, H, 1, *e.whh_t, gh, G, false, e.b_hh.template data_ptr<T>());
-      gates_forward<T>(rows, H, gi + (b0 * Tn + t) * G, Tn * G, gh, G, hp, H, hs + ((t + 1) * B + b0) * H, H,
+      gates_forward<T>(e.act, rows, H, gi + (b0 * Tn + t) * G, Tn * G, gh, G, hp, H, hs + ((t + 1) * B + b0) * H, H,
                        gates ? gates + (t * B + b0) * 4 * H : nullptr);
     }
   });
@@ -313,7 +340,7 @@ std::vector<Tensor> encoders_backward(const std::vector<EncoderState<T>>& st, co
     T* dh = carry[s].template data_ptr<T>() + b0 * H;
     for (int64_t t = Tn - 1; t >= 0; --t) {
       T* dgh_t = dgh_p + (t * B + b0) * G;
-      gates_backward<T>(rows, H, dh, H, gates + (t * B + b0) * 4 * H, hs + (t * B + b0) * H, H,
+      gates_backward<T>(e.act, rows, H, dh, H, gates + (t * B + b0) * 4 * H, hs + (t * B + b0) * H, H,
                         dgi_p + (b0 * Tn + t) * G, Tn * G, dgh_t, G);
       gemm<T>(rows, dgh_t, G, 1, *whh[s], dh, H, true);  // dh_{t-1} += dG_h W_hh
     }
@@ -350,7 +377,7 @@ std::vector<Tensor> encoders_backward(const std::vector<EncoderState<T>>& st, co
 
 template <class T>
 struct EncodersFnT : torch::autograd::Function<EncodersFnT<T>> {
-  static variable_list forward(AutogradContext* ctx, at::TensorList in, WeightCache* cache) {
+  static variable_list forward(AutogradContext* ctx, at::TensorList in, WeightCache* cache, int64_t act) {
     const int S = int(in.size() / 6);
     std::vector<Tensor> u(S), h0(S);
     std::vector<Cell> cells(S);
@@ -359,7 +386,7 @@ struct EncodersFnT : torch::autograd::Function<EncodersFnT<T>> {
       h0[s] = in[6 * s + 1];
       cells[s] = {in[6 * s + 2], in[6 * s + 3], in[6 * s + 4], in[6 * s + 5]};
     }
-    auto st = encoders_forward<T>(u, h0, cells, cache, true);
+    auto st = encoders_forward<T>(u, h0, cells, cache, true, Activation(act));
     variable_list out;
     std::vector<Tensor> us, hs, gates;
     for (int s = 0; s < S; ++s) {
@@ -371,6 +398,7 @@ struct EncodersFnT : torch::autograd::Function<EncodersFnT<T>> {
     ctx->saved_data["u"] = us;
     ctx->saved_data["hs"] = hs;
     ctx->saved_data["gates"] = gates;
+    ctx->saved_data["act"] = act;
     ctx->save_for_backward(in.vec());
     return out;
   }
@@ -382,6 +410,7 @@ struct EncodersFnT : torch::autograd::Function<EncodersFnT<T>> {
     std::vector<Cell> cells(S);
     const auto us = ctx->saved_data["u"].toTensorVector(), hs = ctx->saved_data["hs"].toTensorVector(),
                gates = ctx->saved_data["gates"].toTensorVector();
+    const auto act = Activation(ctx->saved_data["act"].toInt());
     for (int s = 0; s < S; ++s) {
       auto& e = st[s];
       e.u = us[s];
@@ -391,10 +420,12 @@ struct EncodersFnT : torch::autograd::Function<EncodersFnT<T>> {
       e.Tn = e.u.size(1);
       e.I = e.u.size(2);
       e.H = e.hs.size(2);
+      e.act = act;
       cells[s] = {saved[6 * s + 2], saved[6 * s + 3], saved[6 * s + 4], saved[6 * s + 5]};
     }
     auto grads = encoders_backward<T>(st, cells, grad_out);
     grads.push_back(Tensor());  // the cache argument
+    grads.push_back(Tensor());  // act
     return grads;
   }
 };
@@ -404,6 +435,7 @@ template <class T>
 struct DecoderState {
   int64_t B = 0, D = 0, H = 0;
   bool has_e = false;
+  Activation act = Activation::Tanh;
   Tensor ue, bc, b_ih;
   std::shared_ptr<const PackedB<T>> wc_t, wih_t;
   Tensor hs, fs, ys, gates, out;  // [D + 1, B, H], [D, B, H], [D, B, H] (with E), [D, B, 4H], [B, D, H]
@@ -411,12 +443,14 @@ struct DecoderState {
 
 template <class T>
 DecoderState<T> decoder_forward(const Tensor& H0, const Tensor& ue, const Tensor& w_y, const Tensor& b_y,
-                                const Cell& cell, int64_t steps, WeightCache* cache, bool save) {
+                                const Cell& cell, int64_t steps, WeightCache* cache, bool save,
+                                Activation act, bool zero_first_input) {
   const int threads = kernels::kernel_threads();
   DecoderState<T> d;
   d.B = H0.size(0);
   d.H = H0.size(1);
   d.D = steps;
+  d.act = act;
   d.has_e = ue.defined() && ue.numel() > 0;
   if (d.has_e) d.ue = ue.contiguous();
   d.bc = torch::cat({b_y, cell.b_hh}).contiguous();
@@ -448,6 +482,9 @@ DecoderState<T> decoder_forward(const Tensor& H0, const Tensor& ue, const Tensor
       // [phi_Y pre-activation | h W_hh^T + b_hh] in one product with [W_Y; W_hh].
       gemm<T>(rows, hp, H, 1, *d.wc_t, a, 4 * H, false, d.bc.template data_ptr<T>());
       T* f = fs + (i * B + b0) * H;
+      // The authors' Keras decoder starts from a zero input in place of phi_Y(H): y = 0 there,
+      // which also zeroes phi_Y's gradient at that step (the backward masks by y > 0).
+      const bool zero_y = zero_first_input && i == 0;
       for (int64_t b = 0; b < rows; ++b) {
         const T* __restrict ab = a + b * 4 * H;
         T* __restrict fb = f + b * H;
@@ -456,18 +493,18 @@ DecoderState<T> decoder_forward(const Tensor& H0, const Tensor& ue, const Tensor
           T* __restrict yb = ys + (i * B + b0 + b) * H;
 #pragma omp simd
           for (int64_t j = 0; j < H; ++j) {
-            const T y = ab[j] > T(0) ? ab[j] : T(0);
+            const T y = ab[j] > T(0) && !zero_y ? ab[j] : T(0);
             yb[j] = y;
             fb[j] = T(0.5) * (y + eb[j]);  // f = Average(phi_Y(h), phi_e(E))
           }
         } else {
 #pragma omp simd
-          for (int64_t j = 0; j < H; ++j) fb[j] = ab[j] > T(0) ? ab[j] : T(0);
+          for (int64_t j = 0; j < H; ++j) fb[j] = ab[j] > T(0) && !zero_y ? ab[j] : T(0);
         }
       }
       gemm<T>(rows, f, H, 1, *d.wih_t, gi, 3 * H, false, d.b_ih.template data_ptr<T>());
       T* hn = hs + ((i + 1) * B + b0) * H;
-      gates_forward<T>(rows, H, gi, 3 * H, a + H, 4 * H, hp, H, hn, H,
+      gates_forward<T>(d.act, rows, H, gi, 3 * H, a + H, 4 * H, hp, H, hn, H,
                        gates ? gates + (i * B + b0) * 4 * H : nullptr);
       for (int64_t b = 0; b < rows; ++b)
         std::memcpy(out + ((b0 + b) * D + i) * H, hn + b * H, sizeof(T) * H);
@@ -510,7 +547,7 @@ std::vector<Tensor> decoder_backward(const DecoderState<T>& d, const Tensor& w_y
       }
       T* dg_i = dg + (i * B + b0) * G;
       T* da_i = da + (i * B + b0) * 4 * H;
-      gates_backward<T>(rows, H, dh, H, gates + (i * B + b0) * 4 * H, hs + (i * B + b0) * H, H, dg_i, G,
+      gates_backward<T>(d.act, rows, H, dh, H, gates + (i * B + b0) * 4 * H, hs + (i * B + b0) * H, H, dg_i, G,
                         da_i + H, 4 * H);
       gemm<T>(rows, dg_i, G, 1, *wih, df, H, false);  // dL/df = dG W_ih
       for (int64_t b = 0; b < rows; ++b) {
@@ -551,15 +588,17 @@ template <class T>
 struct DecoderFnT : torch::autograd::Function<DecoderFnT<T>> {
   static variable_list forward(AutogradContext* ctx, const Tensor& H0, const Tensor& ue, const Tensor& w_y,
                                const Tensor& b_y, const Tensor& w_ih, const Tensor& b_ih, const Tensor& w_hh,
-                               const Tensor& b_hh, int64_t steps, WeightCache* cache) {
+                               const Tensor& b_hh, int64_t steps, WeightCache* cache, int64_t act,
+                               bool zero_first_input) {
     Cell cell{w_ih, b_ih, w_hh, b_hh};
-    auto d = decoder_forward<T>(H0, ue, w_y, b_y, cell, steps, cache, true);
+    auto d = decoder_forward<T>(H0, ue, w_y, b_y, cell, steps, cache, true, Activation(act), zero_first_input);
     ctx->save_for_backward({w_y, w_ih, w_hh});
     ctx->saved_data["hs"] = d.hs;
     ctx->saved_data["fs"] = d.fs;
     ctx->saved_data["ys"] = d.ys;
     ctx->saved_data["gates"] = d.gates;
     ctx->saved_data["has_e"] = d.has_e;
+    ctx->saved_data["act"] = act;
     return {d.out};
   }
 
@@ -571,6 +610,7 @@ struct DecoderFnT : torch::autograd::Function<DecoderFnT<T>> {
     d.gates = ctx->saved_data["gates"].toTensor();
     d.has_e = ctx->saved_data["has_e"].toBool();
     if (d.has_e) d.ys = ctx->saved_data["ys"].toTensor();
+    d.act = Activation(ctx->saved_data["act"].toInt());
     d.D = d.fs.size(0);
     d.B = d.fs.size(1);
     d.H = d.fs.size(2);
@@ -578,6 +618,8 @@ struct DecoderFnT : torch::autograd::Function<DecoderFnT<T>> {
     auto g = decoder_backward<T>(d, saved[0], cell, grad_out[0]);
     g.push_back(Tensor());  // steps
     g.push_back(Tensor());  // cache
+    g.push_back(Tensor());  // act
+    g.push_back(Tensor());  // zero_first_input
     return g;
   }
 };
@@ -635,7 +677,7 @@ void WeightCache::clear() {
 
 // ---- Entry points -----------------------------------------------------------------------------
 std::vector<Tensor> encoders(const std::vector<Tensor>& u, const std::vector<Tensor>& h0,
-                             const std::vector<Cell>& cells, WeightCache* cache) {
+                             const std::vector<Cell>& cells, WeightCache* cache, Activation act) {
   TORCH_CHECK(!u.empty() && u.size() == h0.size() && u.size() == cells.size(), "gru::encoders: one u, h0, cell per stream");
   const auto dtype = u[0].scalar_type();
   check_float_or_double(u[0], "u");
@@ -658,20 +700,20 @@ std::vector<Tensor> encoders(const std::vector<Tensor>& u, const std::vector<Ten
   }
   if (dtype == torch::kDouble) cache = nullptr;
   if (grad) {
-    if (dtype == torch::kFloat) return EncodersFnT<float>::apply(at::TensorList(in), cache);
-    return EncodersFnT<double>::apply(at::TensorList(in), cache);
+    if (dtype == torch::kFloat) return EncodersFnT<float>::apply(at::TensorList(in), cache, int64_t(act));
+    return EncodersFnT<double>::apply(at::TensorList(in), cache, int64_t(act));
   }
   std::vector<Tensor> out;
   if (dtype == torch::kFloat) {
-    for (auto& e : encoders_forward<float>(u, h0, cells, cache, false)) out.push_back(e.hs[e.Tn]);
+    for (auto& e : encoders_forward<float>(u, h0, cells, cache, false, act)) out.push_back(e.hs[e.Tn]);
   } else {
-    for (auto& e : encoders_forward<double>(u, h0, cells, nullptr, false)) out.push_back(e.hs[e.Tn]);
+    for (auto& e : encoders_forward<double>(u, h0, cells, nullptr, false, act)) out.push_back(e.hs[e.Tn]);
   }
   return out;
 }
 
 Tensor decoder(const Tensor& H, const Tensor& ue, const Tensor& w_y, const Tensor& b_y, const Cell& cell,
-               int64_t steps, WeightCache* cache) {
+               int64_t steps, WeightCache* cache, Activation act, bool zero_first_input) {
   check_float_or_double(H, "H");
   const int64_t B = H.size(0), h = H.size(1);
   TORCH_CHECK(H.dim() == 2 && w_y.size(0) == h && w_y.size(1) == h && cell.w_ih.size(0) == 3 * h &&
@@ -687,11 +729,14 @@ Tensor decoder(const Tensor& H, const Tensor& ue, const Tensor& w_y, const Tenso
   if (H.scalar_type() == torch::kDouble) cache = nullptr;
   if (needs_autograd({&H, &ue, &w_y, &b_y, &cell.w_ih, &cell.b_ih, &cell.w_hh, &cell.b_hh})) {
     if (H.scalar_type() == torch::kFloat)
-      return DecoderFnT<float>::apply(H, e, w_y, b_y, cell.w_ih, cell.b_ih, cell.w_hh, cell.b_hh, steps, cache)[0];
-    return DecoderFnT<double>::apply(H, e, w_y, b_y, cell.w_ih, cell.b_ih, cell.w_hh, cell.b_hh, steps, cache)[0];
+      return DecoderFnT<float>::apply(H, e, w_y, b_y, cell.w_ih, cell.b_ih, cell.w_hh, cell.b_hh, steps, cache,
+                                      int64_t(act), zero_first_input)[0];
+    return DecoderFnT<double>::apply(H, e, w_y, b_y, cell.w_ih, cell.b_ih, cell.w_hh, cell.b_hh, steps, cache,
+                                     int64_t(act), zero_first_input)[0];
   }
-  if (H.scalar_type() == torch::kFloat) return decoder_forward<float>(H, e, w_y, b_y, cell, steps, cache, false).out;
-  return decoder_forward<double>(H, e, w_y, b_y, cell, steps, nullptr, false).out;
+  if (H.scalar_type() == torch::kFloat)
+    return decoder_forward<float>(H, e, w_y, b_y, cell, steps, cache, false, act, zero_first_input).out;
+  return decoder_forward<double>(H, e, w_y, b_y, cell, steps, nullptr, false, act, zero_first_input).out;
 }
 
 }  // namespace fvl::gru

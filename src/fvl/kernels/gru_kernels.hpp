@@ -20,6 +20,7 @@
 // GRU convention (PyTorch's GRUCell, gates r, z, n):
 //   r = s(x W_ir^T + b_ir + h W_hr^T + b_hr),  z = s(x W_iz^T + b_iz + h W_hz^T + b_hz)
 //   n = tanh(x W_in^T + b_in + r * (h W_hn^T + b_hn)),   h' = (1 - z) * n + z * h
+// (n = ReLU(...) with Activation::Relu)
 // Inputs float32 (the fast path) or float64 (BLAS and libm, for the tests' gradient checks), CPU;
 // weights contiguous. Differentiable through torch autograd when grad mode is on; with grad mode off
 // (torch::NoGradGuard / InferenceMode) nothing is saved for backward.
@@ -33,6 +34,10 @@
 #include "fvl/kernels/gemm.hpp"
 
 namespace fvl::gru {
+
+/// The candidate activation of n: tanh (PyTorch's GRUCell), or ReLU (the authors' Keras code,
+/// GRU(activation='relu')); the gates r and z stay sigmoids.
+enum class Activation { Tanh, Relu };
 
 /// One GRU cell's parameters in torch::nn::GRUCell's layout: w_ih [3H, I], w_hh [3H, H].
 struct Cell {
@@ -71,14 +76,17 @@ class WeightCache {
 /// Streams must share B, T and H; they run concurrently. `cache` may be null.
 std::vector<torch::Tensor> encoders(const std::vector<torch::Tensor>& u,
                                     const std::vector<torch::Tensor>& h0,
-                                    const std::vector<Cell>& cells, WeightCache* cache = nullptr);
+                                    const std::vector<Cell>& cells, WeightCache* cache = nullptr,
+                                    Activation act = Activation::Tanh);
 
 /// The RNN-ED decoder: h_0 = H [B, H]; for i = 1 .. steps,
 ///   f_i = ReLU(h_{i-1} W_Y^T + b_Y), averaged with ue[:, i-1] when ue [B, steps, H] is defined,
 ///   h_i = GRU(f_i, h_{i-1});
-/// returns h_1 .. h_steps as [B, steps, H]. `cache` may be null.
+/// returns h_1 .. h_steps as [B, steps, H]. `cache` may be null. With zero_first_input, f_1 takes
+/// 0 in place of ReLU(h_0 W_Y^T + b_Y) (the authors' Keras decoder).
 torch::Tensor decoder(const torch::Tensor& H, const torch::Tensor& ue, const torch::Tensor& w_y,
                       const torch::Tensor& b_y, const Cell& cell, int64_t steps,
-                      WeightCache* cache = nullptr);
+                      WeightCache* cache = nullptr, Activation act = Activation::Tanh,
+                      bool zero_first_input = false);
 
 }  // namespace fvl::gru

@@ -73,6 +73,15 @@ std::string to_string(Variant v) {
   return "?";
 }
 
+RnnEdArch parse_rnn_ed_arch(const std::string& s, const std::string& where) {
+  const auto l = lowercase(s);
+  if (l == "fvl") return RnnEdArch::Fvl;
+  if (l == "keras") return RnnEdArch::Keras;
+  throw InputError(where, fmt::format("unknown RNN-ED architecture '{}'; expected fvl or keras", s));
+}
+
+std::string to_string(RnnEdArch a) { return a == RnnEdArch::Keras ? "keras" : "fvl"; }
+
 std::string ModelConfig::display_name() const {
   return kind == ModelKind::Conv1D ? "Conv1D" : "RNN-ED-" + upper(to_string(variant));
 }
@@ -100,7 +109,10 @@ ModelConfig ModelConfig::from_cli_name(const std::string& name, int hidden, int 
 
 nlohmann::json ModelConfig::to_json() const {
   nlohmann::json j = {{"kind", to_string(kind)}, {"hidden", hidden}, {"past", past}, {"future", future}};
-  if (kind == ModelKind::RnnEd) j["variant"] = to_string(variant);
+  if (kind == ModelKind::RnnEd) {
+    j["variant"] = to_string(variant);
+    if (arch != RnnEdArch::Fvl) j["arch"] = to_string(arch);  // default-arch checkpoints stay as they were
+  }
   return j;
 }
 
@@ -120,6 +132,10 @@ ModelConfig ModelConfig::from_json(const nlohmann::json& j, const std::string& w
     if (!j.contains("variant") || !j.at("variant").is_string())
       throw InputError(where + ":variant", "missing or not a string (x, xe, xo or xoe)");
     c.variant = parse_variant_at(j.at("variant").get<std::string>(), where + ":variant");
+    if (j.contains("arch")) {
+      if (!j.at("arch").is_string()) throw InputError(where + ":arch", "must be a string (fvl or keras)");
+      c.arch = parse_rnn_ed_arch(j.at("arch").get<std::string>(), where + ":arch");
+    }
   }
   c.hidden = get_int("hidden");
   c.past = get_int("past");

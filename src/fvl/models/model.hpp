@@ -23,6 +23,15 @@ bool uses_ego(Variant v);
 Variant parse_variant(const std::string& s);
 std::string to_string(Variant v);
 
+/// RNN-ED's architecture choices the paper does not state. Fvl: tanh GRU candidates, phi_Y(H)
+/// as the decoder's first input, a linear phi_out. Keras: what the authors' released Keras code
+/// does (MoonBlvd/fvl-ICRA2019, models/RNN_ED_late_fusion.py): GRU(activation='relu'), a zero
+/// first decoder input, Dense(4, activation='tanh') as the output layer.
+enum class RnnEdArch { Fvl, Keras };
+/// "fvl", "keras" (any case) <-> RnnEdArch; errors name `where` and the bad value.
+RnnEdArch parse_rnn_ed_arch(const std::string& s, const std::string& where);
+std::string to_string(RnnEdArch a);
+
 /// The learned model families. A new one is a FutureModel in its own file, a value here, its
 /// names in to_string / parse_model_kind and its case in make_model (model.cpp).
 enum class ModelKind { RnnEd, Conv1D };
@@ -37,6 +46,7 @@ struct ModelConfig : Horizon {
   ModelKind kind = ModelKind::RnnEd;
   Variant variant = Variant::XOE;  ///< for RnnEd; Conv1D uses X, O and the past ego-motion
   int hidden = 512;                ///< GRU hidden size (rnn_ed) / channel width (conv1d)
+  RnnEdArch arch = RnnEdArch::Fvl; ///< for RnnEd (checkpoints without "arch" are Fvl)
 
   /// The inputs the model reads: O; the planned future ego-motion E (RNN-ED-XE/XOE); the past
   /// ego-motion (Conv1D).

@@ -49,13 +49,33 @@ gru::Cell RnnEd::cell(const torch::nn::GRUCell& g) {
   return {g->weight_ih, g->bias_ih, g->weight_hh, g->bias_hh};
 }
 
+gru::Activation RnnEd::activation() const {
+  return keras() ? gru::Activation::Relu : gru::Activation::Tanh;
+}
+
+torch::Tensor RnnEd::output(const torch::Tensor& h) {
+  auto y = phi_out(h);
+  return keras() ? torch::tanh(y) : y;
+}
+
+torch::Tensor RnnEd::gru_step_reference(torch::nn::GRUCell& g, const torch::Tensor& x,
+                                        const torch::Tensor& h) {
+  if (!keras()) return g(x, h);
+  // GRUCell's gates with a ReLU candidate (the module itself has only tanh).
+  auto gi = F::linear(x, g->weight_ih, g->bias_ih).chunk(3, 1);
+  auto gh = F::linear(h, g->weight_hh, g->bias_hh).chunk(3, 1);
+  auto r = torch::sigmoid(gi[0] + gh[0]), z = torch::sigmoid(gi[1] + gh[1]);
+  auto n = torch::relu(gi[2] + r * gh[2]);
+  return (1 - z) * n + z * h;
+}
+
 torch::Tensor RnnEd::encode_reference(const torch::Tensor& x, const torch::Tensor& o) {
   auto h_x = torch::zeros({x.size(0), hidden()}, x.options());
-  for (int64_t t = 0; t < x.size(1); ++t) h_x = gru_X(torch::relu(phi_X(x.select(1, t))), h_x);
+  for (int64_t t = 0; t < x.size(1); ++t) h_x = gru_step_reference(gru_X, torch::relu(phi_X(x.select(1, t))), h_x);
   torch::Tensor h_o;
   if (gru_O) {
     h_o = torch::zeros({o.size(0), hidden()}, o.options());
-    for (int64_t t = 0; t < o.size(1); ++t) h_o = gru_O(torch::relu(phi_O(o.select(1, t))), h_o);
+    for (int64_t t = 0; t < o.size(1); ++t) h_o = gru_step_reference(gru_O, torch::relu(phi_O(o.select(1, t))), h_o);
   }
   return fuse(h_x, h_o);
 }
@@ -64,10 +84,10 @@ torch::Tensor RnnEd::decode_reference(const torch::Tensor& H, const torch::Tenso
   auto h = H;
   std::vector<torch::Tensor> out;
   for (int i = 0; i < config_.future; ++i) {
-    auto f = torch::relu(phi_Y(h));
+    auto f = keras() && i == 0 ? torch::zeros_like(h) : torch::relu(phi_Y(h));
     if (phi_e) f = (f + torch::relu(phi_e(e.select(1, i)))) * 0.5;
-    h = gru_Y(f, h);
-    out.push_back(phi_out(h));
+    h = gru_step_reference(gru_Y, f, h);
+    out.push_back(output(h));
   }
   return torch::stack(out, 1);
 }
@@ -83,7 +103,7 @@ torch::Tensor RnnEd::encode(const torch::Tensor& x, const torch::Tensor& o) {
     h0.push_back(h0[0]);
     cells.push_back(cell(gru_O));
   }
-  auto h = gru::encoders(u, h0, cells, cache_.get());
+  auto h = gru::encoders(u, h0, cells, cache_.get(), activation());
   return fuse(h[0], gru_O ? h[1] : torch::Tensor());
 }
 
@@ -91,8 +111,8 @@ torch::Tensor RnnEd::encode_step(Stream stream, const torch::Tensor& h, const to
   if (stream == Stream::O && !gru_O) throw std::logic_error(config_.display_name() + " has no flow encoder");
   auto& phi = stream == Stream::X ? phi_X : phi_O;
   auto& gru = stream == Stream::X ? gru_X : gru_O;
-  if (!fused_) return gru(torch::relu(phi(input)), h);
-  return gru::encoders({torch::relu(phi(input)).unsqueeze(1)}, {h}, {cell(gru)}, cache_.get())[0];
+  if (!fused_) return gru_step_reference(gru, torch::relu(phi(input)), h);
+  return gru::encoders({torch::relu(phi(input)).unsqueeze(1)}, {h}, {cell(gru)}, cache_.get(), activation())[0];
 }
 
 torch::Tensor RnnEd::fuse(const torch::Tensor& h_x, const torch::Tensor& h_o) {
@@ -105,8 +125,9 @@ torch::Tensor RnnEd::decode(const torch::Tensor& H, const torch::Tensor& e) {
   if (phi_e && !e.defined()) throw std::logic_error(config_.display_name() + ": decode needs E");
   if (!fused_) return decode_reference(H, e);
   torch::Tensor ue = phi_e ? torch::relu(phi_e(e)) : torch::Tensor();
-  auto hs = gru::decoder(H, ue, phi_Y->weight, phi_Y->bias, cell(gru_Y), config_.future, cache_.get());
-  return phi_out(hs);
+  auto hs = gru::decoder(H, ue, phi_Y->weight, phi_Y->bias, cell(gru_Y), config_.future, cache_.get(),
+                         activation(), keras());
+  return output(hs);
 }
 
 }  // namespace fvl

@@ -17,6 +17,9 @@
 // hidden projection, Keras's reset_after=True):
 //   r = s(W_ir x + b_ir + W_hr h + b_hr),  z = s(W_iz x + b_iz + W_hz h + b_hz)
 //   n = tanh(W_in x + b_in + r * (W_hn h + b_hn)),   h' = (1 - z) * n + z * h.
+// config().arch = RnnEdArch::Keras makes the three choices of the authors' Keras code instead
+// (model.hpp): n = ReLU(...) in every GRU, a zero first decoder input in place of phi_Y(H)
+// (with E: Average(0, phi_e(E_{t0+1}))), and tanh(phi_out(h)).
 // Inputs are normalised inside the model (inputs.hpp); the four variants X, XE, XO, XOE are one
 // implementation whose unused streams are simply not built.
 //
@@ -100,7 +103,14 @@ class RnnEd : public FutureModel {
  private:
   torch::Tensor decode_reference(const torch::Tensor& H, const torch::Tensor& e);
   torch::Tensor encode_reference(const torch::Tensor& x, const torch::Tensor& o);
+  /// One GRU step of the reference path, with the candidate activation of config().arch.
+  torch::Tensor gru_step_reference(torch::nn::GRUCell& g, const torch::Tensor& x,
+                                   const torch::Tensor& h);
+  /// phi_out, bounded by tanh in the Keras architecture.
+  torch::Tensor output(const torch::Tensor& h);
   static gru::Cell cell(const torch::nn::GRUCell& g);
+  bool keras() const { return config_.arch == RnnEdArch::Keras; }
+  gru::Activation activation() const;
 
   ModelConfig config_;
   bool fused_ = true;

@@ -214,6 +214,7 @@ torch::jit::Module mirror(const torch::nn::Module& m, const std::shared_ptr<torc
 
 std::string describe_model(const ModelConfig& c) {
   std::string s = c.display_name() + " hidden " + std::to_string(c.hidden);
+  if (c.kind == ModelKind::RnnEd && c.arch != RnnEdArch::Fvl) s += " arch " + to_string(c.arch);
   if (c.horizon() != Horizon{}) s += ' ' + c.text();
   return s;
 }
