@@ -215,6 +215,7 @@ torch::jit::Module mirror(const torch::nn::Module& m, const std::shared_ptr<torc
 
 std::string describe_model(const ModelConfig& c) {
   std::string s = c.display_name() + " hidden " + std::to_string(c.hidden);
+  if (c.to_json().contains("arch")) s += " arch " + to_string(c.arch);  // RNN-ED's, when not the default
   if (c.horizon() != Horizon{}) s += ' ' + c.text();
   return s;
 }

@@ -59,6 +59,15 @@ std::string to_string(Variant v) {
   return "?";
 }
 
+RnnEdArch parse_rnn_ed_arch(const std::string& s, const std::string& where) {
+  const auto l = lowercase(s);
+  if (l == "fvl") return RnnEdArch::Fvl;
+  if (l == "keras") return RnnEdArch::Keras;
+  throw InputError(where, fmt::format("unknown RNN-ED architecture '{}'; expected fvl or keras", s));
+}
+
+std::string to_string(RnnEdArch a) { return a == RnnEdArch::Keras ? "keras" : "fvl"; }
+
 const ModelFamily& ModelConfig::family() const {
   if (const ModelFamily* f = learned_family(kind)) return *f;
   throw std::logic_error("ModelConfig: no learned model family of kind '" + kind + "'");

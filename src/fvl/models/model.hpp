@@ -23,6 +23,15 @@ bool uses_ego(Variant v);
 Variant parse_variant(const std::string& s, const std::string& where = "variant");
 std::string to_string(Variant v);
 
+/// RNN-ED's architecture choices the paper does not state. Fvl: tanh GRU candidates, phi_Y(H)
+/// as the decoder's first input, a linear phi_out. Keras: what the authors' released Keras code
+/// does (MoonBlvd/fvl-ICRA2019, models/RNN_ED_late_fusion.py): GRU(activation='relu'), a zero
+/// first decoder input, Dense(4, activation='tanh') as the output layer.
+enum class RnnEdArch { Fvl, Keras };
+/// "fvl", "keras" (any case) <-> RnnEdArch; errors name `where` and the bad value.
+RnnEdArch parse_rnn_ed_arch(const std::string& s, const std::string& where);
+std::string to_string(RnnEdArch a);
+
 class ModelFamily;
 
 /// A learned box model: its family (models/registry.hpp), that family's settings, its size, and
@@ -31,6 +40,7 @@ struct ModelConfig : Horizon {
   std::string kind = "rnn_ed";     ///< the family's kind: the checkpoints' model "kind" ("rnn_ed", "conv1d")
   Variant variant = Variant::XOE;  ///< RNN-ED's streams (the rnn_ed family's key "variant")
   int hidden = 512;                ///< GRU hidden size (rnn_ed) / channel width (conv1d)
+  RnnEdArch arch = RnnEdArch::Fvl; ///< RNN-ED's architecture (the rnn_ed family's key "arch"; absent: Fvl)
 
   /// The registered family of `kind`; std::logic_error for a kind no learned family has.
   const ModelFamily& family() const;
