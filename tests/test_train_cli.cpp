@@ -8,6 +8,7 @@
 #include "fvl/data/store.hpp"
 #include "fvl/models/checkpoint.hpp"
 #include "fvl/models/checkpoint_file.hpp"
+#include "fvl/models/registry.hpp"
 #include "support/test_support.hpp"
 #include "train_fixtures.hpp"
 
@@ -37,7 +38,9 @@ TEST(TrainCli, TrainsResumesAndLoads) {
   EXPECT_NE(r.output.find("RNN-ED-X (hidden 8)"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("validation: "), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("best epoch "), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("--models linear,constaccel,x --checkpoints"), std::string::npos) << r.output;
+  // The baselines beside it, whichever the registry holds.
+  EXPECT_NE(r.output.find("--models " + model_name_list({ModelRole::Baseline}, ",") + ",x --checkpoints"), std::string::npos)
+      << r.output;
   for (const char* f : {"best.pt", "last.pt", "config.json", "loss.csv", "loss.png", "val_error.png"})
     EXPECT_TRUE(fs::exists(run / f)) << f;
   EXPECT_EQ(read_checkpoint_header(run / "last.pt").at("epoch"), 2);

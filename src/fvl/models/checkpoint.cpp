@@ -413,8 +413,10 @@ ModelConfig checkpoint_model(const json& header, const fs::path& file) {
 
 void check_model_matches(const ModelConfig& found, const ModelConfig& wanted, const fs::path& file,
                          const std::string& asked) {
-  // The family's own keys (RNN-ED's variant) count as much as the size and the horizon.
-  const bool same = found.to_json() == wanted.to_json();
+  // The family's member (RNN-ED's variant), size and horizon; not RNN-ED's arch, whose difference
+  // on a resume the run's own check names with the run's settings (train/run.cpp).
+  const bool same = found.kind == wanted.kind && found.cli_name() == wanted.cli_name() && found.hidden == wanted.hidden &&
+                    found.horizon() == wanted.horizon();
   if (same) return;
   throw InputError(file.string(), fmt::format("checkpoint is {}, but {} was asked{}", describe_model(found), describe_model(wanted),
                                               asked.empty() ? "" : " (" + asked + ")"));
