@@ -117,7 +117,8 @@ TEST_F(Distributed, TwoRanksOfBatchBFollowOneProcessOfBatch2B) {
     ASSERT_EQ(r1.exit_code, 0) << r1.output;
     EXPECT_NE(r0.output.find("data-parallel: 2 ranks"), std::string::npos) << r0.output;
     EXPECT_NE(r0.output.find("train:      133 windows"), std::string::npos) << r0.output;
-    EXPECT_NE(r0.output.find("all-reduce of the gradients: 18 steps"), std::string::npos) << r0.output;
+    // 133 windows in steps of 16: 8 an epoch, the last 5 joining the eighth (trainer.hpp: mini_batches).
+    EXPECT_NE(r0.output.find("all-reduce of the gradients: 16 steps"), std::string::npos) << r0.output;
     EXPECT_EQ(r1.output.find("data-parallel"), std::string::npos) << r1.output;  // only rank 0 talks
 
     auto one = test::run_cli(fmt::format("--threads 1 {}", train_args(path("one-" + loss).string(), 16, opt)));
@@ -225,7 +226,7 @@ class Launchers : public Distributed {
         << r.output;
     EXPECT_NE(r.output.find(also), std::string::npos) << r.output;
     EXPECT_NE(r.output.find("train:      133 windows"), std::string::npos) << r.output;
-    EXPECT_NE(r.output.find("all-reduce of the gradients: 18 steps"), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("all-reduce of the gradients: 16 steps"), std::string::npos) << r.output;  // 8 an epoch
     const auto [diff, scale] = parameter_distance(run / "last.pt", one_process());
     EXPECT_GT(scale, 0.05);
     EXPECT_LT(diff, 2e-5 * std::max(1.0, scale)) << "2 ranks x 8 vs 1 x 16";

@@ -415,3 +415,15 @@ TEST(Flip, MirrorsBoxesFlowAndEgoByHand) {
 
 }  // namespace
 }  // namespace fvl
+
+TEST(MiniBatches, ALastOneUnderHalfABatchJoinsThePrevious) {
+  using fvl::mini_batches;
+  using B = std::vector<std::pair<std::int64_t, std::int64_t>>;
+  EXPECT_EQ(mini_batches(128, 64), (B{{0, 64}, {64, 128}}));
+  EXPECT_EQ(mini_batches(129, 64), (B{{0, 64}, {64, 129}}));   // a batch of 1 would be left
+  EXPECT_EQ(mini_batches(159, 64), (B{{0, 64}, {64, 159}}));   // 31 < 32
+  EXPECT_EQ(mini_batches(160, 64), (B{{0, 64}, {64, 128}, {128, 160}}));  // 32: half, kept
+  EXPECT_EQ(mini_batches(10, 64), (B{{0, 10}}));  // one batch, however small
+  EXPECT_TRUE(mini_batches(0, 64).empty());
+  EXPECT_THROW(mini_batches(10, 0), std::invalid_argument);
+}

@@ -263,6 +263,14 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
                 "%d)\n",
                 config.train.batch, comm->world_size(), config.train.batch * comm->world_size(),
                 config.train.batch * comm->world_size());
+  {
+    const std::int64_t step = static_cast<std::int64_t>(config.train.batch) * (comm ? comm->world_size() : 1);
+    const auto batches = mini_batches(data.train_windows * (config.data_options.flip ? 2 : 1), step);
+    if (!batches.empty() && batches.back().second - batches.back().first > step)
+      std::printf("  the last mini-batch of an epoch joins the one before: %lld windows (less than half a batch would "
+                  "be left)\n",
+                  static_cast<long long>(batches.back().second - batches.back().first));
+  }
   if (config.model.reads_planned_ego())
     std::printf("  future ego-motion E: %s%s\n", to_string(config.data_options.ego).c_str(),
                 config.data_options.ego == EgoSource::Predicted ? (" by " + config.data_options.ego_model).c_str() : "");
@@ -320,7 +328,7 @@ RegisterCommand reg(40, [](CLI::App& app) {
   cmd->add_option("--out", args->out, "Run folder to write (eval: --checkpoints PARENT finds PARENT/<model>)")
       ->required();
   cmd->add_option("--epochs", args->epochs, "Epochs (the paper: 40)")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--batch", args->batch, "Mini-batch size")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--batch", args->batch, "Mini-batch size (an epoch's last mini-batch of less than half of it joins the one before)")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--lr", args->lr, "Adam learning rate")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--arch", args->arch,
                   "RNN-ED's architecture: fvl (tanh GRUs, phi_Y(H) as the decoder's first input, a linear output) or "

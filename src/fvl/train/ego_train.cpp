@@ -20,6 +20,7 @@
 #include "fvl/models/checkpoint.hpp"
 #include "fvl/models/checkpoint_file.hpp"
 #include "fvl/train/run.hpp"
+#include "fvl/train/trainer.hpp"
 
 namespace fvl {
 namespace fs = std::filesystem;
@@ -150,8 +151,8 @@ EgoRunResult train_ego_run(const fs::path& dir, const EgoConfig& config, const E
     const auto perm = torch::tensor(order, torch::kLong);
     double sum = 0;
     std::int64_t batches = 0;
-    for (std::int64_t b = 0; b < n; b += options.batch) {
-      const auto idx = perm.slice(0, b, std::min(n, b + options.batch));
+    for (const auto& [begin, end] : mini_batches(n, options.batch)) {
+      const auto idx = perm.slice(0, begin, end);
       const auto loss = ego_loss(model->forward_normalised(data.train.past.index_select(0, idx)),
                                  data.train.future.index_select(0, idx), scale);
       adam.zero_grad();

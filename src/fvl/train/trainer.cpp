@@ -246,6 +246,17 @@ std::pair<double, double> Trainer::distributed_step(const torch::Tensor& perm, s
   return {loss, extra[1] / terms};
 }
 
+std::vector<std::pair<std::int64_t, std::int64_t>> mini_batches(std::int64_t n, std::int64_t step) {
+  if (step < 1) throw std::invalid_argument("mini_batches: the step must be positive");
+  std::vector<std::pair<std::int64_t, std::int64_t>> out;
+  for (std::int64_t begin = 0; begin < n; begin += step) out.emplace_back(begin, std::min(n, begin + step));
+  if (out.size() > 1 && 2 * (out.back().second - out.back().first) < step) {
+    out[out.size() - 2].second = n;
+    out.pop_back();
+  }
+  return out;
+}
+
 EpochStats Trainer::run_epoch() {
   const std::int64_t n = train_.size();
   EpochStats stats;
@@ -256,10 +267,9 @@ EpochStats Trainer::run_epoch() {
   double squared = 0;  // sum over batches of loss^2 * batch size: the epoch's RMSE at the end
   // A step takes batch windows per rank (header comment).
   const std::int64_t step = static_cast<std::int64_t>(options_.batch) * (comm_ ? comm_->world_size() : 1);
-  for (std::int64_t begin = 0; begin < n; begin += step) {
+  for (const auto& [begin, end] : mini_batches(n, step)) {
     throw_if_stop_requested(fmt::format("epoch {} was at window {} of {}", stats.epoch, begin, n));
     kill_point("train step");
-    const std::int64_t end = std::min(n, begin + step);
     if (comm_) {
       const auto [l, m] = distributed_step(perm, begin, end);
       if (!std::isfinite(l))

@@ -40,6 +40,7 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -57,6 +58,11 @@ Loss parse_loss(const std::string& s, const std::string& where);
 std::string to_string(Loss l);
 /// The loss of predicted normalised offsets against the targets, both [B, delta, 4].
 torch::Tensor training_loss(Loss loss, const torch::Tensor& predicted, const torch::Tensor& target);
+
+/// The mini-batches [begin, end) of an epoch of `n` samples taken `step` at a time. A last one of
+/// less than half a step joins the one before, so batch normalisation (Conv1D) never sees a batch
+/// of one and no step gives a handful of samples the weight of a whole batch.
+std::vector<std::pair<std::int64_t, std::int64_t>> mini_batches(std::int64_t n, std::int64_t step);
 
 /// Which validation figure picks the best epoch.
 enum class Selection { Rmse, Ade, Fde };
