@@ -206,6 +206,7 @@ TEST(OnlinePredict, PredictDriveDrawsEveryModelAndTheTruth) {
   files.truth = d.gt;
   PictureOptions po;
   po.out = tmp / "out";
+  po.best_frames = 2;
   EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kDefaultPerception); }).find("--poses: RNN-ED-XOE reads the ego-motion"),
             std::string::npos);
   files.poses = d.poses;
@@ -231,9 +232,11 @@ TEST(OnlinePredict, PredictDriveDrawsEveryModelAndTheTruth) {
       << csv.substr(0, 400);
   // Frame 24 has no true future left: its truth columns are empty.
   EXPECT_NE(csv.find("\n24,Linear,3,24,0,1,82.00,38.00,24.00,16.00,,,,\n"), std::string::npos);
-  // Frames 10..14 show car 3 with every model and a whole true future, equally: the first wins.
-  EXPECT_EQ(r.showcase_frame, 10);
-  EXPECT_EQ(r.showcase_png.string(), r.pngs[9].string());
+  // The showcase is the best of the best frames (best_frame_score), drawn among the PNGs.
+  ASSERT_FALSE(r.best.empty());
+  EXPECT_EQ(r.showcase_frame, r.best.front().first);
+  EXPECT_GE(r.showcase_frame, 10);  // car 3 has every model's prediction from frame 10 on
+  EXPECT_EQ(r.showcase_png.string(), r.pngs[std::size_t(r.showcase_frame - 1)].string());
 }
 
 TEST(OnlinePredict, DetectionsWithoutIdsAreTrackedBySort) {

@@ -211,10 +211,6 @@ void PredictionFiles::draw_frame(const Pending& f) {
   scene.horizon_seconds = delta / video.fps;
   scene.past_seconds = tau / video.fps;
   scene.caption = fmt::format("{}  frame {}  t = {:.1f} s", video.name, f.number, f.number / video.fps);
-  // Tracks every model predicts and whose true future is known, and how far they move: the
-  // showcase frame has the most of them.
-  int complete = 0;
-  double motion = 0;
   for (const auto& [id, now] : f.tracks) {
     draw::TrackScene ts;
     ts.id = id;
@@ -240,10 +236,6 @@ void PredictionFiles::draw_frame(const Pending& f) {
       ++result_.predictions;
       append_csv_rows(csv_, f.number, info_.model_names[m], id, hit->observed, hit->warming_up, hit->boxes, ts.truth);
     }
-    if (ts.predictions.size() == f.models.size() && static_cast<int>(ts.truth.size()) == delta && !ts.past.empty()) {
-      ++complete;
-      motion += center_distance(ts.truth.back(), ts.past.back());
-    }
     scene.tracks.push_back(std::move(ts));
   }
   cv::Mat img = f.image.clone();
@@ -252,7 +244,8 @@ void PredictionFiles::draw_frame(const Pending& f) {
                      fmt::format("the image is {} x {}, the tracks' video {} x {}", img.cols, img.rows, video.width,
                                  video.height));
   draw::draw_scene(img, scene, options_.style);
-  if (best_->wanted()) best_->offer(best_frame_score(scene.tracks, f.models.size(), delta, img.size()), f.number, img);
+  const double score = best_frame_score(scene.tracks, f.models.size(), delta, img.size());
+  if (best_->wanted()) best_->offer(score, f.number, img);
   if (options_.video) {
     // MP4, or Motion JPEG when this OpenCV has no MP4 encoder; opened at the first frame.
     if (!mp4_) {
@@ -272,8 +265,7 @@ void PredictionFiles::draw_frame(const Pending& f) {
     draw::write_png(png_path, img);
     result_.pngs.push_back(png_path);
   }
-  const double score = complete + motion * 1e-4;
-  if (complete > 0 && score > best_score_) {
+  if (score > 0 && score > best_score_) {
     best_score_ = score;
     result_.showcase_frame = f.number;
     result_.showcase_png = png ? png_path : fs::path();

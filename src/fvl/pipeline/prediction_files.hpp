@@ -66,8 +66,8 @@ struct PictureResult {
   std::filesystem::path video, csv;
   std::string codec;
   std::vector<std::filesystem::path> pngs;
-  /// The frame that shows the most: most tracks with both every model's prediction and a whole
-  /// true future (ties: the larger true motion). 0 when no frame has one.
+  /// The frame that shows the most: the highest best_frame_score (near vehicles on which the
+  /// models disagree; ties: the first). 0 when no frame scores above 0.
   int showcase_frame = 0;
   std::filesystem::path showcase_png;
   /// PictureOptions::best_frames: (frame, PNG) by falling best_frame_score.
