@@ -6,8 +6,11 @@
 #
 # 1. The built-in world rendered for that camera, true features only (no frames): 300 videos.
 # 2. RNN-ED-X, -XE, -XO, -XOE and Conv1D (hidden 128) on it, 20 epochs, two trainings at a time.
-# 3. RNN-ED-X fine-tuned on the real KITTI tracking labels (boxes only; KITTI's
-#    tracking set has no odometry, so the E and O models stay simulator-only).
+# 3. RNN-ED-X fine-tuned on the real KITTI tracking boxes (boxes only; KITTI's tracking set has
+#    no odometry, so the E and O models stay simulator-only): the labels and, when there are
+#    trackers' results in kitti-tracking/trackers/*/ (or TRACKS=DIR,DIR), theirs too, stride 1,
+#    lr 0.0001, 15% held out, mirrored (the recipe chosen on held-out training sequences,
+#    docs/RESULTS.md "KITTI tracker output"); without them the labels alone (stride 2, lr 0.0005).
 # 4. The future ego-motion predictor (fvl train --model ego with its defaults: hidden 64, 30 epochs,
 #    stride 1) on the same drives' poses, as OUT/models/ego.pt. It is not shipped: on real KITTI
 #    visual odometry it is worse than constant velocity (models/kitti/README.md).
@@ -23,6 +26,7 @@ FVL=${FVL:-build/fvl}
 DATA=${FVL_DATA_DIR:-}
 [[ -n $DATA ]] || { echo "train-kitti-models: set FVL_DATA_DIR to the folder with kitti-tracking/ (docs/DATA.md)" >&2; exit 2; }
 OUT=${1:-out/kitti-models}
+TRACKS=${TRACKS:-$(ls -d "$DATA"/kitti-tracking/trackers/*/ 2>/dev/null | sed 's#/$##' | paste -sd, -)}
 SEEDS=${SEEDS:-1}
 KITTI=$DATA/kitti-tracking
 CALIB=$KITTI/calib/0000.txt
@@ -50,8 +54,13 @@ for ((i = 0; i < ${#jobs_list[@]}; i += 2)); do
   wait
 done
 
+if [[ -n $TRACKS ]]; then
+  boxes=(--tracks "$KITTI/label_02,$TRACKS" --stride 1 --val-fraction 0.15 --lr 0.0001 --flip)
+else
+  boxes=(--stride 2 --val-fraction 0.05)
+fi
 for s in $SEEDS; do
-  $FVL --threads 2 --quiet train --data "$KITTI" --model x --hidden 128 --epochs 20 --stride 2 --val-fraction 0.05 \
+  $FVL --threads 2 --quiet train --data "$KITTI" --model x --hidden 128 --epochs 20 "${boxes[@]}" \
     --seed "$s" --init "$OUT/runs/x-sim-s$s" --overwrite --out "$OUT/runs/x-kitti-s$s" > "$OUT/logs/x-kitti-s$s.log" 2>&1
 done
 
