@@ -38,6 +38,9 @@ foreach(src ${FVL_TEST_SOURCES})
   add_dependencies(fvl_tests ${name})
   target_link_libraries(${name} PRIVATE fvl_test_support GTest::gtest GTest::gtest_main)
   fvl_reuse_pch(${name})
+  # The tests are thin glue around the library (which stays -O3); -O1 compiles each about 15%
+  # faster (test_train_cli.cpp: 13.7 s against 16.3 s), and keeps the -O3 header valid for them.
+  target_compile_options(${name} PRIVATE $<$<CONFIG:Release>:-O1>)
   add_dependencies(${name} fvl_cli)
   # One CTest entry per executable: every process pays libtorch's start-up once, not per test.
   add_test(NAME ${name} COMMAND ${name} --gtest_color=no)
