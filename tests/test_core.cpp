@@ -31,6 +31,13 @@ namespace {
 
 using test::input_error;
 
+TEST(Text, JoinOrListsInProse) {
+  EXPECT_EQ(join_or({}), "");
+  EXPECT_EQ(join_or({"x"}), "x");
+  EXPECT_EQ(join_or({"x", "xe"}), "x or xe");
+  EXPECT_EQ(join_or({"conv1d", "x", "xe", "xo", "xoe"}), "conv1d, x, xe, xo or xoe");
+}
+
 TEST(Text, Lowercase) {
   EXPECT_EQ(lowercase("Frame.PNG"), "frame.png");
   EXPECT_EQ(lowercase("RNN-ED-XOE"), "rnn-ed-xoe");

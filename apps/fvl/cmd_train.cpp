@@ -77,14 +77,17 @@ std::string join(const std::vector<std::string>& v) {
 
 void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collective>& comm);
 
-// "RNN-ED models (x, xe, xo, xoe)": the models whose family has the configuration key "arch".
+// Whether `config`'s family has the configuration key "arch" (it writes it when not the default).
+bool takes_arch(ModelConfig config) {
+  config.arch = RnnEdArch::Keras;
+  return config.to_json().contains("arch");
+}
+
+// "RNN-ED models (x, xe, xo, xoe)": the models that take --arch.
 std::string arch_models() {
   std::vector<ModelName> models;
-  for (const ModelName& m : registered_models({ModelRole::Learned})) {
-    ModelConfig c = m.family->defaults(m.member);
-    c.arch = RnnEdArch::Keras;
-    if (c.to_json().contains("arch")) models.push_back(m);
-  }
+  for (const ModelName& m : registered_models({ModelRole::Learned}))
+    if (takes_arch(m.family->defaults(m.member))) models.push_back(m);
   if (models.empty()) return "no model";
   return models.front().family->name() + " models (" + model_names(models, ", ") + ")";
 }
@@ -239,7 +242,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
       throw InputError("--ego predicted", "needs --ego-model FILE (an ego-motion predictor: fvl train --model ego)");
   }
 
-  if (config.model.arch != RnnEdArch::Fvl && !config.model.to_json().contains("arch"))
+  if (config.model.arch != RnnEdArch::Fvl && !takes_arch(config.model))
     throw InputError("--arch", "an option of the " + arch_models() + ", not of " + config.model.display_name());
   const DataOptions data_options = filter_from_json(config.data_filter, config.data);
   DatasetOptions dataset = data_options.dataset();

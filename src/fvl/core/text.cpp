@@ -48,6 +48,12 @@ std::string lowercase(std::string s) {
   return s;
 }
 
+std::string join_or(const std::vector<std::string>& items) {
+  std::string s;
+  for (std::size_t i = 0; i < items.size(); ++i) s += (i == 0 ? "" : i + 1 == items.size() ? " or " : ", ") + items[i];
+  return s;
+}
+
 std::optional<double> to_number(std::string_view text) {
   double v;
   if (parse(text, v) != Parsed::Number) return std::nullopt;

@@ -6,11 +6,15 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace fvl {
 
 /// `s` in ASCII lower case (file extensions, option values, column names).
 std::string lowercase(std::string s);
+
+/// A list in prose, for messages: "a", "a or b", "a, b or c".
+std::string join_or(const std::vector<std::string>& items);
 
 /// The finite number that is the whole of `text` (an optional sign, decimal or scientific), or
 /// nullopt: empty, anything before or after the number, NaN, infinite or beyond double's range.

@@ -25,9 +25,7 @@ std::string learned_kinds() {
   std::vector<std::string> kinds;
   for (const ModelFamily* f : model_families())
     if (f->role() == ModelRole::Learned) kinds.push_back(f->kind());
-  std::string s;
-  for (std::size_t i = 0; i < kinds.size(); ++i) s += (i == 0 ? "" : i + 1 == kinds.size() ? " or " : ", ") + kinds[i];
-  return s;
+  return join_or(kinds);
 }
 
 const ModelFamily* learned_family(const std::string& kind) {

@@ -79,19 +79,16 @@ std::vector<ModelName> streaming_models() {
 }
 
 namespace {
-std::string join_names(const std::vector<ModelName>& models, const std::string& separator, const std::string& last) {
-  std::string s;
-  for (std::size_t i = 0; i < models.size(); ++i) {
-    if (i > 0) s += i + 1 == models.size() ? last : separator;
-    s += models[i].cli();
-  }
-  return s;
+std::vector<std::string> cli_names(const std::vector<ModelName>& models) {
+  std::vector<std::string> names;
+  for (const ModelName& m : models) names.push_back(m.cli());
+  return names;
 }
 }  // namespace
 
-std::string model_names(const std::vector<ModelName>& models) { return join_names(models, ", ", " or "); }
+std::string model_names(const std::vector<ModelName>& models) { return join_or(cli_names(models)); }
 std::string model_names(const std::vector<ModelName>& models, const std::string& separator) {
-  return join_names(models, separator, separator);
+  return fmt::format("{}", fmt::join(cli_names(models), separator));
 }
 std::string model_name_list(std::initializer_list<ModelRole> roles) { return model_names(registered_models(roles)); }
 std::string model_name_list(std::initializer_list<ModelRole> roles, const std::string& separator) {
