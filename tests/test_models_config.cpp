@@ -130,6 +130,60 @@ TEST(LearnedPredictor, PredictsBoxesInPixelsAndChecksTheHorizon) {
 }
 
 namespace {
+// A sampling model in miniature: RNN-ED-X's guess plus noise drawn from the caller's generator.
+class NoisyModel : public FutureModel {
+ public:
+  explicit NoisyModel(std::shared_ptr<FutureModel> inner) : inner_(std::move(inner)) {}
+  torch::Tensor forward(const WindowBatch& batch) override { return inner_->forward(batch); }
+  const ModelConfig& config() const override { return inner_->config(); }
+  bool stochastic() const override { return true; }
+  torch::Tensor sample(const WindowBatch& batch, int k, torch::Generator& generator) override {
+    const torch::Tensor mean = forward(batch);
+    std::vector<std::int64_t> shape{k};
+    for (auto d : mean.sizes()) shape.push_back(d);
+    return mean.unsqueeze(0) + 0.1 * torch::randn(shape, generator, mean.options());
+  }
+
+ private:
+  std::shared_ptr<FutureModel> inner_;
+};
+}  // namespace
+
+TEST(Predictor, ManyFuturesAreCopiesForDeterministicModelsAndSeededDrawsForSamplingOnes) {
+  torch::manual_seed(0);
+  auto model = make_model(ModelConfig::from_cli_name("x", 8, 3, 2));
+  LearnedPredictor p(model);
+  auto b = two_windows();
+  torch::Generator g = make_generator(7);
+  EXPECT_FALSE(p.stochastic());
+  const torch::Tensor copies = p.predict_samples(b, 2, 5, g);
+  ASSERT_EQ(copies.sizes(), (std::vector<int64_t>{5, 2, 2, 4}));
+  for (int k = 0; k < 5; ++k) EXPECT_TRUE(torch::equal(copies[k], p.predict(b, 2)));
+  EXPECT_THROW(repeat_futures(copies[0], 0), std::invalid_argument);
+  // A baseline through the Predictor default.
+  const auto linear = find_model("linear");
+  ASSERT_TRUE(linear.has_value());
+  auto baseline = linear->family->make_baseline(linear->member);
+  const torch::Tensor lin = baseline->predict_samples(b, 2, 3, g);
+  ASSERT_EQ(lin.sizes(), (std::vector<int64_t>{3, 2, 2, 4}));
+  EXPECT_TRUE(torch::equal(lin[2], baseline->predict(b, 2)));
+
+  LearnedPredictor noisy(std::make_shared<NoisyModel>(model));
+  EXPECT_TRUE(noisy.stochastic());
+  torch::Generator g1 = make_generator(7), g2 = make_generator(7), g3 = make_generator(8);
+  const torch::Tensor s1 = noisy.predict_samples(b, 2, 4, g1), s2 = noisy.predict_samples(b, 2, 4, g2),
+                      s3 = noisy.predict_samples(b, 2, 4, g3);
+  ASSERT_EQ(s1.sizes(), (std::vector<int64_t>{4, 2, 2, 4}));
+  EXPECT_TRUE(torch::equal(s1, s2));     // the same generator state, the same futures
+  EXPECT_FALSE(torch::equal(s1, s3));    // another seed, other futures
+  EXPECT_FALSE(torch::equal(s1[0], s1[1]));
+  // In pixels around the deterministic guess: 0.1 normalised units at most a few times W = 200.
+  EXPECT_LT((s1 - p.predict(b, 2).unsqueeze(0)).abs().max().item<double>(), 200.0);
+  EXPECT_EQ(input_error([&] { noisy.predict_samples(b, 5, 4, g1); }),
+            "RNN-ED-X: the model predicts 2 future frames, asked for 5");
+}
+
+namespace {
 class DuplicateRnnEd : public ModelFamily {
  public:
   std::string kind() const override { return "rnn_ed"; }

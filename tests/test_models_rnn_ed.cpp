@@ -135,6 +135,11 @@ TEST(RnnEd, EquationsByHandOnTheReferencePath) {
   EXPECT_NEAR(out[0][0][1].item<double>(), y1, 1e-6);
   EXPECT_NEAR(out[0][0][2].item<double>(), y0 + y1, 1e-6);
   EXPECT_NEAR(out[0][0][3].item<double>(), 0, 1e-6);
+  // RNN-ED is deterministic: its K futures are K copies of the one.
+  torch::Generator gen = make_generator(1);
+  const auto futures = m->decode_samples(H, e, 3, gen);
+  ASSERT_EQ(futures.size(0), 3);
+  for (int k = 0; k < 3; ++k) EXPECT_TRUE(torch::equal(futures[k], out));
 }
 
 // The Keras architecture by hand, same layout: ReLU candidates (n = ReLU(W_in x), so a negative

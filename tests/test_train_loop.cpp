@@ -56,11 +56,20 @@ TEST(TrainingLoss, ByHand) {
   const auto target = torch::zeros({2, 1, 4});
   const auto predicted = torch::tensor({3.f, 4.f, 0.f, 0.f, 0.f, 0.f, 0.f, 0.f}).view({2, 1, 4});
   // Euclidean: mean of the norms (5 + 0) / 2; RMSE: sqrt(25 / 8).
-  EXPECT_NEAR(training_loss(Loss::Euclidean, predicted, target).item<double>(), 2.5, 1e-6);
-  EXPECT_NEAR(training_loss(Loss::Rmse, predicted, target).item<double>(), std::sqrt(25.0 / 8), 1e-6);
+  const WindowLoss euclidean = offset_loss(Loss::Euclidean, predicted, target);
+  const WindowLoss rmse = offset_loss(Loss::Rmse, predicted, target);
+  EXPECT_NEAR(objective(euclidean).item<double>(), 2.5, 1e-6);
+  EXPECT_NEAR(objective(rmse).item<double>(), std::sqrt(25.0 / 8), 1e-6);
+  // Per window, so ranks can add them: the norms 5 and 0; the mean squares 25/4 and 0, rooted after the mean.
+  EXPECT_NEAR(euclidean.per_window[0].item<double>(), 5.0, 1e-6);
+  EXPECT_NEAR(euclidean.per_window[1].item<double>(), 0.0, 1e-5);
+  EXPECT_FALSE(euclidean.root);
+  EXPECT_NEAR(rmse.per_window[0].item<double>(), 25.0 / 4, 1e-6);
+  EXPECT_TRUE(rmse.root);
+  EXPECT_TRUE(torch::equal(euclidean.offsets, predicted));
   // A zero error has a finite gradient.
   auto p = torch::zeros({1, 1, 4}, torch::requires_grad());
-  training_loss(Loss::Euclidean, p, torch::zeros({1, 1, 4})).backward();
+  objective(offset_loss(Loss::Euclidean, p, torch::zeros({1, 1, 4}))).backward();
   EXPECT_TRUE(torch::isfinite(p.grad()).all().item<bool>());
   EXPECT_EQ(parse_loss("euclidean", "--loss"), Loss::Euclidean);
   EXPECT_EQ(input_error([] { parse_loss("l1", "--loss"); }), "--loss: unknown loss 'l1' (expected rmse or euclidean)");

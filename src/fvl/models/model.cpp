@@ -142,6 +142,14 @@ torch::Tensor offsets_to_boxes(const torch::Tensor& offsets, const WindowBatch& 
   return offsets * model_inputs::box_scale(batch.image_size) + last;
 }
 
+WindowLoss FutureModel::training_loss(const WindowBatch& batch, const torch::Tensor& target, Loss loss) {
+  return offset_loss(loss, forward(batch), target);
+}
+
+torch::Tensor FutureModel::sample(const WindowBatch& batch, int k, torch::Generator&) {
+  return repeat_futures(forward(batch), k);
+}
+
 LearnedPredictor::LearnedPredictor(std::shared_ptr<FutureModel> model) : model_(std::move(model)) {
   if (!model_) throw std::invalid_argument("LearnedPredictor: null model");
   model_->eval();  // batch normalisation (Conv1D) uses its running statistics from here on
@@ -165,14 +173,26 @@ std::shared_ptr<StreamingModel> LearnedPredictor::streaming_model() const {
   return std::dynamic_pointer_cast<StreamingModel>(model_);
 }
 
-torch::Tensor LearnedPredictor::predict(const WindowBatch& batch, int future) {
-  const auto& c = model_->config();
+namespace {
+void check_future(const ModelConfig& c, int future) {
   if (future != c.future)
     throw InputError(c.display_name(), fmt::format("the model predicts {} future frames, asked for {}",
                                                    c.future, future));
+}
+}  // namespace
+
+torch::Tensor LearnedPredictor::predict(const WindowBatch& batch, int future) {
+  check_future(model_->config(), future);
   // NoGradGuard rather than InferenceMode: callers may modify the result in place.
   torch::NoGradGuard no_grad;
   return offsets_to_boxes(model_->forward(batch), batch);
+}
+
+torch::Tensor LearnedPredictor::predict_samples(const WindowBatch& batch, int future, int k, torch::Generator& generator) {
+  if (!stochastic()) return Predictor::predict_samples(batch, future, k, generator);
+  check_future(model_->config(), future);
+  torch::NoGradGuard no_grad;
+  return offsets_to_boxes(model_->sample(batch, k, generator), batch);
 }
 
 }  // namespace fvl

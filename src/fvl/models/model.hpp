@@ -11,6 +11,7 @@
 #include <torch/torch.h>
 
 #include "fvl/data/window.hpp"
+#include "fvl/models/loss.hpp"
 #include "fvl/models/predictor.hpp"
 
 namespace fvl {
@@ -66,9 +67,19 @@ struct ModelConfig : Horizon {
 
 class FutureModel : public torch::nn::Module {
  public:
-  /// Normalised offsets [B, delta, 4]: (Y - X_{t0}) / (W, H, W, H).
+  /// Normalised offsets [B, delta, 4]: (Y - X_{t0}) / (W, H, W, H). The model's single best
+  /// guess (a sampling model's deterministic mode), which validation and Table II use.
   virtual torch::Tensor forward(const WindowBatch& batch) = 0;
   virtual const ModelConfig& config() const = 0;
+  /// What training minimises on a mini-batch whose targets are target_offsets(batch): a family
+  /// with an objective of its own (a sampling model's KL term) overrides it. Default:
+  /// offset_loss(loss, forward(batch), target).
+  virtual WindowLoss training_loss(const WindowBatch& batch, const torch::Tensor& target, Loss loss);
+  /// Whether sample() draws different futures; false: its K futures are K copies of forward().
+  virtual bool stochastic() const { return false; }
+  /// K futures, normalised offsets [K, B, delta, 4], drawn with `generator` (the same generator
+  /// state gives the same samples). Default: forward() repeated.
+  virtual torch::Tensor sample(const WindowBatch& batch, int k, torch::Generator& generator);
 };
 
 /// Builds an untrained model (its family's factory; weights from the current torch seed).
@@ -92,6 +103,8 @@ class LearnedPredictor : public Predictor {
   int min_past() const override;
   std::shared_ptr<StreamingModel> streaming_model() const override;
   torch::Tensor predict(const WindowBatch& batch, int future) override;
+  bool stochastic() const override { return model_->stochastic(); }
+  torch::Tensor predict_samples(const WindowBatch& batch, int future, int k, torch::Generator& generator) override;
   const std::shared_ptr<FutureModel>& model() const { return model_; }
 
  private:

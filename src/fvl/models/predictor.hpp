@@ -2,6 +2,7 @@
 // The interface every row of the paper's Table II implements: given a batch of windows, predict
 // the future boxes. Baselines and learned models alike, so evaluation treats them the same way.
 
+#include <cstdint>
 #include <memory>
 #include <string>
 
@@ -29,6 +30,9 @@ class StreamingModel {
   /// Normalised offsets [N, delta, 4] from fuse()'s result and the planned ego-motion e
   /// [N, delta, 3] (undefined when the model does not read E).
   virtual torch::Tensor decode(const torch::Tensor& H, const torch::Tensor& e) = 0;
+  /// K futures [K, N, delta, 4] from the same H and e, drawn with `generator`; a deterministic
+  /// model's are K copies of decode().
+  virtual torch::Tensor decode_samples(const torch::Tensor& H, const torch::Tensor& e, int k, torch::Generator& generator);
 };
 
 /// A predictor says what it needs (the inputs it reads, the past it takes, whether it can run one
@@ -57,6 +61,17 @@ class Predictor {
   /// Predicted future boxes Y_{t0+1..t0+delta}: [B, delta, 4] cx, cy, w, h in pixels. Reads the
   /// batch's past (and, per uses_*, O and E), never its future_boxes. `future` = delta.
   virtual torch::Tensor predict(const WindowBatch& batch, int future) = 0;
+  /// Whether predict_samples() draws different futures (a sampling model); false: its K futures
+  /// are K copies of predict(), so best-of-K is best-of-1.
+  virtual bool stochastic() const { return false; }
+  /// K futures [K, B, delta, 4] in pixels, drawn with `generator`: the same generator state gives
+  /// the same futures. Default: predict() repeated.
+  virtual torch::Tensor predict_samples(const WindowBatch& batch, int future, int k, torch::Generator& generator);
 };
+
+/// A CPU generator for predict_samples() with its seed set.
+torch::Generator make_generator(std::uint64_t seed);
+/// `t` [B, ...] as K copies [K, B, ...] (a view: no copy is made); K >= 1.
+torch::Tensor repeat_futures(const torch::Tensor& t, int k);
 
 }  // namespace fvl

@@ -41,21 +41,6 @@ Selection parse_selection(const std::string& s, const std::string& where) {
   throw InputError(where, "unknown selection '" + s + "' (expected rmse, ade or fde)");
 }
 
-Loss parse_loss(const std::string& s, const std::string& where) {
-  if (s == "rmse") return Loss::Rmse;
-  if (s == "euclidean") return Loss::Euclidean;
-  throw InputError(where, "unknown loss '" + s + "' (expected rmse or euclidean)");
-}
-
-std::string to_string(Loss l) { return l == Loss::Euclidean ? "euclidean" : "rmse"; }
-
-torch::Tensor training_loss(Loss loss, const torch::Tensor& predicted, const torch::Tensor& target) {
-  const torch::Tensor squared = (predicted - target).square();
-  if (loss == Loss::Rmse) return squared.mean().sqrt();
-  // The epsilon keeps the norm's gradient finite at a zero error.
-  return (squared.sum(-1) + 1e-12).sqrt().mean();
-}
-
 std::string to_string(Selection s) {
   switch (s) {
     case Selection::Rmse: return "rmse";
@@ -212,38 +197,36 @@ std::pair<double, double> Trainer::distributed_step(const torch::Tensor& perm, s
   const std::int64_t m = end - begin;
   const torch::Tensor index = begin + rank < end ? perm.slice(0, begin + rank, end, world) : torch::empty({0}, torch::kLong);
   const std::int64_t mine = index.numel();
-  // The loss means run over the m x delta (x 4) terms of all ranks' windows.
-  const double steps = static_cast<double>(m) * model_->config().future, terms = 4 * steps;
+  // The squared error (the epoch's RMSE) runs over the m x delta x 4 terms of all ranks' windows.
+  const double terms = 4.0 * static_cast<double>(m) * model_->config().future;
   optimizer_->zero_grad();
-  std::vector<double> extra{0.0, 0.0};  // this rank's share of the loss, its squared error sum
-  double loss = 0;
-  torch::Tensor predicted, target;
+  WindowLoss l;
+  torch::Tensor target;
+  double sum = 0;  // this rank's sum of per-window losses
   if (mine > 0) {
-    const WindowBatch mini = train_.select(index);
     target = train_targets_.index_select(0, index);
-    predicted = model_->forward(mini);
+    l = model_->training_loss(train_.select(index), target, options_.loss);
+    sum = l.per_window.detach().sum().item<double>();
   }
-  const torch::Tensor squared = mine > 0 ? (predicted - target).square() : torch::Tensor();
-  if (options_.loss == Loss::Euclidean) {
-    if (mine > 0) {
-      const torch::Tensor share = (squared.sum(-1) + 1e-12).sqrt().sum() / steps;
-      share.backward();
-      extra[0] = share.item<double>();
-    }
-  } else {
-    // sqrt(mean) does not split over ranks: the global sum of squares first (one more, tiny,
-    // all-reduce), then d sqrt(S / terms) = dS / (2 terms sqrt(S / terms)) on each rank's part.
-    std::vector<torch::Tensor> total{torch::full({1}, mine > 0 ? squared.detach().sum().item<double>() : 0.0, torch::kDouble)};
-    comm_->all_reduce_sum(total, "the all-reduce of the loss");
-    loss = std::sqrt(total[0].item<double>() / terms);
-    if (mine > 0) (squared.sum() / (2 * terms * std::max(loss, 1e-12))).backward();
+  // The objective is a function of the mean over all ranks' windows: the sums first, then each
+  // rank's part of the chain rule, d objective = objective'(mean) d(sum_rank) / m.
+  // A rank without windows this step (m < world size) learns the objective's form from the others.
+  std::vector<torch::Tensor> total{torch::tensor({sum, mine > 0 && l.root ? 1.0 : 0.0}, torch::kDouble)};
+  comm_->all_reduce_sum(total, "the all-reduce of the loss");
+  const auto reduced = total[0].accessor<double, 1>();
+  const torch::Tensor mean = torch::full({}, reduced[0] / static_cast<double>(m), torch::kDouble).requires_grad_();
+  const torch::Tensor value = objective_of_mean(mean, reduced[1] > 0);
+  value.backward();
+  const double slope = mean.grad().item<double>();
+  std::vector<double> extra{0.0};  // this rank's squared error sum
+  if (mine > 0) {
+    (l.per_window.sum() * (slope / static_cast<double>(m))).backward();
+    extra[0] = (l.offsets.detach() - target).square().sum().item<double>();
   }
-  if (mine > 0) extra[1] = squared.detach().sum().item<double>();
   all_reduce_seconds_ += buckets_->all_reduce(*comm_, 1.0, static_cast<double>(mine) / static_cast<double>(m), extra);
   ++all_reduce_steps_;
   optimizer_->step();
-  if (options_.loss == Loss::Euclidean) loss = extra[0];
-  return {loss, extra[1] / terms};
+  return {value.item<double>(), extra[0] / terms};
 }
 
 std::vector<std::pair<std::int64_t, std::int64_t>> mini_batches(std::int64_t n, std::int64_t step) {
@@ -282,9 +265,9 @@ EpochStats Trainer::run_epoch() {
     const WindowBatch mini = train_.select(index);
     const torch::Tensor target = train_targets_.index_select(0, index);
     optimizer_->zero_grad();
-    const torch::Tensor predicted = model_->forward(mini);
-    const torch::Tensor loss = training_loss(options_.loss, predicted, target);
-    const torch::Tensor mse = (predicted.detach() - target).square().mean();
+    const WindowLoss terms = model_->training_loss(mini, target, options_.loss);
+    const torch::Tensor loss = objective(terms);
+    const torch::Tensor mse = (terms.offsets.detach() - target).square().mean();
     loss.backward();
     optimizer_->step();
     const double l = loss.item<double>(), m = mse.item<double>();

@@ -1,16 +1,7 @@
 #pragma once
 // The training loop of the paper (Implementation details): Adam, fixed learning rate 0.0005,
-// batch 64, 40 epochs, the best epoch on a validation split kept. The paper names no loss. The
-// targets are the normalised offsets Y_i = (Y_{t0+i} - X_t0) / (W, H, W, H); two losses:
-//   euclidean (default)  mean over windows and steps i of ||Yhat_i - Y_i||_2, the norm of the 4-d
-//                        error: the authors' later code (the FOL module of their IROS 2019
-//                        follow-up, MoonBlvd/tad-IROS2019, rmse_loss_fol; their sum over the
-//                        steps is a constant factor, which Adam does not see);
-//   rmse                 sqrt(mean((Yhat - Y)^2)) over windows, steps and coordinates, fvl's
-//                        earlier choice (runs without a "loss" entry used it).
-// The Euclidean loss did better on held-out validation videos (docs/METHODS.md, "Training choices":
-// All FDE 16.05 +- 0.47 against 18.25 +- 2.24 px for RNN-ED-X over two seeds), so it is the
-// default.
+// batch 64, 40 epochs, the best epoch on a validation split kept. The loss is the model's
+// (FutureModel::training_loss; the paper models' losses are in models/loss.hpp).
 //
 // All windows are one precomputed WindowBatch; each epoch draws a permutation from a seeded
 // std::mt19937_64 and takes consecutive mini-batches of it, so nothing is done per sample.
@@ -22,8 +13,9 @@
 // Data-parallel (distribute(), train/distributed.hpp): every rank holds the same model and draws
 // the same permutation; a step takes the next batch x world_size windows of it, rank r every
 // world_size-th from the r-th (torch's DistributedSampler order), so the ranks together see
-// exactly the mini-batch one process with batch x world_size would. Each rank scales its loss
-// by its share of the step's windows, the gradients are summed over the ranks in buckets, and
+// exactly the mini-batch one process with batch x world_size would. The ranks add their windows'
+// loss sums (one small all-reduce), each backpropagates its own sum scaled by the objective's
+// derivative at the global mean (models/loss.hpp), the gradients are summed over the ranks in buckets, and
 // every rank applies the same Adam step: the model follows the single-process run with the
 // larger batch up to float summation order. --batch is per rank, so the effective batch is
 // batch x world_size; Adam's steps do not grow with the batch, so keep --lr for the same
@@ -47,17 +39,12 @@
 #include <torch/torch.h>
 
 #include "fvl/data/window.hpp"
+#include "fvl/models/loss.hpp"
 #include "fvl/models/model.hpp"
 #include "fvl/train/distributed.hpp"
 
 namespace fvl {
 
-/// What the optimiser minimises (header comment).
-enum class Loss { Rmse, Euclidean };
-Loss parse_loss(const std::string& s, const std::string& where);
-std::string to_string(Loss l);
-/// The loss of predicted normalised offsets against the targets, both [B, delta, 4].
-torch::Tensor training_loss(Loss loss, const torch::Tensor& predicted, const torch::Tensor& target);
 
 /// The mini-batches [begin, end) of an epoch of `n` samples taken `step` at a time. A last one of
 /// less than half a step joins the one before, so batch normalisation (Conv1D) never sees a batch
