@@ -15,6 +15,9 @@ packages=(
   # Open MPI's mpirun: a launcher of data-parallel fvl train, which a test starts 2 ranks with.
   openmpi-bin
   fonts-dejavu-core
+  # /etc/services and /etc/protocols for the launchers' and Gloo's sockets (a Recommends, which
+  # are not installed).
+  netbase
 )
 # More for one target (make fuzz: clang and libFuzzer), as arguments.
 packages+=("$@")
@@ -31,6 +34,9 @@ sudo=""
 [[ $(id -u) -eq 0 ]] || sudo="sudo"
 export DEBIAN_FRONTEND=noninteractive
 $sudo apt-get update -qq
-$sudo apt-get install -y -qq "${missing[@]}" >/tmp/fvl-apt.log 2>&1 || {
+# Without Recommends a fresh Debian 12 (debootstrap minbase) gets 595 packages in 411 s, against
+# 731 in 501 s with them (one after the other, same mirror): the extra ones
+# are a GUI stack, VA drivers, Qt and systemd, nothing fvl uses.
+$sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/tmp/fvl-apt.log 2>&1 || {
   echo "install-deps: apt-get failed; see /tmp/fvl-apt.log" >&2; tail -20 /tmp/fvl-apt.log >&2; exit 1; }
 echo "install-deps: done" >&2
