@@ -6,7 +6,6 @@
 #include "fvl/core/error.hpp"
 #include "fvl/data/track.hpp"
 #include "fvl/models/inputs.hpp"
-#include "fvl/models/registry.hpp"
 
 namespace fvl {
 
@@ -134,45 +133,53 @@ torch::Tensor RnnEd::decode(const torch::Tensor& H, const torch::Tensor& e) {
   return output(hs);
 }
 
+ModelConfig RnnEdVariantFamily::defaults(std::size_t member) const {
+  ModelConfig c;
+  c.kind = kind();
+  c.variant = kVariants.at(member);
+  c.hidden = default_hidden();
+  return c;
+}
+
+std::size_t RnnEdVariantFamily::member_of(const ModelConfig& c) const {
+  return static_cast<std::size_t>(std::find(kVariants.begin(), kVariants.end(), c.variant) - kVariants.begin());
+}
+
+ModelInputs RnnEdVariantFamily::inputs(const ModelConfig& c) const { return {uses_flow(c.variant), uses_ego(c.variant), false}; }
+
+int RnnEdVariantFamily::min_past(const ModelConfig& c) const {
+  // The encoders run over any number of frames; but O of a video's first frame comes from the
+  // pair (1, 2) (data/track.hpp), so a model reading O at a track's first frame would see frame 2.
+  return std::min(c.past, uses_flow(c.variant) ? 2 : 1);
+}
+
+void RnnEdVariantFamily::write_keys(const ModelConfig& c, nlohmann::json& j) const { j["variant"] = to_string(c.variant); }
+
+void RnnEdVariantFamily::read_keys(ModelConfig& c, const nlohmann::json& j, const std::string& where) const {
+  if (!j.contains("variant") || !j.at("variant").is_string())
+    throw InputError(where + ":variant", "missing or not a string (x, xe, xo or xoe)");
+  c.variant = parse_variant(j.at("variant").get<std::string>(), where + ":variant");
+}
+
 namespace {
 
 // RNN-ED-X, -XE, -XO, -XOE: one implementation; the variant says which streams it builds.
-class RnnEdFamily : public ModelFamily {
+class RnnEdFamily : public RnnEdVariantFamily {
  public:
   std::string kind() const override { return "rnn_ed"; }
   std::string name() const override { return "RNN-ED"; }
-  ModelRole role() const override { return ModelRole::Learned; }
   int order() const override { return 30; }  // after Conv1D, as in the paper's Table II
   const std::vector<Member>& members() const override {
     static const std::vector<Member> m = {{"x", "RNN-ED-X"}, {"xe", "RNN-ED-XE"}, {"xo", "RNN-ED-XO"}, {"xoe", "RNN-ED-XOE"}};
     return m;
   }
-  int default_hidden() const override { return 512; }  // the paper's GRU size
-  ModelConfig defaults(std::size_t member) const override {
-    ModelConfig c;
-    c.kind = kind();
-    c.variant = kVariants.at(member);
-    c.hidden = default_hidden();
-    return c;
-  }
-  std::size_t member_of(const ModelConfig& c) const override {
-    return static_cast<std::size_t>(std::find(kVariants.begin(), kVariants.end(), c.variant) - kVariants.begin());
-  }
-  ModelInputs inputs(const ModelConfig& c) const override { return {uses_flow(c.variant), uses_ego(c.variant), false}; }
-  int min_past(const ModelConfig& c) const override {
-    // The encoders run over any number of frames; but O of a video's first frame comes from the
-    // pair (1, 2) (data/track.hpp), so a model reading O at a track's first frame would see frame 2.
-    return std::min(c.past, uses_flow(c.variant) ? 2 : 1);
-  }
   // "variant", and "arch" unless it is the default (checkpoints of the default stay as they were).
   void write_keys(const ModelConfig& c, nlohmann::json& j) const override {
-    j["variant"] = to_string(c.variant);
+    RnnEdVariantFamily::write_keys(c, j);
     if (c.arch != RnnEdArch::Fvl) j["arch"] = to_string(c.arch);
   }
   void read_keys(ModelConfig& c, const nlohmann::json& j, const std::string& where) const override {
-    if (!j.contains("variant") || !j.at("variant").is_string())
-      throw InputError(where + ":variant", "missing or not a string (x, xe, xo or xoe)");
-    c.variant = parse_variant(j.at("variant").get<std::string>(), where + ":variant");
+    RnnEdVariantFamily::read_keys(c, j, where);
     if (j.contains("arch")) {
       if (!j.at("arch").is_string()) throw InputError(where + ":arch", "must be a string (fvl or keras)");
       c.arch = parse_rnn_ed_arch(j.at("arch").get<std::string>(), where + ":arch");
@@ -180,9 +187,6 @@ class RnnEdFamily : public ModelFamily {
   }
   std::shared_ptr<FutureModel> make(const ModelConfig& c) const override { return std::make_shared<RnnEd>(c); }
   bool streams() const override { return true; }  // RnnEd is a StreamingModel
-
- private:
-  static constexpr std::array<Variant, 4> kVariants = {Variant::X, Variant::XE, Variant::XO, Variant::XOE};
 };
 
 const RegisterModelFamily<RnnEdFamily> registered;

@@ -52,10 +52,12 @@
 // stay packed between calls (they change only with the parameters); `fvl bench predict` measures
 // both ways ("online frame" and "window") for 1, 10 and 20 tracks.
 
+#include <array>
 #include <memory>
 
 #include "fvl/kernels/gru_kernels.hpp"
 #include "fvl/models/model.hpp"
+#include "fvl/models/registry.hpp"
 
 namespace fvl {
 
@@ -117,6 +119,22 @@ class RnnEd : public FutureModel, public StreamingModel {
   bool fused_ = true;
   // Packed weights for the fused kernels, refreshed when the parameters change.
   std::shared_ptr<gru::WeightCache> cache_ = std::make_shared<gru::WeightCache>();
+};
+
+/// What the families on RNN-ED's streams share (RNN-ED itself, the CVAE of rnn_ed_cvae.hpp): one
+/// member per Variant X, XE, XO, XOE in that order, the inputs and fewest past frames a variant
+/// has, RNN-ED's width, and the configuration key "variant".
+class RnnEdVariantFamily : public ModelFamily {
+ public:
+  static constexpr std::array<Variant, 4> kVariants = {Variant::X, Variant::XE, Variant::XO, Variant::XOE};
+  ModelRole role() const override { return ModelRole::Learned; }
+  int default_hidden() const override { return 512; }  // the paper's GRU size
+  ModelConfig defaults(std::size_t member) const override;
+  std::size_t member_of(const ModelConfig& config) const override;
+  ModelInputs inputs(const ModelConfig& config) const override;
+  int min_past(const ModelConfig& config) const override;
+  void write_keys(const ModelConfig& config, nlohmann::json& j) const override;
+  void read_keys(ModelConfig& config, const nlohmann::json& j, const std::string& where) const override;
 };
 
 }  // namespace fvl
