@@ -31,7 +31,8 @@ fvl_layer(data PUBLIC geometry PRIVATE core plot)
 fvl_layer(sim PUBLIC core data geometry)
 fvl_layer(perception PUBLIC data geometry PRIVATE core)
 fvl_layer(models PUBLIC data kernels PRIVATE core)
-fvl_layer(eval PUBLIC core data models plot PRIVATE geometry)
+# The KDE of sampled futures (multimodal.cpp) sums its kernels with kernels/fast_math.hpp's exp.
+fvl_layer(eval PUBLIC core data models plot PRIVATE geometry kernels)
 # Training reports the validation FDE with eval's metrics.
 fvl_layer(train PUBLIC data models PRIVATE core eval plot)
 fvl_layer(online PUBLIC core data geometry models plot)

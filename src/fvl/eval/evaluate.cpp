@@ -64,10 +64,7 @@ void mean_and_std(const std::vector<MetricSummary>& runs, MetricSummary& mean, M
 
 double percentile(std::vector<double> v, double q) {
   std::sort(v.begin(), v.end());
-  const double pos = q * static_cast<double>(v.size() - 1);
-  const std::size_t lo = static_cast<std::size_t>(std::floor(pos));
-  const std::size_t hi = std::min(v.size() - 1, lo + 1);
-  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
+  return quantile_sorted(v, q);
 }
 }  // namespace
 

@@ -47,6 +47,31 @@ plot::Figure horizon_figure(const EvaluationTable& t, Case c, bool iou, double f
   return fig;
 }
 
+plot::Figure reliability_figure(const std::vector<ReliabilitySeries>& models, const std::vector<int>& steps,
+                                const std::string& cases, double fps) {
+  if (!(fps > 0)) throw InputError("--fps", fmt::format("must be positive, got {}", fps));
+  plot::Figure fig(fmt::format("Calibration of the predicted regions, {}", cases),
+                   "nominal probability of the highest-density region",
+                   "share of true positions inside");
+  fig.line("ideal", {0, 1}, {0, 1}, plot::Color{150, 150, 150}, false, plot::Dash::Dotted);
+  std::size_t drawn = 0;
+  for (std::size_t m = 0; m < models.size(); ++m) {
+    const SampleSummary& s = models[m].summary;
+    if (s.count == 0 || s.coverage.empty() || s.coverage.front().empty()) continue;
+    const int D = static_cast<int>(s.coverage.front().size());
+    for (int step : steps) {
+      if (step < 0 || step >= D) throw InputError("reliability diagram", fmt::format("no horizon step {} of {}", step + 1, D));
+      std::vector<double> y;
+      for (const auto& level : s.coverage) y.push_back(level[static_cast<std::size_t>(step)]);
+      fig.line(fmt::format("{} at {:g} s", models[m].model, double(step + 1) / fps), s.levels, y, plot::palette(drawn), true,
+               step == D - 1 ? plot::Dash::Solid : plot::Dash::Dashed);
+    }
+    ++drawn;
+  }
+  if (drawn == 0) throw InputError("reliability diagram", "no model with sampled futures (a density needs 2 samples or more)");
+  return fig;
+}
+
 void save_table_picture(const EvaluationTable& t, const fs::path& path) {
   std::vector<std::string> header{"Model"};
   for (const char* c : {"Easy", "Challenging", "All"})

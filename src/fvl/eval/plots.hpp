@@ -17,6 +17,7 @@
 
 #include "fvl/plot/plot.hpp"
 #include "fvl/eval/evaluate.hpp"
+#include "fvl/eval/multimodal.hpp"
 
 namespace fvl {
 
@@ -31,6 +32,19 @@ plot::Figure horizon_figure(const EvaluationTable& table, EvalCase which, bool i
 /// turns horizon steps into seconds on the x axis.
 std::vector<std::filesystem::path> write_evaluation_plots(const EvaluationTable& table,
                                                           const std::filesystem::path& dir, double fps = 10);
+
+/// A model's sampled futures in a reliability diagram: its name and the summary of its samples.
+struct ReliabilitySeries {
+  std::string model;
+  SampleSummary summary;
+};
+/// The reliability diagram of the highest-density regions (multimodal.hpp): the observed share of
+/// true points inside the region against its nominal probability, for each model at each of
+/// `steps` (0-based horizon steps; one line each, solid for the last step, dashed for earlier
+/// ones), beside the diagonal of perfect calibration. Series without density figures are left
+/// out; an InputError when none is left.
+plot::Figure reliability_figure(const std::vector<ReliabilitySeries>& models, const std::vector<int>& steps,
+                                const std::string& cases, double fps = 10);
 
 /// Table II as a picture (PNG or SVG by extension): a row per model; FDE, ADE, FIOU per case.
 void save_table_picture(const EvaluationTable& table, const std::filesystem::path& path);
