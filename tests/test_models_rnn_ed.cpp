@@ -4,6 +4,7 @@
 
 #include "fvl/core/error.hpp"
 #include "support/test_support.hpp"
+#include "train_fixtures.hpp"
 #include "fvl/models/inputs.hpp"
 #include "fvl/models/rnn_ed.hpp"
 
@@ -19,18 +20,7 @@ int64_t parameter_count(torch::nn::Module& m) {
   return n;
 }
 
-WindowBatch random_batch(int64_t b, int tau, int delta, bool flow = true, bool ego = true) {
-  WindowBatch w;
-  w.image_size = torch::tensor({1242.f, 375.f}).repeat({b, 1});
-  w.past_boxes = torch::rand({b, tau, 4}) * torch::tensor({1242.f, 375.f, 200.f, 100.f}) + 5;
-  w.future_boxes = torch::rand({b, delta, 4}) * 100;
-  if (flow) w.past_flow = torch::randn({b, tau, 50}) * 10;
-  if (ego) {
-    w.planned_ego = torch::randn({b, delta, 3});
-    w.past_ego = torch::randn({b, tau, 3});
-  }
-  return w;
-}
+using test::random_batch;
 
 std::shared_ptr<RnnEd> make(const std::string& v, int hidden, int tau = 4, int delta = 3) {
   return std::make_shared<RnnEd>(ModelConfig::from_cli_name(v, hidden, tau, delta));

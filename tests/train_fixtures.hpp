@@ -91,6 +91,21 @@ inline TrackSet generated_tracks(int videos, int tracks_per_video, int frames, u
   return set;
 }
 
+/// `b` random windows of `tau` past and `delta` future frames on a 1242 x 375 image: boxes, and
+/// the flow O and the ego-motion (past and planned) when asked.
+inline WindowBatch random_batch(int64_t b, int tau, int delta, bool flow = true, bool ego = true) {
+  WindowBatch w;
+  w.image_size = torch::tensor({1242.f, 375.f}).repeat({b, 1});
+  w.past_boxes = torch::rand({b, tau, 4}) * torch::tensor({1242.f, 375.f, 200.f, 100.f}) + 5;
+  w.future_boxes = torch::rand({b, delta, 4}) * 100;
+  if (flow) w.past_flow = torch::randn({b, tau, 50}) * 10;
+  if (ego) {
+    w.planned_ego = torch::randn({b, delta, 3});
+    w.past_ego = torch::randn({b, tau, 3});
+  }
+  return w;
+}
+
 /// Largest absolute difference between the parameters of two models of the same layout.
 inline double max_param_difference(FutureModel& a, FutureModel& b) {
   const auto pa = a.parameters(), pb = b.parameters();

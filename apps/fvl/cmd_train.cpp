@@ -1,5 +1,6 @@
 // fvl train: trains a learned model (RNN-ED-X/XE/XO/XOE, Conv1D) on a track store or a KITTI
 // folder, writing a run folder that `fvl eval --checkpoints` reads and `--resume` continues.
+#include <functional>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -40,6 +41,7 @@ struct TrainArgs {
   std::int64_t max_windows = 0;
   bool flip = false, resume = false, overwrite = false;
   double dist_timeout = 300;
+  CvaeSettings cvae;  ///< --latent, --kl-weight, --train-samples (the CVAE family's keys)
 };
 
 // Paths made absolute: a resumed run may start in another folder.
@@ -77,6 +79,13 @@ std::string join(const std::vector<std::string>& v) {
 
 void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collective>& comm);
 
+// The CVAE family's keys given on the command line (--latent, --kl-weight, --train-samples).
+void apply_cvae_options(CvaeSettings& to, const TrainArgs& a, const std::function<bool(const char*)>& given) {
+  if (given("--latent")) to.latent = a.cvae.latent;
+  if (given("--kl-weight")) to.kl_weight = a.cvae.kl_weight;
+  if (given("--train-samples")) to.train_samples = a.cvae.train_samples;
+}
+
 // Whether `config`'s family has the configuration key "arch" (it writes it when not the default).
 bool takes_arch(ModelConfig config) {
   config.arch = RnnEdArch::Keras;
@@ -92,6 +101,14 @@ std::string arch_models() {
   return models.front().family->name() + " models (" + model_names(models, ", ") + ")";
 }
 
+// "cvae-x, cvae-xe, cvae-xo or cvae-xoe": the models with a latent (the keys of --latent).
+std::string cvae_models() {
+  std::vector<ModelName> models;
+  for (const ModelName& m : registered_models({ModelRole::Learned}))
+    if (m.family->defaults(m.member).to_json().contains("latent")) models.push_back(m);
+  return model_names(models);
+}
+
 // "RNN-ED 512, Conv1D 128, Ego-GRU 64": each learned family's width without --hidden.
 std::string hidden_defaults() {
   std::vector<std::string> items;
@@ -105,7 +122,8 @@ std::string hidden_defaults() {
 void train_ego(const TrainArgs& a, const CLI::App& cmd) {
   const auto given = [&cmd](const char* name) { return cmd.get_option(name)->count() > 0; };
   if (a.resume) throw InputError("--resume", "an ego-motion predictor's run is not resumed (it takes minutes): start it again with --overwrite");
-  for (const char* o : {"--init", "--ego", "--ego-model", "--select", "--loss", "--max-windows", "--arch"})
+  for (const char* o : {"--init", "--ego", "--ego-model", "--select", "--loss", "--max-windows", "--arch", "--latent",
+                        "--kl-weight", "--train-samples"})
     if (given(o)) throw InputError(o, "not an option of --model ego");
   if (a.data.path.empty()) throw InputError("--data", "required: a track store or a KITTI folder with ego poses");
   EgoConfig config;
@@ -193,12 +211,15 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     config.data_filter = filter_json(filter);
     if (given("--model") || given("--hidden") || given("--past") || given("--future")) {
       const RnnEdArch arch = config.model.arch;
+      const CvaeSettings cvae = config.model.cvae;
       config.model = ModelConfig::from_cli_name(given("--model") ? a.model : config.model.cli_name(),
                                                 given("--hidden") ? a.hidden : config.model.hidden,
                                                 given("--past") ? a.past : config.model.past,
                                                 given("--future") ? a.future : config.model.future);
       config.model.arch = arch;
+      config.model.cvae = cvae;
     }
+    apply_cvae_options(config.model.cvae, a, given);
     if (given("--arch")) config.model.arch = parse_rnn_ed_arch(a.arch, "--arch");
     if (given("--epochs")) config.train.epochs = a.epochs;
     if (given("--batch")) config.train.batch = a.batch;
@@ -225,6 +246,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     config.model = ModelConfig::from_cli_name(a.model, given("--hidden") ? a.hidden : ModelConfig::defaults(a.model).hidden,
                                               a.past, a.future);
     config.model.arch = parse_rnn_ed_arch(a.arch, "--arch");
+    apply_cvae_options(config.model.cvae, a, given);
     config.train.epochs = a.epochs;
     config.train.batch = a.batch;
     config.train.lr = a.lr;
@@ -244,13 +266,20 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
 
   if (config.model.arch != RnnEdArch::Fvl && !takes_arch(config.model))
     throw InputError("--arch", "an option of the " + arch_models() + ", not of " + config.model.display_name());
+  if (!config.model.to_json().contains("latent"))
+    for (const char* o : {"--latent", "--kl-weight", "--train-samples"})
+      if (given(o)) throw InputError(o, "an option of the sampling models (" + cvae_models() + "), not of " + config.model.display_name());
   const DataOptions data_options = filter_from_json(config.data_filter, config.data);
   DatasetOptions dataset = data_options.dataset();
   dataset.needs_flow = config.model.reads_flow();
   const TrackSet set = load_data(data_options, dataset);
   const TrainingData data = prepare_training_data(set, config.data_options, config.train.seed, config.data);
   const std::string name = config.model.display_name();
-  const std::string arch = config.model.arch == RnnEdArch::Fvl ? "" : ", arch " + to_string(config.model.arch);
+  std::string arch = config.model.arch == RnnEdArch::Fvl ? "" : ", arch " + to_string(config.model.arch);
+  if (config.model.to_json().contains("latent"))
+    arch += fmt::format(", latent {}, KL weight {:g}, {} reconstruction{}", config.model.cvae.latent,
+                        config.model.cvae.kl_weight, config.model.cvae.train_samples,
+                        config.model.cvae.train_samples > 1 ? "s (best of them)" : "");
   std::printf("%s (hidden %d%s) on %s\n", name.c_str(), config.model.hidden, arch.c_str(), config.data.c_str());
   std::printf("  train:      %lld windows%s of %zu videos: %s\n", static_cast<long long>(data.train_windows),
               config.data_options.flip ? " (and their mirror images)" : "", data.train_videos.size(),
@@ -338,6 +367,20 @@ RegisterCommand reg(40, [](CLI::App& app) {
                   "keras (as the authors' released Keras code: ReLU GRUs, a zero first decoder input, a tanh output; "
                   "docs/METHODS.md)")
       ->capture_default_str();
+  const CvaeSettings cvae_defaults;
+  cmd->add_option("--latent", args->cvae.latent,
+                  fmt::format("Sampling models ({}): the size of the latent z (default {})", cvae_models(), cvae_defaults.latent))
+      ->check(CLI::Range(1, 65536));
+  cmd->add_option("--kl-weight", args->cvae.kl_weight,
+                  fmt::format("Sampling models: the weight of KL(q || p) against the Euclidean reconstruction loss "
+                              "(default {:g}; larger: samples closer together)",
+                              cvae_defaults.kl_weight))
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--train-samples", args->cvae.train_samples,
+                  fmt::format("Sampling models: reconstructions per window in training, the loss taking the best of "
+                              "them (BiTraP's best-of-many; default {}: the standard CVAE loss)",
+                              cvae_defaults.train_samples))
+      ->check(CLI::Range(1, 65536));
   cmd->add_option("--hidden", args->hidden, "GRU hidden size / Conv1D width (default: the model's own, " + hidden_defaults() + ")")
       ->check(CLI::PositiveNumber);
   add_horizon_options(cmd, args->past, args->future);

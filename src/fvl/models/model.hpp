@@ -35,6 +35,14 @@ std::string to_string(RnnEdArch a);
 
 class ModelFamily;
 
+/// The sampling model's settings (the rnn_ed_cvae family's keys; models/rnn_ed_cvae.hpp says why
+/// these defaults).
+struct CvaeSettings {
+  int latent = 32;          ///< the size of z ("latent")
+  double kl_weight = 5e-4;  ///< the weight of KL(q || p) against the reconstruction ("kl_weight")
+  int train_samples = 1;    ///< reconstructions per window in training, the best of them counted ("train_samples")
+};
+
 /// A learned box model: its family (models/registry.hpp), that family's settings, its size, and
 /// (as a Horizon) the tau and delta it is trained for.
 struct ModelConfig : Horizon {
@@ -42,6 +50,7 @@ struct ModelConfig : Horizon {
   Variant variant = Variant::XOE;  ///< RNN-ED's streams (the rnn_ed family's key "variant")
   int hidden = 512;                ///< GRU hidden size (rnn_ed) / channel width (conv1d)
   RnnEdArch arch = RnnEdArch::Fvl; ///< RNN-ED's architecture (the rnn_ed family's key "arch"; absent: Fvl)
+  CvaeSettings cvae;               ///< the sampling model's (the rnn_ed_cvae family's keys)
 
   /// The registered family of `kind`; std::logic_error for a kind no learned family has.
   const ModelFamily& family() const;
