@@ -10,10 +10,15 @@
 #include <opencv2/imgcodecs.hpp>
 #include <torch/torch.h>
 
+#include <nlohmann/json.hpp>
+
+#include "fvl/eval/evaluate.hpp"
 #include "fvl/eval/metrics.hpp"
 #include "fvl/eval/multimodal.hpp"
 #include "fvl/eval/plots.hpp"
+#include "fvl/models/baselines.hpp"
 #include "support/test_support.hpp"
+#include "train_fixtures.hpp"
 
 using namespace fvl;
 
@@ -39,6 +44,34 @@ std::pair<torch::Tensor, torch::Tensor> gaussian_cloud(int64_t K, int64_t B, int
   auto t = centre + truth_spread * torch::randn({B, D, 2}, g, torch::kFloat64);
   return {boxes_at(s), boxes_at(t)};
 }
+
+// A stochastic predictor calibrated by construction: per window a centre c = truth + u with u ~
+// N(0, sigma^2 I) (fixed by the window's index), its samples c + N(0, sigma^2 I); so the truth is
+// distributed about c as the samples are. Its prediction is c.
+class CalibratedCloud : public Predictor {
+ public:
+  explicit CalibratedCloud(double sigma) : sigma_(sigma) {}
+  std::string name() const override { return "Cloud"; }
+  bool stochastic() const override { return true; }
+  torch::Tensor predict(const WindowBatch& b, int) override { return centres(b); }
+  torch::Tensor predict_samples(const WindowBatch& b, int, int k, torch::Generator& g) override {
+    auto s = centres(b).unsqueeze(0).repeat({k, 1, 1, 1});
+    s.narrow(3, 0, 2).add_(sigma_ * torch::randn({k, b.size(), b.future_boxes.size(1), 2}, g));
+    return s;
+  }
+
+ private:
+  torch::Tensor centres(const WindowBatch& b) const {
+    // The shift u of a window from a generator seeded by its first true box, the same in every chunk.
+    auto c = b.future_boxes.clone();
+    for (int64_t w = 0; w < b.size(); ++w) {
+      auto g = at::detail::createCPUGenerator(static_cast<uint64_t>(b.future_boxes[w][0][0].item<float>() * 1000));
+      c[w].narrow(1, 0, 2).add_(sigma_ * torch::randn({c.size(1), 2}, g));
+    }
+    return c;
+  }
+  double sigma_;
+};
 
 }  // namespace
 
@@ -210,4 +243,50 @@ TEST(SampleMetrics, ReliabilityDiagramDrawsEachModelWhereItsCoverageIs) {
   EXPECT_NE(test::input_error([&] { reliability_figure({{"RNN-ED", one}}, {1}, "all"); }).find("no model with sampled"),
             std::string::npos);
   EXPECT_NE(test::input_error([&] { reliability_figure(series, {2}, "all"); }).find("no horizon step 3"), std::string::npos);
+}
+
+TEST(SampleMetrics, EvaluateAddsSampledFiguresDeterministicModelsAsTheirBestOfOne) {
+  torch::manual_seed(4);
+  const WindowBatch batch = test::random_batch(300, 10, 10, false, false);
+  LinearBaseline linear;
+  CalibratedCloud cloud_a(8.0), cloud_b(8.0);
+  SampleOptions sampling;
+  sampling.best_of = 20;
+  sampling.kde_samples = 200;
+  sampling.max_batch = 5000;  // several chunks of windows
+  const std::vector<ModelRuns> rows{{"", {&linear}}, {"", {&cloud_a, &cloud_b}}};
+  const EvaluationTable t = evaluate(rows, batch, WindowSpec{10, 10, 1}, "generated", MetricPoint::Centre, 4096, sampling);
+  ASSERT_EQ(t.rows.size(), 2u);
+  // Linear: its one prediction, so its best of 1 is its FDE and ADE, and it has no density.
+  ASSERT_TRUE(t.rows[0].sampled.has_value());
+  const SampleSummary& lin = t.rows[0].sampled->all;
+  EXPECT_EQ(lin.best_of, 1);
+  EXPECT_NEAR(lin.min_fde, t.rows[0].all.fde, 1e-4);
+  EXPECT_NEAR(lin.min_ade, t.rows[0].all.ade, 1e-4);
+  EXPECT_TRUE(std::isnan(lin.kde_nll));
+  // The calibrated cloud: two runs, the same draw (one seed), its regions near their levels.
+  const SampledResult& cloud = *t.rows[1].sampled;
+  EXPECT_EQ(cloud.all.best_of, 20);
+  EXPECT_EQ(cloud.all.samples, 200);
+  EXPECT_EQ(cloud.runs.size(), 2u);
+  EXPECT_EQ(cloud.all_std.min_fde, 0.0);
+  EXPECT_NEAR(cloud.all.coverage_at(0.9, -1), 0.9, 0.06);
+  EXPECT_NEAR(cloud.all.coverage_at(0.5, -1), 0.5, 0.09);
+  EXPECT_LT(cloud.all.min_fde, cloud.all.mean_fde);
+  EXPECT_EQ(cloud.easy.count + cloud.challenging.count, 300u);
+  EXPECT_TRUE(t.has_densities());
+  const std::string text = t.format_text();
+  EXPECT_NE(text.find("minFDE@20"), std::string::npos) << text;
+  EXPECT_NE(text.find("Cloud (x2)"), std::string::npos) << text;
+  const auto j = t.to_json();
+  EXPECT_EQ(j.at("sampling").at("best_of"), 20);
+  EXPECT_TRUE(j.at("rows")[0].at("sampled").at("all").at("kde_nll").is_null());
+  EXPECT_NEAR(j.at("rows")[1].at("sampled").at("all").at("coverage_90_last").get<double>(), cloud.all.coverage_at(0.9, -1), 1e-12);
+  EXPECT_NO_THROW(reliability_figure(t));
+  // Without sampling, the table and its JSON are as before: no sampled figures.
+  const EvaluationTable plain = evaluate(rows, batch, WindowSpec{10, 10, 1}, "generated");
+  EXPECT_FALSE(plain.rows[1].sampled.has_value());
+  EXPECT_FALSE(plain.to_json().contains("sampling"));
+  EXPECT_FALSE(plain.to_json().at("rows")[1].contains("sampled"));
+  EXPECT_EQ(plain.format_text().find("minFDE"), std::string::npos);
 }

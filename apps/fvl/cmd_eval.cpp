@@ -41,6 +41,9 @@ struct EvalOptions {
   std::string plots_dir;
   std::vector<std::string> ego = {"planned"};  ///< --ego: the sources of E for the -E models, one row each
   std::vector<std::string> ego_models;         ///< --ego-model: runs of the ego-motion predictor
+  int samples = -1;                            ///< --samples K; -1: 20 when a model is stochastic, else none
+  int kde_samples = 2000;
+  std::uint64_t sample_seed = 1;
 };
 
 namespace fs = std::filesystem;
@@ -197,7 +200,15 @@ void run(const EvalOptions& o) {
       row_sources.push_back(src);
     }
   }
-  EvaluationTable table = evaluate(rows, batch, o.spec, label, parse_metric_point(o.point, "--point"));
+  bool stochastic = false;
+  for (const auto& runs : loaded)
+    for (const auto& p : runs) stochastic = stochastic || p->stochastic();
+  SampleOptions sampling;
+  sampling.best_of = o.samples >= 0 ? o.samples : (stochastic ? 20 : 0);
+  sampling.kde_samples = o.kde_samples;
+  sampling.seed = o.sample_seed;
+  EvaluationTable table =
+      evaluate(rows, batch, o.spec, label, parse_metric_point(o.point, "--point"), 4096, sampling);
   if (!o.compare.empty()) {
     std::vector<int> group;  // the track each window was cut from
     for (const Window& w : windows) group.push_back(w.track);
@@ -269,10 +280,17 @@ void run(const EvalOptions& o) {
     write_result_json(o.json_path, j);
     std::printf("\nwrote %s\n", o.json_path.c_str());
   }
+  const double fps = set.videos.empty() ? 10.0 : set.videos.front().fps;
   if (!o.plots_dir.empty()) {
-    const auto files = write_evaluation_plots(table, o.plots_dir, set.videos.empty() ? 10.0 : set.videos.front().fps);
-    std::printf("wrote %zu pictures to %s (error against horizon per model, Table II as table.png; PNG and SVG)\n", files.size(),
-                o.plots_dir.c_str());
+    const auto files = write_evaluation_plots(table, o.plots_dir, fps);
+    std::printf("wrote %zu pictures to %s (error against horizon per model, Table II as table.png%s; PNG and SVG)\n",
+                files.size(), o.plots_dir.c_str(), table.has_densities() ? ", the reliability diagram as reliability.png" : "");
+  } else if (!o.json_path.empty() && table.has_densities()) {
+    // The reliability diagram beside the JSON when there is no --plots folder.
+    const fs::path json_path = o.json_path;
+    const fs::path png = json_path.parent_path() / (json_path.stem().string() + "_reliability.png");
+    reliability_figure(table, fps).save(png);
+    std::printf("wrote %s (the reliability diagram)\n", png.string().c_str());
   }
 }
 
@@ -321,10 +339,23 @@ RegisterCommand reg(40, [](CLI::App& app) {
                   "follows ConstAccel's FDE at the same point")
       ->check(CLI::IsMember({"centre", "top-left"}))
       ->capture_default_str();
+  cmd->add_option("--samples", opts->samples,
+                  "Many futures: K samples per window of the sampling models (CVAE-*), their best-of-K figures (minADE@K, "
+                  "minFDE@K), the mean FDE of one sample, KDE-NLL and the coverage of the 50% and 90% regions, on easy, "
+                  "challenging and all cases; the deterministic models as their best of 1. Default: 20 when a sampling "
+                  "model is evaluated, none otherwise; 0: none")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--kde-samples", opts->kde_samples,
+                  "Futures per window of a sampling model for KDE-NLL and the regions (at least --samples are drawn)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--sample-seed", opts->sample_seed, "Seed of the sampled futures (the same for every run)")
+      ->capture_default_str();
   cmd->add_option("--json", opts->json_path, "Also write the table as JSON to this file (with the fvl version and commit)");
   cmd->add_option("--plots", opts->plots_dir,
                   "Write pictures here: error against horizon per model (all, easy, challenging), IoU against "
-                  "horizon, and Table II as table.png, each PNG and SVG");
+                  "horizon, Table II as table.png and, with sampled futures, the reliability diagram of their regions "
+                  "(reliability.png; without --plots it goes beside --json), each PNG and SVG");
   cmd->callback([opts] { run(*opts); });
 });
 

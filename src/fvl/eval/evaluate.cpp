@@ -36,29 +36,41 @@ torch::Tensor predict_in_chunks(Predictor& model, const WindowBatch& batch, int 
   return parts.empty() ? torch::empty({0, future, 4}) : torch::cat(parts, 0);
 }
 
-// Mean and sample standard deviation over runs, figure by figure and step by step.
-void mean_and_std(const std::vector<MetricSummary>& runs, MetricSummary& mean, MetricSummary& spread) {
+// Every figure of a summary, for the mean and spread over runs: the scalars, then the curves.
+std::vector<double*> figures(MetricSummary& s) {
+  std::vector<double*> f{&s.fde, &s.ade, &s.fiou};
+  for (auto& v : s.step_de) f.push_back(&v);
+  for (auto& v : s.step_iou) f.push_back(&v);
+  return f;
+}
+std::vector<double*> figures(SampleSummary& s) {
+  std::vector<double*> f{&s.min_ade, &s.min_fde, &s.mean_ade, &s.mean_fde, &s.kde_nll};
+  for (auto& v : s.step_nll) f.push_back(&v);
+  for (auto& level : s.coverage)
+    for (auto& v : level) f.push_back(&v);
+  return f;
+}
+
+// Mean and sample standard deviation over runs, figure by figure and step by step (one run: the
+// run itself, spread zero).
+template <class Summary>
+void mean_and_std(const std::vector<Summary>& runs, Summary& mean, Summary& spread) {
   mean = runs.front();
-  spread = MetricSummary{};
-  spread.count = mean.count;
-  const std::size_t n = runs.size(), steps = mean.step_de.size();
-  spread.step_de.assign(steps, 0.0);
-  spread.step_iou.assign(steps, 0.0);
-  if (n == 1) return;
-  auto both = [&](auto field) {
-    double m = 0;
-    for (const auto& r : runs) m += field(r);
-    m /= static_cast<double>(n);
-    double v = 0;
-    for (const auto& r : runs) v += (field(r) - m) * (field(r) - m);
-    return std::pair{m, std::sqrt(v / static_cast<double>(n - 1))};
-  };
-  std::tie(mean.fde, spread.fde) = both([](const MetricSummary& r) { return r.fde; });
-  std::tie(mean.ade, spread.ade) = both([](const MetricSummary& r) { return r.ade; });
-  std::tie(mean.fiou, spread.fiou) = both([](const MetricSummary& r) { return r.fiou; });
-  for (std::size_t i = 0; i < steps; ++i) {
-    std::tie(mean.step_de[i], spread.step_de[i]) = both([i](const MetricSummary& r) { return r.step_de[i]; });
-    std::tie(mean.step_iou[i], spread.step_iou[i]) = both([i](const MetricSummary& r) { return r.step_iou[i]; });
+  spread = runs.front();
+  const auto m = figures(mean), sd = figures(spread);
+  std::vector<std::vector<double>> values;  // [run][figure]
+  for (Summary r : runs) {
+    values.emplace_back();
+    for (const double* f : figures(r)) values.back().push_back(*f);
+  }
+  const double n = static_cast<double>(runs.size());
+  for (std::size_t f = 0; f < m.size(); ++f) {
+    double sum = 0, v = 0;
+    for (const auto& run : values) sum += run[f];
+    const double mu = sum / n;
+    for (const auto& run : values) v += (run[f] - mu) * (run[f] - mu);
+    *m[f] = mu;
+    *sd[f] = runs.size() > 1 ? std::sqrt(v / (n - 1)) : 0.0;
   }
 }
 
@@ -75,13 +87,47 @@ EvaluationTable evaluate(const std::vector<Predictor*>& models, const WindowBatc
   return evaluate(rows, batch, spec, dataset, point, chunk);
 }
 
+SampleWindowMetrics sample_metrics(Predictor& model, const WindowBatch& batch, int future, const SampleOptions& sampling,
+                                   MetricPoint point) {
+  if (sampling.best_of < 1) throw InputError("--samples", fmt::format("must be positive, got {}", sampling.best_of));
+  SampleMetricOptions o = sampling.metrics;
+  o.point = point;
+  const bool stochastic = model.stochastic();
+  const int k = stochastic ? std::max(sampling.best_of, sampling.kde_samples) : 1;
+  o.best_of = stochastic ? sampling.best_of : 1;
+  torch::Generator generator = make_generator(sampling.seed);
+  const std::int64_t windows = std::max<std::int64_t>(1, sampling.max_batch / k);
+  SampleWindowMetrics all;
+  torch::NoGradGuard no_grad;
+  for (std::int64_t b = 0; b < batch.size(); b += windows) {
+    const WindowBatch part = batch.slice(b, std::min(batch.size(), b + windows));
+    const torch::Tensor samples =
+        stochastic ? model.predict_samples(part, future, k, generator) : model.predict(part, future).unsqueeze(0);
+    if (!torch::isfinite(samples).all().item<bool>())
+      throw InputError(model.name(), "sampled a NaN or infinite box");
+    SampleWindowMetrics m = compute_sample_metrics(samples, part.future_boxes, o);
+    if (b == 0) {
+      all = std::move(m);
+      continue;
+    }
+    using Figures = std::vector<double>;
+    for (auto [to, from] : std::initializer_list<std::pair<Figures*, const Figures*>>{
+             {&all.min_ade, &m.min_ade}, {&all.min_fde, &m.min_fde}, {&all.mean_ade, &m.mean_ade}, {&all.mean_fde, &m.mean_fde}})
+      to->insert(to->end(), from->begin(), from->end());
+    all.log_density.insert(all.log_density.end(), m.log_density.begin(), m.log_density.end());
+    all.inside.insert(all.inside.end(), m.inside.begin(), m.inside.end());
+  }
+  return all;
+}
+
 EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch& batch, const WindowSpec& spec,
-                         const std::string& dataset, MetricPoint point, std::int64_t chunk) {
+                         const std::string& dataset, MetricPoint point, std::int64_t chunk, const SampleOptions& sampling) {
   if (batch.size() == 0) throw InputError(dataset, "no test windows to evaluate (tracks shorter than past + future frames?)");
   EvaluationTable table;
   table.dataset = dataset;
   table.spec = spec;
   table.point = point;
+  table.sampling = sampling;
   table.windows = static_cast<std::size_t>(batch.size());
   table.easy = easy_mask(batch, spec.future, &table.easy_threshold, point);
   const std::vector<bool>& easy = table.easy;
@@ -96,6 +142,7 @@ EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch
     ModelResult row;
     row.model = group.name.empty() ? group.runs.front()->name() : group.name;
     std::vector<MetricSummary> e, c, a;
+    std::vector<SampleSummary> se, sc, sa;
     for (Predictor* model : group.runs) {
       if (model->uses_flow() && !batch.has_flow())
         throw InputError(dataset, model->name() + " needs flow features (O), but the data has none");
@@ -110,16 +157,37 @@ EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch
       c.push_back(summarize(m, hard));
       a.push_back(summarize(m));
       row.run_fde.push_back(m.fde);
-      if (group.runs.size() > 1) row.runs.push_back({model->name(), e.back(), c.back(), a.back(), {}, {}, {}, {}, {}});
+      if (group.runs.size() > 1) row.runs.push_back({model->name(), e.back(), c.back(), a.back(), {}, {}, {}, {}, {}, {}});
+      if (sampling.best_of > 0) {
+        const SampleWindowMetrics sm = sample_metrics(*model, batch, spec.future, sampling, point);
+        se.push_back(summarize(sm, easy));
+        sc.push_back(summarize(sm, hard));
+        sa.push_back(summarize(sm));
+      }
       bar.advance(1, model->name());
     }
     mean_and_std(e, row.easy, row.easy_std);
     mean_and_std(c, row.challenging, row.challenging_std);
     mean_and_std(a, row.all, row.all_std);
+    if (sampling.best_of > 0) {
+      SampledResult r;
+      mean_and_std(se, r.easy, r.easy_std);
+      mean_and_std(sc, r.challenging, r.challenging_std);
+      mean_and_std(sa, r.all, r.all_std);
+      if (group.runs.size() > 1)
+        for (std::size_t i = 0; i < sa.size(); ++i) r.runs.push_back({se[i], sc[i], sa[i], {}, {}, {}, {}});
+      row.sampled = std::move(r);
+    }
     table.rows.push_back(std::move(row));
   }
   bar.finish();
   return table;
+}
+
+bool EvaluationTable::has_densities() const {
+  for (const auto& r : rows)
+    if (r.sampled && r.sampled->all.count > 0 && std::isfinite(r.sampled->all.kde_nll)) return true;
+  return false;
 }
 
 const ModelResult* EvaluationTable::row(const std::string& model) const {
@@ -190,6 +258,46 @@ nlohmann::json FdeComparison::to_json() const {
           {"replicates", replicates}};
 }
 
+namespace {
+// The table of sampled futures (format_text()): one line per model and case.
+std::string format_sampled_text(const EvaluationTable& t, std::size_t name_w) {
+  const int K = t.sampling.best_of, N = std::max(K, t.sampling.kde_samples);
+  std::string out = fmt::format(
+      "\nSampled futures: best of K = {} (a deterministic model: its one prediction, best of 1), px at the boxes' {};\n"
+      "1 sample: the mean FDE of one future drawn at random; KDE-NLL of the true point under a Gaussian KDE of {} "
+      "futures\n(Scott's bandwidth, log density clipped at -20; nats); in 50% / 90%: the share of true points inside the "
+      "predicted\nhighest-density regions at the last step ({} frames ahead); sampling seed {}\n\n",
+      K, t.point == MetricPoint::TopLeft ? "top-left corners" : "centres", N, t.spec.future, t.sampling.seed);
+  const std::size_t w = std::max<std::size_t>(name_w, 12);
+  const int cw = 13;
+  out += fmt::format("{:<{}} | {:<11} | {:^{}} | {:^{}} | {:^{}} | {:^{}} | {:^{}} | {:^{}}\n", "Model", w, "Case",
+                     fmt::format("minADE@{}", K), cw, fmt::format("minFDE@{}", K), cw, "FDE 1 sample", cw, "KDE-NLL", cw,
+                     "in 50%", cw, "in 90%", cw);
+  out += std::string(w + 17 + 6 * (static_cast<std::size_t>(cw) + 3), '-') + "\n";
+  for (const auto& r : t.rows) {
+    if (!r.sampled) continue;
+    const bool spread = r.run_fde.size() > 1;
+    auto cell = [&](double v, double sd) {
+      if (!std::isfinite(v)) return std::string("-");
+      return spread ? fmt::format("{:.2f}±{:.2f}", v, sd) : fmt::format("{:.2f}", v);
+    };
+    const std::string name = spread ? fmt::format("{} (x{})", r.model, r.run_fde.size()) : r.model;
+    const SampledResult& s = *r.sampled;
+    for (const auto& [which, m, sd] : {std::tuple{"easy", &s.easy, &s.easy_std},
+                                       std::tuple{"challenging", &s.challenging, &s.challenging_std},
+                                       std::tuple{"all", &s.all, &s.all_std}}) {
+      if (m->count == 0) continue;
+      auto cov = [&](double level) { return cell(m->coverage_at(level, -1), sd->coverage_at(level, -1)); };
+      out += fmt::format("{:<{}} | {:<11} | {:^{}} | {:^{}} | {:^{}} | {:^{}} | {:^{}} | {:^{}}\n",
+                         std::string(which) == "easy" ? name : "", w, which, cell(m->min_ade, sd->min_ade), cw,
+                         cell(m->min_fde, sd->min_fde), cw, cell(m->mean_fde, sd->mean_fde), cw,
+                         cell(m->kde_nll, sd->kde_nll), cw, cov(0.5), cw, cov(0.9), cw);
+    }
+  }
+  return out;
+}
+}  // namespace
+
 std::string EvaluationTable::format_text() const {
   bool spread = false;
   for (const auto& r : rows) spread = spread || r.run_fde.size() > 1;
@@ -229,6 +337,7 @@ std::string EvaluationTable::format_text() const {
                          c.difference, c.lower, c.upper,
                          c.model_better() ? "lower" : (c.reference_better() ? "higher" : "not distinguishable"));
   }
+  if (sampling.best_of > 0) out += format_sampled_text(*this, name_w);
   return out;
 }
 
@@ -242,6 +351,35 @@ nlohmann::json EvaluationTable::to_json() const {
   auto spread = [&](const MetricSummary& s) {
     return json{{"fde", num(s.fde)}, {"ade", num(s.ade)}, {"fiou", num(s.fiou)}, {"step_de", s.step_de}};
   };
+  auto sample_summary = [&](const SampleSummary& s) {
+    json coverage = json::array();
+    for (const auto& level : s.coverage) {
+      json steps = json::array();
+      for (double v : level) steps.push_back(num(v));
+      coverage.push_back(steps);
+    }
+    json step_nll = json::array();
+    for (double v : s.step_nll) step_nll.push_back(num(v));
+    return json{{"count", s.count},         {"min_ade", num(s.min_ade)},   {"min_fde", num(s.min_fde)},
+                {"mean_ade", num(s.mean_ade)}, {"mean_fde", num(s.mean_fde)}, {"kde_nll", num(s.kde_nll)},
+                {"step_nll", step_nll},     {"levels", s.levels},          {"coverage", coverage},
+                {"coverage_50_last", num(s.coverage_at(0.5, -1))}, {"coverage_90_last", num(s.coverage_at(0.9, -1))}};
+  };
+  auto cases = [&](const SampleSummary& e, const SampleSummary& c, const SampleSummary& a) {
+    return json{{"easy", sample_summary(e)}, {"challenging", sample_summary(c)}, {"all", sample_summary(a)}};
+  };
+  auto sampled_json = [&](const SampledResult& r) {
+    json j = cases(r.easy, r.challenging, r.all);
+    j["best_of"] = r.all.best_of;
+    j["samples"] = r.all.samples;
+    if (!r.runs.empty()) {
+      j["std"] = cases(r.easy_std, r.challenging_std, r.all_std);
+      json runs = json::array();
+      for (const auto& run : r.runs) runs.push_back(cases(run.easy, run.challenging, run.all));
+      j["per_run"] = runs;
+    }
+    return j;
+  };
   json rows_json = json::array();
   for (const auto& r : rows) {
     json row{{"model", r.model}, {"easy", summary(r.easy)}, {"challenging", summary(r.challenging)},
@@ -254,13 +392,18 @@ nlohmann::json EvaluationTable::to_json() const {
                         {"all", summary(run.all)}});
       row["per_run"] = runs;
     }
+    if (r.sampled) row["sampled"] = sampled_json(*r.sampled);
     rows_json.push_back(row);
   }
   json comparisons_json = json::array();
   for (const auto& c : comparisons) comparisons_json.push_back(c.to_json());
-  return {{"dataset", dataset}, {"past", spec.past}, {"future", spec.future}, {"stride", spec.stride},
+  json out{{"dataset", dataset}, {"past", spec.past}, {"future", spec.future}, {"stride", spec.stride},
           {"point", to_string(point)}, {"windows", windows}, {"easy_threshold_px", easy_threshold}, {"easy_windows", easy_count},
           {"challenging_windows", challenging_count}, {"rows", rows_json}, {"comparisons", comparisons_json}};
+  if (sampling.best_of > 0)
+    out["sampling"] = {{"best_of", sampling.best_of}, {"kde_samples", sampling.kde_samples}, {"seed", sampling.seed},
+                       {"hdr_points", sampling.metrics.hdr_points}, {"levels", sampling.metrics.levels}};
+  return out;
 }
 
 }  // namespace fvl

@@ -9,8 +9,16 @@
 // model (one checkpoint per seed): each cell is then the mean over the runs with the sample
 // standard deviation beside it, and compare_fde() gives a paired bootstrap interval of the FDE
 // difference between two rows that accounts for both the test windows and the seeds.
+//
+// Many futures (SampleOptions::best_of > 0, `fvl eval --samples K`): every row also gets the
+// figures of multimodal.hpp on the same windows and cases: a stochastic model (Predictor::
+// stochastic()) draws max(K, kde_samples) futures per window from a generator seeded with
+// SampleOptions::seed (the same draw for every run of it); a deterministic model is its one
+// prediction, so its best-of is its ADE / FDE and it has no density (best-of-1, no KDE-NLL, no
+// regions).
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -18,9 +26,18 @@
 
 #include "fvl/data/window.hpp"
 #include "fvl/eval/metrics.hpp"
+#include "fvl/eval/multimodal.hpp"
 #include "fvl/models/predictor.hpp"
 
 namespace fvl {
+
+/// The figures of a row's sampled futures (multimodal.hpp) on the cases of Table II: the mean over
+/// the runs, and the sample standard deviation over them (zero for one run).
+struct SampledResult {
+  SampleSummary easy, challenging, all;
+  SampleSummary easy_std, challenging_std, all_std;
+  std::vector<SampledResult> runs;  ///< one per run when there are several
+};
 
 struct ModelResult {
   std::string model;
@@ -29,12 +46,23 @@ struct ModelResult {
   MetricSummary easy_std, challenging_std, all_std;
   std::vector<ModelResult> runs;         ///< one per run when there are several (their own rows)
   std::vector<std::vector<double>> run_fde;  ///< [run][window]: FDE of every test window, pixels
+  std::optional<SampledResult> sampled;      ///< with SampleOptions::best_of > 0
 };
 
 /// Several runs of one model (e.g. one checkpoint per training seed) as one row.
 struct ModelRuns {
   std::string name;              ///< the row's name (Predictor::name() of the runs when empty)
   std::vector<Predictor*> runs;  ///< at least one
+};
+
+/// Whether and how evaluate() draws many futures per window (the header comment).
+struct SampleOptions {
+  int best_of = 0;         ///< K of minADE@K / minFDE@K; 0: no sampled figures
+  int kde_samples = 2000;  ///< futures per window for KDE-NLL and the regions (BiTraP's 2,000); at least K are drawn
+  std::uint64_t seed = 1;  ///< of the generator of every stochastic run
+  SampleMetricOptions metrics;  ///< levels and the rest; its best_of and point are set by evaluate()
+  /// Most futures decoded at once (windows x samples), to bound the memory of a chunk.
+  std::int64_t max_batch = 65536;
 };
 
 /// FDE of `model` minus FDE of `reference` (rows of one table), pixels, on one case of Table II.
@@ -60,12 +88,17 @@ struct EvaluationTable {
   std::vector<ModelResult> rows;
   std::vector<bool> easy;                  ///< per window: an easy case
   std::vector<FdeComparison> comparisons;  ///< added by the caller (compare_fde), printed below the table
+  SampleOptions sampling;                  ///< what the rows' sampled figures were measured with
 
   /// The row of a model by name, or nullptr.
   const ModelResult* row(const std::string& model) const;
   /// The layout of Table II: rows = models; Easy / Challenging / All, each FDE / ADE / FIOU
-  /// (mean +- std over the runs of rows with several); then the comparisons.
+  /// (mean +- std over the runs of rows with several); then the comparisons; then, when sampled,
+  /// the table of sampled futures: per model and case minADE@K, minFDE@K, the mean FDE of one
+  /// sample, KDE-NLL and the coverage of the 50% and 90% regions at the last step.
   std::string format_text() const;
+  /// Whether any row has sampled figures with densities (a stochastic model).
+  bool has_densities() const;
   nlohmann::json to_json() const;
 };
 
@@ -78,10 +111,16 @@ std::vector<bool> easy_mask(const WindowBatch& batch, int future, double* thresh
 EvaluationTable evaluate(const std::vector<Predictor*>& models, const WindowBatch& batch,
                          const WindowSpec& spec, const std::string& dataset,
                          MetricPoint point = MetricPoint::Centre, std::int64_t chunk = 4096);
-/// The same with rows of several runs each.
+/// The same with rows of several runs each, and sampled futures when `sampling.best_of` > 0.
 EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch& batch, const WindowSpec& spec,
                          const std::string& dataset, MetricPoint point = MetricPoint::Centre,
-                         std::int64_t chunk = 4096);
+                         std::int64_t chunk = 4096, const SampleOptions& sampling = {});
+
+/// The sampled figures of one predictor on `batch`: K = sampling.best_of; a stochastic predictor
+/// draws max(K, kde_samples) futures per window (in chunks of at most sampling.max_batch
+/// futures), a deterministic one is its prediction alone.
+SampleWindowMetrics sample_metrics(Predictor& model, const WindowBatch& batch, int future, const SampleOptions& sampling,
+                                   MetricPoint point = MetricPoint::Centre);
 
 /// Paired bootstrap of the FDE difference. Windows are resampled by `group` (the track each window
 /// was cut from: overlapping windows of one track are not independent), all windows of a drawn

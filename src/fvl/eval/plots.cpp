@@ -72,6 +72,17 @@ plot::Figure reliability_figure(const std::vector<ReliabilitySeries>& models, co
   return fig;
 }
 
+plot::Figure reliability_figure(const EvaluationTable& t, double fps) {
+  std::vector<ReliabilitySeries> series;
+  for (const auto& r : t.rows)
+    if (r.sampled) series.push_back({r.model, r.sampled->all});
+  const int half = static_cast<int>(std::lround(0.5 * fps)) - 1, last = t.spec.future - 1;
+  std::vector<int> steps;
+  if (half >= 0 && half < last) steps.push_back(half);
+  steps.push_back(last);
+  return reliability_figure(series, steps, case_text(t, Case::All), fps);
+}
+
 void save_table_picture(const EvaluationTable& t, const fs::path& path) {
   std::vector<std::string> header{"Model"};
   for (const char* c : {"Easy", "Challenging", "All"})
@@ -111,6 +122,7 @@ std::vector<fs::path> write_evaluation_plots(const EvaluationTable& t, const fs:
   if (t.easy_count) save(horizon_figure(t, Case::Easy, false, fps), "horizon_error_easy");
   if (t.challenging_count) save(horizon_figure(t, Case::Challenging, false, fps), "horizon_error_challenging");
   save(horizon_figure(t, Case::All, true, fps), "horizon_iou");
+  if (t.has_densities()) save(reliability_figure(t, fps), "reliability");
   for (const char* ext : {".png", ".svg"}) {
     save_table_picture(t, dir / (std::string("table") + ext));
     written.push_back(dir / (std::string("table") + ext));

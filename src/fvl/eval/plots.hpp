@@ -8,6 +8,8 @@
 //   DIR/horizon_error_challenging.png  the same on the challenging windows (left out when there are none)
 //   DIR/horizon_iou.png                mean IoU at t0 + i, all test windows
 //   DIR/table.png                      Table II: FDE / ADE / FIOU on easy, challenging and all cases
+//   DIR/reliability.png                with sampled futures of a stochastic model (fvl eval --samples):
+//                                      the calibration of its predicted regions at 0.5 s and at the last step
 // each also as .svg beside it.
 //
 // The last point of each error line is the model's FDE, and the mean of a line its ADE.
@@ -45,6 +47,10 @@ struct ReliabilitySeries {
 /// out; an InputError when none is left.
 plot::Figure reliability_figure(const std::vector<ReliabilitySeries>& models, const std::vector<int>& steps,
                                 const std::string& cases, double fps = 10);
+
+/// The reliability diagram of a table's rows with sampled densities, all windows, at half a second
+/// (when the horizon reaches beyond it) and at the last step.
+plot::Figure reliability_figure(const EvaluationTable& table, double fps = 10);
 
 /// Table II as a picture (PNG or SVG by extension): a row per model; FDE, ADE, FIOU per case.
 void save_table_picture(const EvaluationTable& table, const std::filesystem::path& path);

@@ -72,6 +72,11 @@ torch::Tensor EgoSourcedPredictor::predict(const WindowBatch& batch, int future)
   return inner_->predict(with_ego_source(batch, source_, ego_.get(), future), future);
 }
 
+torch::Tensor EgoSourcedPredictor::predict_samples(const WindowBatch& batch, int future, int k,
+                                                   torch::Generator& generator) {
+  return inner_->predict_samples(with_ego_source(batch, source_, ego_.get(), future), future, k, generator);
+}
+
 std::shared_ptr<Predictor> with_ego_source(std::shared_ptr<Predictor> predictor, EgoSource source,
                                            std::shared_ptr<EgoPredictor> ego) {
   if (source == EgoSource::Planned || !predictor->uses_planned_ego()) return predictor;

@@ -42,6 +42,8 @@ class EgoSourcedPredictor : public Predictor {
   /// What the inner model reads (this wrapper then feeds it the E of its source).
   bool uses_planned_ego() const override { return inner_->uses_planned_ego(); }
   torch::Tensor predict(const WindowBatch& batch, int future) override;
+  bool stochastic() const override { return inner_->stochastic(); }
+  torch::Tensor predict_samples(const WindowBatch& batch, int future, int k, torch::Generator& generator) override;
   const std::shared_ptr<Predictor>& inner() const { return inner_; }
   EgoSource source() const { return source_; }
 
