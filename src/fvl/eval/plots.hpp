@@ -8,6 +8,8 @@
 //   DIR/horizon_error_challenging.png  the same on the challenging windows (left out when there are none)
 //   DIR/horizon_iou.png                mean IoU at t0 + i, all test windows
 //   DIR/table.png                      Table II: FDE / ADE / FIOU on easy, challenging and all cases
+//   DIR/reliability.png                with sampled futures of a stochastic model (fvl eval --samples):
+//                                      the calibration of its predicted regions at 0.5 s and at the last step
 // each also as .svg beside it.
 //
 // The last point of each error line is the model's FDE, and the mean of a line its ADE.
@@ -17,6 +19,7 @@
 
 #include "fvl/plot/plot.hpp"
 #include "fvl/eval/evaluate.hpp"
+#include "fvl/eval/multimodal.hpp"
 
 namespace fvl {
 
@@ -31,6 +34,23 @@ plot::Figure horizon_figure(const EvaluationTable& table, EvalCase which, bool i
 /// turns horizon steps into seconds on the x axis.
 std::vector<std::filesystem::path> write_evaluation_plots(const EvaluationTable& table,
                                                           const std::filesystem::path& dir, double fps = 10);
+
+/// A model's sampled futures in a reliability diagram: its name and the summary of its samples.
+struct ReliabilitySeries {
+  std::string model;
+  SampleSummary summary;
+};
+/// The reliability diagram of the highest-density regions (multimodal.hpp): the observed share of
+/// true points inside the region against its nominal probability, for each model at each of
+/// `steps` (0-based horizon steps; one line each, solid for the last step, dashed for earlier
+/// ones), beside the diagonal of perfect calibration. Series without density figures are left
+/// out; an InputError when none is left.
+plot::Figure reliability_figure(const std::vector<ReliabilitySeries>& models, const std::vector<int>& steps,
+                                const std::string& cases, double fps = 10);
+
+/// The reliability diagram of a table's rows with sampled densities, all windows, at half a second
+/// (when the horizon reaches beyond it) and at the last step.
+plot::Figure reliability_figure(const EvaluationTable& table, double fps = 10);
 
 /// Table II as a picture (PNG or SVG by extension): a row per model; FDE, ADE, FIOU per case.
 void save_table_picture(const EvaluationTable& table, const std::filesystem::path& path);
