@@ -21,15 +21,85 @@
 #include "fvl/core/jobs.hpp"
 #include "fvl/core/launcher.hpp"
 #include "fvl/core/paths.hpp"
+#include "fvl/core/progress.hpp"
 #include "fvl/core/random.hpp"
 #include "fvl/core/text.hpp"
 #include "fvl/core/version.hpp"
+#include "support/progress_recorder.hpp"
 #include "support/test_support.hpp"
 
 namespace fvl {
 namespace {
 
 using test::input_error;
+
+TEST(Progress, WithoutASinkNothingIsPrinted) {
+  ASSERT_EQ(progress_sink(), nullptr) << "a library user has no sink until it installs one";
+  testing::internal::CaptureStderr();
+  testing::internal::CaptureStdout();
+  {
+    Progress p("work", 10, "items");
+    for (int i = 0; i < 10; ++i) p.advance(1, "status");
+    p.finish("done");
+    EXPECT_EQ(p.done(), 10);
+  }
+  EXPECT_EQ(testing::internal::GetCapturedStdout(), "");
+  EXPECT_EQ(testing::internal::GetCapturedStderr(), "");
+}
+
+TEST(Progress, TheInstalledSinkHearsEveryEventOnce) {
+  const auto recorder = std::make_shared<test::ProgressRecorder>();
+  {
+    const ScopedProgressSink scope(recorder);
+    Progress p("epoch 1/2", 0, "samples");
+    p.set_total(7);
+    p.advance(3, "loss 0.5");
+    p.set_status("validating");  // heard with the next event
+    p.advance(4);
+    p.finish("val 0.25");
+    p.finish("ignored");  // once only
+    p.advance(1);         // after the end: counted, not reported
+    Progress unfinished("destructor", 2, "frames");
+    unfinished.advance();
+  }
+  EXPECT_EQ(progress_sink(), nullptr) << "the scope puts back the sink before it";
+  const auto tasks = recorder->tasks();
+  ASSERT_EQ(tasks.size(), 2u);
+  EXPECT_EQ(tasks[0].label, "epoch 1/2");
+  EXPECT_EQ(tasks[0].unit, "samples");
+  EXPECT_EQ(tasks[0].begin_total, 0);
+  EXPECT_EQ(tasks[0].updates, 2);
+  EXPECT_EQ(tasks[0].finishes, 1);
+  EXPECT_FALSE(tasks[0].updated_after_finish);
+  EXPECT_EQ(tasks[0].done, 7);
+  EXPECT_EQ(tasks[0].total, 7);
+  EXPECT_EQ(tasks[0].status, "val 0.25");
+  // A task left unfinished is finished by its destructor, with its figures.
+  EXPECT_EQ(tasks[1].label, "destructor");
+  EXPECT_EQ(tasks[1].finishes, 1);
+  EXPECT_EQ(tasks[1].done, 1);
+  EXPECT_EQ(tasks[1].total, 2);
+}
+
+TEST(Progress, ASinkInstalledLaterHearsOnlyTheTasksBegunAfter) {
+  Progress before("before", 3);
+  const auto recorder = std::make_shared<test::ProgressRecorder>();
+  const ScopedProgressSink scope(recorder);
+  before.advance();
+  before.finish();
+  Progress after("after", 3);
+  after.finish();
+  const auto tasks = recorder->tasks();
+  ASSERT_EQ(tasks.size(), 1u);
+  EXPECT_EQ(tasks[0].label, "after");
+}
+
+TEST(Progress, DurationsAsAPersonReadsThem) {
+  EXPECT_EQ(format_duration(12.34), "12.3s");
+  EXPECT_EQ(format_duration(185), "3m05s");
+  EXPECT_EQ(format_duration(3720), "1h02m");
+  EXPECT_EQ(format_duration(-1), "?");
+}
 
 TEST(Text, JoinOrListsInProse) {
   EXPECT_EQ(join_or({}), "");

@@ -190,7 +190,6 @@ TEST(FrameSource, ExtractFromMp4AsFromFrames) {
 }
 
 TEST(FrameSource, PredictFromMp4AsFromFrames) {
-  ProgressBar::set_enabled(false);
   test::TempDir dir;
   write_pngs(dir / "frames");
   test::write_text(dir / "detections.txt", detections_text());

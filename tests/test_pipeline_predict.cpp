@@ -193,7 +193,6 @@ TEST(OnlinePredict, DisFlowOfATranslatedTexture) {
 }
 
 TEST(OnlinePredict, PredictDriveDrawsEveryModelAndTheTruth) {
-  ProgressBar::set_enabled(false);
   test::TempDir tmp("predict");
   const Drive d = make_drive(tmp.path(), 24);
   torch::manual_seed(1);
@@ -240,7 +239,6 @@ TEST(OnlinePredict, PredictDriveDrawsEveryModelAndTheTruth) {
 }
 
 TEST(OnlinePredict, DetectionsWithoutIdsAreTrackedBySort) {
-  ProgressBar::set_enabled(false);
   test::TempDir tmp("predict");
   const Drive d = make_drive(tmp.path(), 16);
   // Car 3 of the ground truth as a detector would give it: no ids.
@@ -280,7 +278,6 @@ TEST(OnlinePredict, DetectionsWithoutIdsAreTrackedBySort) {
 }
 
 TEST(OnlinePredict, FromATrackStoreWithItsOwnFutureAsTruth) {
-  ProgressBar::set_enabled(false);
   test::TempDir tmp("predict");
   const Drive d = make_drive(tmp.path(), 24);
   // The store as fvl extract would write it: tracks with O_t and ego poses.
@@ -397,7 +394,6 @@ TEST(OnlinePredict, LivePredictionsEqualTheReplayOfTheStoreOfTheSamePerception) 
   // as it comes; the store of the same perception, replayed frame by frame, must give the same
   // predictions to the digit: the live path sees nothing the store does not, and the replay
   // feeds no box before the frame that made it (a gap's boxes come with the frame that ended it).
-  ProgressBar::set_enabled(false);
   test::TempDir tmp("predict-live");
   const fs::path v = test::render_small_video(tmp.path(), 6);
   const VideoFolder folder{v};

@@ -13,6 +13,8 @@
 #include "fvl/data/flo.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/sim/motion_field.hpp"
+#include "fvl/sim/simulator.hpp"
+#include "support/progress_recorder.hpp"
 #include "support/test_support.hpp"
 
 namespace fs = std::filesystem;
@@ -133,6 +135,36 @@ TEST(SimExport, RenderedVideoFiles) {
   const auto meta = nlohmann::json::parse(read_file(out / "simulation.json"));
   EXPECT_TRUE(meta["videos"][0]["rendered"].get<bool>());
   EXPECT_FALSE(meta["videos"][1]["rendered"].get<bool>());
+}
+
+TEST(SimExport, ReportsProgressToTheInstalledSinkOnly) {
+  sim::SimSettings s;
+  s.videos = 2;
+  s.seed = 3;
+  s.scenario.min_seconds = s.scenario.max_seconds = 2;
+  s.render = false;
+  s.stats = false;
+  s.jobs = 1;
+  test::TempDir quiet("fvl-sim-quiet"), heard("fvl-sim-heard");
+  // A program that installs no sink gets no output from the library.
+  testing::internal::CaptureStderr();
+  testing::internal::CaptureStdout();
+  const sim::SimulationReport a = sim::simulate_set(s, quiet.path());
+  EXPECT_EQ(testing::internal::GetCapturedStdout(), "");
+  EXPECT_EQ(testing::internal::GetCapturedStderr(), "");
+  const auto recorder = std::make_shared<test::ProgressRecorder>();
+  const ScopedProgressSink scope(recorder);
+  const sim::SimulationReport b = sim::simulate_set(s, heard.path());
+  EXPECT_EQ(a.frames, b.frames);
+  const auto tasks = recorder->tasks();
+  ASSERT_EQ(tasks.size(), 1u);
+  EXPECT_EQ(tasks[0].label, "simulate");
+  EXPECT_EQ(tasks[0].unit, "frames");
+  EXPECT_EQ(tasks[0].begin_total, b.frames);
+  EXPECT_EQ(tasks[0].done, b.frames);
+  EXPECT_EQ(tasks[0].updates, 2) << "one advance per video";
+  EXPECT_EQ(tasks[0].finishes, 1);
+  EXPECT_FALSE(tasks[0].updated_after_finish);
 }
 
 TEST(SimExport, BadSettingsNameTheirPlace) {

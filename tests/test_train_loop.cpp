@@ -13,6 +13,7 @@
 #include "fvl/models/checkpoint_file.hpp"
 #include "fvl/train/run.hpp"
 #include "fvl/train/trainer.hpp"
+#include "support/progress_recorder.hpp"
 #include "support/test_support.hpp"
 #include "train_fixtures.hpp"
 
@@ -26,8 +27,6 @@ using test::input_error;
 
 class TrainLoop : public ::testing::Test {
  protected:
-  void SetUp() override { ProgressBar::set_enabled(false); }
-
   static TrainDataOptions data_options() {
     TrainDataOptions d;
     d.spec = WindowSpec{4, 3, 2};
@@ -411,6 +410,32 @@ TEST(Flip, MirrorsBoxesFlowAndEgoByHand) {
   EXPECT_TRUE(torch::equal(ff.past_flow, b.past_flow));
   EXPECT_TRUE(torch::equal(ff.past_boxes, b.past_boxes));
   EXPECT_EQ(b.past_boxes[0][0][0].item<float>(), 100.f);
+}
+
+TEST_F(TrainLoop, ProgressGoesToTheInstalledSinkAndNowhereElse) {
+  TempDir dir("fvl-train-progress");
+  testing::internal::CaptureStderr();
+  testing::internal::CaptureStdout();
+  train_run(dir / "quiet", run_config(1), data(), {}, test::make_tiny);
+  EXPECT_EQ(testing::internal::GetCapturedStdout(), "");
+  EXPECT_EQ(testing::internal::GetCapturedStderr(), "");
+
+  const auto recorder = std::make_shared<test::ProgressRecorder>();
+  const ScopedProgressSink scope(recorder);
+  train_run(dir / "heard", run_config(2), data(), {}, test::make_tiny);
+  const auto tasks = recorder->tasks();
+  ASSERT_EQ(tasks.size(), 2u);
+  const std::int64_t n = data().train.size();
+  for (int e = 0; e < 2; ++e) {
+    const auto& t = tasks[static_cast<std::size_t>(e)];
+    EXPECT_EQ(t.label, "epoch " + std::to_string(e + 1) + "/2");
+    EXPECT_EQ(t.unit, "samples");
+    EXPECT_EQ(t.begin_total, n);
+    EXPECT_EQ(t.done, n);
+    EXPECT_EQ(t.updates, static_cast<std::int64_t>(mini_batches(n, 16).size())) << "one event per mini-batch";
+    EXPECT_EQ(t.finishes, 1);
+    EXPECT_NE(t.status.find("| val "), std::string::npos) << t.status;
+  }
 }
 
 }  // namespace

@@ -57,7 +57,7 @@ struct Measured {
   std::vector<std::pair<int, double>> predict_ms, online_ms;
 };
 
-Measured measure(const BenchOptions& o, bool fused, bool do_train, bool do_predict, ProgressBar& bar) {
+Measured measure(const BenchOptions& o, bool fused, bool do_train, bool do_predict, Progress& bar) {
   torch::manual_seed(0);
   auto config = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
   auto model = std::make_shared<RnnEd>(config);
@@ -159,7 +159,7 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
   std::fflush(stdout);
 
   const int steps = (1 + (o.cells ? 1 : 0)) * ((train ? o.rounds : 0) + (predict ? 3 : 0)) + (o.reference ? o.rounds : 0);
-  ProgressBar bar("bench", steps, "parts");
+  Progress bar("bench", steps, "parts");
   json result;
   result["config"] = {{"model", config.display_name()}, {"hidden", o.hidden}, {"batch", o.batch}, {"past", o.past},
                       {"future", o.future}, {"threads", threads}, {"repeats", o.repeats}, {"rounds", o.rounds},

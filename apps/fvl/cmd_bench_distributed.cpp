@@ -45,7 +45,7 @@ void worker(const DistBenchOptions& o) {
   const DistributedEnv env = distributed_env_from_environment();
   std::shared_ptr<Collective> comm;
   if (env.distributed()) comm = connect_process_group(env, std::chrono::seconds(120));
-  ProgressBar::set_enabled(false);
+  set_progress_sink(nullptr);
   const ModelConfig cfg = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
   torch::manual_seed(2);
   TrainOptions t;

@@ -111,7 +111,7 @@ void run(const OnlineBenchOptions& o) {
   const std::vector<Column> columns{{"streaming", "Streaming", HistoryMode::Streaming, false},
                                     {"window", "Window", HistoryMode::Window, false},
                                     {"window_reencode", "Window re-enc.", HistoryMode::Window, true}};
-  ProgressBar bar("bench online", int64_t(std::size(kTrackCounts)) * (columns.size() + 2) + (o.reference ? 1 : 0), "parts");
+  Progress bar("bench online", int64_t(std::size(kTrackCounts)) * (columns.size() + 2) + (o.reference ? 1 : 0), "parts");
   json result;
   result["config"] = {{"model", config.display_name()}, {"hidden", o.hidden}, {"past", o.past}, {"future", o.future},
                       {"threads", threads}, {"frames", o.frames}, {"rounds", o.rounds}, {"avx512", kernels::avx512()}};

@@ -57,7 +57,7 @@ Case time_case(const std::string& name, const perception::VideoInput& input, pip
                const pipeline::PredictOptions& predict) {
   pipeline::LivePerception in(input, po);
   pipeline::Predictors predictors(predict, in.video());
-  ProgressBar bar(name, in.frame_count().value_or(0), "frames");
+  Progress bar(name, in.frame_count().value_or(0), "frames");
   const pipeline::RunStats stats = pipeline::run(in, &predictors, {}, &bar);
   bar.finish();
   return {name, stats, in.seconds()};

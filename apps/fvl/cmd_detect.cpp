@@ -31,7 +31,7 @@ void run(const DetectArgs& a) {
   fmt::print("{}: {} at {} x {}, score >= {}, NMS IoU {}, classes {}\n", o.model.string(),
              perception::to_string(o.layout), o.input_size, o.input_size, o.score_threshold, o.nms_iou,
              o.classes.empty() ? std::string("all") : fmt::format("{}", fmt::join(o.classes, ",")));
-  ProgressBar bar("detect", frames.size(), "frames");
+  Progress bar("detect", frames.size(), "frames");
   const auto detections = perception::detect_frames(detector, frames, &bar);
   bar.finish(fmt::format("{} detections", detections.size()));
   write_mot(a.out, detections);

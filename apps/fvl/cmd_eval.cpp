@@ -252,7 +252,7 @@ void run(const EvalOptions& o) {
     for (std::size_t i = 0; i < names.size(); ++i) {
       for (const auto& p : loaded[i]) {
         if (!p->streaming_model()) continue;  // no history mode
-        ProgressBar bar("online drift " + p->name(), static_cast<std::int64_t>(0), "frames");
+        Progress bar("online drift " + p->name(), static_cast<std::int64_t>(0), "frames");
         const OnlineDrift d = measure_online_drift(p, set, &bar);
         bar.finish();
         std::printf("  %-12s %7lld predictions  window %6.2f / %6.2f  streaming %6.2f / %6.2f  difference %+6.2f / %+6.2f"

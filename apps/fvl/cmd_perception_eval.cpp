@@ -130,7 +130,7 @@ void run(const Args& a) {
   nlohmann::json per_video = nlohmann::json::object();
   const auto label = [](const std::string& method) { return "VO " + method; };
   for (const fs::path& d : dirs) {
-    fvl::ProgressBar bar(d.filename().string(), 0, "frames");
+    fvl::Progress bar(d.filename().string(), 0, "frames");
     const VideoAccuracy r = evaluate_video_accuracy(d, opt, &bar);
     bar.finish();
     nlohmann::json j = {{"frames", r.frames}, {"width", r.width}, {"height", r.height}, {"has_flow", r.has_flow}};

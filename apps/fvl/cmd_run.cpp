@@ -70,7 +70,7 @@ void run(RunCli& o) {
     lv.window = o.show;
     sinks.push_back((video = std::make_unique<pipeline::LiveVideo>(lv)).get());
   }
-  ProgressBar bar(in.video().name, in.frame_count().value_or(0), "frames");
+  Progress bar(in.video().name, in.frame_count().value_or(0), "frames");
   const pipeline::RunStats stats = pipeline::run(in, &predictors, sinks, &bar);
   bar.finish();
   std::fprintf(log, "%s\n", stats.summary().c_str());

@@ -89,6 +89,8 @@ void run(const Options& o, const CLI::App& app) {
     std::printf("shard %d/%d (from %s): videos %d + %d k of %d\n", shard.index, shard.count, shard.source.c_str(),
                 shard.index, shard.count, s.videos);
   const auto report = fvl::sim::simulate_set(s, o.out, shard);
+  if (!report.started_over.empty())
+    std::printf("%s was written with other settings: simulated anew\n", report.started_over.c_str());
   std::fputs(report.stats_text.c_str(), stdout);
   std::printf("simulated %d videos, %lld frames, %lld tracks, %lld boxes in %.1f s (%.0f frames/s)%s\n", shard.sharded() ? static_cast<int>(report.videos) : s.videos,
               static_cast<long long>(report.frames), static_cast<long long>(report.tracks),

@@ -88,7 +88,7 @@ void run(const Args& a) {
   MotCounts total;
   std::vector<std::vector<std::string>> rows;
   nlohmann::json per_sequence = nlohmann::json::object();
-  fvl::ProgressBar bar("track-eval", static_cast<std::int64_t>(seqs.size()), "sequences");
+  fvl::Progress bar("track-eval", static_cast<std::int64_t>(seqs.size()), "sequences");
   for (const auto& s : seqs) {
     const fs::path label_file = root / "label_02" / (s + ".txt"), det_file = det_dir / (s + ".txt");
     if (!fs::exists(label_file)) throw fvl::InputError(label_file.string(), "no label file for sequence " + s);

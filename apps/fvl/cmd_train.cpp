@@ -155,7 +155,7 @@ void run(const TrainArgs& a, const CLI::App& cmd) {
   const std::shared_ptr<Collective> comm = connect_process_group(env, timeout);
   // Only rank 0 talks; the others' errors still reach stderr.
   if (env.rank != 0) {
-    ProgressBar::set_enabled(false);
+    set_progress_sink(nullptr);
     std::fflush(stdout);
     if (!std::freopen("/dev/null", "w", stdout)) throw std::runtime_error("cannot silence stdout of rank > 0");
   }

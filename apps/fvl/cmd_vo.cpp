@@ -37,7 +37,7 @@ void run(const VoArgs& a) {
   fmt::print("{} frames from {}; camera {} ({:.2f} m above the road, pitch {:.2f} deg); VO {}\n", frames.size(),
              frames.path().string(), cam.source, cam.height_m, cam.pitch_deg, a.method);
   perception::VisualOdometry vo(cam.camera, o);
-  ProgressBar bar("vo", frames.size(), "frames");
+  Progress bar("vo", frames.size(), "frames");
   for (int i = 0; i < frames.size(); ++i) {
     vo.add_frame(frames.read(i, /*gray=*/true));
     bar.advance(1);

@@ -5,9 +5,9 @@
 #include <string>
 
 #include "command.hpp"
+#include "terminal_progress.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/core/paths.hpp"
-#include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/core/threads.hpp"
 #include "fvl/core/version.hpp"
@@ -36,7 +36,7 @@ int main(int argc, char** argv) {
                  "themselves (fvl bench); default: the environment variable FVL_DATA_DIR");
   app.set_version_flag("--version", fvl::version_line(), "The version and the git commit fvl was built from");
   app.parse_complete_callback([&g] {
-    fvl::ProgressBar::set_enabled(!g.quiet);
+    fvl::set_progress_sink(g.quiet ? nullptr : terminal_progress());
     fvl::configure_threads(g.threads);
     if (!g.data_dir.empty()) fvl::set_data_dir(g.data_dir);
   });

@@ -1,19 +1,31 @@
 #include "fvl/core/progress.hpp"
 
-#include <unistd.h>
-
-#include <atomic>
 #include <cmath>
-#include <cstdio>
+#include <mutex>
 
 #include <fmt/format.h>
 
 namespace fvl {
 namespace {
-std::atomic<bool> g_enabled{true};
+std::mutex g_sink_mutex;
+std::shared_ptr<ProgressSink> g_sink;
+}  // namespace
+
+void set_progress_sink(std::shared_ptr<ProgressSink> sink) {
+  const std::lock_guard lock(g_sink_mutex);
+  g_sink = std::move(sink);
 }
 
-void ProgressBar::set_enabled(bool enabled) { g_enabled = enabled; }
+std::shared_ptr<ProgressSink> progress_sink() {
+  const std::lock_guard lock(g_sink_mutex);
+  return g_sink;
+}
+
+ScopedProgressSink::ScopedProgressSink(std::shared_ptr<ProgressSink> sink) : previous_(progress_sink()) {
+  set_progress_sink(std::move(sink));
+}
+
+ScopedProgressSink::~ScopedProgressSink() { set_progress_sink(std::move(previous_)); }
 
 std::string format_duration(double s) {
   if (!std::isfinite(s) || s < 0) return "?";
@@ -23,70 +35,34 @@ std::string format_duration(double s) {
   return fmt::format("{}h{:02d}m", t / 3600, static_cast<int>((t % 3600) / 60));
 }
 
-ProgressBar::ProgressBar(std::string label, std::int64_t total, std::string unit)
-    : label_(std::move(label)), unit_(std::move(unit)), total_(total),
-      start_(std::chrono::steady_clock::now()), last_draw_(start_), tty_(::isatty(STDERR_FILENO)) {}
-
-ProgressBar::~ProgressBar() {
-  if (!finished_) finish();
+Progress::Progress(std::string label, std::int64_t total, std::string unit)
+    : total_(total), start_(std::chrono::steady_clock::now()) {
+  if (const auto sink = progress_sink()) task_ = sink->begin(label, total, unit);
 }
 
-double ProgressBar::elapsed_seconds() const {
+Progress::~Progress() {
+  // A sink's failure must not escape a destructor that may run during unwinding.
+  try {
+    finish();
+  } catch (...) {
+  }
+}
+
+double Progress::elapsed_seconds() const {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
 }
 
-void ProgressBar::set_status(const std::string& status) { status_ = status; }
-
-void ProgressBar::advance(std::int64_t n, const std::string& status) {
+void Progress::advance(std::int64_t n, const std::string& status) {
   done_ += n;
   if (!status.empty()) status_ = status;
-  if (!g_enabled) return;
-  const auto now = std::chrono::steady_clock::now();
-  if (tty_) {
-    if (now - last_draw_ > std::chrono::milliseconds(100)) draw(false);
-  } else if (total_ > 0) {
-    const int decile = static_cast<int>(10 * done_ / total_);
-    if (decile != last_decile_ && decile < 10) {
-      last_decile_ = decile;
-      draw(false);
-    }
-  }
+  if (task_ && !finished_) task_->update(done_, total_, status_);
 }
 
-void ProgressBar::finish(const std::string& status) {
+void Progress::finish(const std::string& status) {
   if (finished_) return;
   finished_ = true;
   if (!status.empty()) status_ = status;
-  if (g_enabled) draw(true);
-}
-
-void ProgressBar::draw(bool final) {
-  last_draw_ = std::chrono::steady_clock::now();
-  const double elapsed = elapsed_seconds();
-  const double rate = elapsed > 0 ? done_ / elapsed : 0;
-  std::string bar;
-  if (total_ > 0) {
-    const int width = 24;
-    const double frac = std::min(1.0, static_cast<double>(done_) / total_);
-    const int full = static_cast<int>(frac * width);
-    bar = fmt::format("[{}{}] {:3.0f}% {}/{} ", std::string(full, '#'), std::string(width - full, '.'),
-                      100 * frac, done_, total_);
-  } else {
-    bar = fmt::format("{} ", done_);
-  }
-  std::string timing = fmt::format("{:.1f} {}/s", rate, unit_);
-  if (final) {
-    timing += ", took " + format_duration(elapsed);
-  } else if (total_ > 0 && rate > 0) {
-    timing += ", ETA " + format_duration((total_ - done_) / rate);
-  }
-  const std::string line = fmt::format("{} {}{}{}{}", label_, bar, timing, status_.empty() ? "" : "  ", status_);
-  if (tty_) {
-    std::fprintf(stderr, "\r\033[K%s%s", line.c_str(), final ? "\n" : "");
-  } else {
-    std::fprintf(stderr, "%s\n", line.c_str());
-  }
-  std::fflush(stderr);
+  if (task_) task_->finish(done_, total_, status_);
 }
 
 }  // namespace fvl

@@ -93,7 +93,7 @@ EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch
   for (bool e : easy) (e ? table.easy_count : table.challenging_count)++;
   std::int64_t total = 0;
   for (const auto& m : models) total += static_cast<std::int64_t>(m.runs.size());
-  ProgressBar bar("evaluate", total, "runs");
+  Progress bar("evaluate", total, "runs");
   for (const ModelRuns& group : models) {
     if (group.runs.empty()) throw std::invalid_argument("evaluate: a row without runs");
     ModelResult row;

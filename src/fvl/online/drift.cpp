@@ -28,7 +28,7 @@ bool interpolated_at(const Track& t, int frame) {
 }
 }  // namespace
 
-OnlineDrift measure_online_drift(const std::shared_ptr<Predictor>& model, const TrackSet& set, ProgressBar* progress) {
+OnlineDrift measure_online_drift(const std::shared_ptr<Predictor>& model, const TrackSet& set, Progress* progress) {
   OnlineDrift out;
   out.model = model->name();
   double window_final = 0, window_mean = 0, streaming_final = 0, streaming_mean = 0, gap = 0;

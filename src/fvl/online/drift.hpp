@@ -16,7 +16,7 @@
 
 namespace fvl {
 
-class ProgressBar;
+class Progress;
 
 struct OnlineDrift {
   std::string model;             ///< Predictor::name()
@@ -33,6 +33,6 @@ struct OnlineDrift {
 /// was interpolated (Track::interpolated: made from a later frame) are not scored. Tracks need the
 /// inputs the model reads (flow, ego poses); an InputError names what is missing.
 OnlineDrift measure_online_drift(const std::shared_ptr<Predictor>& model, const TrackSet& set,
-                                 ProgressBar* progress = nullptr);
+                                 Progress* progress = nullptr);
 
 }  // namespace fvl

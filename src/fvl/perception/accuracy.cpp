@@ -169,7 +169,7 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 
 }  // namespace
 
-VideoAccuracy evaluate_video_accuracy(const fs::path& dir, const AccuracyOptions& options, ProgressBar* progress) {
+VideoAccuracy evaluate_video_accuracy(const fs::path& dir, const AccuracyOptions& options, Progress* progress) {
   VideoAccuracy out;
   out.name = dir.filename().string();
   if (!fs::is_directory(dir)) throw InputError(dir.string(), "no such video folder");

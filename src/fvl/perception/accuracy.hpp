@@ -22,7 +22,7 @@
 #include "fvl/perception/visual_odometry.hpp"
 
 namespace fvl {
-class ProgressBar;
+class Progress;
 }
 
 namespace fvl::perception {
@@ -133,6 +133,6 @@ struct VideoAccuracy {
 /// motion/). Throws InputError naming the file at fault (a missing gt.txt beside motion/, a missing
 /// ego_poses.txt/poses.txt or motion/ file, a size mismatch).
 VideoAccuracy evaluate_video_accuracy(const std::filesystem::path& dir, const AccuracyOptions& options,
-                                      ProgressBar* progress = nullptr);
+                                      Progress* progress = nullptr);
 
 }  // namespace fvl::perception

@@ -261,7 +261,7 @@ std::filesystem::path resolve_detector_model(const std::filesystem::path& model,
   return fallback;
 }
 
-std::vector<Detection> detect_frames(Detector& detector, FrameSource& frames, ProgressBar* progress) {
+std::vector<Detection> detect_frames(Detector& detector, FrameSource& frames, Progress* progress) {
   std::vector<Detection> out;
   for (int i = 0; i < frames.size(); ++i) {
     throw_if_stop_requested("");

@@ -27,7 +27,7 @@
 #include "fvl/data/detections.hpp"
 
 namespace fvl {
-class ProgressBar;
+class Progress;
 }
 
 namespace fvl::perception {
@@ -117,6 +117,6 @@ std::filesystem::path resolve_detector_model(const std::filesystem::path& model,
 class FrameSource;
 /// Runs the detector on every frame of `frames` in order (frame numbers the source's), advancing
 /// `progress` by one per frame.
-std::vector<Detection> detect_frames(Detector& detector, FrameSource& frames, ProgressBar* progress = nullptr);
+std::vector<Detection> detect_frames(Detector& detector, FrameSource& frames, Progress* progress = nullptr);
 
 }  // namespace fvl::perception

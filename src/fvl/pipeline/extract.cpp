@@ -33,7 +33,7 @@ class KillPointSink : public Sink {
 }  // namespace
 
 ExtractedVideo extract_video(const perception::VideoInput& input, const perception::ExtractOptions& options,
-                             ProgressBar* progress, bool concurrent) {
+                             Progress* progress, bool concurrent) {
   PerceptionOptions po;
   po.extract = options;
   po.concurrent = concurrent;
@@ -137,7 +137,7 @@ std::vector<VideoOutcome> run_extraction(const std::vector<perception::VideoInpu
     }
     const auto t0 = std::chrono::steady_clock::now();
     try {
-      ProgressBar bar(v.name, 0, "frames");
+      Progress bar(v.name, 0, "frames");
       ExtractedVideo r = extract_video(v, options, &bar);
       bar.finish(fmt::format("{} tracks", r.tracks.size()));
       {

@@ -1,8 +1,8 @@
 #pragma once
 // `fvl extract`: the pipeline with a track-store sink. Per video, the perception half
 // (perception.hpp: detections -> SORT -> flow and O_t -> ego poses) runs over the frames and its
-// tracks go to the track store (data/store.hpp). The runner over many videos: one progress bar
-// per video, videos in parallel (--jobs), a failing video reported and skipped while the others
+// tracks go to the track store (data/store.hpp). The runner over many videos: one progress task
+// (core/progress.hpp) per video, videos in parallel (--jobs), a failing video reported and skipped while the others
 // finish, videos already in the store skipped, the settings recorded in the store.
 
 #include <filesystem>
@@ -13,7 +13,7 @@
 #include "fvl/pipeline/perception.hpp"
 
 namespace fvl {
-class ProgressBar;
+class Progress;
 }
 
 namespace fvl::pipeline {
@@ -22,7 +22,7 @@ namespace fvl::pipeline {
 /// at fault (an unreadable frame, a missing or malformed detections file, a frame of another
 /// size). `concurrent`: the detector and the motion on their own threads (same result).
 ExtractedVideo extract_video(const perception::VideoInput& input, const perception::ExtractOptions& options,
-                             ProgressBar* progress = nullptr, bool concurrent = true);
+                             Progress* progress = nullptr, bool concurrent = true);
 
 struct VideoOutcome {
   std::string name;

@@ -68,7 +68,7 @@ std::unique_ptr<StoreReplay> replay_store(const DriveFiles& files, const Predict
 
 DriveResult predict_drive(const DriveFiles& files, PredictOptions predict, PictureOptions pictures,
                           const perception::ExtractOptions& perception, const std::vector<Sink*>& extra,
-                          ProgressBar* progress) {
+                          Progress* progress) {
   if (predict.models.empty()) throw InputError("--model", "no model given");
   if (files.fps < 0 || !std::isfinite(files.fps))
     throw InputError("--fps", fmt::format("must be positive, got {}", files.fps));
@@ -127,9 +127,9 @@ DriveResult predict_drive(const DriveFiles& files, PredictOptions predict, Pictu
   PredictionFiles out(pictures);
   std::vector<Sink*> sinks{&out};
   sinks.insert(sinks.end(), extra.begin(), extra.end());
-  std::unique_ptr<ProgressBar> own;
+  std::unique_ptr<Progress> own;
   if (!progress) {
-    own = std::make_unique<ProgressBar>("predict " + in->video().name, in->frame_count().value_or(0), "frames");
+    own = std::make_unique<Progress>("predict " + in->video().name, in->frame_count().value_or(0), "frames");
     progress = own.get();
   }
   DriveResult r;

@@ -21,7 +21,7 @@
 #include "fvl/pipeline/run.hpp"
 
 namespace fvl {
-class ProgressBar;
+class Progress;
 }
 
 namespace fvl::pipeline {
@@ -56,7 +56,7 @@ bool drive_has_ego(const DriveFiles& files);
 /// every output whole and throws Stopped.
 DriveResult predict_drive(const DriveFiles& files, PredictOptions predict, PictureOptions pictures,
                           const perception::ExtractOptions& perception, const std::vector<Sink*>& extra = {},
-                          ProgressBar* progress = nullptr);
+                          Progress* progress = nullptr);
 
 /// The longest delta of the models (10 for those that take any): the planned E's length.
 int longest_future(const std::vector<std::shared_ptr<Predictor>>& models);

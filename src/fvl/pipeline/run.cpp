@@ -93,7 +93,7 @@ double percentile(std::vector<double> v, double q) {
 
 }  // namespace
 
-RunStats run(Perceiver& in, Predictors* predictors, std::span<Sink* const> sinks, ProgressBar* progress) {
+RunStats run(Perceiver& in, Predictors* predictors, std::span<Sink* const> sinks, Progress* progress) {
   RunInfo info;
   info.video = in.video();
   if (predictors) {

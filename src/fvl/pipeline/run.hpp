@@ -18,7 +18,7 @@
 #include "fvl/pipeline/perception.hpp"
 
 namespace fvl {
-class ProgressBar;
+class Progress;
 }
 
 namespace fvl::pipeline {
@@ -106,6 +106,6 @@ class Sink {
 /// Runs `in` through `predictors` (null: no models, perception only) into `sinks` until the
 /// frames end or a stop is requested. `progress` advances by one per frame. Errors propagate
 /// after every sink was ended.
-RunStats run(Perceiver& in, Predictors* predictors, std::span<Sink* const> sinks, ProgressBar* progress = nullptr);
+RunStats run(Perceiver& in, Predictors* predictors, std::span<Sink* const> sinks, Progress* progress = nullptr);
 
 }  // namespace fvl::pipeline

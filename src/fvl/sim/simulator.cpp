@@ -380,6 +380,7 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
   remove_stale_temp_files(out);
   const fs::path meta_path = out / (shard.sharded() ? "simulation." + shard.tag() + ".json" : "simulation.json");
   std::map<std::string, json> previous;
+  SimulationReport report;
   if (fs::exists(meta_path)) {
     json j;
     try {
@@ -394,7 +395,7 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
       for (const json& v : j.value("videos", json::array())) previous[v.value("name", "")] = v;
     else {
       // One process owns the whole folder: other settings start it over, as they always did.
-      std::printf("%s was written with other settings: simulating anew\n", meta_path.c_str());
+      report.started_over = meta_path.string();
       fs::remove_all(out / "store");
     }
   } else if (!shard.sharded() && fs::exists(out / "store" / "store.json")) {
@@ -429,7 +430,7 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
   std::vector<std::optional<VideoResult>> results(static_cast<std::size_t>(count));
   std::mutex mutex;
   int videos_done = 0;
-  ProgressBar bar("simulate", total_frames, "frames");
+  Progress bar("simulate", total_frames, "frames");
   try {
     run_jobs(count, jobs, [&](int k) {
       const int i = todo[static_cast<std::size_t>(k)];
@@ -453,7 +454,6 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
   }
   bar.finish();
 
-  SimulationReport report;
   report.videos = count;
   report.reused = static_cast<std::int64_t>(carried.size());
   json videos = carried;

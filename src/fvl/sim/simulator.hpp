@@ -106,6 +106,9 @@ std::vector<Track> tracks_of(const SimulatedVideo& video, const SimSettings& set
 struct SimulationReport {
   std::int64_t videos = 0;  ///< simulated by this call (a re-run skips those done)
   std::int64_t reused = 0;  ///< videos an earlier run of the same settings had finished
+  /// The metadata file of an earlier run with other settings, whose store was started over
+  /// (empty: none). For the caller to say.
+  std::string started_over;
   std::int64_t frames = 0, tracks = 0, boxes = 0;
   std::int64_t rendered_frames = 0;  ///< frames of the videos that were rendered
   double seconds = 0, render_seconds = 0;

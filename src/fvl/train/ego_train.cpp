@@ -140,7 +140,7 @@ EgoRunResult train_ego_run(const fs::path& dir, const EgoConfig& config, const E
   EgoRunResult result;
   double best_val = std::numeric_limits<double>::infinity();
   const std::int64_t n = data.train.size();
-  ProgressBar bar("train " + std::string(EgoConfig::kDisplayName), options.epochs, "epochs");
+  Progress bar("train " + std::string(EgoConfig::kDisplayName), options.epochs, "epochs");
   for (int epoch = 1; epoch <= options.epochs; ++epoch) {
     const auto t0 = std::chrono::steady_clock::now();
     model->train();

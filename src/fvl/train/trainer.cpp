@@ -262,7 +262,7 @@ EpochStats Trainer::run_epoch() {
   EpochStats stats;
   stats.epoch = epoch_ + 1;
   const torch::Tensor perm = next_permutation();
-  ProgressBar bar(fmt::format("epoch {}/{}", stats.epoch, options_.epochs), n, "samples");
+  Progress bar(fmt::format("epoch {}/{}", stats.epoch, options_.epochs), n, "samples");
   model_->train();
   double squared = 0;  // sum over batches of loss^2 * batch size: the epoch's RMSE at the end
   // A step takes batch windows per rank (header comment).

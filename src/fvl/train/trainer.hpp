@@ -117,8 +117,8 @@ class Trainer {
   /// make_model for reproducible runs).
   Trainer(std::shared_ptr<FutureModel> model, TrainOptions options, WindowBatch train, WindowBatch val);
 
-  /// One pass over the training windows in shuffled mini-batches, then validation. Shows a
-  /// progress bar (samples/s, ETA, running loss). Returns the epoch's line of the loss curve.
+  /// One pass over the training windows in shuffled mini-batches, then validation. Reports its
+  /// progress (core/progress.hpp: windows done, the running loss). Returns the epoch's line of the loss curve.
   EpochStats run_epoch();
 
   /// Completed epochs.
