@@ -16,6 +16,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "fvl/core/setting.hpp"
 #include "fvl/data/store.hpp"
 #include "support/test_support.hpp"
 #include "train_fixtures.hpp"
@@ -120,6 +121,9 @@ const BadInput kCases[] = {
     {"predict --frames {FRAMES} --detections {DET} --model {MISSING} --out {OUT}", "{MISSING}"},
     {"predict --frames {FRAMES} --detections {DET} --model linear --png-every 0 --out {OUT}", "--png-every"},
     {"predict --store {MISSING} --model linear --out {OUT}", "{MISSING}"},
+    {"predict --frames {FRAMES} --store {STORE} --poses {FILE} --model linear --out {OUT}", "--store: the store holds the tracks and ego "
+                                                                         "poses: give no --detections or --poses"},
+    {"predict --frames {FRAMES} --poses {FILE} --model linear --out {OUT}", "--poses: needs --detections (or --store)"},
     {"predict --frames {FRAMES} --detections {DET} --model linear --out {FILE}", "{FILE}"},
     // checkpoint
     {"checkpoint {MISSING}", "{MISSING}"},
@@ -240,6 +244,8 @@ TEST(CliBadInputs, EveryCaseFailsWithStatus2NamingTheCulprit) {
                     << r.output;
     // The one message of a bad input, not a crash's trace.
     EXPECT_EQ(r.output.find("terminate called"), std::string::npos) << command;
+    // The library names settings (core/setting.hpp); fvl says them as its flags.
+    EXPECT_EQ(r.output.find(kSettingQuote), std::string::npos) << "a setting not put in fvl's words: " << r.output;
   }
   std::printf("%zu bad-input cases, %d failed\n", std::size(kCases), failures);
 }

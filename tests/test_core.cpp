@@ -394,7 +394,7 @@ TEST(Paths, WhatFvlShipsIsFoundBesideTheProgramAndTheDataFolderIsAsked) {
   {
     test::ScopedEnv e{{"FVL_DATA_DIR", nullptr}};
     EXPECT_TRUE(data_dir().empty());
-    EXPECT_NE(missing_data_hint("kitti-raw").find("--data-dir DIR or FVL_DATA_DIR=DIR"), std::string::npos);
+    EXPECT_NE(missing_data_hint("kitti-raw").find("`data_dir=DIR` or FVL_DATA_DIR=DIR"), std::string::npos);
     test::ScopedEnv d{{"FVL_DATA_DIR", "/data/kitti"}};
     EXPECT_EQ(data_dir(), std::filesystem::path("/data/kitti"));
     EXPECT_NE(missing_data_hint("kitti-raw").find("kitti-raw is not in the data folder /data/kitti"), std::string::npos);

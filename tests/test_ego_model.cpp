@@ -293,7 +293,7 @@ TEST(EgoSource, ParsingAndBatches) {
   EXPECT_EQ(parse_ego_source("none"), EgoSource::None);
   EXPECT_EQ(parse_ego_source("planned"), EgoSource::Planned);
   const std::string e = input_error([] { parse_ego_source("oracle"); });
-  EXPECT_NE(e.find("--ego"), std::string::npos) << e;
+  EXPECT_NE(e.find("`ego`"), std::string::npos) << e;
   EXPECT_NE(e.find("oracle"), std::string::npos) << e;
 
   const WindowSpec spec{10, 10, 1};
@@ -306,7 +306,7 @@ TEST(EgoSource, ParsingAndBatches) {
   const WindowBatch pred = with_ego_source(b, EgoSource::Predicted, &cv, 10);
   EXPECT_GT((pred.planned_ego - b.planned_ego).abs().max().item<double>(), 0.1);
   EXPECT_TRUE(torch::equal(with_ego_source(b, EgoSource::Planned, &cv, 10).planned_ego, b.planned_ego));
-  EXPECT_NE(input_error([&] { with_ego_source(b, EgoSource::Predicted, nullptr, 10); }).find("--ego-model"),
+  EXPECT_NE(input_error([&] { with_ego_source(b, EgoSource::Predicted, nullptr, 10); }).find("`ego_model=FILE`"),
             std::string::npos);
   WindowBatch no_poses = b;
   no_poses.planned_ego = no_poses.past_ego = torch::Tensor();

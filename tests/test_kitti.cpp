@@ -299,7 +299,7 @@ TEST(Kitti, OxtsFromAFolderOfTheirOwn) {
   EXPECT_TRUE(set.tracks[0].has_ego());   // 0001
   EXPECT_FALSE(set.tracks[1].has_ego());  // 0002: no oxts there
   EXPECT_EQ(summary.ego_sequences, (std::vector<std::string>{"0001"}));
-  EXPECT_NE(summary.text().find("--sequences 0001"), std::string::npos) << summary.text();
+  EXPECT_NE(summary.text().find("`sequences=0001`"), std::string::npos) << summary.text();
   // An oxts folder with none of the sequences read is a mistake, not a quiet "no ego-motion".
   opt.sequences = {"0002"};
   std::string e = test::input_error([&] { kitti::load(tmp / "kitti", opt); });

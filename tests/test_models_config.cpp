@@ -45,7 +45,7 @@ TEST(ModelConfig, NamesOfAllLearnedRows) {
 
 TEST(ModelConfig, BadNamesAndSizesSayWhat) {
   EXPECT_EQ(input_error([] { ModelConfig::from_cli_name("lstm", 8, 10, 10); }),
-            "--model: unknown model 'lstm'; expected conv1d, x, xe, xo or xoe");
+            "`model`: unknown model 'lstm'; expected conv1d, x, xe, xo or xoe");
   EXPECT_EQ(input_error([] { parse_variant("xy"); }),
             "variant: unknown RNN-ED variant 'xy'; expected x, xe, xo or xoe");
   EXPECT_NE(input_error([] { ModelConfig::from_cli_name("x", 0, 10, 10); }).find("hidden size must be positive"),
@@ -163,7 +163,7 @@ TEST(ModelRegistry, DefaultsAreEachFamilysOwn) {
   EXPECT_EQ(ModelConfig::defaults("xoe").hidden, 512);     // the paper's GRU size
   EXPECT_EQ(ModelConfig::defaults("xoe").horizon(), Horizon{});
   EXPECT_EQ(input_error([] { ModelConfig::defaults("ego"); }),
-            "--model: unknown model 'ego'; expected conv1d, x, xe, xo or xoe");
+            "`model`: unknown model 'ego'; expected conv1d, x, xe, xo or xoe");
   // Streaming is the family's: RNN-ED's model is a StreamingModel, Conv1D's is not.
   EXPECT_NE(LearnedPredictor(make_model(ModelConfig::from_cli_name("xo", 8, 4, 3))).streaming_model(), nullptr);
   EXPECT_EQ(LearnedPredictor(make_model(ModelConfig::from_cli_name("conv1d", 8, 10, 10))).streaming_model(), nullptr);

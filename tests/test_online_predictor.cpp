@@ -566,5 +566,5 @@ TEST(OnlinePredictor, MissingOrMalformedInputsNameTheFrame) {
                 .find("RNN-ED-X: the model was trained on past 5 future 4, but the online predictor uses past 7 future 4"),
             std::string::npos);
   EXPECT_EQ(parse_history_mode("Window"), HistoryMode::Window);
-  EXPECT_NE(input_error([] { parse_history_mode("both"); }).find("--history: unknown history mode 'both'"), std::string::npos);
+  EXPECT_NE(input_error([] { parse_history_mode("both"); }).find("`history`: unknown history mode 'both'"), std::string::npos);
 }

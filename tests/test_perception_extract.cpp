@@ -203,7 +203,7 @@ TEST(Extract, ARerunWithOtherSettingsIsRefusedAndChangesNothing) {
   const std::string e = input_error([&] { run_extraction(second, other, dir / "store", 1); });
   EXPECT_NE(e.find("extract.json: the store's videos were extracted with other settings (fill_gaps: "), std::string::npos)
       << e;
-  EXPECT_NE(e.find("--replace"), std::string::npos) << e;
+  EXPECT_NE(e.find("`replace`"), std::string::npos) << e;
   EXPECT_EQ(read_file(dir / "store" / "store.json"), store_json);
   other = options;
   other.flow.dis_preset = options.flow.dis_preset == "fast" ? "medium" : "fast";

@@ -220,5 +220,5 @@ TEST(Flow, SpecsNameMethodPresetAndScale) {
   EXPECT_EQ(flow_spec(parse_flow_spec("dis", "ultrafast")), "dis-ultrafast");
   EXPECT_EQ(flow_spec(parse_flow_spec("farneback@0.25")), "farneback@0.25");
   for (const char* bad : {"dis@0", "dis@1.5", "dis@", "dis@half", "dis-slow", "raft"})
-    EXPECT_NE(fvl::test::input_error([&] { parse_flow_spec(bad); }).find("--flow"), std::string::npos) << bad;
+    EXPECT_NE(fvl::test::input_error([&] { parse_flow_spec(bad); }).find("`flow`"), std::string::npos) << bad;
 }

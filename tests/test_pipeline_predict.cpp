@@ -206,7 +206,7 @@ TEST(OnlinePredict, PredictDriveDrawsEveryModelAndTheTruth) {
   PictureOptions po;
   po.out = tmp / "out";
   po.best_frames = 2;
-  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kDefaultPerception); }).find("--poses: RNN-ED-XOE reads the ego-motion"),
+  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kDefaultPerception); }).find("`poses`: RNN-ED-XOE reads the ego-motion"),
             std::string::npos);
   files.poses = d.poses;
   const auto r = predict_drive(files, {models}, po, kDefaultPerception).pictures;
@@ -334,7 +334,7 @@ TEST(OnlinePredict, FromATrackStoreWithItsOwnFutureAsTruth) {
             std::string::npos);
   files.video.clear();
   files.detections = d.gt;
-  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kDefaultPerception); }).find("give no --detections or --poses"),
+  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kDefaultPerception); }).find("give no `detections` or `poses`"),
             std::string::npos);
   files.detections.clear();
   for (Track& t : set.tracks) t.ego.clear();

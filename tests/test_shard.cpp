@@ -67,7 +67,7 @@ TEST(Shard, FromTheOptionAndTheEnvironment) {
   EXPECT_TRUE(s.takes(4));
   EXPECT_FALSE(s.takes(3));
   EXPECT_NE(test::input_error([] { resolve_shard("3/3"); }).find("outside 0..2"), std::string::npos);
-  EXPECT_NE(test::input_error([] { resolve_shard("a/3"); }).find("--shard"), std::string::npos);
+  EXPECT_NE(test::input_error([] { resolve_shard("a/3"); }).find("`shard`"), std::string::npos);
   EXPECT_NE(test::input_error([] { resolve_shard("4"); }).find("give I/4"), std::string::npos);
   {
     // A Slurm job array (--array=5-8): SLURM_PROCID is 0 of 1 in every task, the array numbers count.

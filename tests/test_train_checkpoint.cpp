@@ -263,7 +263,7 @@ TEST(Checkpoint, LoadPredictorChecksTheExpectedModel) {
   TempDir dir("fvl-ckpt");
   save_tiny(dir / "xoe" / "best.pt", tiny_config(Variant::XOE, 8));
   const std::string msg = input_error([&] { load_predictor(dir / "xoe", "xo"); });
-  EXPECT_NE(msg.find("checkpoint is RNN-ED-XOE hidden 8 past 4 future 3, but --models xo was asked"),
+  EXPECT_NE(msg.find("checkpoint is RNN-ED-XOE hidden 8 past 4 future 3, but `models=xo` was asked"),
             std::string::npos)
       << msg;
   EXPECT_NE(msg.find((dir / "xoe" / "best.pt").string()), std::string::npos) << msg;

@@ -201,7 +201,7 @@ TEST_F(TrainLoop, ResumeCanExtendAFinishedRun) {
   EXPECT_EQ(test::max_param_difference(*four.model, *extended.model), 0.0);
   // Fewer epochs than done is an error.
   const std::string msg = input_error([&] { train_run(dir / "two", run_config(3), data(), resume, test::make_tiny); });
-  EXPECT_NE(msg.find("has done 4 epochs already, more than --epochs 3"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("has done 4 epochs already, more than `epochs=3`"), std::string::npos) << msg;
 }
 
 TEST_F(TrainLoop, ResumeRefusesOtherSettingsAndOtherData) {
@@ -227,12 +227,12 @@ TEST_F(TrainLoop, ResumeRefusesOtherSettingsAndOtherData) {
   RunConfig lr = run_config(2);
   lr.train.lr = 0.02;
   msg = input_error([&] { train_run(dir / "run", lr, data(), resume, test::make_tiny); });
-  EXPECT_NE(msg.find("trained with --lr 0.01, but 0.02 was asked"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("trained with `lr` 0.01, but 0.02 was asked"), std::string::npos) << msg;
 
   RunConfig loss = run_config(2);
   loss.train.loss = Loss::Rmse;
   msg = input_error([&] { train_run(dir / "run", loss, data(), resume, test::make_tiny); });
-  EXPECT_NE(msg.find("trained with --loss euclidean, but rmse was asked"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("trained with `loss` euclidean, but rmse was asked"), std::string::npos) << msg;
 
   RunConfig stride = run_config(2);
   stride.data_options.spec.stride = 1;
@@ -254,7 +254,7 @@ TEST_F(TrainLoop, FreshRunRefusesAFolderHoldingARun) {
   TempDir dir("fvl-train");
   train_run(dir / "run", run_config(1), data(), {}, test::make_tiny);
   std::string msg = input_error([&] { train_run(dir / "run", run_config(1), data(), {}, test::make_tiny); });
-  EXPECT_NE(msg.find("already holds a training run (epoch 1 of 1); pass --resume"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("already holds a training run (epoch 1 of 1): continue it (`resume`)"), std::string::npos) << msg;
   RunControl overwrite;
   overwrite.overwrite = true;
   EXPECT_EQ(train_run(dir / "run", run_config(2), data(), overwrite, test::make_tiny).epochs, 2);

@@ -9,6 +9,7 @@
 #include "fvl/perception/frame_source.hpp"
 #include "fvl/pipeline/extract.hpp"
 #include "options.hpp"
+#include "wording.hpp"
 
 namespace {
 
@@ -99,7 +100,7 @@ void run(Args& a) {
   for (const auto& o : outcomes) {
     if (o.status == VideoOutcome::Done) stages += o.stages, frames += o.frames;
     const char* s = o.status == VideoOutcome::Done ? "done" : o.status == VideoOutcome::Skipped ? "skipped" : "FAILED";
-    fmt::print("{:<24} {:<8} {:>7.1f}s  {}\n", o.name, s, o.seconds, o.message);
+    fmt::print("{:<24} {:<8} {:>7.1f}s  {}\n", o.name, s, o.seconds, fvl::cli::cli_wording(o.message));
     failed += o.status == VideoOutcome::Failed;
     done += o.status == VideoOutcome::Done;
     skipped += o.status == VideoOutcome::Skipped;

@@ -12,6 +12,7 @@
 #include "command.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/stop.hpp"
 #include "fvl/core/threads.hpp"
 #include "fvl/data/dataset.hpp"
 #include "fvl/models/registry.hpp"
@@ -76,6 +77,17 @@ std::string join(const std::vector<std::string>& v) {
 }
 
 void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collective>& comm);
+
+// A run stopped (Ctrl-C) after a whole epoch says how to continue it.
+template <class F>
+auto resume_hint_on_stop(const fs::path& out, F&& train) {
+  try {
+    return train();
+  } catch (const Stopped& e) {
+    if (!fs::exists(out / "last.pt")) throw;
+    throw Stopped(e.signal(), fmt::format("{}: continue with fvl train --resume --out {}", e.what(), out.string()));
+  }
+}
 
 // Whether `config`'s family has the configuration key "arch" (it writes it when not the default).
 bool takes_arch(ModelConfig config) {
@@ -284,7 +296,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
   control.resume = a.resume;
   control.overwrite = a.overwrite;
   control.collective = comm;
-  const RunResult r = train_run(out, config, data, control);
+  const RunResult r = resume_hint_on_stop(out, [&] { return train_run(out, config, data, control); });
   if (r.resumed_from > 0) std::printf("resumed after epoch %d\n", r.resumed_from);
   if (comm && r.all_reduce_steps > 0)
     std::printf("all-reduce of the gradients: %lld steps, %.2f ms per step (%zu buckets, %.2f MB), %.1f s in all\n",

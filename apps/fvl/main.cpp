@@ -11,6 +11,7 @@
 #include "fvl/core/stop.hpp"
 #include "fvl/core/threads.hpp"
 #include "fvl/core/version.hpp"
+#include "wording.hpp"
 
 namespace fvl::cli {
 std::vector<Registered>& registry() {
@@ -64,13 +65,13 @@ int main(int argc, char** argv) {
     // A wrong option is bad input like a wrong file: status 2 (--help stays 0).
     return app.exit(e) == 0 ? 0 : 2;
   } catch (const fvl::Stopped& e) {
-    std::fprintf(stderr, "fvl: stopped by %s: %s\n", fvl::signal_name(e.signal()).c_str(), e.what());
+    std::fprintf(stderr, "fvl: stopped by %s: %s\n", fvl::signal_name(e.signal()).c_str(), cli_wording(e.what()).c_str());
     return 128 + e.signal();  // the shell's status for a process a signal ended
   } catch (const fvl::InputError& e) {
-    std::fprintf(stderr, "fvl: error: %s\n", e.what());
+    std::fprintf(stderr, "fvl: error: %s\n", cli_wording(e.what()).c_str());
     return 2;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "fvl: error: %s\n", e.what());
+    std::fprintf(stderr, "fvl: error: %s\n", cli_wording(e.what()).c_str());
     return 1;
   }
   return 0;

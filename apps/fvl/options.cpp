@@ -1,4 +1,5 @@
 #include "options.hpp"
+#include "wording.hpp"
 
 #include <cstdio>
 
@@ -35,7 +36,7 @@ DatasetOptions DataOptions::dataset() const {
 TrackSet load_data(const DataOptions& o, DatasetOptions options) {
   kitti::LoadSummary summary;
   TrackSet set = load_dataset(o.path, options, &summary);
-  std::fputs(summary.text().c_str(), stdout);
+  std::fputs(cli_wording(summary.text()).c_str(), stdout);
   std::fflush(stdout);  // before the progress bars of what follows, on stderr
   return set;
 }

@@ -51,9 +51,9 @@ std::string missing_data_hint(const fs::path& what) {
   const fs::path dir = data_dir();
   if (dir.empty())
     return "no data folder is set: download the KITTI parts docs/DATA.md lists and give their folder as "
-           "--data-dir DIR or FVL_DATA_DIR=DIR (needs " + what.string() + ")";
+           "`data_dir=DIR` or FVL_DATA_DIR=DIR (needs " + what.string() + ")";
   return what.string() + " is not in the data folder " + dir.string() +
-         " (--data-dir / FVL_DATA_DIR): docs/DATA.md says which KITTI part holds it and how to lay it out";
+         " (`data_dir` or FVL_DATA_DIR): docs/DATA.md says which KITTI part holds it and how to lay it out";
 }
 
 }  // namespace fvl

@@ -27,19 +27,19 @@ std::optional<Shard> from_environment(std::optional<int> count_given) {
   if (const auto id = env_integer("SLURM_ARRAY_TASK_ID", 0)) {
     const int min = env_integer("SLURM_ARRAY_TASK_MIN", 0).value_or(0);
     const auto count = count_given ? count_given : env_integer("SLURM_ARRAY_TASK_COUNT", 0);
-    if (!count) throw InputError("SLURM_ARRAY_TASK_ID", "is set but SLURM_ARRAY_TASK_COUNT is not: give --shard N");
+    if (!count) throw InputError("SLURM_ARRAY_TASK_ID", "is set but SLURM_ARRAY_TASK_COUNT is not: give the shards (`shard=N`)");
     return checked(*id - min, *count, "SLURM_ARRAY_TASK_ID");
   }
   // torchrun, mpirun, mpiexec, srun (core/launcher.hpp).
   if (const auto launch = launch_rank_from_environment()) {
     const auto count = count_given ? count_given : launch->world_size > 0 ? std::optional(launch->world_size) : std::nullopt;
     if (!count)
-      throw InputError(launch->rank_variable, fmt::format("is set but {} is not: give --shard N", launch->size_variable));
+      throw InputError(launch->rank_variable, fmt::format("is set but {} is not: give the shards (`shard=N`)", launch->size_variable));
     return checked(launch->rank, *count, launch->rank_variable);
   }
   if (const auto index = env_integer("JOB_COMPLETION_INDEX", 0)) {
     if (!count_given)
-      throw InputError("JOB_COMPLETION_INDEX", "is set but gives no number of shards: give --shard N");
+      throw InputError("JOB_COMPLETION_INDEX", "is set but gives no number of shards: give them (`shard=N`)");
     return checked(*index, *count_given, "JOB_COMPLETION_INDEX");
   }
   return std::nullopt;

@@ -6,6 +6,8 @@
 #include <cstddef>
 #include <string>
 
+#include "fvl/core/setting.hpp"
+
 namespace fvl {
 
 struct Shard {
@@ -26,6 +28,6 @@ struct Shard {
 /// the rank and size a launcher gives (core/launcher.hpp: torchrun, mpirun, mpiexec, srun),
 /// JOB_COMPLETION_INDEX (a Kubernetes indexed job, which gives no count: give it as --shard N). Bad values are an
 /// InputError naming the option or the variable.
-Shard resolve_shard(const std::string& spec, const std::string& option = "--shard");
+Shard resolve_shard(const std::string& spec, const std::string& option = setting("shard"));
 
 }  // namespace fvl

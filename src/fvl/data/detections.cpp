@@ -247,7 +247,7 @@ std::vector<Track> tracks_from_detections(const std::vector<Detection>& detectio
   for (const Detection& d : detections) {
     if (d.id < 0)
       throw InputError(where, fmt::format("frame {}: a detection without a track id (-1). These boxes need tracking "
-                                          "first (SORT, `fvl extract`); `fvl predict` takes boxes with track ids, "
+                                          "first (SORT, as extraction does); prediction from detections takes boxes with track ids, "
                                           "e.g. MOT ground truth (gt.txt) or a tracker's output",
                                           d.frame));
     const auto [it, inserted] = by_id[d.id].emplace(d.frame, d.box);

@@ -333,7 +333,7 @@ std::string LoadSummary::text() const {
       out += fmt::format("ego-motion: oxts for every sequence read ({}), from {}\n", sequences.size(), oxts.string());
     else
       out += fmt::format("ego-motion: the oxts of {} of {} sequences ({}), from {}; the others have none, so the "
-                         "models that read E need --sequences {}\n",
+                         "models that read E need `sequences={}`\n",
                          ego_sequences.size(), sequences.size(), fmt::join(ego_sequences, ", "), oxts.string(),
                          fmt::join(ego_sequences, ","));
   }
@@ -344,7 +344,7 @@ TrackSet load(const fs::path& root, const LoadOptions& opt, LoadSummary* summary
   std::vector<fs::path> sources = opt.tracks;
   if (sources.empty()) {
     if (!is_kitti_folder(root))
-      throw InputError(root.string(), "not a KITTI tracking folder: no label_02/ (a tracker's results: --tracks DIR)");
+      throw InputError(root.string(), "not a KITTI tracking folder: no label_02/ (a tracker's results: `tracks=DIR`)");
     sources.push_back(root / "label_02");
   } else if (!fs::is_directory(root)) {
     throw InputError(root.string(), "not a folder: the KITTI folder the tracks belong to (its image_02/, oxts/)");
@@ -387,7 +387,7 @@ TrackSet load(const fs::path& root, const LoadOptions& opt, LoadSummary* summary
       const fs::path file = sources[k] / (seq + ".txt");
       if (!fs::exists(file))
         throw InputError(file.string(), fmt::format("no track file for sequence {}: every track folder must hold "
-                                                    "every sequence read (choose them with --sequences)",
+                                                    "every sequence read (choose them: `sequences`)",
                                                     seq));
       TrackFile tf = read_track_file(file);
       SourceSummary& counts = report.sources[k];

@@ -239,8 +239,8 @@ void apply_flow_convention(TrackSet& set, bool needs_flow, const fs::path& dir) 
     const VideoInfo& v = *set.find_video(*legacy.begin());
     const std::string how =
         v.source == "simulator"
-            ? "run fvl simulate again into a new --out (or fvl demo, which redoes its stages)"
-            : "extract the videos again (fvl extract ... --replace)";
+            ? "simulate it again into a new `out` (the demo redoes its stages)"
+            : "extract the videos again (`replace`)";
     throw InputError(
         (dir / kMetaFile).string(),
         fmt::format("{} of its videos ('{}'{}) hold flow features written by an older fvl ({}), where O_t came "
@@ -414,7 +414,7 @@ void TrackStoreWriter::add_video(const VideoInfo& video, const std::vector<Track
   if (const auto it = others_.find(video.name); it != others_.end())
     throw InputError((dir_ / it->second).string(),
                      fmt::format("lists video '{}', which this writer ({}) would replace: replace it with the shard "
-                                 "that wrote it, or run fvl store merge first",
+                                 "that wrote it, or merge the store's parts first",
                                  video.name, part_file(dir_, part_).filename().string()));
   TrackSet one;
   one.videos.push_back(video);

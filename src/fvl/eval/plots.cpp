@@ -1,3 +1,4 @@
+#include "fvl/core/setting.hpp"
 #include "fvl/eval/plots.hpp"
 
 #include <cmath>
@@ -69,7 +70,7 @@ void save_table_picture(const EvaluationTable& t, const fs::path& path) {
 }
 
 std::vector<fs::path> write_evaluation_plots(const EvaluationTable& t, const fs::path& dir, double fps) {
-  if (!(fps > 0)) throw InputError("--fps", fmt::format("must be positive, got {}", fps));
+  if (!(fps > 0)) throw InputError(setting("fps"), fmt::format("the frame rate must be positive, got {}", fps));
   if (t.rows.empty()) throw InputError(dir.string(), "no models in the evaluation: nothing to plot");
   std::error_code ec;
   fs::create_directories(dir, ec);

@@ -103,7 +103,7 @@ json parse_v1_header(const fs::path& file, std::istream& in) {
   std::string magic;
   std::getline(in, magic);
   if (!in || magic != kCheckpointMagic)
-    throw InputError(file.string(), "not an fvl checkpoint (fvl train writes them: a PyTorch archive with "
+    throw InputError(file.string(), "not an fvl checkpoint (training writes them: a PyTorch archive with "
                                     "extra/fvl.json, or a file starting with \"" + std::string(kCheckpointMagic) +
                                         "\")");
   std::string line;
@@ -151,7 +151,7 @@ json read_v2_header(const fs::path& file, const std::string& bytes) {
     caffe2::serialize::PyTorchStreamReader reader(&in);
     const std::string record = std::string("extra/") + kHeaderFile;
     if (!reader.hasRecord(record))
-      throw InputError(file.string(), "not an fvl checkpoint: a PyTorch archive without extra/fvl.json (fvl train "
+      throw InputError(file.string(), "not an fvl checkpoint: a PyTorch archive without extra/fvl.json (training "
                                       "writes its configuration there)");
     const auto [data, size] = reader.getRecord(record);
     json header = parse_json(file, std::string(static_cast<const char*>(data.get()), size));
@@ -406,8 +406,8 @@ ModelConfig checkpoint_model(const json& header, const fs::path& file) {
   if (!header.is_object() || !header.contains("model")) throw InputError(file.string() + ":model", "checkpoint header has no model");
   const json& m = header.at("model");
   if (holds_ego_model(header))
-    throw InputError(file.string(), "checkpoint is a future ego-motion predictor (fvl train --model ego), not a box "
-                                    "model: give it as --ego-model");
+    throw InputError(file.string(), "checkpoint is a future ego-motion predictor, not a box model: give it as the "
+                                    "ego-motion predictor (`ego_model`)");
   return checking_header_types(file, [&] { return ModelConfig::from_json(m, file.string() + ":model"); });
 }
 
@@ -498,8 +498,7 @@ std::unique_ptr<Predictor> load_predictor(const fs::path& checkpoint) {
     file = best_checkpoint(checkpoint);
     if (!fs::exists(file))
       throw InputError(checkpoint.string(),
-                       "not a training run folder: it has no best.pt (fvl train --out " + checkpoint.string() +
-                           " writes one)");
+                       "not a training run folder: it has no best.pt (a training run into it writes one)");
   } else if (!fs::exists(checkpoint)) {
     throw InputError(checkpoint.string(), "no such checkpoint or training run folder");
   }
@@ -512,7 +511,7 @@ std::unique_ptr<Predictor> load_predictor(const fs::path& checkpoint, const std:
     const json header = read_checkpoint_header(file);
     const ModelConfig found = checkpoint_model(header, file);
     if (found.cli_name() != expected_model)
-      throw InputError(file.string(), fmt::format("checkpoint is {}, but --models {} was asked",
+      throw InputError(file.string(), fmt::format("checkpoint is {}, but `models={}` was asked",
                                                   describe_model(found), expected_model));
   }
   return load_predictor(checkpoint);
@@ -545,8 +544,8 @@ std::shared_ptr<EgoModel> load_ego_model(const fs::path& checkpoint) {
   if (fs::is_directory(checkpoint)) {
     file = best_checkpoint(checkpoint);
     if (!fs::exists(file))
-      throw InputError(checkpoint.string(), "not a training run folder: it has no best.pt (fvl train --model ego --out " +
-                                                checkpoint.string() + " writes one)");
+      throw InputError(checkpoint.string(), "not a training run folder: it has no best.pt (the training of an ego-motion "
+                                                "predictor, `model=ego`, into it writes one)");
   } else if (!fs::exists(checkpoint)) {
     throw InputError(checkpoint.string(), "no such ego-motion predictor checkpoint or training run folder");
   }
@@ -561,7 +560,7 @@ std::shared_ptr<EgoModel> load_ego_model(const fs::path& checkpoint) {
     } catch (const InputError&) {
     }
     throw InputError(file.string(), fmt::format("checkpoint is {}, a box model, not a future ego-motion predictor "
-                                                "(fvl train --model ego writes one; box models go to --model/--checkpoints)",
+                                                "(its training, `model=ego`, writes one; box models go to `model` or `checkpoints`)",
                                                 what));
   }
   const EgoConfig config = EgoConfig::from_json(m, file.string() + ":model");

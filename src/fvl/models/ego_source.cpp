@@ -1,3 +1,4 @@
+#include "fvl/core/setting.hpp"
 #include "fvl/models/ego_source.hpp"
 
 #include <algorithm>
@@ -45,10 +46,10 @@ WindowBatch with_ego_source(const WindowBatch& batch, EgoSource source, EgoPredi
     b.planned_ego = torch::zeros({batch.size(), future, 3});
     return b;
   }
-  if (!ego) throw InputError("--ego predicted", "no ego-motion predictor given (--ego-model FILE)");
+  if (!ego) throw InputError(setting("ego", "predicted"), "no ego-motion predictor given (`ego_model=FILE`)");
   if (!batch.past_ego.defined())
-    throw InputError("--ego predicted", "the data has no ego poses: the ego-motion predictor reads the car's past "
-                                        "poses (use --ego none, or data with ego poses)");
+    throw InputError(setting("ego", "predicted"), "the data has no ego poses: the ego-motion predictor reads the car's "
+                                                   "past poses (use `ego=none`, or data with ego poses)");
   if (ego->past() > 0 && ego->past() != batch.past_ego.size(1))
     throw InputError(ego->name(), fmt::format("the ego-motion predictor was trained on {} past frames, the windows "
                                               "have {}",
@@ -63,7 +64,7 @@ EgoSourcedPredictor::EgoSourcedPredictor(std::shared_ptr<Predictor> inner, EgoSo
     : inner_(std::move(inner)), source_(source), ego_(std::move(ego)) {
   if (!inner_) throw std::invalid_argument("EgoSourcedPredictor: null predictor");
   if (source_ == EgoSource::Predicted && !ego_)
-    throw InputError("--ego predicted", "no ego-motion predictor given (--ego-model FILE)");
+    throw InputError(setting("ego", "predicted"), "no ego-motion predictor given (`ego_model=FILE`)");
 }
 
 std::string EgoSourcedPredictor::name() const { return inner_->name() + ego_source_suffix(source_); }

@@ -13,6 +13,7 @@
 #include <memory>
 #include <string>
 
+#include "fvl/core/setting.hpp"
 #include "fvl/data/window.hpp"
 #include "fvl/models/ego_model.hpp"
 #include "fvl/models/predictor.hpp"
@@ -21,7 +22,7 @@ namespace fvl {
 
 enum class EgoSource { Planned, Predicted, None };
 /// "planned", "predicted", "none" (any case); errors name `where` and the value.
-EgoSource parse_ego_source(const std::string& s, const std::string& where = "--ego");
+EgoSource parse_ego_source(const std::string& s, const std::string& where = setting("ego"));
 std::string to_string(EgoSource s);
 
 /// The batch with planned_ego replaced per `source`: predicted = `ego`'s prediction from

@@ -1,3 +1,4 @@
+#include "fvl/core/setting.hpp"
 #include "fvl/models/model.hpp"
 
 #include <algorithm>
@@ -81,7 +82,7 @@ std::string ModelConfig::cli_name() const { return family().members().at(family(
 ModelConfig ModelConfig::defaults(const std::string& name) {
   const auto m = find_model(name);
   if (!m || m->family->role() != ModelRole::Learned)
-    throw InputError("--model", fmt::format("unknown model '{}'; expected {}", name, model_name_list({ModelRole::Learned})));
+    throw InputError(setting("model"), fmt::format("unknown model '{}'; expected {}", name, model_name_list({ModelRole::Learned})));
   ModelConfig c = m->family->defaults(m->member);
   c.kind = m->family->kind();
   return c;
@@ -89,7 +90,7 @@ ModelConfig ModelConfig::defaults(const std::string& name) {
 
 ModelConfig ModelConfig::from_cli_name(const std::string& name, int hidden, int past, int future) {
   ModelConfig c = defaults(name);
-  check_sizes(hidden, past, future, "--model " + name);
+  check_sizes(hidden, past, future, setting("model", name));
   c.hidden = hidden;
   c.past = past;
   c.future = future;

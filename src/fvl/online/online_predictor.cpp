@@ -137,7 +137,7 @@ OnlinePredictor::Impl::Impl(std::shared_ptr<Predictor> model, const OnlineOption
     need_plan_ = false;
     if (opt_.ego == EgoSource::Predicted) {
       if (!opt_.ego_model)
-        throw InputError(name, "predicted ego-motion needs an ego-motion predictor (--ego-model FILE)");
+        throw InputError(name, "predicted ego-motion needs an ego-motion predictor (`ego_model=FILE`)");
       need_pose_ = true;
       ring_ = std::max(tau_, opt_.ego_model->past());
     }

@@ -54,6 +54,7 @@
 #include <string>
 #include <vector>
 
+#include "fvl/core/setting.hpp"
 #include "fvl/data/track.hpp"
 #include "fvl/geometry/box.hpp"
 #include "fvl/geometry/ego_motion.hpp"
@@ -64,7 +65,7 @@ namespace fvl {
 
 enum class HistoryMode { Streaming, Window };
 /// "streaming", "window" <-> HistoryMode; errors name `where`.
-HistoryMode parse_history_mode(const std::string& s, const std::string& where = "--history");
+HistoryMode parse_history_mode(const std::string& s, const std::string& where = setting("history"));
 std::string to_string(HistoryMode m);
 
 enum class WarmUp { Wait, Early };

@@ -191,7 +191,7 @@ VideoAccuracy evaluate_video_accuracy(const fs::path& dir, const AccuracyOptions
   if (out.has_flow)
     for (const Detection& d : read_detections(need(folder.truth(), "ground truth (gt.txt)"))) boxes[d.frame].push_back(d.box);
   if (!out.has_flow && !options.vo)
-    throw InputError(motion.string(), "no true motion field (motion/, fvl simulate --write-motion) and --no-vo: "
+    throw InputError(motion.string(), "no true motion field (motion/: simulate with `write_motion`) and `no_vo`: "
                                       "nothing to measure");
 
   cv::Mat current = read_gray(frames.files[0]);

@@ -24,6 +24,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "fvl/core/setting.hpp"
 #include "fvl/data/detections.hpp"
 
 namespace fvl {
@@ -34,7 +35,7 @@ namespace fvl::perception {
 
 enum class YoloLayout { Auto, Yolox, V5, V8 };
 /// "auto", "yolox", "yolov5", "yolov8" (also "v5", "v8"); InputError naming `where` otherwise.
-YoloLayout parse_yolo_layout(const std::string& s, const std::string& where = "--layout");
+YoloLayout parse_yolo_layout(const std::string& s, const std::string& where = setting("layout"));
 std::string to_string(YoloLayout layout);
 
 struct DetectorOptions {
@@ -112,7 +113,7 @@ class Detector {
 
 /// The model `fvl detect` and `fvl extract` use: `model` when given, else
 /// core/paths.hpp's default_detector_model(). InputError naming `option` when that is absent.
-std::filesystem::path resolve_detector_model(const std::filesystem::path& model, const std::string& option = "--model");
+std::filesystem::path resolve_detector_model(const std::filesystem::path& model, const std::string& option = setting("model"));
 
 class FrameSource;
 /// Runs the detector on every frame of `frames` in order (frame numbers the source's), advancing

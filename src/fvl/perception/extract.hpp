@@ -13,6 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "fvl/core/setting.hpp"
 #include "fvl/data/detections.hpp"
 #include "fvl/data/track.hpp"
 #include "fvl/geometry/roi_grid.hpp"
@@ -50,7 +51,7 @@ enum class EgoSource {
   Vo,        ///< visual odometry, even when odometry is given (its step lengths then set the scale)
   None,      ///< no ego poses in the store
 };
-EgoSource parse_ego_source(const std::string& s, const std::string& where = "--ego");
+EgoSource parse_ego_source(const std::string& s, const std::string& where = setting("ego"));
 
 struct ExtractOptions {
   SortOptions sort;

@@ -1,3 +1,4 @@
+#include "fvl/core/setting.hpp"
 #include "fvl/perception/flow.hpp"
 
 #include <cmath>
@@ -62,14 +63,14 @@ std::string flow_spec(const FlowOptions& f) {
 
 FlowEstimator::FlowEstimator(FlowOptions options) : options_(std::move(options)), impl_(std::make_unique<Impl>()) {
   if (!(options_.scale > 0 && options_.scale <= 1))
-    throw InputError("--flow-scale", "must be in (0, 1], got " + std::to_string(options_.scale));
+    throw InputError(setting("flow_scale"), "must be in (0, 1], got " + std::to_string(options_.scale));
   switch (options_.method) {
     case FlowMethod::Dis: {
       int preset;
       if (options_.dis_preset == "ultrafast") preset = cv::DISOpticalFlow::PRESET_ULTRAFAST;
       else if (options_.dis_preset == "fast") preset = cv::DISOpticalFlow::PRESET_FAST;
       else if (options_.dis_preset == "medium") preset = cv::DISOpticalFlow::PRESET_MEDIUM;
-      else throw InputError("--dis-preset", "unknown preset '" + options_.dis_preset + "' (ultrafast, fast, medium)");
+      else throw InputError(setting("dis_preset"), "unknown preset '" + options_.dis_preset + "' (ultrafast, fast, medium)");
       impl_->engine = cv::DISOpticalFlow::create(preset);
       break;
     }

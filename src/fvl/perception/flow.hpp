@@ -16,11 +16,13 @@
 
 #include <opencv2/core.hpp>
 
+#include "fvl/core/setting.hpp"
+
 namespace fvl::perception {
 
 enum class FlowMethod { Dis, Farneback, TvL1 };
 /// "dis", "farneback", "tvl1"; throws InputError naming `where` otherwise.
-FlowMethod parse_flow_method(const std::string& name, const std::string& where = "--flow");
+FlowMethod parse_flow_method(const std::string& name, const std::string& where = setting("flow"));
 const char* to_string(FlowMethod m);
 
 struct FlowOptions {
@@ -35,7 +37,7 @@ struct FlowOptions {
 /// "dis", "dis-fast", "tvl1", "dis-medium@0.5": a method, DIS's preset (default `default_preset`)
 /// and the image scale the flow is computed at; InputError naming `where` otherwise.
 FlowOptions parse_flow_spec(const std::string& spec, const std::string& default_preset = "medium",
-                            const std::string& where = "--flow");
+                            const std::string& where = setting("flow"));
 /// The spec back: "dis-medium", "dis-fast@0.5", "farneback".
 std::string flow_spec(const FlowOptions& f);
 

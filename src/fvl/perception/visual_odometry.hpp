@@ -38,6 +38,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "fvl/core/setting.hpp"
 #include "fvl/geometry/camera.hpp"
 #include "fvl/perception/odometry.hpp"
 
@@ -71,7 +72,7 @@ struct VoOptions {
 /// "klt-plane" (the default), "klt-homography", "orb-plane", "orb-homography" (the first
 /// version), "flow-plane", "flow-homography": the tracker and the scale of `base`. InputError
 /// naming `where` otherwise.
-VoOptions parse_vo_method(const std::string& name, VoOptions base = {}, const std::string& where = "--vo");
+VoOptions parse_vo_method(const std::string& name, VoOptions base = {}, const std::string& where = setting("vo"));
 /// The name parse_vo_method takes for these options.
 std::string vo_method_name(const VoOptions& options);
 

@@ -84,7 +84,7 @@ void check_extraction_settings(const fs::path& store_dir, const nlohmann::json& 
       const std::string then = before.is_object() && before.contains(first) ? before.at(first).dump() : "?";
       throw InputError(e.path().string(),
                        fmt::format("the store's videos were extracted with other settings ({}: {} then, {} now): "
-                                   "extract into another --out, or --replace to redo them",
+                                   "extract into another `out`, or redo them (`replace`)",
                                    first, then, now.contains(first) ? now.at(first).dump() : "?"));
     }
   }

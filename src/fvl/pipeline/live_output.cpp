@@ -1,3 +1,4 @@
+#include "fvl/core/setting.hpp"
 #include "fvl/pipeline/live_output.hpp"
 
 #include <cerrno>
@@ -107,7 +108,7 @@ void JsonLines::end(const RunStats&) {
 
 LiveVideo::LiveVideo(LiveVideoOptions options) : options_(std::move(options)) {
   if (options_.window && !std::getenv("DISPLAY") && !std::getenv("WAYLAND_DISPLAY"))
-    throw InputError("--show", "no display to show the frames on (DISPLAY is not set): write them with --mp4 instead");
+    throw InputError(setting("show"), "no display to show the frames on (DISPLAY is not set): write them to a video file (`mp4`) instead");
 }
 
 LiveVideo::~LiveVideo() = default;

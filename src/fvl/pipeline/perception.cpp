@@ -1,3 +1,4 @@
+#include "fvl/core/setting.hpp"
 #include "fvl/pipeline/perception.hpp"
 
 #include <chrono>
@@ -189,7 +190,7 @@ LivePerception::Impl::Impl(const perception::VideoInput& in, const PerceptionOpt
     detector.emplace(*x.detector);
   } else {
     if (input.detections.empty())
-      throw InputError(input.name, "no detections file and no detector: give --detections FILE or a detector");
+      throw InputError(input.name, "no detections file and no detector: give a detections file (`detections=FILE`) or a detector");
     if (!fs::exists(input.detections)) throw InputError(input.detections.string(), "no such detections file");
     if (!recorded)
       throw InputError(input.detections.string(), "a detections file goes with recorded frames (a folder or a video "
@@ -240,7 +241,7 @@ LivePerception::Impl::Impl(const perception::VideoInput& in, const PerceptionOpt
   } else {
     if (ego == EgoSource::Auto) ego = input.odometry ? EgoSource::Odometry : EgoSource::Vo;
     if (ego == EgoSource::Odometry && !input.odometry)
-      throw InputError(input.name, "--ego odometry needs an odometry file");
+      throw InputError(input.name, setting("ego", "odometry") + " needs an odometry file");
     const double pitch = cam.pitch_deg * M_PI / 180.0;
     if (input.odometry && ego != EgoSource::None) {
       if (!recorded)

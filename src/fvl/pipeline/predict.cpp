@@ -1,3 +1,4 @@
+#include "fvl/core/setting.hpp"
 #include "fvl/pipeline/predict.hpp"
 
 #include <algorithm>
@@ -41,11 +42,11 @@ bool reads_flow(const PredictOptions& p) {
 
 // The tracks of a track store's video, its flow checked for the models that read it.
 std::unique_ptr<StoreReplay> replay_store(const DriveFiles& files, const PredictOptions& p) {
-  if (!is_track_store(files.store)) throw InputError(files.store.string(), "--store: not a track store (no store.json)");
+  if (!is_track_store(files.store)) throw InputError(files.store.string(), "the track store (`store`) is not one: no store.json");
   TrackSet set = read_track_store(files.store);
   const std::string where = (files.store / "store.json").string();
   if (files.video.empty() && set.videos.size() != 1)
-    throw InputError(where, fmt::format("the store holds {} videos: name one with --video-name", set.videos.size()));
+    throw InputError(where, fmt::format("the store holds {} videos: name one (`video_name`)", set.videos.size()));
   const VideoInfo* v = set.find_video(files.video.empty() ? set.videos.front().name : files.video);
   if (!v) throw InputError(where, fmt::format("no video '{}' in the store", files.video));
   VideoInfo video = *v;
@@ -59,7 +60,7 @@ std::unique_ptr<StoreReplay> replay_store(const DriveFiles& files, const Predict
   for (const auto& m : p.models)
     if (m->uses_ego() && !ego)
       throw InputError(where, fmt::format("{} reads the ego-motion of the camera car, but video '{}' has no ego "
-                                          "poses in the store (fvl extract --ego vo or --odometry)",
+                                          "poses in the store (extract it with visual odometry, `ego=vo`, or the car's `odometry`)",
                                           m->name(), video.name));
   return std::make_unique<StoreReplay>(video, std::move(tracks), files.frames, longest_future(p.models));
 }
@@ -69,16 +70,17 @@ std::unique_ptr<StoreReplay> replay_store(const DriveFiles& files, const Predict
 DriveResult predict_drive(const DriveFiles& files, PredictOptions predict, PictureOptions pictures,
                           const perception::ExtractOptions& perception, const std::vector<Sink*>& extra,
                           Progress* progress) {
-  if (predict.models.empty()) throw InputError("--model", "no model given");
+  if (predict.models.empty()) throw InputError(setting("model"), "no model given");
   if (files.fps < 0 || !std::isfinite(files.fps))
-    throw InputError("--fps", fmt::format("must be positive, got {}", files.fps));
+    throw InputError(setting("fps"), fmt::format("the frame rate must be positive, got {}", files.fps));
   if (!files.store.empty() && (!files.detections.empty() || !files.poses.empty()))
-    throw InputError("--store", "the store holds the tracks and ego poses: give no --detections or --poses with it");
+    throw InputError(setting("store"), "the store holds the tracks and ego poses: give no `detections` or `poses` with it");
   const bool detect = files.store.empty() && files.detections.empty();
   if (detect && !files.poses.empty())
-    throw InputError("--poses", "needs --detections (or --store): without them the video is extracted here with "
-                                "visual odometry; for the car's own odometry run fvl extract --odometry, then --store");
-  if (files.frames.empty() && files.store.empty()) throw InputError("--frames", "give the frames (--frames or --video)");
+    throw InputError(setting("poses"), "needs `detections` (or `store`): without them the video is extracted here with "
+                                    "visual odometry; for the car's own odometry extract a track store with its "
+                                    "`odometry` first, then give the `store`");
+  if (files.frames.empty() && files.store.empty()) throw InputError(setting("frames"), "give the frames (a folder of images or a video file)");
 
   std::unique_ptr<Perceiver> in;
   LivePerception* live = nullptr;
@@ -95,7 +97,7 @@ DriveResult predict_drive(const DriveFiles& files, PredictOptions predict, Pictu
     if (files.fps > 0) v.fps = files.fps;
     v.detections = files.detections;
     if (!detect) x.detector.reset();
-    else if (!x.detector) throw InputError("--detector", "no detector to find the vehicles with");
+    else if (!x.detector) throw InputError(setting("detector"), "no detector to find the vehicles with");
     x.source = "predict";
     PerceptionOptions pp;
     pp.extract = x;
@@ -109,7 +111,7 @@ DriveResult predict_drive(const DriveFiles& files, PredictOptions predict, Pictu
       pp.extract.ego = files.poses.empty() ? perception::EgoSource::None : perception::EgoSource::Odometry;
       for (const auto& m : predict.models)
         if (m->uses_ego() && files.poses.empty())
-          throw InputError("--poses", m->name() + " reads the ego-motion of the camera car: give its poses (a "
+          throw InputError(setting("poses"), m->name() + " reads the ego-motion of the camera car: give its poses (a "
                                                   "'frame yaw x z' file such as the simulator's ego_poses.txt, or "
                                                   "KITTI oxts), or use a model without E");
     }

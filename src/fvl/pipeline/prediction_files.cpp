@@ -1,3 +1,4 @@
+#include "fvl/core/setting.hpp"
 #include "fvl/pipeline/prediction_files.hpp"
 
 #include <algorithm>
@@ -101,12 +102,12 @@ struct PredictionFiles::Pending {
 };
 
 PredictionFiles::PredictionFiles(PictureOptions options) : options_(std::move(options)) {
-  if (options_.png_every < 1) throw InputError("--png-every", "must be at least 1");
+  if (options_.png_every < 1) throw InputError(setting("png_every"), "must be at least 1");
 }
 PredictionFiles::~PredictionFiles() = default;
 
 void PredictionFiles::begin(const RunInfo& info) {
-  if (info.models.empty()) throw InputError("--model", "no model to draw");
+  if (info.models.empty()) throw InputError(setting("model"), "no model to draw");
   info_ = info;
   delay_ = info.future + std::max(0, options_.max_gap) + 1;
   for (const Track& t : options_.truth_tracks)

@@ -1,3 +1,4 @@
+#include "fvl/core/setting.hpp"
 #include "fvl/pipeline/source.hpp"
 
 #include <atomic>
@@ -278,7 +279,7 @@ class LiveStream : public FrameStream {
 std::unique_ptr<FrameStream> FrameStream::open(const SourceOptions& o) {
   if (o.spec.empty()) throw InputError("source", "no frames given (a folder of images, a video file, /dev/videoN or a URL)");
   if (o.fps && !(*o.fps > 0 && std::isfinite(*o.fps)))
-    throw InputError("--fps", fmt::format("must be positive, got {}", *o.fps));
+    throw InputError(setting("fps"), fmt::format("the frame rate must be positive, got {}", *o.fps));
   const SourceKind kind = classify_source(o.spec);
   std::unique_ptr<FrameStream> s;
   if (kind == SourceKind::Folder) {

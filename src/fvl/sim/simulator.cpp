@@ -390,7 +390,7 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
     }
     const bool same = j.value("settings", json()) == settings.to_json() && j.value("seed", json()) == json(settings.seed);
     if (!same && shard.sharded())
-      throw InputError(meta_path.string(), "was written with other settings: simulate into another --out");
+      throw InputError(meta_path.string(), "was written with other settings: simulate into another `out`");
     if (same)
       for (const json& v : j.value("videos", json::array())) previous[v.value("name", "")] = v;
     else {
@@ -400,7 +400,7 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
     }
   } else if (!shard.sharded() && fs::exists(out / "store" / "store.json")) {
     throw InputError((out / "store").string(), "holds a track store but " + meta_path.filename().string() +
-                                                   " is missing, so its settings are unknown: simulate into another --out");
+                                                   " is missing, so its settings are unknown: simulate into another `out`");
   }
   TrackStoreWriter writer(out / "store", shard.sharded() ? shard.tag() : "");
   std::vector<int> todo;
@@ -473,7 +473,7 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
     stats.save(out / "stats");
     report.stats_text = stats.format_text();
   } else if (settings.stats) {
-    report.stats_text = fmt::format("{}: no dataset statistics for one shard (fvl stats --data {} --out {}, once all are done)\n",
+    report.stats_text = fmt::format("{}: no dataset statistics for one shard (once all are done, of the store {} into {})\n",
                                     shard.tag(), (out / "store").string(), (out / "stats").string());
   }
   std::sort(videos.begin(), videos.end(),

@@ -116,7 +116,7 @@ EgoRunResult train_ego_run(const fs::path& dir, const EgoConfig& config, const E
   const fs::path best = dir / "best.pt", last = dir / "last.pt";
   fs::create_directories(dir);
   if (fs::exists(best) || fs::exists(last)) {
-    if (!overwrite) throw InputError(dir.string(), "already holds a training run; pass --overwrite to start over");
+    if (!overwrite) throw InputError(dir.string(), "already holds a training run: start it over (`overwrite`)");
     for (const char* f : {"best.pt", "last.pt", "config.json", "loss.csv"}) fs::remove(dir / f);
   }
   const json record = {{"format", "fvl-train-ego-run"},

@@ -1,3 +1,4 @@
+#include "fvl/core/setting.hpp"
 #include "fvl/train/run.hpp"
 
 #include <algorithm>
@@ -207,7 +208,7 @@ TrainingData prepare_training_data(const TrackSet& set, const TrainDataOptions& 
   if (options.ego != EgoSource::Planned) {
     std::shared_ptr<EgoPredictor> ego;
     if (options.ego == EgoSource::Predicted) {
-      if (options.ego_model.empty()) throw InputError("--ego predicted", "needs --ego-model FILE (fvl train --model ego)");
+      if (options.ego_model.empty()) throw InputError(setting("ego", "predicted"), "needs an ego-motion predictor (`ego_model=FILE`)");
       ego = load_ego_predictor(options.ego_model);
     }
     data.train = with_ego_source(data.train, options.ego, ego.get(), options.spec.future);
@@ -257,7 +258,7 @@ RunConfig RunConfig::from_json(const json& j, const std::string& where) {
 RunConfig read_run_config(const fs::path& dir) {
   const fs::path file = dir / "config.json";
   if (!fs::exists(file))
-    throw InputError(dir.string(), "not a training run folder: it has no config.json (fvl train --out writes one)");
+    throw InputError(dir.string(), "not a training run folder: it has no config.json (a training run writes one into its `out`)");
   json j;
   try {
     j = json::parse(read_file(file));
@@ -326,7 +327,7 @@ RunResult train_run(const fs::path& dir, const RunConfig& config, const Training
         } catch (const InputError&) {
         }
         throw InputError(dir.string(), "already holds a training run" + done +
-                                           "; pass --resume to continue it or --overwrite to start over");
+                                           ": continue it (`resume`) or start it over (`overwrite`)");
       }
       for (const char* f : kRunFiles) fs::remove(dir / f);
     }
@@ -335,7 +336,7 @@ RunResult train_run(const fs::path& dir, const RunConfig& config, const Training
   std::shared_ptr<FutureModel> model = factory(config.model);
   if (!control.resume && !config.init.empty()) {
     const fs::path init = fs::is_directory(config.init) ? best_checkpoint(config.init) : fs::path(config.init);
-    if (!fs::exists(init)) throw InputError(init.string(), "no such checkpoint to start from (--init)");
+    if (!fs::exists(init)) throw InputError(init.string(), "no such checkpoint to start from (`init`)");
     CheckpointFile ck = read_checkpoint(init);
     load_model_state(*model, ck);
   }
@@ -343,12 +344,12 @@ RunResult train_run(const fs::path& dir, const RunConfig& config, const Training
   RunResult result;
   if (control.resume) {
     if (!fs::exists(last))
-      throw InputError(last.string(), "nothing to resume: the folder has no last.pt (start the run without --resume)");
+      throw InputError(last.string(), "nothing to resume: the folder has no last.pt (start the run without `resume`)");
     const json saved = trainer.restore_state(last);
     check_same_run(saved, record, last);
     check_model_inputs(config.model, data.train, config.data);
     if (config.train.epochs < trainer.epoch())
-      throw InputError(last.string(), fmt::format("the run has done {} epochs already, more than --epochs {}",
+      throw InputError(last.string(), fmt::format("the run has done {} epochs already, more than `epochs={}`",
                                                   trainer.epoch(), config.train.epochs));
     trainer.set_epochs(config.train.epochs);
     result.resumed_from = trainer.epoch();
@@ -371,9 +372,8 @@ RunResult train_run(const fs::path& dir, const RunConfig& config, const Training
       // The files of the last finished epoch are whole (each written atomically after it).
       if (!writer || !fs::exists(last))
         throw Stopped(e.signal(), fmt::format("{}; no epoch had finished: run the same command again", e.what()));
-      throw Stopped(e.signal(), fmt::format("{}; {} holds epoch {} of {}: continue with fvl train --resume --out {}",
-                                            e.what(), last.string(), trainer.epoch(), config.train.epochs,
-                                            dir.string()));
+      throw Stopped(e.signal(), fmt::format("{}; {} holds epoch {} of {}, which a resumed run continues from",
+                                            e.what(), last.string(), trainer.epoch(), config.train.epochs));
     }
     ++session_epochs;
     if (!writer) continue;

@@ -1,3 +1,4 @@
+#include "fvl/core/setting.hpp"
 #include "fvl/train/trainer.hpp"
 
 #include <cmath>
@@ -79,7 +80,7 @@ TrainOptions TrainOptions::from_json(const json& j, const std::string& where) {
     o.lr = j.at("lr").get<double>();
     o.seed = j.at("seed").get<std::uint64_t>();
     o.select = parse_selection(j.value("select", "rmse"), where + ":select");
-    o.loss = parse_loss(j.value("loss", "rmse"), where + ":loss");  // runs before --loss used the RMSE
+    o.loss = parse_loss(j.value("loss", "rmse"), where + ":loss");  // runs before the loss setting used the RMSE
   } catch (const json::exception& e) {
     throw InputError(where, std::string("bad training options: ") + e.what());
   }
@@ -273,7 +274,7 @@ EpochStats Trainer::run_epoch() {
     if (comm_) {
       const auto [l, m] = distributed_step(perm, begin, end);
       if (!std::isfinite(l))
-        throw std::runtime_error(fmt::format("training diverged in epoch {} (loss {}); try a lower --lr", stats.epoch, l));
+        throw std::runtime_error(fmt::format("training diverged in epoch {} (loss {}); try a lower learning rate `lr`", stats.epoch, l));
       squared += m * static_cast<double>(end - begin);
       bar.advance(end - begin, fmt::format("loss {:.4f}", std::sqrt(squared / static_cast<double>(end))));
       continue;
@@ -289,7 +290,7 @@ EpochStats Trainer::run_epoch() {
     optimizer_->step();
     const double l = loss.item<double>(), m = mse.item<double>();
     if (!std::isfinite(l))
-      throw std::runtime_error(fmt::format("training diverged in epoch {} (loss {}); try a lower --lr", stats.epoch, l));
+      throw std::runtime_error(fmt::format("training diverged in epoch {} (loss {}); try a lower learning rate `lr`", stats.epoch, l));
     squared += m * static_cast<double>(end - begin);
     bar.advance(end - begin, fmt::format("loss {:.4f}", std::sqrt(squared / static_cast<double>(end))));
   }
@@ -355,17 +356,17 @@ json Trainer::restore_state(const fs::path& file) {
     throw InputError(where, "holds a model only, not a training state (resume from the run's last.pt)");
   load_model_state(*model_, ck);
   const TrainOptions saved = TrainOptions::from_json(ck.header.at("train"), where + ":train");
-  const auto differs = [&](const char* what, const std::string& then, const std::string& now) {
+  const auto differs = [&](const std::string& what, const std::string& then, const std::string& now) {
     if (then != now)
       throw InputError(where, fmt::format("the run was trained with {} {}, but {} was asked; a resumed run keeps its "
                                           "settings",
                                           what, then, now));
   };
-  differs("--batch", std::to_string(saved.batch), std::to_string(options_.batch));
-  differs("--lr", fmt::format("{}", saved.lr), fmt::format("{}", options_.lr));
-  differs("--seed", std::to_string(saved.seed), std::to_string(options_.seed));
-  differs("--select", to_string(saved.select), to_string(options_.select));
-  differs("--loss", to_string(saved.loss), to_string(options_.loss));
+  differs(setting("batch"), std::to_string(saved.batch), std::to_string(options_.batch));
+  differs(setting("lr"), fmt::format("{}", saved.lr), fmt::format("{}", options_.lr));
+  differs(setting("seed"), std::to_string(saved.seed), std::to_string(options_.seed));
+  differs(setting("select"), to_string(saved.select), to_string(options_.select));
+  differs(setting("loss"), to_string(saved.loss), to_string(options_.loss));
 
   if (!ck.has_training_state) throw InputError(where, "corrupt training state: the file holds no optimizer state");
   try {
