@@ -6,10 +6,12 @@
 #include <cmath>
 #include <filesystem>
 #include <numbers>
+#include <sstream>
 
 #include <fmt/format.h>
 #include <torch/torch.h>
 
+#include "fvl/core/io.hpp"
 #include "fvl/data/ego_windows.hpp"
 #include "fvl/data/store.hpp"
 #include "fvl/eval/ego_eval.hpp"
@@ -232,15 +234,16 @@ TEST(EgoModel, TrainingOnTheSimulatorBeatsZeroMotion) {
     set.videos.push_back(r.info);
     set.tracks.insert(set.tracks.end(), r.tracks.begin(), r.tracks.end());
   }
-  EgoConfig c{32, 10, 10};
-  EgoTrainOptions o;
-  o.epochs = 6;
-  o.seed = 2;
-  const EgoTrainingData data = prepare_ego_training_data(set, c, o, "sim");
+  EgoRunConfig c;
+  c.data = "sim";
+  c.model = EgoConfig{32, 10, 10};
+  c.train.epochs = 6;
+  c.train.seed = 2;
+  const EgoTrainingData data = prepare_ego_training_data(set, c.model, c.train, "sim");
   ASSERT_GT(data.train.size(), 100);
   ASSERT_GT(data.val.size(), 0);
   TempDir dir("fvl-ego-train");
-  const EgoRunResult r = train_ego_run(dir / "ego", c, o, data, "sim", false);
+  const EgoRunResult r = train_ego_run(dir / "ego", c, data, {});
   ASSERT_EQ(r.history.size(), 6u);
   EXPECT_LT(r.history.back().train_loss, r.history.front().train_loss);
   EXPECT_TRUE(fs::exists(dir / "ego" / "best.pt"));
@@ -254,7 +257,44 @@ TEST(EgoModel, TrainingOnTheSimulatorBeatsZeroMotion) {
   ASSERT_EQ(t.steps, (std::vector<int>{5, 10}));
   EXPECT_LT(t.rows[0].at[1].pos_mean_m, 0.5 * t.rows[1].at[1].pos_mean_m) << t.format_text();
   // A folder holding a run is refused without overwrite.
-  EXPECT_NE(input_error([&] { train_ego_run(dir / "ego", c, o, data, "sim", false); }).find("already holds"),
+  EXPECT_NE(input_error([&] { train_ego_run(dir / "ego", c, data, {}); }).find("already holds"), std::string::npos);
+
+  // The box models' loop: a run stopped after 2 epochs and resumed ends where the whole run ends,
+  // bit for bit (weights of best.pt and last.pt, the loss curve but for its seconds).
+  RunControl first;
+  first.stop_after = 2;
+  EXPECT_EQ(train_ego_run(dir / "split", c, data, first).history.size(), 2u);
+  torch::manual_seed(12345);  // whatever the process did in between
+  RunControl again;
+  again.resume = true;
+  const EgoRunResult resumed = train_ego_run(dir / "split", c, data, again);
+  EXPECT_EQ(resumed.resumed_from, 2);
+  ASSERT_EQ(resumed.history.size(), 6u);
+  EXPECT_EQ(resumed.best_epoch, r.best_epoch);
+  for (const char* f : {"best.pt", "last.pt"}) {
+    const CheckpointFile a = read_checkpoint(dir / "ego" / f), b = read_checkpoint(dir / "split" / f);
+    ASSERT_EQ(a.parameters.size(), b.parameters.size()) << f;
+    for (std::size_t i = 0; i < a.parameters.size(); ++i)
+      EXPECT_TRUE(torch::equal(a.parameters[i].second, b.parameters[i].second)) << f << " " << a.parameters[i].first;
+  }
+  const auto without_seconds = [](const std::string& csv) {
+    std::string out;
+    std::istringstream in(csv);
+    for (std::string line; std::getline(in, line);) out += line.substr(0, line.rfind(',')) + "\n";
+    return out;
+  };
+  EXPECT_EQ(without_seconds(read_file(dir / "ego" / "loss.csv")), without_seconds(read_file(dir / "split" / "loss.csv")));
+  // last.pt resumes, best.pt is a model: both load as the ego-motion predictor.
+  EXPECT_EQ(load_ego_model(dir / "split" / "last.pt")->config().hidden, c.model.hidden);
+  EXPECT_TRUE(is_ego_checkpoint(dir / "split"));
+  // A resumed run keeps its settings.
+  EgoRunConfig other = c;
+  other.train.lr = 0.5;
+  EXPECT_NE(input_error([&] { train_ego_run(dir / "split", other, data, again); }).find("keeps its settings"),
+            std::string::npos);
+  other = c;
+  other.train.epochs = 4;
+  EXPECT_NE(input_error([&] { train_ego_run(dir / "split", other, data, again); }).find("has done 6 epochs already"),
             std::string::npos);
 }
 
@@ -418,9 +458,14 @@ TEST(EgoCli, TrainEvalAndSources) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("one per video time step"), std::string::npos) << r.output;
   EXPECT_TRUE(is_ego_checkpoint(dir / "ego"));
-  r = run_cli("train --data " + q(store) + " --model ego --resume --out " + q(dir / "ego"));
-  EXPECT_NE(r.exit_code, 0);
-  EXPECT_NE(r.output.find("not resumed"), std::string::npos) << r.output;
+  // Resumed and extended by a third epoch, like a box model's run.
+  r = run_cli("train --resume --epochs 3 --out " + q(dir / "ego"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("resumed after epoch 2"), std::string::npos) << r.output;
+  EXPECT_EQ(read_checkpoint_header(dir / "ego" / "last.pt").at("epoch"), 3);
+  r = run_cli("train --resume --epochs 3 --hidden 16 --out " + q(dir / "ego"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("keeps its settings"), std::string::npos) << r.output;
 
   // XE trained on predicted E, evaluated on planned, predicted and none.
   const std::string common = " --hidden 8 --epochs 1 --batch 16 --seed 1";

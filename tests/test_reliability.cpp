@@ -165,6 +165,36 @@ std::vector<std::string> train_args(const fs::path& out, int epochs, bool resume
           "--out", out.string()};
 }
 
+// A store of simulated drives (no frames: the tracks and the camera car's poses), for the
+// ego-motion predictor: 4 steps of 16 samples an epoch.
+const fs::path& ego_store() {
+  static TempDir dir("fvl-reliability-ego");
+  static const bool done = [] {
+    return run_to_end({"--quiet", "simulate", "--videos", "5", "--seed", "3", "--min-seconds", "4", "--max-seconds",
+                       "4", "--no-render", "--no-stats", "--jobs", "1", "--out", (dir / "sim").string()},
+                      dir / "sim.log") == 0;
+  }();
+  EXPECT_TRUE(done) << log_of(dir / "sim.log");
+  static const fs::path out = dir / "sim" / "store";
+  return out;
+}
+
+// The ego-motion predictor through the same loop as the box models.
+std::vector<std::string> ego_train_args(const fs::path& out, int epochs, bool resume = false) {
+  if (resume)
+    return {"--quiet", "--threads", "1", "train", "--resume", "--epochs", std::to_string(epochs), "--out", out.string()};
+  return {"--quiet", "--threads", "1", "train", "--data", ego_store().string(), "--model", "ego", "--hidden", "8",
+          "--epochs", std::to_string(epochs), "--batch", "16", "--seed", "1", "--out", out.string()};
+}
+
+const fs::path& reference_ego_training() {
+  static TempDir dir("fvl-reliability-ego-ref");
+  static const bool done = [] { return run_to_end(ego_train_args(dir / "run", 4), dir / "train.log") == 0; }();
+  EXPECT_TRUE(done) << log_of(dir / "train.log");
+  static const fs::path out = dir / "run";
+  return out;
+}
+
 const fs::path& reference_training() {
   static TempDir dir("fvl-reliability-train-ref");
   static const bool done = [] { return run_to_end(train_args(dir / "run", 4), dir / "train.log") == 0; }();
@@ -337,8 +367,56 @@ INSTANTIATE_TEST_SUITE_P(Points, KillTrain,
                                          KillCase{"RandomMoment", "", true}),
                          case_name);
 
+class KillEgoTrain : public testing::TestWithParam<KillCase> {};
+
+TEST_P(KillEgoTrain, ResumedRunEndsWithTheSameWeightsAndLossCurve) {
+  const fs::path& reference = reference_ego_training();
+  TempDir dir("fvl-kill-ego");
+  const fs::path run = dir / "run";
+  const KillCase& k = GetParam();
+  {
+    ASSERT_TRUE(run_killed(k, ego_train_args(run, 4), dir / "first.log", [&](CliProcess& p) {
+      const bool started = test::wait_until(p, [&] { return fs::exists(run / "loss.csv"); });
+      std::this_thread::sleep_for(std::chrono::milliseconds(std::mt19937(5)() % 200));
+      return started;
+    }));
+  }
+  ASSERT_EQ(rerun("train", ego_train_args(run, 4), ego_train_args(run, 4, true), run / "last.pt", dir / "second.log"), 0);
+  expect_same_weights(reference / "last.pt", run / "last.pt");
+  expect_same_weights(reference / "best.pt", run / "best.pt");
+  EXPECT_EQ(loss_curve(reference), loss_curve(run));
+  EXPECT_TRUE(leftovers(run).empty()) << leftovers(run).front();
+}
+
+INSTANTIATE_TEST_SUITE_P(Points, KillEgoTrain,
+                         testing::Values(KillCase{"FirstEpoch", "train step:2"},
+                                         KillCase{"MidEpoch", "train step:7"},
+                                         KillCase{"DuringCheckpointWrite", "commit last.pt:2"},
+                                         KillCase{"DuringBestWrite", "commit best.pt:2", true},
+                                         KillCase{"BeforeTheFinalLossCurve", "commit loss.csv:4"},
+                                         KillCase{"RandomMoment", "", true}),
+                         case_name);
+
 // ---------------------------------------------------------------------------------------------
 // SIGINT and SIGTERM: a clean stop, said so, non-zero, resumable
+
+TEST(Signals, EgoTrainStopsOnSigintAfterAWholeCheckpointAndResumes) {
+  TempDir dir("fvl-sigint-ego");
+  const fs::path run = dir / "run";
+  CliProcess p(ego_train_args(run, 100000), dir / "train.log");
+  ASSERT_TRUE(test::wait_until(p, [&] { return fs::exists(run / "loss.csv"); })) << p.output();
+  p.signal(SIGINT);
+  EXPECT_EQ(p.wait(), 128 + SIGINT) << p.output();
+  const std::string log = p.output();
+  EXPECT_NE(log.find("stopped by SIGINT"), std::string::npos) << log;
+  EXPECT_NE(log.find("fvl train --resume --out " + run.string()), std::string::npos) << log;
+  const int epoch = read_checkpoint(run / "last.pt").header.at("epoch");
+  EXPECT_GE(epoch, 1);
+  EXPECT_TRUE(leftovers(run).empty());
+  CliProcess again(ego_train_args(run, epoch + 1, true), dir / "resume.log");
+  EXPECT_EQ(again.wait(), 0) << again.output();
+  EXPECT_EQ(read_checkpoint_header(run / "last.pt").at("epoch"), epoch + 1);
+}
 
 TEST(Signals, TrainStopsOnSigintAfterAWholeCheckpointAndResumes) {
   TempDir dir("fvl-sigint-train");

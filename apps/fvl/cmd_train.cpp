@@ -71,6 +71,19 @@ DataOptions filter_from_json(const nlohmann::json& j, const std::string& path) {
   return d;
 }
 
+// A resumed run's data filters with those given on the command line again (the run's own check
+// refuses any that differ).
+DataOptions given_filters(DataOptions filter, const DataOptions& a, const CLI::App& cmd) {
+  const auto given = [&cmd](const char* name) { return cmd.get_option(name)->count() > 0; };
+  if (given("--classes")) filter.classes = a.classes;
+  if (given("--max-truncation")) filter.max_truncation = a.max_truncation;
+  if (given("--max-occlusion")) filter.max_occlusion = a.max_occlusion;
+  if (given("--sequences")) filter.sequences = a.sequences;
+  if (given("--tracks")) filter.tracks = a.tracks;
+  if (given("--oxts")) filter.oxts = a.oxts;
+  return filter;
+}
+
 std::string join(const std::vector<std::string>& v) {
   if (v.empty()) return "none";
   return fmt::format("{}", fmt::join(v, " "));
@@ -113,32 +126,38 @@ std::string hidden_defaults() {
 }
 
 // `--model ego`: the future ego-motion predictor (train/ego_train.hpp), one sample per video
-// time step. Options not given take the ego model's defaults (hidden 64, lr 0.001, 30 epochs).
+// time step. Options not given take the ego model's defaults (hidden 64, lr 0.001, 30 epochs); a
+// resumed run keeps its settings (options given again must agree), except --epochs.
 void train_ego(const TrainArgs& a, const CLI::App& cmd) {
   const auto given = [&cmd](const char* name) { return cmd.get_option(name)->count() > 0; };
-  if (a.resume) throw InputError("--resume", "an ego-motion predictor's run is not resumed (it takes minutes): start it again with --overwrite");
   for (const char* o : {"--init", "--ego", "--ego-model", "--select", "--loss", "--max-windows", "--arch"})
     if (given(o)) throw InputError(o, "not an option of --model ego");
-  if (a.data.path.empty()) throw InputError("--data", "required: a track store or a KITTI folder with ego poses");
-  EgoConfig config;
-  config.hidden = given("--hidden") ? a.hidden : config.hidden;
-  config.past = a.past;
-  config.future = a.future;
-  EgoTrainOptions options;
-  options.epochs = given("--epochs") ? a.epochs : options.epochs;
-  options.batch = a.batch;
-  options.lr = given("--lr") ? a.lr : options.lr;
-  options.seed = a.seed;
-  options.val_fraction = a.val_fraction;
-  options.stride = a.stride;
-  options.flip = a.flip;
-  const std::string data_path = fs::absolute(a.data.path).lexically_normal().string();
-  DataOptions data_options = a.data;
-  data_options.path = data_path;
+  EgoRunConfig config;
+  if (a.resume) {
+    config = read_ego_run_config(a.out);
+    if (given("--data")) config.data = absolute_path(a.data.path);
+    config.data_filter = filter_json(given_filters(filter_from_json(config.data_filter, config.data), a.data, cmd));
+  } else {
+    if (a.data.path.empty()) throw InputError("--data", "required: a track store or a KITTI folder with ego poses");
+    config.data = absolute_path(a.data.path);
+    config.data_filter = filter_json(a.data);
+  }
+  if (given("--hidden")) config.model.hidden = a.hidden;
+  if (!a.resume || given("--past")) config.model.past = a.past;
+  if (!a.resume || given("--future")) config.model.future = a.future;
+  EgoTrainOptions& options = config.train;
+  if (given("--epochs")) options.epochs = a.epochs;
+  if (given("--lr")) options.lr = a.lr;
+  if (!a.resume || given("--batch")) options.batch = a.batch;
+  if (!a.resume || given("--seed")) options.seed = a.seed;
+  if (!a.resume || given("--val-fraction")) options.val_fraction = a.val_fraction;
+  if (!a.resume || given("--stride")) options.stride = a.stride;
+  if (!a.resume || given("--flip")) options.flip = a.flip;
+  const DataOptions data_options = filter_from_json(config.data_filter, config.data);
   const TrackSet set = load_data(data_options, data_options.dataset());
-  const EgoTrainingData data = prepare_ego_training_data(set, config, options, data_path);
-  std::printf("%s on %s: the camera car's future ego-motion E from its past %d poses\n", config.describe().c_str(),
-              data_path.c_str(), config.past);
+  const EgoTrainingData data = prepare_ego_training_data(set, config.model, options, config.data);
+  std::printf("%s on %s: the camera car's future ego-motion E from its past %d poses\n",
+              config.model.describe().c_str(), config.data.c_str(), config.model.past);
   std::printf("  train:      %lld samples (one per video time step%s) of %zu videos\n",
               static_cast<long long>(data.train.size()), options.flip ? ", and their mirror images" : "",
               data.train_videos.size());
@@ -147,20 +166,28 @@ void train_ego(const TrainArgs& a, const CLI::App& cmd) {
   std::printf("  Adam lr %g, batch %d, %d epochs, seed %llu, %d threads\n", options.lr, options.batch, options.epochs,
               static_cast<unsigned long long>(options.seed), compute_threads());
   std::fflush(stdout);
-  const EgoRunResult r = train_ego_run(a.out, config, options, data, data_path, a.overwrite);
+  RunControl control;
+  control.resume = a.resume;
+  control.overwrite = a.overwrite;
+  const fs::path out = a.out;
+  const EgoRunResult r = resume_hint_on_stop(out, [&] { return train_ego_run(out, config, data, control); });
+  if (r.resumed_from > 0) std::printf("resumed after epoch %d\n", r.resumed_from);
   const EgoEpoch& b = r.history.at(static_cast<std::size_t>(r.best_epoch - 1));
   std::printf("best epoch %d of %zu: validation loss %.5f, at +%d frames %.2f deg yaw, %.2f m position (train loss "
               "%.5f)\n",
-              r.best_epoch, r.history.size(), b.val_loss, config.future, b.val_yaw_deg, b.val_pos_m, b.train_loss);
+              r.best_epoch, r.history.size(), b.val_loss, config.model.future, b.val_yaw_deg, b.val_pos_m, b.train_loss);
   std::printf("wrote %s/best.pt (best model), %s/last.pt, %s/loss.csv, %s/config.json\n", a.out.c_str(), a.out.c_str(),
               a.out.c_str(), a.out.c_str());
   std::printf("evaluate: fvl eval --data %s --ego-model %s (the ego-motion table); use: --ego predicted --ego-model %s\n",
-              data_path.c_str(), a.out.c_str(), a.out.c_str());
+              config.data.c_str(), a.out.c_str(), a.out.c_str());
 }
 
 /// Data-parallel when a launcher (torchrun, mpirun, srun) started more than one rank (train/distributed.hpp).
 void run(const TrainArgs& a, const CLI::App& cmd) {
-  if (const auto m = find_model(a.model); m && m->family->role() == ModelRole::EgoMotion) return train_ego(a, cmd);
+  const auto m = find_model(a.model);
+  // A resumed run is of the family its folder holds.
+  const bool ego = a.resume && a.model.empty() ? is_ego_run_folder(a.out) : m && m->family->role() == ModelRole::EgoMotion;
+  if (ego) return train_ego(a, cmd);
   const DistributedEnv env = distributed_env_from_environment();
   if (!env.distributed()) return train(a, cmd, nullptr);
   const auto timeout = std::chrono::milliseconds(static_cast<std::int64_t>(a.dist_timeout * 1000));
@@ -195,14 +222,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     if (given("--init"))
       throw InputError("--init", "a resumed run continues from its own last.pt; --init starts a fresh run");
     if (given("--data")) config.data = fs::absolute(a.data.path).lexically_normal().string();
-    DataOptions filter = filter_from_json(config.data_filter, config.data);
-    if (given("--classes")) filter.classes = a.data.classes;
-    if (given("--max-truncation")) filter.max_truncation = a.data.max_truncation;
-    if (given("--max-occlusion")) filter.max_occlusion = a.data.max_occlusion;
-    if (given("--sequences")) filter.sequences = a.data.sequences;
-    if (given("--tracks")) filter.tracks = a.data.tracks;
-    if (given("--oxts")) filter.oxts = a.data.oxts;
-    config.data_filter = filter_json(filter);
+    config.data_filter = filter_json(given_filters(filter_from_json(config.data_filter, config.data), a.data, cmd));
     if (given("--model") || given("--hidden") || given("--past") || given("--future")) {
       const RnnEdArch arch = config.model.arch;
       config.model = ModelConfig::from_cli_name(given("--model") ? a.model : config.model.cli_name(),

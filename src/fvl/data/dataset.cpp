@@ -1,7 +1,7 @@
-#include "fvl/core/setting.hpp"
 #include "fvl/data/dataset.hpp"
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/setting.hpp"
 #include "fvl/data/store.hpp"
 
 namespace fvl {

@@ -1,4 +1,3 @@
-#include "fvl/core/setting.hpp"
 #include "fvl/eval/plots.hpp"
 
 #include <cmath>
@@ -6,6 +5,7 @@
 #include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/setting.hpp"
 #include "fvl/plot/plot.hpp"
 
 namespace fvl {

@@ -1,4 +1,3 @@
-#include "fvl/core/setting.hpp"
 #include "fvl/models/ego_source.hpp"
 
 #include <algorithm>
@@ -8,6 +7,7 @@
 #include <torch/torch.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/setting.hpp"
 #include "fvl/core/text.hpp"
 #include "fvl/models/model.hpp"
 

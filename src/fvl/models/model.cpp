@@ -1,4 +1,3 @@
-#include "fvl/core/setting.hpp"
 #include "fvl/models/model.hpp"
 
 #include <algorithm>
@@ -7,6 +6,7 @@
 #include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/setting.hpp"
 #include "fvl/core/text.hpp"
 #include "fvl/models/inputs.hpp"
 #include "fvl/models/registry.hpp"

@@ -1,4 +1,3 @@
-#include "fvl/core/setting.hpp"
 #include "fvl/perception/flow.hpp"
 
 #include <cmath>
@@ -10,6 +9,7 @@
 #include <opencv2/video/tracking.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/setting.hpp"
 #include "fvl/core/text.hpp"
 
 namespace fvl::perception {

@@ -1,4 +1,3 @@
-#include "fvl/core/setting.hpp"
 #include "fvl/pipeline/live_output.hpp"
 
 #include <cerrno>
@@ -12,6 +11,7 @@
 #include <opencv2/highgui.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/setting.hpp"
 
 namespace fvl::pipeline {
 

@@ -1,4 +1,3 @@
-#include "fvl/core/setting.hpp"
 #include "fvl/pipeline/perception.hpp"
 
 #include <chrono>
@@ -11,6 +10,7 @@
 #include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/setting.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/data/flo.hpp"
 #include "fvl/online/replay.hpp"

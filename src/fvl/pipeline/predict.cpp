@@ -1,4 +1,3 @@
-#include "fvl/core/setting.hpp"
 #include "fvl/pipeline/predict.hpp"
 
 #include <algorithm>
@@ -8,6 +7,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/setting.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/data/detections.hpp"
 #include "fvl/data/store.hpp"

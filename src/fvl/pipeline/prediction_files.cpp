@@ -1,4 +1,3 @@
-#include "fvl/core/setting.hpp"
 #include "fvl/pipeline/prediction_files.hpp"
 
 #include <algorithm>
@@ -8,6 +7,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
+#include "fvl/core/setting.hpp"
 
 namespace fvl::pipeline {
 

@@ -1,4 +1,3 @@
-#include "fvl/core/setting.hpp"
 #include "fvl/pipeline/source.hpp"
 
 #include <atomic>
@@ -16,6 +15,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/setting.hpp"
 #include "fvl/perception/frame_source.hpp"
 
 namespace fvl::pipeline {

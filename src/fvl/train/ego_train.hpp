@@ -11,10 +11,13 @@
 // it, 0.37 +- 0.03 with this scale; constant velocity 0.77; docs/RESULTS.md). The epoch with the lowest
 // validation loss (the same scale) is kept.
 //
+// The run folder's loop is the box models' (train/run.hpp: train_in_folder): the output lock,
+// the refusal of a folder holding a run, resume from last.pt (bit for bit: model, Adam, the
+// shuffle and torch's generators, the history), Ctrl-C after a whole epoch.
+//
 //   DIR/config.json  the run's settings and data (format "fvl-train-ego-run")
 //   DIR/best.pt      the model of the best validation epoch: an fvl checkpoint, model kind "ego"
-//   DIR/last.pt      the model after the last epoch (the same format; a run is not resumed: it
-//                    takes minutes)
+//   DIR/last.pt      the state after the latest epoch (model kind "ego" too): resumes the run
 //   DIR/loss.csv     epoch,train_loss,val_loss,val_yaw_1s_deg,val_pos_1s_m,seconds
 
 #include <cstdint>
@@ -29,6 +32,7 @@
 #include "fvl/data/track.hpp"
 #include "fvl/models/checkpoint.hpp"
 #include "fvl/models/ego_model.hpp"
+#include "fvl/train/run.hpp"
 
 namespace fvl {
 
@@ -42,7 +46,24 @@ struct EgoTrainOptions {
   bool flip = false;  ///< add the mirror image of every training sample (yaw and z negated)
 
   nlohmann::json to_json() const;
+  static EgoTrainOptions from_json(const nlohmann::json& j, const std::string& where);
 };
+
+/// Everything an ego-motion predictor's run is made of; its config.json.
+struct EgoRunConfig {
+  std::string data;  ///< the data path (absolute)
+  nlohmann::json data_filter = nlohmann::json::object();  ///< loader settings (KITTI classes, ...), as given
+  EgoConfig model;
+  EgoTrainOptions train;
+
+  nlohmann::json to_json() const;
+  static EgoRunConfig from_json(const nlohmann::json& j, const std::string& where);
+};
+
+/// Whether DIR/config.json is an ego-motion predictor's run (format "fvl-train-ego-run").
+bool is_ego_run_folder(const std::filesystem::path& dir);
+/// Reads DIR/config.json of an ego-motion predictor's run.
+EgoRunConfig read_ego_run_config(const std::filesystem::path& dir);
 
 struct EgoTrainingData {
   EgoWindows train, val;
@@ -70,16 +91,22 @@ struct EgoEpoch {
   double train_loss = 0, val_loss = 0;
   double val_yaw_deg = 0, val_pos_m = 0;  ///< mean errors at the last step (delta frames ahead)
   double seconds = 0;
+
+  nlohmann::json to_json() const;
+  static EgoEpoch from_json(const nlohmann::json& j, const std::string& where);
 };
 
 struct EgoRunResult {
   std::vector<EgoEpoch> history;
   int best_epoch = 0;
+  int resumed_from = 0;  ///< epoch the run continued from (0: a fresh run)
   std::shared_ptr<EgoModel> best;
 };
 
-/// Trains in `dir` (a folder holding a run is refused unless `overwrite`). `data_path` is recorded.
-EgoRunResult train_ego_run(const std::filesystem::path& dir, const EgoConfig& config, const EgoTrainOptions& options,
-                           const EgoTrainingData& data, const std::string& data_path, bool overwrite);
+/// Trains in `dir`, or continues the run there (control.resume), by the run folder's loop
+/// (train/run.hpp: train_in_folder; data-parallel is not offered, control.collective must be
+/// null). Seeds torch with config.train.seed before building the model.
+EgoRunResult train_ego_run(const std::filesystem::path& dir, const EgoRunConfig& config, const EgoTrainingData& data,
+                           const RunControl& control);
 
 }  // namespace fvl

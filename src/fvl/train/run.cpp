@@ -1,4 +1,3 @@
-#include "fvl/core/setting.hpp"
 #include "fvl/train/run.hpp"
 
 #include <algorithm>
@@ -15,11 +14,11 @@
 #include "fvl/core/io.hpp"
 #include "fvl/core/random.hpp"
 #include "fvl/core/lock.hpp"
+#include "fvl/core/setting.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/core/version.hpp"
 #include "fvl/models/checkpoint.hpp"
 #include "fvl/models/checkpoint_file.hpp"
-#include "fvl/train/ego_train.hpp"
 
 namespace fvl {
 namespace fs = std::filesystem;
@@ -255,17 +254,19 @@ RunConfig RunConfig::from_json(const json& j, const std::string& where) {
   return c;
 }
 
-RunConfig read_run_config(const fs::path& dir) {
+json read_run_json(const fs::path& dir) {
   const fs::path file = dir / "config.json";
   if (!fs::exists(file))
     throw InputError(dir.string(), "not a training run folder: it has no config.json (a training run writes one into its `out`)");
-  json j;
   try {
-    j = json::parse(read_file(file));
+    return json::parse(read_file(file));
   } catch (const json::exception& e) {
     throw InputError(file.string(), std::string("not valid JSON: ") + e.what());
   }
-  return RunConfig::from_json(j, file.string());
+}
+
+RunConfig read_run_config(const fs::path& dir) {
+  return RunConfig::from_json(read_run_json(dir), (dir / "config.json").string());
 }
 
 namespace {
@@ -304,54 +305,41 @@ const char* const kRunFiles[] = {"last.pt", "best.pt", "config.json", "loss.csv"
 
 }  // namespace
 
-RunResult train_run(const fs::path& dir, const RunConfig& config, const TrainingData& data, const RunControl& control,
-                    const ModelFactory& factory) {
+FolderRun train_in_folder(const fs::path& dir, const json& record, std::span<const char* const> files,
+                          const RunControl& control, EpochTrainer& trainer, const std::function<void()>& check_resumed) {
   const fs::path last = dir / "last.pt", best = dir / "best.pt";
-  const json record = run_record(config, data);
   // Data-parallel: rank 0 alone writes the folder; the others train the same replica.
   const bool writer = !control.collective || control.collective->rank() == 0;
-  // (A resumed run checks its model against the checkpoint first: that error says more.)
-  if (!control.resume) check_model_inputs(config.model, data.train, config.data);
   std::optional<OutputLock> lock;
   if (writer) {
     lock.emplace(dir);
     remove_stale_temp_files(dir);
   }
-  if (!control.resume && writer) {
-    if (fs::exists(last) || fs::exists(best)) {
-      if (!control.overwrite) {
-        std::string done;
-        try {
-          const json h = read_checkpoint_header(last);
-          done = fmt::format(" (epoch {} of {})", h.value("epoch", 0), h.value("train", json()).value("epochs", 0));
-        } catch (const InputError&) {
-        }
-        throw InputError(dir.string(), "already holds a training run" + done +
-                                           ": continue it (`resume`) or start it over (`overwrite`)");
+  if (!control.resume && writer && (fs::exists(last) || fs::exists(best))) {
+    if (!control.overwrite) {
+      std::string done;
+      try {
+        const json h = read_checkpoint_header(last);
+        done = fmt::format(" (epoch {} of {})", h.value("epoch", 0), h.value("train", json()).value("epochs", 0));
+      } catch (const InputError&) {
       }
-      for (const char* f : kRunFiles) fs::remove(dir / f);
+      throw InputError(dir.string(), "already holds a training run" + done +
+                                           ": continue it (`resume`) or start it over (`overwrite`)");
     }
+    for (const char* f : files) fs::remove(dir / f);
   }
-  torch::manual_seed(config.train.seed);
-  std::shared_ptr<FutureModel> model = factory(config.model);
-  if (!control.resume && !config.init.empty()) {
-    const fs::path init = fs::is_directory(config.init) ? best_checkpoint(config.init) : fs::path(config.init);
-    if (!fs::exists(init)) throw InputError(init.string(), "no such checkpoint to start from (`init`)");
-    CheckpointFile ck = read_checkpoint(init);
-    load_model_state(*model, ck);
-  }
-  Trainer trainer(model, config.train, data.train, data.val);
-  RunResult result;
+  FolderRun result;
   if (control.resume) {
     if (!fs::exists(last))
       throw InputError(last.string(), "nothing to resume: the folder has no last.pt (start the run without `resume`)");
+    const int epochs = trainer.epochs();
     const json saved = trainer.restore_state(last);
     check_same_run(saved, record, last);
-    check_model_inputs(config.model, data.train, config.data);
-    if (config.train.epochs < trainer.epoch())
+    if (check_resumed) check_resumed();
+    if (epochs < trainer.epoch())
       throw InputError(last.string(), fmt::format("the run has done {} epochs already, more than `epochs={}`",
-                                                  trainer.epoch(), config.train.epochs));
-    trainer.set_epochs(config.train.epochs);
+                                                  trainer.epoch(), epochs));
+    trainer.set_epochs(epochs);
     result.resumed_from = trainer.epoch();
   }
   // After the restore, so every replica starts from rank 0's state (equal already, bit for bit).
@@ -361,28 +349,49 @@ RunResult train_run(const fs::path& dir, const RunConfig& config, const Training
     // A kill between an epoch's last.pt and its loss curve leaves the curve an epoch behind, and
     // a run killed so in its final epoch has no epoch left to rewrite it: the checkpoint's history
     // is the truth, so the curve is rewritten from it.
-    if (control.resume) write_loss_curve(dir, trainer.history(), config.model.display_name(), trainer.best_epoch());
+    if (control.resume) trainer.write_curves(dir);
   }
-
   int session_epochs = 0;
-  while (!trainer.finished() && (control.stop_after == 0 || session_epochs < control.stop_after)) {
+  while (trainer.epoch() < trainer.epochs() && (control.stop_after == 0 || session_epochs < control.stop_after)) {
     try {
-      trainer.run_epoch();
+      trainer.train_epoch();
     } catch (const Stopped& e) {
       // The files of the last finished epoch are whole (each written atomically after it).
       if (!writer || !fs::exists(last))
         throw Stopped(e.signal(), fmt::format("{}; no epoch had finished: run the same command again", e.what()));
       throw Stopped(e.signal(), fmt::format("{}; {} holds epoch {} of {}, which a resumed run continues from",
-                                            e.what(), last.string(), trainer.epoch(), config.train.epochs));
+                                            e.what(), last.string(), trainer.epoch(), trainer.epochs()));
     }
     ++session_epochs;
     if (!writer) continue;
     if (trainer.improved()) trainer.save_model(best, record);
     trainer.save_state(last, record);
-    write_loss_curve(dir, trainer.history(), config.model.display_name(), trainer.best_epoch());
+    trainer.write_curves(dir);
   }
   // Ranks end together: rank 0's last checkpoint is complete before any rank reports success.
   if (control.collective) control.collective->barrier("the barrier at the end of training");
+  result.epochs = trainer.epoch();
+  return result;
+}
+
+RunResult train_run(const fs::path& dir, const RunConfig& config, const TrainingData& data, const RunControl& control,
+                    const ModelFactory& factory) {
+  const json record = run_record(config, data);
+  // (A resumed run checks its model against the checkpoint first: that error says more.)
+  if (!control.resume) check_model_inputs(config.model, data.train, config.data);
+  torch::manual_seed(config.train.seed);
+  std::shared_ptr<FutureModel> model = factory(config.model);
+  if (!control.resume && !config.init.empty()) {
+    const fs::path init = fs::is_directory(config.init) ? best_checkpoint(config.init) : fs::path(config.init);
+    if (!fs::exists(init)) throw InputError(init.string(), "no such checkpoint to start from (`init`)");
+    CheckpointFile ck = read_checkpoint(init);
+    load_model_state(*model, ck);
+  }
+  Trainer trainer(model, config.train, data.train, data.val);
+  const FolderRun run = train_in_folder(dir, record, kRunFiles, control, trainer,
+                                        [&] { check_model_inputs(config.model, data.train, config.data); });
+  RunResult result;
+  result.resumed_from = run.resumed_from;
   result.all_reduce_seconds = trainer.all_reduce_seconds();
   result.all_reduce_steps = trainer.all_reduce_steps();
   result.gradient_buckets = trainer.gradient_buckets();

@@ -9,7 +9,8 @@
 //
 // Every file is written atomically. last.pt is the commit point of an epoch: best.pt is written
 // before it, so a run killed between the two redoes that epoch on resume and rewrites the same
-// best.pt.
+// best.pt. That loop (train_in_folder) is the one of every model family: the box models' Trainer
+// and the ego-motion predictor's (train/ego_train.hpp) are EpochTrainers (train/trainer.hpp).
 //
 // Validation split: whole TRAIN videos holding about --val-fraction of the training windows
 // (by video, never by window, so no vehicle is seen on both sides; seeded), carved out for model
@@ -19,6 +20,7 @@
 #include <filesystem>
 #include <functional>
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -91,7 +93,9 @@ struct RunConfig {
   static RunConfig from_json(const nlohmann::json& j, const std::string& where);
 };
 
-/// Reads DIR/config.json.
+/// DIR/config.json as JSON, whichever model family's run it is (no file, not JSON: InputError).
+nlohmann::json read_run_json(const std::filesystem::path& dir);
+/// Reads DIR/config.json of a box model's run.
 RunConfig read_run_config(const std::filesystem::path& dir);
 
 using ModelFactory = std::function<std::shared_ptr<FutureModel>(const ModelConfig&)>;
@@ -119,6 +123,22 @@ struct RunControl {
   /// (a shared folder when the ranks are on several machines).
   std::shared_ptr<Collective> collective;
 };
+
+struct FolderRun {
+  int epochs = 0;        ///< completed epochs
+  int resumed_from = 0;  ///< epoch the run continued from (0: a fresh run)
+};
+
+/// The loop of a run folder, for every EpochTrainer: holds DIR's lock (rank 0 of a data-parallel
+/// run; only it writes); a fresh run refuses a folder holding a run (last.pt or best.pt) unless
+/// control.overwrite, then removes `files`; a resumed run restores DIR/last.pt, which must hold
+/// `record` but for the epochs (which may grow), then calls `check_resumed`; writes
+/// DIR/config.json (`record`); then trains epochs until trainer.epochs() or control.stop_after,
+/// each followed by best.pt (when it improved), last.pt and the curves. A stop request (Ctrl-C)
+/// ends with Stopped saying which whole epoch last.pt holds.
+FolderRun train_in_folder(const std::filesystem::path& dir, const nlohmann::json& record,
+                          std::span<const char* const> files, const RunControl& control, EpochTrainer& trainer,
+                          const std::function<void()>& check_resumed = {});
 
 /// Trains in `dir`, or continues the run there. A fresh run refuses a folder that holds one
 /// (unless overwrite); a resumed run must have the same configuration (except epochs, which may

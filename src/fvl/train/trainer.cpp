@@ -1,4 +1,3 @@
-#include "fvl/core/setting.hpp"
 #include "fvl/train/trainer.hpp"
 
 #include <cmath>
@@ -10,6 +9,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/core/random.hpp"
+#include "fvl/core/setting.hpp"
 #include "fvl/plot/plot.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
@@ -300,26 +300,73 @@ EpochStats Trainer::run_epoch() {
 json Trainer::state_header() const {
   json history = json::array();
   for (const auto& s : history_) history.push_back(s.to_json());
-  std::ostringstream rng;
-  rng << rng_;
   return {{"epoch", epoch_}, {"best_epoch", best_epoch_}, {"train", options_.to_json()},
-          {"history", history}, {"shuffle_rng", rng.str()}};
+          {"history", history}, {"shuffle_rng", rng_text(rng_)}};
+}
+
+void EpochTrainer::distribute(std::shared_ptr<Collective> comm) {
+  if (comm && comm->world_size() > 1) throw std::invalid_argument("this model trains in one process only");
+}
+
+torch::serialize::OutputArchive training_state(torch::optim::Optimizer& optimizer) {
+  torch::serialize::OutputArchive training;
+  torch::serialize::OutputArchive optimizer_archive;
+  optimizer.save(optimizer_archive);
+  training.write("optimizer", optimizer_archive);
+  auto generator = at::detail::getDefaultCPUGenerator();
+  std::lock_guard<std::mutex> lock(generator.mutex());
+  training.write("torch_rng", generator.get_state());
+  return training;
+}
+
+void restore_training_state(CheckpointFile& ck, torch::optim::Optimizer& optimizer, const std::string& where) {
+  if (!ck.has_training_state) throw InputError(where, "corrupt training state: the file holds no optimizer state");
+  try {
+    torch::serialize::InputArchive optimizer_archive;
+    ck.training_state.read("optimizer", optimizer_archive);
+    optimizer.load(optimizer_archive);
+    torch::Tensor rng_state;
+    ck.training_state.read("torch_rng", rng_state);
+    auto generator = at::detail::getDefaultCPUGenerator();
+    std::lock_guard<std::mutex> lock(generator.mutex());
+    generator.set_state(rng_state);
+  } catch (const c10::Error& e) {
+    throw InputError(where, std::string("corrupt training state: ") + e.what_without_backtrace());
+  }
+}
+
+void check_resumed_setting(const std::string& where, const std::string& what, const std::string& then,
+                           const std::string& now) {
+  if (then != now)
+    throw InputError(where, fmt::format("the run was trained with {} {}, but {} was asked; a resumed run keeps its "
+                                        "settings",
+                                        what, then, now));
+}
+
+std::string rng_text(const std::mt19937_64& rng) {
+  std::ostringstream s;
+  s << rng;
+  return s.str();
+}
+
+std::mt19937_64 rng_from_text(const std::string& text, const std::string& where) {
+  std::mt19937_64 rng;
+  std::istringstream s(text);
+  s >> rng;
+  if (!s) throw InputError(where, "corrupt shuffle state");
+  return rng;
 }
 
 void Trainer::save_state(const fs::path& file, const json& extra) const {
   json header = state_header();
   header["kind"] = "state";
   if (!extra.is_null()) header["run"] = extra;
-  torch::serialize::OutputArchive training;
-  torch::serialize::OutputArchive optimizer_archive;
-  optimizer_->save(optimizer_archive);
-  training.write("optimizer", optimizer_archive);
-  auto generator = at::detail::getDefaultCPUGenerator();
-  {
-    std::lock_guard<std::mutex> lock(generator.mutex());
-    training.write("torch_rng", generator.get_state());
-  }
+  torch::serialize::OutputArchive training = training_state(*optimizer_);
   write_checkpoint(file, std::move(header), *model_, &training);
+}
+
+void Trainer::write_curves(const fs::path& dir) const {
+  write_loss_curve(dir, history_, model_->config().display_name(), best_epoch_);
 }
 
 void Trainer::save_model(const fs::path& file, const json& extra) const {
@@ -340,10 +387,7 @@ json Trainer::restore_state(const fs::path& file) {
   load_model_state(*model_, ck);
   const TrainOptions saved = TrainOptions::from_json(ck.header.at("train"), where + ":train");
   const auto differs = [&](const std::string& what, const std::string& then, const std::string& now) {
-    if (then != now)
-      throw InputError(where, fmt::format("the run was trained with {} {}, but {} was asked; a resumed run keeps its "
-                                          "settings",
-                                          what, then, now));
+    check_resumed_setting(where, what, then, now);
   };
   differs(setting("batch"), std::to_string(saved.batch), std::to_string(options_.batch));
   differs(setting("lr"), fmt::format("{}", saved.lr), fmt::format("{}", options_.lr));
@@ -351,23 +395,9 @@ json Trainer::restore_state(const fs::path& file) {
   differs(setting("select"), to_string(saved.select), to_string(options_.select));
   differs(setting("loss"), to_string(saved.loss), to_string(options_.loss));
 
-  if (!ck.has_training_state) throw InputError(where, "corrupt training state: the file holds no optimizer state");
+  restore_training_state(ck, *optimizer_, where);
   try {
-    torch::serialize::InputArchive optimizer_archive;
-    ck.training_state.read("optimizer", optimizer_archive);
-    optimizer_->load(optimizer_archive);
-    torch::Tensor rng_state;
-    ck.training_state.read("torch_rng", rng_state);
-    auto generator = at::detail::getDefaultCPUGenerator();
-    std::lock_guard<std::mutex> lock(generator.mutex());
-    generator.set_state(rng_state);
-  } catch (const c10::Error& e) {
-    throw InputError(where, std::string("corrupt training state: ") + e.what_without_backtrace());
-  }
-  try {
-    std::istringstream rng(ck.header.at("shuffle_rng").get<std::string>());
-    rng >> rng_;
-    if (!rng) throw InputError(where + ":shuffle_rng", "corrupt shuffle state");
+    rng_ = rng_from_text(ck.header.at("shuffle_rng").get<std::string>(), where + ":shuffle_rng");
     epoch_ = ck.header.at("epoch").get<int>();
     best_epoch_ = ck.header.at("best_epoch").get<int>();
     history_.clear();

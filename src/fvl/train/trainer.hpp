@@ -97,7 +97,50 @@ Validation validate(FutureModel& model, const WindowBatch& batch, std::int64_t c
 /// from its rank, and the sums are all-reduced; every rank gets the figures of the whole batch.
 Validation validate_sharded(FutureModel& model, const WindowBatch& batch, Collective& comm, std::int64_t chunk = 4096);
 
-class Trainer {
+struct CheckpointFile;
+
+/// What the run folder's loop (train/run.hpp: train_in_folder) trains, epoch by epoch: the box
+/// models' Trainer below and the ego-motion predictor's (train/ego_train.hpp). The loop owns the
+/// folder (its lock, resume, Ctrl-C, which file is written when); a trainer its epochs and state.
+class EpochTrainer {
+ public:
+  virtual ~EpochTrainer() = default;
+  /// One epoch. Before each step it honours a stop request (core/stop.hpp: throws Stopped) and
+  /// passes the kill point "train step" (the tests' SIGKILL).
+  virtual void train_epoch() = 0;
+  /// Completed epochs, and the epochs the run is to have.
+  virtual int epoch() const = 0;
+  virtual int epochs() const = 0;
+  /// The number of epochs may change between sessions (extend a finished run); nothing else.
+  virtual void set_epochs(int epochs) = 0;
+  /// Whether the last train_epoch() gave a new best.
+  virtual bool improved() const = 0;
+  /// The resumable state (last.pt) and the best model (best.pt), with `record` (the run's
+  /// config.json) in the header. Atomic.
+  virtual void save_state(const std::filesystem::path& file, const nlohmann::json& record) const = 0;
+  virtual void save_model(const std::filesystem::path& file, const nlohmann::json& record) const = 0;
+  /// Restores save_state()'s file; another setting of the trainer's own is an InputError naming
+  /// the file. Returns the record the file holds.
+  virtual nlohmann::json restore_state(const std::filesystem::path& file) = 0;
+  /// The loss curve files of the history so far into `dir`. Atomic per file.
+  virtual void write_curves(const std::filesystem::path& dir) const = 0;
+  /// Data-parallel over `comm`'s ranks from now on (null or one rank: alone). By default a trainer
+  /// trains alone only.
+  virtual void distribute(std::shared_ptr<Collective> comm);
+};
+
+/// The optimiser's state and torch's CPU generator as a checkpoint's training state, and back
+/// (corrupt: an InputError naming `where`): what both trainers' last.pt hold beside the model.
+torch::serialize::OutputArchive training_state(torch::optim::Optimizer& optimizer);
+void restore_training_state(CheckpointFile& file, torch::optim::Optimizer& optimizer, const std::string& where);
+/// An InputError at `where` when a resumed run's setting `what` was `then` and is asked as `now`.
+void check_resumed_setting(const std::string& where, const std::string& what, const std::string& then,
+                           const std::string& now);
+/// A shuffle generator's state as text, and back (corrupt: an InputError naming `where`).
+std::string rng_text(const std::mt19937_64& rng);
+std::mt19937_64 rng_from_text(const std::string& text, const std::string& where);
+
+class Trainer : public EpochTrainer {
  public:
   /// `train` must not be empty; `val` may be (then the last epoch is the best). Seeds the shuffle
   /// RNG from options.seed; the model's initial weights are the caller's (seed torch before
@@ -107,12 +150,14 @@ class Trainer {
   /// One pass over the training windows in shuffled mini-batches, then validation. Reports its
   /// progress (core/progress.hpp: windows done, the running loss). Returns the epoch's line of the loss curve.
   EpochStats run_epoch();
+  void train_epoch() override { run_epoch(); }
 
   /// Completed epochs.
-  int epoch() const { return epoch_; }
+  int epoch() const override { return epoch_; }
+  int epochs() const override { return options_.epochs; }
   bool finished() const { return epoch_ >= options_.epochs; }
   /// Whether the last run_epoch() gave a new best.
-  bool improved() const { return improved_; }
+  bool improved() const override { return improved_; }
   /// 0 before the first epoch.
   int best_epoch() const { return best_epoch_; }
   const EpochStats* best() const;
@@ -120,19 +165,21 @@ class Trainer {
 
   const TrainOptions& options() const { return options_; }
   /// The number of epochs may change between sessions (extend a finished run); nothing else.
-  void set_epochs(int epochs) { options_.epochs = epochs; }
+  void set_epochs(int epochs) override { options_.epochs = epochs; }
   FutureModel& model() { return *model_; }
   const std::shared_ptr<FutureModel>& model_ptr() const { return model_; }
 
   /// Writes a checkpoint that resumes training: model, Adam, epoch, RNGs, best-so-far and
   /// history, plus `extra` (the run's configuration) under "run". Atomic.
-  void save_state(const std::filesystem::path& file, const nlohmann::json& extra = {}) const;
+  void save_state(const std::filesystem::path& file, const nlohmann::json& extra = {}) const override;
   /// Writes the model alone (the best-model file), with the epoch's figures. Atomic.
-  void save_model(const std::filesystem::path& file, const nlohmann::json& extra = {}) const;
+  void save_model(const std::filesystem::path& file, const nlohmann::json& extra = {}) const override;
   /// Restores everything save_state() wrote. The checkpoint must hold this trainer's model
   /// configuration and batch/lr/seed; a mismatch is an InputError naming the file. Returns the
   /// file's "run" entry.
-  nlohmann::json restore_state(const std::filesystem::path& file);
+  nlohmann::json restore_state(const std::filesystem::path& file) override;
+  /// loss.csv, loss.png and val_error.png (write_loss_curve), titled with the model's name.
+  void write_curves(const std::filesystem::path& dir) const override;
 
   /// The shuffle of the next epoch (exposed for tests).
   torch::Tensor next_permutation();
@@ -140,7 +187,7 @@ class Trainer {
   /// Trains data-parallel over `comm`'s ranks from now on (header comment): the model's
   /// parameters and buffers are broadcast from rank 0, so the replicas start equal. Every rank
   /// must call it, after restore_state() when resuming.
-  void distribute(std::shared_ptr<Collective> comm);
+  void distribute(std::shared_ptr<Collective> comm) override;
   const Collective* collective() const { return comm_.get(); }
   /// Time spent in the gradient all-reduces and their number, since distribute().
   double all_reduce_seconds() const { return all_reduce_seconds_; }
