@@ -253,7 +253,7 @@ TEST(Store, OlderFlowIsRefusedForFlowModelsAndDroppedOtherwise) {
     const std::string m = e.what();
     EXPECT_NE(m.find("store.json"), std::string::npos) << m;
     EXPECT_NE(m.find("t+1"), std::string::npos) << m;
-    EXPECT_NE(m.find("fvl simulate"), std::string::npos) << m;  // vidA came from the simulator
+    EXPECT_NE(m.find("simulate it again"), std::string::npos) << m;  // vidA came from the simulator
   }
   // For the others: boxes and ego poses as before, the old flow gone (never mixed in silently).
   const TrackSet set = load_dataset(dir);
