@@ -147,12 +147,11 @@ TEST(RnnEdCvae, OnlyTheTrainingLossReadsTheTrueFuture) {
   torch::manual_seed(9);
   const auto l2 = objective(model->training_loss(b, target_offsets(b), Loss::Euclidean)).item<double>();
   EXPECT_NE(l1, l2);
-  EXPECT_NE(input_error([&] { model->training_loss(b, target_offsets(b), Loss::Rmse); }).find("--loss rmse"),
+  EXPECT_NE(input_error([&] { model->training_loss(b, target_offsets(b), Loss::Rmse); }).find("`loss=rmse`"),
             std::string::npos);
 }
 
 TEST(RnnEdCvae, TrainingLossGoesDownOnATinySet) {
-  ProgressBar::set_enabled(false);
   TrainDataOptions d;
   d.spec = WindowSpec{4, 3, 2};
   d.val_fraction = 0.25;

@@ -5,12 +5,13 @@
 #include <string>
 
 #include "command.hpp"
+#include "terminal_progress.hpp"
 #include "fvl/core/error.hpp"
 #include "fvl/core/paths.hpp"
-#include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/core/threads.hpp"
 #include "fvl/core/version.hpp"
+#include "wording.hpp"
 
 namespace fvl::cli {
 std::vector<Registered>& registry() {
@@ -36,7 +37,7 @@ int main(int argc, char** argv) {
                  "themselves (fvl bench); default: the environment variable FVL_DATA_DIR");
   app.set_version_flag("--version", fvl::version_line(), "The version and the git commit fvl was built from");
   app.parse_complete_callback([&g] {
-    fvl::ProgressBar::set_enabled(!g.quiet);
+    fvl::set_progress_sink(g.quiet ? nullptr : terminal_progress());
     fvl::configure_threads(g.threads);
     if (!g.data_dir.empty()) fvl::set_data_dir(g.data_dir);
   });
@@ -64,13 +65,13 @@ int main(int argc, char** argv) {
     // A wrong option is bad input like a wrong file: status 2 (--help stays 0).
     return app.exit(e) == 0 ? 0 : 2;
   } catch (const fvl::Stopped& e) {
-    std::fprintf(stderr, "fvl: stopped by %s: %s\n", fvl::signal_name(e.signal()).c_str(), e.what());
+    std::fprintf(stderr, "fvl: stopped by %s: %s\n", fvl::signal_name(e.signal()).c_str(), cli_wording(e.what()).c_str());
     return 128 + e.signal();  // the shell's status for a process a signal ended
   } catch (const fvl::InputError& e) {
-    std::fprintf(stderr, "fvl: error: %s\n", e.what());
+    std::fprintf(stderr, "fvl: error: %s\n", cli_wording(e.what()).c_str());
     return 2;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "fvl: error: %s\n", e.what());
+    std::fprintf(stderr, "fvl: error: %s\n", cli_wording(e.what()).c_str());
     return 1;
   }
   return 0;

@@ -11,6 +11,7 @@
 #include <torch/torch.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/setting.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/models/baselines.hpp"
 
@@ -89,7 +90,7 @@ EvaluationTable evaluate(const std::vector<Predictor*>& models, const WindowBatc
 
 SampleWindowMetrics sample_metrics(Predictor& model, const WindowBatch& batch, int future, const SampleOptions& sampling,
                                    MetricPoint point) {
-  if (sampling.best_of < 1) throw InputError("--samples", fmt::format("must be positive, got {}", sampling.best_of));
+  if (sampling.best_of < 1) throw InputError(setting("samples"), fmt::format("the number of samples must be positive, got {}", sampling.best_of));
   SampleMetricOptions o = sampling.metrics;
   o.point = point;
   const bool stochastic = model.stochastic();
@@ -136,7 +137,7 @@ EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch
   for (bool e : easy) (e ? table.easy_count : table.challenging_count)++;
   std::int64_t total = 0;
   for (const auto& m : models) total += static_cast<std::int64_t>(m.runs.size());
-  ProgressBar bar("evaluate", total, "runs");
+  Progress bar("evaluate", total, "runs");
   for (const ModelRuns& group : models) {
     if (group.runs.empty()) throw std::invalid_argument("evaluate: a row without runs");
     ModelResult row;

@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/setting.hpp"
 #include "fvl/plot/plot.hpp"
 
 namespace fvl {
@@ -49,7 +50,7 @@ plot::Figure horizon_figure(const EvaluationTable& t, Case c, bool iou, double f
 
 plot::Figure reliability_figure(const std::vector<ReliabilitySeries>& models, const std::vector<int>& steps,
                                 const std::string& cases, double fps) {
-  if (!(fps > 0)) throw InputError("--fps", fmt::format("must be positive, got {}", fps));
+  if (!(fps > 0)) throw InputError(setting("fps"), fmt::format("the frame rate must be positive, got {}", fps));
   plot::Figure fig(fmt::format("Calibration of the predicted regions, {}", cases),
                    "nominal probability of the highest-density region",
                    "share of true positions inside");
@@ -105,7 +106,7 @@ void save_table_picture(const EvaluationTable& t, const fs::path& path) {
 }
 
 std::vector<fs::path> write_evaluation_plots(const EvaluationTable& t, const fs::path& dir, double fps) {
-  if (!(fps > 0)) throw InputError("--fps", fmt::format("must be positive, got {}", fps));
+  if (!(fps > 0)) throw InputError(setting("fps"), fmt::format("the frame rate must be positive, got {}", fps));
   if (t.rows.empty()) throw InputError(dir.string(), "no models in the evaluation: nothing to plot");
   std::error_code ec;
   fs::create_directories(dir, ec);

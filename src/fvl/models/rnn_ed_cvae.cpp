@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/setting.hpp"
 #include "fvl/models/registry.hpp"
 
 namespace fvl {
@@ -72,9 +73,9 @@ torch::Tensor RnnEdCvae::sample(const WindowBatch& batch, int k, torch::Generato
 
 WindowLoss RnnEdCvae::training_loss(const WindowBatch& batch, const torch::Tensor& target, Loss loss) {
   if (loss != Loss::Euclidean)
-    throw InputError("--loss", fmt::format("{} trains on the Euclidean loss plus KL (a sum per window); --loss {} "
-                                           "takes a square root of the mean, which a KL term cannot join",
-                                           config_.display_name(), to_string(loss)));
+    throw InputError(setting("loss"), fmt::format("{} trains on the Euclidean loss plus KL (a sum per window); {} "
+                                                  "takes a square root of the mean, which a KL term cannot join",
+                                                  config_.display_name(), setting("loss", to_string(loss))));
   const auto in = rnn_ed->normalised_inputs(batch);
   const auto H = rnn_ed->encode(in.x, in.o);
   const Gaussian p = prior(H), q = posterior(H, target);

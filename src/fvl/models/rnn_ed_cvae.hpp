@@ -17,7 +17,7 @@
 //
 // Training (training_loss()): the negative ELBO per window with a weight on the KL term,
 //   L = min_{m = 1..M} rec(Yhat(z_m), Y) + kl_weight * KL(q || p),   z_m ~ q(z | H, Y)
-// rec = the Euclidean offset loss (train/trainer.hpp: the mean over the steps of the 4-d error
+// rec = the Euclidean offset loss (models/loss.hpp: the mean over the steps of the 4-d error
 // norm). M = train_samples; M = 1 is the standard CVAE objective (Kingma et al. 2014), M > 1
 // BiTraP's best-of-many reconstruction, which spreads the samples wider (better best-of-K, worse
 // single samples). Why kl_weight is small (default 5e-4): the Euclidean loss per window is of the

@@ -33,7 +33,7 @@ class KillPointSink : public Sink {
 }  // namespace
 
 ExtractedVideo extract_video(const perception::VideoInput& input, const perception::ExtractOptions& options,
-                             ProgressBar* progress, bool concurrent) {
+                             Progress* progress, bool concurrent) {
   PerceptionOptions po;
   po.extract = options;
   po.concurrent = concurrent;
@@ -84,7 +84,7 @@ void check_extraction_settings(const fs::path& store_dir, const nlohmann::json& 
       const std::string then = before.is_object() && before.contains(first) ? before.at(first).dump() : "?";
       throw InputError(e.path().string(),
                        fmt::format("the store's videos were extracted with other settings ({}: {} then, {} now): "
-                                   "extract into another --out, or --replace to redo them",
+                                   "extract into another `out`, or redo them (`replace`)",
                                    first, then, now.contains(first) ? now.at(first).dump() : "?"));
     }
   }
@@ -137,7 +137,7 @@ std::vector<VideoOutcome> run_extraction(const std::vector<perception::VideoInpu
     }
     const auto t0 = std::chrono::steady_clock::now();
     try {
-      ProgressBar bar(v.name, 0, "frames");
+      Progress bar(v.name, 0, "frames");
       ExtractedVideo r = extract_video(v, options, &bar);
       bar.finish(fmt::format("{} tracks", r.tracks.size()));
       {

@@ -11,6 +11,7 @@
 #include <opencv2/highgui.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/setting.hpp"
 
 namespace fvl::pipeline {
 
@@ -107,7 +108,7 @@ void JsonLines::end(const RunStats&) {
 
 LiveVideo::LiveVideo(LiveVideoOptions options) : options_(std::move(options)) {
   if (options_.window && !std::getenv("DISPLAY") && !std::getenv("WAYLAND_DISPLAY"))
-    throw InputError("--show", "no display to show the frames on (DISPLAY is not set): write them with --mp4 instead");
+    throw InputError(setting("show"), "no display to show the frames on (DISPLAY is not set): write them to a video file (`mp4`) instead");
 }
 
 LiveVideo::~LiveVideo() = default;

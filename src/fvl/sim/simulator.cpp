@@ -380,6 +380,7 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
   remove_stale_temp_files(out);
   const fs::path meta_path = out / (shard.sharded() ? "simulation." + shard.tag() + ".json" : "simulation.json");
   std::map<std::string, json> previous;
+  SimulationReport report;
   if (fs::exists(meta_path)) {
     json j;
     try {
@@ -389,17 +390,17 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
     }
     const bool same = j.value("settings", json()) == settings.to_json() && j.value("seed", json()) == json(settings.seed);
     if (!same && shard.sharded())
-      throw InputError(meta_path.string(), "was written with other settings: simulate into another --out");
+      throw InputError(meta_path.string(), "was written with other settings: simulate into another `out`");
     if (same)
       for (const json& v : j.value("videos", json::array())) previous[v.value("name", "")] = v;
     else {
       // One process owns the whole folder: other settings start it over, as they always did.
-      std::printf("%s was written with other settings: simulating anew\n", meta_path.c_str());
+      report.started_over = meta_path.string();
       fs::remove_all(out / "store");
     }
   } else if (!shard.sharded() && fs::exists(out / "store" / "store.json")) {
     throw InputError((out / "store").string(), "holds a track store but " + meta_path.filename().string() +
-                                                   " is missing, so its settings are unknown: simulate into another --out");
+                                                   " is missing, so its settings are unknown: simulate into another `out`");
   }
   TrackStoreWriter writer(out / "store", shard.sharded() ? shard.tag() : "");
   std::vector<int> todo;
@@ -429,7 +430,7 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
   std::vector<std::optional<VideoResult>> results(static_cast<std::size_t>(count));
   std::mutex mutex;
   int videos_done = 0;
-  ProgressBar bar("simulate", total_frames, "frames");
+  Progress bar("simulate", total_frames, "frames");
   try {
     run_jobs(count, jobs, [&](int k) {
       const int i = todo[static_cast<std::size_t>(k)];
@@ -453,7 +454,6 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
   }
   bar.finish();
 
-  SimulationReport report;
   report.videos = count;
   report.reused = static_cast<std::int64_t>(carried.size());
   json videos = carried;
@@ -473,7 +473,7 @@ SimulationReport simulate_set(const SimSettings& settings, const fs::path& out, 
     stats.save(out / "stats");
     report.stats_text = stats.format_text();
   } else if (settings.stats) {
-    report.stats_text = fmt::format("{}: no dataset statistics for one shard (fvl stats --data {} --out {}, once all are done)\n",
+    report.stats_text = fmt::format("{}: no dataset statistics for one shard (once all are done, of the store {} into {})\n",
                                     shard.tag(), (out / "store").string(), (out / "stats").string());
   }
   std::sort(videos.begin(), videos.end(),
