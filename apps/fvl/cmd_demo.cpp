@@ -159,7 +159,7 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
   std::string run_sets;  // runs/seed1,runs/seed2,...: one set of run folders per training seed
   for (int k = 1; k <= p.seeds; ++k) run_sets += (k > 1 ? "," : "") + (fs::path(runs) / fmt::format("seed{}", k)).string();
   // Model by model, so that retraining one model (Conv1D last) redoes only its runs and what follows.
-  for (const ModelName& model : registered_models({ModelRole::Learned})) {
+  for (const ModelName& model : demo_models(registered_models({ModelRole::Learned}))) {
     const std::string m = model.cli();
     for (int k = 1; k <= p.seeds; ++k) {
       const fs::path set = fs::path(runs) / fmt::format("seed{}", k);
@@ -188,7 +188,7 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                   {}});
   }
   st.push_back({"eval",
-                {"eval", "--data", store, "--models", model_name_list({ModelRole::Baseline, ModelRole::Learned}, ","), "--checkpoints",
+                {"eval", "--data", store, "--models", model_names(demo_models(registered_models({ModelRole::Baseline, ModelRole::Learned})), ","), "--checkpoints",
                  run_sets, "--ego", "planned,predicted,none", "--ego-model", ego_runs, "--compare", "x",
                  "--online-drift", "--json", (out / "eval.json").string(), "--plots", (out / "plots").string()},
                 "Table II on the test videos extracted from frames: Easy / Challenging / All, FDE / ADE / FIOU, mean ± "
@@ -330,9 +330,10 @@ RegisterCommand reg(90, [](CLI::App& app) {
   auto plan = std::make_shared<DemoPlan>();
   auto* cmd = app.add_subcommand(
       "demo",
-      "The whole paper on the built-in world: simulate, extract features from the frames, train Conv1D and "
-      "RNN-ED-X/XE/XO/XOE, evaluate with Linear and ConstAccel (Table II), draw predictions. Quick by default "
-      "(about an hour on 2 cores, most of it the 15 trainings); --full is the paper-sized run. Stages already "
+      "The whole paper on the built-in world: simulate, extract features from the frames, train Conv1D, "
+      "RNN-ED-X/XE/XO/XOE and the sampling CVAE-X/XOE, evaluate with Linear and ConstAccel (Table II, best-of-20 "
+      "for the CVAE), draw predictions. Quick by default (over an hour on 2 cores, most of it the 21 trainings); "
+      "--full is the paper-sized run. Stages already "
       "done with the same settings are skipped.");
   cmd->add_option("--out", plan->out, "Folder for everything the demo writes (--full: out/demo-full)")
       ->capture_default_str();

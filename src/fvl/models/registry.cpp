@@ -52,6 +52,13 @@ const ModelFamily* find_model_family(const std::string& kind) {
 const std::string& ModelName::cli() const { return family->members().at(member).cli; }
 const std::string& ModelName::display() const { return family->members().at(member).display; }
 
+bool ModelName::in_demo() const { return family->members().at(member).in_demo; }
+
+std::vector<ModelName> demo_models(std::vector<ModelName> models) {
+  std::erase_if(models, [](const ModelName& m) { return !m.in_demo(); });
+  return models;
+}
+
 std::optional<ModelName> find_model(const std::string& name) {
   const std::string l = lowercase(name);
   for (const ModelFamily* f : ordered()) {

@@ -49,6 +49,8 @@ class ModelFamily {
   struct Member {
     std::string cli;      ///< "xoe", "conv1d", "linear"
     std::string display;  ///< "RNN-ED-XOE", "Conv1D", "Linear"
+    /// Trained (3 seeds) and shown by fvl demo; false keeps a member's trainings out of its hour.
+    bool in_demo = true;
   };
 
   virtual ~ModelFamily() = default;
@@ -98,12 +100,15 @@ struct ModelName {
   std::size_t member = 0;
   const std::string& cli() const;
   const std::string& display() const;
+  bool in_demo() const;
 };
 /// The member a name means: its CLI or its table name, in any case ("xoe", "RNN-ED-XOE",
 /// "Conv1D"); nullopt for none.
 std::optional<ModelName> find_model(const std::string& name);
 /// The members of the families of `roles`, in order.
 std::vector<ModelName> registered_models(std::initializer_list<ModelRole> roles);
+/// Those of `models` that fvl demo trains and shows (Member::in_demo).
+std::vector<ModelName> demo_models(std::vector<ModelName> models);
 /// The Learned members whose family streams().
 std::vector<ModelName> streaming_models();
 /// Their CLI names in prose: "conv1d, x, xe, xo or xoe".

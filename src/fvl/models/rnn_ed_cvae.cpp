@@ -105,7 +105,8 @@ class RnnEdCvaeFamily : public RnnEdVariantFamily {
   int order() const override { return 35; }  // after RNN-ED, whose encoders and decoder it reuses
   const std::vector<Member>& members() const override {
     static const std::vector<Member> m = {
-        {"cvae-x", "CVAE-X"}, {"cvae-xe", "CVAE-XE"}, {"cvae-xo", "CVAE-XO"}, {"cvae-xoe", "CVAE-XOE"}};
+        // The demo trains the two the many-futures results are about (docs/RESULTS.md).
+        {"cvae-x", "CVAE-X"}, {"cvae-xe", "CVAE-XE", false}, {"cvae-xo", "CVAE-XO", false}, {"cvae-xoe", "CVAE-XOE"}};
     return m;
   }
   void write_keys(const ModelConfig& c, nlohmann::json& j) const override {
