@@ -1,7 +1,7 @@
 find_package(GTest REQUIRED)
 # One executable per test file, so a crash in one concern does not hide the others. The support is
 # an object library so that every test links its working-folder check (test_support.cpp).
-add_library(fvl_test_support OBJECT support/test_support.cpp)
+add_library(fvl_test_support OBJECT support/test_support.cpp support/forked_cli.cpp)
 target_include_directories(fvl_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 # Paths of this checkout only in test_support.cpp, so the test files compile alike in any checkout.
 target_compile_definitions(fvl_test_support PRIVATE FVL_CLI_PATH="$<TARGET_FILE:fvl_cli>"
@@ -9,6 +9,11 @@ target_compile_definitions(fvl_test_support PRIVATE FVL_CLI_PATH="$<TARGET_FILE:
                                                     FVL_BUILD_DIR="${CMAKE_BINARY_DIR}"
                                                     FVL_TEST_DATA_DIR="${FVL_TEST_DATA_DIR}")
 target_link_libraries(fvl_test_support PUBLIC fvl GTest::gtest)
+
+# The tests that run fvl (run_cli) link its commands, and run them in forks of themselves rather
+# than paying the binary's start-up per command (support/forked_cli.cpp).
+add_library(fvl_test_forked_cli OBJECT support/cli_in_process.cpp)
+target_link_libraries(fvl_test_forked_cli PUBLIC fvl_cli_commands fvl_test_support)
 
 # Labels: `ctest -L unit` runs the tests of one concern in-process (under a minute in all, -j2);
 # -L e2e those that run the fvl program end to end (simulate, extract, train, predict, install,
@@ -37,6 +42,10 @@ foreach(src ${FVL_TEST_SOURCES})
   add_executable(${name} ${src})
   add_dependencies(fvl_tests ${name})
   target_link_libraries(${name} PRIVATE fvl_test_support GTest::gtest GTest::gtest_main)
+  file(READ ${src} test_source)
+  if(test_source MATCHES "run_cli\\(")
+    target_link_libraries(${name} PRIVATE fvl_test_forked_cli fvl_cli_commands)
+  endif()
   fvl_reuse_pch(${name})
   # The tests are thin glue around the library (which stays -O3); -O1 compiles each about 15%
   # faster (test_train_cli.cpp: 13.7 s against 16.3 s), and keeps the -O3 header valid for them.
@@ -73,7 +82,9 @@ if(FVL_SANITIZE)
   get_property(fvl_tests DIRECTORY PROPERTY TESTS)
   set(fvl_sanitizer_env
       "ASAN_OPTIONS=detect_stack_use_after_return=0:check_initialization_order=1:strict_init_order=1"
-      "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
+      "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1"
+      # fvl's commands as processes of their own, so that LeakSanitizer checks each at its exit.
+      "FVL_TEST_CLI=exec")
   foreach(t ${fvl_tests})
     # Several times slower under the sanitizers.
     set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT ${fvl_sanitizer_env})

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <regex>
@@ -248,6 +249,34 @@ TEST(CliBadInputs, EveryCaseFailsWithStatus2NamingTheCulprit) {
     EXPECT_EQ(r.output.find(kSettingQuote), std::string::npos) << "a setting not put in fvl's words: " << r.output;
   }
   std::printf("%zu bad-input cases, %d failed\n", std::size(kCases), failures);
+}
+
+}  // namespace
+}  // namespace fvl
+
+namespace fvl {
+namespace {
+
+// run_cli runs fvl's commands in forks of this program (support/forked_cli.cpp): each answers as
+// the binary does, status and output alike, in the caller's folder and environment.
+TEST(CliBadInputs, ForkedCommandsAnswerAsTheBinaryDoes) {
+  if (const char* mode = std::getenv("FVL_TEST_CLI"); mode && std::string(mode) == "exec")
+    GTEST_SKIP() << "FVL_TEST_CLI=exec: every command starts the binary";
+  const TempDir d;
+  test::write_text(d / "calib.txt", "P2: 1 2 3\n");
+  const std::string models = (d / "no-models").string();
+  const test::ScopedEnv env({{"FVL_MODELS_DIR", models.c_str()}});
+  const std::vector<std::string> commands{
+      "--version", "nosuch", "train --help", "simulate --videos 0 --out " + (d / "o").string(),
+      "simulate --videos 1 --camera " + (d / "calib.txt").string() + " --out " + (d / "o").string(),
+      "predict --frames " + d.path().string() + " --out " + (d / "p").string()};
+  for (const std::string& args : commands) {
+    const auto forked = test::run_cli_forked(args);
+    ASSERT_TRUE(forked) << "not run in a fork: " << args;
+    const auto binary = test::run_shell(test::quoted(test::cli_path()) + " --quiet " + args);
+    EXPECT_EQ(forked->exit_code, binary.exit_code) << args;
+    EXPECT_EQ(forked->output, binary.output) << args;
+  }
 }
 
 }  // namespace

@@ -16,6 +16,7 @@
 
 #include "command.hpp"
 #include "fvl/core/error.hpp"
+#include "fvl/core/paths.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/text.hpp"
 #include "fvl/core/version.hpp"
@@ -96,10 +97,7 @@ std::string run_capture(const std::string& cmd) {
 }
 
 json measure(const DistBenchOptions& o, int world) {
-  char self[4096];
-  const ssize_t len = ::readlink("/proc/self/exe", self, sizeof self - 1);
-  if (len <= 0) throw std::runtime_error("bench distributed: cannot find this executable");
-  self[len] = '\0';
+  const std::string self = fvl::program_path().string();
   const std::string args = fmt::format(
       "--quiet --threads 1 bench distributed --worker --variant {} --hidden {} --batch {} --windows {} --epochs {}",
       o.variant, o.hidden, o.batch, o.windows, o.epochs);

@@ -73,7 +73,7 @@ void run(const ExtractBenchOptions& o) {
     std::printf("KITTI: skipped: %s\n", missing_data_hint("kitti-raw/residential-268").c_str());
   }
   // Simulated video from its detection file, as `fvl demo` extracts it.
-  const std::string self = fs::canonical("/proc/self/exe").string();
+  const std::string self = fvl::program_path().string();
   const std::string cmd = fmt::format("'{}' --quiet simulate --videos 1 --seed 7 --min-seconds {} --max-seconds {} "
                                       "--no-stats --out '{}' > /dev/null",
                                       self, o.frames / 10.0 + 0.1, o.frames / 10.0 + 0.1, (work / "sim").string());

@@ -23,6 +23,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/core/lock.hpp"
+#include "fvl/core/paths.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/stop.hpp"
 #include "fvl/data/store.hpp"
@@ -93,13 +94,6 @@ int run_child(const std::string& self, const std::vector<std::string>& args) {
     if (errno != EINTR) throw std::runtime_error("waitpid failed");
   if (WIFEXITED(status)) return WEXITSTATUS(status);
   return 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
-}
-
-std::string self_executable() {
-  std::error_code ec;
-  auto p = fs::read_symlink("/proc/self/exe", ec);
-  if (ec) throw std::runtime_error("cannot find the fvl executable (/proc/self/exe)");
-  return p.string();
 }
 
 /// A stage is done when its stamp holds the same command line: re-running the demo skips it,
@@ -260,7 +254,7 @@ void print_estimate(const DemoPlan& plan, const DemoPlan& quick) {
 
 void run(const DemoPlan& plan) {
   auto stages = make_stages(plan);
-  const std::string self = self_executable();
+  const std::string self = fvl::program_path().string();
   std::printf("fvl demo: %s run in %s (%zu stages)\n", plan.full ? "paper-sized" : "quick", plan.out.c_str(),
               stages.size());
   std::printf("  %d rendered videos of %g-%g s (the test set); training on the true features of %d more videos; %d "

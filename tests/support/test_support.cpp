@@ -78,6 +78,7 @@ std::string quoted(const std::filesystem::path& p) {
 }
 
 CommandResult run_cli(const std::string& args) {
+  if (auto forked = run_cli_forked(args)) return *forked;
   return run_shell(std::string("'") + FVL_CLI_PATH + "' --quiet " + args);
 }
 
@@ -194,6 +195,7 @@ class OwnWorkingFolder : public ::testing::Environment {
   void SetUp() override {
     dir_ = std::make_unique<TempDir>("fvl-cwd");
     fs::current_path(dir_->path());
+    start_cli_zygote();
   }
   void TearDown() override {
     std::string stray;

@@ -78,12 +78,25 @@ struct CommandResult {
 };
 /// `p` in single quotes, for the shell lines of run_cli.
 std::string quoted(const std::filesystem::path& p);
-/// Runs the built `fvl` binary with `args` (a shell-quoted string) and captures its output.
+/// Runs `fvl --quiet args` (`args` a shell-quoted string) and captures its output. In a test linked
+/// with fvl's commands (tests/CMakeLists.txt), plain words run in a fork of the test program
+/// (forked_cli.cpp), else the built binary starts through the shell.
 CommandResult run_cli(const std::string& args);
 /// The built `fvl` binary (for commands run_cli cannot express: environment, several at once).
 std::filesystem::path cli_path();
 /// Runs a shell command, capturing stdout and stderr together.
 CommandResult run_shell(const std::string& command);
+
+/// fvl's whole command line (fvl::cli::run), for run_cli_in_forks.
+using CliMain = int (*)(int argc, char** argv);
+/// Makes run_cli run commands through `cli` in forks of this program (support/cli_in_process.cpp
+/// calls it when the test links fvl's commands).
+void run_cli_in_forks(CliMain cli);
+/// Forks the process that forks the commands, once, before the first test (the working-folder
+/// environment calls it); nothing without run_cli_in_forks or with FVL_TEST_CLI=exec.
+void start_cli_zygote();
+/// The command in a fork when it can run so (plain words, the zygote started), else nothing.
+std::optional<CommandResult> run_cli_forked(const std::string& args);
 
 /// The built `fvl` started as a child process (argv, not a shell line), its stdout and stderr
 /// going to a log file, for the tests that kill, signal or starve it.

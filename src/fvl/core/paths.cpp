@@ -2,6 +2,7 @@
 
 #include <cstdlib>
 #include <optional>
+#include <stdexcept>
 #include <system_error>
 
 namespace fvl {
@@ -14,8 +15,14 @@ std::optional<fs::path> env_path(const char* name) {
   return fs::path(v);
 }
 
+std::optional<fs::path>& program_override() {
+  static std::optional<fs::path> path;
+  return path;
+}
+
 fs::path program_dir() {
   std::error_code ec;
+  if (program_override()) return program_override()->parent_path();
   const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
   return ec ? fs::current_path(ec) : exe.parent_path();
 }
@@ -25,6 +32,16 @@ std::optional<fs::path>& data_dir_override() {
   return dir;
 }
 }  // namespace
+
+fs::path program_path() {
+  if (program_override()) return *program_override();
+  std::error_code ec;
+  fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) throw std::runtime_error("cannot find the fvl executable (/proc/self/exe: " + ec.message() + ")");
+  return exe;
+}
+
+void set_program_path(const fs::path& fvl) { program_override() = fvl; }
 
 fs::path share_dir() {
   const fs::path bin = program_dir();

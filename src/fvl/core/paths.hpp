@@ -10,6 +10,13 @@
 
 namespace fvl {
 
+/// The fvl executable itself, for the commands that start it again (fvl demo's stages, the
+/// benchmarks' workers): /proc/self/exe, unless set_program_path() named another.
+std::filesystem::path program_path();
+/// Names the fvl executable for program_path() and share_dir(): for a process that runs fvl's
+/// commands without being fvl (the tests run them in forks of a test program).
+void set_program_path(const std::filesystem::path& fvl);
+
 /// The folder of the files fvl ships (share/fvl of the install: models/, bench/, python/). Found
 /// from the running program's own location: <prefix>/bin/fvl -> <prefix>/share/fvl, as `cmake
 /// --install` lays it out; the build folder mirrors that layout (build/share/fvl links to the
