@@ -335,26 +335,31 @@ INSTANTIATE_TEST_SUITE_P(Points, KillExtract,
                                          KillCase{"RandomMoment", "", true}),
                          case_name);
 
-class KillTrain : public testing::TestWithParam<KillCase> {};
+using TrainArgs = std::vector<std::string> (*)(const fs::path& out, int epochs, bool resume);
 
-TEST_P(KillTrain, ResumedRunEndsWithTheSameWeightsAndLossCurve) {
-  const fs::path& reference = reference_training();
+/// Kills a 4-epoch training run (`args`) at `k`'s point (with no point: at a moment after its first
+/// epoch, up to `max_wait_ms` later), resumes it, and checks that it ends as the uninterrupted
+/// `reference`: the same weights, the same loss curve, nothing left over.
+void expect_resumed_run_as_reference(const KillCase& k, const fs::path& reference, TrainArgs args,
+                                     unsigned wait_seed, unsigned max_wait_ms) {
   TempDir dir("fvl-kill-train");
   const fs::path run = dir / "run";
-  const KillCase& k = GetParam();
-  {
-    ASSERT_TRUE(run_killed(k, train_args(run, 4), dir / "first.log", [&](CliProcess& p) {
-      // After the first epoch, at a random moment of the others.
-      const bool started = test::wait_until(p, [&] { return fs::exists(run / "loss.csv"); });
-      std::this_thread::sleep_for(std::chrono::milliseconds(std::mt19937(3)() % 300));
-      return started;
-    }));
-  }
-  ASSERT_EQ(rerun("train", train_args(run, 4), train_args(run, 4, true), run / "last.pt", dir / "second.log"), 0);
+  ASSERT_TRUE(run_killed(k, args(run, 4, false), dir / "first.log", [&](CliProcess& p) {
+    const bool started = test::wait_until(p, [&] { return fs::exists(run / "loss.csv"); });
+    std::this_thread::sleep_for(std::chrono::milliseconds(std::mt19937(wait_seed)() % max_wait_ms));
+    return started;
+  }));
+  ASSERT_EQ(rerun("train", args(run, 4, false), args(run, 4, true), run / "last.pt", dir / "second.log"), 0);
   expect_same_weights(reference / "last.pt", run / "last.pt");
   expect_same_weights(reference / "best.pt", run / "best.pt");
   EXPECT_EQ(loss_curve(reference), loss_curve(run));
   EXPECT_TRUE(leftovers(run).empty()) << leftovers(run).front();
+}
+
+class KillTrain : public testing::TestWithParam<KillCase> {};
+
+TEST_P(KillTrain, ResumedRunEndsWithTheSameWeightsAndLossCurve) {
+  expect_resumed_run_as_reference(GetParam(), reference_training(), train_args, 3, 300);
 }
 
 INSTANTIATE_TEST_SUITE_P(Points, KillTrain,
@@ -370,22 +375,7 @@ INSTANTIATE_TEST_SUITE_P(Points, KillTrain,
 class KillEgoTrain : public testing::TestWithParam<KillCase> {};
 
 TEST_P(KillEgoTrain, ResumedRunEndsWithTheSameWeightsAndLossCurve) {
-  const fs::path& reference = reference_ego_training();
-  TempDir dir("fvl-kill-ego");
-  const fs::path run = dir / "run";
-  const KillCase& k = GetParam();
-  {
-    ASSERT_TRUE(run_killed(k, ego_train_args(run, 4), dir / "first.log", [&](CliProcess& p) {
-      const bool started = test::wait_until(p, [&] { return fs::exists(run / "loss.csv"); });
-      std::this_thread::sleep_for(std::chrono::milliseconds(std::mt19937(5)() % 200));
-      return started;
-    }));
-  }
-  ASSERT_EQ(rerun("train", ego_train_args(run, 4), ego_train_args(run, 4, true), run / "last.pt", dir / "second.log"), 0);
-  expect_same_weights(reference / "last.pt", run / "last.pt");
-  expect_same_weights(reference / "best.pt", run / "best.pt");
-  EXPECT_EQ(loss_curve(reference), loss_curve(run));
-  EXPECT_TRUE(leftovers(run).empty()) << leftovers(run).front();
+  expect_resumed_run_as_reference(GetParam(), reference_ego_training(), ego_train_args, 5, 200);
 }
 
 INSTANTIATE_TEST_SUITE_P(Points, KillEgoTrain,

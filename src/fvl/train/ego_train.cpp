@@ -272,18 +272,16 @@ class EgoTrainer : public EpochTrainer {
     check_resumed_setting(where, "model", ck.header.value("model", json()).dump(), config_.model.to_json().dump());
     load_module_tensors(*model_, ck, config_.model.describe());
     restore_training_state(ck, *adam_, where);
+    auto progress = read_training_progress<EgoEpoch>(ck.header, where, EgoEpoch::from_json);
+    rng_ = progress.rng;
+    epoch_ = progress.epoch;
+    best_epoch_ = progress.best_epoch;
+    history_ = std::move(progress.history);
     try {
-      rng_ = rng_from_text(ck.header.at("shuffle_rng").get<std::string>(), where + ":shuffle_rng");
-      epoch_ = ck.header.at("epoch").get<int>();
-      best_epoch_ = ck.header.at("best_epoch").get<int>();
       best_value_ = num(ck.header, "best_value", std::numeric_limits<double>::infinity());
-      history_.clear();
-      for (const auto& e : ck.header.at("history")) history_.push_back(EgoEpoch::from_json(e, where + ":history"));
     } catch (const json::exception& e) {
       throw InputError(where, std::string("corrupt training state: ") + e.what());
     }
-    if (static_cast<int>(history_.size()) != epoch_ || best_epoch_ < 0 || best_epoch_ > epoch_)
-      throw InputError(where, "corrupt training state: the loss history does not match the epoch");
     improved_ = false;
     return ck.header.value("run", json());
   }

@@ -396,17 +396,11 @@ json Trainer::restore_state(const fs::path& file) {
   differs(setting("loss"), to_string(saved.loss), to_string(options_.loss));
 
   restore_training_state(ck, *optimizer_, where);
-  try {
-    rng_ = rng_from_text(ck.header.at("shuffle_rng").get<std::string>(), where + ":shuffle_rng");
-    epoch_ = ck.header.at("epoch").get<int>();
-    best_epoch_ = ck.header.at("best_epoch").get<int>();
-    history_.clear();
-    for (const auto& s : ck.header.at("history")) history_.push_back(EpochStats::from_json(s, where + ":history"));
-  } catch (const json::exception& e) {
-    throw InputError(where, std::string("corrupt training state: ") + e.what());
-  }
-  if (static_cast<int>(history_.size()) != epoch_ || best_epoch_ < 0 || best_epoch_ > epoch_)
-    throw InputError(where, "corrupt training state: the loss history does not match the epoch");
+  auto progress = read_training_progress<EpochStats>(ck.header, where, EpochStats::from_json);
+  rng_ = progress.rng;
+  epoch_ = progress.epoch;
+  best_epoch_ = progress.best_epoch;
+  history_ = std::move(progress.history);
   improved_ = false;
   return ck.header.value("run", json());
 }

@@ -38,6 +38,7 @@
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
+#include "fvl/core/error.hpp"
 #include "fvl/data/window.hpp"
 #include "fvl/models/loss.hpp"
 #include "fvl/models/model.hpp"
@@ -139,6 +140,34 @@ void check_resumed_setting(const std::string& where, const std::string& what, co
 /// A shuffle generator's state as text, and back (corrupt: an InputError naming `where`).
 std::string rng_text(const std::mt19937_64& rng);
 std::mt19937_64 rng_from_text(const std::string& text, const std::string& where);
+
+/// What every training state holds beside the weights and the optimiser: the shuffle generator,
+/// the epoch, the best epoch and one history entry per epoch.
+template <class Epoch>
+struct TrainingProgress {
+  std::mt19937_64 rng;
+  int epoch = 0;
+  int best_epoch = 0;
+  std::vector<Epoch> history;
+};
+/// Reads a TrainingProgress from a state's header, each history entry by `read_epoch(json,
+/// where)`, and checks the parts against each other (corrupt: an InputError naming `where`).
+template <class Epoch, class ReadEpoch>
+TrainingProgress<Epoch> read_training_progress(const nlohmann::json& header, const std::string& where,
+                                               ReadEpoch read_epoch) {
+  TrainingProgress<Epoch> p;
+  try {
+    p.rng = rng_from_text(header.at("shuffle_rng").get<std::string>(), where + ":shuffle_rng");
+    p.epoch = header.at("epoch").get<int>();
+    p.best_epoch = header.at("best_epoch").get<int>();
+    for (const auto& e : header.at("history")) p.history.push_back(read_epoch(e, where + ":history"));
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(where, std::string("corrupt training state: ") + e.what());
+  }
+  if (static_cast<int>(p.history.size()) != p.epoch || p.best_epoch < 0 || p.best_epoch > p.epoch)
+    throw InputError(where, "corrupt training state: the loss history does not match the epoch");
+  return p;
+}
 
 class Trainer : public EpochTrainer {
  public:
