@@ -208,7 +208,7 @@ TEST(ModelRegistry, EveryFamilyOnceInTheOrderOfTableII) {
   EXPECT_FALSE(find_model("lstm").has_value());
   EXPECT_EQ(find_model_family("rnn_ed")->name(), "RNN-ED");
   EXPECT_EQ(find_model_family("transformer"), nullptr);
-  EXPECT_EQ(model_names(streaming_models()), "x, xe, xo or xoe");
+  EXPECT_EQ(model_names(streaming_models()), "x, xe, xo, xoe, cvae-x, cvae-xe, cvae-xo or cvae-xoe");
   // fvl demo trains every learned model but the CVAE's XE and XO.
   EXPECT_EQ(model_names(demo_models(registered_models({ModelRole::Learned})), ","), "conv1d,x,xe,xo,xoe,cvae-x,cvae-xoe");
   EXPECT_THROW(register_model_family(std::make_unique<DuplicateRnnEd>()), std::logic_error);

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <set>
 #include <random>
@@ -501,6 +502,101 @@ TEST(OnlinePredictor, EarlyPredictionsAreFlaggedAndUseWhatWasSeen) {
     const Video v10 = make_video(12, 10, 17);
     for (int f = 1; f < 10; ++f) EXPECT_EQ(online.step(frame_of(v10, f, 10)).size(), 0u);
     EXPECT_GT(online.step(frame_of(v10, 10, 10)).size(), 0u);
+  }
+}
+
+// A sampling model (the CVAE) draws K futures per track and frame beside its single best guess,
+// which they leave as it was and which equals the offline model on every window; the draws are
+// the seed's, and on a track's first window they are the offline model's own draws.
+TEST(OnlinePredictor, SamplingModelDrawsSeededFuturesBesideItsBestGuess) {
+  const int tau = 5, delta = 4, K = 6;
+  const Video v = make_video(40, delta, 21);
+  auto model = learned("cvae-xoe", 16, tau, delta);
+  ASSERT_TRUE(model->stochastic());
+  struct Mode {
+    const char* name;
+    HistoryMode history;
+    bool reencode;
+  };
+  for (const Mode m : {Mode{"window", HistoryMode::Window, false}, Mode{"window re-encoded", HistoryMode::Window, true},
+                       Mode{"streaming", HistoryMode::Streaming, false}}) {
+    auto o = options(m.history);
+    o.reencode_window = m.reencode;
+    OnlinePredictor plain(model, o);
+    if (m.history == HistoryMode::Window) {
+      OnlinePredictor check(model, o);
+      const auto c = compare(check, *model, v, tau, delta);
+      EXPECT_EQ(c.matched, kWindows5x4) << m.name;
+      EXPECT_LT(c.max_diff, kTolerancePx) << m.name;
+    }
+    o.samples = K;
+    o.sample_seed = 9;
+    OnlinePredictor sampled(model, o), again(model, o);
+    o.sample_seed = 10;
+    OnlinePredictor other(model, o);
+    int entries = 0;
+    double spread = 1e9, seed_change = 0;
+    for (int f = 1; f <= v.frames; ++f) {
+      const OnlineFrame fr = frame_of(v, f, delta);
+      const auto& p0 = plain.step(fr);
+      const auto& p = sampled.step(fr);
+      const auto& p2 = again.step(fr);
+      const auto& p3 = other.step(fr);
+      ASSERT_EQ(p.size(), p0.size()) << m.name << " frame " << f;
+      EXPECT_EQ(p0.samples, 0);
+      EXPECT_EQ(p.samples, K);
+      ASSERT_EQ(p.sampled.size(), p.size() * K * delta);
+      for (std::size_t i = 0; i < p.boxes.size(); ++i) EXPECT_EQ(p.boxes[i].cx, p0.boxes[i].cx) << m.name;
+      for (std::size_t i = 0; i < p.sampled.size(); ++i) {
+        EXPECT_EQ(p.sampled[i].cx, p2.sampled[i].cx) << m.name;
+        seed_change = std::max(seed_change, std::abs(p.sampled[i].cx - p3.sampled[i].cx));
+      }
+      for (std::size_t k = 0; k < p.size(); ++k, ++entries) {
+        // The largest gap between two of the entry's futures at its last step.
+        double gap = 0;
+        for (int a = 0; a < K; ++a)
+          for (int b = 0; b < K; ++b) {
+            const Box& ya = p.sample_of(k, a).back();
+            const Box& yb = p.sample_of(k, b).back();
+            gap = std::max(gap, std::hypot(ya.cx - yb.cx, ya.cy - yb.cy));
+          }
+        spread = std::min(spread, gap);
+      }
+    }
+    EXPECT_GT(entries, 50) << m.name;
+    EXPECT_GT(spread, 1e-3) << m.name << ": an entry whose futures are all alike";
+    EXPECT_GT(seed_change, 1e-3) << m.name << ": another seed, the same futures";
+  }
+
+  // Track 1 alone: its first window (t0 = frame tau) draws as the offline model does.
+  Video one = v;
+  one.tracks.resize(1);
+  const WindowSpec spec{tau, delta, 1};
+  auto windows = make_windows(one.tracks, spec);
+  windows.resize(1);
+  const auto batch = make_batch(one.tracks, windows, spec);
+  auto gen = make_generator(9);
+  const auto reference = model->predict_samples(batch, delta, K, gen);  // [K, 1, delta, 4] pixels
+  for (const bool reencode : {false, true}) {
+    auto o = options(HistoryMode::Window);
+    o.reencode_window = reencode;
+    o.samples = K;
+    o.sample_seed = 9;
+    OnlinePredictor online(model, o);
+    for (int f = 1; f < tau; ++f) online.step(frame_of(one, f, delta));
+    const auto& p = online.step(frame_of(one, tau, delta));
+    ASSERT_EQ(p.size(), 1u);
+    for (int s = 0; s < K; ++s) EXPECT_LT(max_diff(p.sample_of(0, s), reference[s][0]), kTolerancePx) << s;
+  }
+
+  // A deterministic model draws none.
+  auto o = options(HistoryMode::Window);
+  o.samples = K;
+  OnlinePredictor det(learned("xoe", 16, tau, delta), o);
+  for (int f = 1; f <= 2 * tau; ++f) {
+    const auto& p = det.step(frame_of(v, f, delta));
+    EXPECT_EQ(p.samples, 0);
+    EXPECT_TRUE(p.sampled.empty());
   }
 }
 

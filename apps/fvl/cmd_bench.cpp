@@ -52,6 +52,14 @@ double seconds(F&& f, int repeats) {
   return std::chrono::duration<double>(Clock::now() - start).count() / repeats;
 }
 
+// The models the benchmark times: RNN-ED's variants, as the Python reference implements them.
+std::vector<ModelName> rnn_ed_variants() {
+  std::vector<ModelName> out;
+  for (const ModelName& m : streaming_models())
+    if (m.family->kind() == "rnn_ed") out.push_back(m);
+  return out;
+}
+
 struct Measured {
   double train_step_ms = 0, train_samples_per_s = 0;
   std::vector<std::pair<int, double>> predict_ms, online_ms;
@@ -147,6 +155,7 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
   kernels::keep_freed_memory();
   const int threads = compute_threads();
   const auto config = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
+  if (config.kind != "rnn_ed") throw InputError("--variant", "the benchmark times RNN-ED: " + model_names(rnn_ed_variants()));
   if (o.batch < 1) throw InputError("--batch", "must be positive");
   if (o.repeats < 1 || o.rounds < 1) throw InputError("--repeats", "repeats and rounds must be positive");
   std::printf("fvl bench: %s, hidden %d, batch %d, %d past, %d future frames, %d threads, %s\n",
@@ -223,7 +232,7 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
 }
 
 void add_options(CLI::App* sub, BenchOptions& o) {
-  sub->add_option("--variant", o.variant, "RNN-ED variant: " + model_names(streaming_models(), ", ") + " (the reference is xoe)");
+  sub->add_option("--variant", o.variant, "RNN-ED variant: " + model_names(rnn_ed_variants(), ", ") + " (the reference is xoe)");
   sub->add_option("--hidden", o.hidden, "GRU hidden size")->check(CLI::PositiveNumber);
   sub->add_option("--batch", o.batch, "Training batch size")->check(CLI::PositiveNumber);
   add_horizon_options(sub, o.past, o.future);

@@ -48,7 +48,7 @@ torch::Tensor RnnEdCvae::kl_divergence(const Gaussian& q, const Gaussian& p) {
   return 0.5 * (p.log_var - q.log_var + (q.log_var.exp() + d * d) * (-p.log_var).exp() - 1).sum(-1);
 }
 
-torch::Tensor RnnEdCvae::decode(const torch::Tensor& H, const torch::Tensor& z, const torch::Tensor& e) {
+torch::Tensor RnnEdCvae::decode_latent(const torch::Tensor& H, const torch::Tensor& z, const torch::Tensor& e) {
   const auto M = z.size(0), N = H.size(0);
   const auto Hz = torch::relu(phi_z(torch::cat({H.unsqueeze(0).expand({M, N, H.size(1)}), z}, 2))).reshape({M * N, -1});
   torch::Tensor ez;
@@ -56,19 +56,25 @@ torch::Tensor RnnEdCvae::decode(const torch::Tensor& H, const torch::Tensor& z, 
   return rnn_ed->decode(Hz, ez).view({M, N, config_.future, 4});
 }
 
+torch::Tensor RnnEdCvae::decode(const torch::Tensor& H, const torch::Tensor& e) {
+  return decode_latent(H, prior(H).mean.unsqueeze(0), e).squeeze(0);
+}
+
+torch::Tensor RnnEdCvae::decode_samples(const torch::Tensor& H, const torch::Tensor& e, int k, torch::Generator& generator) {
+  if (k < 1) throw std::invalid_argument(fmt::format("{}: {} samples", config_.display_name(), k));
+  const Gaussian p = prior(H);
+  const auto eps = torch::randn({k, H.size(0), config_.cvae.latent}, generator, H.options());
+  return decode_latent(H, p.mean.unsqueeze(0) + (0.5 * p.log_var).exp().unsqueeze(0) * eps, e);
+}
+
 torch::Tensor RnnEdCvae::forward(const WindowBatch& batch) {
   const auto in = rnn_ed->normalised_inputs(batch);
-  const auto H = rnn_ed->encode(in.x, in.o);
-  return decode(H, prior(H).mean.unsqueeze(0), in.e).squeeze(0);
+  return decode(rnn_ed->encode(in.x, in.o), in.e);
 }
 
 torch::Tensor RnnEdCvae::sample(const WindowBatch& batch, int k, torch::Generator& generator) {
-  if (k < 1) throw std::invalid_argument(fmt::format("{}: {} samples", config_.display_name(), k));
   const auto in = rnn_ed->normalised_inputs(batch);
-  const auto H = rnn_ed->encode(in.x, in.o);
-  const Gaussian p = prior(H);
-  const auto eps = torch::randn({k, H.size(0), config_.cvae.latent}, generator, H.options());
-  return decode(H, p.mean.unsqueeze(0) + (0.5 * p.log_var).exp().unsqueeze(0) * eps, in.e);
+  return decode_samples(rnn_ed->encode(in.x, in.o), in.e, k, generator);
 }
 
 WindowLoss RnnEdCvae::training_loss(const WindowBatch& batch, const torch::Tensor& target, Loss loss) {
@@ -83,7 +89,7 @@ WindowLoss RnnEdCvae::training_loss(const WindowBatch& batch, const torch::Tenso
   const auto B = H.size(0);
   // z_m ~ q by reparameterisation, from torch's generator (the trainer seeds and saves it).
   const auto z = q.mean.unsqueeze(0) + (0.5 * q.log_var).exp().unsqueeze(0) * torch::randn({M, B, config_.cvae.latent}, H.options());
-  const auto offsets = decode(H, z, in.e);  // [M, B, delta, 4]
+  const auto offsets = decode_latent(H, z, in.e);  // [M, B, delta, 4]
   const WindowLoss rec = offset_loss(loss, offsets.reshape({M * B, config_.future, 4}),
                                      target.unsqueeze(0).expand({M, B, config_.future, 4}).reshape({M * B, config_.future, 4}));
   // Best of the M reconstructions per window (M = 1: the reconstruction itself).
@@ -103,6 +109,7 @@ class RnnEdCvaeFamily : public RnnEdVariantFamily {
   std::string kind() const override { return "rnn_ed_cvae"; }
   std::string name() const override { return "CVAE"; }
   int order() const override { return 35; }  // after RNN-ED, whose encoders and decoder it reuses
+  bool streams() const override { return true; }  // RnnEdCvae is a StreamingModel
   const std::vector<Member>& members() const override {
     static const std::vector<Member> m = {
         // The demo trains the two the many-futures results are about (docs/RESULTS.md).

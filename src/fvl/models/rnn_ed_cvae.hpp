@@ -29,6 +29,10 @@
 // validation, the trainer's best epoch and every caller of a deterministic model keep working;
 // sample() draws K futures z_k = mu_p + sigma_p eps_k, eps_k ~ N(0, I) from the caller's generator,
 // decoded in one batch of K x B. The encoders and the decoder run RNN-ED's fused kernels.
+//
+// Online it streams as RNN-ED does (StreamingModel): RNN-ED's encoder steps and fusion to H, then
+// decode() at the prior mean or decode_samples() from the prior, so the online predictor keeps a
+// track's encoder states and draws its futures per frame from them.
 
 #include <memory>
 
@@ -37,7 +41,7 @@
 
 namespace fvl {
 
-class RnnEdCvae : public FutureModel {
+class RnnEdCvae : public FutureModel, public StreamingModel {
  public:
   /// Future offsets are O(0.01 .. 0.1) of the image; the recognition net reads them x10.
   static constexpr double kOffsetScale = 10.0;
@@ -65,7 +69,18 @@ class RnnEdCvae : public FutureModel {
   static torch::Tensor kl_divergence(const Gaussian& q, const Gaussian& p);
   /// The decoder for each z of [M, N, latent] from H [N, hidden] and E [N, delta, 3] (undefined
   /// without E): normalised offsets [M, N, delta, 4].
-  torch::Tensor decode(const torch::Tensor& H, const torch::Tensor& z, const torch::Tensor& e);
+  torch::Tensor decode_latent(const torch::Tensor& H, const torch::Tensor& z, const torch::Tensor& e);
+
+  // --- StreamingModel: RNN-ED's encoder steps and fusion, then the latent -----------------------
+  int state_size() const override { return rnn_ed->state_size(); }
+  torch::Tensor encode_step(Stream stream, const torch::Tensor& h, const torch::Tensor& input) override {
+    return rnn_ed->encode_step(stream, h, input);
+  }
+  torch::Tensor fuse(const torch::Tensor& h_x, const torch::Tensor& h_o) override { return rnn_ed->fuse(h_x, h_o); }
+  /// At the prior mean: [N, delta, 4], as forward().
+  torch::Tensor decode(const torch::Tensor& H, const torch::Tensor& e) override;
+  /// K futures from the prior, [K, N, delta, 4], as sample().
+  torch::Tensor decode_samples(const torch::Tensor& H, const torch::Tensor& e, int k, torch::Generator& generator) override;
 
   /// RNN-ED's encoders and decoder (its variant's streams).
   std::shared_ptr<RnnEd> rnn_ed;

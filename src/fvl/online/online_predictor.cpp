@@ -84,6 +84,9 @@ class OnlinePredictor::Impl {
   std::vector<int> catching_up_;   // tracks that go on after a filled gap (indices into the frame's)
   std::vector<int> row_;           // row of the track's prediction in result_, or -1
   std::vector<float> result_;      // [rows, delta, 4] pixels
+  std::vector<float> sampled_;     // [rows, K, delta, 4] pixels (K = samples_)
+  int samples_ = 0;                // futures drawn per row: opt_.samples for a sampling model
+  torch::Generator generator_;     // their draws
   mutable std::vector<int> sorted_ids_;  // validate()'s duplicate check
 
   // Ring buffers of the last tau observations per slot (window engine): [slot][tau][4 | 50].
@@ -143,6 +146,10 @@ OnlinePredictor::Impl::Impl(std::shared_ptr<Predictor> model, const OnlineOption
     }
   }
   poses_.resize(ring_);
+  if (opt_.samples < 0) throw InputError(setting("samples"), fmt::format("must be 0 or more, got {}", opt_.samples));
+  samples_ = model_->stochastic() ? opt_.samples : 0;
+  out_.samples = samples_;
+  generator_ = make_generator(opt_.sample_seed);
   torch::InferenceMode guard;
   image_size_ = torch::tensor({float(opt_.width), float(opt_.height)}).view({1, 2});
 }
@@ -347,6 +354,7 @@ const OnlinePredictions& OnlinePredictor::Impl::step(const OnlineFrame& f) {
 
   row_.assign(n, -1);
   result_.clear();
+  sampled_.clear();
   if (n > 0) {
     if (rnn_)
       step_rnn(f);
@@ -363,6 +371,7 @@ void OnlinePredictor::Impl::emit(const OnlineFrame& f) {
   out_.observed.clear();
   out_.warming_up.clear();
   out_.boxes.clear();
+  out_.sampled.clear();
   for (std::size_t k = 0; k < f.tracks.size(); ++k) {
     if (row_[k] < 0) continue;
     out_.ids.push_back(f.tracks[k].id);
@@ -370,6 +379,8 @@ void OnlinePredictor::Impl::emit(const OnlineFrame& f) {
     out_.warming_up.push_back(observed_[k] < tau_);
     const float* r = result_.data() + std::size_t(row_[k]) * delta_ * 4;
     for (int i = 0; i < delta_; ++i) out_.boxes.push_back({r[4 * i], r[4 * i + 1], r[4 * i + 2], r[4 * i + 3]});
+    const float* q = sampled_.data() + std::size_t(row_[k]) * samples_ * delta_ * 4;
+    for (int i = 0; i < samples_ * delta_; ++i) out_.sampled.push_back({q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]});
   }
 }
 
@@ -481,20 +492,23 @@ void OnlinePredictor::Impl::step_rnn(const OnlineFrame& f) {
     for (int i = 0; i < delta_; ++i) p = put_floats(plan_[i], p);
     e = model_inputs::normalise_ego(plan).expand({rows, delta_, 3});
   }
-  const auto offsets = rnn_->decode(H0, e).contiguous();  // [rows, delta, 4] normalised
   // Y = X_t + offset * (W, H, W, H), in float as offsets_to_boxes() computes it.
-  result_.resize(std::size_t(rows) * delta_ * 4);
-  const float* o = offsets.data_ptr<float>();
   const float scale[4] = {float(opt_.width), float(opt_.height), float(opt_.width), float(opt_.height)};
-  for (int64_t k = 0; k < n; ++k) {
-    if (row_[k] < 0) continue;
-    const float* last = scratch_x_.data() + k * 4;
-    for (int i = 0; i < delta_; ++i)
-      for (int c = 0; c < 4; ++c) {
-        const std::size_t at = (std::size_t(row_[k]) * delta_ + i) * 4 + c;
-        result_[at] = o[at] * scale[c] + last[c];
-      }
-  }
+  const auto to_boxes = [&](const torch::Tensor& offsets, int futures, std::vector<float>& out) {
+    out.resize(std::size_t(rows) * futures * delta_ * 4);
+    const float* o = offsets.data_ptr<float>();  // [futures, rows, delta, 4]
+    for (int64_t k = 0; k < n; ++k) {
+      if (row_[k] < 0) continue;
+      const float* last = scratch_x_.data() + k * 4;
+      for (int s = 0; s < futures; ++s)
+        for (int i = 0; i < delta_; ++i)
+          for (int c = 0; c < 4; ++c)
+            out[((std::size_t(row_[k]) * futures + s) * delta_ + i) * 4 + c] =
+                o[((std::size_t(s) * rows + row_[k]) * delta_ + i) * 4 + c] * scale[c] + last[c];
+    }
+  };
+  to_boxes(rnn_->decode(H0, e).contiguous(), 1, result_);
+  if (samples_ > 0) to_boxes(rnn_->decode_samples(H0, e, samples_, generator_).contiguous(), samples_, sampled_);
 }
 
 // --- Window models: the last tau observations -------------------------------------------------
@@ -554,6 +568,13 @@ void OnlinePredictor::Impl::step_window(const OnlineFrame& f) {
     const float* y = boxes.data_ptr<float>();
     result_.resize(std::size_t(rows + m) * delta_ * 4);
     std::copy_n(y, m * delta_ * 4, result_.data() + std::size_t(rows) * delta_ * 4);
+    if (samples_ > 0) {
+      // [K, m, delta, 4] to rows of [K, delta, 4].
+      const auto futures = model_->predict_samples(b, delta_, samples_, generator_).transpose(0, 1).contiguous();
+      sampled_.resize(std::size_t(rows + m) * samples_ * delta_ * 4);
+      std::copy_n(futures.data_ptr<float>(), m * samples_ * delta_ * 4,
+                  sampled_.data() + std::size_t(rows) * samples_ * delta_ * 4);
+    }
     for (int64_t j = 0; j < m; ++j) row_[members[j]] = rows + static_cast<int>(j);
     rows += static_cast<int>(m);
   };

@@ -90,6 +90,12 @@ struct OnlineOptions {
   /// Frames a track may miss and still go on when it comes back with the gap filled (see the
   /// header comment); 0 ends a track at the first frame it misses.
   int max_gap = 0;
+  /// Futures K drawn per track and frame from a sampling model (Predictor::stochastic(): the
+  /// CVAE), beside its single best guess; 0: none. A deterministic model draws none (its one
+  /// future is its prediction).
+  int samples = 0;
+  /// Seed of the sampled futures: the same frames give the same futures.
+  std::uint64_t sample_seed = 1;
 };
 
 /// One tracked box of a frame.
@@ -126,10 +132,16 @@ struct OnlinePredictions {
   std::vector<int> observed;      ///< frames the track has been seen, this one included
   std::vector<char> warming_up;   ///< observed < tau (WarmUp::Early only)
   std::vector<Box> boxes;         ///< Y_{t+1..t+delta} of entry k at [k * future, (k + 1) * future)
+  int samples = 0;                ///< K sampled futures per entry (OnlineOptions::samples), or 0
+  std::vector<Box> sampled;       ///< future s of entry k at [(k * samples + s) * future, + future)
 
   std::size_t size() const { return ids.size(); }
   std::span<const Box> boxes_of(std::size_t k) const {
     return {boxes.data() + k * static_cast<std::size_t>(future), static_cast<std::size_t>(future)};
+  }
+  std::span<const Box> sample_of(std::size_t k, int s) const {
+    return {sampled.data() + (k * static_cast<std::size_t>(samples) + static_cast<std::size_t>(s)) * future,
+            static_cast<std::size_t>(future)};
   }
   /// The entry of track `id`, or -1.
   int index_of(int id) const;
