@@ -343,6 +343,57 @@ TEST(OnlinePredict, FromATrackStoreWithItsOwnFutureAsTruth) {
             std::string::npos);
 }
 
+// A sampling model asked for K futures writes them beside its best guess: K x delta rows per
+// prediction in samples.csv and K lists of delta boxes in the JSON lines, none for the others.
+TEST(OnlinePredict, SampledFuturesGoToSamplesCsvAndTheJsonLines) {
+  test::TempDir tmp("predict-samples");
+  const Drive d = make_drive(tmp.path(), 24);
+  torch::manual_seed(1);
+  PredictOptions p;
+  p.models = {std::make_shared<LinearBaseline>(),
+              std::make_shared<LearnedPredictor>(make_model(ModelConfig::from_cli_name("cvae-x", 8, 10, 10)))};
+  p.samples = 3;
+  DriveFiles files;
+  files.frames = d.frames;
+  files.detections = d.gt;
+  PictureOptions po;
+  po.out = tmp / "out";
+  po.video = false;
+  JsonLines lines(tmp / "p.jsonl");
+  const auto r = predict_drive(files, p, po, kDefaultPerception, {&lines}).pictures;
+  EXPECT_EQ(r.predictions, 2 * (15 + 6));
+  ASSERT_FALSE(r.samples_csv.empty());
+  const std::string csv = read_file(r.samples_csv);
+  EXPECT_EQ(csv.rfind("frame,model,track,sample,step,cx,cy,w,h\n", 0), 0u);
+  // (15 + 6) CVAE-X predictions x 3 futures x 10 steps + the header; Linear draws none.
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 21 * 3 * 10 + 1);
+  EXPECT_EQ(csv.find(",Linear,"), std::string::npos);
+  EXPECT_NE(csv.find("\n10,CVAE-X,3,3,10,"), std::string::npos) << csv.substr(0, 300);
+  std::istringstream jl(read_file(tmp / "p.jsonl"));
+  int sampled = 0;
+  for (std::string line; std::getline(jl, line);) {
+    const auto frame = nlohmann::json::parse(line);
+    for (const auto& t : frame.at("tracks"))
+      for (const auto& [model, pred] : t.at("predictions").items()) {
+        if (model == "Linear") {
+          EXPECT_FALSE(pred.contains("samples"));
+          continue;
+        }
+        ASSERT_EQ(pred.at("samples").size(), 3u);
+        for (const auto& future : pred.at("samples")) EXPECT_EQ(future.size(), 10u);
+        EXPECT_NE(pred.at("samples")[0], pred.at("samples")[1]) << "two futures alike";
+        ++sampled;
+      }
+  }
+  EXPECT_EQ(sampled, 21);
+
+  // Without samples asked, no samples.csv.
+  p.samples = 0;
+  po.out = tmp / "none";
+  EXPECT_TRUE(predict_drive(files, p, po, kDefaultPerception).pictures.samples_csv.empty());
+  EXPECT_FALSE(fs::exists(tmp / "none" / "samples.csv"));
+}
+
 TEST(OnlinePredict, TheCliPredictsEgoMotionUnlessAskedForThePlan) {
   // A recorded drive has no plan: fvl predict feeds an -E model E predicted from the past poses
   // (constant velocity unless --ego-model is given) and says so; --ego planned is the oracle.

@@ -37,6 +37,7 @@ struct OnlineBenchOptions {
   std::string variant = "xoe";
   int hidden = 512, past = 10, future = 10;
   int frames = 60, rounds = 3;
+  int samples = 20;  // futures per track and frame of a sampling model
   bool reference = true;
   std::string reference_script = (fvl::share_dir() / "bench" / "reference_rnn_ed.py").string();
   std::string json_path;
@@ -108,13 +109,20 @@ void run(const OnlineBenchOptions& o) {
     HistoryMode mode;
     bool reencode;
   };
-  const std::vector<Column> columns{{"streaming", "Streaming", HistoryMode::Streaming, false},
-                                    {"window", "Window", HistoryMode::Window, false},
-                                    {"window_reencode", "Window re-enc.", HistoryMode::Window, true}};
+  std::vector<Column> columns{{"streaming", "Streaming", HistoryMode::Streaming, false},
+                              {"window", "Window", HistoryMode::Window, false},
+                              {"window_reencode", "Window re-enc.", HistoryMode::Window, true}};
+  // A sampling model also draws K futures per track and frame, in both history modes.
+  const bool sampling = model->stochastic() && o.samples > 0;
+  if (sampling) {
+    columns.push_back({"streaming_samples", fmt::format("Streaming + {} futures", o.samples), HistoryMode::Streaming, false});
+    columns.push_back({"window_samples", fmt::format("Window + {} futures", o.samples), HistoryMode::Window, false});
+  }
   Progress bar("bench online", int64_t(std::size(kTrackCounts)) * (columns.size() + 2) + (o.reference ? 1 : 0), "parts");
   json result;
   result["config"] = {{"model", config.display_name()}, {"hidden", o.hidden}, {"past", o.past}, {"future", o.future},
-                      {"threads", threads}, {"frames", o.frames}, {"rounds", o.rounds}, {"avx512", kernels::avx512()}};
+                      {"threads", threads}, {"frames", o.frames}, {"rounds", o.rounds}, {"avx512", kernels::avx512()},
+                      {"samples", sampling ? o.samples : 0}};
   for (int n : kTrackCounts) {
     const Stream s = make_stream(n, warm + o.frames, o.future);
     json row;
@@ -125,6 +133,7 @@ void run(const OnlineBenchOptions& o) {
       opt.height = 640;
       opt.history = c.mode;
       opt.reencode_window = c.reencode;
+      if (c.key.ends_with("_samples")) opt.samples = o.samples;
       row[c.key + "_ms"] = frame_ms(model, opt, s, warm, o.rounds);
       bar.advance();
     }
@@ -180,6 +189,14 @@ void run(const OnlineBenchOptions& o) {
                 r["window_ms"].get<double>(), r["window_reencode_ms"].get<double>(), r["constaccel_ms"].get<double>(),
                 r["offline_forward_ms"].get<double>(), ref.c_str(), ratio.c_str());
   }
+  if (sampling) {
+    std::printf("\nms per frame with %d sampled futures per track beside the best guess\n", o.samples);
+    std::printf("%-8s %22s %22s\n", "tracks", "Streaming", "Window");
+    for (int n : kTrackCounts) {
+      const json& r = result[fmt::format("{}_tracks", n)];
+      std::printf("%-8d %22.2f %22.2f\n", n, r["streaming_samples_ms"].get<double>(), r["window_samples_ms"].get<double>());
+    }
+  }
   const json& r20 = result["20_tracks"];
   for (HistoryMode m : {HistoryMode::Streaming, HistoryMode::Window}) {
     const double mflop = 20 * rnn_ed_flop(config, m == HistoryMode::Window ? config.past : 1) / 1e6;
@@ -204,6 +221,9 @@ RegisterCommand reg(91, [](CLI::App& app) {
   sub->add_option("--hidden", o.hidden, "GRU hidden size")->check(CLI::PositiveNumber)->capture_default_str();
   add_horizon_options(sub, o.past, o.future);
   sub->add_option("--frames", o.frames, "Timed frames per figure")->check(CLI::PositiveNumber)->capture_default_str();
+  sub->add_option("--samples", o.samples, "Futures per track and frame a sampling model (cvae-*) draws beside its best guess (0: none)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   sub->add_option("--rounds", o.rounds, "Measurements per figure; the best is reported (the machine may be shared)")
       ->check(CLI::PositiveNumber)->capture_default_str();
   sub->add_flag("!--no-reference", o.reference, "Skip the Python reference");

@@ -87,6 +87,7 @@ void run(PredictCli& o) {
   if (!r.pngs.empty()) std::printf("  frames:      %s (%zu PNGs)\n", r.pngs.front().parent_path().c_str(), r.pngs.size());
   if (!r.video.empty()) std::printf("  video:       %s (%s)\n", r.video.c_str(), r.codec.c_str());
   std::printf("  predictions: %s\n", r.csv.c_str());
+  if (!r.samples_csv.empty()) std::printf("  samples:     %s\n", r.samples_csv.c_str());
   if (!o.jsonl.empty()) std::printf("  per frame:   %s (JSON Lines)\n", o.jsonl.c_str());
   for (const auto& [frame, png] : r.best) std::printf("  best frame %d: %s\n", frame, png.c_str());
   if (r.showcase_frame)
@@ -113,7 +114,7 @@ RegisterCommand reg(60, [](CLI::App& app) {
                   "Or a track store (fvl extract --out): its tracks, O_t and ego poses as extracted, replayed frame "
                   "by frame; --video-name picks the video when it holds several");
   add_model_options(cmd, o.models);
-  cmd->add_option("--out", o.out, "Output folder: frames/*.png, <video>.mp4, predictions.csv")->required();
+  cmd->add_option("--out", o.out, "Output folder: frames/*.png, <video>.mp4, predictions.csv (samples.csv with --samples)")->required();
   cmd->add_option("--truth", o.truth,
                   "True boxes with track ids (MOT), drawn as the true future (default: each track's own later boxes)");
   cmd->add_option("--poses", o.poses,

@@ -34,6 +34,12 @@ void add_model_options(CLI::App* cmd, ModelChoice& o) {
       ->check(CLI::IsMember({"streaming", "window"}))
       ->capture_default_str();
   cmd->add_flag("--early", o.early, "Also predict for tracks seen fewer than tau frames (drawn thinner)");
+  cmd->add_option("--samples", o.samples,
+                  "Futures a sampling model (cvae-*) draws per vehicle and frame beside its best guess: drawn as a "
+                  "fan of thin paths, written to samples.csv and the JSON lines (0: its best guess only)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_option("--sample-seed", o.sample_seed, "Seed of the sampled futures")->capture_default_str();
 }
 
 namespace {
@@ -68,6 +74,11 @@ pipeline::PredictOptions resolve_models(const ModelChoice& o, bool ego_known, st
   for (const auto& n : names) p.models.push_back(model_of(n));
   p.history = parse_history_mode(o.history);
   p.warm_up = o.early ? WarmUp::Early : WarmUp::Wait;
+  p.samples = o.samples;
+  p.sample_seed = o.sample_seed;
+  if (o.samples > 0 && std::none_of(p.models.begin(), p.models.end(), [](const auto& m) { return m->stochastic(); }))
+    std::fprintf(log, "--samples %d: none of the models draws samples (the CVAE models do); each gives its single future\n",
+                 o.samples);
   // E of the -E models: a recorded drive has no plan, so by default E is predicted from the past
   // poses, by --ego-model or else by constant velocity and yaw rate (on the real KITTI videos'
   // visual odometry it beat the Ego-GRU trained on the simulator's true poses); planned = the

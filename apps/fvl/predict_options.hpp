@@ -3,6 +3,7 @@
 // future ego-motion comes from, the encoder history mode, and the perception settings of the
 // pipeline (detector, SORT, gap filling, flow, visual odometry).
 
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
@@ -20,8 +21,10 @@ struct ModelChoice {
   std::string ego = "auto", ego_model;
   std::string history = "window";
   bool early = false;
+  int samples = 0;
+  std::uint64_t sample_seed = 1;
 };
-/// --model, --ego, --ego-model, --history, --early.
+/// --model, --ego, --ego-model, --history, --early, --samples, --sample-seed.
 void add_model_options(CLI::App* cmd, ModelChoice& o);
 
 /// The models and their settings. No --model: the pretrained models shipped for KITTI's camera

@@ -96,6 +96,22 @@ void dot(cv::Mat& img, double x, double y, const Color& c, double radius) {
 
 // A future path: from the current centre through the future centres, a dot at each, and the
 // box of the last frame.
+// A sampling model's futures: thin paths of centres from X_t and a dot at each end, blended at
+// half strength so that the fan shows where they crowd.
+void draw_samples(cv::Mat& img, const Box& now, const std::vector<std::vector<Box>>& samples, const Color& c,
+                  const Pen& pen) {
+  if (samples.empty()) return;
+  cv::Mat layer = img.clone();
+  for (const auto& future : samples) {
+    if (future.empty()) continue;
+    std::vector<cv::Point> pts{fix(now.cx, now.cy)};
+    for (const Box& b : future) pts.push_back(fix(b.cx, b.cy));
+    cv::polylines(layer, pts, false, bgr(c), pen.w(1.0), cv::LINE_AA, kShift);
+    dot(layer, future.back().cx, future.back().cy, c, 2.0 * pen.s);
+  }
+  cv::addWeighted(layer, 0.55, img, 0.45, 0, img);
+}
+
 void draw_future(cv::Mat& img, const Box& now, const std::vector<Box>& future, const Color& c, const Pen& pen,
                  bool thin, bool intermediate) {
   if (future.empty()) return;
@@ -121,8 +137,15 @@ std::vector<LegendLine> legend_lines(const Scene& scene, const Style& style) {
   std::vector<LegendLine> lines;
   if (!scene.caption.empty()) lines.push_back({scene.caption, {255, 255, 255}, 0});
   lines.push_back({fmt::format("observed: past {:.1f} s and current box", scene.past_seconds), style.past, 1});
-  for (std::size_t m = 0; m < scene.models.size(); ++m)
-    lines.push_back({fmt::format("{}: predicted next {:.1f} s", scene.models[m], scene.horizon_seconds), style.model_color(m), 2});
+  for (std::size_t m = 0; m < scene.models.size(); ++m) {
+    std::size_t samples = 0;
+    for (const auto& t : scene.tracks)
+      for (const auto& p : t.predictions)
+        if (p.model == m) samples = std::max(samples, p.samples.size());
+    const std::string fan = samples ? fmt::format(" (thin: {} sampled futures)", samples) : "";
+    lines.push_back({fmt::format("{}: predicted next {:.1f} s{}", scene.models[m], scene.horizon_seconds, fan),
+                     style.model_color(m), 2});
+  }
   lines.push_back({fmt::format("true future {:.1f} s", scene.horizon_seconds), style.truth, 2});
   return lines;
 }
@@ -217,6 +240,7 @@ void draw_scene(cv::Mat& img, const Scene& scene, const Style& style) {
     edged_box(img, now, style.past, pen.w(2.6));
     // Truth under the predictions, so that a perfect prediction covers it.
     draw_future(img, now, t->truth, style.truth, pen, false, style.intermediate_boxes);
+    for (const auto& p : t->predictions) draw_samples(img, now, p.samples, style.model_color(p.model), pen);
     for (const auto& p : t->predictions)
       draw_future(img, now, p.boxes, style.model_color(p.model), pen, p.warming_up, style.intermediate_boxes);
   }

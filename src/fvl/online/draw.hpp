@@ -3,7 +3,8 @@
 // frame, per vehicle, the observed past (the trail of box centres and the current box), each
 // model's predicted future (the path of predicted centres and the box at the last predicted
 // frame) and, when known, the true future, in distinct colours with a legend. The paper draws its
-// best model in green and Conv1D in blue; the first two model colours here are the same.
+// best model in green and Conv1D in blue; the first two model colours here are the same. A
+// sampling model's many futures are drawn as a fan of thin paths around its best guess.
 // Frames go to PNG files and to an MP4 video (H.264 where this OpenCV can write it).
 
 #include <filesystem>
@@ -39,6 +40,9 @@ struct ModelBoxes {
   std::size_t model = 0;       ///< index into Scene::models
   std::vector<Box> boxes;
   bool warming_up = false;     ///< predicted from fewer than tau frames: drawn thinner
+  /// A sampling model's further futures (each Y_{t+1..t+delta}): thin translucent paths of
+  /// centres with a dot where each ends, under the best guess `boxes`.
+  std::vector<std::vector<Box>> samples = {};
 };
 
 /// What a frame shows of one track.

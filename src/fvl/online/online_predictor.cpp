@@ -26,6 +26,15 @@ HistoryMode parse_history_mode(const std::string& s, const std::string& where) {
 
 std::string to_string(HistoryMode m) { return m == HistoryMode::Streaming ? "streaming" : "window"; }
 
+std::vector<std::vector<Box>> OnlinePredictions::samples_of(std::size_t k) const {
+  std::vector<std::vector<Box>> out;
+  for (int s = 0; s < samples; ++s) {
+    const auto f = sample_of(k, s);
+    out.emplace_back(f.begin(), f.end());
+  }
+  return out;
+}
+
 int OnlinePredictions::index_of(int id) const {
   for (std::size_t k = 0; k < ids.size(); ++k)
     if (ids[k] == id) return static_cast<int>(k);

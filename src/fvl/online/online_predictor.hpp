@@ -143,6 +143,8 @@ struct OnlinePredictions {
     return {sampled.data() + (k * static_cast<std::size_t>(samples) + static_cast<std::size_t>(s)) * future,
             static_cast<std::size_t>(future)};
   }
+  /// Entry k's sampled futures, each Y_{t+1..t+delta} (none without samples).
+  std::vector<std::vector<Box>> samples_of(std::size_t k) const;
   /// The entry of track `id`, or -1.
   int index_of(int id) const;
 };

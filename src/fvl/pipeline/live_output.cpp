@@ -78,6 +78,15 @@ std::string JsonLines::line(const FrameOutput& out, const RunInfo& info) {
       e["observed"] = op.observed[static_cast<std::size_t>(k)];
       e["warming_up"] = op.warming_up[static_cast<std::size_t>(k)] != 0;
       e["boxes"] = std::move(boxes);
+      if (op.samples > 0) {
+        Json futures = Json::array();
+        for (const auto& f : op.samples_of(static_cast<std::size_t>(k))) {
+          Json one = Json::array();
+          for (const Box& b : f) one.push_back(box_json(b));
+          futures.push_back(std::move(one));
+        }
+        e["samples"] = std::move(futures);
+      }
       preds[m < info.models.size() ? info.models[m] : fmt::format("model {}", m)] = std::move(e);
     }
     tj["predictions"] = std::move(preds);
@@ -146,7 +155,8 @@ void LiveVideo::frame(const FrameOutput& out) {
       const int i = op.index_of(t.id);
       if (i < 0) continue;
       const auto boxes = op.boxes_of(static_cast<std::size_t>(i));
-      ts.predictions.push_back({m, {boxes.begin(), boxes.end()}, op.warming_up[static_cast<std::size_t>(i)] != 0});
+      ts.predictions.push_back({m, {boxes.begin(), boxes.end()}, op.warming_up[static_cast<std::size_t>(i)] != 0,
+                                op.samples_of(static_cast<std::size_t>(i))});
     }
     scene.tracks.push_back(std::move(ts));
   }

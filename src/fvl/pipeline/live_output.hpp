@@ -11,7 +11,9 @@
 //   `time` is the frame's time in the video (its number over the frame rate), `latency_ms` the
 //   time from its arrival to its predictions, `dropped` the frames the source dropped just
 //   before it; boxes in pixels, `boxes` one per future frame t+1 .. t+delta. A track the models
-//   do not predict yet (fewer than tau frames seen) has no entry in "predictions".
+//   do not predict yet (fewer than tau frames seen) has no entry in "predictions". A sampling
+//   model asked for samples (PredictOptions::samples) adds "samples": K futures, each a list of
+//   boxes as `boxes`.
 // - LiveVideo: each frame drawn at once (the past trail and each model's prediction; no true
 //   future, which is not known yet) into an MP4 and/or a window on the screen.
 //

@@ -94,6 +94,7 @@ struct PredictionFiles::Pending {
     int id = 0, observed = 0;
     bool warming_up = false;
     std::vector<Box> boxes;
+    std::vector<std::vector<Box>> samples;
   };
   int number = 0;
   cv::Mat image;
@@ -136,7 +137,7 @@ void PredictionFiles::frame(const FrameOutput& out) {
       auto& list = f.models.emplace_back();
       for (std::size_t k = 0; k < m->size(); ++k) {
         const auto b = m->boxes_of(k);
-        list.push_back({m->ids[k], m->observed[k], m->warming_up[k] != 0, {b.begin(), b.end()}});
+        list.push_back({m->ids[k], m->observed[k], m->warming_up[k] != 0, {b.begin(), b.end()}, m->samples_of(k)});
       }
     }
     pending_.push_back(std::move(f));
@@ -233,9 +234,15 @@ void PredictionFiles::draw_frame(const Pending& f) {
     for (std::size_t m = 0; m < f.models.size(); ++m) {
       const auto hit = std::find_if(f.models[m].begin(), f.models[m].end(), [&](const auto& p) { return p.id == id; });
       if (hit == f.models[m].end()) continue;
-      ts.predictions.push_back({m, hit->boxes, hit->warming_up});
+      ts.predictions.push_back({m, hit->boxes, hit->warming_up, hit->samples});
       ++result_.predictions;
       append_csv_rows(csv_, f.number, info_.model_names[m], id, hit->observed, hit->warming_up, hit->boxes, ts.truth);
+      for (std::size_t k = 0; k < hit->samples.size(); ++k)
+        for (std::size_t i = 0; i < hit->samples[k].size(); ++i) {
+          const Box& b = hit->samples[k][i];
+          samples_csv_ += fmt::format("{},{},{},{},{},{:.2f},{:.2f},{:.2f},{:.2f}\n", f.number, info_.model_names[m], id,
+                                      k + 1, i + 1, b.cx, b.cy, b.w, b.h);
+        }
     }
     scene.tracks.push_back(std::move(ts));
   }
@@ -292,6 +299,10 @@ void PredictionFiles::end(const RunStats& stats) {
   result_.best = best_->write(options_.out / "best", options_.best_frames);
   result_.csv = options_.out / "predictions.csv";
   write_file_atomic(result_.csv, csv_);
+  if (!samples_csv_.empty()) {
+    result_.samples_csv = options_.out / "samples.csv";
+    write_file_atomic(result_.samples_csv, "frame,model,track,sample,step,cx,cy,w,h\n" + samples_csv_);
+  }
 }
 
 }  // namespace fvl::pipeline

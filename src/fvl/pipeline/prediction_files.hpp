@@ -8,6 +8,8 @@
 //                                     OUT/<video>.avi, Motion JPEG, when this OpenCV writes no MP4)
 //   OUT/predictions.csv               frame,model,track,observed,warming_up,step,cx,cy,w,h
 //                                     (+ true_cx,true_cy,true_w,true_h when the future is known)
+//   OUT/samples.csv                   frame,model,track,sample,step,cx,cy,w,h: a sampling model's
+//                                     further futures (PredictOptions::samples), when it drew any
 //   OUT/best/<frame>.png              the frames that show the most (best_frames)
 //
 // The true future of a track at frame t is its own boxes of t+1..t+delta (the tracker's later
@@ -64,6 +66,7 @@ struct PictureResult {
   int frames = 0;               ///< frames drawn
   std::int64_t predictions = 0; ///< (model, track, frame) predictions drawn
   std::filesystem::path video, csv;
+  std::filesystem::path samples_csv;  ///< empty when no model drew samples
   std::string codec;
   std::vector<std::filesystem::path> pngs;
   /// The frame that shows the most: the highest best_frame_score (near vehicles on which the
@@ -100,7 +103,7 @@ class PredictionFiles : public Sink {
   std::vector<const Track*> truth_;
   std::unique_ptr<draw::VideoFile> mp4_;
   std::unique_ptr<BestFrames> best_;
-  std::string csv_;
+  std::string csv_, samples_csv_;
   double best_score_ = -1;
   PictureResult result_;
   bool ended_ = false;

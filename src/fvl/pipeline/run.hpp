@@ -8,6 +8,7 @@
 // A stop request (Ctrl-C, SIGTERM: core/stop.hpp) ends the run at the next frame; so does a
 // source that stops delivering. Either way every sink is ended, so every output file is whole.
 
+#include <cstdint>
 #include <memory>
 #include <span>
 #include <string>
@@ -34,6 +35,10 @@ struct PredictOptions {
   /// Frames a track may miss and go on when it comes back with its gap filled (the tracker's
   /// fill_gaps; OnlineOptions::max_gap).
   int max_gap = 0;
+  /// Futures each sampling model draws per track and frame beside its best guess, and their seed
+  /// (OnlineOptions::samples, sample_seed).
+  int samples = 0;
+  std::uint64_t sample_seed = 1;
 };
 
 /// One online predictor per model, stepped together.
