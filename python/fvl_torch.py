@@ -4,7 +4,8 @@ No build step: this file needs only PyTorch (Debian's python3-torch, or any torc
 checkpoints (format 2: `fvl train`'s best.pt / last.pt, models/kitti/*.pt) are PyTorch archives
 whose tensors carry the C++ model's names, so they load into the modules below with
 load_state_dict(strict=True); the equations are those of src/fvl/models/rnn_ed.hpp (RNN-ED-X,
--XE, -XO, -XOE, Yao et al., ICRA 2019) and conv1d.hpp (Conv1D, Yagi et al.), and the fixed input
+-XE, -XO, -XOE, Yao et al., ICRA 2019), rnn_ed_cvae.hpp (CVAE-X .. -XOE: RNN-ED drawing many
+futures, model.sample(...)) and conv1d.hpp (Conv1D, Yagi et al.), and the fixed input
 normalisation that of src/fvl/models/inputs.hpp, all in float32. fvl's test_python_torch checks
 that they give the C++ model's outputs within 1e-5 on the shipped models.
 
@@ -33,7 +34,7 @@ import sys
 import torch
 from torch import nn
 
-__all__ = ["RnnEd", "Conv1D", "load", "read_checkpoint", "build_model"]
+__all__ = ["RnnEd", "RnnEdCvae", "Conv1D", "load", "read_checkpoint", "build_model"]
 
 FLOW_DIM = 5 * 5 * 2  # the 5 x 5 ROI grid, (u, v) per cell (data/track.hpp)
 FLOW_SCALE = 100.0  # normalised image units per frame -> percent (inputs.hpp)
@@ -153,7 +154,8 @@ class RnnEd(_BoxModel):
             out.append(torch.tanh(y) if self.keras else y)
         return torch.stack(out, 1)
 
-    def offsets(self, past_boxes, image_size, past_flow=None, planned_ego=None, past_ego=None):
+    def inputs(self, past_boxes, image_size, past_flow=None, planned_ego=None):
+        """The normalised inputs (x, o, e) of the variant's streams (None for those it lacks)."""
         self._check("past_boxes", past_boxes, self.past, 4)
         x = normalise_boxes(past_boxes, image_size)
         o = e = None
@@ -163,7 +165,71 @@ class RnnEd(_BoxModel):
         if self.uses_ego:
             self._check("planned_ego", planned_ego, self.future, 3)
             e = normalise_ego(planned_ego)
+        return x, o, e
+
+    def offsets(self, past_boxes, image_size, past_flow=None, planned_ego=None, past_ego=None):
+        x, o, e = self.inputs(past_boxes, image_size, past_flow, planned_ego)
         return self.decode(self.encode(x, o), e)
+
+
+def _gaussian_head(cin, hidden, latent):
+    # Linear, ReLU, Linear to a Gaussian's mean and log variance (rnn_ed_cvae.cpp's gaussian_head).
+    return nn.Sequential(nn.Linear(cin, hidden), nn.ReLU(), nn.Linear(hidden, 2 * latent))
+
+
+class RnnEdCvae(_BoxModel):
+    """CVAE-X, -XE, -XO, -XOE (src/fvl/models/rnn_ed_cvae.hpp): RNN-ED with a conditional-VAE
+    latent z between its encoders and its decoder, so that it draws many futures per window:
+
+    prior     [mu_p, log sigma_p^2] = MLP_p(H),  H RNN-ED's fused encoder state
+    decoder   RNN-ED's decoder from H_z = ReLU(phi_z([H, z])) in place of H
+
+    forward() and offsets() decode at z = mu_p, the model's single best guess; sample() draws k
+    futures z = mu_p + sigma_p eps, eps ~ N(0, I) from a torch.Generator (the same seed as fvl's
+    --sample-seed gives fvl's own draws). The recognition net (phi_F, future_encoder, posterior)
+    serves training only: it is loaded, not run.
+    """
+
+    LOG_VAR_MIN, LOG_VAR_MAX = -12.0, 8.0  # rnn_ed_cvae.cpp's bounds on log sigma^2
+
+    def __init__(self, config):
+        super().__init__(config)
+        h, z = self.hidden, int(config["latent"])
+        self.latent = z
+        self.rnn_ed = RnnEd(config)
+        self.prior = _gaussian_head(h, h, z)
+        self.phi_F = nn.Linear(4, h)
+        self.future_encoder = nn.GRU(h, h, batch_first=True, bidirectional=True)
+        self.posterior = _gaussian_head(3 * h, h, z)
+        self.phi_z = nn.Linear(h + z, h)
+
+    def display_name(self):
+        return "CVAE-" + self.rnn_ed.variant.upper()
+
+    def _prior(self, H):
+        mean, log_var = self.prior(H).chunk(2, -1)
+        return mean, log_var.clamp(self.LOG_VAR_MIN, self.LOG_VAR_MAX)
+
+    def _decode(self, H, z, e):
+        """Normalised offsets [M, N, delta, 4] for each z of [M, N, latent]."""
+        m, n = z.shape[0], H.shape[0]
+        hz = torch.relu(self.phi_z(torch.cat([H.unsqueeze(0).expand(m, n, H.shape[1]), z], 2))).reshape(m * n, -1)
+        ez = None if e is None else e.unsqueeze(0).expand(m, *e.shape).reshape(m * n, *e.shape[1:])
+        return self.rnn_ed.decode(hz, ez).view(m, n, self.future, 4)
+
+    def offsets(self, past_boxes, image_size, past_flow=None, planned_ego=None, past_ego=None):
+        x, o, e = self.rnn_ed.inputs(past_boxes, image_size, past_flow, planned_ego)
+        H = self.rnn_ed.encode(x, o)
+        return self._decode(H, self._prior(H)[0].unsqueeze(0), e).squeeze(0)
+
+    def sample(self, past_boxes, image_size, k, generator=None, past_flow=None, planned_ego=None, past_ego=None):
+        """k futures [k, B, delta, 4] in pixels."""
+        x, o, e = self.rnn_ed.inputs(past_boxes, image_size, past_flow, planned_ego)
+        H = self.rnn_ed.encode(x, o)
+        mean, log_var = self._prior(H)
+        eps = torch.randn(k, H.shape[0], self.latent, generator=generator, dtype=H.dtype)
+        offsets = self._decode(H, mean.unsqueeze(0) + (0.5 * log_var).exp().unsqueeze(0) * eps, e)
+        return offsets * box_scale(image_size).unsqueeze(0) + past_boxes[:, -1:, :].unsqueeze(0)
 
 
 def _conv(layers, cin, cout, kernel, transposed=False):
@@ -221,12 +287,14 @@ def build_model(config):
     kind = config.get("kind")
     if kind == "rnn_ed":
         return RnnEd(config)
+    if kind == "rnn_ed_cvae":
+        return RnnEdCvae(config)
     if kind == "conv1d":
         return Conv1D(config)
     if kind == "ego":
         raise ValueError("an fvl future ego-motion predictor (fvl train --model ego), not a box model: "
-                         "fvl_torch loads RNN-ED and Conv1D checkpoints")
-    raise ValueError(f"unknown fvl model kind {kind!r} (expected rnn_ed or conv1d)")
+                         "fvl_torch loads RNN-ED, CVAE and Conv1D checkpoints")
+    raise ValueError(f"unknown fvl model kind {kind!r} (expected rnn_ed, rnn_ed_cvae or conv1d)")
 
 
 def read_checkpoint(path):

@@ -112,6 +112,12 @@ TEST(PretrainedModels, PythonModuleMatchesTheCppModels) {
     checkpoints.push_back(dir / "keras-xoe.pt");
     write_checkpoint(checkpoints.back(), nlohmann::json::object(), *make_model(config));
   }
+  for (const char* cvae : {"cvae-x", "cvae-xoe"}) {  // the sampling models, untrained
+    torch::manual_seed(6);
+    checkpoints.push_back(dir / (std::string(cvae) + ".pt"));
+    write_checkpoint(checkpoints.back(), nlohmann::json::object(),
+                     *make_model(ModelConfig::from_cli_name(cvae, 32, 10, 10)));
+  }
   std::string args;
   for (const fs::path& ck : checkpoints) {
     const auto model = load_model(ck);
@@ -127,6 +133,12 @@ TEST(PretrainedModels, PythonModuleMatchesTheCppModels) {
     if (c.reads_past_ego()) a["past_ego"] = npy(w.past_ego);
     a["offsets"] = npy(offsets);
     a["boxes"] = npy(offsets_to_boxes(offsets, w));
+    if (model->stochastic()) {
+      const std::uint64_t seed = 17;
+      auto generator = make_generator(seed);
+      a["samples"] = npy(LearnedPredictor(model).predict_samples(w, c.future, 5, generator));
+      a["sample_seed"] = npy(torch::tensor({static_cast<int64_t>(seed)}));
+    }
     const fs::path npz = dir / (ck.stem().string() + ".npz");
     write_npz(npz, a);
     args += fmt::format(" '{}' '{}'", ck.string(), npz.string());
@@ -138,13 +150,18 @@ TEST(PretrainedModels, PythonModuleMatchesTheCppModels) {
   std::printf("largest differences, network output and boxes, in normalised image units:\n%s", r.output.c_str());
   std::istringstream lines(r.output);
   std::string path, name;
-  double d_offsets = 0, d_boxes = 0;
-  std::size_t n = 0;
-  while (lines >> path >> name >> d_offsets >> d_boxes) {
+  double d_offsets = 0, d_boxes = 0, d_samples = 0;
+  std::size_t n = 0, sampled = 0;
+  while (lines >> path >> name >> d_offsets >> d_boxes >> d_samples) {
     ++n;
     EXPECT_LT(d_offsets, 1e-5) << name << " (" << path << "): the network's output";
     EXPECT_LT(d_boxes, 1e-5) << name << " (" << path << "): the boxes over the image size";
+    if (d_samples >= 0) {
+      ++sampled;
+      EXPECT_LT(d_samples, 1e-5) << name << " (" << path << "): the sampled futures over the image size";
+    }
   }
+  EXPECT_EQ(sampled, 2u) << "the CVAE checkpoints' sampled futures compared";
   EXPECT_EQ(n, checkpoints.size()) << r.output;
 }
 

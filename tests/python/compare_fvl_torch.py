@@ -2,9 +2,10 @@
 the C++ model's: compare_fvl_torch.py PYTHON_DIR CHECKPOINT NPZ [CHECKPOINT NPZ ...].
 
 Each NPZ holds the inputs (past_boxes, image_size, past_flow, planned_ego, past_ego) and the C++
-outputs (offsets: the model's normalised output; boxes: the predicted boxes in pixels). One line
-per checkpoint: "<checkpoint> <name> <max |offsets difference|> <max |boxes difference| / (W, H, W, H)>",
-both in normalised image units.
+outputs (offsets: the model's normalised output; boxes: the predicted boxes in pixels; for a sampling
+model samples, its K futures in pixels drawn with sample_seed). One line per checkpoint:
+"<checkpoint> <name> <max |offsets difference|> <max |boxes difference| / (W, H, W, H)>
+<max |samples difference| / (W, H, W, H), or -1 without samples>", in normalised image units.
 """
 import sys
 
@@ -24,6 +25,12 @@ for checkpoint, npz in zip(args[::2], args[1::2]):
     with torch.no_grad():
         offsets = model.offsets(t["past_boxes"], t["image_size"], **inputs)
         boxes = model(t["past_boxes"], t["image_size"], **inputs)
+        # A sampling model's futures from fvl's seed (the NPZ's samples [K, B, delta, 4], sample_seed).
+        d_samples = -1.0
+        if "samples" in t:
+            g = torch.Generator().manual_seed(int(t["sample_seed"].item()))
+            samples = model.sample(t["past_boxes"], t["image_size"], t["samples"].shape[0], g, **inputs)
+            d_samples = ((samples - t["samples"]).abs() / fvl_torch.box_scale(t["image_size"]).unsqueeze(0)).max().item()
     d_offsets = (offsets - t["offsets"]).abs().max().item()
     d_boxes = ((boxes - t["boxes"]).abs() / fvl_torch.box_scale(t["image_size"])).max().item()
-    print(checkpoint, model.display_name(), f"{d_offsets:.3e}", f"{d_boxes:.3e}", flush=True)
+    print(checkpoint, model.display_name(), f"{d_offsets:.3e}", f"{d_boxes:.3e}", f"{d_samples:.3e}", flush=True)
