@@ -23,13 +23,15 @@ set(FVL_E2E_TESTS
     test_perception_detector_kitti test_perception_extract test_perception_frame_source test_perception_tracking
     test_perception_vo test_pipeline_run test_pretrained_models test_shard test_sim_export test_train_cli test_train_eval)
 set(FVL_SLOW_TESTS test_cli_bad_inputs test_demo test_real_video_e2e test_reliability test_train_distributed)
+# COST: ctest -j starts the costliest first, so that a fresh build (no timings of earlier runs)
+# does not end on one long test running alone.
 function(fvl_test_labels name)
   if(name IN_LIST FVL_SLOW_TESTS)
-    set_tests_properties(${name} PROPERTIES LABELS "e2e;slow")
+    set_tests_properties(${name} PROPERTIES LABELS "e2e;slow" COST 100)
   elseif(name IN_LIST FVL_E2E_TESTS)
-    set_tests_properties(${name} PROPERTIES LABELS e2e)
+    set_tests_properties(${name} PROPERTIES LABELS e2e COST 10)
   else()
-    set_tests_properties(${name} PROPERTIES LABELS unit)
+    set_tests_properties(${name} PROPERTIES LABELS unit COST 1)
   endif()
 endfunction()
 
