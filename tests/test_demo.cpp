@@ -38,7 +38,7 @@ TEST(Demo, RunsEveryStageThenSkipsThem) {
   // Learned rows of two training runs each, compared with RNN-ED-X; the online drift measured.
   EXPECT_EQ(table.at("rows").at(6).at("runs"), 2) << table.dump();
   EXPECT_FALSE(table.at("comparisons").empty());
-  EXPECT_EQ(table.at("online_drift").size(), 8u);  // X, XE, XO, XOE, two runs each
+  EXPECT_EQ(table.at("online_drift").size(), 12u);  // X, XE, XO, XOE, CVAE-X, CVAE-XOE, two runs each
   // The -E models also with predicted and no E (Table II's pred-E and no-E rows), and the ego
   // predictors' own table against constant velocity.
   EXPECT_EQ(table.at("ego_sources"), (std::vector<std::string>{"planned", "predicted", "none"})) << table.dump();

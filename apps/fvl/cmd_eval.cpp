@@ -327,7 +327,7 @@ RegisterCommand reg(40, [](CLI::App& app) {
       ->delimiter(',');
   cmd->add_flag("--online-drift", opts->online_drift,
                 "Also replay the test videos through the online predictor and print how far the Streaming history "
-                "mode drifts from the Window mode (the paper's model) for each RNN-ED run");
+                "mode drifts from the Window mode (the paper's model) for each run of RNN-ED or the CVAE (their best guess)");
   cmd->add_option("--hidden", opts->hidden, "Check that the learned models have this hidden size (0: any)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
