@@ -31,6 +31,7 @@ deps:
 
 bench: build
 	$(BUILD)/fvl bench all
+	$(BUILD)/fvl bench online
 
 # PREFIX/bin/fvl and PREFIX/share/fvl (models, detector, Python module): relocatable, the binary
 # finds share/fvl from its own place.

@@ -52,6 +52,10 @@ endforeach()
 if(TARGET test_models_gru_kernels)
   add_test(NAME test_models_gru_kernels_no_avx512 COMMAND test_models_gru_kernels --gtest_color=no)
   set_tests_properties(test_models_gru_kernels_no_avx512 PROPERTIES ENVIRONMENT FVL_NO_AVX512=1 TIMEOUT 900 LABELS unit)
+  # And as on a CPU with AVX-512 but without AVX512-BF16: --precision bf16 runs the fp32 kernels.
+  add_test(NAME test_models_gru_kernels_no_bf16 COMMAND test_models_gru_kernels --gtest_color=no
+           --gtest_filter=GemmBf16.*:Bf16Switch.*:GruKernels.Bf16*)
+  set_tests_properties(test_models_gru_kernels_no_bf16 PROPERTIES ENVIRONMENT FVL_NO_AVX512_BF16=1 TIMEOUT 900 LABELS unit)
 endif()
 
 # The layering test: every #include "fvl/..." against the layer graph of src/CMakeLists.txt.

@@ -82,6 +82,7 @@ const BadInput kCases[] = {
     {"train --data {STORE} --model x --epochs 0 --out {OUT}", "--epochs"},
     {"train --data {STORE} --model x --lr -1 --out {OUT}", "--lr"},
     {"train --data {STORE} --model x --stride 0 --out {OUT}", "--stride"},
+    {"train --data {STORE} --model x --precision fp16 --out {OUT}", "--precision"},
     {"train --data {STORE} --model x --hidden 8 --init {CONV1D} --out {OUT}", "{CONV1D}"},
     {"train --data {STORE} --model x --init {NEWER} --out {OUT}", "version 99"},
     {"train --data {STORE} --model x --init {GARBAGE} --out {OUT}", "{GARBAGE}"},
@@ -110,6 +111,7 @@ const BadInput kCases[] = {
     {"eval --data {EMPTY} --tracks {BADTRACKS}", "{BADTRACKS}/0000.txt:2"},
     {"eval --data {EMPTY} --tracks {TRACKS} --oxts {FILE}", "{FILE}"},
     {"eval --data {EMPTY} --tracks {TRACKS} --oxts {EMPTY}", "{EMPTY}"},
+    {"eval --data {STORE} --precision half", "--precision"},
     // predict
     {"predict --frames {MISSING} --detections {DET} --model linear --out {OUT}", "{MISSING}"},
     {"predict --frames {EMPTY} --detections {DET} --model linear --out {OUT}", "{EMPTY}"},
@@ -120,6 +122,7 @@ const BadInput kCases[] = {
     {"predict --frames {FRAMES} --detections {DET} --model {GARBAGE} --out {OUT}", "{GARBAGE}"},
     {"predict --frames {FRAMES} --detections {DET} --model {MISSING} --out {OUT}", "{MISSING}"},
     {"predict --frames {FRAMES} --detections {DET} --model linear --png-every 0 --out {OUT}", "--png-every"},
+    {"predict --frames {FRAMES} --detections {DET} --model linear --precision int8 --out {OUT}", "--precision"},
     {"predict --store {MISSING} --model linear --out {OUT}", "{MISSING}"},
     {"predict --frames {FRAMES} --store {STORE} --poses {FILE} --model linear --out {OUT}", "--store: the store holds the tracks and ego "
                                                                          "poses: give no --detections or --poses"},

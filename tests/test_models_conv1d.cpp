@@ -8,6 +8,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/data/track.hpp"
 #include "fvl/models/conv1d.hpp"
+#include "fvl/kernels/conv_kernels.hpp"
 #include "fvl/models/checkpoint_file.hpp"
 #include "support/test_support.hpp"
 
@@ -219,4 +220,105 @@ TEST(Conv1D, FormerLayoutCheckpointIsRefusedNamingTheFile) {
             std::string::npos)
       << msg;
   EXPECT_NE(msg.find("another layout of Conv1D"), std::string::npos) << msg;
+}
+
+// ---- The convolutions as matrix products (conv_kernels.hpp) -------------------------------------
+namespace {
+
+double max_rel(const torch::Tensor& a, const torch::Tensor& b) {
+  return (a - b).abs().max().item<double>() / std::max(1e-30, b.abs().max().item<double>());
+}
+
+// conv::conv1d on [B, L, C] against torch's layer on [B, C, L], forward and every gradient.
+void check_conv(torch::Dtype dtype, bool transposed, int64_t B, int64_t L, int64_t cin, int64_t cout, int64_t k,
+                bool bias, kernels::Precision precision, double tol) {
+  const auto opt = torch::TensorOptions().dtype(dtype);
+  torch::Tensor x = torch::randn({B, L, cin}, opt).requires_grad_();
+  torch::Tensor w = (torch::randn(transposed ? std::vector<int64_t>{cin, cout, k} : std::vector<int64_t>{cout, cin, k}, opt) * 0.2)
+                        .requires_grad_();
+  torch::Tensor b = bias ? torch::randn({cout}, opt).requires_grad_() : torch::Tensor();
+  const torch::Tensor y = conv::conv1d(x, w, b, transposed, precision);
+  const torch::Tensor xt = x.transpose(1, 2);
+  const torch::Tensor ref = (transposed ? torch::conv_transpose1d(xt, w, b) : torch::conv1d(xt, w, b)).transpose(1, 2);
+  const std::string what = std::string(transposed ? "transposed" : "conv") + " k " + std::to_string(k) + " cin " +
+                           std::to_string(cin) + " cout " + std::to_string(cout) + " L " + std::to_string(L) +
+                           (bias ? " bias" : "") + (precision == kernels::Precision::Bf16 ? " bf16" : "");
+  ASSERT_EQ(y.sizes(), ref.sizes()) << what;
+  EXPECT_LT(max_rel(y, ref), tol) << what;
+  const torch::Tensor g = torch::randn(ref.sizes(), opt);
+  std::vector<torch::Tensor> wrt{x, w};
+  if (bias) wrt.push_back(b);
+  const auto gy = torch::autograd::grad({(y * g).sum()}, wrt);
+  const auto gr = torch::autograd::grad({(ref * g).sum()}, wrt);
+  for (size_t i = 0; i < wrt.size(); ++i) EXPECT_LT(max_rel(gy[i], gr[i]), tol) << what << " gradient " << i << " (x w b)";
+}
+
+}  // namespace
+
+TEST(ConvKernels, MatchTorchsLayersForwardAndBackward) {
+  torch::manual_seed(31);
+  for (bool transposed : {false, true})
+    for (auto [L, cin, cout, k] : {std::tuple<int64_t, int64_t, int64_t, int64_t>{10, 4, 8, 3}, {6, 50, 33, 3},
+                                   {2, 24, 16, 1}, {4, 7, 40, 4}, {3, 5, 3, 3}, {9, 70, 64, 3}})
+      for (bool bias : {true, false}) {
+        check_conv(torch::kDouble, transposed, 3, L, cin, cout, k, bias, kernels::Precision::Fp32, 1e-12);
+        check_conv(torch::kFloat, transposed, 5, L, cin, cout, k, bias, kernels::Precision::Fp32, 2e-5);
+        if (kernels::bf16_supported())
+          check_conv(torch::kFloat, transposed, 5, L, cin, cout, k, bias, kernels::Precision::Bf16, 3e-2);
+      }
+}
+
+TEST(ConvKernels, RefuseWhatTheyDoNotCompute) {
+  const torch::Tensor x = torch::randn({2, 2, 4}), w = torch::randn({5, 4, 3});
+  EXPECT_THROW(conv::conv1d(x, w, {}, false), c10::Error);                       // 2 frames, kernel 3
+  EXPECT_THROW(conv::conv1d(torch::randn({2, 6, 3}), w, {}, false), c10::Error);  // 3 channels, the weight 4
+  EXPECT_THROW(conv::conv1d(x.to(torch::kInt), w, {}, false), c10::Error);
+}
+
+// The whole model: the kernels against torch's layers, in training mode (batch statistics, the
+// running statistics they update) and in eval mode, with every parameter's gradient.
+TEST(Conv1D, FusedPathMatchesTorchsLayers) {
+  for (auto [hidden, tau, delta] : {std::tuple{16, 10, 10}, {8, 9, 12}, {12, 12, 6}}) {
+    torch::manual_seed(32);
+    Conv1D fused(ModelConfig::from_cli_name("conv1d", hidden, tau, delta));
+    torch::manual_seed(32);
+    Conv1D reference(ModelConfig::from_cli_name("conv1d", hidden, tau, delta));
+    reference.set_fused(false);
+    const auto b = batch(6, tau, delta);
+    const torch::Tensor yf = fused.forward(b), yr = reference.forward(b);
+    ASSERT_EQ(yf.sizes(), yr.sizes());
+    EXPECT_LT((yf - yr).abs().max().item<double>(), 2e-5) << hidden;
+    const torch::Tensor w = torch::randn(yr.sizes());
+    const auto pf = fused.parameters(), pr = reference.parameters();
+    const auto gf = torch::autograd::grad({(yf * w).sum()}, pf), gr = torch::autograd::grad({(yr * w).sum()}, pr);
+    const auto named = fused.named_parameters();
+    // A convolution's bias before a batch norm in training mode has no gradient (the batch mean
+    // takes it away): both are rounding noise there, next to the model's largest gradient.
+    double largest = 0;
+    for (const auto& g : gr) largest = std::max(largest, g.abs().max().item<double>());
+    for (size_t i = 0; i < pf.size(); ++i) {
+      const std::string& name = named[i].key();
+      const auto dot = name.find('.');
+      const bool before_bn = name.rfind(".bias") == name.size() - 5 && dot != std::string::npos && name.rfind("out.", 0) != 0 &&
+                             std::stoi(name.substr(dot + 1)) % 3 == 0;
+      if (before_bn) {
+        EXPECT_LT(gf[i].abs().max().item<double>(), 1e-4 * largest) << hidden << " " << name;
+        EXPECT_LT(gr[i].abs().max().item<double>(), 1e-4 * largest) << hidden << " " << name;
+      } else {
+        EXPECT_LT(max_rel(gf[i], gr[i]), 5e-4) << hidden << " " << name;
+      }
+    }
+    const auto bf = fused.buffers(), br = reference.buffers();
+    for (size_t i = 0; i < bf.size(); ++i) EXPECT_TRUE(torch::allclose(bf[i], br[i], 1e-5, 1e-6)) << "buffer " << i;
+    fused.eval();
+    reference.eval();
+    torch::NoGradGuard g;
+    EXPECT_LT((fused.forward(b) - reference.forward(b)).abs().max().item<double>(), 2e-5) << hidden;
+    if (kernels::bf16_supported()) {
+      fused.set_precision(kernels::Precision::Bf16);
+      const torch::Tensor y16 = fused.forward(b), y32 = reference.forward(b);
+      EXPECT_FALSE(torch::equal(y16, y32));
+      EXPECT_LT(max_rel(y16, y32), 5e-2) << hidden;
+    }
+  }
 }

@@ -33,8 +33,14 @@ auto with_threads(int threads, F&& f) {
   return r;
 }
 
+Tensor bf16_round(const Tensor& t) { return t.to(torch::kBFloat16).to(t.scalar_type()); }
+
+// C = init + A B through PackedB and gemm() against matmul; at Bf16, against matmul of the operands
+// rounded to bf16, computed in double (the same products, exact in fp32: only the order of the
+// fp32 sums differs), and far from the unrounded product (bf16 ran).
 template <class T>
-void check_gemm(int64_t M, int64_t N, int64_t K, bool a_transposed, bool b_transposed, bool stacked, int mode) {
+void check_gemm(int64_t M, int64_t N, int64_t K, bool a_transposed, bool b_transposed, bool stacked, int mode,
+                kernels::Precision precision = kernels::Precision::Fp32) {
   const auto dtype = c10::CppTypeToScalarType<T>::value;
   const auto opt = torch::TensorOptions().dtype(dtype);
   Tensor A = torch::randn({M, K}, opt), Bm = torch::randn({K, N}, opt), bias = torch::randn({N}, opt);
@@ -54,9 +60,11 @@ void check_gemm(int64_t M, int64_t N, int64_t K, bool a_transposed, bool b_trans
   }
   kernels::PackedB<T> packed;
   if (b_transposed)
-    packed.pack_transposed(rows, K, N, 2);
+    packed.pack_transposed(rows, K, N, 2, precision);
   else
-    packed.pack_rows(rows, K, N, 2);
+    packed.pack_rows(rows, K, N, 2, precision);
+  const bool bf16 = precision == kernels::Precision::Bf16;
+  ASSERT_EQ(packed.bf16(), bf16);
   Tensor C = C0.clone();
   const int64_t ars = a_transposed ? 1 : K, acs = a_transposed ? M : 1;
   // Split the columns in two parts at a panel boundary, as the threads do.
@@ -64,14 +72,24 @@ void check_gemm(int64_t M, int64_t N, int64_t K, bool a_transposed, bool b_trans
   for (auto [n0, n1] : {std::pair<int64_t, int64_t>{0, cut}, {cut, N}})
     kernels::gemm<T>(M, a_store.data_ptr<T>(), ars, acs, packed, C.data_ptr<T>(), N + 3, mode == 1,
                      mode == 2 ? bias.data_ptr<T>() : nullptr, n0, n1);
-  Tensor expect = torch::matmul(A, Bm);
-  if (mode == 1) expect += C0.slice(1, 0, N);
-  if (mode == 2) expect += bias;
-  const double tol = std::is_same_v<T, float> ? 1e-5 : 1e-12;
-  EXPECT_LT(max_rel_diff(C.slice(1, 0, N), expect), tol)
-      << "M " << M << " N " << N << " K " << K << " aT " << a_transposed << " bT " << b_transposed
-      << " stacked " << stacked << " mode " << mode;
-  EXPECT_TRUE(torch::equal(C.slice(1, N), C0.slice(1, N)));
+  const auto product = [&](const Tensor& a, const Tensor& b) {
+    Tensor e = torch::matmul(a.to(torch::kDouble), b.to(torch::kDouble));
+    if (mode == 1) e += C0.slice(1, 0, N).to(torch::kDouble);
+    if (mode == 2) e += bias.to(torch::kDouble);
+    return e;
+  };
+  const Tensor result = C.slice(1, 0, N).to(torch::kDouble);
+  const double tol = bf16 ? 2e-6 : std::is_same_v<T, float> ? 1e-5 : 1e-12;
+  const std::string what = "M " + std::to_string(M) + " N " + std::to_string(N) + " K " + std::to_string(K) + " aT " +
+                           std::to_string(a_transposed) + " bT " + std::to_string(b_transposed) + " stacked " +
+                           std::to_string(stacked) + " mode " + std::to_string(mode) + (bf16 ? " bf16" : "");
+  EXPECT_LT(max_rel_diff(result, bf16 ? product(bf16_round(A), bf16_round(Bm)) : product(A, Bm)), tol) << what;
+  EXPECT_TRUE(torch::equal(C.slice(1, N), C0.slice(1, N))) << what;
+  if (bf16 && K >= 16) {  // 8 bits of mantissa: far from exact, within bf16's rounding
+    const double err = max_rel_diff(result, product(A, Bm));
+    EXPECT_GT(err, 1e-5) << what;
+    EXPECT_LT(err, 3e-2) << what;
+  }
 }
 
 // One GRU step by its equations with a ReLU candidate (torch::nn::GRUCell has only tanh).
@@ -443,4 +461,152 @@ TEST(RnnEdFused, BlasFallbackMatchesTheAvx512PathAndAutograd) {
     EXPECT_LT((m->forward(b) - ref.detach()).abs().max().item<double>(), 2e-6);
   }
   kernels::set_avx512(true);
+}
+
+// ---- Mixed precision (bf16 operands, fp32 accumulation) ----------------------------------------
+namespace {
+
+// One GRU cell step with every product's operands rounded to bf16: what the bf16 kernels compute.
+Tensor rounded_cell(const torch::nn::GRUCell& c, const Tensor& x, const Tensor& h) {
+  const Tensor gi = torch::matmul(bf16_round(x), bf16_round(c->weight_ih).t()) + c->bias_ih;
+  const Tensor gh = torch::matmul(bf16_round(h), bf16_round(c->weight_hh).t()) + c->bias_hh;
+  const auto i = gi.chunk(3, 1), g = gh.chunk(3, 1);
+  const Tensor r = torch::sigmoid(i[0] + g[0]), z = torch::sigmoid(i[1] + g[1]);
+  const Tensor n = torch::tanh(i[2] + r * g[2]);
+  return (1 - z) * n + z * h;
+}
+
+}  // namespace
+
+TEST(GemmBf16, MatchesMatmulOfRoundedOperandsForOddShapesLayoutsAndModes) {
+  if (!kernels::bf16_supported()) GTEST_SKIP() << "no AVX512-BF16 here (or FVL_NO_AVX512_BF16=1)";
+  torch::manual_seed(7);
+  for (auto [M, N, K] : {std::tuple<int64_t, int64_t, int64_t>{1, 1, 1}, {3, 5, 7}, {8, 32, 16}, {13, 33, 9},
+                         {9, 70, 64}, {10, 40, 33}, {64, 96, 40}, {17, 47, 65}, {130, 64, 31}})
+    for (bool at : {false, true})
+      for (bool bt : {false, true})
+        for (bool st : {false, true})
+          for (int mode : {0, 1, 2})
+            check_gemm<float>(M, N, K, at, bt, st && (bt ? N : K) >= 2, mode, kernels::Precision::Bf16);
+}
+
+TEST(GemmBf16, OffItPacksAndComputesInFp32) {
+  torch::manual_seed(8);
+  Tensor A = torch::randn({9, 40}), W = torch::randn({70, 40});
+  kernels::Rows<float> rows{W.data_ptr<float>(), nullptr, INT64_MAX, 40};
+  auto product = [&](kernels::Precision p) {
+    kernels::PackedB<float> b;
+    b.pack_transposed(rows, 40, 70, 1, p);
+    Tensor C = torch::empty({9, 70});
+    kernels::gemm<float>(9, A.data_ptr<float>(), 40, 1, b, C.data_ptr<float>(), 70, false);
+    return std::pair{b.bf16(), C};
+  };
+  const auto fp32 = product(kernels::Precision::Fp32);
+  EXPECT_FALSE(fp32.first);
+  kernels::set_bf16(false);
+  EXPECT_EQ(kernels::effective(kernels::Precision::Bf16), kernels::Precision::Fp32);
+  const auto off = product(kernels::Precision::Bf16);
+  kernels::set_bf16(true);
+  EXPECT_FALSE(off.first);
+  EXPECT_TRUE(torch::equal(off.second, fp32.second));
+  EXPECT_EQ(kernels::bf16(), kernels::bf16_supported());
+}
+
+// FVL_NO_AVX512_BF16=1 (the CTest entry test_models_gru_kernels_no_bf16) and FVL_NO_AVX512=1 act
+// as a CPU without AVX512-BF16: --precision bf16 then runs the fp32 kernels, bit for bit.
+TEST(Bf16Switch, EnvironmentActsAsACpuWithoutBf16) {
+  for (const char* var : {"FVL_NO_AVX512_BF16", "FVL_NO_AVX512"}) {
+    const char* off = std::getenv(var);
+    if (off && off[0] == '1') {
+      EXPECT_FALSE(kernels::bf16_supported()) << var;
+    }
+  }
+  std::printf("bf16 kernels here: %s\n", kernels::bf16_supported() ? "yes (AVX512-BF16)" : "no: fp32 kernels");
+  torch::manual_seed(9);
+  auto m = std::make_shared<RnnEd>(ModelConfig::from_cli_name("xoe", 48, 5, 4));
+  WindowBatch b;
+  b.image_size = torch::tensor({1242.f, 375.f}).repeat({7, 1});
+  b.past_boxes = torch::rand({7, 5, 4}) * 300 + 10;
+  b.past_flow = torch::randn({7, 5, 50}) * 5;
+  b.planned_ego = torch::randn({7, 4, 3});
+  torch::NoGradGuard g;
+  const Tensor fp32 = m->forward(b);
+  m->set_precision(kernels::Precision::Bf16);
+  const Tensor bf16 = m->forward(b);
+  if (kernels::bf16_supported()) {
+    EXPECT_FALSE(torch::equal(bf16, fp32));  // it ran in bf16
+    EXPECT_LT(max_rel_diff(bf16, fp32), 3e-2);
+  } else {
+    EXPECT_TRUE(torch::equal(bf16, fp32));
+  }
+  kernels::set_bf16(false);  // switched off at run time: fp32 again, the weight cache repacks
+  EXPECT_TRUE(torch::equal(m->forward(b), fp32));
+  kernels::set_bf16(true);
+}
+
+TEST(GruKernels, Bf16FollowsTheRoundedReferenceAndItsGradientsTheFp32Ones) {
+  if (!kernels::bf16_supported()) GTEST_SKIP() << "no AVX512-BF16 here (or FVL_NO_AVX512_BF16=1)";
+  torch::manual_seed(13);
+  const int64_t B = 11, T = 6, I = 40, H = 72;  // 72: a partial panel
+  torch::nn::GRUCell cx(I, H), co(I, H);
+  Tensor ux = torch::randn({B, T, I}).requires_grad_(), uo = torch::randn({B, T, I}).requires_grad_();
+  Tensor h0 = torch::zeros({B, H});
+  std::vector<gru::Cell> views{{cx->weight_ih, cx->bias_ih, cx->weight_hh, cx->bias_hh},
+                               {co->weight_ih, co->bias_ih, co->weight_hh, co->bias_hh}};
+  gru::WeightCache cache;
+  auto fused = with_threads(2, [&] { return gru::encoders({ux, uo}, {h0, h0}, views, &cache, gru::Activation::Tanh, kernels::Precision::Bf16); });
+  Tensor loss_f = torch::zeros({}), loss_r = torch::zeros({});
+  for (int s = 0; s < 2; ++s) {
+    auto c = s == 0 ? cx : co;  // a module holder: a shared handle
+    const Tensor& u = s == 0 ? ux : uo;
+    Tensor h = h0, hr = h0;
+    for (int64_t t = 0; t < T; ++t) {
+      h = rounded_cell(c, u.select(1, t), h);
+      hr = c(u.select(1, t), hr);
+    }
+    // A hidden state a rounding away from a bf16 boundary may round the other way than in the
+    // reference: close to the rounded reference, far closer than to the fp32 result.
+    const double to_rounded = (fused[s] - h).abs().max().item<double>(), to_fp32 = (fused[s] - hr).abs().max().item<double>();
+    EXPECT_LT(to_rounded, 5e-4) << "stream " << s;
+    EXPECT_LT(to_rounded, 0.2 * to_fp32) << "stream " << s;
+    const Tensor w = torch::randn({B, H});
+    loss_f = loss_f + (fused[s] * w).sum();
+    loss_r = loss_r + (hr * w).sum();
+  }
+  const std::vector<Tensor> wrt{ux, uo, cx->weight_ih, cx->weight_hh, co->weight_ih, co->weight_hh, cx->bias_hh};
+  auto gf = with_threads(2, [&] { return grads_of(loss_f, wrt); });
+  auto gr = grads_of(loss_r, wrt);
+  for (size_t i = 0; i < wrt.size(); ++i) EXPECT_LT(max_rel_diff(gf[i], gr[i]), 3e-2) << "input " << i;
+
+  // The decoder, with and without E.
+  torch::nn::GRUCell cy(H, H);
+  torch::nn::Linear phi_Y(H, H);
+  Tensor Hh = torch::randn({B, H}).requires_grad_(), ue = torch::rand({B, 4, H});
+  gru::Cell view{cy->weight_ih, cy->bias_ih, cy->weight_hh, cy->bias_hh};
+  for (bool with_e : {true, false}) {
+    const Tensor e = with_e ? ue : Tensor();
+    Tensor out = with_threads(2, [&] {
+      return gru::decoder(Hh, e, phi_Y->weight, phi_Y->bias, view, 4, &cache, gru::Activation::Tanh, false,
+                          kernels::Precision::Bf16);
+    });
+    Tensor h = Hh;
+    std::vector<Tensor> steps;
+    for (int i = 0; i < 4; ++i) {
+      Tensor f = torch::relu(torch::matmul(bf16_round(h), bf16_round(phi_Y->weight).t()) + phi_Y->bias);
+      if (with_e) f = (f + e.select(1, i)) * 0.5;
+      h = rounded_cell(cy, f, h);
+      steps.push_back(h);
+    }
+    const Tensor rounded = torch::stack(steps, 1), ref = reference_decoder(Hh, e, phi_Y, cy, 4);
+    const Tensor w = torch::randn(ref.sizes());
+    const double to_rounded = (out - rounded).abs().max().item<double>(), to_fp32 = (out - ref).abs().max().item<double>();
+    EXPECT_LT(to_rounded, 5e-4) << "with E " << with_e;
+    EXPECT_LT(to_rounded, 0.2 * to_fp32) << "with E " << with_e;
+    // Gradients against autograd through the rounded forward: phi_Y's ReLU keeps the same units
+    // (against fp32, the ones near 0 flip with the rounding and move phi_Y's gradient by 10%).
+    const std::vector<Tensor> dwrt{Hh, phi_Y->weight, cy->weight_ih, cy->weight_hh};
+    auto df = with_threads(2, [&] { return grads_of((out * w).sum(), dwrt); });
+    auto dr = grads_of((rounded * w).sum(), dwrt);
+    for (size_t i = 0; i < dwrt.size(); ++i) EXPECT_LT(max_rel_diff(df[i], dr[i]), 3e-2) << "with E " << with_e << " input " << i;
+  }
 }

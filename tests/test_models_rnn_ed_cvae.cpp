@@ -8,6 +8,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/kernels/gemm.hpp"
 #include "fvl/models/checkpoint.hpp"
 #include "fvl/models/checkpoint_file.hpp"
 #include "fvl/models/registry.hpp"
@@ -106,6 +107,29 @@ TEST(RnnEdCvae, SamplesAreSeededAndDifferFromEachOther) {
   torch::manual_seed(123);
   torch::Generator g4 = make_generator(42);
   EXPECT_TRUE(torch::equal(model->sample(b, 10, g4), a));
+}
+
+// set_precision reaches RNN-ED's encoders and decoder: bf16 samples of the same generator state
+// are the fp32 ones up to bf16's rounding (and equal where the CPU has no AVX512-BF16).
+TEST(RnnEdCvae, PrecisionReachesTheSharedEncodersAndDecoder) {
+  auto model = make("cvae-xoe", 32);
+  const auto b = random_batch(5, 4, 3);
+  torch::NoGradGuard no_grad;
+  torch::Generator g1 = make_generator(7), g2 = make_generator(7);
+  const auto fp32 = model->sample(b, 6, g1);
+  model->set_precision(kernels::Precision::Bf16);
+  EXPECT_EQ(model->rnn_ed->precision(), kernels::Precision::Bf16);
+  const auto bf16 = model->sample(b, 6, g2);
+  const double diff = (bf16 - fp32).abs().max().item<double>(), scale = fp32.abs().max().item<double>();
+  if (kernels::effective(kernels::Precision::Bf16) == kernels::Precision::Bf16) {
+    EXPECT_GT(diff, 0);
+    EXPECT_LT(diff, 0.05 * scale);
+  } else {
+    EXPECT_EQ(diff, 0);
+  }
+  model->set_precision(kernels::Precision::Fp32);
+  torch::Generator g3 = make_generator(7);
+  EXPECT_TRUE(torch::equal(model->sample(b, 6, g3), fp32));
 }
 
 TEST(RnnEdCvae, ForwardIsTheDecoderAtThePriorMean) {

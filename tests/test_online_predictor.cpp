@@ -191,6 +191,23 @@ TEST(OnlinePredictor, WindowModeEqualsTheOfflineModelOnEveryWindow) {
   }
 }
 
+// OnlineOptions::precision goes to the model; bf16 online is the bf16 offline model up to the
+// rounding of different batch shapes, and unset it leaves the model's own.
+TEST(OnlinePredictor, PrecisionGoesToTheModel) {
+  const int tau = 5, delta = 4;
+  const Video v = make_video(40, delta, 13);
+  auto model = learned("xoe", 24, tau, delta);
+  auto o = options(HistoryMode::Window);
+  o.precision = kernels::Precision::Bf16;
+  OnlinePredictor online(model, o);
+  EXPECT_EQ(model->model()->precision(), kernels::Precision::Bf16);
+  const auto c = compare(online, *model, v, tau, delta);
+  EXPECT_EQ(c.matched, kWindows5x4);
+  EXPECT_LT(c.max_diff, 0.5);
+  OnlinePredictor unset(model, options(HistoryMode::Streaming));
+  EXPECT_EQ(model->model()->precision(), kernels::Precision::Bf16);
+}
+
 TEST(OnlinePredictor, ReencodedWindowEqualsTheStaggeredStates) {
   const int tau = 5, delta = 4;
   const Video v = make_video(40, delta, 12);

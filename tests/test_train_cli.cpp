@@ -4,8 +4,11 @@
 
 #include <filesystem>
 
+#include <nlohmann/json.hpp>
+
 #include "fvl/core/io.hpp"
 #include "fvl/data/store.hpp"
+#include "fvl/kernels/gemm.hpp"
 #include "fvl/models/checkpoint.hpp"
 #include "fvl/models/checkpoint_file.hpp"
 #include "fvl/models/registry.hpp"
@@ -140,6 +143,44 @@ TEST(TrainCli, BadInputIsExitStatusTwoNamingThePlace) {
   r = run_cli("train --data " + q(dir / "notastore") + " --model x --out " + q(dir / "run"));
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("neither a track store"), std::string::npos) << r.output;
+}
+
+
+// --precision bf16: the run records it, a resume keeps it (another precision is refused), and
+// fvl eval --precision-diff says how far bf16 inference of the checkpoint moves its boxes.
+TEST(TrainCli, Bf16RunRecordsItsPrecisionAndEvalMeasuresTheDifference) {
+  TempDir dir("fvl-train-cli");
+  write_track_store(dir / "store", store_tracks());
+  const fs::path run = dir / "runs" / "x";
+  auto r = run_cli("train --data " + q(dir / "store") + " --model x --hidden 8 --epochs 2 --precision bf16 --out " +
+                   q(run) + " --past 4 --future 3 --stride 3 --batch 16 --seed 1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const bool bf16 = kernels::bf16_supported();
+  EXPECT_NE(r.output.find(bf16 ? "bf16 (AVX512-BF16 kernels, fp32 accumulation)" : "bf16 asked, fp32 kernels run"),
+            std::string::npos)
+      << r.output;
+  EXPECT_EQ(nlohmann::json::parse(read_file(run / "config.json")).at("train").at("precision"), "bf16");
+  r = run_cli("train --resume --out " + q(run) + " --epochs 3 --precision fp32");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("trained with --precision bf16, but fp32 was asked"), std::string::npos) << r.output;
+
+  const fs::path json = dir / "eval.json";
+  r = run_cli("eval --data " + q(dir / "store") + " --past 4 --future 3 --models linear,x --checkpoint x=" + q(run) +
+              " --precision-diff --json " + q(json));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("bf16 against fp32 inference of the same checkpoints"), std::string::npos) << r.output;
+  const nlohmann::json d = nlohmann::json::parse(read_file(json)).at("precision_difference");
+  ASSERT_EQ(d.size(), 1u);
+  EXPECT_EQ(d[0].at("model"), "RNN-ED-X");
+  EXPECT_EQ(d[0].at("bf16_ran"), bf16);
+  const double max_px = d[0].at("max_px").get<double>();
+  EXPECT_GE(max_px, d[0].at("mean_px").get<double>());
+  if (bf16) {
+    EXPECT_GT(max_px, 0.0);  // bf16 ran: the boxes moved, by little
+  } else {
+    EXPECT_EQ(max_px, 0.0);
+  }
+  EXPECT_LT(max_px, 5.0);
 }
 
 }  // namespace

@@ -6,10 +6,13 @@
 #include <cmath>
 #include <filesystem>
 #include <set>
+#include <sstream>
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/kernels/gemm.hpp"
+#include "fvl/train/adam.hpp"
 #include "fvl/models/checkpoint_file.hpp"
 #include "fvl/train/run.hpp"
 #include "fvl/train/trainer.hpp"
@@ -243,6 +246,11 @@ TEST_F(TrainLoop, ResumeRefusesOtherSettingsAndOtherData) {
   msg = input_error([&] { train_run(dir / "run", loss, data(), resume, test::make_tiny); });
   EXPECT_NE(msg.find("trained with `loss` euclidean, but rmse was asked"), std::string::npos) << msg;
 
+  RunConfig precision = run_config(2);
+  precision.train.precision = kernels::Precision::Bf16;
+  msg = input_error([&] { train_run(dir / "run", precision, data(), resume, test::make_tiny); });
+  EXPECT_NE(msg.find("trained with `precision` fp32, but bf16 was asked"), std::string::npos) << msg;
+
   RunConfig stride = run_config(2);
   stride.data_options.spec.stride = 1;
   msg = input_error([&] { train_run(dir / "run", stride, data(), resume, test::make_tiny); });
@@ -447,6 +455,111 @@ TEST_F(TrainLoop, ProgressGoesToTheInstalledSinkAndNowhereElse) {
   }
 }
 
+// The fused Adam is libtorch's Adam: the same updates (up to float rounding), the same state and
+// checkpoint format both ways.
+TEST(FusedAdam, FollowsTorchsAdamAndSharesItsState) {
+  torch::manual_seed(41);
+  const std::vector<int64_t> sizes{1, 7, 100000, 33};  // one large enough to split over threads
+  std::vector<torch::Tensor> a, b;
+  for (int64_t n : sizes) {
+    a.push_back(torch::randn({n}).requires_grad_());
+    b.push_back(a.back().detach().clone().requires_grad_());
+  }
+  const auto options = torch::optim::AdamOptions(0.003);
+  FusedAdam fused(a, options);
+  torch::optim::Adam reference(b, options);
+  for (int step = 0; step < 5; ++step) {
+    for (size_t i = 0; i < a.size(); ++i) {
+      const torch::Tensor g = torch::randn({sizes[i]}) * (step + 1);
+      a[i].mutable_grad() = g.clone();
+      b[i].mutable_grad() = g.clone();
+    }
+    const auto version = a[2]._version();
+    fused.step();
+    reference.step();
+    EXPECT_GT(a[2]._version(), version);  // packed-weight caches see the update
+    for (size_t i = 0; i < a.size(); ++i)
+      EXPECT_LT((a[i] - b[i]).abs().max().item<double>(), 2e-6) << "step " << step << " parameter " << i;
+  }
+  // Its saved state continues in libtorch's Adam and the other way round.
+  std::stringstream fused_state, torch_state;
+  {
+    torch::serialize::OutputArchive out;
+    fused.save(out);
+    out.save_to(fused_state);
+    torch::serialize::OutputArchive out2;
+    reference.save(out2);
+    out2.save_to(torch_state);
+  }
+  std::vector<torch::Tensor> c, d;
+  for (size_t i = 0; i < a.size(); ++i) {
+    c.push_back(a[i].detach().clone().requires_grad_());
+    d.push_back(a[i].detach().clone().requires_grad_());
+  }
+  torch::optim::Adam from_fused(c, options);
+  FusedAdam from_torch(d, options);
+  torch::serialize::InputArchive in, in2;
+  in.load_from(fused_state);
+  from_fused.load(in);
+  in2.load_from(torch_state);
+  from_torch.load(in2);
+  for (size_t i = 0; i < a.size(); ++i) {
+    const torch::Tensor g = torch::randn({sizes[i]});
+    c[i].mutable_grad() = g.clone();
+    d[i].mutable_grad() = g.clone();
+  }
+  from_fused.step();
+  from_torch.step();
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_LT((c[i] - d[i]).abs().max().item<double>(), 2e-6) << i;
+}
+
+// A bf16 run of RNN-ED learns as an fp32 one does and records its precision; on a CPU without
+// AVX512-BF16 it is the fp32 run.
+TEST_F(TrainLoop, Bf16RunLearnsAndRecordsItsPrecision) {
+  TempDir dir("fvl-train");
+  RunConfig fp32 = run_config(6), bf16 = run_config(6);
+  bf16.train.precision = kernels::Precision::Bf16;
+  const RunResult a = train_run(dir / "fp32", fp32, data(), {});  // RNN-ED-X, hidden 8
+  const RunResult b = train_run(dir / "bf16", bf16, data(), {});
+  EXPECT_EQ(b.model->precision(), kernels::Precision::Bf16);
+  EXPECT_EQ(read_run_config(dir / "bf16").train.precision, kernels::Precision::Bf16);
+  EXPECT_EQ(read_run_config(dir / "fp32").train.precision, kernels::Precision::Fp32);
+  EXPECT_LT(b.best.val_rmse, 1.2 * a.best.val_rmse);
+  EXPECT_GT(b.best.val_rmse, 0.8 * a.best.val_rmse);
+  if (kernels::effective(kernels::Precision::Bf16) == kernels::Precision::Fp32) {
+    EXPECT_EQ(test::max_param_difference(*a.model, *b.model), 0.0);
+  } else {
+    EXPECT_GT(test::max_param_difference(*a.model, *b.model), 0.0);
+  }
+  // The checkpoint is fp32 either way, and says how it was trained (an fp32 run records nothing).
+  EXPECT_EQ(read_checkpoint(dir / "bf16" / "best.pt").header.at("train").at("precision"), "bf16");
+  EXPECT_FALSE(read_checkpoint(dir / "fp32" / "best.pt").header.at("train").contains("precision"));
+  // Either checkpoint runs at either precision: the same boxes up to bf16's rounding.
+  const bool bf16_runs = kernels::effective(kernels::Precision::Bf16) == kernels::Precision::Bf16;
+  const WindowBatch& val = data().val;
+  ASSERT_GT(val.size(), 0);
+  for (const char* run : {"bf16", "fp32"}) {
+    auto m = make_model(bf16.model);
+    CheckpointFile best = read_checkpoint(dir / run / "best.pt");
+    load_model_state(*m, best);
+    for (const auto& p : m->parameters()) EXPECT_EQ(p.scalar_type(), torch::kFloat) << run;
+    m->eval();
+    torch::NoGradGuard no_grad;
+    m->set_precision(kernels::Precision::Fp32);
+    const torch::Tensor y32 = m->forward(val);
+    m->set_precision(kernels::Precision::Bf16);
+    const torch::Tensor y16 = m->forward(val);
+    const double scale = y32.abs().max().item<double>();
+    ASSERT_GT(scale, 0) << run;
+    const double diff = (y16 - y32).abs().max().item<double>();
+    if (bf16_runs) {
+      EXPECT_GT(diff, 0) << run;  // bf16 ran
+      EXPECT_LT(diff, 0.05 * scale) << run;
+    } else {
+      EXPECT_EQ(diff, 0) << run;
+    }
+  }
+}
 }  // namespace
 }  // namespace fvl
 

@@ -1,6 +1,7 @@
 // `fvl bench train|predict|all`: training samples/s and prediction latency of RNN-ED at the
-// paper's shapes, beside the Python reference (bench/reference_rnn_ed.py, installed in share/fvl/bench) run in the
-// same invocation, as ratios. A benchmark, not a test: it prints figures.
+// paper's shapes, fp32 and bf16, beside the Python reference (bench/reference_rnn_ed.py, installed
+// in share/fvl/bench) run in the same invocation, as ratios, and against this CPU's arithmetic
+// peaks measured in the same run. A benchmark, not a test: it prints figures.
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -10,6 +11,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "bench_support.hpp"
 #include "command.hpp"
 #include "options.hpp"
 #include "reference_peer.hpp"
@@ -23,6 +25,7 @@
 #include "fvl/models/rnn_ed.hpp"
 #include "fvl/models/workload.hpp"
 #include "fvl/perception/detector.hpp"
+#include "fvl/train/adam.hpp"
 
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -38,7 +41,7 @@ struct BenchOptions {
   std::string variant = "xoe";
   int hidden = 512, batch = 64, past = 10, future = 10;
   int repeats = 10, rounds = 2;
-  bool reference = true, cells = true;
+  bool reference = true, cells = true, bf16 = true;
   std::string reference_script = (fvl::share_dir() / "bench" / "reference_rnn_ed.py").string();
   std::string json_path;
 };
@@ -57,25 +60,27 @@ struct Measured {
   std::vector<std::pair<int, double>> predict_ms, online_ms;
 };
 
-Measured measure(const BenchOptions& o, bool fused, bool do_train, bool do_predict, Progress& bar) {
+// One column: the fused kernels at `precision`, or (fused false) the plain libtorch modules.
+Measured measure(const BenchOptions& o, bool fused, kernels::Precision precision, bool do_train, bool do_predict,
+                 Progress& bar) {
   torch::manual_seed(0);
   auto config = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
   auto model = std::make_shared<RnnEd>(config);
   model->set_fused(fused);
+  model->set_precision(precision);
   auto batch = random_windows(std::max(o.batch, 20), o.past, o.future);
   Measured m;
   if (do_train) {
     model->train();
     auto b = batch.slice(0, o.batch);
     auto target = target_offsets(b);
-    torch::optim::Adam opt(model->parameters(), torch::optim::AdamOptions(5e-4));
+    // fvl train's step (train/trainer.hpp): the one-pass Adam, gradients cleared rather than zeroed.
+    FusedAdam opt(model->parameters(), torch::optim::AdamOptions(5e-4));
     double best = 1e30;
     for (int r = 0; r < o.rounds; ++r) {
       best = std::min(best, seconds([&] {
         auto loss = torch::sqrt((model->forward(b) - target).pow(2).mean());
-        // Gradients reset rather than zeroed: backward then hands its buffers over instead of
-        // adding them into zeros (what Python's zero_grad(set_to_none=True) does).
-        for (auto& p : model->parameters()) p.mutable_grad() = torch::Tensor();
+        clear_gradients(model->parameters());
         loss.backward();
         opt.step();
       }, o.repeats));
@@ -130,14 +135,6 @@ json to_json(const Measured& m, bool train, bool predict) {
   return j;
 }
 
-// The 1-minute load average, or -1: a shared machine makes every figure here pessimistic.
-double load_average() {
-  std::ifstream in("/proc/loadavg");
-  double l = -1;
-  in >> l;
-  return in ? l : -1;
-}
-
 std::string cell(const json& j, const std::string& key, const char* format = "{:.1f}") {
   if (!j.is_object() || !j.contains(key)) return "-";
   return fmt::format(fmt::runtime(format), j[key].get<double>());
@@ -149,27 +146,38 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
   const auto config = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
   if (o.batch < 1) throw InputError("--batch", "must be positive");
   if (o.repeats < 1 || o.rounds < 1) throw InputError("--repeats", "repeats and rounds must be positive");
-  std::printf("fvl bench: %s, hidden %d, batch %d, %d past, %d future frames, %d threads, %s\n",
+  const bool bf16 = o.bf16 && kernels::effective(kernels::Precision::Bf16) == kernels::Precision::Bf16;
+  std::printf("fvl bench: %s, hidden %d, batch %d, %d past, %d future frames, %d threads, %s%s\n",
               config.display_name().c_str(), o.hidden, o.batch, o.past, o.future, threads,
-              kernels::avx512() ? "AVX-512 kernels" : "BLAS kernels (no AVX-512)");
+              kernels::avx512() ? "AVX-512 kernels" : "BLAS kernels (no AVX-512)",
+              bf16 ? ", AVX512-BF16" : o.bf16 ? " (no AVX512-BF16 here: no bf16 column)" : "");
   const double load_before = load_average();
-  if (load_before >= 0)
-    std::printf("load average %.1f on %u cores before the run%s\n", load_before, std::thread::hardware_concurrency(),
-                load_before > 0.5 * std::thread::hardware_concurrency() ? " (busy: figures are pessimistic, ratios less so)" : "");
+  print_load(load_before);
   std::fflush(stdout);
 
-  const int steps = (1 + (o.cells ? 1 : 0)) * ((train ? o.rounds : 0) + (predict ? 3 : 0)) + (o.reference ? o.rounds : 0);
+  const int columns = 1 + (bf16 ? 1 : 0) + (o.cells ? 1 : 0);
+  const int steps = 1 + columns * ((train ? o.rounds : 0) + (predict ? 3 : 0)) + (o.reference ? o.rounds : 0);
   Progress bar("bench", steps, "parts");
+  bar.set_status("arithmetic peaks");
+  const Peaks peaks = measure_peaks(threads);
+  bar.advance();
   json result;
   result["config"] = {{"model", config.display_name()}, {"hidden", o.hidden}, {"batch", o.batch}, {"past", o.past},
                       {"future", o.future}, {"threads", threads}, {"repeats", o.repeats}, {"rounds", o.rounds},
-                      {"avx512", kernels::avx512()}, {"forward_mflop_per_sample", rnn_ed_flop(config, config.past) / 1e6},
+                      {"avx512", kernels::avx512()}, {"bf16", bf16},
+                      {"forward_mflop_per_sample", rnn_ed_flop(config, config.past) / 1e6},
                       {"load_average_before", load_before}};
-  bar.set_status("fvl fused");
-  result["fvl"] = to_json(measure(o, true, train, predict, bar), train, predict);
+  result["peak_gflop_per_s"] = peaks.to_json();
+  bar.set_status("fvl fused fp32");
+  result["fvl"] = to_json(measure(o, true, kernels::Precision::Fp32, train, predict, bar), train, predict);
+  if (bf16) {
+    bar.set_status("fvl fused bf16");
+    result["fvl_bf16"] = to_json(measure(o, true, kernels::Precision::Bf16, train, predict, bar), train, predict);
+  }
   if (o.cells) {
     bar.set_status("fvl libtorch cells");
-    result["fvl_libtorch_cells"] = to_json(measure(o, false, train, predict, bar), train, predict);
+    result["fvl_libtorch_cells"] =
+        to_json(measure(o, false, kernels::Precision::Fp32, train, predict, bar), train, predict);
   }
   std::string why;
   if (o.reference) {
@@ -183,10 +191,12 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
   bar.finish();
   result["config"]["load_average_after"] = load_average();
 
-  // Table: figure, fvl fused, fvl libtorch cells, reference, fused / reference.
+  // Table: figure, fvl fp32, fvl bf16, fvl libtorch cells, reference, fp32 and bf16 against it.
+  const json none;
   const json& f = result["fvl"];
-  const json& c = result.contains("fvl_libtorch_cells") ? result["fvl_libtorch_cells"] : json();
-  const json& r = result.contains("reference") ? result["reference"] : json();
+  const json& h = result.contains("fvl_bf16") ? result["fvl_bf16"] : none;
+  const json& c = result.contains("fvl_libtorch_cells") ? result["fvl_libtorch_cells"] : none;
+  const json& r = result.contains("reference") ? result["reference"] : none;
   std::vector<std::tuple<std::string, std::string, bool>> rows;  // label, key, higher is better
   if (train) {
     rows.push_back({"train samples/s", "train_samples_per_s", true});
@@ -196,24 +206,36 @@ void run_bench(const BenchOptions& o, bool train, bool predict) {
     for (int n : {1, 10, 20}) rows.push_back({fmt::format("predict {} vehicle{} ms", n, n > 1 ? "s" : ""), fmt::format("predict_{}_vehicles_ms", n), false});
     for (int n : {1, 10, 20}) rows.push_back({fmt::format("online frame {} track{} ms", n, n > 1 ? "s" : ""), fmt::format("online_frame_{}_tracks_ms", n), false});
   }
-  std::printf("\n%-26s %12s %16s %12s %18s\n", "", "fvl fused", "fvl GRUCell", "Python ref", "fused vs ref");
+  std::printf("\n%-26s %11s %11s %13s %11s %12s %12s\n", "", "fvl fp32", "fvl bf16", "fvl GRUCell", "Python ref",
+              "fp32 vs ref", "bf16 vs ref");
   json ratios;
+  // How many times the reference's samples/s (higher is better), or how many times faster.
+  const auto ratio = [&](const json& x, const std::string& key, bool higher, const char* name) {
+    if (!r.contains(key) || !x.is_object() || !x.contains(key)) return std::string("-");
+    const double v = higher ? x[key].get<double>() / r[key].get<double>() : r[key].get<double>() / x[key].get<double>();
+    ratios[name][key] = v;
+    return fmt::format("{:.2f}x", v);
+  };
   for (auto& [label, key, higher] : rows) {
-    std::string ratio = "-";
-    if (r.contains(key) && f.contains(key)) {
-      const double x = higher ? f[key].get<double>() / r[key].get<double>() : r[key].get<double>() / f[key].get<double>();
-      ratio = fmt::format("{:.2f}x {}", x, higher ? "more" : "faster");
-      ratios[key] = x;
-    }
-    std::printf("%-26s %12s %16s %12s %18s\n", label.c_str(), cell(f, key).c_str(), cell(c, key).c_str(),
-                cell(r, key).c_str(), ratio.c_str());
+    const std::string a = ratio(f, key, higher, "fp32"), b = ratio(h, key, higher, "bf16");
+    std::printf("%-26s %11s %11s %13s %11s %12s %12s\n", label.c_str(), cell(f, key).c_str(), cell(h, key).c_str(),
+                cell(c, key).c_str(), cell(r, key).c_str(), a.c_str(), b.c_str());
   }
-  if (!ratios.is_null()) result["fused_vs_reference"] = ratios;
+  if (!ratios.is_null()) result["vs_reference"] = ratios;
+  std::printf("(vs ref: how many times the reference's samples/s, or how many times faster)\n\n");
+  peaks.print(threads);
   if (train) {
-    const double flop = 3 * rnn_ed_flop(config, config.past) * f["train_samples_per_s"].get<double>();
-    std::printf("\ntraining arithmetic: %.0f MFLOP forward per sample, x3 with backward: %.0f GFLOP/s sustained\n",
-                rnn_ed_flop(config, config.past) / 1e6, flop / 1e9);
-    result["fvl"]["train_gflop_per_s"] = flop / 1e9;
+    const double mflop = rnn_ed_flop(config, config.past) / 1e6;
+    std::printf("training arithmetic: %.0f MFLOP forward per sample, x3 with backward:\n", mflop);
+    for (auto [key, label, peak] : {std::tuple{"fvl", "fp32", peaks.fp32_all}, std::tuple{"fvl_bf16", "bf16", peaks.bf16_all}}) {
+      if (!result.contains(key)) continue;
+      const double gflops = 3 * mflop * result[key]["train_samples_per_s"].get<double>() / 1e3;
+      result[key]["train_gflop_per_s"] = gflops;
+      result[key]["train_share_of_peak"] = peak > 0 ? gflops / peak : 0.0;
+      std::printf("  %s: %.0f GFLOP/s sustained, %.0f%% of the %s peak of %d threads measured above (%.0f GFLOP/s)\n",
+                  label, gflops, peak > 0 ? 100 * gflops / peak : 0.0,
+                  std::string(label) == "fp32" ? "fp32 FMA" : "bf16 vdpbf16ps", threads, peak);
+    }
   }
   if (!r.is_object()) std::printf("Python reference not run: %s\n", why.c_str());
   if (!o.json_path.empty()) {
@@ -231,6 +253,7 @@ void add_options(CLI::App* sub, BenchOptions& o) {
   sub->add_option("--rounds", o.rounds, "Measurements per figure; the best is reported (the machine may be shared)")->check(CLI::PositiveNumber);
   sub->add_flag("!--no-reference", o.reference, "Skip the Python reference");
   sub->add_flag("!--no-cells", o.cells, "Skip the plain libtorch GRUCell path");
+  sub->add_flag("!--no-bf16", o.bf16, "Skip the bf16 column (there is none on a CPU without AVX512-BF16)");
   sub->add_option("--reference-script", o.reference_script, "The Python reference");
   sub->add_option("--json", o.json_path, "Also write the figures as JSON");
 }

@@ -1,6 +1,7 @@
 // `fvl bench online`: per-frame latency of the online predictor with 1, 10 and 20 live tracks,
 // RNN-ED at the paper's shapes (hidden 512, 10 + 10 frames), in both history modes (and the
-// re-encoding alternative to Window's staggered states), beside the offline forward pass and the
+// re-encoding alternative to Window's staggered states), fp32 and bf16 (--precision), beside the
+// offline forward pass and the
 // Python reference's prediction latency (bench/reference_rnn_ed.py, installed in share/fvl/bench) run in the same
 // invocation. A benchmark: it prints figures, it asserts nothing.
 #include <chrono>
@@ -11,6 +12,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "bench_support.hpp"
 #include "command.hpp"
 #include "options.hpp"
 #include "reference_peer.hpp"
@@ -37,7 +39,7 @@ struct OnlineBenchOptions {
   std::string variant = "xoe";
   int hidden = 512, past = 10, future = 10;
   int frames = 60, rounds = 3;
-  bool reference = true;
+  bool reference = true, bf16 = true;
   std::string reference_script = (fvl::share_dir() / "bench" / "reference_rnn_ed.py").string();
   std::string json_path;
 };
@@ -94,9 +96,13 @@ void run(const OnlineBenchOptions& o) {
   if (!config.family().streams())
     throw InputError("--variant", "the online benchmark times a streaming model: " + model_names(streaming_models()));
   if (o.frames < 1 || o.rounds < 1) throw InputError("--frames", "frames and rounds must be positive");
-  std::printf("fvl bench online: %s, hidden %d, %d past, %d future frames, %d threads, %s; %d timed frames per figure, best of %d\n",
+  const bool bf16 = o.bf16 && kernels::effective(kernels::Precision::Bf16) == kernels::Precision::Bf16;
+  std::printf("fvl bench online: %s, hidden %d, %d past, %d future frames, %d threads, %s%s; %d timed frames per figure, best of %d\n",
               config.display_name().c_str(), o.hidden, o.past, o.future, threads,
-              kernels::avx512() ? "AVX-512 kernels" : "BLAS kernels (no AVX-512)", o.frames, o.rounds);
+              kernels::avx512() ? "AVX-512 kernels" : "BLAS kernels (no AVX-512)",
+              bf16 ? ", AVX512-BF16" : o.bf16 ? " (no AVX512-BF16 here: no bf16 columns)" : "", o.frames, o.rounds);
+  const double load_before = load_average();
+  print_load(load_before);
   std::fflush(stdout);
   torch::manual_seed(0);
   auto model = std::make_shared<LearnedPredictor>(make_model(config));
@@ -107,14 +113,20 @@ void run(const OnlineBenchOptions& o) {
     std::string key, label;
     HistoryMode mode;
     bool reencode;
+    kernels::Precision precision;
   };
-  const std::vector<Column> columns{{"streaming", "Streaming", HistoryMode::Streaming, false},
-                                    {"window", "Window", HistoryMode::Window, false},
-                                    {"window_reencode", "Window re-enc.", HistoryMode::Window, true}};
+  std::vector<Column> columns{{"streaming", "Streaming", HistoryMode::Streaming, false, kernels::Precision::Fp32},
+                              {"window", "Window", HistoryMode::Window, false, kernels::Precision::Fp32},
+                              {"window_reencode", "Window re-enc.", HistoryMode::Window, true, kernels::Precision::Fp32}};
+  if (bf16) {
+    columns.push_back({"streaming_bf16", "Streaming bf16", HistoryMode::Streaming, false, kernels::Precision::Bf16});
+    columns.push_back({"window_bf16", "Window bf16", HistoryMode::Window, false, kernels::Precision::Bf16});
+  }
   Progress bar("bench online", int64_t(std::size(kTrackCounts)) * (columns.size() + 2) + (o.reference ? 1 : 0), "parts");
   json result;
   result["config"] = {{"model", config.display_name()}, {"hidden", o.hidden}, {"past", o.past}, {"future", o.future},
-                      {"threads", threads}, {"frames", o.frames}, {"rounds", o.rounds}, {"avx512", kernels::avx512()}};
+                      {"threads", threads}, {"frames", o.frames}, {"rounds", o.rounds}, {"avx512", kernels::avx512()},
+                      {"bf16", bf16}, {"load_average_before", load_before}};
   for (int n : kTrackCounts) {
     const Stream s = make_stream(n, warm + o.frames, o.future);
     json row;
@@ -125,6 +137,7 @@ void run(const OnlineBenchOptions& o) {
       opt.height = 640;
       opt.history = c.mode;
       opt.reencode_window = c.reencode;
+      opt.precision = c.precision;
       row[c.key + "_ms"] = frame_ms(model, opt, s, warm, o.rounds);
       bar.advance();
     }
@@ -140,6 +153,7 @@ void run(const OnlineBenchOptions& o) {
       bar.set_status(fmt::format("{} windows, offline forward", n));
       auto b = random_windows(n, o.past, o.future, 1280, 640);
       torch::InferenceMode guard;
+      model->set_precision(kernels::Precision::Fp32);
       double best = 1e30;
       for (int r = 0; r < o.rounds; ++r) {
         model->model()->forward(b);
@@ -161,11 +175,12 @@ void run(const OnlineBenchOptions& o) {
     bar.advance();
   }
   bar.finish();
+  result["config"]["load_average_after"] = load_average();
 
   const bool have_ref = result.contains("reference");
   std::printf("\nms per frame (all live tracks of the frame in one batch)\n");
-  std::printf("%-8s %10s %10s %15s %11s %15s %12s %16s\n", "tracks", "Streaming", "Window", "Window re-enc.",
-              "ConstAccel", "offline fwd", "Python ref", "Streaming vs ref");
+  std::printf("%-8s %10s %10s %15s %11s %12s %11s %15s %12s %16s\n", "tracks", "Streaming", "Window", "Window re-enc.",
+              "Stream bf16", "Window bf16", "ConstAccel", "offline fwd", "Python ref", "Streaming vs ref");
   for (int n : kTrackCounts) {
     const json& r = result[fmt::format("{}_tracks", n)];
     std::string ref = "-", ratio = "-";
@@ -176,16 +191,18 @@ void run(const OnlineBenchOptions& o) {
       ratio = fmt::format("{:.2f}x faster", v / r["streaming_ms"].get<double>());
       result["streaming_vs_reference"][std::to_string(n)] = v / r["streaming_ms"].get<double>();
     }
-    std::printf("%-8d %10.2f %10.2f %15.2f %11.3f %15.2f %12s %16s\n", n, r["streaming_ms"].get<double>(),
-                r["window_ms"].get<double>(), r["window_reencode_ms"].get<double>(), r["constaccel_ms"].get<double>(),
-                r["offline_forward_ms"].get<double>(), ref.c_str(), ratio.c_str());
+    const auto ms = [&r](const char* key) { return r.contains(key) ? fmt::format("{:.2f}", r[key].get<double>()) : "-"; };
+    std::printf("%-8d %10s %10s %15s %11s %12s %11.3f %15.2f %12s %16s\n", n, ms("streaming_ms").c_str(),
+                ms("window_ms").c_str(), ms("window_reencode_ms").c_str(), ms("streaming_bf16_ms").c_str(),
+                ms("window_bf16_ms").c_str(), r["constaccel_ms"].get<double>(), r["offline_forward_ms"].get<double>(),
+                ref.c_str(), ratio.c_str());
   }
   const json& r20 = result["20_tracks"];
-  for (HistoryMode m : {HistoryMode::Streaming, HistoryMode::Window}) {
-    const double mflop = 20 * rnn_ed_flop(config, m == HistoryMode::Window ? config.past : 1) / 1e6;
-    const double ms = r20[m == HistoryMode::Streaming ? "streaming_ms" : "window_ms"].get<double>();
-    std::printf("%s, 20 tracks: %.0f MFLOP per frame, %.1f GFLOP/s sustained\n", to_string(m).c_str(), mflop,
-                mflop / ms);
+  for (const auto& c : columns) {
+    if (c.reencode) continue;
+    const double mflop = 20 * rnn_ed_flop(config, c.mode == HistoryMode::Window ? config.past : 1) / 1e6;
+    const double ms = r20[c.key + "_ms"].get<double>();
+    std::printf("%s, 20 tracks: %.0f MFLOP per frame, %.1f GFLOP/s sustained\n", c.label.c_str(), mflop, mflop / ms);
   }
   if (!have_ref) std::printf("Python reference not run: %s\n", why.c_str());
   if (!o.json_path.empty()) {
@@ -207,6 +224,7 @@ RegisterCommand reg(91, [](CLI::App& app) {
   sub->add_option("--rounds", o.rounds, "Measurements per figure; the best is reported (the machine may be shared)")
       ->check(CLI::PositiveNumber)->capture_default_str();
   sub->add_flag("!--no-reference", o.reference, "Skip the Python reference");
+  sub->add_flag("!--no-bf16", o.bf16, "Skip the bf16 columns (there are none on a CPU without AVX512-BF16)");
   sub->add_option("--reference-script", o.reference_script, "The Python reference");
   sub->add_option("--json", o.json_path, "Also write the figures as JSON");
   sub->callback([] { run(o); });

@@ -13,6 +13,8 @@
 #include "fvl/data/ego_windows.hpp"
 #include "fvl/eval/ego_eval.hpp"
 #include "fvl/eval/evaluate.hpp"
+#include "fvl/kernels/gemm.hpp"
+#include "fvl/models/precision.hpp"
 #include "fvl/models/ego_source.hpp"
 #include "fvl/models/checkpoint.hpp"
 #include "fvl/eval/plots.hpp"
@@ -44,6 +46,8 @@ struct EvalOptions {
   int samples = -1;                            ///< --samples K; -1: 20 when a model is stochastic, else none
   int kde_samples = 2000;
   std::uint64_t sample_seed = 1;
+  std::string precision = "fp32";
+  bool precision_diff = false;  ///< also the bf16-against-fp32 difference of every learned run
 };
 
 namespace fs = std::filesystem;
@@ -99,6 +103,7 @@ std::map<std::string, std::vector<fs::path>> explicit_checkpoints(const std::vec
 // evaluation asks.
 std::shared_ptr<Predictor> load_run(const std::string& name, const fs::path& where, const EvalOptions& o) {
   std::shared_ptr<Predictor> predictor = load_predictor(where, name);  // another model: an error naming the file
+  predictor->set_precision(precision_option(o.precision));
   const fs::path file = fs::is_directory(where) ? best_checkpoint(where) : where;
   const ModelConfig found = checkpoint_model(read_checkpoint_header(file), file);
   check_horizon(found, o.spec, file.string(), "checkpoint", "the evaluation (--past, --future)");
@@ -144,6 +149,7 @@ std::vector<std::shared_ptr<Predictor>> make_predictors(const std::string& name,
 }
 
 void run(const EvalOptions& o) {
+  const kernels::Precision precision = precision_option(o.precision);  // a bad value before anything is read
   const std::vector<std::string> names = split_list(o.models);
   if (names.empty()) throw InputError("--models", "no model given");
   for (const auto& c : o.compare)
@@ -231,6 +237,31 @@ void run(const EvalOptions& o) {
   }
   std::fputs(table.format_text().c_str(), stdout);
   nlohmann::json j = table.to_json();
+  if (precision != kernels::Precision::Fp32) {  // fp32: the JSON as before
+    std::printf("\nlearned models' matrix products: %s\n", precision_summary(precision).c_str());
+    j["precision"] = kernels::to_string(precision);
+    j["precision_ran"] = kernels::to_string(kernels::effective(precision));
+  }
+  if (o.precision_diff) {
+    std::printf("\nbf16 against fp32 inference of the same checkpoints, %lld windows%s: box difference px (largest "
+                "coordinate, mean, largest centre shift), All FDE / ADE fp32 -> bf16\n",
+                static_cast<long long>(batch.size()),
+                kernels::effective(kernels::Precision::Bf16) == kernels::Precision::Bf16
+                    ? ""
+                    : " (no AVX512-BF16 here: both runs are fp32)");
+    nlohmann::json diffs = nlohmann::json::array();
+    for (std::size_t i = 0; i < names.size(); ++i) {
+      if (!is_learned(names[i])) continue;
+      for (const auto& p : loaded[i]) {
+        const PrecisionDifference d = precision_difference(*p, batch, o.spec.future, precision);
+        std::printf("  %-12s largest %.3f  mean %.4f  centre %.3f   FDE %.3f -> %.3f  ADE %.3f -> %.3f\n",
+                    d.model.c_str(), d.max_px, d.mean_px, d.max_centre_px, d.fde_fp32, d.fde_bf16, d.ade_fp32,
+                    d.ade_bf16);
+        diffs.push_back(d.to_json());
+      }
+    }
+    j["precision_difference"] = diffs;
+  }
   if (sources.size() > 1 || sources.front() != EgoSource::Planned) {
     std::printf("\nfuture ego-motion E of the -E rows: %s",
                 fmt::format("{}", fmt::join(o.ego, ", ")).c_str());
@@ -325,6 +356,10 @@ RegisterCommand reg(40, [](CLI::App& app) {
                   "Ego-motion predictor(s) (fvl train --model ego: checkpoint or run folder; or constvel): the table of its error "
                   "against constant velocity and zero motion (several: runs, mean ± std); the first feeds --ego predicted")
       ->delimiter(',');
+  add_precision_option(cmd, opts->precision);
+  cmd->add_flag("--precision-diff", opts->precision_diff,
+                "Also predict every test window with each learned run in fp32 and in bf16 and print how far the "
+                "boxes move (largest and mean difference, px) and the All FDE / ADE of both");
   cmd->add_flag("--online-drift", opts->online_drift,
                 "Also replay the test videos through the online predictor and print how far the Streaming history "
                 "mode drifts from the Window mode (the paper's model) for each RNN-ED run");

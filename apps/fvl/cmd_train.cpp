@@ -18,6 +18,7 @@
 #include "fvl/data/dataset.hpp"
 #include "fvl/models/registry.hpp"
 #include "options.hpp"
+#include "fvl/models/precision.hpp"
 #include "fvl/train/distributed.hpp"
 #include "fvl/train/ego_train.hpp"
 #include "fvl/train/run.hpp"
@@ -35,7 +36,7 @@ std::string ego_model_spec(const std::string& s) {
 
 struct TrainArgs {
   DataOptions data;
-  std::string model, out, select = "rmse", loss = "euclidean", init, ego = "planned", ego_model, arch = "fvl";
+  std::string model, out, select = "rmse", loss = "euclidean", init, ego = "planned", ego_model, arch = "fvl", precision = "fp32";
   int epochs = 40, batch = 64, hidden = 0, past = 10, future = 10, stride = 1;
   double lr = 0.0005, val_fraction = 0.15;
   std::uint64_t seed = 0;
@@ -147,7 +148,7 @@ std::string hidden_defaults() {
 // resumed run keeps its settings (options given again must agree), except --epochs.
 void train_ego(const TrainArgs& a, const CLI::App& cmd) {
   const auto given = [&cmd](const char* name) { return cmd.get_option(name)->count() > 0; };
-  for (const char* o : {"--init", "--ego", "--ego-model", "--select", "--loss", "--max-windows", "--arch", "--latent",
+  for (const char* o : {"--init", "--ego", "--ego-model", "--select", "--loss", "--max-windows", "--arch", "--precision", "--latent",
                         "--kl-weight", "--train-samples"})
     if (given(o)) throw InputError(o, "not an option of --model ego");
   EgoRunConfig config;
@@ -259,6 +260,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     if (given("--seed")) config.train.seed = a.seed;
     if (given("--select")) config.train.select = parse_selection(a.select, "--select");
     if (given("--loss")) config.train.loss = parse_loss(a.loss, "--loss");
+    if (given("--precision")) config.train.precision = precision_option(a.precision);
     auto& d = config.data_options;
     if (given("--past")) d.spec.past = a.past;
     if (given("--future")) d.spec.future = a.future;
@@ -285,6 +287,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     config.train.seed = a.seed;
     config.train.select = parse_selection(a.select, "--select");
     config.train.loss = parse_loss(a.loss, "--loss");
+    config.train.precision = precision_option(a.precision);
     if (!a.init.empty()) config.init = fs::absolute(a.init).lexically_normal().string();
     config.data_options.spec = WindowSpec{config.model.horizon(), a.stride};  // the model's tau and delta
     config.data_options.val_fraction = a.val_fraction;
@@ -318,10 +321,10 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
               join(data.train_videos).c_str());
   std::printf("  validation: %lld windows of %zu videos: %s\n", static_cast<long long>(data.val_windows),
               data.val_videos.size(), join(data.val_videos).c_str());
-  std::printf("  Adam lr %g, batch %d, %d epochs, loss %s, seed %llu, best epoch by validation %s, %d threads\n",
+  std::printf("  Adam lr %g, batch %d, %d epochs, loss %s, seed %llu, best epoch by validation %s, %d threads, %s\n",
               config.train.lr, config.train.batch, config.train.epochs, to_string(config.train.loss).c_str(),
               static_cast<unsigned long long>(config.train.seed), to_string(config.train.select).c_str(),
-              compute_threads());
+              compute_threads(), precision_summary(config.train.precision).c_str());
   if (comm)
     std::printf("  batch %d per rank x %d ranks = %d windows per step (the same steps as one process with --batch "
                 "%d)\n",
@@ -437,6 +440,7 @@ RegisterCommand reg(40, [](CLI::App& app) {
                   "--hidden), e.g. a model trained on the simulator rendered for your camera");
   cmd->add_option("--select", args->select, "Validation figure that picks the best epoch: rmse, ade or fde")
       ->capture_default_str();
+  add_precision_option(cmd, args->precision);
   cmd->add_flag("--flip", args->flip, "Augment: add the mirror image of every training window");
   cmd->add_flag("--resume", args->resume, "Continue the run in --out from its last.pt, with its settings");
   cmd->add_flag("--overwrite", args->overwrite, "Start over in an --out that holds a run");

@@ -3,7 +3,27 @@
 
 #include <cstdio>
 
+#include "fvl/kernels/gemm.hpp"
+#include "fvl/models/precision.hpp"
+
 namespace fvl::cli {
+
+void add_precision_option(CLI::App* cmd, std::string& precision) {
+  cmd->add_option("--precision", precision,
+                  "Matrix products of the learned models: fp32, or bf16 (bf16 operands, fp32 accumulation; weights, "
+                  "checkpoints and gate nonlinearities stay fp32; runs as fp32 on a CPU without AVX512-BF16)")
+      ->capture_default_str();
+}
+
+kernels::Precision precision_option(const std::string& precision) {
+  const kernels::Precision p = parse_precision(precision, "--precision");
+  if (p == kernels::Precision::Bf16 && kernels::effective(p) != p) {
+    static bool said = false;
+    if (!said) std::fprintf(stderr, "note: --precision %s\n", precision_summary(p).c_str());
+    said = true;
+  }
+  return p;
+}
 
 std::vector<std::string> split_list(const std::string& s) {
   std::vector<std::string> out;

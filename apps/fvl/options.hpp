@@ -8,6 +8,7 @@
 
 #include "fvl/data/dataset.hpp"
 #include "fvl/data/window.hpp"
+#include "fvl/kernels/precision.hpp"
 #include "fvl/perception/detector.hpp"
 
 namespace fvl::cli {
@@ -33,6 +34,12 @@ TrackSet load_data(const DataOptions& o, DatasetOptions options);
 void add_horizon_options(CLI::App* cmd, int& past, int& future);
 /// --past, --future (add_horizon_options), --stride.
 void add_window_options(CLI::App* cmd, WindowSpec& spec);
+
+/// --precision fp32|bf16: the operands of the learned models' matrix products (kernels/gemm.hpp).
+void add_precision_option(CLI::App* cmd, std::string& precision);
+/// The parsed --precision (an InputError naming it otherwise); for bf16 where the fp32 kernels
+/// run instead (no AVX512-BF16, or FVL_NO_AVX512_BF16=1), says so once on stderr.
+kernels::Precision precision_option(const std::string& precision);
 
 /// The detector's settings as `fvl detect` and `fvl extract` take them.
 struct DetectorCliOptions {

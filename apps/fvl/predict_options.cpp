@@ -9,6 +9,7 @@
 #include "fvl/core/paths.hpp"
 #include "fvl/models/registry.hpp"
 #include "fvl/models/checkpoint.hpp"
+#include "fvl/models/precision.hpp"
 
 namespace fvl::cli {
 
@@ -33,6 +34,7 @@ void add_model_options(CLI::App* cmd, ModelChoice& o) {
                   "streaming (one state per track, cheaper, drifts from the window model: fvl eval --online-drift)")
       ->check(CLI::IsMember({"streaming", "window"}))
       ->capture_default_str();
+  add_precision_option(cmd, o.precision);
   cmd->add_flag("--early", o.early, "Also predict for tracks seen fewer than tau frames (drawn thinner)");
 }
 
@@ -64,8 +66,12 @@ pipeline::PredictOptions resolve_models(const ModelChoice& o, bool ego_known, st
                  "%s\n  %s\n",
                  ego_known ? "with ego-motion" : "without ego-motion", fmt::format("{}", fmt::join(names, "\n  ")).c_str());
   }
+  const kernels::Precision precision = precision_option(o.precision);
   pipeline::PredictOptions p;
   for (const auto& n : names) p.models.push_back(model_of(n));
+  p.precision = precision;
+  if (precision != kernels::Precision::Fp32)
+    std::fprintf(log, "learned models' matrix products: %s\n", precision_summary(precision).c_str());
   p.history = parse_history_mode(o.history);
   p.warm_up = o.early ? WarmUp::Early : WarmUp::Wait;
   // E of the -E models: a recorded drive has no plan, so by default E is predicted from the past

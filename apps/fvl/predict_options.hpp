@@ -19,9 +19,10 @@ struct ModelChoice {
   std::vector<std::string> models;  ///< checkpoints (files or run folders), linear, constaccel
   std::string ego = "auto", ego_model;
   std::string history = "window";
+  std::string precision = "fp32";
   bool early = false;
 };
-/// --model, --ego, --ego-model, --history, --early.
+/// --model, --ego, --ego-model, --history, --precision, --early.
 void add_model_options(CLI::App* cmd, ModelChoice& o);
 
 /// The models and their settings. No --model: the pretrained models shipped for KITTI's camera

@@ -13,6 +13,7 @@
 #include "fvl/core/error.hpp"
 #include "fvl/core/setting.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/kernels/gemm.hpp"
 #include "fvl/models/baselines.hpp"
 
 namespace fvl {
@@ -36,6 +37,38 @@ torch::Tensor predict_in_chunks(Predictor& model, const WindowBatch& batch, int 
     parts.push_back(model.predict(batch.slice(b, std::min(batch.size(), b + chunk)), future));
   return parts.empty() ? torch::empty({0, future, 4}) : torch::cat(parts, 0);
 }
+}  // namespace
+
+PrecisionDifference precision_difference(Predictor& model, const WindowBatch& batch, int future,
+                                         kernels::Precision after, std::int64_t chunk) {
+  PrecisionDifference d;
+  d.model = model.name();
+  d.windows = static_cast<std::size_t>(batch.size());
+  d.bf16_ran = kernels::effective(kernels::Precision::Bf16) == kernels::Precision::Bf16;
+  model.set_precision(kernels::Precision::Fp32);
+  const torch::Tensor fp32 = predict_in_chunks(model, batch, future, chunk);
+  model.set_precision(kernels::Precision::Bf16);
+  const torch::Tensor bf16 = predict_in_chunks(model, batch, future, chunk);
+  model.set_precision(after);
+  if (d.windows == 0) return d;
+  const torch::Tensor diff = (bf16 - fp32).to(torch::kDouble).abs();
+  d.max_px = diff.max().item<double>();
+  d.mean_px = diff.mean().item<double>();
+  d.max_centre_px = diff.narrow(2, 0, 2).square().sum(2).sqrt().max().item<double>();
+  const MetricSummary a = summarize(compute_metrics(fp32, batch.future_boxes)),
+                      b = summarize(compute_metrics(bf16, batch.future_boxes));
+  d.fde_fp32 = a.fde, d.ade_fp32 = a.ade, d.fde_bf16 = b.fde, d.ade_bf16 = b.ade;
+  return d;
+}
+
+nlohmann::json PrecisionDifference::to_json() const {
+  return {{"model", model},         {"windows", windows},   {"bf16_ran", bf16_ran},
+          {"max_px", max_px},       {"mean_px", mean_px},   {"max_centre_px", max_centre_px},
+          {"fde_fp32", fde_fp32},   {"fde_bf16", fde_bf16}, {"ade_fp32", ade_fp32},
+          {"ade_bf16", ade_bf16}};
+}
+
+namespace {
 
 // Every figure of a summary, for the mean and spread over runs: the scalars, then the curves.
 std::vector<double*> figures(MetricSummary& s) {

@@ -122,6 +122,24 @@ EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch
 SampleWindowMetrics sample_metrics(Predictor& model, const WindowBatch& batch, int future, const SampleOptions& sampling,
                                    MetricPoint point = MetricPoint::Centre);
 
+/// How far one learned model's boxes move when its matrix products run in bf16 instead of fp32:
+/// the same checkpoint on the same windows.
+struct PrecisionDifference {
+  std::string model;
+  std::size_t windows = 0;
+  bool bf16_ran = false;     ///< false: no AVX512-BF16 here, both runs were fp32
+  double max_px = 0;         ///< the largest difference of any box coordinate (cx, cy, w, h) at any step
+  double mean_px = 0;        ///< mean absolute difference over windows, steps and coordinates
+  double max_centre_px = 0;  ///< the largest distance between the two predicted box centres
+  double fde_fp32 = 0, fde_bf16 = 0, ade_fp32 = 0, ade_bf16 = 0;  ///< All, centre point
+  nlohmann::json to_json() const;
+};
+
+/// Predicts `batch` with `model` in fp32, then in bf16 (Predictor::set_precision), in chunks of
+/// `chunk` windows; leaves the model at `after`.
+PrecisionDifference precision_difference(Predictor& model, const WindowBatch& batch, int future,
+                                         kernels::Precision after, std::int64_t chunk = 4096);
+
 /// Paired bootstrap of the FDE difference. Windows are resampled by `group` (the track each window
 /// was cut from: overlapping windows of one track are not independent), all windows of a drawn
 /// group together, and in each replicate one run of each model is drawn at random, so the

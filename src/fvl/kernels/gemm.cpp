@@ -1,5 +1,7 @@
 #include "fvl/kernels/gemm.hpp"
+#include "fvl/kernels/tile.hpp"
 
+#include <cpuid.h>
 #include <immintrin.h>
 #include <malloc.h>
 #include <omp.h>
@@ -15,6 +17,7 @@
 #include <ATen/Parallel.h>
 
 namespace fvl::kernels {
+
 
 bool avx512_supported() {
   static const bool supported = [] {
@@ -36,6 +39,32 @@ std::atomic<bool>& avx512_flag() {
 bool avx512() { return avx512_flag().load(std::memory_order_relaxed); }
 
 void set_avx512(bool enabled) { avx512_flag() = enabled && avx512_supported(); }
+
+bool bf16_supported() {
+  static const bool supported = [] {
+    __builtin_cpu_init();
+    // GCC 12's __builtin_cpu_supports does not know avx512bf16: CPUID leaf 7, sub-leaf 1, EAX bit 5.
+    unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;
+    const bool leaf = __get_cpuid_count(7, 1, &eax, &ebx, &ecx, &edx) != 0;
+    const bool cpu = leaf && (eax >> 5 & 1u) && __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl");
+    const char* off = std::getenv("FVL_NO_AVX512_BF16");
+    return avx512_supported() && cpu && !(off && off[0] == '1');
+  }();
+  return supported;
+}
+
+namespace {
+std::atomic<bool>& bf16_flag() {
+  static std::atomic<bool> on = bf16_supported();
+  return on;
+}
+}  // namespace
+
+bool bf16() { return avx512() && bf16_flag().load(std::memory_order_relaxed); }
+
+void set_bf16(bool enabled) { bf16_flag() = enabled && bf16_supported(); }
+
+Precision effective(Precision asked) { return asked == Precision::Bf16 && bf16() ? Precision::Bf16 : Precision::Fp32; }
 
 namespace {
 struct Pool {
@@ -101,23 +130,10 @@ template <int R, bool AT>
 __attribute__((target("avx512f"))) void micro(int64_t K, const float* a, int64_t ars, int64_t acs,
                                                const float* bp, float* c, int64_t ldc, int nv,
                                                int mode, const float* bias) {
-  const __mmask16 m0 = nv >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << nv) - 1);
-  const __mmask16 m1 = nv >= 32 ? __mmask16(0xFFFF) : nv > 16 ? __mmask16((1u << (nv - 16)) - 1) : __mmask16(0);
+  __mmask16 m0, m1;
+  tile::masks(nv, m0, m1);
   __m512 c0[R], c1[R];
-  if (mode == 1) {
-#pragma GCC unroll 8
-    for (int r = 0; r < R; ++r) {
-      c0[r] = _mm512_maskz_loadu_ps(m0, c + r * ldc);
-      c1[r] = _mm512_maskz_loadu_ps(m1, c + r * ldc + 16);
-    }
-  } else if (mode == 2) {
-    const __m512 b0 = _mm512_maskz_loadu_ps(m0, bias), b1 = _mm512_maskz_loadu_ps(m1, bias + 16);
-#pragma GCC unroll 8
-    for (int r = 0; r < R; ++r) c0[r] = b0, c1[r] = b1;
-  } else {
-#pragma GCC unroll 8
-    for (int r = 0; r < R; ++r) c0[r] = _mm512_setzero_ps(), c1[r] = _mm512_setzero_ps();
-  }
+  tile::start<R>(c0, c1, mode, c, ldc, bias, m0, m1);
   if constexpr (!AT && R <= 2) {
     // Few rows (a batch of 1 or 2 tracks): the accumulators' FMA latency, not the loads, would
     // bound the loop, so odd and even k accumulate separately.
@@ -176,11 +192,7 @@ __attribute__((target("avx512f"))) void micro(int64_t K, const float* a, int64_t
       }
     }
   }
-#pragma GCC unroll 8
-  for (int r = 0; r < R; ++r) {
-    _mm512_mask_storeu_ps(c + r * ldc, m0, c0[r]);
-    _mm512_mask_storeu_ps(c + r * ldc + 16, m1, c1[r]);
-  }
+  tile::store<R>(c0, c1, c, ldc, m0, m1);
 }
 
 template <bool AT>
@@ -292,11 +304,15 @@ void pack_impl(torch::Tensor& buffer, const Rows<T>& rows, int64_t K, int64_t N,
 }  // namespace
 
 template <class T>
-void PackedB<T>::pack_rows(const Rows<T>& rows, int64_t K, int64_t N, int threads) {
+void PackedB<T>::pack_rows(const Rows<T>& rows, int64_t K, int64_t N, int threads, Precision precision) {
   K_ = K;
   N_ = N;
   blas_trans_ = false;
   packed_ = std::is_same_v<T, float> && avx512();
+  bf16_ = std::is_same_v<T, float> && effective(precision) == Precision::Bf16;
+  if constexpr (std::is_same_v<T, float>) {
+    if (bf16_) return void(buffer_ = detail::pack_bf16(rows, K, N, false, threads));
+  }
   if (packed_) return pack_impl(buffer_, rows, K, N, false, threads);
   if (rows.second == nullptr || rows.split >= K) {
     blas_ = rows.first;
@@ -311,11 +327,15 @@ void PackedB<T>::pack_rows(const Rows<T>& rows, int64_t K, int64_t N, int thread
 }
 
 template <class T>
-void PackedB<T>::pack_transposed(const Rows<T>& rows, int64_t K, int64_t N, int threads) {
+void PackedB<T>::pack_transposed(const Rows<T>& rows, int64_t K, int64_t N, int threads, Precision precision) {
   K_ = K;
   N_ = N;
   blas_trans_ = true;
   packed_ = std::is_same_v<T, float> && avx512();
+  bf16_ = std::is_same_v<T, float> && effective(precision) == Precision::Bf16;
+  if constexpr (std::is_same_v<T, float>) {
+    if (bf16_) return void(buffer_ = detail::pack_bf16(rows, K, N, true, threads));
+  }
   if (packed_) return pack_impl(buffer_, rows, K, N, true, threads);
   if (rows.second == nullptr || rows.split >= N) {
     blas_ = rows.first;
@@ -335,6 +355,7 @@ void gemm(int64_t M, const T* a, int64_t ars, int64_t acs, const PackedB<T>& b, 
   if (n1 < 0) n1 = b.N();
   if (M <= 0 || n1 <= n0) return;
   if constexpr (std::is_same_v<T, float>) {
+    if (b.bf16()) return detail::gemm_bf16(M, a, ars, acs, b, c, ldc, accumulate ? 1 : bias ? 2 : 0, bias, n0, n1);
     if (b.packed()) {
       const int mode = accumulate ? 1 : bias ? 2 : 0;
       if (acs == 1)

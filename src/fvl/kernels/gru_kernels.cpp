@@ -7,13 +7,19 @@
 #include <functional>
 
 #include "fvl/kernels/fast_math.hpp"
+#include "fvl/kernels/kernel_jobs.hpp"
 
 namespace fvl::gru {
 
+using kernels::add_colsum_jobs;
+using kernels::add_gemm_jobs;
 using kernels::gemm;
+using kernels::Jobs;
 using kernels::kPanel;
 using kernels::PackedB;
+using kernels::Precision;
 using kernels::Rows;
+using kernels::run_jobs;
 using torch::Tensor;
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
@@ -167,52 +173,6 @@ void run_tasks(const std::vector<Task>& tasks, int threads, const F& f) {
   for (size_t i = 0; i < tasks.size(); ++i) f(tasks[i]);
 }
 
-using Jobs = std::vector<std::function<void()>>;
-
-void run_jobs(const Jobs& jobs, int threads) {
-  const int nt = std::min<int>(threads, int(jobs.size()));
-  if (nt <= 1) {
-    for (const auto& j : jobs) j();
-    return;
-  }
-#pragma omp parallel for num_threads(nt) schedule(dynamic, 1)
-  for (size_t i = 0; i < jobs.size(); ++i) jobs[i]();
-}
-
-// Column ranges [n0, n1) of N in `parts` pieces at panel boundaries.
-std::vector<std::pair<int64_t, int64_t>> column_parts(int64_t N, int parts) {
-  const int64_t panels = (N + kPanel - 1) / kPanel;
-  parts = int(std::clamp<int64_t>(parts, 1, std::max<int64_t>(panels, 1)));
-  std::vector<std::pair<int64_t, int64_t>> out;
-  for (int p = 0; p < parts; ++p) {
-    const int64_t n0 = std::min(N, panels * p / parts * kPanel), n1 = std::min(N, panels * (p + 1) / parts * kPanel);
-    if (n1 > n0) out.push_back({n0, n1});
-  }
-  return out;
-}
-
-// C = A B split by columns into jobs.
-template <class T>
-void add_gemm_jobs(Jobs& jobs, int parts, int64_t M, const T* a, int64_t ars, int64_t acs,
-                   std::shared_ptr<const PackedB<T>> b, T* c, int64_t ldc) {
-  for (auto [n0, n1] : column_parts(b->N(), parts))
-    jobs.push_back([=] { gemm<T>(M, a, ars, acs, *b, c, ldc, false, nullptr, n0, n1); });
-}
-
-// out[j] = sum over rows of x[r * ld + j].
-template <class T>
-void add_colsum_jobs(Jobs& jobs, int parts, const T* x, int64_t rows, int64_t cols, int64_t ld, T* out) {
-  for (auto [c0, c1] : column_parts(cols, parts))
-    jobs.push_back([=] {
-      std::fill(out + c0, out + c1, T(0));
-      for (int64_t r = 0; r < rows; ++r) {
-        const T* xr = x + r * ld;
-#pragma omp simd
-        for (int64_t j = c0; j < c1; ++j) out[j] += xr[j];
-      }
-    });
-}
-
 // Kernel buffers come from the reusable pool (gemm.hpp).
 Tensor buf(c10::IntArrayRef shape, const torch::TensorOptions& opt) {
   return kernels::scratch(shape, opt.dtype().toScalarType());
@@ -233,27 +193,28 @@ Rows<T> stacked(const Tensor& a, const Tensor& b) {
 
 template <class T>
 std::shared_ptr<const PackedB<T>> pack_weight(const Tensor& a, const Tensor& b, bool transposed,
-                                              WeightCache* cache, int threads) {
+                                              WeightCache* cache, int threads, Precision precision) {
   if constexpr (std::is_same_v<T, float>) {
-    if (cache) return cache->get(a, b, transposed);
+    if (cache) return cache->get(a, b, transposed, precision);
   }
   auto p = std::make_shared<PackedB<T>>();
   const int64_t rows = a.size(0) + (b.defined() ? b.size(0) : 0), cols = a.size(1);
   if (transposed)
-    p->pack_transposed(stacked<T>(a, b), cols, rows, threads);
+    p->pack_transposed(stacked<T>(a, b), cols, rows, threads, precision);
   else
-    p->pack_rows(stacked<T>(a, b), rows, cols, threads);
+    p->pack_rows(stacked<T>(a, b), rows, cols, threads, precision);
   return p;
 }
 
 // An activation matrix [rows, cols] (contiguous) as the B operand of a weight-gradient product.
 template <class T>
-std::shared_ptr<const PackedB<T>> pack_activation(const T* data, int64_t rows, int64_t cols, int threads) {
+std::shared_ptr<const PackedB<T>> pack_activation(const T* data, int64_t rows, int64_t cols, int threads,
+                                                  Precision precision) {
   auto p = std::make_shared<PackedB<T>>();
   Rows<T> r;
   r.first = data;
   r.ld = cols;
-  p->pack_rows(r, rows, cols, threads);
+  p->pack_rows(r, rows, cols, threads, precision);
   return p;
 }
 
@@ -270,7 +231,7 @@ struct EncoderState {
 template <class T>
 std::vector<EncoderState<T>> encoders_forward(const std::vector<Tensor>& u, const std::vector<Tensor>& h0,
                                               const std::vector<Cell>& cells, WeightCache* cache, bool save,
-                                              Activation act) {
+                                              Activation act, Precision precision) {
   const int threads = kernels::kernel_threads();
   const int S = int(u.size());
   std::vector<EncoderState<T>> st(S);
@@ -284,8 +245,8 @@ std::vector<EncoderState<T>> encoders_forward(const std::vector<Tensor>& u, cons
     e.act = act;
     e.b_ih = cells[s].b_ih.contiguous();
     e.b_hh = cells[s].b_hh.contiguous();
-    e.wih_t = pack_weight<T>(cells[s].w_ih, {}, true, cache, threads);
-    e.whh_t = pack_weight<T>(cells[s].w_hh, {}, true, cache, threads);
+    e.wih_t = pack_weight<T>(cells[s].w_ih, {}, true, cache, threads, precision);
+    e.whh_t = pack_weight<T>(cells[s].w_hh, {}, true, cache, threads, precision);
     const auto opt = e.u.options();
     e.gi = buf({e.B, e.Tn, 3 * e.H}, opt);
     e.gh = buf({e.B, 3 * e.H}, opt);
@@ -316,7 +277,7 @@ std::vector<EncoderState<T>> encoders_forward(const std::vector<Tensor>& u, cons
 // Gradients per stream: u, h0, w_ih, b_ih, w_hh, b_hh.
 template <class T>
 std::vector<Tensor> encoders_backward(const std::vector<EncoderState<T>>& st, const std::vector<Cell>& cells,
-                                      const std::vector<Tensor>& grad_hT) {
+                                      const std::vector<Tensor>& grad_hT, Precision precision) {
   const int threads = kernels::kernel_threads();
   const int S = int(st.size());
   std::vector<Tensor> dgi(S), dgh(S), carry(S);
@@ -327,7 +288,7 @@ std::vector<Tensor> encoders_backward(const std::vector<EncoderState<T>>& st, co
     dgi[s] = buf({e.B, e.Tn, 3 * e.H}, opt);
     dgh[s] = buf({e.Tn, e.B, 3 * e.H}, opt);
     carry[s] = grad_hT[s].defined() ? grad_hT[s].contiguous().clone() : buf({e.B, e.H}, opt).zero_();
-    whh[s] = pack_weight<T>(cells[s].w_hh, {}, false, nullptr, threads);
+    whh[s] = pack_weight<T>(cells[s].w_hh, {}, false, nullptr, threads, precision);
   }
   run_tasks(row_tasks(S, st[0].B, threads), threads, [&](const Task& task) {
     const auto& e = st[task.stream];
@@ -352,9 +313,9 @@ std::vector<Tensor> encoders_backward(const std::vector<EncoderState<T>>& st, co
     const auto& e = st[s];
     const int64_t B = e.B, H = e.H, G = 3 * H, Tn = e.Tn, I = e.I;
     const auto opt = e.u.options();
-    auto wih = pack_weight<T>(cells[s].w_ih, {}, false, nullptr, threads);
-    auto u_b = pack_activation<T>(e.u.template data_ptr<T>(), B * Tn, I, threads);
-    auto hs_b = pack_activation<T>(e.hs.template data_ptr<T>(), Tn * B, H, threads);
+    auto wih = pack_weight<T>(cells[s].w_ih, {}, false, nullptr, threads, precision);
+    auto u_b = pack_activation<T>(e.u.template data_ptr<T>(), B * Tn, I, threads, precision);
+    auto hs_b = pack_activation<T>(e.hs.template data_ptr<T>(), Tn * B, H, threads, precision);
     Tensor du = buf({B, Tn, I}, opt), dwih = buf({G, I}, opt), dbih = buf({G}, opt),
            dwhh = buf({G, H}, opt), dbhh = buf({G}, opt);
     const T* dgi_p = dgi[s].template data_ptr<T>();
@@ -377,7 +338,8 @@ std::vector<Tensor> encoders_backward(const std::vector<EncoderState<T>>& st, co
 
 template <class T>
 struct EncodersFnT : torch::autograd::Function<EncodersFnT<T>> {
-  static variable_list forward(AutogradContext* ctx, at::TensorList in, WeightCache* cache, int64_t act) {
+  static variable_list forward(AutogradContext* ctx, at::TensorList in, WeightCache* cache, int64_t act,
+                               Precision precision) {
     const int S = int(in.size() / 6);
     std::vector<Tensor> u(S), h0(S);
     std::vector<Cell> cells(S);
@@ -386,7 +348,7 @@ struct EncodersFnT : torch::autograd::Function<EncodersFnT<T>> {
       h0[s] = in[6 * s + 1];
       cells[s] = {in[6 * s + 2], in[6 * s + 3], in[6 * s + 4], in[6 * s + 5]};
     }
-    auto st = encoders_forward<T>(u, h0, cells, cache, true, Activation(act));
+    auto st = encoders_forward<T>(u, h0, cells, cache, true, Activation(act), precision);
     variable_list out;
     std::vector<Tensor> us, hs, gates;
     for (int s = 0; s < S; ++s) {
@@ -399,6 +361,7 @@ struct EncodersFnT : torch::autograd::Function<EncodersFnT<T>> {
     ctx->saved_data["hs"] = hs;
     ctx->saved_data["gates"] = gates;
     ctx->saved_data["act"] = act;
+    ctx->saved_data["bf16"] = precision == Precision::Bf16;
     ctx->save_for_backward(in.vec());
     return out;
   }
@@ -423,9 +386,11 @@ struct EncodersFnT : torch::autograd::Function<EncodersFnT<T>> {
       e.act = act;
       cells[s] = {saved[6 * s + 2], saved[6 * s + 3], saved[6 * s + 4], saved[6 * s + 5]};
     }
-    auto grads = encoders_backward<T>(st, cells, grad_out);
+    const Precision precision = ctx->saved_data["bf16"].toBool() ? Precision::Bf16 : Precision::Fp32;
+    auto grads = encoders_backward<T>(st, cells, grad_out, precision);
     grads.push_back(Tensor());  // the cache argument
     grads.push_back(Tensor());  // act
+    grads.push_back(Tensor());  // the precision
     return grads;
   }
 };
@@ -444,7 +409,7 @@ struct DecoderState {
 template <class T>
 DecoderState<T> decoder_forward(const Tensor& H0, const Tensor& ue, const Tensor& w_y, const Tensor& b_y,
                                 const Cell& cell, int64_t steps, WeightCache* cache, bool save,
-                                Activation act, bool zero_first_input) {
+                                Activation act, bool zero_first_input, Precision precision) {
   const int threads = kernels::kernel_threads();
   DecoderState<T> d;
   d.B = H0.size(0);
@@ -455,8 +420,8 @@ DecoderState<T> decoder_forward(const Tensor& H0, const Tensor& ue, const Tensor
   if (d.has_e) d.ue = ue.contiguous();
   d.bc = torch::cat({b_y, cell.b_hh}).contiguous();
   d.b_ih = cell.b_ih.contiguous();
-  d.wc_t = pack_weight<T>(w_y, cell.w_hh, true, cache, threads);
-  d.wih_t = pack_weight<T>(cell.w_ih, {}, true, cache, threads);
+  d.wc_t = pack_weight<T>(w_y, cell.w_hh, true, cache, threads, precision);
+  d.wih_t = pack_weight<T>(cell.w_ih, {}, true, cache, threads, precision);
   const auto opt = H0.options();
   const int64_t B = d.B, H = d.H, D = d.D;
   d.hs = buf({D + 1, B, H}, opt);
@@ -516,7 +481,7 @@ DecoderState<T> decoder_forward(const Tensor& H0, const Tensor& ue, const Tensor
 // Gradients: H, ue, w_y, b_y, w_ih, b_ih, w_hh, b_hh.
 template <class T>
 std::vector<Tensor> decoder_backward(const DecoderState<T>& d, const Tensor& w_y, const Cell& cell,
-                                     const Tensor& grad_out) {
+                                     const Tensor& grad_out, Precision precision) {
   const int threads = kernels::kernel_threads();
   const int64_t B = d.B, H = d.H, D = d.D, G = 3 * H;
   const auto opt = d.hs.options();
@@ -524,8 +489,8 @@ std::vector<Tensor> decoder_backward(const DecoderState<T>& d, const Tensor& w_y
   Tensor dG = buf({D, B, G}, opt), dA = buf({D, B, 4 * H}, opt);
   Tensor carry = buf({B, H}, opt).zero_(), df_buf = buf({B, H}, opt);
   Tensor due = d.has_e ? buf({B, D, H}, opt) : Tensor();
-  auto wih = pack_weight<T>(cell.w_ih, {}, false, nullptr, threads);
-  auto wc = pack_weight<T>(w_y, cell.w_hh, false, nullptr, threads);
+  auto wih = pack_weight<T>(cell.w_ih, {}, false, nullptr, threads, precision);
+  auto wc = pack_weight<T>(w_y, cell.w_hh, false, nullptr, threads, precision);
 
   run_tasks(row_tasks(1, B, threads), threads, [&](const Task& task) {
     const int64_t b0 = task.b0, rows = task.b1 - task.b0;
@@ -573,8 +538,8 @@ std::vector<Tensor> decoder_backward(const DecoderState<T>& d, const Tensor& w_y
 
   Tensor dwc = buf({4 * H, H}, opt), dbc = buf({4 * H}, opt);
   Tensor dwih = buf({G, H}, opt), dbih = buf({G}, opt);
-  auto hs_b = pack_activation<T>(d.hs.template data_ptr<T>(), D * B, H, threads);
-  auto fs_b = pack_activation<T>(d.fs.template data_ptr<T>(), D * B, H, threads);
+  auto hs_b = pack_activation<T>(d.hs.template data_ptr<T>(), D * B, H, threads, precision);
+  auto fs_b = pack_activation<T>(d.fs.template data_ptr<T>(), D * B, H, threads, precision);
   Jobs jobs;
   add_gemm_jobs<T>(jobs, threads, 4 * H, dA.template data_ptr<T>(), 1, 4 * H, hs_b, dwc.template data_ptr<T>(), H);
   add_gemm_jobs<T>(jobs, threads, G, dG.template data_ptr<T>(), 1, G, fs_b, dwih.template data_ptr<T>(), H);
@@ -589,9 +554,10 @@ struct DecoderFnT : torch::autograd::Function<DecoderFnT<T>> {
   static variable_list forward(AutogradContext* ctx, const Tensor& H0, const Tensor& ue, const Tensor& w_y,
                                const Tensor& b_y, const Tensor& w_ih, const Tensor& b_ih, const Tensor& w_hh,
                                const Tensor& b_hh, int64_t steps, WeightCache* cache, int64_t act,
-                               bool zero_first_input) {
+                               bool zero_first_input, Precision precision) {
     Cell cell{w_ih, b_ih, w_hh, b_hh};
-    auto d = decoder_forward<T>(H0, ue, w_y, b_y, cell, steps, cache, true, Activation(act), zero_first_input);
+    auto d = decoder_forward<T>(H0, ue, w_y, b_y, cell, steps, cache, true, Activation(act), zero_first_input,
+                                precision);
     ctx->save_for_backward({w_y, w_ih, w_hh});
     ctx->saved_data["hs"] = d.hs;
     ctx->saved_data["fs"] = d.fs;
@@ -599,6 +565,7 @@ struct DecoderFnT : torch::autograd::Function<DecoderFnT<T>> {
     ctx->saved_data["gates"] = d.gates;
     ctx->saved_data["has_e"] = d.has_e;
     ctx->saved_data["act"] = act;
+    ctx->saved_data["bf16"] = precision == Precision::Bf16;
     return {d.out};
   }
 
@@ -615,11 +582,13 @@ struct DecoderFnT : torch::autograd::Function<DecoderFnT<T>> {
     d.B = d.fs.size(1);
     d.H = d.fs.size(2);
     Cell cell{saved[1], Tensor(), saved[2], Tensor()};
-    auto g = decoder_backward<T>(d, saved[0], cell, grad_out[0]);
+    const Precision precision = ctx->saved_data["bf16"].toBool() ? Precision::Bf16 : Precision::Fp32;
+    auto g = decoder_backward<T>(d, saved[0], cell, grad_out[0], precision);
     g.push_back(Tensor());  // steps
     g.push_back(Tensor());  // cache
     g.push_back(Tensor());  // act
     g.push_back(Tensor());  // zero_first_input
+    g.push_back(Tensor());  // precision
     return g;
   }
 };
@@ -644,29 +613,30 @@ void check_float_or_double(const Tensor& t, const char* what) {
 }  // namespace
 
 // ---- WeightCache ------------------------------------------------------------------------------
-WeightCache::Packed WeightCache::get(const Tensor& a, const Tensor& b, bool transposed) {
+WeightCache::Packed WeightCache::get(const Tensor& a, const Tensor& b, bool transposed, Precision precision) {
   std::lock_guard<std::mutex> lock(mutex_);
   const void* a_impl = a.unsafeGetTensorImpl();
   const void* b_impl = b.defined() ? b.unsafeGetTensorImpl() : nullptr;
   Entry* slot = nullptr;
+  const bool bf16 = kernels::effective(precision) == Precision::Bf16;
   for (auto& e : entries_)
-    if (e.a_impl == a_impl && e.b_impl == b_impl && e.transposed == transposed) slot = &e;
+    if (e.a_impl == a_impl && e.b_impl == b_impl && e.transposed == transposed && e.bf16 == bf16) slot = &e;
   const int64_t av = a._version(), bv = b.defined() ? b._version() : -1;
   const void* ad = a.data_ptr();
   const void* bd = b.defined() ? b.data_ptr() : nullptr;
   // The layout follows the kernel choice too (kernels::set_avx512 switches it at run time).
   if (slot && slot->a_version == av && slot->b_version == bv && slot->a_data == ad && slot->b_data == bd &&
-      slot->packed->packed() == kernels::avx512())
+      slot->packed->packed() == kernels::avx512() && slot->packed->bf16() == bf16)
     return slot->packed;
   if (!slot) slot = &entries_.emplace_back();
   auto p = std::make_shared<PackedB<float>>();
   const int64_t rows = a.size(0) + (b.defined() ? b.size(0) : 0), cols = a.size(1);
   const int threads = kernels::kernel_threads();
   if (transposed)
-    p->pack_transposed(stacked<float>(a, b), cols, rows, threads);
+    p->pack_transposed(stacked<float>(a, b), cols, rows, threads, precision);
   else
-    p->pack_rows(stacked<float>(a, b), rows, cols, threads);
-  *slot = Entry{a, b, a_impl, ad, av, b_impl, bd, bv, transposed, std::move(p)};
+    p->pack_rows(stacked<float>(a, b), rows, cols, threads, precision);
+  *slot = Entry{a, b, a_impl, ad, av, b_impl, bd, bv, transposed, bf16, std::move(p)};
   return slot->packed;
 }
 
@@ -677,7 +647,8 @@ void WeightCache::clear() {
 
 // ---- Entry points -----------------------------------------------------------------------------
 std::vector<Tensor> encoders(const std::vector<Tensor>& u, const std::vector<Tensor>& h0,
-                             const std::vector<Cell>& cells, WeightCache* cache, Activation act) {
+                             const std::vector<Cell>& cells, WeightCache* cache, Activation act,
+                             Precision precision) {
   TORCH_CHECK(!u.empty() && u.size() == h0.size() && u.size() == cells.size(), "gru::encoders: one u, h0, cell per stream");
   const auto dtype = u[0].scalar_type();
   check_float_or_double(u[0], "u");
@@ -700,20 +671,20 @@ std::vector<Tensor> encoders(const std::vector<Tensor>& u, const std::vector<Ten
   }
   if (dtype == torch::kDouble) cache = nullptr;
   if (grad) {
-    if (dtype == torch::kFloat) return EncodersFnT<float>::apply(at::TensorList(in), cache, int64_t(act));
-    return EncodersFnT<double>::apply(at::TensorList(in), cache, int64_t(act));
+    if (dtype == torch::kFloat) return EncodersFnT<float>::apply(at::TensorList(in), cache, int64_t(act), precision);
+    return EncodersFnT<double>::apply(at::TensorList(in), cache, int64_t(act), Precision::Fp32);
   }
   std::vector<Tensor> out;
   if (dtype == torch::kFloat) {
-    for (auto& e : encoders_forward<float>(u, h0, cells, cache, false, act)) out.push_back(e.hs[e.Tn]);
+    for (auto& e : encoders_forward<float>(u, h0, cells, cache, false, act, precision)) out.push_back(e.hs[e.Tn]);
   } else {
-    for (auto& e : encoders_forward<double>(u, h0, cells, nullptr, false, act)) out.push_back(e.hs[e.Tn]);
+    for (auto& e : encoders_forward<double>(u, h0, cells, nullptr, false, act, Precision::Fp32)) out.push_back(e.hs[e.Tn]);
   }
   return out;
 }
 
 Tensor decoder(const Tensor& H, const Tensor& ue, const Tensor& w_y, const Tensor& b_y, const Cell& cell,
-               int64_t steps, WeightCache* cache, Activation act, bool zero_first_input) {
+               int64_t steps, WeightCache* cache, Activation act, bool zero_first_input, Precision precision) {
   check_float_or_double(H, "H");
   const int64_t B = H.size(0), h = H.size(1);
   TORCH_CHECK(H.dim() == 2 && w_y.size(0) == h && w_y.size(1) == h && cell.w_ih.size(0) == 3 * h &&
@@ -730,13 +701,13 @@ Tensor decoder(const Tensor& H, const Tensor& ue, const Tensor& w_y, const Tenso
   if (needs_autograd({&H, &ue, &w_y, &b_y, &cell.w_ih, &cell.b_ih, &cell.w_hh, &cell.b_hh})) {
     if (H.scalar_type() == torch::kFloat)
       return DecoderFnT<float>::apply(H, e, w_y, b_y, cell.w_ih, cell.b_ih, cell.w_hh, cell.b_hh, steps, cache,
-                                      int64_t(act), zero_first_input)[0];
+                                      int64_t(act), zero_first_input, precision)[0];
     return DecoderFnT<double>::apply(H, e, w_y, b_y, cell.w_ih, cell.b_ih, cell.w_hh, cell.b_hh, steps, cache,
-                                     int64_t(act), zero_first_input)[0];
+                                     int64_t(act), zero_first_input, Precision::Fp32)[0];
   }
   if (H.scalar_type() == torch::kFloat)
-    return decoder_forward<float>(H, e, w_y, b_y, cell, steps, cache, false, act, zero_first_input).out;
-  return decoder_forward<double>(H, e, w_y, b_y, cell, steps, nullptr, false, act, zero_first_input).out;
+    return decoder_forward<float>(H, e, w_y, b_y, cell, steps, cache, false, act, zero_first_input, precision).out;
+  return decoder_forward<double>(H, e, w_y, b_y, cell, steps, nullptr, false, act, zero_first_input, Precision::Fp32).out;
 }
 
 }  // namespace fvl::gru

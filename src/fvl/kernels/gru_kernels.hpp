@@ -22,7 +22,9 @@
 //   n = tanh(x W_in^T + b_in + r * (h W_hn^T + b_hn)),   h' = (1 - z) * n + z * h
 // (n = ReLU(...) with Activation::Relu)
 // Inputs float32 (the fast path) or float64 (BLAS and libm, for the tests' gradient checks), CPU;
-// weights contiguous. Differentiable through torch autograd when grad mode is on; with grad mode off
+// weights contiguous. `precision` Bf16 (float32 inputs, where kernels::bf16() is on) rounds the
+// operands of every matrix product, forward and backward, to bf16 and accumulates in fp32; the
+// hidden states, gates and nonlinearities, gradients and weights stay fp32 (gemm.hpp). Differentiable through torch autograd when grad mode is on; with grad mode off
 // (torch::NoGradGuard / InferenceMode) nothing is saved for backward.
 
 #include <memory>
@@ -52,7 +54,8 @@ class WeightCache {
   using Packed = std::shared_ptr<const kernels::PackedB<float>>;
   /// B = [a; b]^T (transposed) or [a; b] (rows) for contiguous float weights a and, optionally,
   /// b stacked under it (b undefined: a alone).
-  Packed get(const torch::Tensor& a, const torch::Tensor& b, bool transposed);
+  Packed get(const torch::Tensor& a, const torch::Tensor& b, bool transposed,
+             kernels::Precision precision = kernels::Precision::Fp32);
   void clear();
 
  private:
@@ -65,6 +68,7 @@ class WeightCache {
     const void* b_data = nullptr;
     int64_t b_version = -1;
     bool transposed = false;
+    bool bf16 = false;  // packed as bf16 pairs (kept beside the fp32 packing of the same weight)
     Packed packed;
   };
   std::mutex mutex_;
@@ -77,7 +81,8 @@ class WeightCache {
 std::vector<torch::Tensor> encoders(const std::vector<torch::Tensor>& u,
                                     const std::vector<torch::Tensor>& h0,
                                     const std::vector<Cell>& cells, WeightCache* cache = nullptr,
-                                    Activation act = Activation::Tanh);
+                                    Activation act = Activation::Tanh,
+                                    kernels::Precision precision = kernels::Precision::Fp32);
 
 /// The RNN-ED decoder: h_0 = H [B, H]; for i = 1 .. steps,
 ///   f_i = ReLU(h_{i-1} W_Y^T + b_Y), averaged with ue[:, i-1] when ue [B, steps, H] is defined,
@@ -87,6 +92,6 @@ std::vector<torch::Tensor> encoders(const std::vector<torch::Tensor>& u,
 torch::Tensor decoder(const torch::Tensor& H, const torch::Tensor& ue, const torch::Tensor& w_y,
                       const torch::Tensor& b_y, const Cell& cell, int64_t steps,
                       WeightCache* cache = nullptr, Activation act = Activation::Tanh,
-                      bool zero_first_input = false);
+                      bool zero_first_input = false, kernels::Precision precision = kernels::Precision::Fp32);
 
 }  // namespace fvl::gru

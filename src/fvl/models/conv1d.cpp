@@ -6,6 +6,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/data/track.hpp"
+#include "fvl/kernels/conv_kernels.hpp"
 #include "fvl/models/inputs.hpp"
 #include "fvl/models/registry.hpp"
 
@@ -65,11 +66,38 @@ Conv1D::Conv1D(const ModelConfig& config) : config_(config) {
 
 torch::Tensor Conv1D::forward(const WindowBatch& batch) {
   model_inputs::check_batch(batch, {true, false, true}, config_.past, config_.future, "Conv1D");
-  // [B, T, C] -> [B, C, T]: channels over time.
-  auto x = model_inputs::normalise_boxes(batch.past_boxes, batch.image_size).transpose(1, 2);
-  auto o = model_inputs::normalise_flow(batch.past_flow, batch.image_size).transpose(1, 2);
-  auto e = model_inputs::normalise_ego(batch.past_ego).transpose(1, 2);
-  auto z = torch::cat({enc_X->forward(x), enc_O->forward(o), enc_ego->forward(e)}, 1);
+  auto x = model_inputs::normalise_boxes(batch.past_boxes, batch.image_size);  // [B, T, C]: frames of channels
+  auto o = model_inputs::normalise_flow(batch.past_flow, batch.image_size);
+  auto e = model_inputs::normalise_ego(batch.past_ego);
+  if (!fused()) return forward_reference(x, o, e);
+  auto z = torch::cat({run(enc_X, x), run(enc_O, o), run(enc_ego, e)}, 2);
+  auto y = conv::conv1d(run(dec, run(inter, z)), out->weight, out->bias, false, precision());  // [B, max(tau, delta), 4]
+  return y.narrow(1, 0, config_.future).contiguous();
+}
+
+torch::Tensor Conv1D::run(nn::Sequential& layers, torch::Tensor x) {
+  for (const auto& m : layers->children()) {
+    if (const auto* c = m->as<nn::Conv1dImpl>()) {
+      x = conv::conv1d(x, c->weight, c->bias, false, precision());
+    } else if (const auto* t = m->as<nn::ConvTranspose1dImpl>()) {
+      x = conv::conv1d(x, t->weight, t->bias, true, precision());
+    } else if (auto* bn = m->as<nn::BatchNorm1dImpl>()) {
+      // Over frames and windows per channel: the same statistics as on [B, C, T].
+      const auto shape = x.sizes().vec();
+      x = bn->forward(x.reshape({-1, shape[2]})).view(shape);
+    } else if (m->as<nn::ReLUImpl>()) {
+      x = torch::relu(x);
+    } else {
+      throw std::logic_error("Conv1D: a layer the fused path does not know");
+    }
+  }
+  return x;
+}
+
+torch::Tensor Conv1D::forward_reference(const torch::Tensor& x, const torch::Tensor& o, const torch::Tensor& e) {
+  // [B, T, C] -> [B, C, T]: channels over time, as torch's layers take them.
+  auto z = torch::cat({enc_X->forward(x.transpose(1, 2)), enc_O->forward(o.transpose(1, 2)),
+                       enc_ego->forward(e.transpose(1, 2))}, 1);
   auto y = out->forward(dec->forward(inter->forward(z)));  // [B, 4, max(tau, delta)]
   return y.narrow(2, 0, config_.future).transpose(1, 2).contiguous();
 }

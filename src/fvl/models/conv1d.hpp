@@ -62,6 +62,11 @@
 // horizons together either: a per-horizon error that goes up and down comes from the weights or
 // the batch-norm statistics a training run leaves, not from the layer pattern.
 // BN: call eval() before predicting (LearnedPredictor does); train() uses batch statistics.
+//
+// Two paths compute the same function from the same parameters (fused(), FutureModel): the
+// convolutions as matrix products on fvl's kernels in channels-last layout (conv_kernels.hpp,
+// the default, in fp32 or bf16: precision()), or torch's own layers (the reference the tests
+// hold the kernels to). The modules, and so the checkpoints, are the same either way.
 
 #include "fvl/models/model.hpp"
 
@@ -74,6 +79,10 @@ class Conv1D : public FutureModel {
   const ModelConfig& config() const override { return config_; }
 
  private:
+  // One Sequential of the layers above on [B, T, C] through the kernels.
+  torch::Tensor run(torch::nn::Sequential& layers, torch::Tensor x);
+  torch::Tensor forward_reference(const torch::Tensor& x, const torch::Tensor& o, const torch::Tensor& e);
+
   ModelConfig config_;
   torch::nn::Sequential enc_X{nullptr}, enc_O{nullptr}, enc_ego{nullptr}, inter{nullptr}, dec{nullptr};
   torch::nn::Conv1d out{nullptr};

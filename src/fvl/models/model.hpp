@@ -89,6 +89,22 @@ class FutureModel : public torch::nn::Module {
   /// K futures, normalised offsets [K, B, delta, 4], drawn with `generator` (the same generator
   /// state gives the same samples). Default: forward() repeated.
   virtual torch::Tensor sample(const WindowBatch& batch, int k, torch::Generator& generator);
+
+  /// Whether forward() runs fvl's fused kernels (default: kernels/gru_kernels.hpp,
+  /// kernels/conv_kernels.hpp) or the plain libtorch modules (to compare them; same parameters,
+  /// same function).
+  void set_fused(bool fused) { fused_ = fused; }
+  bool fused() const { return fused_; }
+  /// The operands of the fused kernels' matrix products (kernels/gemm.hpp): bf16 with fp32
+  /// accumulation, or fp32 (default). The parameters, their gradients, the optimizer's state, the
+  /// gate nonlinearities and the checkpoints stay fp32 either way; where kernels::bf16() is off,
+  /// Bf16 runs as Fp32. A family whose parts are models of their own passes it on.
+  virtual void set_precision(kernels::Precision precision) { precision_ = precision; }
+  kernels::Precision precision() const { return precision_; }
+
+ private:
+  bool fused_ = true;
+  kernels::Precision precision_ = kernels::Precision::Fp32;
 };
 
 /// Builds an untrained model (its family's factory; weights from the current torch seed).
@@ -111,6 +127,7 @@ class LearnedPredictor : public Predictor {
   int trained_future() const override { return model_->config().future; }
   int min_past() const override;
   std::shared_ptr<StreamingModel> streaming_model() const override;
+  void set_precision(kernels::Precision precision) override { model_->set_precision(precision); }
   torch::Tensor predict(const WindowBatch& batch, int future) override;
   bool stochastic() const override { return model_->stochastic(); }
   torch::Tensor predict_samples(const WindowBatch& batch, int future, int k, torch::Generator& generator) override;

@@ -9,6 +9,7 @@
 #include <torch/types.h>
 
 #include "fvl/data/window.hpp"
+#include "fvl/kernels/precision.hpp"
 
 namespace fvl {
 
@@ -58,6 +59,9 @@ class Predictor {
   /// Its streaming step, for callers that advance its encoders one step per frame (the online
   /// predictor's streaming and staggered window modes); null when it only predicts whole windows.
   virtual std::shared_ptr<StreamingModel> streaming_model() const { return nullptr; }
+  /// The precision of its matrix products from now on (a learned model's, FutureModel::
+  /// set_precision); the baselines have none.
+  virtual void set_precision(kernels::Precision) {}
   /// Predicted future boxes Y_{t0+1..t0+delta}: [B, delta, 4] cx, cy, w, h in pixels. Reads the
   /// batch's past (and, per uses_*, O and E), never its future_boxes. `future` = delta.
   virtual torch::Tensor predict(const WindowBatch& batch, int future) = 0;

@@ -97,7 +97,7 @@ torch::Tensor RnnEd::decode_reference(const torch::Tensor& H, const torch::Tenso
 
 torch::Tensor RnnEd::encode(const torch::Tensor& x, const torch::Tensor& o) {
   if (gru_O && !o.defined()) throw std::logic_error(config_.display_name() + ": encode needs O");
-  if (!fused_) return encode_reference(x, o);
+  if (!fused()) return encode_reference(x, o);
   // phi of all steps at once, then both GRU encoders in one fused call.
   std::vector<torch::Tensor> u{torch::relu(phi_X(x))}, h0{torch::zeros({x.size(0), hidden()}, x.options())};
   std::vector<gru::Cell> cells{cell(gru_X)};
@@ -106,7 +106,7 @@ torch::Tensor RnnEd::encode(const torch::Tensor& x, const torch::Tensor& o) {
     h0.push_back(h0[0]);
     cells.push_back(cell(gru_O));
   }
-  auto h = gru::encoders(u, h0, cells, cache_.get(), activation());
+  auto h = gru::encoders(u, h0, cells, cache_.get(), activation(), precision());
   return fuse(h[0], gru_O ? h[1] : torch::Tensor());
 }
 
@@ -114,8 +114,8 @@ torch::Tensor RnnEd::encode_step(Stream stream, const torch::Tensor& h, const to
   if (stream == Stream::O && !gru_O) throw std::logic_error(config_.display_name() + " has no flow encoder");
   auto& phi = stream == Stream::X ? phi_X : phi_O;
   auto& gru = stream == Stream::X ? gru_X : gru_O;
-  if (!fused_) return gru_step_reference(gru, torch::relu(phi(input)), h);
-  return gru::encoders({torch::relu(phi(input)).unsqueeze(1)}, {h}, {cell(gru)}, cache_.get(), activation())[0];
+  if (!fused()) return gru_step_reference(gru, torch::relu(phi(input)), h);
+  return gru::encoders({torch::relu(phi(input)).unsqueeze(1)}, {h}, {cell(gru)}, cache_.get(), activation(), precision())[0];
 }
 
 torch::Tensor RnnEd::fuse(const torch::Tensor& h_x, const torch::Tensor& h_o) {
@@ -126,10 +126,10 @@ torch::Tensor RnnEd::fuse(const torch::Tensor& h_x, const torch::Tensor& h_o) {
 
 torch::Tensor RnnEd::decode(const torch::Tensor& H, const torch::Tensor& e) {
   if (phi_e && !e.defined()) throw std::logic_error(config_.display_name() + ": decode needs E");
-  if (!fused_) return decode_reference(H, e);
+  if (!fused()) return decode_reference(H, e);
   torch::Tensor ue = phi_e ? torch::relu(phi_e(e)) : torch::Tensor();
   auto hs = gru::decoder(H, ue, phi_Y->weight, phi_Y->bias, cell(gru_Y), config_.future, cache_.get(),
-                         activation(), keras());
+                         activation(), keras(), precision());
   return output(hs);
 }
 

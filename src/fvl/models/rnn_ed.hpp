@@ -71,10 +71,7 @@ class RnnEd : public FutureModel, public StreamingModel {
   torch::Tensor forward(const WindowBatch& batch) override;
   /// The same through plain libtorch modules and autograd.
   torch::Tensor forward_reference(const WindowBatch& batch);
-  /// Whether forward() and the stages below use the fused kernels (default) or the plain
-  /// libtorch modules (to compare them; same parameters, same function).
-  void set_fused(bool fused) { fused_ = fused; }
-  bool fused() const { return fused_; }
+  // fused() and precision() (FutureModel) apply to forward() and the stages below.
   const ModelConfig& config() const override { return config_; }
 
   // --- Stages on normalised inputs (inputs.hpp), batched over N windows or tracks ----------------
@@ -116,7 +113,6 @@ class RnnEd : public FutureModel, public StreamingModel {
   gru::Activation activation() const;
 
   ModelConfig config_;
-  bool fused_ = true;
   // Packed weights for the fused kernels, refreshed when the parameters change.
   std::shared_ptr<gru::WeightCache> cache_ = std::make_shared<gru::WeightCache>();
 };

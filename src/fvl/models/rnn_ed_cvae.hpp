@@ -52,6 +52,12 @@ class RnnEdCvae : public FutureModel {
   /// K futures, normalised offsets [K, B, delta, 4].
   torch::Tensor sample(const WindowBatch& batch, int k, torch::Generator& generator) override;
   const ModelConfig& config() const override { return config_; }
+  /// RNN-ED's encoders and decoder run at `precision`; the recognition and prior networks (small,
+  /// libtorch's own layers) in fp32.
+  void set_precision(kernels::Precision precision) override {
+    FutureModel::set_precision(precision);
+    rnn_ed->set_precision(precision);
+  }
 
   /// A diagonal Gaussian over z: mean and log variance, [..., latent].
   struct Gaussian {

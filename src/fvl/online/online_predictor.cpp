@@ -105,6 +105,7 @@ class OnlinePredictor::Impl {
 OnlinePredictor::Impl::Impl(std::shared_ptr<Predictor> model, const OnlineOptions& options)
     : model_(std::move(model)), opt_(options) {
   if (!model_) throw std::invalid_argument("OnlinePredictor: null model");
+  if (opt_.precision) model_->set_precision(*opt_.precision);
   if (opt_.width <= 0 || opt_.height <= 0)
     throw InputError("online predictor", fmt::format("the image size must be positive, got {} x {}", opt_.width, opt_.height));
   if (opt_.horizon && (opt_.horizon->past < 1 || opt_.horizon->future < 1))

@@ -90,6 +90,9 @@ struct OnlineOptions {
   /// Frames a track may miss and still go on when it comes back with the gap filled (see the
   /// header comment); 0 ends a track at the first frame it misses.
   int max_gap = 0;
+  /// The precision of the model's matrix products (Predictor::set_precision: bf16 operands, fp32
+  /// accumulation), set on the model when the predictor is made; unset: the model's own.
+  std::optional<kernels::Precision> precision;
 };
 
 /// One tracked box of a frame.

@@ -26,6 +26,7 @@ Predictors::Predictors(const PredictOptions& o, const VideoInfo& video) {
   oo.ego = o.ego;
   oo.ego_model = o.ego_model;
   oo.max_gap = o.max_gap;
+  oo.precision = o.precision;
   for (const auto& m : o.models) {
     online_.emplace_back(m, oo);
     past_ = std::max(past_, online_.back().past());

@@ -34,6 +34,8 @@ struct PredictOptions {
   /// Frames a track may miss and go on when it comes back with its gap filled (the tracker's
   /// fill_gaps; OnlineOptions::max_gap).
   int max_gap = 0;
+  /// The learned models' matrix products (OnlineOptions::precision).
+  kernels::Precision precision = kernels::Precision::Fp32;
 };
 
 /// One online predictor per model, stepped together.

@@ -15,6 +15,8 @@
 #include "fvl/core/stop.hpp"
 #include "fvl/eval/metrics.hpp"
 #include "fvl/models/checkpoint_file.hpp"
+#include "fvl/models/precision.hpp"
+#include "fvl/train/adam.hpp"
 
 namespace fvl {
 namespace fs = std::filesystem;
@@ -52,9 +54,12 @@ std::string to_string(Selection s) {
 }
 
 json TrainOptions::to_json() const {
-  return {{"epochs", epochs}, {"batch", batch},
-          {"lr", lr},         {"seed", seed},
-          {"select", fvl::to_string(select)}, {"loss", fvl::to_string(loss)}};
+  json j = {{"epochs", epochs}, {"batch", batch},
+            {"lr", lr},         {"seed", seed},
+            {"select", fvl::to_string(select)}, {"loss", fvl::to_string(loss)}};
+  // Only when bf16: fp32 runs keep the records (and the resume checks) of the runs before it.
+  if (precision != kernels::Precision::Fp32) j["precision"] = kernels::to_string(precision);
+  return j;
 }
 
 TrainOptions TrainOptions::from_json(const json& j, const std::string& where) {
@@ -66,6 +71,7 @@ TrainOptions TrainOptions::from_json(const json& j, const std::string& where) {
     o.seed = j.at("seed").get<std::uint64_t>();
     o.select = parse_selection(j.value("select", "rmse"), where + ":select");
     o.loss = parse_loss(j.value("loss", "rmse"), where + ":loss");  // runs before the loss setting used the RMSE
+    o.precision = parse_precision(j.value("precision", "fp32"), where + ":precision");
   } catch (const json::exception& e) {
     throw InputError(where, std::string("bad training options: ") + e.what());
   }
@@ -154,7 +160,8 @@ Trainer::Trainer(std::shared_ptr<FutureModel> model, TrainOptions options, Windo
   if (options_.batch < 1 || options_.epochs < 0 || !(options_.lr > 0))
     throw std::invalid_argument("Trainer: batch must be >= 1, epochs >= 0 and lr > 0");
   train_targets_ = target_offsets(train_);
-  optimizer_ = std::make_unique<torch::optim::Adam>(model_->parameters(), torch::optim::AdamOptions(options_.lr));
+  model_->set_precision(options_.precision);
+  optimizer_ = std::make_unique<FusedAdam>(model_->parameters(), torch::optim::AdamOptions(options_.lr));
 }
 
 const EpochStats* Trainer::best() const {
@@ -200,7 +207,7 @@ std::pair<double, double> Trainer::distributed_step(const torch::Tensor& perm, s
   const std::int64_t mine = index.numel();
   // The squared error (the epoch's RMSE) runs over the m x delta x 4 terms of all ranks' windows.
   const double terms = 4.0 * static_cast<double>(m) * model_->config().future;
-  optimizer_->zero_grad();
+  optimizer_->zero_grad();  // zeros, not cleared: every rank's buckets reduce defined gradients
   WindowLoss l;
   torch::Tensor target;
   double sum = 0;  // this rank's sum of per-window losses
@@ -265,7 +272,7 @@ EpochStats Trainer::run_epoch() {
     const torch::Tensor index = perm.slice(0, begin, end);
     const WindowBatch mini = train_.select(index);
     const torch::Tensor target = train_targets_.index_select(0, index);
-    optimizer_->zero_grad();
+    clear_gradients(model_->parameters());
     const WindowLoss terms = model_->training_loss(mini, target, options_.loss);
     const torch::Tensor loss = objective(terms);
     const torch::Tensor mse = (terms.offsets.detach() - target).square().mean();
@@ -394,6 +401,7 @@ json Trainer::restore_state(const fs::path& file) {
   differs(setting("seed"), std::to_string(saved.seed), std::to_string(options_.seed));
   differs(setting("select"), to_string(saved.select), to_string(options_.select));
   differs(setting("loss"), to_string(saved.loss), to_string(options_.loss));
+  differs(setting("precision"), kernels::to_string(saved.precision), kernels::to_string(options_.precision));
 
   restore_training_state(ck, *optimizer_, where);
   try {

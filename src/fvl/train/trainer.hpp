@@ -63,6 +63,10 @@ struct TrainOptions {
   std::uint64_t seed = 0;
   Selection select = Selection::Rmse;  ///< validation figure that picks the best epoch
   Loss loss = Loss::Euclidean;
+  /// The operands of the model's matrix products (FutureModel::set_precision): bf16 trains with
+  /// fp32 master weights, gradients and Adam state, as mixed precision does. Recorded only when
+  /// bf16 (runs without the entry trained in fp32).
+  kernels::Precision precision = kernels::Precision::Fp32;
   std::int64_t eval_chunk = 4096;      ///< windows per forward pass in validation
 
   nlohmann::json to_json() const;
@@ -207,7 +211,7 @@ class Trainer : public EpochTrainer {
   TrainOptions options_;
   WindowBatch train_, val_;
   torch::Tensor train_targets_;  // target_offsets(train_), computed once
-  std::unique_ptr<torch::optim::Adam> optimizer_;
+  std::unique_ptr<torch::optim::Adam> optimizer_;  // a FusedAdam (adam.hpp)
   std::mt19937_64 rng_;
   int epoch_ = 0, best_epoch_ = 0;
   bool improved_ = false;

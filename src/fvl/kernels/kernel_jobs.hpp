@@ -1,0 +1,66 @@
+#pragma once
+// Work lists of the fused kernels (gru_kernels.cpp, conv_kernels.cpp): independent products and
+// column sums, each split by columns at panel boundaries, run together on the compute threads.
+// Internal to the kernels.
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <utility>
+#include <vector>
+
+#include "fvl/kernels/gemm.hpp"
+
+namespace fvl::kernels {
+
+using Jobs = std::vector<std::function<void()>>;
+
+inline void run_jobs(const Jobs& jobs, int threads) {
+  const int nt = std::min<int>(threads, int(jobs.size()));
+  if (nt <= 1) {
+    for (const auto& j : jobs) j();
+    return;
+  }
+#pragma omp parallel for num_threads(nt) schedule(dynamic, 1)
+  for (size_t i = 0; i < jobs.size(); ++i) jobs[i]();
+}
+
+/// Column ranges [n0, n1) of N in `parts` pieces at panel boundaries.
+inline std::vector<std::pair<int64_t, int64_t>> column_parts(int64_t N, int parts) {
+  const int64_t panels = (N + kPanel - 1) / kPanel;
+  parts = int(std::clamp<int64_t>(parts, 1, std::max<int64_t>(panels, 1)));
+  std::vector<std::pair<int64_t, int64_t>> out;
+  for (int p = 0; p < parts; ++p) {
+    const int64_t n0 = std::min(N, panels * p / parts * kPanel), n1 = std::min(N, panels * (p + 1) / parts * kPanel);
+    if (n1 > n0) out.push_back({n0, n1});
+  }
+  return out;
+}
+
+/// C = init + A B (gemm()'s arguments) split by columns into jobs.
+template <class T>
+void add_gemm_jobs(Jobs& jobs, int parts, int64_t M, const T* a, int64_t ars, int64_t acs,
+                   std::shared_ptr<const PackedB<T>> b, T* c, int64_t ldc, bool accumulate = false,
+                   const T* bias = nullptr) {
+  for (auto [n0, n1] : column_parts(b->N(), parts))
+    jobs.push_back([=] { gemm<T>(M, a, ars, acs, *b, c, ldc, accumulate, bias, n0, n1); });
+}
+
+/// out[j] = sum over rows of x[r * ld + j].
+template <class T>
+void add_colsum_jobs(Jobs& jobs, int parts, const T* x, int64_t rows, int64_t cols, int64_t ld, T* out) {
+  for (auto [c0, c1] : column_parts(cols, parts))
+    jobs.push_back([=] {
+      std::fill(out + c0, out + c1, T(0));
+      for (int64_t r = 0; r < rows; ++r) {
+        const T* xr = x + r * ld;
+#pragma omp simd
+        for (int64_t j = c0; j < c1; ++j) out[j] += xr[j];
+      }
+    });
+}
+
+}  // namespace fvl::kernels
