@@ -122,13 +122,13 @@ template <int R, bool AT>
   __m512 c0[R], c1[R];
   tile::start<R>(c0, c1, mode, c, ldc, bias, m0, m1);
   const auto a_at = [a, K2](int r, int64_t k2) -> int { return int(AT ? a[k2 * kRows + r] : a[r * K2 + k2]); };
+  int64_t k2 = 0;
   if constexpr (!AT && R <= 2) {
     // Few rows (one or two tracks online): the accumulators' latency, not the loads, would bound
     // the loop, so even and odd pairs accumulate separately.
     __m512 d0[R], d1[R];
 #pragma GCC unroll 8
     for (int r = 0; r < R; ++r) d0[r] = _mm512_setzero_ps(), d1[r] = _mm512_setzero_ps();
-    int64_t k2 = 0;
     for (; k2 + 1 < K2; k2 += 2) {
       const __m512bh b0 = (__m512bh)_mm512_load_si512(bp + k2 * kPanel), b1 = (__m512bh)_mm512_load_si512(bp + k2 * kPanel + 16);
       const __m512bh e0 = (__m512bh)_mm512_load_si512(bp + (k2 + 1) * kPanel),
@@ -142,26 +142,17 @@ template <int R, bool AT>
         d1[r] = _mm512_dpbf16_ps(d1[r], aw, e1);
       }
     }
-    for (; k2 < K2; ++k2) {
-      const __m512bh b0 = (__m512bh)_mm512_load_si512(bp + k2 * kPanel), b1 = (__m512bh)_mm512_load_si512(bp + k2 * kPanel + 16);
-#pragma GCC unroll 8
-      for (int r = 0; r < R; ++r) {
-        const __m512bh av = (__m512bh)_mm512_set1_epi32(a_at(r, k2));
-        c0[r] = _mm512_dpbf16_ps(c0[r], av, b0);
-        c1[r] = _mm512_dpbf16_ps(c1[r], av, b1);
-      }
-    }
 #pragma GCC unroll 8
     for (int r = 0; r < R; ++r) c0[r] = _mm512_add_ps(c0[r], d0[r]), c1[r] = _mm512_add_ps(c1[r], d1[r]);
-  } else {
-    for (int64_t k2 = 0; k2 < K2; ++k2) {
-      const __m512bh b0 = (__m512bh)_mm512_load_si512(bp + k2 * kPanel), b1 = (__m512bh)_mm512_load_si512(bp + k2 * kPanel + 16);
+  }
+  // Every pair of k from k2 on (the odd last one of the paired loop above).
+  for (; k2 < K2; ++k2) {
+    const __m512bh b0 = (__m512bh)_mm512_load_si512(bp + k2 * kPanel), b1 = (__m512bh)_mm512_load_si512(bp + k2 * kPanel + 16);
 #pragma GCC unroll 8
-      for (int r = 0; r < R; ++r) {
-        const __m512bh av = (__m512bh)_mm512_set1_epi32(a_at(r, k2));
-        c0[r] = _mm512_dpbf16_ps(c0[r], av, b0);
-        c1[r] = _mm512_dpbf16_ps(c1[r], av, b1);
-      }
+    for (int r = 0; r < R; ++r) {
+      const __m512bh av = (__m512bh)_mm512_set1_epi32(a_at(r, k2));
+      c0[r] = _mm512_dpbf16_ps(c0[r], av, b0);
+      c1[r] = _mm512_dpbf16_ps(c1[r], av, b1);
     }
   }
   tile::store<R>(c0, c1, c, ldc, m0, m1);
