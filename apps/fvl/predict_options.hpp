@@ -20,11 +20,12 @@ struct ModelChoice {
   std::vector<std::string> models;  ///< checkpoints (files or run folders), linear, constaccel
   std::string ego = "auto", ego_model;
   std::string history = "window";
+  std::string precision = "fp32";
   bool early = false;
   int samples = 0;
   std::uint64_t sample_seed = 1;
 };
-/// --model, --ego, --ego-model, --history, --early, --samples, --sample-seed.
+/// --model, --ego, --ego-model, --history, --precision, --early, --samples, --sample-seed.
 void add_model_options(CLI::App* cmd, ModelChoice& o);
 
 /// The models and their settings. No --model: the pretrained models shipped for KITTI's camera

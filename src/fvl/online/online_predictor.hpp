@@ -96,6 +96,9 @@ struct OnlineOptions {
   int samples = 0;
   /// Seed of the sampled futures: the same frames give the same futures.
   std::uint64_t sample_seed = 1;
+  /// The precision of the model's matrix products (Predictor::set_precision: bf16 operands, fp32
+  /// accumulation), set on the model when the predictor is made; unset: the model's own.
+  std::optional<kernels::Precision> precision;
 };
 
 /// One tracked box of a frame.

@@ -28,6 +28,7 @@ Predictors::Predictors(const PredictOptions& o, const VideoInfo& video) {
   oo.max_gap = o.max_gap;
   oo.samples = o.samples;
   oo.sample_seed = o.sample_seed;
+  oo.precision = o.precision;
   for (const auto& m : o.models) {
     online_.emplace_back(m, oo);
     past_ = std::max(past_, online_.back().past());

@@ -39,6 +39,8 @@ struct PredictOptions {
   /// (OnlineOptions::samples, sample_seed).
   int samples = 0;
   std::uint64_t sample_seed = 1;
+  /// The learned models' matrix products (OnlineOptions::precision).
+  kernels::Precision precision = kernels::Precision::Fp32;
 };
 
 /// One online predictor per model, stepped together.
