@@ -20,11 +20,19 @@ std::optional<fs::path>& program_override() {
   return path;
 }
 
-fs::path program_dir() {
+// The fvl executable: set_program_path()'s, else /proc/self/exe; nothing when neither is known.
+std::optional<fs::path> running_program() {
+  if (program_override()) return program_override();
   std::error_code ec;
-  if (program_override()) return program_override()->parent_path();
-  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  return ec ? fs::current_path(ec) : exe.parent_path();
+  fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) return std::nullopt;
+  return exe;
+}
+
+fs::path program_dir() {
+  if (const auto exe = running_program()) return exe->parent_path();
+  std::error_code ec;
+  return fs::current_path(ec);
 }
 
 std::optional<fs::path>& data_dir_override() {
@@ -34,11 +42,8 @@ std::optional<fs::path>& data_dir_override() {
 }  // namespace
 
 fs::path program_path() {
-  if (program_override()) return *program_override();
-  std::error_code ec;
-  fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  if (ec) throw std::runtime_error("cannot find the fvl executable (/proc/self/exe: " + ec.message() + ")");
-  return exe;
+  if (auto exe = running_program()) return *exe;
+  throw std::runtime_error("cannot find the fvl executable (/proc/self/exe)");
 }
 
 void set_program_path(const fs::path& fvl) { program_override() = fvl; }

@@ -96,20 +96,23 @@ void dot(cv::Mat& img, double x, double y, const Color& c, double radius) {
 
 // A future path: from the current centre through the future centres, a dot at each, and the
 // box of the last frame.
-// A sampling model's futures: thin paths of centres from X_t and a dot at each end, blended at
-// half strength so that the fan shows where they crowd.
-void draw_samples(cv::Mat& img, const Box& now, const std::vector<std::vector<Box>>& samples, const Color& c,
-                  const Pen& pen) {
-  if (samples.empty()) return;
-  cv::Mat layer = img.clone();
-  for (const auto& future : samples) {
-    if (future.empty()) continue;
-    std::vector<cv::Point> pts{fix(now.cx, now.cy)};
-    for (const Box& b : future) pts.push_back(fix(b.cx, b.cy));
-    cv::polylines(layer, pts, false, bgr(c), pen.w(1.0), cv::LINE_AA, kShift);
-    dot(layer, future.back().cx, future.back().cy, c, 2.0 * pen.s);
-  }
-  cv::addWeighted(layer, 0.55, img, 0.45, 0, img);
+// Every sampling model's futures of the scene: thin paths of centres from X_t and a dot at each
+// end, drawn on one copy of the frame and blended once at half strength, so that the fans show
+// where the futures crowd. Under every track's own drawing.
+void draw_samples(cv::Mat& img, const std::vector<const TrackScene*>& tracks, const Style& style, const Pen& pen) {
+  cv::Mat layer;
+  for (const TrackScene* t : tracks)
+    for (const auto& p : t->predictions)
+      for (const auto& future : p.samples) {
+        if (future.empty()) continue;
+        if (layer.empty()) layer = img.clone();
+        const Color& c = style.model_color(p.model);
+        std::vector<cv::Point> pts{fix(t->past.back().cx, t->past.back().cy)};
+        for (const Box& b : future) pts.push_back(fix(b.cx, b.cy));
+        cv::polylines(layer, pts, false, bgr(c), pen.w(1.0), cv::LINE_AA, kShift);
+        dot(layer, future.back().cx, future.back().cy, c, 2.0 * pen.s);
+      }
+  if (!layer.empty()) cv::addWeighted(layer, 0.55, img, 0.45, 0, img);
 }
 
 void draw_future(cv::Mat& img, const Box& now, const std::vector<Box>& future, const Color& c, const Pen& pen,
@@ -230,7 +233,9 @@ void draw_scene(cv::Mat& img, const Scene& scene, const Style& style) {
   const auto l = layout(lines, pen.s);
   const int margin = int(std::lround(10 * pen.s));
   const cv::Rect panel = legend_panel(scene, img.size(), style);
-  for (const TrackScene* t : far_to_near(scene)) {
+  const auto tracks = far_to_near(scene);
+  draw_samples(img, tracks, style, pen);
+  for (const TrackScene* t : tracks) {
     const Box& now = t->past.back();
     // Past trail and the current box.
     std::vector<cv::Point> trail;
@@ -240,7 +245,6 @@ void draw_scene(cv::Mat& img, const Scene& scene, const Style& style) {
     edged_box(img, now, style.past, pen.w(2.6));
     // Truth under the predictions, so that a perfect prediction covers it.
     draw_future(img, now, t->truth, style.truth, pen, false, style.intermediate_boxes);
-    for (const auto& p : t->predictions) draw_samples(img, now, p.samples, style.model_color(p.model), pen);
     for (const auto& p : t->predictions)
       draw_future(img, now, p.boxes, style.model_color(p.model), pen, p.warming_up, style.intermediate_boxes);
   }
