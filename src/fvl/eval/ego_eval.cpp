@@ -9,18 +9,10 @@
 #include <torch/torch.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/eval/metrics.hpp"
 
 namespace fvl {
 namespace {
-
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  const double pos = q * static_cast<double>(v.size() - 1);
-  const auto lo = static_cast<std::size_t>(std::floor(pos));
-  const std::size_t hi = std::min(v.size() - 1, lo + 1);
-  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
-}
 
 std::vector<double> to_vector(const torch::Tensor& t) {
   const auto c = t.to(torch::kFloat64).contiguous();
@@ -37,8 +29,8 @@ EgoErrors ego_errors(const torch::Tensor& predicted, const torch::Tensor& truth,
   EgoErrors e;
   e.yaw_mean_deg = yaw.mean().item<double>();
   e.pos_mean_m = pos.mean().item<double>();
-  e.yaw_p90_deg = percentile(y, 0.9);
-  e.pos_p90_m = percentile(p, 0.9);
+  e.yaw_p90_deg = quantile(y, 0.9);
+  e.pos_p90_m = quantile(p, 0.9);
   return e;
 }
 

@@ -108,10 +108,6 @@ void mean_and_std(const std::vector<Summary>& runs, Summary& mean, Summary& spre
   }
 }
 
-double percentile(std::vector<double> v, double q) {
-  std::sort(v.begin(), v.end());
-  return quantile_sorted(v, q);
-}
 }  // namespace
 
 EvaluationTable evaluate(const std::vector<Predictor*>& models, const WindowBatch& batch, const WindowSpec& spec,
@@ -281,8 +277,8 @@ FdeComparison compare_fde(const ModelResult& model, const ModelResult& reference
     }
     stats[static_cast<std::size_t>(b)] = sum / count;
   }
-  out.lower = percentile(stats, 0.025);
-  out.upper = percentile(stats, 0.975);
+  out.lower = quantile(stats, 0.025);
+  out.upper = quantile(stats, 0.975);
   return out;
 }
 
