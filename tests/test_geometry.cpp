@@ -11,7 +11,7 @@
 namespace fvl {
 namespace {
 
-constexpr double kPi = std::numbers::pi;
+using std::numbers::pi;
 
 TEST(Box, CornersRoundTrip) {
   const Box b = Box::from_corners(10, 20, 50, 100);
@@ -70,13 +70,13 @@ TEST(EgoMotion, StraightDrive) {
 TEST(EgoMotion, QuarterLeftTurnInTwoSteps) {
   // Each step: advance 1 m, then turn left 45 degrees. After step 1 the car is at x=1 heading
   // 45 deg left; step 2 moves 1 m along that heading, to x = 1 + cos45, z = -sin45 (left is -z).
-  const std::vector<Pose2> steps = {{kPi / 4, 1, 0}, {kPi / 4, 1, 0}};
+  const std::vector<Pose2> steps = {{pi / 4, 1, 0}, {pi / 4, 1, 0}};
   const auto e = compose_planned_ego_motion(steps);
   ASSERT_EQ(e.size(), 2u);
-  EXPECT_NEAR(e[0].yaw, kPi / 4, 1e-12);
+  EXPECT_NEAR(e[0].yaw, pi / 4, 1e-12);
   EXPECT_NEAR(e[0].x, 1, 1e-12);
   EXPECT_NEAR(e[0].z, 0, 1e-12);
-  EXPECT_NEAR(e[1].yaw, kPi / 2, 1e-12);
+  EXPECT_NEAR(e[1].yaw, pi / 2, 1e-12);
   EXPECT_NEAR(e[1].x, 1 + std::sqrt(0.5), 1e-12);
   EXPECT_NEAR(e[1].z, -std::sqrt(0.5), 1e-12);
 }
@@ -105,11 +105,11 @@ TEST(EgoMotion, RightTurnCircleFromWorldPoses) {
 }
 
 TEST(EgoMotion, YawIsContinuousThroughFullTurn) {
-  std::vector<Pose2> steps(8, Pose2{kPi / 2, 0, 0});
+  std::vector<Pose2> steps(8, Pose2{pi / 2, 0, 0});
   const auto e = compose_planned_ego_motion(steps);
-  EXPECT_NEAR(e.back().yaw, 4 * kPi, 1e-12);
-  EXPECT_NEAR(wrap_angle(3 * kPi / 2), -kPi / 2, 1e-12);
-  EXPECT_NEAR(wrap_angle(-kPi), kPi, 1e-12);
+  EXPECT_NEAR(e.back().yaw, 4 * pi, 1e-12);
+  EXPECT_NEAR(wrap_angle(3 * pi / 2), -pi / 2, 1e-12);
+  EXPECT_NEAR(wrap_angle(-pi), pi, 1e-12);
 }
 
 TEST(Camera, ProjectsHandComputedPoints) {

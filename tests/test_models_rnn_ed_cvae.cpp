@@ -32,7 +32,7 @@ ModelConfig cvae_config(const std::string& name, int hidden = 16, int tau = 4, i
   return c;
 }
 
-std::shared_ptr<RnnEdCvae> make(const std::string& name, int hidden = 16, int tau = 4, int delta = 3) {
+std::shared_ptr<RnnEdCvae> make_cvae(const std::string& name, int hidden = 16, int tau = 4, int delta = 3) {
   torch::manual_seed(2);
   return std::make_shared<RnnEdCvae>(cvae_config(name, hidden, tau, delta));
 }
@@ -75,7 +75,7 @@ TEST(RnnEdCvae, RegisteredByItsNamesWithItsOwnKeys) {
 
 TEST(RnnEdCvae, ShapesOfAForwardPassAndOfKSamples) {
   for (const char* name : {"cvae-x", "cvae-xoe"}) {
-    auto model = make(name);
+    auto model = make_cvae(name);
     const auto b = random_batch(5, 4, 3, true, true);
     EXPECT_EQ(model->forward(b).sizes(), (std::vector<int64_t>{5, 3, 4})) << name;
     torch::Generator g = make_generator(1);
@@ -87,14 +87,14 @@ TEST(RnnEdCvae, ShapesOfAForwardPassAndOfKSamples) {
     EXPECT_EQ(boxes.sizes(), (std::vector<int64_t>{6, 5, 3, 4}));
   }
   // Missing inputs name the model and the stream, as RNN-ED's do.
-  auto xoe = make("cvae-xoe");
+  auto xoe = make_cvae("cvae-xoe");
   const auto no_flow = random_batch(2, 4, 3, false, true);
   torch::Generator g = make_generator(1);
   EXPECT_NE(input_error([&] { xoe->sample(no_flow, 2, g); }).find("CVAE-XOE"), std::string::npos);
 }
 
 TEST(RnnEdCvae, SamplesAreSeededAndDifferFromEachOther) {
-  auto model = make("cvae-xoe");
+  auto model = make_cvae("cvae-xoe");
   const auto b = random_batch(4, 4, 3);
   torch::NoGradGuard no_grad;
   torch::Generator g1 = make_generator(42), g2 = make_generator(42), g3 = make_generator(43);
@@ -112,7 +112,7 @@ TEST(RnnEdCvae, SamplesAreSeededAndDifferFromEachOther) {
 // set_precision reaches RNN-ED's encoders and decoder: bf16 samples of the same generator state
 // are the fp32 ones up to bf16's rounding (and equal where the CPU has no AVX512-BF16).
 TEST(RnnEdCvae, PrecisionReachesTheSharedEncodersAndDecoder) {
-  auto model = make("cvae-xoe", 32);
+  auto model = make_cvae("cvae-xoe", 32);
   const auto b = random_batch(5, 4, 3);
   torch::NoGradGuard no_grad;
   torch::Generator g1 = make_generator(7), g2 = make_generator(7);
@@ -133,7 +133,7 @@ TEST(RnnEdCvae, PrecisionReachesTheSharedEncodersAndDecoder) {
 }
 
 TEST(RnnEdCvae, ForwardIsTheDecoderAtThePriorMean) {
-  auto model = make("cvae-x");
+  auto model = make_cvae("cvae-x");
   const auto b = random_batch(3, 4, 3, false, false);
   torch::NoGradGuard no_grad;
   // A prior of (near) zero variance: every sample is the prior mean, i.e. forward().
@@ -155,7 +155,7 @@ TEST(RnnEdCvae, KlDivergenceByHand) {
 }
 
 TEST(RnnEdCvae, OnlyTheTrainingLossReadsTheTrueFuture) {
-  auto model = make("cvae-xoe");
+  auto model = make_cvae("cvae-xoe");
   auto b = random_batch(4, 4, 3);
   torch::NoGradGuard no_grad;
   torch::Generator g1 = make_generator(5), g2 = make_generator(5);

@@ -25,7 +25,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr int kW = 160, kH = 96, kFrames = 8;
+constexpr int kExtractW = 160, kExtractH = 96, kExtractFrames = 8;
 constexpr double kSpeed = 3.0;  // car, px per frame to the right
 
 cv::Mat noise(int w, int h, unsigned seed, double blur) {
@@ -41,9 +41,9 @@ Box car_box(int i) { return {40 + kSpeed * i, 50, 32, 20}; }  // i = 0-based fra
 
 // Writes <dir>/frames/000001.png..., detections.txt (MOT, 1-based), camera.json.
 void write_video(const fs::path& dir) {
-  const cv::Mat bg = noise(kW, kH, 1, 1.5), car = noise(32, 20, 2, 1.0);
+  const cv::Mat bg = noise(kExtractW, kExtractH, 1, 1.5), car = noise(32, 20, 2, 1.0);
   std::string mot;
-  for (int i = 0; i < kFrames; ++i) {
+  for (int i = 0; i < kExtractFrames; ++i) {
     cv::Mat img = bg.clone();
     const Box b = car_box(i);
     // Whole-pixel placement: x1 = 24 + 3 i.
@@ -83,18 +83,18 @@ TEST(Extract, OneVideoTracksFlowAndEgo) {
   write_video(dir / "v1");
   VideoInput in{"v1", dir / "v1/frames", dir / "v1/detections.txt", std::nullopt, dir / "v1/camera.json", std::nullopt};
   const ExtractedVideo r = extract_video(in, quick_options());
-  EXPECT_EQ(r.info.width, kW);
-  EXPECT_EQ(r.info.height, kH);
+  EXPECT_EQ(r.info.width, kExtractW);
+  EXPECT_EQ(r.info.height, kExtractH);
   ASSERT_EQ(r.tracks.size(), 1u);
   const Track& t = r.tracks[0];
-  ASSERT_EQ(t.size(), static_cast<std::size_t>(kFrames));
+  ASSERT_EQ(t.size(), static_cast<std::size_t>(kExtractFrames));
   EXPECT_EQ(t.frames.front(), 1);
   ASSERT_TRUE(t.has_flow());
   ASSERT_TRUE(t.has_ego());
   t.validate("extract");
   // O_t, the motion from frame t-1 to t: the centre cell sits on the car, which came 3 px from the
   // left (+3 px); the corner cells of the 1.2x ROI see mostly background, static.
-  for (int k = 1; k < kFrames; ++k) {
+  for (int k = 1; k < kExtractFrames; ++k) {
     const FlowFeature& o = t.flow[k];
     EXPECT_NEAR(o[2 * 12], kSpeed, 0.6) << "centre cell u, frame " << k;
     EXPECT_NEAR(o[2 * 12 + 1], 0.0, 0.6) << "centre cell v, frame " << k;
@@ -112,12 +112,12 @@ TEST(Extract, OdometryFileGivesTheEgoPoses) {
   test::TempDir dir;
   write_video(dir / "v");
   std::string odo;
-  for (int i = 0; i < kFrames; ++i) odo += fmt::format("1 0 0 0 0 1 0 0 0 0 1 {}\n", 0.5 * i);
+  for (int i = 0; i < kExtractFrames; ++i) odo += fmt::format("1 0 0 0 0 1 0 0 0 0 1 {}\n", 0.5 * i);
   test::write_text(dir / "v/odometry.txt", odo);
   VideoInput in{"v", dir / "v/frames", dir / "v/detections.txt", dir / "v/odometry.txt", std::nullopt, std::nullopt};
   const ExtractedVideo r = extract_video(in, quick_options());
-  ASSERT_EQ(r.ego.size(), static_cast<std::size_t>(kFrames));
-  EXPECT_NEAR(r.ego.back().x, 0.5 * (kFrames - 1), 1e-9);
+  ASSERT_EQ(r.ego.size(), static_cast<std::size_t>(kExtractFrames));
+  EXPECT_NEAR(r.ego.back().x, 0.5 * (kExtractFrames - 1), 1e-9);
   EXPECT_NE(r.ego_source.find("odometry"), std::string::npos);
 }
 
@@ -226,7 +226,7 @@ TEST(Extract, CliOnTheSimulatorsLayout) {
     const fs::path d = dir / "out/videos" / v;
     write_video(d);
     std::string odo, poses = "# frame yaw x z\n";
-    for (int i = 0; i < kFrames; ++i) {
+    for (int i = 0; i < kExtractFrames; ++i) {
       odo += fmt::format("1 0 0 0 0 1 0 0 0 0 1 {}\n", 0.8 * i);
       poses += fmt::format("{} 0 {} 0\n", i + 1, 0.8 * i);
     }
@@ -251,7 +251,7 @@ TEST(Extract, CliOnTheSimulatorsLayout) {
   ASSERT_EQ(s.tracks.size(), 1u);
   ASSERT_TRUE(s.tracks[0].has_ego());
   // From odometry.txt: the camera moved along its axis, pitched 2 degrees down from the road.
-  EXPECT_NEAR(s.tracks[0].ego.back().x, 0.8 * (kFrames - 1) * std::cos(2 * M_PI / 180), 1e-6);
+  EXPECT_NEAR(s.tracks[0].ego.back().x, 0.8 * (kExtractFrames - 1) * std::cos(2 * M_PI / 180), 1e-6);
 
   // Fixed, the re-run extracts only sim0001.
   fs::copy_file(dir / "out/videos/sim0000/frames/000004.png", dir / "out/videos/sim0001/frames/000004.png",
@@ -302,14 +302,14 @@ TEST(Extract, MissedDetectionsDoNotCutTheTrack) {
   o.ego = EgoSource::None;
   const ExtractedVideo got = extract_video(v, o);
   ASSERT_EQ(got.tracks.size(), 1u);
-  ASSERT_EQ(got.tracks[0].frames.size(), static_cast<std::size_t>(kFrames));
+  ASSERT_EQ(got.tracks[0].frames.size(), static_cast<std::size_t>(kExtractFrames));
   // The car moves uniformly, so the interpolated box is where it was (SORT smooths the others).
   EXPECT_NEAR(got.tracks[0].boxes[3].cx, car_box(3).cx, 0.05);
   // It is flagged as interpolated: a window may read it as an earlier input, never end at it.
-  ASSERT_EQ(got.tracks[0].interpolated.size(), static_cast<std::size_t>(kFrames));
-  for (int k = 0; k < kFrames; ++k) EXPECT_EQ(got.tracks[0].is_interpolated(k), k == 3) << k;
+  ASSERT_EQ(got.tracks[0].interpolated.size(), static_cast<std::size_t>(kExtractFrames));
+  for (int k = 0; k < kExtractFrames; ++k) EXPECT_EQ(got.tracks[0].is_interpolated(k), k == 3) << k;
   o.fill_gaps = 0;
-  EXPECT_EQ(extract_video(v, o).tracks[0].frames.size(), static_cast<std::size_t>(kFrames - 1));
+  EXPECT_EQ(extract_video(v, o).tracks[0].frames.size(), static_cast<std::size_t>(kExtractFrames - 1));
 }
 
 TEST(Extract, CliSplitsByVideo) {

@@ -41,7 +41,7 @@ namespace {
 
 // The detector path's settings, where a test takes none (a named object: GCC 12 warns of a
 // maybe-uninitialized string in a braced temporary passed by reference).
-const perception::ExtractOptions kDefaultPerception;
+const perception::ExtractOptions kPerceptionDefaults;
 
 using fvl::test::input_error;
 
@@ -206,10 +206,10 @@ TEST(OnlinePredict, PredictDriveDrawsEveryModelAndTheTruth) {
   PictureOptions po;
   po.out = tmp / "out";
   po.best_frames = 2;
-  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kDefaultPerception); }).find("`poses`: RNN-ED-XOE reads the ego-motion"),
+  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kPerceptionDefaults); }).find("`poses`: RNN-ED-XOE reads the ego-motion"),
             std::string::npos);
   files.poses = d.poses;
-  const auto r = predict_drive(files, {models}, po, kDefaultPerception).pictures;
+  const auto r = predict_drive(files, {models}, po, kPerceptionDefaults).pictures;
   EXPECT_EQ(r.frames, 24);
   // Car 3 has 10 frames from frame 10 on (15 frames); car 8's second run, 8..22, from 17 on (6).
   EXPECT_EQ(r.predictions, 3 * (15 + 6));
@@ -253,7 +253,7 @@ TEST(OnlinePredict, DetectionsWithoutIdsAreTrackedBySort) {
   po.out = tmp / "out";
   po.video = false;
   const PredictOptions linear{{std::make_shared<LinearBaseline>()}};
-  const auto r = predict_drive(files, linear, po, kDefaultPerception).pictures;
+  const auto r = predict_drive(files, linear, po, kPerceptionDefaults).pictures;
   // One SORT trajectory (back-filled, as fvl extract keeps it); a prediction at each of its frames
   // from the 10th on.
   const auto sorted = perception::track_detections(read_detections(tmp / "det.txt"), 1, 16, {}, true);
@@ -267,13 +267,13 @@ TEST(OnlinePredict, DetectionsWithoutIdsAreTrackedBySort) {
       << csv.substr(0, 300);
   test::write_text(tmp / "mixed.txt", "1,-1,10,10,20,10,0.9,-1,-1\n2,4,10,10,20,10,1,-1,-1\n");
   files.detections = tmp / "mixed.txt";
-  const auto e = input_error([&] { predict_drive(files, linear, po, kDefaultPerception); });
+  const auto e = input_error([&] { predict_drive(files, linear, po, kPerceptionDefaults); });
   EXPECT_NE(e.find("mixed.txt: some boxes have track ids and some have none"), std::string::npos) << e;
   // A pose file must have every frame's pose.
   files.detections = tmp / "det.txt";
   test::write_text(tmp / "poses.txt", "# frame yaw x z\n1 0 0 0\n2 0 1 0\n");
   files.poses = tmp / "poses.txt";
-  EXPECT_NE(input_error([&] { predict_drive(files, linear, po, kDefaultPerception); }).find("poses.txt: no ego pose for frame 3"),
+  EXPECT_NE(input_error([&] { predict_drive(files, linear, po, kPerceptionDefaults); }).find("poses.txt: no ego pose for frame 3"),
             std::string::npos);
 }
 
@@ -314,7 +314,7 @@ TEST(OnlinePredict, FromATrackStoreWithItsOwnFutureAsTruth) {
   po.video = false;
   po.png = false;
   po.best_frames = 3;
-  const auto r = predict_drive(files, {models}, po, kDefaultPerception).pictures;
+  const auto r = predict_drive(files, {models}, po, kPerceptionDefaults).pictures;
   EXPECT_EQ(r.predictions, 2 * (15 + 6));
   // The truth is the track's own later boxes.
   const std::string csv = read_file(r.csv);
@@ -330,16 +330,16 @@ TEST(OnlinePredict, FromATrackStoreWithItsOwnFutureAsTruth) {
 
   // Wrong uses name what is wrong.
   files.video = "nope";
-  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kDefaultPerception); }).find("no video 'nope' in the store"),
+  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kPerceptionDefaults); }).find("no video 'nope' in the store"),
             std::string::npos);
   files.video.clear();
   files.detections = d.gt;
-  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kDefaultPerception); }).find("give no `detections` or `poses`"),
+  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kPerceptionDefaults); }).find("give no `detections` or `poses`"),
             std::string::npos);
   files.detections.clear();
   for (Track& t : set.tracks) t.ego.clear();
   write_track_store(tmp / "store", set);
-  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kDefaultPerception); }).find("has no ego poses in the store"),
+  EXPECT_NE(input_error([&] { predict_drive(files, {models}, po, kPerceptionDefaults); }).find("has no ego poses in the store"),
             std::string::npos);
 }
 
@@ -360,7 +360,7 @@ TEST(OnlinePredict, SampledFuturesGoToSamplesCsvAndTheJsonLines) {
   po.out = tmp / "out";
   po.video = false;
   JsonLines lines(tmp / "p.jsonl");
-  const auto r = predict_drive(files, p, po, kDefaultPerception, {&lines}).pictures;
+  const auto r = predict_drive(files, p, po, kPerceptionDefaults, {&lines}).pictures;
   EXPECT_EQ(r.predictions, 2 * (15 + 6));
   ASSERT_FALSE(r.samples_csv.empty());
   const std::string csv = read_file(r.samples_csv);
@@ -390,7 +390,7 @@ TEST(OnlinePredict, SampledFuturesGoToSamplesCsvAndTheJsonLines) {
   // Without samples asked, no samples.csv.
   p.samples = 0;
   po.out = tmp / "none";
-  EXPECT_TRUE(predict_drive(files, p, po, kDefaultPerception).pictures.samples_csv.empty());
+  EXPECT_TRUE(predict_drive(files, p, po, kPerceptionDefaults).pictures.samples_csv.empty());
   EXPECT_FALSE(fs::exists(tmp / "none" / "samples.csv"));
 }
 
@@ -449,7 +449,7 @@ TEST(OnlinePredict, LivePredictionsEqualTheReplayOfTheStoreOfTheSamePerception) 
   const fs::path v = test::render_small_video(tmp.path(), 6);
   const VideoFolder folder{v};
   perception::VideoInput in{"video", folder.frames(), folder.detections(), std::nullopt, folder.camera(), std::nullopt};
-  const ExtractedVideo x = extract_video(in, kDefaultPerception, nullptr);
+  const ExtractedVideo x = extract_video(in, kPerceptionDefaults, nullptr);
   int filled = 0;
   for (const Track& t : x.tracks) filled += static_cast<int>(std::count(t.interpolated.begin(), t.interpolated.end(), 1));
   ASSERT_GT(filled, 0) << "the video must have gaps filled for the test to mean anything";
@@ -471,12 +471,12 @@ TEST(OnlinePredict, LivePredictionsEqualTheReplayOfTheStoreOfTheSamePerception) 
   live.camera = *folder.camera();
   po.out = tmp / "live";
   JsonLines lines(tmp / "live.jsonl");
-  const auto a = predict_drive(live, p, po, kDefaultPerception, {&lines});
+  const auto a = predict_drive(live, p, po, kPerceptionDefaults, {&lines});
   DriveFiles replay;
   replay.frames = folder.frames();
   replay.store = tmp / "store";
   po.out = tmp / "replay";
-  const auto b = predict_drive(replay, p, po, kDefaultPerception);
+  const auto b = predict_drive(replay, p, po, kPerceptionDefaults);
   EXPECT_GT(a.pictures.predictions, 50);
   EXPECT_EQ(read_file(a.pictures.csv), read_file(b.pictures.csv));
 

@@ -35,11 +35,11 @@ using fvl::test::input_error;
 
 namespace {
 
-constexpr int kW = 320, kH = 192;
+constexpr int kRunW = 320, kRunH = 192;
 
 // The sliding texture with its box moving 2 px a frame, and the box's detections (MOT, 1-based
 // frames, no ids).
-cv::Mat frame_image(int i) { return test::sliding_texture_frame(i, {kW, kH}, 200, 20, 2); }
+cv::Mat frame_image(int i) { return test::sliding_texture_frame(i, {kRunW, kRunH}, 200, 20, 2); }
 
 struct Clip {
   fs::path frames, detections;
@@ -60,7 +60,7 @@ Clip write_clip(const fs::path& dir, int n) {
 
 // Motion JPEG in AVI: every OpenCV build writes it, and a cut file still decodes up to the cut.
 fs::path write_avi(const fs::path& file, int n, double fps) {
-  cv::VideoWriter w(file.string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), fps, {kW, kH});
+  cv::VideoWriter w(file.string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), fps, {kRunW, kRunH});
   EXPECT_TRUE(w.isOpened());
   for (int i = 0; i < n; ++i) w.write(frame_image(i));
   w.release();
@@ -96,8 +96,8 @@ TEST(Source, FolderAndVideoFileDeliverEveryFrameInOrder) {
     o.spec = spec.string();
     auto s = FrameStream::open(o);
     EXPECT_FALSE(s->live());
-    EXPECT_EQ(s->width(), kW);
-    EXPECT_EQ(s->height(), kH);
+    EXPECT_EQ(s->width(), kRunW);
+    EXPECT_EQ(s->height(), kRunH);
     int n = 0;
     while (auto f = s->next()) {
       EXPECT_EQ(f->index, n);
@@ -163,7 +163,7 @@ TEST(Source, AVideoCutMidStreamEndsTheStreamCleanly) {
   auto s = FrameStream::open(o);
   int n = 0;
   while (auto f = s->next()) {
-    EXPECT_EQ(f->bgr.cols, kW);
+    EXPECT_EQ(f->bgr.cols, kRunW);
     ++n;
   }
   EXPECT_GT(n, 5);

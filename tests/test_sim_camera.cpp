@@ -13,10 +13,10 @@ using namespace fvl;
 using namespace fvl::sim;
 
 namespace {
-constexpr double kPi = std::numbers::pi;
-const double kF = 640.0 / std::tan(32.5 * kPi / 180);  // 1280 px over 65 degrees
+using std::numbers::pi;
+const double kF = 640.0 / std::tan(32.5 * pi / 180);  // 1280 px over 65 degrees
 
-std::array<double, 2> project(const CameraPose& c, const PinholeCamera& K, Vec3 p) {
+std::array<double, 2> project(const sim::CameraPose& c, const PinholeCamera& K, Vec3 p) {
   const Vec3 q = c.to_camera(p);
   return {K.fx * q.x / q.z + K.cx, K.fy * q.y / q.z + K.cy};
 }
@@ -35,7 +35,7 @@ TEST(SimCamera, DefaultRigIntrinsics) {
 
 TEST(SimCamera, LevelCameraProjectsHandComputedPoints) {
   const PinholeCamera K = CameraRigSpec{}.intrinsics();
-  const CameraPose c = CameraPose::make({0, 0, 1.4}, 0, 0, 0);  // heading east
+  const sim::CameraPose c = sim::CameraPose::make({0, 0, 1.4}, 0, 0, 0);  // heading east
   // 10 m ahead on the road: straight below the principal point by f * 1.4 / 10.
   auto p = project(c, K, {10, 0, 0});
   EXPECT_NEAR(p[0], 640, 1e-9);
@@ -54,7 +54,7 @@ TEST(SimCamera, LevelCameraProjectsHandComputedPoints) {
 TEST(SimCamera, HeadingAndPitch) {
   const PinholeCamera K = CameraRigSpec{}.intrinsics();
   // Heading north: a point 20 m north is straight ahead.
-  const CameraPose north = CameraPose::make({3, 4, 1.4}, kPi / 2, 0, 0);
+  const sim::CameraPose north = sim::CameraPose::make({3, 4, 1.4}, pi / 2, 0, 0);
   auto p = project(north, K, {3, 24, 1.4});
   EXPECT_NEAR(p[0], 640, 1e-9);
   EXPECT_NEAR(p[1], 320, 1e-9);
@@ -62,8 +62,8 @@ TEST(SimCamera, HeadingAndPitch) {
   EXPECT_GT(project(north, K, {5, 24, 1.4})[0], 640);
   // Pitched down by 3 degrees: the point on the tilted optical axis is the principal point, and
   // a level point ahead moves up by f tan(3 deg).
-  const double pitch = 3 * kPi / 180;
-  const CameraPose down = CameraPose::make({0, 0, 1.4}, 0, pitch, 0);
+  const double pitch = 3 * pi / 180;
+  const sim::CameraPose down = sim::CameraPose::make({0, 0, 1.4}, 0, pitch, 0);
   p = project(down, K, {20 * std::cos(pitch), 0, 1.4 - 20 * std::sin(pitch)});
   EXPECT_NEAR(p[0], 640, 1e-9);
   EXPECT_NEAR(p[1], 320, 1e-9);
@@ -73,15 +73,15 @@ TEST(SimCamera, HeadingAndPitch) {
 
 TEST(SimCamera, PaperPoseConvention) {
   // Heading east is yaw 0; north of the junction is negative z (z points right of an east-heading car).
-  const CameraPose east = CameraPose::make({3, 4, 1.4}, 0, 0, 0);
+  const sim::CameraPose east = sim::CameraPose::make({3, 4, 1.4}, 0, 0, 0);
   const Pose2 p = east.pose2();
   EXPECT_DOUBLE_EQ(p.yaw, 0);
   EXPECT_DOUBLE_EQ(p.x, 3);
   EXPECT_DOUBLE_EQ(p.z, -4);
   // A car heading north that moves 1 m ahead and 1 m to its left (west): in its own frame that is
   // x = 1 forward, z = -1 (left), and a left turn is a positive yaw.
-  const Pose2 a = CameraPose::make({0, 0, 1.4}, kPi / 2, 0, 0).pose2();
-  const Pose2 b = CameraPose::make({-1, 1, 1.4}, kPi / 2 + 0.2, 0, 0).pose2();
+  const Pose2 a = sim::CameraPose::make({0, 0, 1.4}, pi / 2, 0, 0).pose2();
+  const Pose2 b = sim::CameraPose::make({-1, 1, 1.4}, pi / 2 + 0.2, 0, 0).pose2();
   const Pose2 rel = relative_motion(a, b);
   EXPECT_NEAR(rel.x, 1, 1e-12);
   EXPECT_NEAR(rel.z, -1, 1e-12);
@@ -89,22 +89,22 @@ TEST(SimCamera, PaperPoseConvention) {
 }
 
 TEST(SimCamera, OdometryIsKittiStyle) {
-  const double pitch = 2 * kPi / 180;
-  const CameraPose first = CameraPose::make({10, 5, 1.4}, kPi / 2, pitch, 0);
+  const double pitch = 2 * pi / 180;
+  const sim::CameraPose first = sim::CameraPose::make({10, 5, 1.4}, pi / 2, pitch, 0);
   const auto id = odometry_matrix(first, first);
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 4; ++j) EXPECT_NEAR(id[static_cast<std::size_t>(i * 4 + j)], i == j ? 1 : 0, 1e-12);
   // 5 m straight ahead (north): in the first camera's frame that is mostly +z, and up (-y) by
   // 5 sin(pitch) since that camera looks slightly down.
-  const CameraPose later = CameraPose::make({10, 10, 1.4}, kPi / 2, pitch, 0);
+  const sim::CameraPose later = sim::CameraPose::make({10, 10, 1.4}, pi / 2, pitch, 0);
   const auto m = odometry_matrix(first, later);
   EXPECT_NEAR(m[3], 0, 1e-12);
   EXPECT_NEAR(m[7], -5 * std::sin(pitch), 1e-12);
   EXPECT_NEAR(m[11], 5 * std::cos(pitch), 1e-12);
   // Turned left by 90 degrees: the new camera's forward axis (third column) points to the first
   // camera's left (-x).
-  const CameraPose turned = CameraPose::make({10, 5, 1.4}, kPi, 0, 0);
-  const auto r = odometry_matrix(CameraPose::make({10, 5, 1.4}, kPi / 2, 0, 0), turned);
+  const sim::CameraPose turned = sim::CameraPose::make({10, 5, 1.4}, pi, 0, 0);
+  const auto r = odometry_matrix(sim::CameraPose::make({10, 5, 1.4}, pi / 2, 0, 0), turned);
   EXPECT_NEAR(r[2], -1, 1e-12);
   EXPECT_NEAR(r[6], 0, 1e-12);
   EXPECT_NEAR(r[10], 0, 1e-12);
@@ -113,7 +113,7 @@ TEST(SimCamera, OdometryIsKittiStyle) {
 TEST(SimCamera, BoxProjectionAndNearPlaneClipping) {
   Scene sc;
   sc.intrinsics = CameraRigSpec{}.intrinsics();
-  sc.camera = CameraPose::make({0, 0, 1.4}, 0, 0, 0);
+  sc.camera = sim::CameraPose::make({0, 0, 1.4}, 0, 0, 0);
   // A 4 x 2 x 1.5 m box whose near face is 10 m ahead, centred on the axis, on the ground.
   SceneBox b;
   b.center = {12, 0, 0.75};

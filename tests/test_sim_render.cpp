@@ -43,8 +43,8 @@ CameraRigSpec small_rig() {
 }
 
 // The camera at (-40, -1.75) heading east (on an inbound lane of the west arm... any road point).
-CameraPose camera_at(double x, double y = 0, double theta = 0) {
-  return CameraPose::make({x, y, 1.4}, theta, 0, 0);
+sim::CameraPose camera_at(double x, double y = 0, double theta = 0) {
+  return sim::CameraPose::make({x, y, 1.4}, theta, 0, 0);
 }
 
 }  // namespace

@@ -12,31 +12,31 @@
 using namespace fvl::sim;
 
 namespace {
-constexpr double kPi = std::numbers::pi;
+using std::numbers::pi;
 }
 
 TEST(SimPath, LinesArcsAndFillets) {
   Path p({0, 0}, 0);
-  p.straight(10).arc(5, kPi / 2).straight(3);
-  EXPECT_NEAR(p.length(), 10 + 5 * kPi / 2 + 3, 1e-12);
+  p.straight(10).arc(5, pi / 2).straight(3);
+  EXPECT_NEAR(p.length(), 10 + 5 * pi / 2 + 3, 1e-12);
   // The quarter circle of radius 5 to the left ends at (15, 5) heading north.
-  const PathPoint mid = p.at(10 + 5 * kPi / 2);
+  const PathPoint mid = p.at(10 + 5 * pi / 2);
   EXPECT_NEAR(mid.p.x, 15, 1e-9);
   EXPECT_NEAR(mid.p.y, 5, 1e-9);
-  EXPECT_NEAR(mid.theta, kPi / 2, 1e-12);
-  EXPECT_NEAR(p.at(10 + 5 * kPi / 4).curvature, 0.2, 1e-12);
+  EXPECT_NEAR(mid.theta, pi / 2, 1e-12);
+  EXPECT_NEAR(p.at(10 + 5 * pi / 4).curvature, 0.2, 1e-12);
   EXPECT_NEAR(p.end().y, 8, 1e-9);
   // Projection: closed form on lines and arcs.
   EXPECT_NEAR(p.project({4, 2}, 0, p.length()), 4, 1e-9);
   // Centre (10, 5): a point 4 m from it at -45 degrees projects to the middle of the arc.
-  const double s = p.project({10 + 4 * std::cos(kPi / 4), 5 - 4 * std::sin(kPi / 4)}, 0, p.length());
-  EXPECT_NEAR(s, 10 + 5 * kPi / 4, 1e-6);
+  const double s = p.project({10 + 4 * std::cos(pi / 4), 5 - 4 * std::sin(pi / 4)}, 0, p.length());
+  EXPECT_NEAR(s, 10 + 5 * pi / 4, 1e-6);
   // A right-angle fillet into the line x = 20 heading south.
   Path q({0, 0}, 0);
-  q.fillet_to({20, -15}, -kPi / 2, 8);
+  q.fillet_to({20, -15}, -pi / 2, 8);
   EXPECT_NEAR(q.end().x, 20, 1e-9);
   EXPECT_NEAR(q.end().y, -15, 1e-9);
-  EXPECT_NEAR(q.end_theta(), -kPi / 2, 1e-12);
+  EXPECT_NEAR(q.end_theta(), -pi / 2, 1e-12);
   EXPECT_NEAR(q.max_curvature(0, q.length()), 1.0 / 8, 1e-12);
 }
 
@@ -52,11 +52,11 @@ TEST(SimWorld, LayoutsHaveConsistentRoutes) {
       // Starts on its inbound lane heading to the centre, ends on its outbound lane heading out.
       const PathPoint a = r.path.at(0);
       EXPECT_NEAR((a.p - in.point(in.length, in.inbound_offset(r.from_lane))).norm(), 0, 1e-6);
-      EXPECT_NEAR(std::abs(wrap(a.theta - (in.theta + kPi))), 0, 1e-9);
+      EXPECT_NEAR(std::abs(wrap(a.theta - (in.theta + pi))), 0, 1e-9);
       EXPECT_NEAR((r.path.end() - out.point(out.length, out.outbound_offset(r.to_lane))).norm(), 0, 1e-6);
       // Heading change matches the turn; the stop line comes before the junction box.
       const double turn = wrap(r.path.end_theta() - a.theta);
-      const double expected = r.turn == Turn::Left ? kPi / 2 : r.turn == Turn::Right ? -kPi / 2 : 0.0;
+      const double expected = r.turn == Turn::Left ? pi / 2 : r.turn == Turn::Right ? -pi / 2 : 0.0;
       EXPECT_NEAR(turn, expected, 1e-6);
       if (r.turn == Turn::Left) {
         EXPECT_EQ(r.from_lane, 0);  // from the lane by the centre line
@@ -245,11 +245,11 @@ TEST(SimScenario, EgoPlansAreCarriedOut) {
     what.insert(0, std::to_string(i) + ": ");
     if (v.plan.turn == Turn::Left) {
       EXPECT_GT(yaw, -0.05) << what;
-      EXPECT_LT(yaw, kPi / 2 + 0.3) << what;
+      EXPECT_LT(yaw, pi / 2 + 0.3) << what;
     }
     if (v.plan.turn == Turn::Right) {
       EXPECT_LT(yaw, 0.05) << what;
-      EXPECT_GT(yaw, -kPi / 2 - 0.3) << what;
+      EXPECT_GT(yaw, -pi / 2 - 0.3) << what;
     }
     if (v.plan.turn == Turn::Straight) {
       EXPECT_NEAR(yaw, 0, 0.1) << what;

@@ -31,6 +31,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 namespace fvl::cli {
+namespace cmd_bench {
 namespace {
 
 namespace fs = std::filesystem;
@@ -344,4 +345,5 @@ RegisterCommand reg(90, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_bench
 }  // namespace fvl::cli

@@ -28,6 +28,7 @@
 #include "options.hpp"
 
 namespace fvl::cli {
+namespace cmd_bench_distributed {
 namespace {
 
 using nlohmann::json;
@@ -170,4 +171,5 @@ RegisterCommand reg(92, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_bench_distributed
 }  // namespace fvl::cli

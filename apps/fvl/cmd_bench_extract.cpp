@@ -19,6 +19,7 @@
 #include "fvl/pipeline/extract.hpp"
 
 namespace fvl::cli {
+namespace cmd_bench_extract {
 namespace {
 
 namespace fs = std::filesystem;
@@ -100,4 +101,5 @@ RegisterCommand reg(92, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_bench_extract
 }  // namespace fvl::cli

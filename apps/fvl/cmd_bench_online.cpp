@@ -29,6 +29,7 @@
 #include "fvl/online/online_predictor.hpp"
 
 namespace fvl::cli {
+namespace cmd_bench_online {
 namespace {
 
 namespace fs = std::filesystem;
@@ -252,4 +253,5 @@ RegisterCommand reg(91, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_bench_online
 }  // namespace fvl::cli

@@ -24,6 +24,7 @@
 #include "fvl/pipeline/run.hpp"
 
 namespace fvl::cli {
+namespace cmd_bench_pipeline {
 namespace {
 
 namespace fs = std::filesystem;
@@ -149,4 +150,5 @@ RegisterCommand reg(93, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_bench_pipeline
 }  // namespace fvl::cli

@@ -10,6 +10,7 @@
 #include "fvl/models/checkpoint_file.hpp"
 
 namespace fvl::cli {
+namespace cmd_checkpoint {
 namespace {
 
 namespace fs = std::filesystem;
@@ -63,4 +64,5 @@ RegisterCommand reg(42, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_checkpoint
 }  // namespace fvl::cli

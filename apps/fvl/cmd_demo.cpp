@@ -33,6 +33,7 @@
 extern char** environ;
 
 namespace fvl::cli {
+namespace cmd_demo {
 namespace {
 
 namespace fs = std::filesystem;
@@ -371,4 +372,5 @@ RegisterCommand reg(90, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_demo
 }  // namespace fvl::cli

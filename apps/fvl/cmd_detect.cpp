@@ -14,6 +14,7 @@
 #include "options.hpp"
 
 namespace fvl::cli {
+namespace cmd_detect {
 namespace {
 
 struct DetectArgs {
@@ -53,4 +54,5 @@ RegisterCommand reg(35, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_detect
 }  // namespace fvl::cli

@@ -26,6 +26,7 @@
 #include "options.hpp"
 
 namespace fvl::cli {
+namespace cmd_eval {
 namespace {
 
 struct EvalOptions {
@@ -395,4 +396,5 @@ RegisterCommand reg(40, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_eval
 }  // namespace fvl::cli

@@ -11,6 +11,7 @@
 #include "options.hpp"
 #include "wording.hpp"
 
+namespace cmd_extract {
 namespace {
 
 struct Args {
@@ -175,3 +176,4 @@ fvl::cli::RegisterCommand reg(40, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_extract

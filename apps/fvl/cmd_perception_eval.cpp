@@ -20,6 +20,7 @@
 #include "fvl/perception/accuracy.hpp"
 #include "fvl/perception/extract.hpp"
 
+namespace cmd_perception_eval {
 namespace {
 
 namespace fs = std::filesystem;
@@ -268,3 +269,4 @@ fvl::cli::RegisterCommand reg(46, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_perception_eval

@@ -15,6 +15,7 @@
 #include "fvl/pipeline/predict.hpp"
 
 namespace fvl::cli {
+namespace cmd_predict {
 namespace {
 
 namespace fs = std::filesystem;
@@ -142,4 +143,5 @@ RegisterCommand reg(60, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_predict
 }  // namespace fvl::cli

@@ -18,6 +18,7 @@
 #include "fvl/pipeline/source.hpp"
 
 namespace fvl::cli {
+namespace cmd_run {
 namespace {
 
 namespace fs = std::filesystem;
@@ -125,4 +126,5 @@ RegisterCommand reg(62, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_run
 }  // namespace fvl::cli

@@ -12,6 +12,7 @@
 #include "fvl/perception/odometry.hpp"
 #include "fvl/sim/simulator.hpp"
 
+namespace cmd_simulate {
 namespace {
 
 struct Options {
@@ -150,3 +151,4 @@ fvl::cli::RegisterCommand reg(20, [](CLI::App& app) {
 }) ;
 
 }  // namespace
+}  // namespace cmd_simulate

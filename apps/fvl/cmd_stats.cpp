@@ -7,6 +7,7 @@
 #include "fvl/data/dataset.hpp"
 #include "fvl/data/dataset_stats.hpp"
 
+namespace cmd_stats {
 namespace {
 
 struct Options {
@@ -35,3 +36,4 @@ fvl::cli::RegisterCommand reg(25, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_stats

@@ -6,6 +6,7 @@
 #include "command.hpp"
 #include "fvl/data/store.hpp"
 
+namespace cmd_store {
 namespace {
 
 fvl::cli::RegisterCommand reg(26, [](CLI::App& app) {
@@ -28,3 +29,4 @@ fvl::cli::RegisterCommand reg(26, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_store

@@ -17,6 +17,7 @@
 #include "fvl/perception/mot_metrics.hpp"
 #include "fvl/perception/track_builder.hpp"
 
+namespace cmd_track_eval {
 namespace {
 
 namespace fs = std::filesystem;
@@ -155,3 +156,4 @@ fvl::cli::RegisterCommand reg(45, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_track_eval

@@ -24,6 +24,7 @@
 #include "fvl/train/run.hpp"
 
 namespace fvl::cli {
+namespace cmd_train {
 namespace {
 
 namespace fs = std::filesystem;
@@ -454,4 +455,5 @@ RegisterCommand reg(40, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_train
 }  // namespace fvl::cli

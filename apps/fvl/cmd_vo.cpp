@@ -13,6 +13,7 @@
 #include "fvl/perception/visual_odometry.hpp"
 
 namespace fvl::cli {
+namespace cmd_vo {
 namespace {
 
 struct VoArgs {
@@ -77,4 +78,5 @@ RegisterCommand reg(36, [](CLI::App& app) {
 });
 
 }  // namespace
+}  // namespace cmd_vo
 }  // namespace fvl::cli

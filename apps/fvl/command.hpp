@@ -18,6 +18,9 @@ struct Registered {
 };
 std::vector<Registered>& registry();
 
+/// A command file registers itself from `namespace cmd_<file> { namespace { ... } }`: the
+/// commands compile in unity batches (apps/CMakeLists.txt), where two files' anonymous namespaces
+/// would be one.
 struct RegisterCommand {
   RegisterCommand(int order, CommandSetup setup) { registry().push_back({order, std::move(setup)}); }
 };

@@ -61,7 +61,7 @@ class PaperBaselines : public ModelFamily {
   }
 };
 
-const RegisterModelFamily<PaperBaselines> registered;
+const RegisterModelFamily<PaperBaselines> baselines_registered;
 
 }  // namespace
 

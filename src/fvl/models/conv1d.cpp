@@ -127,7 +127,7 @@ class Conv1DFamily : public ModelFamily {
   std::shared_ptr<FutureModel> make(const ModelConfig& c) const override { return std::make_shared<Conv1D>(c); }
 };
 
-const RegisterModelFamily<Conv1DFamily> registered;
+const RegisterModelFamily<Conv1DFamily> conv1d_registered;
 
 }  // namespace
 

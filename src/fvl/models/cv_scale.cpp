@@ -39,7 +39,7 @@ class ConstVelocityScaleFamily : public ModelFamily {
   }
 };
 
-const RegisterModelFamily<ConstVelocityScaleFamily> registered;
+const RegisterModelFamily<ConstVelocityScaleFamily> cv_scale_registered;
 
 }  // namespace
 

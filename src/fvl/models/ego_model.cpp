@@ -161,7 +161,7 @@ class EgoFamily : public ModelFamily {
   int default_hidden() const override { return EgoConfig{}.hidden; }
 };
 
-const RegisterModelFamily<EgoFamily> registered;
+const RegisterModelFamily<EgoFamily> ego_model_registered;
 
 }  // namespace
 

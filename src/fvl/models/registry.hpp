@@ -14,8 +14,8 @@
 //   - for baselines: the predictor.
 //
 // Adding a model: a file pair models/<name>.{hpp,cpp}; in the .cpp a ModelFamily subclass and
-//   const RegisterModelFamily<MyFamily> registered;
-// and its test. fvl links the models layer whole, so no registration is dropped by the linker.
+//   const RegisterModelFamily<MyFamily> my_family_registered;
+// (a name of its own: the layer compiles in unity batches, src/CMakeLists.txt) and its test. fvl links the models layer whole, so no registration is dropped by the linker.
 
 #include <cstddef>
 #include <initializer_list>

@@ -189,7 +189,7 @@ class RnnEdFamily : public RnnEdVariantFamily {
   bool streams() const override { return true; }  // RnnEd is a StreamingModel
 };
 
-const RegisterModelFamily<RnnEdFamily> registered;
+const RegisterModelFamily<RnnEdFamily> rnn_ed_registered;
 
 }  // namespace
 

@@ -139,7 +139,7 @@ class RnnEdCvaeFamily : public RnnEdVariantFamily {
   std::shared_ptr<FutureModel> make(const ModelConfig& c) const override { return std::make_shared<RnnEdCvae>(c); }
 };
 
-const RegisterModelFamily<RnnEdCvaeFamily> registered;
+const RegisterModelFamily<RnnEdCvaeFamily> rnn_ed_cvae_registered;
 
 }  // namespace
 

@@ -7,10 +7,10 @@
 
 namespace fvl::sim {
 namespace {
-constexpr double kPi = std::numbers::pi;
+using std::numbers::pi;
 constexpr double kDt = 0.05;         // s, simulation step (two per frame at 10 fps)
 constexpr double kWarmup = 25;       // s of traffic before the video starts
-constexpr double kDeg = kPi / 180;
+constexpr double kDeg = pi / 180;
 
 double duration_of(const ScenarioSpec& spec, Rng& rng) {
   // HEV-I: 10 to 60 s per video; shorter ones are more common.
@@ -22,7 +22,7 @@ Role role_of(const World& w, int ego_arm, int route) {
   const int from = w.routes[static_cast<std::size_t>(route)].from_arm;
   if (from == ego_arm) return Role::Through;
   const double rel = std::abs(wrap(w.arms[static_cast<std::size_t>(from)].theta - w.arms[static_cast<std::size_t>(ego_arm)].theta));
-  return rel > 3 * kPi / 4 ? Role::Oncoming : Role::Crossing;
+  return rel > 3 * pi / 4 ? Role::Oncoming : Role::Crossing;
 }
 
 int pick_route(const World& w, int arm, int lane, Rng& rng) {
@@ -437,7 +437,7 @@ class VideoBuilder {
     };
     std::array<Wave, 3> pitch_waves, roll_waves;
     for (auto* waves : {&pitch_waves, &roll_waves})
-      for (Wave& w : *waves) w = {cam_rng_.uniform(1.2, 3.8), cam_rng_.uniform(0, 2 * kPi), cam_rng_.uniform(0.5, 1.0)};
+      for (Wave& w : *waves) w = {cam_rng_.uniform(1.2, 3.8), cam_rng_.uniform(0, 2 * pi), cam_rng_.uniform(0.5, 1.0)};
     double dyn_pitch = 0;
     const int steps_per_frame = std::max(1, static_cast<int>(std::lround(1.0 / (fps_ * kDt))));
     const double dt = 1.0 / (fps_ * steps_per_frame);
@@ -451,8 +451,8 @@ class VideoBuilder {
       rec.vehicles = traffic.snapshot();
       const double vib = rig.vibration_deg * kDeg * (0.25 + ego->v / 10.0);
       double pw = 0, rw = 0;
-      for (const Wave& w : pitch_waves) pw += w.amp * std::sin(2 * kPi * w.freq * t + w.phase);
-      for (const Wave& w : roll_waves) rw += w.amp * std::sin(2 * kPi * w.freq * t + w.phase);
+      for (const Wave& w : pitch_waves) pw += w.amp * std::sin(2 * pi * w.freq * t + w.phase);
+      for (const Wave& w : roll_waves) rw += w.amp * std::sin(2 * pi * w.freq * t + w.phase);
       const Vec2 cam = ego->rear() + Vec2::heading(ego->theta) * rig.forward_m;
       rec.camera = CameraPose::make({cam.x, cam.y, rig.height_m}, ego->theta,
                                     rig.pitch_deg * kDeg + dyn_pitch + vib * pw / 2, 0.5 * vib * rw / 2);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 
 namespace fvl::sim {
 namespace {
@@ -11,8 +12,7 @@ constexpr double kMaxSteer = 0.6;        // rad, road wheel
 constexpr double kSteerRate = 0.7;       // rad/s
 constexpr double kMaxJerk = 6.0;         // m/s^3, comfort limit outside emergencies
 constexpr double kMaxBrake = -4.5;       // m/s^2, hardest braking a driver uses here
-constexpr double kYieldGap = 4.0;
-constexpr double kPi = 3.14159265358979323846;        // s, accepted gap before a conflicting vehicle arrives
+constexpr double kYieldGap = 4.0;       // s, accepted gap before a conflicting vehicle arrives
 }  // namespace
 
 const char* label_of(VehicleKind k) {
@@ -235,7 +235,7 @@ void Traffic::leader(const Vehicle& a, double& gap, double& lead_v) const {
     if (lateral > across + a.body.width / 2) continue;
     // Two vehicles stuck across each other's path (a rare gridlock in the junction): after a few
     // seconds the one with the lower id ignores the other and clears.
-    if (rel > kPi / 3 && b.v < 0.3 && a.blocked > 3.0 && a.id < b.id) continue;
+    if (rel > std::numbers::pi / 3 && b.v < 0.3 && a.blocked > 3.0 && a.id < b.id) continue;
     // A standing vehicle that only grazes the lane (its centre well off the path) is squeezed past.
     if (b.v < 0.3 && lateral > 1.2 && a.blocked > 4.0) continue;
     const double g = sb - sc - a.body.length / 2 - extent;

@@ -8,7 +8,7 @@
 
 namespace fvl::sim {
 namespace {
-constexpr double kPi = std::numbers::pi;
+using std::numbers::pi;
 }
 
 const char* to_string(LayoutKind k) {
@@ -84,10 +84,10 @@ void add_routes(World& w) {
     for (std::size_t b = 0; b < w.arms.size(); ++b) {
       if (a == b) continue;
       const Arm& out = w.arms[b];
-      const double delta = wrap(out.theta - (in.theta + kPi));
+      const double delta = wrap(out.theta - (in.theta + pi));
       Turn turn = Turn::Straight;
-      if (delta > kPi / 4) turn = Turn::Left;
-      else if (delta < -kPi / 4) turn = Turn::Right;
+      if (delta > pi / 4) turn = Turn::Left;
+      else if (delta < -pi / 4) turn = Turn::Right;
       for (int i = 0; i < in.lanes_in; ++i) {
         int j;
         if (turn == Turn::Left) {
@@ -106,7 +106,7 @@ void add_routes(World& w) {
         r.to_lane = j;
         r.turn = turn;
         const double off_in = in.inbound_offset(i), off_out = out.outbound_offset(j);
-        Path p(in.point(in.length, off_in), in.theta + kPi);
+        Path p(in.point(in.length, off_in), in.theta + pi);
         // Turns start at the stop line and end beyond the far crosswalk, as drivers cut them:
         // radii of ~7 m (right) and ~11 m (left) at a one-lane junction.
         p.line_to(in.point(in.stop_line, off_in));
@@ -234,19 +234,19 @@ void add_scenery(World& w, Rng& rng, double height_scale) {
     add_building(w, arm.point(arm.length + 14, 0), arm.theta, 10, span, height_scale * rng.uniform(18, 34), rng);
   }
   // Directions without an arm (the stem side of a T-junction) are built up facing the junction.
-  for (double dir : {0.0, kPi / 2, kPi, 3 * kPi / 2}) {
+  for (double dir : {0.0, pi / 2, pi, 3 * pi / 2}) {
     bool has = false;
     double reach = 0;
     for (const Arm& arm : w.arms) {
       if (std::abs(wrap(arm.theta - dir)) < 0.1) has = true;
-      if (std::abs(std::abs(wrap(arm.theta - dir)) - kPi / 2) < 0.1)
+      if (std::abs(std::abs(wrap(arm.theta - dir)) - pi / 2) < 0.1)
         reach = std::max(reach, std::max(arm.half_left(), arm.half_right()));
     }
     if (has) continue;
     const double depth = rng.uniform(12, 22);
     const double setback = reach + Arm::kSidewalkWidth + rng.uniform(0.0, 1.5);
     const Vec2 e = Vec2::heading(dir);
-    add_building(w, e * (setback + depth / 2), dir + kPi / 2, 40, depth / 2, height_scale * rng.uniform(6, 22), rng);
+    add_building(w, e * (setback + depth / 2), dir + pi / 2, 40, depth / 2, height_scale * rng.uniform(6, 22), rng);
   }
   // Signal heads or stop signs at the right curb of each approach.
   for (std::size_t a = 0; a < w.arms.size(); ++a) {
@@ -290,7 +290,7 @@ void add_scenery(World& w, Rng& rng, double height_scale) {
     if (!arm.parking) continue;
     for (double along = arm.stop_line + 10; along < arm.length - 12; along += 6.6) {
       w.parking_spots.push_back({arm.point(along, arm.lanes_in * arm.lane_width + Arm::kParkingWidth / 2),
-                                 arm.theta + kPi});
+                                 arm.theta + pi});
       w.parking_spots.push_back({arm.point(along + 3.3, -(arm.lanes_out * arm.lane_width + Arm::kParkingWidth / 2)),
                                  arm.theta});
     }
@@ -319,25 +319,25 @@ World build_world(LayoutKind layout, ControlKind control, Rng& rng, double min_a
       const int major_lanes = rng.bernoulli(0.3) ? 2 : 1;
       const bool park = rng.bernoulli(0.5);
       w.arms.push_back(make_arm(0, major_lanes, true, park));
-      w.arms.push_back(make_arm(kPi / 2, 1, false, rng.bernoulli(0.5)));
-      w.arms.push_back(make_arm(kPi, major_lanes, true, park));
-      w.arms.push_back(make_arm(3 * kPi / 2, 1, false, rng.bernoulli(0.5)));
+      w.arms.push_back(make_arm(pi / 2, 1, false, rng.bernoulli(0.5)));
+      w.arms.push_back(make_arm(pi, major_lanes, true, park));
+      w.arms.push_back(make_arm(3 * pi / 2, 1, false, rng.bernoulli(0.5)));
       break;
     }
     case LayoutKind::TJunction: {
       const int major_lanes = rng.bernoulli(0.25) ? 2 : 1;
       const bool park = rng.bernoulli(0.5);
       w.arms.push_back(make_arm(0, major_lanes, true, park));
-      w.arms.push_back(make_arm(kPi / 2, 1, false, rng.bernoulli(0.5)));
-      w.arms.push_back(make_arm(kPi, major_lanes, true, park));
+      w.arms.push_back(make_arm(pi / 2, 1, false, rng.bernoulli(0.5)));
+      w.arms.push_back(make_arm(pi, major_lanes, true, park));
       break;
     }
     case LayoutKind::Arterial: {
       const int major_lanes = rng.bernoulli(0.6) ? 2 : 3;
       w.arms.push_back(make_arm(0, major_lanes, true, false));
-      w.arms.push_back(make_arm(kPi / 2, 1, false, rng.bernoulli(0.6)));
-      w.arms.push_back(make_arm(kPi, major_lanes, true, false));
-      w.arms.push_back(make_arm(3 * kPi / 2, 1, false, rng.bernoulli(0.6)));
+      w.arms.push_back(make_arm(pi / 2, 1, false, rng.bernoulli(0.6)));
+      w.arms.push_back(make_arm(pi, major_lanes, true, false));
+      w.arms.push_back(make_arm(3 * pi / 2, 1, false, rng.bernoulli(0.6)));
       break;
     }
   }
@@ -345,7 +345,7 @@ World build_world(LayoutKind layout, ControlKind control, Rng& rng, double min_a
   for (Arm& a : w.arms) {
     double reach = 0;
     for (const Arm& b : w.arms)
-      if (std::abs(std::abs(wrap(b.theta - a.theta)) - kPi / 2) < 0.1)
+      if (std::abs(std::abs(wrap(b.theta - a.theta)) - pi / 2) < 0.1)
         reach = std::max(reach, std::max(b.half_left(), b.half_right()));
     a.junction = reach + 1.5;
     a.crosswalk_near = a.junction + 0.6;
