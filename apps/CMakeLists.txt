@@ -6,6 +6,7 @@ add_library(fvl_cli_commands OBJECT ${FVL_APP_SOURCES})
 target_link_libraries(fvl_cli_commands PUBLIC fvl CLI11::CLI11)
 target_include_directories(fvl_cli_commands INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/fvl)
 fvl_reuse_pch(fvl_cli_commands)
+fvl_unity(fvl_cli_commands)
 
 add_executable(fvl_cli fvl/main.cpp)
 set_target_properties(fvl_cli PROPERTIES OUTPUT_NAME fvl RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

@@ -136,6 +136,56 @@ foreach(layer sim perception models eval train online pipeline)
   fvl_reuse_pch(fvl_${layer})
 endforeach()
 
+# Unity builds: a target's sources compile in batches of a few files, one translation unit each.
+# With libtorch the batch pays the instantiation at the end of a unit (above) once instead of once
+# per file. Sources with and without libtorch batch apart, so the latter stay without the
+# precompiled header. Names in a file's anonymous namespace must therefore be unique within its
+# target. -DFVL_UNITY_BUILD=OFF compiles file by file (a change then recompiles one file only).
+option(FVL_UNITY_BUILD "Compile each target's sources in batches of a few files" ON)
+set(FVL_UNITY_TORCH_BATCH 4 CACHE STRING "Sources with libtorch per unity batch")
+set(FVL_UNITY_PLAIN_BATCH 8 CACHE STRING "Sources without libtorch per unity batch")
+function(fvl_unity target)
+  if(NOT FVL_UNITY_BUILD)
+    return()
+  endif()
+  get_target_property(sources ${target} SOURCES)
+  get_target_property(dir ${target} SOURCE_DIR)
+  set(n_torch 0)
+  set(n_plain 0)
+  foreach(src ${sources})
+    get_filename_component(path ${src} ABSOLUTE BASE_DIR ${dir})
+    if(NOT path MATCHES "\\.cpp$")
+      continue()
+    endif()
+    fvl_includes_torch(torch ${path})
+    if(torch)
+      math(EXPR group "${n_torch} / ${FVL_UNITY_TORCH_BATCH}")
+      set(group torch${group})
+      math(EXPR n_torch "${n_torch} + 1")
+    else()
+      math(EXPR group "${n_plain} / ${FVL_UNITY_PLAIN_BATCH}")
+      set(group plain${group})
+      math(EXPR n_plain "${n_plain} + 1")
+    endif()
+    set_source_files_properties(${path} TARGET_DIRECTORY ${target} PROPERTIES UNITY_GROUP ${group})
+  endforeach()
+  set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
+  # CMake gives a unity file the target's precompiled header whatever its members say.
+  get_target_property(binary_dir ${target} BINARY_DIR)
+  if(n_plain GREATER 0)
+    math(EXPR last "(${n_plain} - 1) / ${FVL_UNITY_PLAIN_BATCH}")
+    foreach(i RANGE ${last})
+      set_source_files_properties(${binary_dir}/CMakeFiles/${target}.dir/Unity/unity_plain${i}_cxx.cxx
+                                  TARGET_DIRECTORY ${target} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+    endforeach()
+  endif()
+endfunction()
+# kernels/ stays file by file: its files hold per-function target attributes and the hot loops,
+# whose inlining a bigger unit could change.
+foreach(layer core plot geometry data sim perception models eval train online pipeline)
+  fvl_unity(fvl_${layer})
+endforeach()
+
 # The whole library, for the apps, tests and benchmarks: every layer, and the libraries they call
 # themselves.
 add_library(fvl INTERFACE)
