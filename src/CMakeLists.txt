@@ -170,6 +170,9 @@ function(fvl_unity target)
     set_source_files_properties(${path} TARGET_DIRECTORY ${target} PROPERTIES UNITY_GROUP ${group})
   endforeach()
   set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
+  # GCC warns of a class that uses a type of an anonymous namespace when the class is in a header
+  # (each includer would define it differently); a batch includes each .cpp once, as a header.
+  target_compile_options(${target} PRIVATE -Wno-subobject-linkage)
   # CMake gives a unity file the target's precompiled header whatever its members say.
   get_target_property(binary_dir ${target} BINARY_DIR)
   if(n_plain GREATER 0)
