@@ -128,6 +128,7 @@ const BadInput kCases[] = {
     {"predict --frames {FRAMES} --store {STORE} --poses {FILE} --model linear --out {OUT}", "--store: the store holds the tracks and ego "
                                                                          "poses: give no --detections or --poses"},
     {"predict --frames {FRAMES} --poses {FILE} --model linear --out {OUT}", "--poses: needs --detections (or --store)"},
+    {"predict --frames {FRAMES} --detections {DET} --model {XOE} --ego planned --out {OUT}", "--ego planned: needs the drive's recorded future poses"},
     {"predict --frames {FRAMES} --detections {DET} --model linear --out {FILE}", "{FILE}"},
     // checkpoint
     {"checkpoint {MISSING}", "{MISSING}"},
@@ -205,6 +206,7 @@ class Fixtures {
     write_track_store(d / "store", test::generated_tracks(3, 2, 30, 7, Split::Train, "v"));
     add("STORE", d / "store");
     add("CONV1D", test::source_dir() / "models" / "kitti" / "conv1d.pt");
+    add("XOE", test::source_dir() / "models" / "kitti" / "rnn-ed-xoe.pt");
     add("CALIB", test::source_dir() / "tests" / "data" / "kitti-calib-p2.txt");
     test::write_text(d / "newer.pt", "fvl-checkpoint\n{\"format\": \"fvl-checkpoint\", \"version\": 99}\n");
     add("NEWER", d / "newer.pt");

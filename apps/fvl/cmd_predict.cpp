@@ -58,6 +58,12 @@ void run(PredictCli& o) {
   const bool detect = o.store.empty() && o.detections.empty();
   const OutputLock lock(o.out);
   const pipeline::PredictOptions predict = resolve_models(o.models, pipeline::drive_has_ego(files), stdout);
+  // Frames alone give poses frame by frame (visual odometry), never the future ones a plan needs.
+  const bool reads_e =
+      std::any_of(predict.models.begin(), predict.models.end(), [](const auto& m) { return m->uses_planned_ego(); });
+  if (reads_e && predict.ego == EgoSource::Planned && o.store.empty() && o.poses.empty())
+    throw InputError("--ego planned", "needs the drive's recorded future poses: give --poses, or --store of the drive "
+                                      "extracted first (fvl extract); or --ego predicted");
   const perception::ExtractOptions perception = resolve_perception(o.perception, detect);
   if (detect)
     std::printf("no --detections or --store: detecting and tracking with %s, SORT, DIS flow, visual odometry%s; the "
