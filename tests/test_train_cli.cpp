@@ -118,6 +118,51 @@ TEST(TrainCli, KerasArchitectureIsPartOfTheRun) {
   EXPECT_FALSE(fs::exists(dir / "runs" / "l" / "last.pt"));
 }
 
+// --jitter: recorded in the run with its seed (--seed unless --jitter-seed) and --jitter-size as
+// --jitter unless given; a resume keeps it and refuses another; bad values are exit status 2.
+TEST(TrainCli, JitterIsPartOfTheRun) {
+  TempDir dir("fvl-train-cli");
+  write_track_store(dir / "store", store_tracks());
+  const fs::path run = dir / "runs" / "x";
+  const std::string common = " --past 4 --future 3 --stride 3 --batch 16 --seed 4 --hidden 8 --model x --data " + q(dir / "store");
+  auto r = run_cli("train --epochs 1 --jitter 0.02 --jitter-outliers 0.05 --out " + q(run) + common);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("box jitter on the past boxes, fresh every epoch (the future boxes stay as they are): centre "
+                          "0.02 and log size 0.02 of the box, 5% outlier frames x5, seed 4"),
+            std::string::npos)
+      << r.output;
+  const nlohmann::json expected = {{"centre", 0.02}, {"size", 0.02}, {"outliers", 0.05}, {"outlier_scale", 5.0}, {"seed", 4}};
+  EXPECT_EQ(nlohmann::json::parse(read_file(run / "config.json")).at("train").at("jitter"), expected);
+  EXPECT_EQ(read_checkpoint_header(run / "last.pt").at("train").at("jitter"), expected);
+  r = run_cli("train --resume --out " + q(run) + " --epochs 2");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(read_checkpoint_header(run / "last.pt").at("train").at("jitter"), expected);
+  r = run_cli("train --resume --out " + q(run) + " --epochs 3 --jitter 0.03");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("trained with --jitter {\"centre\":0.02,"), std::string::npos) << r.output;
+
+  // Its own seed and size; without --jitter the record is as before.
+  r = run_cli("train --epochs 1 --jitter 0.01 --jitter-size 0.03 --jitter-seed 9 --out " + q(dir / "runs" / "own") + common);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json own = nlohmann::json::parse(read_file(dir / "runs" / "own" / "config.json")).at("train").at("jitter");
+  EXPECT_EQ(own.at("size"), 0.03);
+  EXPECT_EQ(own.at("seed"), 9);
+  r = run_cli("train --epochs 1 --out " + q(dir / "runs" / "plain") + common);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_FALSE(nlohmann::json::parse(read_file(dir / "runs" / "plain" / "config.json")).at("train").contains("jitter"));
+  EXPECT_EQ(r.output.find("box jitter"), std::string::npos) << r.output;
+
+  for (const char* bad : {" --jitter -0.1", " --jitter 0.01 --jitter-outliers 1.5", " --jitter nan"}) {
+    r = run_cli("train --epochs 1 --out " + q(dir / "runs" / "bad") + common + bad);
+    EXPECT_EQ(r.exit_code, 2) << bad << r.output;
+    EXPECT_NE(r.output.find("--jitter"), std::string::npos) << bad << r.output;
+    EXPECT_FALSE(fs::exists(dir / "runs" / "bad" / "last.pt")) << bad;
+  }
+  r = run_cli("train --model ego --jitter 0.01 --data " + q(dir / "store") + " --out " + q(dir / "runs" / "ego"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--jitter: not an option of --model ego"), std::string::npos) << r.output;
+}
+
 TEST(TrainCli, BadInputIsExitStatusTwoNamingThePlace) {
   TempDir dir("fvl-train-cli");
   write_track_store(dir / "store", store_tracks());

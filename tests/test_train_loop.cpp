@@ -1,18 +1,21 @@
 // The training loop and the run folder: the loss goes down on data whose future follows from its
 // past; same seed -> same weights; a run stopped and resumed ends exactly where an uninterrupted
-// run ends; the validation split is by video; bad data and bad resumes are clear errors.
+// run ends (with box jitter too); the validation split is by video; the box jitter has the asked
+// statistics, leaves the future alone and is off by default; bad data and bad resumes are clear errors.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <filesystem>
 #include <set>
 #include <sstream>
+#include <tuple>
 
 #include "fvl/core/error.hpp"
 #include "fvl/core/io.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/kernels/gemm.hpp"
 #include "fvl/train/adam.hpp"
+#include "fvl/train/jitter.hpp"
 #include "fvl/models/checkpoint_file.hpp"
 #include "fvl/train/run.hpp"
 #include "fvl/train/trainer.hpp"
@@ -163,20 +166,20 @@ TEST_F(TrainLoop, PermutationsArePermutationsAndDiffer) {
   EXPECT_FALSE(torch::equal(p1, p2));
 }
 
-TEST_F(TrainLoop, ResumeEndsWhereAnUninterruptedRunEnds) {
+// A run "killed" after epoch 2 and resumed ends bit for bit where the uninterrupted run ends.
+void expect_seamless_resume(const RunConfig& config, const TrainingData& data) {
   TempDir dir("fvl-train");
-  const RunConfig config = run_config(5);
-  const RunResult whole = train_run(dir / "whole", config, data(), {}, test::make_tiny);
+  const RunResult whole = train_run(dir / "whole", config, data, {}, test::make_tiny);
   ASSERT_EQ(whole.epochs, 5);
 
   RunControl first;
   first.stop_after = 2;  // "killed" after epoch 2
-  const RunResult part = train_run(dir / "split", config, data(), first, test::make_tiny);
+  const RunResult part = train_run(dir / "split", config, data, first, test::make_tiny);
   ASSERT_EQ(part.epochs, 2);
   torch::manual_seed(12345);  // whatever the process did in between
   RunControl again;
   again.resume = true;
-  const RunResult resumed = train_run(dir / "split", config, data(), again, test::make_tiny);
+  const RunResult resumed = train_run(dir / "split", config, data, again, test::make_tiny);
   EXPECT_EQ(resumed.resumed_from, 2);
   ASSERT_EQ(resumed.epochs, 5);
   EXPECT_EQ(test::max_param_difference(*whole.model, *resumed.model), 0.0);
@@ -200,6 +203,17 @@ TEST_F(TrainLoop, ResumeEndsWhereAnUninterruptedRunEnds) {
   EXPECT_EQ(strip_seconds(read_file(dir / "whole" / "loss.csv")), strip_seconds(read_file(dir / "split" / "loss.csv")));
   for (const char* f : {"config.json", "loss.png", "val_error.png", "best.pt", "last.pt"})
     EXPECT_TRUE(fs::exists(dir / "split" / f)) << f;
+}
+
+TEST_F(TrainLoop, ResumeEndsWhereAnUninterruptedRunEnds) { expect_seamless_resume(run_config(5), data()); }
+
+// The jitter of an epoch is a function of its seed and the epoch: a resume draws the same.
+TEST_F(TrainLoop, ResumeWithJitterEndsWhereAnUninterruptedRunEnds) {
+  RunConfig config = run_config(5);
+  config.train.jitter.centre = 0.03;
+  config.train.jitter.outliers = 0.1;
+  config.train.jitter.seed = 21;
+  expect_seamless_resume(config, data());
 }
 
 TEST_F(TrainLoop, ResumeCanExtendAFinishedRun) {
@@ -250,6 +264,11 @@ TEST_F(TrainLoop, ResumeRefusesOtherSettingsAndOtherData) {
   precision.train.precision = kernels::Precision::Bf16;
   msg = input_error([&] { train_run(dir / "run", precision, data(), resume, test::make_tiny); });
   EXPECT_NE(msg.find("trained with `precision` fp32, but bf16 was asked"), std::string::npos) << msg;
+
+  RunConfig jitter = run_config(2);
+  jitter.train.jitter.centre = 0.02;
+  msg = input_error([&] { train_run(dir / "run", jitter, data(), resume, test::make_tiny); });
+  EXPECT_NE(msg.find("trained with `jitter` none, but {\"centre\":0.02,"), std::string::npos) << msg;
 
   RunConfig stride = run_config(2);
   stride.data_options.spec.stride = 1;
@@ -427,6 +446,165 @@ TEST(Flip, MirrorsBoxesFlowAndEgoByHand) {
   EXPECT_TRUE(torch::equal(ff.past_flow, b.past_flow));
   EXPECT_TRUE(torch::equal(ff.past_boxes, b.past_boxes));
   EXPECT_EQ(b.past_boxes[0][0][0].item<float>(), 100.f);
+}
+
+// Box jitter (train/jitter.hpp).
+
+// [B, tau, 4] boxes of one size at one place.
+torch::Tensor jitter_test_boxes(std::int64_t b, std::int64_t tau, float cx, float cy, float w, float h) {
+  return torch::tensor({cx, cy, w, h}).repeat({b, tau, 1});
+}
+
+TEST(BoxJitter, NoiseHasTheAskedStatisticsFrameByFrame) {
+  const torch::Tensor boxes = jitter_test_boxes(4000, 10, 600, 180, 80, 40);
+  BoxJitter j;
+  j.centre = 0.02;
+  j.size = 0.05;
+  j.seed = 3;
+  const torch::Tensor n = jitter_boxes(boxes, j, 1);
+  const torch::Tensor dx = (n.select(2, 0) - 600) / 80, dy = (n.select(2, 1) - 180) / 40;
+  const torch::Tensor lw = (n.select(2, 2) / 80).log(), lh = (n.select(2, 3) / 40).log();
+  // 40,000 draws each: the std within 2%, the mean within 4 standard errors.
+  for (const auto& [x, s] : {std::pair{dx, 0.02}, {dy, 0.02}, {lw, 0.05}, {lh, 0.05}}) {
+    EXPECT_NEAR(x.std().item<double>(), s, 0.02 * s);
+    EXPECT_NEAR(x.mean().item<double>(), 0.0, 4 * s / 200);
+  }
+  // Independent frame to frame and across the four coordinates.
+  const auto corr = [](const torch::Tensor& a, const torch::Tensor& b) {
+    const torch::Tensor x = a - a.mean(), y = b - b.mean();
+    return ((x * y).mean() / (x.std() * y.std())).item<double>();
+  };
+  EXPECT_NEAR(corr(dx.slice(1, 1), dx.slice(1, 0, -1)), 0.0, 0.03);
+  EXPECT_NEAR(corr(dx, dy), 0.0, 0.03);
+  EXPECT_NEAR(corr(dx, lw), 0.0, 0.03);
+  // The centre's noise scales with the frame's own box.
+  const torch::Tensor big = jitter_boxes(jitter_test_boxes(4000, 10, 600, 180, 160, 40), j, 1);
+  EXPECT_NEAR(((big.select(2, 0) - 600) / 160).std().item<double>(), 0.02, 0.0004);
+}
+
+TEST(BoxJitter, OutliersAreTheAskedShareOfFramesScaled) {
+  const torch::Tensor boxes = jitter_test_boxes(5000, 10, 600, 180, 100, 50);
+  BoxJitter j;
+  j.centre = 0.01;
+  j.size = 0.01;
+  j.outliers = 0.1;
+  j.outlier_scale = 8;
+  const torch::Tensor n = jitter_boxes(boxes, j, 2);
+  const torch::Tensor dx = (n.select(2, 0) - 600) / 100;
+  // Variance (1 - p) s^2 + p (k s)^2 = 7.3 s^2.
+  EXPECT_NEAR(dx.std().item<double>(), 0.01 * std::sqrt(7.3), 0.0006);
+  // Beyond 4 s: 0.006% of the normal frames, P(|N| > 0.5) = 61.7% of the outlier frames.
+  const double beyond = (dx.abs() > 0.04).to(torch::kDouble).mean().item<double>();
+  EXPECT_NEAR(beyond, 0.1 * 0.617, 0.005);
+  // An outlier frame is an outlier in all four coordinates.
+  const torch::Tensor lw = (n.select(2, 2) / 100).log();
+  const torch::Tensor both = ((dx.abs() > 0.04) & (lw.abs() > 0.04)).to(torch::kDouble);
+  EXPECT_NEAR(both.mean().item<double>(), 0.1 * 0.617 * 0.617, 0.004);
+}
+
+TEST(BoxJitter, SeededByRunAndEpochInputUntouchedOffDrawsNothing) {
+  const torch::Tensor boxes = jitter_test_boxes(50, 10, 300, 100, 40, 20);
+  const torch::Tensor copy = boxes.clone();
+  BoxJitter j;
+  j.centre = 0.05;
+  j.seed = 9;
+  const torch::Tensor a = jitter_boxes(boxes, j, 1);
+  EXPECT_TRUE(torch::equal(boxes, copy));  // a copy, the input untouched
+  EXPECT_TRUE(torch::equal(a, jitter_boxes(boxes, j, 1)));
+  EXPECT_FALSE(torch::equal(a, jitter_boxes(boxes, j, 2)));
+  BoxJitter other = j;
+  other.seed = 10;
+  EXPECT_FALSE(torch::equal(a, jitter_boxes(boxes, other, 1)));
+  // size 0: w and h stay as they were; centre 0: cx and cy do.
+  EXPECT_TRUE(torch::equal(a.slice(2, 2), boxes.slice(2, 2)));
+  BoxJitter size_only;
+  size_only.size = 0.1;
+  const torch::Tensor s = jitter_boxes(boxes, size_only, 1);
+  EXPECT_TRUE(torch::equal(s.slice(2, 0, 2), boxes.slice(2, 0, 2)));
+  EXPECT_FALSE(torch::equal(s.slice(2, 2), boxes.slice(2, 2)));
+  // Off: the tensor itself, nothing drawn.
+  EXPECT_TRUE(jitter_boxes(boxes, BoxJitter{}, 1).is_same(boxes));
+}
+
+TEST(BoxJitter, SettingsRoundTripAndBadValuesNameTheSetting) {
+  BoxJitter j;
+  j.centre = 0.013;
+  j.size = 0.016;
+  j.outliers = 0.05;
+  j.outlier_scale = 5;
+  j.seed = 42;
+  const BoxJitter r = BoxJitter::from_json(j.to_json(), "config.json:train:jitter");
+  EXPECT_EQ(r.to_json(), j.to_json());
+  EXPECT_FALSE(BoxJitter{}.enabled());
+  for (const auto& [key, value, expected] :
+       {std::tuple{"centre", -0.1, "`jitter` must be a number >= 0"}, {"size", std::nan(""), "`jitter_size` must be"},
+        {"outliers", 1.5, "`jitter_outliers` is a share of frames, at most 1"},
+        {"outlier_scale", -1.0, "`jitter_outlier_scale` must be"}}) {
+    nlohmann::json bad = j.to_json();
+    bad[key] = value;
+    const std::string msg = input_error([&] { BoxJitter::from_json(bad, "config.json:train:jitter"); });
+    EXPECT_NE(msg.find("config.json:train:jitter"), std::string::npos) << msg;
+    EXPECT_NE(msg.find(expected), std::string::npos) << msg;
+  }
+  nlohmann::json missing = j.to_json();
+  missing.erase("seed");
+  EXPECT_NE(input_error([&] { BoxJitter::from_json(missing, "f"); }).find("bad box jitter"), std::string::npos);
+}
+
+TEST_F(TrainLoop, JitterPerturbsThePastAfreshEachEpochAndTheTargetsFollowTheTrueFuture) {
+  torch::manual_seed(1);
+  TrainOptions o;
+  o.jitter.centre = 0.05;
+  o.jitter.size = 0.05;
+  o.jitter.seed = 4;
+  const WindowBatch& train = data().train;
+  Trainer t(test::make_tiny(tiny_config()), o, train, data().val);
+  const auto [w1, y1] = t.epoch_windows(1);
+  const auto [w2, y2] = t.epoch_windows(2);
+  EXPECT_FALSE(torch::equal(w1.past_boxes, train.past_boxes));
+  EXPECT_FALSE(torch::equal(w1.past_boxes, w2.past_boxes));
+  EXPECT_TRUE(torch::equal(w1.past_boxes, t.epoch_windows(1).first.past_boxes));
+  EXPECT_TRUE(torch::equal(w1.future_boxes, train.future_boxes));
+  EXPECT_TRUE(torch::equal(w1.image_size, train.image_size));
+  // The targets lead from the perturbed last box to the true future.
+  EXPECT_TRUE(torch::equal(y1, target_offsets(w1)));
+  EXPECT_TRUE(torch::allclose(offsets_to_boxes(y1, w1), train.future_boxes, 1e-5, 1e-3));
+  EXPECT_FALSE(torch::equal(y1, target_offsets(train)));
+  // A jittered run learns other weights than a plain one from the same seed.
+  const auto weights = [&](const TrainOptions& options) {
+    torch::manual_seed(3);
+    auto model = test::make_tiny(tiny_config());
+    TrainOptions run = options;
+    run.epochs = 2;
+    run.batch = 16;
+    run.lr = 0.01;
+    Trainer r(model, run, train, data().val);
+    while (!r.finished()) r.run_epoch();
+    return model;
+  };
+  EXPECT_GT(test::max_param_difference(*weights(o), *weights(TrainOptions{})), 1e-4);
+}
+
+TEST_F(TrainLoop, JitterOffIsTheTrainingOfBefore) {
+  // Off (no centre or size noise) whatever its other fields: the windows themselves, nothing
+  // drawn, the same weights, and the run's record without the entry (as runs before it).
+  TrainOptions o;
+  o.jitter.outliers = 0.5;
+  o.jitter.seed = 77;
+  torch::manual_seed(1);
+  Trainer t(test::make_tiny(tiny_config()), o, data().train, data().val);
+  const auto [w, y] = t.epoch_windows(1);
+  EXPECT_TRUE(w.past_boxes.is_same(data().train.past_boxes));
+  EXPECT_TRUE(y.is_same(t.epoch_windows(2).second));
+  EXPECT_FALSE(o.to_json().contains("jitter"));
+  EXPECT_EQ(o.to_json(), TrainOptions{}.to_json());
+  o.jitter.centre = 0.01;
+  EXPECT_EQ(TrainOptions::from_json(o.to_json(), "f").jitter.to_json(), o.jitter.to_json());
+  // A bad jitter is refused before training.
+  o.jitter.centre = -1;
+  EXPECT_NE(input_error([&] { Trainer(test::make_tiny(tiny_config()), o, data().train, data().val); })
+                .find("`jitter` must be a number >= 0"),
+            std::string::npos);
 }
 
 TEST_F(TrainLoop, ProgressGoesToTheInstalledSinkAndNowhereElse) {

@@ -21,6 +21,7 @@
 #include "fvl/models/precision.hpp"
 #include "fvl/train/distributed.hpp"
 #include "fvl/train/ego_train.hpp"
+#include "fvl/train/jitter.hpp"
 #include "fvl/train/run.hpp"
 
 namespace fvl::cli {
@@ -42,6 +43,7 @@ struct TrainArgs {
   std::uint64_t seed = 0;
   std::int64_t max_windows = 0;
   bool flip = false, resume = false, overwrite = false;
+  BoxJitter jitter;  ///< --jitter, --jitter-size, --jitter-outliers, --jitter-outlier-scale, --jitter-seed
   double dist_timeout = 300;
   CvaeSettings cvae;  ///< --latent, --kl-weight, --train-samples (the CVAE family's keys)
 };
@@ -93,6 +95,21 @@ std::string join(const std::vector<std::string>& v) {
 }
 
 void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collective>& comm);
+
+// The box jitter of the command line: --jitter-size as --jitter and --jitter-seed as the run's
+// `seed` unless given.
+BoxJitter jitter_option(const TrainArgs& a, const std::function<bool(const char*)>& given, std::uint64_t seed) {
+  BoxJitter j = a.jitter;
+  if (!given("--jitter-size")) j.size = j.centre;
+  if (!given("--jitter-seed")) j.seed = seed;
+  return j;
+}
+
+bool jitter_given(const std::function<bool(const char*)>& given) {
+  for (const char* o : {"--jitter", "--jitter-size", "--jitter-outliers", "--jitter-outlier-scale", "--jitter-seed"})
+    if (given(o)) return true;
+  return false;
+}
 
 // The CVAE family's keys given on the command line (--latent, --kl-weight, --train-samples).
 void apply_cvae_options(CvaeSettings& to, const TrainArgs& a, const std::function<bool(const char*)>& given) {
@@ -149,7 +166,8 @@ std::string hidden_defaults() {
 void train_ego(const TrainArgs& a, const CLI::App& cmd) {
   const auto given = [&cmd](const char* name) { return cmd.get_option(name)->count() > 0; };
   for (const char* o : {"--init", "--ego", "--ego-model", "--select", "--loss", "--max-windows", "--arch", "--precision", "--latent",
-                        "--kl-weight", "--train-samples"})
+                        "--kl-weight", "--train-samples", "--jitter", "--jitter-size", "--jitter-outliers",
+                        "--jitter-outlier-scale", "--jitter-seed"})
     if (given(o)) throw InputError(o, "not an option of --model ego");
   EgoRunConfig config;
   if (a.resume) {
@@ -261,6 +279,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     if (given("--select")) config.train.select = parse_selection(a.select, "--select");
     if (given("--loss")) config.train.loss = parse_loss(a.loss, "--loss");
     if (given("--precision")) config.train.precision = precision_option(a.precision);
+    if (jitter_given(given)) config.train.jitter = jitter_option(a, given, config.train.seed);
     auto& d = config.data_options;
     if (given("--past")) d.spec.past = a.past;
     if (given("--future")) d.spec.future = a.future;
@@ -288,6 +307,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     config.train.select = parse_selection(a.select, "--select");
     config.train.loss = parse_loss(a.loss, "--loss");
     config.train.precision = precision_option(a.precision);
+    config.train.jitter = jitter_option(a, given, a.seed);
     if (!a.init.empty()) config.init = fs::absolute(a.init).lexically_normal().string();
     config.data_options.spec = WindowSpec{config.model.horizon(), a.stride};  // the model's tau and delta
     config.data_options.val_fraction = a.val_fraction;
@@ -299,6 +319,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
       throw InputError("--ego predicted", "needs --ego-model FILE (an ego-motion predictor: fvl train --model ego)");
   }
 
+  config.train.jitter.check("the box jitter");  // before the data is read
   if (config.model.arch != RnnEdArch::Fvl && !takes_arch(config.model))
     throw InputError("--arch", "an option of the " + arch_models() + ", not of " + config.model.display_name());
   if (!config.model.to_json().contains("latent"))
@@ -325,6 +346,10 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
               config.train.lr, config.train.batch, config.train.epochs, to_string(config.train.loss).c_str(),
               static_cast<unsigned long long>(config.train.seed), to_string(config.train.select).c_str(),
               compute_threads(), precision_summary(config.train.precision).c_str());
+  if (const BoxJitter& j = config.train.jitter; j.enabled())
+    std::printf("  box jitter on the past boxes, fresh every epoch (the future boxes stay as they are): centre %g and "
+                "log size %g of the box, %g%% outlier frames x%g, seed %llu\n",
+                j.centre, j.size, 100 * j.outliers, j.outlier_scale, static_cast<unsigned long long>(j.seed));
   if (comm)
     std::printf("  batch %d per rank x %d ranks = %d windows per step (the same steps as one process with --batch "
                 "%d)\n",
@@ -442,6 +467,24 @@ RegisterCommand reg(40, [](CLI::App& app) {
       ->capture_default_str();
   add_precision_option(cmd, args->precision);
   cmd->add_flag("--flip", args->flip, "Augment: add the mirror image of every training window");
+  cmd->add_option("--jitter", args->jitter.centre,
+                  "Augment: detector-like noise on the observed past boxes of every training window, drawn afresh "
+                  "each epoch, the future boxes left as they are (the model learns to see through a tracker's "
+                  "jitter): the std of each frame's centre noise, a share of the box's width and height; 0 = none. "
+                  "Real trackers on KITTI: 0.013 (YOLOv3 + SORT), 0.007 (YOLOX + SORT); docs/METHODS.md")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--jitter-size", args->jitter.size, "Augment: the std of each frame's log width and log height noise (default: --jitter's value; YOLOv3 + SORT on KITTI: 0.016)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--jitter-outliers", args->jitter.outliers,
+                  "Augment: the share of frames whose jitter is --jitter-outlier-scale times larger (a detection "
+                  "off the car; YOLOv3 + SORT on KITTI: about 0.05)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--jitter-outlier-scale", args->jitter.outlier_scale, "Augment: an outlier frame's jitter over a normal frame's")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--jitter-seed", args->jitter.seed, "Seed of the jitter (default: --seed); the noise of an epoch depends on it and the epoch alone, so a resumed run sees the same");
   cmd->add_flag("--resume", args->resume, "Continue the run in --out from its last.pt, with its settings");
   cmd->add_flag("--overwrite", args->overwrite, "Start over in an --out that holds a run");
   cmd->add_option("--dist-timeout", args->dist_timeout,

@@ -7,18 +7,13 @@
 
 #include <cmath>
 #include <cstdint>
-#include <numbers>
 #include <random>
+
+#include "fvl/core/random.hpp"
 
 namespace fvl::sim {
 
-/// SplitMix64's finaliser: a good 64-bit mix, used to derive stream seeds.
-constexpr std::uint64_t mix64(std::uint64_t x) {
-  x += 0x9e3779b97f4a7c15ull;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
-  return x ^ (x >> 31);
-}
+using fvl::mix64;
 
 /// What a stream is for; each purpose of each video has its own stream.
 enum class Stream : std::uint64_t { Scenario = 1, Traffic = 2, Detections = 3, Appearance = 4, Camera = 5 };
@@ -32,7 +27,7 @@ class Rng {
   }
 
   /// Uniform in [0, 1), 53 random bits.
-  double uniform() { return static_cast<double>(engine_() >> 11) * 0x1.0p-53; }
+  double uniform() { return uniform01(engine_); }
   double uniform(double lo, double hi) { return lo + (hi - lo) * uniform(); }
   /// Uniform integer in [lo, hi].
   int integer(int lo, int hi) {
@@ -40,11 +35,7 @@ class Rng {
   }
   bool bernoulli(double p) { return uniform() < p; }
   /// Standard normal by Box-Muller (one value per call: simple, and order-independent).
-  double normal() {
-    const double u1 = 1.0 - uniform();  // (0, 1]
-    const double u2 = uniform();
-    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
-  }
+  double normal() { return standard_normal(engine_); }
   double normal(double mean, double sigma) { return mean + sigma * normal(); }
   double exponential(double mean) { return -mean * std::log(1.0 - uniform()); }
   /// Poisson by inversion of the CDF (means of a few at most here).

@@ -59,6 +59,7 @@ json TrainOptions::to_json() const {
             {"select", fvl::to_string(select)}, {"loss", fvl::to_string(loss)}};
   // Only when bf16: fp32 runs keep the records (and the resume checks) of the runs before it.
   if (precision != kernels::Precision::Fp32) j["precision"] = kernels::to_string(precision);
+  if (jitter.enabled()) j["jitter"] = jitter.to_json();  // likewise: runs without it as before
   return j;
 }
 
@@ -72,6 +73,7 @@ TrainOptions TrainOptions::from_json(const json& j, const std::string& where) {
     o.select = parse_selection(j.value("select", "rmse"), where + ":select");
     o.loss = parse_loss(j.value("loss", "rmse"), where + ":loss");  // runs before the loss setting used the RMSE
     o.precision = parse_precision(j.value("precision", "fp32"), where + ":precision");
+    if (j.contains("jitter")) o.jitter = BoxJitter::from_json(j.at("jitter"), where + ":jitter");
   } catch (const json::exception& e) {
     throw InputError(where, std::string("bad training options: ") + e.what());
   }
@@ -159,6 +161,7 @@ Trainer::Trainer(std::shared_ptr<FutureModel> model, TrainOptions options, Windo
   if (train_.size() == 0) throw std::invalid_argument("Trainer: no training windows");
   if (options_.batch < 1 || options_.epochs < 0 || !(options_.lr > 0))
     throw std::invalid_argument("Trainer: batch must be >= 1, epochs >= 0 and lr > 0");
+  options_.jitter.check("the box jitter");
   train_targets_ = target_offsets(train_);
   model_->set_precision(options_.precision);
   optimizer_ = std::make_unique<FusedAdam>(model_->parameters(), torch::optim::AdamOptions(options_.lr));
@@ -174,6 +177,15 @@ torch::Tensor Trainer::next_permutation() {
   auto* p = perm.data_ptr<std::int64_t>();
   portable_shuffle(p, p + n, rng_);
   return perm;
+}
+
+std::pair<WindowBatch, torch::Tensor> Trainer::epoch_windows(int epoch) const {
+  if (!options_.jitter.enabled()) return {train_, train_targets_};
+  WindowBatch noisy = train_;
+  noisy.past_boxes = jitter_boxes(train_.past_boxes, options_.jitter, epoch);
+  // Offsets from the perturbed last box, as a prediction adds them to the tracker's last box.
+  torch::Tensor targets = target_offsets(noisy);
+  return {std::move(noisy), std::move(targets)};
 }
 
 double Trainer::selection_value(const EpochStats& s) const {
@@ -200,7 +212,8 @@ void Trainer::distribute(std::shared_ptr<Collective> comm) {
   buckets_ = std::make_unique<GradientBuckets>(model_->parameters(), model_->buffers());
 }
 
-std::pair<double, double> Trainer::distributed_step(const torch::Tensor& perm, std::int64_t begin, std::int64_t end) {
+std::pair<double, double> Trainer::distributed_step(const WindowBatch& windows, const torch::Tensor& targets,
+                                                    const torch::Tensor& perm, std::int64_t begin, std::int64_t end) {
   const int world = comm_->world_size(), rank = comm_->rank();
   const std::int64_t m = end - begin;
   const torch::Tensor index = begin + rank < end ? perm.slice(0, begin + rank, end, world) : torch::empty({0}, torch::kLong);
@@ -212,8 +225,8 @@ std::pair<double, double> Trainer::distributed_step(const torch::Tensor& perm, s
   torch::Tensor target;
   double sum = 0;  // this rank's sum of per-window losses
   if (mine > 0) {
-    target = train_targets_.index_select(0, index);
-    l = model_->training_loss(train_.select(index), target, options_.loss);
+    target = targets.index_select(0, index);
+    l = model_->training_loss(windows.select(index), target, options_.loss);
     sum = l.per_window.detach().sum().item<double>();
   }
   // The objective is a function of the mean over all ranks' windows: the sums first, then each
@@ -253,6 +266,7 @@ EpochStats Trainer::run_epoch() {
   EpochStats stats;
   stats.epoch = epoch_ + 1;
   const torch::Tensor perm = next_permutation();
+  const auto [windows, targets] = epoch_windows(stats.epoch);
   Progress bar(fmt::format("epoch {}/{}", stats.epoch, options_.epochs), n, "samples");
   model_->train();
   double squared = 0;  // sum over batches of loss^2 * batch size: the epoch's RMSE at the end
@@ -262,7 +276,7 @@ EpochStats Trainer::run_epoch() {
     throw_if_stop_requested(fmt::format("epoch {} was at window {} of {}", stats.epoch, begin, n));
     kill_point("train step");
     if (comm_) {
-      const auto [l, m] = distributed_step(perm, begin, end);
+      const auto [l, m] = distributed_step(windows, targets, perm, begin, end);
       if (!std::isfinite(l))
         throw std::runtime_error(fmt::format("training diverged in epoch {} (loss {}); try a lower learning rate `lr`", stats.epoch, l));
       squared += m * static_cast<double>(end - begin);
@@ -270,8 +284,8 @@ EpochStats Trainer::run_epoch() {
       continue;
     }
     const torch::Tensor index = perm.slice(0, begin, end);
-    const WindowBatch mini = train_.select(index);
-    const torch::Tensor target = train_targets_.index_select(0, index);
+    const WindowBatch mini = windows.select(index);
+    const torch::Tensor target = targets.index_select(0, index);
     clear_gradients(model_->parameters());
     const WindowLoss terms = model_->training_loss(mini, target, options_.loss);
     const torch::Tensor loss = objective(terms);
@@ -402,6 +416,8 @@ json Trainer::restore_state(const fs::path& file) {
   differs(setting("select"), to_string(saved.select), to_string(options_.select));
   differs(setting("loss"), to_string(saved.loss), to_string(options_.loss));
   differs(setting("precision"), kernels::to_string(saved.precision), kernels::to_string(options_.precision));
+  const auto jitter_text = [](const BoxJitter& j) { return j.enabled() ? j.to_json().dump() : std::string("none"); };
+  differs(setting("jitter"), jitter_text(saved.jitter), jitter_text(options_.jitter));
 
   restore_training_state(ck, *optimizer_, where);
   auto progress = read_training_progress<EpochStats>(ck.header, where, EpochStats::from_json);

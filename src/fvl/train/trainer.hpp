@@ -43,6 +43,7 @@
 #include "fvl/models/loss.hpp"
 #include "fvl/models/model.hpp"
 #include "fvl/train/distributed.hpp"
+#include "fvl/train/jitter.hpp"
 
 namespace fvl {
 
@@ -68,6 +69,9 @@ struct TrainOptions {
   /// fp32 master weights, gradients and Adam state, as mixed precision does. Recorded only when
   /// bf16 (runs without the entry trained in fp32).
   kernels::Precision precision = kernels::Precision::Fp32;
+  /// Detector-like noise on the observed past boxes of the training windows, drawn afresh every
+  /// epoch (train/jitter.hpp; validation windows stay as they are). Recorded only when enabled.
+  BoxJitter jitter;
   std::int64_t eval_chunk = 4096;      ///< windows per forward pass in validation
 
   nlohmann::json to_json() const;
@@ -216,6 +220,10 @@ class Trainer : public EpochTrainer {
 
   /// The shuffle of the next epoch (exposed for tests).
   torch::Tensor next_permutation();
+  /// The training windows of epoch `epoch` (1-based) and their targets: the windows as given, or,
+  /// with options.jitter, their past boxes perturbed and the targets taken from the perturbed
+  /// X_t0 (the future boxes untouched). Exposed for tests.
+  std::pair<WindowBatch, torch::Tensor> epoch_windows(int epoch) const;
 
   /// Trains data-parallel over `comm`'s ranks from now on (header comment): the model's
   /// parameters and buffers are broadcast from rank 0, so the replicas start equal. Every rank
@@ -230,9 +238,10 @@ class Trainer : public EpochTrainer {
   std::size_t gradient_bytes() const { return buckets_ ? buckets_->bytes() : 0; }
 
  private:
-  /// One data-parallel step on the windows perm[begin, end) of all ranks; returns the loss and
-  /// the mean squared error of those windows.
-  std::pair<double, double> distributed_step(const torch::Tensor& perm, std::int64_t begin, std::int64_t end);
+  /// One data-parallel step on the windows perm[begin, end) of all ranks of `windows` (targets
+  /// `targets`); returns the loss and the mean squared error of those windows.
+  std::pair<double, double> distributed_step(const WindowBatch& windows, const torch::Tensor& targets,
+                                             const torch::Tensor& perm, std::int64_t begin, std::int64_t end);
   nlohmann::json state_header() const;
   double selection_value(const EpochStats& s) const;
 
