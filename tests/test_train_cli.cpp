@@ -128,7 +128,7 @@ TEST(TrainCli, JitterIsPartOfTheRun) {
   auto r = run_cli("train --epochs 1 --jitter 0.02 --jitter-outliers 0.05 --out " + q(run) + common);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("box jitter on the past boxes, fresh every epoch (the future boxes stay as they are): centre "
-                          "0.02 and log size 0.02 of the box, 5% outlier frames x5, seed 4"),
+                          "0.02 and log size 0.02 of the box, 5% outlier frames x5, 100% of the windows, seed 4"),
             std::string::npos)
       << r.output;
   const nlohmann::json expected = {{"centre", 0.02}, {"size", 0.02}, {"outliers", 0.05}, {"outlier_scale", 5.0}, {"seed", 4}};

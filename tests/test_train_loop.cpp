@@ -526,6 +526,24 @@ TEST(BoxJitter, SeededByRunAndEpochInputUntouchedOffDrawsNothing) {
   EXPECT_TRUE(jitter_boxes(boxes, BoxJitter{}, 1).is_same(boxes));
 }
 
+TEST(BoxJitter, AShareOfTheWindowsIsPerturbedWithTheNoiseTheyGetAlone) {
+  const torch::Tensor boxes = jitter_test_boxes(2000, 10, 300, 100, 40, 20);
+  BoxJitter all;
+  all.centre = 0.05;
+  all.seed = 2;
+  BoxJitter some = all;
+  some.share = 0.3;
+  const torch::Tensor a = jitter_boxes(boxes, all, 3), s = jitter_boxes(boxes, some, 3);
+  const torch::Tensor changed = (s != boxes).flatten(1).any(1);
+  EXPECT_NEAR(changed.to(torch::kDouble).mean().item<double>(), 0.3, 0.03);
+  // Each window as it is, or with the noise the whole-share run gives it.
+  const torch::Tensor same = (s == boxes).flatten(1).all(1) | (s == a).flatten(1).all(1);
+  EXPECT_TRUE(same.all().item<bool>());
+  EXPECT_FALSE(torch::equal(changed, (jitter_boxes(boxes, some, 4) != boxes).flatten(1).any(1)));  // other windows each epoch
+  EXPECT_EQ(BoxJitter::from_json(some.to_json(), "f").share, 0.3);
+  EXPECT_FALSE(all.to_json().contains("share"));  // the record of whole-share runs as before the setting
+}
+
 TEST(BoxJitter, SettingsRoundTripAndBadValuesNameTheSetting) {
   BoxJitter j;
   j.centre = 0.013;
@@ -539,7 +557,8 @@ TEST(BoxJitter, SettingsRoundTripAndBadValuesNameTheSetting) {
   for (const auto& [key, value, expected] :
        {std::tuple{"centre", -0.1, "`jitter` must be a number >= 0"}, {"size", std::nan(""), "`jitter_size` must be"},
         {"outliers", 1.5, "`jitter_outliers` is a share of frames, at most 1"},
-        {"outlier_scale", -1.0, "`jitter_outlier_scale` must be"}}) {
+        {"outlier_scale", -1.0, "`jitter_outlier_scale` must be"},
+        {"share", 2.0, "`jitter_share` is a share of windows, at most 1"}}) {
     nlohmann::json bad = j.to_json();
     bad[key] = value;
     const std::string msg = input_error([&] { BoxJitter::from_json(bad, "config.json:train:jitter"); });

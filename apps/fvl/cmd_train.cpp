@@ -43,7 +43,7 @@ struct TrainArgs {
   std::uint64_t seed = 0;
   std::int64_t max_windows = 0;
   bool flip = false, resume = false, overwrite = false;
-  BoxJitter jitter;  ///< --jitter, --jitter-size, --jitter-outliers, --jitter-outlier-scale, --jitter-seed
+  BoxJitter jitter;  ///< --jitter, --jitter-size, --jitter-outliers, --jitter-outlier-scale, --jitter-share, --jitter-seed
   double dist_timeout = 300;
   CvaeSettings cvae;  ///< --latent, --kl-weight, --train-samples (the CVAE family's keys)
 };
@@ -106,7 +106,7 @@ BoxJitter jitter_option(const TrainArgs& a, const std::function<bool(const char*
 }
 
 bool jitter_given(const std::function<bool(const char*)>& given) {
-  for (const char* o : {"--jitter", "--jitter-size", "--jitter-outliers", "--jitter-outlier-scale", "--jitter-seed"})
+  for (const char* o : {"--jitter", "--jitter-size", "--jitter-outliers", "--jitter-outlier-scale", "--jitter-share", "--jitter-seed"})
     if (given(o)) return true;
   return false;
 }
@@ -167,7 +167,7 @@ void train_ego(const TrainArgs& a, const CLI::App& cmd) {
   const auto given = [&cmd](const char* name) { return cmd.get_option(name)->count() > 0; };
   for (const char* o : {"--init", "--ego", "--ego-model", "--select", "--loss", "--max-windows", "--arch", "--precision", "--latent",
                         "--kl-weight", "--train-samples", "--jitter", "--jitter-size", "--jitter-outliers",
-                        "--jitter-outlier-scale", "--jitter-seed"})
+                        "--jitter-outlier-scale", "--jitter-share", "--jitter-seed"})
     if (given(o)) throw InputError(o, "not an option of --model ego");
   EgoRunConfig config;
   if (a.resume) {
@@ -348,8 +348,8 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
               compute_threads(), precision_summary(config.train.precision).c_str());
   if (const BoxJitter& j = config.train.jitter; j.enabled())
     std::printf("  box jitter on the past boxes, fresh every epoch (the future boxes stay as they are): centre %g and "
-                "log size %g of the box, %g%% outlier frames x%g, seed %llu\n",
-                j.centre, j.size, 100 * j.outliers, j.outlier_scale, static_cast<unsigned long long>(j.seed));
+                "log size %g of the box, %g%% outlier frames x%g, %g%% of the windows, seed %llu\n",
+                j.centre, j.size, 100 * j.outliers, j.outlier_scale, 100 * j.share, static_cast<unsigned long long>(j.seed));
   if (comm)
     std::printf("  batch %d per rank x %d ranks = %d windows per step (the same steps as one process with --batch "
                 "%d)\n",
@@ -484,6 +484,11 @@ RegisterCommand reg(40, [](CLI::App& app) {
   cmd->add_option("--jitter-outlier-scale", args->jitter.outlier_scale, "Augment: an outlier frame's jitter over a normal frame's")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--jitter-share", args->jitter.share,
+                  "Augment: the share of the training windows perturbed each epoch, the others left as they are (a "
+                  "model that meets both smooth and jittery boxes learns to tell them apart)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--jitter-seed", args->jitter.seed, "Seed of the jitter (default: --seed); the noise of an epoch depends on it and the epoch alone, so a resumed run sees the same");
   cmd->add_flag("--resume", args->resume, "Continue the run in --out from its last.pt, with its settings");
   cmd->add_flag("--overwrite", args->overwrite, "Start over in an --out that holds a run");

@@ -9,7 +9,9 @@
 // The noise model, per past frame and independently of every other frame:
 //   cx += centre * w * n1,   cy += centre * h * n2,   w *= exp(size * n3),   h *= exp(size * n4)
 // with n ~ N(0, 1) and w, h the frame's own box; with probability `outliers` the frame is an
-// outlier (a detection off the car) and its four draws are `outlier_scale` times larger.
+// outlier (a detection off the car) and its four draws are `outlier_scale` times larger. Each
+// epoch a seeded `share` of the windows is perturbed and the others are left as they are, so a
+// model trained on smooth boxes (labels) and jittery ones learns to tell them apart.
 // docs/METHODS.md ("Box jitter") says how the defaults of `fvl train --help` were fitted to the
 // frame-to-frame residual of real trackers' boxes against KITTI's labels.
 //
@@ -30,13 +32,14 @@ struct BoxJitter {
   double size = 0;           ///< std of the noise of log width and log height
   double outliers = 0;       ///< share of frames whose noise is outlier_scale times larger
   double outlier_scale = 5;  ///< an outlier frame's noise over a normal frame's
+  double share = 1;          ///< share of the windows perturbed each epoch (the others as they are)
   std::uint64_t seed = 0;    ///< the noise's own seed (fvl train: --seed unless --jitter-seed)
 
   /// Whether any noise is drawn (centre or size above 0).
   bool enabled() const { return centre > 0 || size > 0; }
-  /// InputError at `where` for a negative or non-finite value or an outlier share above 1.
+  /// InputError at `where` for a negative or non-finite value or a share above 1.
   void check(const std::string& where) const;
-  /// {"centre", "size", "outliers", "outlier_scale", "seed"}.
+  /// {"centre", "size", "outliers", "outlier_scale", "seed"}, and "share" when below 1.
   nlohmann::json to_json() const;
   /// The object to_json() writes; anything else is an InputError at `where`.
   static BoxJitter from_json(const nlohmann::json& j, const std::string& where);
