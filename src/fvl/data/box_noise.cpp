@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/quantile.hpp"
 #include "fvl/geometry/box.hpp"
 
 namespace fvl {
@@ -18,21 +19,13 @@ using nlohmann::json;
 
 namespace {
 
-double box_noise_median(std::vector<double> v) {
-  if (v.empty()) return std::nan("");
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  if (v.size() % 2) return *mid;
-  return (*mid + *std::max_element(v.begin(), mid)) / 2;
-}
-
 // 1.4826 x the median absolute deviation: the std of a Gaussian, blind to the tails.
 double box_noise_robust_std(const std::vector<double>& v) {
-  const double m = box_noise_median(v);
+  const double m = quantile(v, 0.5);
   std::vector<double> d;
   d.reserve(v.size());
   for (double x : v) d.push_back(std::abs(x - m));
-  return 1.4826 * box_noise_median(std::move(d));
+  return 1.4826 * quantile(std::move(d), 0.5);
 }
 
 std::array<double, 4> residual(const Box& t, const Box& r) {
@@ -95,9 +88,9 @@ BoxNoise measure_box_noise(const TrackSet& tracked, const TrackSet& reference, c
   }
   n.pairs = diff[0].size();
   for (int c = 0; c < 4; ++c) {
-    n.median[c] = box_noise_median(res[c]);
+    n.median[c] = quantile(res[c], 0.5);
     n.spread[c] = box_noise_robust_std(res[c]);
-    const double d = box_noise_robust_std(diff[c]), centre = box_noise_median(diff[c]);
+    const double d = box_noise_robust_std(diff[c]), centre = quantile(diff[c], 0.5);
     n.jitter[c] = d / std::sqrt(2.0);
     n.lag1[c] = 1 - (n.jitter[c] * n.jitter[c]) / (n.spread[c] * n.spread[c]);
     double beyond = 0, squares = 0;

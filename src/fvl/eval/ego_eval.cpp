@@ -9,7 +9,7 @@
 #include <torch/torch.h>
 
 #include "fvl/core/error.hpp"
-#include "fvl/eval/metrics.hpp"
+#include "fvl/core/quantile.hpp"
 
 namespace fvl {
 namespace {

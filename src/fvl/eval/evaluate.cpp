@@ -11,6 +11,7 @@
 #include <torch/torch.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/quantile.hpp"
 #include "fvl/core/setting.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/kernels/gemm.hpp"

@@ -41,10 +41,4 @@ struct MetricSummary {
 };
 MetricSummary summarize(const WindowMetrics& m, const std::vector<bool>& mask = {});
 
-/// The q-quantile (q in [0, 1]) of values sorted ascending, interpolated linearly between order
-/// statistics (numpy's default); NaN when there are none.
-double quantile_sorted(const std::vector<double>& sorted, double q);
-/// The same of values in any order.
-double quantile(std::vector<double> values, double q);
-
 }  // namespace fvl

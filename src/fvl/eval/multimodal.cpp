@@ -10,6 +10,7 @@
 #include <torch/torch.h>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/quantile.hpp"
 #include "fvl/kernels/fast_math.hpp"
 
 namespace fvl {
