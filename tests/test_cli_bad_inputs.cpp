@@ -47,6 +47,8 @@ const BadInput kCases[] = {
     {"simulate --videos 2 --config {MISSING} --out {OUT}", "{MISSING}"},
     {"simulate --videos 2 --out {FILE}", "{FILE}"},
     {"simulate --videos 2 --shard 3/2 --out {OUT}", "shard"},
+    {"simulate --videos 2 --jpeg 101 --out {OUT}", "--jpeg"},
+    {"simulate --videos 2 --jpeg 0 --out {OUT}", "--jpeg"},
     // extract
     {"extract --frames {MISSING} --detections {DET} --out {OUT}", "{MISSING}"},
     {"extract --frames {FILE} --detections {DET} --out {OUT}", "{FILE}"},
@@ -162,6 +164,8 @@ const BadInput kCases[] = {
     // demo, bench, the command line itself
     {"demo --out {FILE}", "{FILE}"},
     {"demo --videos 0 --out {OUT}", "--videos"},
+    {"demo --precision fp16 --out {OUT}", "--precision"},
+    {"demo --train-jobs -1 --out {OUT}", "--train-jobs"},
     {"bench train --hidden 0", "--hidden"},
     {"bench extract --frames 0", "--frames"},
     {"nosuchcommand", "nosuchcommand"},

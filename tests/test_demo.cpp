@@ -4,10 +4,13 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <sstream>
+#include <thread>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "fvl/core/io.hpp"
 #include "support/test_support.hpp"
 
 namespace fs = std::filesystem;
@@ -56,6 +59,14 @@ TEST(Demo, RunsEveryStageThenSkipsThem) {
   for (const auto& e : fs::recursive_directory_iterator(dir / "demo" / "predictions"))
     drew = drew || e.path().extension() == ".png";
   EXPECT_TRUE(drew);
+  // Trainings side by side by default (one per core), each writing its own log.
+  if (std::thread::hardware_concurrency() > 1) {
+    std::ifstream log(dir / "demo" / "logs" / "train-xoe-seed2.log");
+    ASSERT_TRUE(log);
+    std::stringstream text;
+    text << log.rdbuf();
+    EXPECT_NE(text.str().find("best epoch"), std::string::npos) << text.str();
+  }
 
   r = run_cli("--quiet " + cmd);
   ASSERT_EQ(r.exit_code, 0) << r.output;
@@ -65,4 +76,62 @@ TEST(Demo, RunsEveryStageThenSkipsThem) {
   r = run_cli(fmt::format("--quiet demo --out {} --min-seconds 5 --max-seconds 4", out));
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("--max-seconds"), std::string::npos) << r.output;
+}
+
+// JPEG frames, bf16 products and one training at a time; then a stage stopped half-way continues
+// where it was instead of starting over.
+TEST(Demo, JpegFramesBf16AndAnInterruptedStageContinues) {
+  fvl::test::TempDir dir;
+  const fs::path out = dir / "demo";
+  const std::string cmd =
+      fmt::format("--quiet demo --out {} --videos 2 --train-videos 3 --min-seconds 6 --max-seconds 6 --epochs 1 "
+                  "--hidden 8 --seeds 1 --jobs 2 --jpeg 80 --precision bf16 --train-jobs 1",
+                  out.string());
+  auto r = run_cli(cmd);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  int jpg = 0, png = 0;
+  for (const auto& e : fs::recursive_directory_iterator(out / "sim" / "videos")) {
+    jpg += e.path().extension() == ".jpg";
+    png += e.path().extension() == ".png";
+  }
+  EXPECT_GT(jpg, 100);  // 2 videos of 6 s at 10 frames/s
+  EXPECT_EQ(png, 0);
+  const auto run = nlohmann::json::parse(fvl::read_file(out / "runs" / "seed1" / "xoe" / "config.json"));
+  EXPECT_EQ(run.at("train").value("precision", "fp32"), "bf16") << run.dump();
+  EXPECT_NE(fvl::read_file(out / ".stages" / "eval.done").find("--precision bf16"), std::string::npos);
+  EXPECT_NE(fvl::read_file(out / ".stages" / "simulate.done").find("--jpeg 80"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out / "logs"));  // one at a time: their output was ours
+
+  // simulate-train stopped after 100 s with its store kept: the same command continues it (the
+  // videos it finished are skipped) and counts those seconds in; the stages after it run again.
+  const fs::path done = out / ".stages" / "simulate-train.done";
+  const std::string command = fvl::read_file(done).substr(0, fvl::read_file(done).find('\n'));
+  fs::remove(done);
+  fvl::write_file_atomic(out / ".stages" / "simulate-train.started", command + "\n100.0\n");
+  r = run_cli(cmd);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("simulate: done in an earlier run, skipped"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("continuing the run of this stage that stopped after"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("3 already done by an earlier run"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out / ".stages" / "simulate-train.started"));
+  EXPECT_GE(std::stod(fvl::read_file(done).substr(command.size() + 1)), 100.0);
+  EXPECT_TRUE(fs::exists(out / ".stages" / "predict.done"));
+
+  // Another command for a started stage: its folder is emptied and the stage starts over.
+  fs::remove(done);
+  fvl::write_file_atomic(out / ".stages" / "simulate-train.started", "fvl simulate --other\n5.0\n");
+  r = run_cli(cmd);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(r.output.find("continuing the run"), std::string::npos) << r.output;
+  EXPECT_LT(std::stod(fvl::read_file(done).substr(command.size() + 1)), 100.0);
+
+  // A second training seed trains only the new runs; the table is made again, over both.
+  std::string two_seeds = cmd;
+  two_seeds.replace(two_seeds.find("--seeds 1"), 9, "--seeds 2");
+  r = run_cli(two_seeds);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("train-xoe-seed1: done in an earlier run, skipped"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("ego-seed1: done in an earlier run, skipped"), std::string::npos) << r.output;
+  EXPECT_TRUE(fs::exists(out / ".stages" / "train-xoe-seed2.done"));
+  EXPECT_NE(fvl::read_file(out / ".stages" / "eval.done").find("seed2"), std::string::npos);
 }

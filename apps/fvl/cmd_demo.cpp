@@ -1,19 +1,23 @@
 // fvl demo: the whole paper on the built-in world, as the sequence of fvl commands a user would
 // type. Each stage runs this same executable as a child process, so what the demo does is exactly
 // what the printed commands do, and any stage can be re-run or changed by hand.
+#include <fcntl.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <fmt/format.h>
@@ -57,6 +61,9 @@ struct DemoPlan {
   int seed = 1;
   int seeds = 3;  ///< training runs per learned model (seeds 1 .. seeds): Table II gives mean and spread
   int jobs = 2;
+  int train_jobs = 0;     ///< trainings run side by side, one thread each (0: one per core; 1: one at a time)
+  int jpeg = 0;           ///< rendered frames as JPEG of this quality; 0: PNG (--full: 95)
+  std::string precision;  ///< the learned models' matrix products: empty (fp32, nothing passed) or bf16
   bool dry_run = false;
 };
 
@@ -75,30 +82,55 @@ std::string quote(const std::string& s) {
   return q + "'";
 }
 
+void append(std::vector<std::string>& args, std::initializer_list<std::string> more) {
+  args.insert(args.end(), more.begin(), more.end());
+}
+
+std::vector<std::string> concat(std::vector<std::string> head, std::initializer_list<std::string> tail) {
+  append(head, tail);
+  return head;
+}
+
 std::string command_line(const std::vector<std::string>& args) {
   std::string s = "fvl";
   for (const auto& a : args) s += " " + quote(a);
   return s;
 }
 
-/// Runs `self args...`, inheriting stdout/stderr; returns the exit status.
-int run_child(const std::string& self, const std::vector<std::string>& args) {
+/// Starts `self args...`; its stdout and stderr go to `log` (created anew) or, when `log` is empty,
+/// to ours. Returns its pid.
+pid_t spawn_child(const std::string& self, const std::vector<std::string>& args, const fs::path& log = {}) {
   std::vector<char*> argv;
   argv.push_back(const_cast<char*>(self.c_str()));
   for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
   argv.push_back(nullptr);
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  if (!log.empty()) {
+    posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
+  }
   pid_t pid = 0;
-  if (int rc = posix_spawn(&pid, self.c_str(), nullptr, nullptr, argv.data(), environ); rc != 0)
-    throw std::runtime_error(fmt::format("cannot start {}: {}", self, std::strerror(rc)));
+  const int rc = posix_spawn(&pid, self.c_str(), &actions, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0) throw std::runtime_error(fmt::format("cannot start {}: {}", self, std::strerror(rc)));
+  return pid;
+}
+
+/// Waits for child `pid` (-1: any child); returns {its pid, its exit status (128 + signal if killed)}.
+std::pair<pid_t, int> wait_child(pid_t pid) {
   int status = 0;
-  while (waitpid(pid, &status, 0) < 0)
+  pid_t done = 0;
+  while ((done = waitpid(pid, &status, 0)) < 0)
     if (errno != EINTR) throw std::runtime_error("waitpid failed");
-  if (WIFEXITED(status)) return WEXITSTATUS(status);
-  return 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
+  return {done, WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0)};
 }
 
 /// A stage is done when its stamp holds the same command line: re-running the demo skips it,
-/// changing an option redoes it (and everything after it).
+/// changing an option redoes it and what depends on it: after a data stage (simulate, extract,
+/// simulate-train) every later stage; after a training, the stages that are not trainings (eval,
+/// predict), as the trainings depend on the data only. So a run with more --seeds trains only the
+/// new seeds.
 fs::path stamp_path(const DemoPlan& p, const Stage& s) { return fs::path(p.out) / ".stages" / (s.name + ".done"); }
 
 bool stage_done(const DemoPlan& p, const Stage& s) {
@@ -107,9 +139,26 @@ bool stage_done(const DemoPlan& p, const Stage& s) {
   return in && std::getline(in, line) && line == command_line(s.args);
 }
 
-/// The folder a stage writes as a whole, emptied before the stage (re)runs: a simulation with other
-/// settings must not leave stale videos, and extract would skip the videos its store already has.
-/// Training runs use --overwrite; eval and predict replace their files.
+/// A stage that was started and did not finish: its command line, then the seconds it ran before
+/// it was stopped. A re-run with the same command continues it (simulate and extract skip the
+/// videos they finished) and counts those seconds in.
+fs::path started_path(const DemoPlan& p, const Stage& s) {
+  return fs::path(p.out) / ".stages" / (s.name + ".started");
+}
+
+/// Seconds an interrupted run of the same command already spent, or nullopt (none, or another command).
+std::optional<double> interrupted_seconds(const DemoPlan& p, const Stage& s) {
+  std::ifstream in(started_path(p, s));
+  std::string line;
+  if (!in || !std::getline(in, line) || line != command_line(s.args)) return std::nullopt;
+  double seconds = 0;
+  if (!(in >> seconds)) seconds = 0;  // killed before it could say
+  return seconds;
+}
+
+/// The folder a stage writes as a whole, emptied before the stage (re)runs with another command: a
+/// simulation with other settings must not leave stale videos, and extract would skip the videos
+/// its store already has. Training runs use --overwrite; eval and predict replace their files.
 std::optional<fs::path> stage_output(const DemoPlan& p, const Stage& s) {
   if (s.name == "simulate") return fs::path(p.out) / "sim";
   if (s.name == "simulate-train") return fs::path(p.out) / "sim-train";
@@ -139,6 +188,7 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                 {"simulate", "--videos", std::to_string(p.videos), "--min-seconds", num(p.min_seconds),
                  "--max-seconds", num(p.max_seconds), "--seed", seed, "--jobs", jobs, "--out", sim},
                 "render first-person videos of the intersection world, with noisy detections and true tracks", {}});
+  if (p.jpeg > 0) append(st.back().args, {"--jpeg", std::to_string(p.jpeg)});
   st.push_back({"extract",
                 {"extract", "--videos", (out / "sim" / "videos").string(), "--split-from", (out / "sim" / "store").string(),
                  "--dis-preset", "fast", "--ego", "vo", "--jobs", jobs, "--out", store},
@@ -153,19 +203,24 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                   {}});
   std::string run_sets;  // runs/seed1,runs/seed2,...: one set of run folders per training seed
   for (int k = 1; k <= p.seeds; ++k) run_sets += (k > 1 ? "," : "") + (fs::path(runs) / fmt::format("seed{}", k)).string();
-  // Model by model, so that retraining one model (Conv1D last) redoes only its runs and what follows.
+  // Model by model, seed by seed.
   for (const ModelName& model : demo_models(registered_models({ModelRole::Learned}))) {
     const std::string m = model.cli();
     for (int k = 1; k <= p.seeds; ++k) {
       const fs::path set = fs::path(runs) / fmt::format("seed{}", k);
+      // Side by side, each training takes one core: two one-thread trainings do more per second
+      // than one on two threads (docs/RESULTS.md, "The paper-sized run").
+      std::vector<std::string> threads;
+      if (p.train_jobs > 1) threads = {"--threads", "1"};
       st.push_back({fmt::format("train-{}-seed{}", m, k),
-                    {"train", "--data", train_store, "--model", m, "--epochs", epochs, "--hidden", hidden,
+                    concat(threads, {"train", "--data", train_store, "--model", m, "--epochs", epochs, "--hidden", hidden,
                      "--stride", std::to_string(p.train_stride), "--seed", std::to_string(k), "--overwrite", "--out",
-                     (set / m).string()},
+                     (set / m).string()}),
                     fmt::format("train {}, training seed {} of {} (Adam, lr 0.0005, batch 64; best epoch on held-out "
                                 "videos)",
                                 m, k, p.seeds),
                     {}});
+      if (!p.precision.empty()) append(st.back().args, {"--precision", p.precision});
     }
   }
   // The future ego-motion predictor, one per seed: what feeds RNN-ED-XE/XOE in a car without a
@@ -191,6 +246,7 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                 "and no future ego-motion; each model against RNN-ED-X with a paired bootstrap interval; the ego "
                 "predictor's own error; how far the online Streaming mode drifts from the window model",
                 {}});
+  if (!p.precision.empty()) append(st.back().args, {"--precision", p.precision});
   Stage predict{"predict", {}, "draw past boxes, the predictions of RNN-ED-XOE and Conv1D and the true future "
                                 "on a test video", {}};
   predict.prepare = [p, runs](Stage& s) {
@@ -203,10 +259,15 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
               (fs::path(runs) / "seed1" / "xoe").string(), "--model", (fs::path(runs) / "seed1" / "conv1d").string(),
               "--last", "150", "--best-frames", "3",
               "--png-every", "10", "--out", (fs::path(p.out) / "predictions" / video).string()};
+    if (!p.precision.empty()) append(s.args, {"--precision", p.precision});
   };
   st.push_back(predict);
   return st;
 }
+
+/// A box model's training (train-*; side by side with --train-jobs) or the ego predictor's (ego-*).
+bool is_box_training(const Stage& s) { return s.name.rfind("train-", 0) == 0; }
+bool is_training(const Stage& s) { return is_box_training(s) || s.name.rfind("ego-", 0) == 0; }
 
 /// Seconds a finished stage took, from its stamp (0 when there is none).
 double stage_seconds(const fs::path& out, const std::string& stage) {
@@ -233,16 +294,19 @@ void print_estimate(const DemoPlan& plan, const DemoPlan& quick) {
   const double data = frames / qframes,
                learn = train_frames(plan) / train_frames(quick) * plan.epochs / quick.epochs *
                        std::pow(double(plan.hidden) / quick.hidden, 2);
-  double total = 0;
+  double total = 0, training = 0;
   bool complete = true;
   for (const auto& s : make_stages(quick)) {
     const double t = stage_seconds(qout, s.name);
     complete = complete && t > 0;
-    total += t * (s.name.rfind("train-", 0) == 0 ? learn
-                  : s.name.rfind("ego-", 0) == 0 ? ego
-                  : s.name == "predict"          ? 1.0
-                                                 : data);
+    if (is_box_training(s))
+      training += t * learn;
+    else
+      total += t * (s.name.rfind("ego-", 0) == 0 ? ego : s.name == "predict" ? 1.0 : data);
   }
+  // Each training's stamp has its own time; side by side, train_jobs of them share the wall clock
+  // (assuming the quick run ran its trainings as this one will).
+  total += training / std::max(1, plan.train_jobs);
   if (!complete) {
     std::printf("  No finished quick run in %s to time this machine by: run `fvl demo` first for an estimate.\n",
                 qout.c_str());
@@ -251,6 +315,109 @@ void print_estimate(const DemoPlan& plan, const DemoPlan& quick) {
   std::printf("  Estimated from the quick run in %s on this machine: at most about %s (%.0fx the data, %.0fx the "
               "training work, scaled by hidden^2, which overstates it for small hidden sizes).\n",
               qout.c_str(), format_duration(total).c_str(), data, learn);
+}
+
+
+/// The stage finished after `took` seconds: its stamp, so a re-run skips it.
+void finish_stage(const DemoPlan& plan, const Stage& s, double took) {
+  write_file_atomic(stamp_path(plan, s), command_line(s.args) + "\n" + fmt::format("{:.1f} s\n", took));
+  std::error_code ec;
+  fs::remove(started_path(plan, s), ec);
+}
+
+[[noreturn]] void stage_failed(const Stage& s, int rc, const std::string& where) {
+  // The stage saw the same Ctrl-C (the terminal signals the whole process group) and stopped.
+  if (stop_requested())
+    throw Stopped(stop_signal(), fmt::format("during stage '{}' ({}): run fvl demo again to continue from it", s.name,
+                                             command_line(s.args)));
+  throw std::runtime_error(fmt::format("demo stage '{}' failed (exit {}){}; re-run `{}` to see why, or run "
+                                       "`fvl demo` again to continue from this stage",
+                                       s.name, rc, where, command_line(s.args)));
+}
+
+/// Runs stage `i` in the foreground (its output is ours).
+void run_stage(const DemoPlan& plan, const std::string& self, std::vector<Stage>& stages, std::size_t i,
+               double elapsed) {
+  const Stage& s = stages[i];
+  // Only the stages that write one folder continue where they stopped; a training starts over.
+  const std::optional<fs::path> dir = stage_output(plan, s);
+  const double before = dir ? interrupted_seconds(plan, s).value_or(-1) : -1;  // < 0: a fresh start
+  const bool resume = before >= 0;
+  std::printf("\n[%zu/%zu] %s (%s so far): %s\n  $ %s\n", i + 1, stages.size(), s.name.c_str(),
+              format_duration(elapsed).c_str(), s.what.c_str(), command_line(s.args).c_str());
+  if (resume)
+    std::printf("  continuing the run of this stage that stopped after %s (%s keeps what it finished)\n",
+                format_duration(before).c_str(), dir->c_str());
+  std::fflush(stdout);
+  std::error_code ec;
+  fs::remove(stamp_path(plan, s), ec);
+  if (dir && !resume) fs::remove_all(*dir);
+  write_file_atomic(started_path(plan, s), command_line(s.args) + "\n");
+  const auto ts = std::chrono::steady_clock::now();
+  const int rc = wait_child(spawn_child(self, s.args)).second;
+  const double took =
+      std::max(before, 0.0) + std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+  if (rc != 0) {
+    write_file_atomic(started_path(plan, s), command_line(s.args) + "\n" + fmt::format("{:.1f}\n", took));
+    stage_failed(s, rc, "");
+  }
+  finish_stage(plan, s, took);
+  std::printf("  %s took %s\n", s.name.c_str(), format_duration(took).c_str());
+}
+
+/// Runs the stages `group` (trainings), plan.train_jobs at a time, each writing its output to
+/// OUT/logs/<stage>.log. A failure lets the running ones finish and starts no more.
+void run_side_by_side(const DemoPlan& plan, const std::string& self, std::vector<Stage>& stages,
+                      const std::vector<std::size_t>& group, double elapsed) {
+  const fs::path logs = fs::path(plan.out) / "logs";
+  fs::create_directories(logs);
+  std::printf("\n[%zu-%zu/%zu] %zu trainings (%s so far), %d side by side, one thread each; their output goes to "
+              "%s/<stage>.log\n",
+              group.front() + 1, group.back() + 1, stages.size(), group.size(), format_duration(elapsed).c_str(),
+              plan.train_jobs, logs.c_str());
+  std::fflush(stdout);
+  struct Running {
+    std::size_t stage;
+    std::chrono::steady_clock::time_point started;
+  };
+  std::map<pid_t, Running> running;
+  std::size_t next = 0;  // in group
+  std::optional<std::pair<std::size_t, int>> failed;  // the first stage that failed, and its exit status
+  Progress bar("trainings", static_cast<std::int64_t>(group.size()), "runs");
+  while (next < group.size() || !running.empty()) {
+    while (!failed && !stop_requested() && next < group.size() && static_cast<int>(running.size()) < plan.train_jobs) {
+      const std::size_t k = group[next];
+      const Stage& s = stages[k];
+      std::error_code ec;
+      fs::remove(stamp_path(plan, s), ec);
+      write_file_atomic(started_path(plan, s), command_line(s.args) + "\n");
+      std::printf("  [%zu/%zu] %s: %s\n    $ %s\n", k + 1, stages.size(), s.name.c_str(), s.what.c_str(),
+                  command_line(s.args).c_str());
+      std::fflush(stdout);
+      running[spawn_child(self, s.args, logs / (s.name + ".log"))] = {k, std::chrono::steady_clock::now()};
+      ++next;
+    }
+    if (running.empty()) break;
+    const auto [pid, rc] = wait_child(-1);
+    const auto it = running.find(pid);
+    if (it == running.end()) continue;
+    const Running r = it->second;
+    running.erase(it);
+    const Stage& s = stages[r.stage];
+    const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - r.started).count();
+    if (rc == 0) {
+      finish_stage(plan, s, took);
+      bar.advance(1, s.name);
+      std::printf("  %s took %s\n", s.name.c_str(), format_duration(took).c_str());
+    } else if (!failed) {
+      failed = {{r.stage, rc}};
+    }
+  }
+  bar.finish();
+  if (failed) {
+    const Stage& s = stages[failed->first];
+    stage_failed(s, failed->second, fmt::format(", its output in {}", (logs / (s.name + ".log")).string()));
+  }
 }
 
 void run(const DemoPlan& plan) {
@@ -271,36 +438,33 @@ void run(const DemoPlan& plan) {
   const OutputLock lock(plan.out);
   fs::create_directories(fs::path(plan.out) / ".stages");
   const auto t0 = std::chrono::steady_clock::now();
-  bool redo = false;  // once a stage runs, every later stage runs too (its inputs changed)
+  bool data_ran = false, training_ran = false;  // what this run redid: the stages after it depend on it
+  // Whether stage i is done and need not run again; says so.
+  auto skip = [&](std::size_t i) {
+    const Stage& s = stages[i];
+    if (data_ran || (training_ran && !is_training(s)) || !stage_done(plan, s)) return false;
+    std::printf("\n[%zu/%zu] %s: done in an earlier run, skipped (delete %s to redo)\n", i + 1, stages.size(),
+                s.name.c_str(), stamp_path(plan, s).c_str());
+    return true;
+  };
   for (std::size_t i = 0; i < stages.size(); ++i) {
     auto& s = stages[i];
     if (s.prepare) s.prepare(s);
+    if (skip(i)) continue;
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (!redo && stage_done(plan, s)) {
-      std::printf("\n[%zu/%zu] %s: done in an earlier run, skipped (delete %s to redo)\n", i + 1, stages.size(),
-                  s.name.c_str(), stamp_path(plan, s).c_str());
+    if (plan.train_jobs > 1 && is_box_training(s)) {  // this training and those right after it, side by side
+      std::vector<std::size_t> group{i};
+      while (i + 1 < stages.size() && is_box_training(stages[i + 1]))
+        if (!skip(++i)) group.push_back(i);
+      if (group.size() > 1)
+        run_side_by_side(plan, self, stages, group, elapsed);
+      else
+        run_stage(plan, self, stages, group[0], elapsed);
+      training_ran = true;
       continue;
     }
-    redo = true;
-    std::printf("\n[%zu/%zu] %s (%s so far): %s\n  $ %s\n", i + 1, stages.size(), s.name.c_str(),
-                format_duration(elapsed).c_str(), s.what.c_str(), command_line(s.args).c_str());
-    std::fflush(stdout);
-    const auto ts = std::chrono::steady_clock::now();
-    std::error_code ec;
-    fs::remove(stamp_path(plan, s), ec);
-    if (const auto dir = stage_output(plan, s)) fs::remove_all(*dir);
-    const int rc = run_child(self, s.args);
-    // The stage saw the same Ctrl-C (the terminal signals the whole process group) and stopped.
-    if (rc != 0 && stop_requested())
-      throw Stopped(stop_signal(), fmt::format("during stage '{}' ({}): run fvl demo again to continue from it", s.name,
-                                               command_line(s.args)));
-    if (rc != 0)
-      throw std::runtime_error(fmt::format("demo stage '{}' failed (exit {}); re-run `{}` to see why, or run "
-                                           "`fvl demo` again to continue from this stage",
-                                           s.name, rc, command_line(s.args)));
-    const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
-    write_file_atomic(stamp_path(plan, s), command_line(s.args) + "\n" + fmt::format("{:.1f} s\n", took));
-    std::printf("  %s took %s\n", s.name.c_str(), format_duration(took).c_str());
+    run_stage(plan, self, stages, i, elapsed);
+    (is_training(s) ? training_ran : data_ran) = true;
   }
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const fs::path out = plan.out;
@@ -354,9 +518,21 @@ RegisterCommand reg(90, [](CLI::App& app) {
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
   cmd->add_option("--jobs", plan->jobs, "Videos simulated/extracted in parallel")->capture_default_str();
+  cmd->add_option("--train-jobs", plan->train_jobs,
+                      "Trainings run side by side, one thread each, their output in OUT/logs/ (0: one per core; 1: "
+                      "one at a time on all threads, its output shown)")
+          ->check(CLI::NonNegativeNumber)
+          ->capture_default_str();
+  auto* jpeg = cmd->add_option("--jpeg", plan->jpeg,
+                               "Render the frames as JPEG of this quality, not PNG (fvl simulate --jpeg; --full: 95)")
+                   ->check(CLI::Range(1, 100));
+  cmd->add_option("--precision", plan->precision,
+                  "Matrix products of the learned models in training, evaluation and drawing: fp32, or bf16 "
+                  "(fvl train --precision)")
+      ->check(CLI::IsMember({"fp32", "bf16"}));
   cmd->add_flag("--dry-run", plan->dry_run, "Print the commands and stop");
   auto* out = cmd->get_option("--out");
-  cmd->callback([plan, videos, train_videos, epochs, hidden, out, shortest, longest] {
+  cmd->callback([plan, videos, train_videos, epochs, hidden, out, shortest, longest, jpeg] {
     if (plan->full) {  // the paper's sizes, unless given explicitly
       if (!*videos) plan->videos = 230;
       if (!*train_videos) plan->train_videos = 0;  // the paper's 161 training videos are enough
@@ -365,7 +541,10 @@ RegisterCommand reg(90, [](CLI::App& app) {
       if (!*out) plan->out = "out/demo-full";
       if (!*shortest) plan->min_seconds = 10;
       if (!*longest) plan->max_seconds = 60;
+      if (!*jpeg) plan->jpeg = 95;
     }
+    if (plan->precision == "fp32") plan->precision.clear();  // the default: nothing passed, as before
+    if (plan->train_jobs == 0) plan->train_jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     if (plan->max_seconds < plan->min_seconds) throw InputError("--max-seconds", "is shorter than --min-seconds");
     run(*plan);
   });

@@ -48,6 +48,7 @@ void run(const Options& o, const CLI::App& app) {
   if (given("--min-box-height")) s.visibility.min_height = c.visibility.min_height;
   if (given("--min-visible")) s.visibility.min_visible = c.visibility.min_visible;
   if (given("--width")) s.scenario.camera.width = c.scenario.camera.width;
+  if (given("--jpeg")) s.jpeg_quality = c.jpeg_quality;
   if (given("--height")) s.scenario.camera.height = c.scenario.camera.height;
   if (given("--render-videos")) s.render_videos = c.render_videos;
   if (given("--train-fraction")) s.train_fraction = c.train_fraction;
@@ -92,6 +93,9 @@ void run(const Options& o, const CLI::App& app) {
   const auto report = fvl::sim::simulate_set(s, o.out, shard);
   if (!report.started_over.empty())
     std::printf("%s was written with other settings: simulated anew\n", report.started_over.c_str());
+  if (report.reused > 0)
+    std::printf("%lld already done by an earlier run of the same settings: kept\n",
+                static_cast<long long>(report.reused));
   std::fputs(report.stats_text.c_str(), stdout);
   std::printf("simulated %d videos, %lld frames, %lld tracks, %lld boxes in %.1f s (%.0f frames/s)%s\n", shard.sharded() ? static_cast<int>(report.videos) : s.videos,
               static_cast<long long>(report.frames), static_cast<long long>(report.tracks),
@@ -140,6 +144,10 @@ fvl::cli::RegisterCommand reg(20, [](CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--write-motion", o->write_motion, "Also write the true dense motion field per frame (.flo)");
   cmd->add_flag("--video", o->video, "Also write each video as a video file");
+  cmd->add_option("--jpeg", s.jpeg_quality,
+                  "Write the frames as JPEG of this quality (1-100; 95 keeps the flow features within 1% of "
+                  "PNG's, docs/RESULTS.md) instead of lossless PNG: a quarter of the disk and faster to read")
+      ->check(CLI::Range(1, 100));
   cmd->add_flag("--no-stats", o->no_stats, "Skip the dataset statistics");
   cmd->add_option("--shard", o->shard,
                   "Simulate shard I of N only: videos I, I+N, I+2N, ... (I/N; N alone or nothing: from "

@@ -37,7 +37,7 @@ std::string video_name(int index) { return fmt::format("sim{:04d}", index); }
 
 json SimSettings::to_json() const {
   const CameraRigSpec& c = scenario.camera;
-  return {{"videos", videos},
+  json j{{"videos", videos},
           {"seed", seed},
           {"min_seconds", scenario.min_seconds},
           {"max_seconds", scenario.max_seconds},
@@ -66,6 +66,10 @@ json SimSettings::to_json() const {
           {"write_motion", write_motion},
           {"video", write_video},
           {"train_fraction", train_fraction}};
+  // Written only when set, so that a folder simulated before the setting existed is still the same
+  // settings (and a re-run resumes it).
+  if (jpeg_quality > 0) j["jpeg_quality"] = jpeg_quality;
+  return j;
 }
 
 void SimSettings::update_from_json(const json& j, const std::string& where) {
@@ -100,6 +104,7 @@ void SimSettings::update_from_json(const json& j, const std::string& where) {
       {"render_videos", [&](const json& v) { render_videos = v.get<int>(); }},
       {"write_motion", [&](const json& v) { write_motion = v.get<bool>(); }},
       {"video", [&](const json& v) { write_video = v.get<bool>(); }},
+      {"jpeg_quality", [&](const json& v) { jpeg_quality = v.get<int>(); }},
       {"train_fraction", [&](const json& v) { train_fraction = v.get<double>(); }},
   };
   for (const auto& [key, value] : j.items()) {
@@ -139,6 +144,7 @@ void SimSettings::validate(const std::string& where) const {
   if (!(visibility.min_visible >= 0 && visibility.min_visible <= 1)) fail("min_visible", "must be in [0, 1]");
   if (!(train_fraction > 0 && train_fraction <= 1)) fail("train_fraction", "must be in (0, 1] (1: every video trains)");
   if (render_videos < -1) fail("render_videos", "must be -1 (all) or a number of videos");
+  if (jpeg_quality < 0 || jpeg_quality > 100) fail("jpeg_quality", "must be 0 (PNG frames) or a JPEG quality 1..100");
   noise.validate(where);
 }
 
@@ -256,11 +262,15 @@ VideoResult produce_video(const SimSettings& settings, int index, const fs::path
       kill_point("simulate frame");
       const auto t0 = std::chrono::steady_clock::now();
       render(video.world, scene, image);
-      std::vector<unsigned char> png;
-      // Fastest lossless setting measured (Huffman only: 25% faster than zlib level 1, 10% smaller).
-      cv::imencode(".png", image, png, {cv::IMWRITE_PNG_COMPRESSION, 1, cv::IMWRITE_PNG_STRATEGY,
-                                        cv::IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY});
-      write_text_file(staging / VideoFolder::kFrames / fmt::format("{:06d}.png", frame), std::string(png.begin(), png.end()));
+      std::vector<unsigned char> bytes;
+      const bool jpeg = settings.jpeg_quality > 0;
+      if (jpeg)
+        cv::imencode(".jpg", image, bytes, {cv::IMWRITE_JPEG_QUALITY, settings.jpeg_quality});
+      else  // the fastest lossless setting measured (Huffman only: 25% faster than zlib level 1, 10% smaller)
+        cv::imencode(".png", image, bytes, {cv::IMWRITE_PNG_COMPRESSION, 1, cv::IMWRITE_PNG_STRATEGY,
+                                            cv::IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY});
+      write_text_file(staging / VideoFolder::kFrames / fmt::format("{:06d}.{}", frame, jpeg ? "jpg" : "png"),
+                      std::string(bytes.begin(), bytes.end()));
       if (settings.write_video) {
         if (!writer.isOpened() && video_file.empty()) {
           for (const auto& [codec, ext] : {std::pair{"mp4v", ".mp4"}, std::pair{"MJPG", ".avi"}}) {

@@ -25,7 +25,10 @@
 //   OUT/videos/<video>/        unless --no-render; with --render-videos K only for the first K videos
 //                              (sim0000 .. K-1). Written whole: built in a hidden folder, then renamed.
 //                              The names are data/video_folder.hpp's.
-//     frames/000001.png ...    rendered frames, 1-based, matching the MOT frame numbers
+//     frames/000001.png ...    rendered frames, 1-based, matching the MOT frame numbers (with
+//                              jpeg_quality > 0: 000001.jpg ..., as a dashcam records: a quarter of
+//                              the disk and of the decoding time; docs/RESULTS.md measures what it
+//                              does to the flow)
 //     detections.txt           noisy detections, MOT `frame,-1,x,y,w,h,score,-1,-1` (sim/detection_noise.hpp)
 //     gt.txt                   ground truth, MOT `frame,id,x,y,w,h,1,3,visibility` (3 = car for every
 //                              vehicle kind; the store has the kind)
@@ -71,6 +74,9 @@ struct SimSettings {
   int render_videos = -1;     ///< with render: only videos 0 .. K-1 get their files (-1 = all); the store has all
   bool write_motion = false;  ///< dense true motion per frame (.flo)
   bool write_video = false;   ///< a video file of the frames
+  /// 0: frames as lossless PNG; 1..100: as JPEG of that quality. A paper-sized world is 45 GB of
+  /// PNG at 1280 x 640 (0.56 MB a frame).
+  int jpeg_quality = 0;
   bool stats = true;          ///< OUT/stats
   int jobs = 0;               ///< videos simulated in parallel; 0 = all cores
   double train_fraction = 0.7;
