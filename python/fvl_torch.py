@@ -186,8 +186,9 @@ class RnnEdCvae(_BoxModel):
 
     forward() and offsets() decode at z = mu_p, the model's single best guess; sample() draws k
     futures z = mu_p + sigma_p eps, eps ~ N(0, I) from a torch.Generator (the same seed as fvl's
-    --sample-seed gives fvl's own draws). The recognition net (phi_F, future_encoder, posterior)
-    serves training only: it is loaded, not run.
+    --sample-seed gives fvl's own draws), spread about the best guess by the checkpoint's "spread"
+    (offsets best + spread * (offsets - best); fvl train sets it). The recognition net (phi_F,
+    future_encoder, posterior) serves training only: it is loaded, not run.
     """
 
     LOG_VAR_MIN, LOG_VAR_MAX = -12.0, 8.0  # rnn_ed_cvae.cpp's bounds on log sigma^2
@@ -196,6 +197,7 @@ class RnnEdCvae(_BoxModel):
         super().__init__(config)
         h, z = self.hidden, int(config["latent"])
         self.latent = z
+        self.spread = float(config.get("spread", 1.0))  # fvl train --spread: the futures about the best guess
         self.rnn_ed = RnnEd(config)
         self.prior = _gaussian_head(h, h, z)
         self.phi_F = nn.Linear(4, h)
@@ -229,6 +231,9 @@ class RnnEdCvae(_BoxModel):
         mean, log_var = self._prior(H)
         eps = torch.randn(k, H.shape[0], self.latent, generator=generator, dtype=H.dtype)
         offsets = self._decode(H, mean.unsqueeze(0) + (0.5 * log_var).exp().unsqueeze(0) * eps, e)
+        if self.spread != 1.0:
+            best = self._decode(H, mean.unsqueeze(0), e)
+            offsets = best + self.spread * (offsets - best)
         return offsets * box_scale(image_size).unsqueeze(0) + past_boxes[:, -1:, :].unsqueeze(0)
 
 

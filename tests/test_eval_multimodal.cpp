@@ -12,6 +12,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "fvl/core/error.hpp"
+#include "fvl/eval/calibration.hpp"
 #include "fvl/eval/evaluate.hpp"
 #include "fvl/eval/metrics.hpp"
 #include "fvl/eval/multimodal.hpp"
@@ -289,4 +291,71 @@ TEST(SampleMetrics, EvaluateAddsSampledFiguresDeterministicModelsAsTheirBestOfOn
   EXPECT_FALSE(plain.to_json().contains("sampling"));
   EXPECT_FALSE(plain.to_json().at("rows")[1].contains("sampled"));
   EXPECT_EQ(plain.format_text().find("minFDE"), std::string::npos);
+}
+
+namespace {
+
+// A sampler whose futures are known: its best guess is the last box, its samples the last box
+// moved by N(0, sigma^2) of the image in x and y.
+class CalibrationFakeSampler : public FutureModel {
+ public:
+  explicit CalibrationFakeSampler(double sigma) : sigma_(sigma), config_(ModelConfig::from_cli_name("cvae-x", 8, 4, 3)) {}
+  torch::Tensor forward(const WindowBatch& batch) override { return torch::zeros({batch.size(), config_.future, 4}); }
+  const ModelConfig& config() const override { return config_; }
+  bool stochastic() const override { return true; }
+  torch::Tensor sample(const WindowBatch& batch, int k, torch::Generator& generator) override {
+    auto offsets = torch::zeros({k, batch.size(), config_.future, 4});
+    offsets.narrow(3, 0, 2).copy_(sigma_ * torch::randn({k, batch.size(), config_.future, 2}, generator, torch::kFloat));
+    return offsets;
+  }
+  void set_spread(double spread) override { config_.cvae.spread = spread; }
+
+ private:
+  double sigma_;
+  ModelConfig config_;
+};
+
+// Windows whose true future centres are the last box moved by N(0, (c sigma)^2) of the image.
+WindowBatch calibration_windows(int n, double c_sigma) {
+  torch::manual_seed(17);
+  WindowBatch b;
+  b.past_boxes = torch::tensor({50.0f, 50.0f, 10.0f, 10.0f}).repeat({n, 4, 1});
+  b.image_size = torch::tensor({100.0f, 100.0f}).repeat({n, 1});
+  b.future_boxes = torch::tensor({50.0f, 50.0f, 10.0f, 10.0f}).repeat({n, 3, 1});
+  b.future_boxes.narrow(2, 0, 2).add_(100 * c_sigma * torch::randn({n, 3, 2}));
+  return b;
+}
+
+}  // namespace
+
+// Truth twice as spread as the samples: the 90% region then holds 90% of the true centres where it
+// held about half as drawn, at a spread a little over 2 (a region estimated from 100 samples is a
+// little narrow: each sample's own kernel raises the density at it). The problem is one of scale,
+// so truth twice as wide needs twice the spread.
+TEST(SpreadCalibration, FindsTheSpreadTheTruthNeeds) {
+  CalibrationFakeSampler model(0.05);
+  model.set_spread(3);  // ignored while measuring, put back after
+  SpreadCalibrationOptions o;
+  o.samples = 100;
+  o.max_windows = 1000;
+  const SpreadCalibration r = calibrate_spread(model, calibration_windows(3000, 0.1), o);
+  EXPECT_EQ(r.windows, 1000);
+  EXPECT_EQ(r.samples, 100);
+  EXPECT_GT(r.spread, 2.0) << r.to_json().dump();
+  EXPECT_LT(r.spread, 2.6) << r.to_json().dump();
+  EXPECT_NEAR(r.coverage, 0.9, 0.02);
+  EXPECT_LT(r.coverage_drawn, 0.6);
+  EXPECT_EQ(model.config().cvae.spread, 3);
+  // Samples already as wide as the truth: half that spread.
+  CalibrationFakeSampler right(0.1);
+  const SpreadCalibration same = calibrate_spread(right, calibration_windows(3000, 0.1), o);
+  EXPECT_NEAR(r.spread / same.spread, 2, 0.2) << same.to_json().dump();
+  // Beyond reach: the end of the range.
+  o.max_spread = 1.5;
+  EXPECT_EQ(calibrate_spread(model, calibration_windows(500, 0.1), o).spread, 1.5);
+  // No windows, a model that does not sample.
+  EXPECT_THROW(calibrate_spread(model, WindowBatch{}, o), InputError);
+  torch::manual_seed(1);
+  auto x = make_model(ModelConfig::from_cli_name("x", 8, 4, 3));
+  EXPECT_THROW(calibrate_spread(*x, calibration_windows(10, 0.1), o), std::invalid_argument);
 }

@@ -222,3 +222,46 @@ TEST(RnnEdCvae, CheckpointRoundTripKeepsTheModelAndItsKeys) {
   // Another model's name is refused, naming both.
   EXPECT_NE(input_error([&] { load_predictor(dir / "best.pt", "xoe"); }).find("CVAE-XOE"), std::string::npos);
 }
+
+// The spread scales every sample's offsets about the best guess; 1 leaves the draws as they were.
+TEST(RnnEdCvae, SpreadScalesTheFuturesAboutTheBestGuess) {
+  auto model = make_cvae("cvae-xoe");
+  const auto b = random_batch(4, 4, 3);
+  torch::NoGradGuard no_grad;
+  model->eval();
+  torch::Generator g1 = make_generator(5), g2 = make_generator(5), g3 = make_generator(5);
+  const auto drawn = model->sample(b, 6, g1);
+  model->set_spread(1);
+  EXPECT_TRUE(torch::equal(model->sample(b, 6, g2), drawn));
+  model->set_spread(2.5);
+  EXPECT_EQ(model->config().cvae.spread, 2.5);
+  const auto best = model->forward(b).unsqueeze(0);
+  const auto wide = model->sample(b, 6, g3);
+  EXPECT_TRUE(torch::allclose(wide - best, 2.5 * (drawn - best), 1e-5, 1e-6));
+  EXPECT_GT((wide - drawn).abs().max().item<double>(), 1e-6);
+  EXPECT_THROW(model->set_spread(0), std::invalid_argument);
+  EXPECT_THROW(model->set_spread(std::nan("")), std::invalid_argument);
+  // A model that does not sample has no spread.
+  torch::manual_seed(1);
+  auto x = make_model(ModelConfig::from_cli_name("x", 8, 4, 3));
+  EXPECT_THROW(x->set_spread(2), std::logic_error);
+}
+
+// "spread" is in the model's keys only when it is not 1 (files of before it read as 1); a bad
+// one is refused naming the key.
+TEST(RnnEdCvae, SpreadIsAKeyOnlyWhenSet) {
+  ModelConfig c = cvae_config("cvae-x");
+  EXPECT_FALSE(c.to_json().contains("spread"));
+  c.cvae.spread = 1.75;
+  const auto j = c.to_json();
+  ASSERT_TRUE(j.contains("spread"));
+  EXPECT_EQ(ModelConfig::from_json(j, "m").cvae.spread, 1.75);
+  auto bad = j;
+  bad["spread"] = -1;
+  EXPECT_NE(input_error([&] { ModelConfig::from_json(bad, "m"); }).find("spread"), std::string::npos);
+  bad["spread"] = "wide";
+  EXPECT_NE(input_error([&] { ModelConfig::from_json(bad, "m"); }).find("spread"), std::string::npos);
+  auto absent = j;
+  absent.erase("spread");
+  EXPECT_EQ(ModelConfig::from_json(absent, "m").cvae.spread, 1.0);
+}

@@ -112,11 +112,12 @@ TEST(PretrainedModels, PythonModuleMatchesTheCppModels) {
     checkpoints.push_back(dir / "keras-xoe.pt");
     write_checkpoint(checkpoints.back(), nlohmann::json::object(), *make_model(config));
   }
-  for (const char* cvae : {"cvae-x", "cvae-xoe"}) {  // the sampling models, untrained
+  for (const char* cvae : {"cvae-x", "cvae-xoe"}) {  // the sampling models, untrained; one with a spread
     torch::manual_seed(6);
     checkpoints.push_back(dir / (std::string(cvae) + ".pt"));
-    write_checkpoint(checkpoints.back(), nlohmann::json::object(),
-                     *make_model(ModelConfig::from_cli_name(cvae, 32, 10, 10)));
+    auto config = ModelConfig::from_cli_name(cvae, 32, 10, 10);
+    if (std::string(cvae) == "cvae-xoe") config.cvae.spread = 1.7;
+    write_checkpoint(checkpoints.back(), nlohmann::json::object(), *make_model(config));
   }
   std::string args;
   for (const fs::path& ck : checkpoints) {

@@ -228,5 +228,40 @@ TEST(TrainCli, Bf16RunRecordsItsPrecisionAndEvalMeasuresTheDifference) {
   EXPECT_LT(max_px, 5.0);
 }
 
+// A sampling model's futures get their spread after training: chosen on the held-out videos
+// (auto), or as given; written into best.pt, which then samples with it.
+TEST(TrainCli, SamplingRunGetsTheSpreadOfItsFutures) {
+  TempDir dir("fvl-train-cli");
+  write_track_store(dir / "store", store_tracks());
+  const std::string common = "train --data " + q(dir / "store") +
+                             " --model cvae-x --hidden 8 --latent 4 --epochs 2 --past 4 --future 3 --stride 3 --batch 16 "
+                             "--seed 1 --val-fraction 0.3 --out ";
+  auto r = run_cli(common + q(dir / "auto"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("spread of the futures about the best guess"), std::string::npos) << r.output;
+  const auto header = read_checkpoint_header(dir / "auto" / "best.pt");
+  const auto& c = header.at("calibration");
+  EXPECT_EQ(c.at("level"), 0.9);
+  EXPECT_GT(c.at("windows").get<int>(), 0);
+  EXPECT_EQ(header.at("model").value("spread", 1.0), c.at("spread").get<double>());
+  EXPECT_NE(c.at("spread").get<double>(), 1.0);  // untrained futures are not calibrated by chance
+  // The loaded model samples with it.
+  const auto p = load_predictor(dir / "auto" / "best.pt", "cvae-x");
+  EXPECT_EQ(dynamic_cast<const LearnedPredictor&>(*p).model()->config().cvae.spread, c.at("spread").get<double>());
+
+  r = run_cli(common + q(dir / "given") + " --spread 1.5");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("1.5 (given)"), std::string::npos) << r.output;
+  EXPECT_EQ(read_checkpoint_header(dir / "given" / "best.pt").at("model").at("spread"), 1.5);
+
+  r = run_cli(common + q(dir / "bad") + " --spread wide");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--spread"), std::string::npos) << r.output;
+  r = run_cli("train --data " + q(dir / "store") + " --model x --hidden 8 --epochs 1 --past 4 --future 3 --spread 2 --out " +
+              q(dir / "x"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--spread"), std::string::npos) << r.output;
+}
+
 }  // namespace
 }  // namespace fvl

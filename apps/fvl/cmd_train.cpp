@@ -47,7 +47,20 @@ struct TrainArgs {
   BoxJitter jitter;  ///< --jitter, --jitter-size, --jitter-outliers, --jitter-outlier-scale, --jitter-share, --jitter-seed
   double dist_timeout = 300;
   CvaeSettings cvae;  ///< --latent, --kl-weight, --train-samples (the CVAE family's keys)
+  std::string spread = "auto";  ///< --spread: auto (chosen on the held-out windows) or a number
 };
+
+// --spread: 0 for auto, else the positive number given.
+double spread_option(const std::string& s) {
+  if (s == "auto") return 0;
+  try {
+    std::size_t used = 0;
+    const double v = std::stod(s, &used);
+    if (used == s.size() && v > 0 && std::isfinite(v)) return v;
+  } catch (const std::exception&) {
+  }
+  throw InputError("--spread", fmt::format("'{}' is neither auto nor a positive number", s));
+}
 
 // Paths made absolute: a resumed run may start in another folder.
 std::string absolute_path(const std::string& p) { return p.empty() ? p : fs::absolute(p).lexically_normal().string(); }
@@ -167,7 +180,7 @@ std::string hidden_defaults() {
 void train_ego(const TrainArgs& a, const CLI::App& cmd) {
   const auto given = [&cmd](const char* name) { return cmd.get_option(name)->count() > 0; };
   for (const char* o : {"--init", "--ego", "--ego-model", "--select", "--loss", "--max-windows", "--arch", "--precision", "--latent",
-                        "--kl-weight", "--train-samples", "--jitter", "--jitter-size", "--jitter-outliers",
+                        "--kl-weight", "--train-samples", "--spread", "--jitter", "--jitter-size", "--jitter-outliers",
                         "--jitter-outlier-scale", "--jitter-share", "--jitter-seed"})
     if (given(o)) throw InputError(o, "not an option of --model ego");
   EgoRunConfig config;
@@ -324,8 +337,9 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
   if (config.model.arch != RnnEdArch::Fvl && !takes_arch(config.model))
     throw InputError("--arch", "an option of the " + arch_models() + ", not of " + config.model.display_name());
   if (!config.model.to_json().contains("latent"))
-    for (const char* o : {"--latent", "--kl-weight", "--train-samples"})
+    for (const char* o : {"--latent", "--kl-weight", "--train-samples", "--spread"})
       if (given(o)) throw InputError(o, "an option of the sampling models (" + cvae_models() + "), not of " + config.model.display_name());
+  const double spread = spread_option(a.spread);  // before the data is read
   const DataOptions data_options = filter_from_json(config.data_filter, config.data);
   DatasetOptions dataset = data_options.dataset();
   dataset.needs_flow = config.model.reads_flow();
@@ -388,6 +402,22 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     std::printf("best epoch %d of %d: validation RMSE %.5f, ADE %.2f px, FDE %.2f px (train RMSE %.5f)\n",
                 r.best_epoch, r.epochs, b.val_rmse, b.val_ade_px, b.val_fde_px, b.train_rmse);
   }
+  // A sampling model's futures get their spread (rank 0 alone writes the folder).
+  if ((!comm || comm->rank() == 0) && r.model && r.model->stochastic() && fs::exists(out / "best.pt")) {
+    if (spread == 0 && data.val.size() == 0) {
+      std::printf("no held-out windows to choose the spread of the futures on: they keep the spread they are drawn "
+                  "with (1)\n");
+    } else {
+      const nlohmann::json c = set_run_spread(out, data.val, spread, config.train.precision, config.train.seed);
+      if (spread > 0)
+        std::printf("spread of the futures about the best guess: %g (given)\n", spread);
+      else
+        std::printf("spread of the futures about the best guess: %.3g, chosen on %lld held-out windows: their 90%% "
+                    "region 1 s ahead holds %.1f%% of the true futures (%.1f%% as drawn)\n",
+                    c.at("spread").get<double>(), c.at("windows").get<long long>(), 100 * c.at("coverage").get<double>(),
+                    100 * c.at("coverage_drawn").get<double>());
+    }
+  }
   const std::string dir = out.string();
   std::printf("wrote %s/best.pt (best model), %s/last.pt (fvl train --resume --out %s), %s/loss.csv, %s/loss.png, "
               "%s/val_error.png\n",
@@ -442,6 +472,11 @@ RegisterCommand reg(40, [](CLI::App& app) {
                               "them (BiTraP's best-of-many; default {}: the standard CVAE loss)",
                               cvae_defaults.train_samples))
       ->check(CLI::Range(1, 65536));
+  cmd->add_option("--spread", args->spread,
+                  "Sampling models: the spread of the futures about the best guess, set in best.pt after training; "
+                  "auto: chosen on the held-out videos so that the 90% region holds 90% of their true futures 1 s "
+                  "ahead (docs/METHODS.md); a number: that spread (1: as drawn)")
+      ->capture_default_str();
   cmd->add_option("--hidden", args->hidden, "GRU hidden size / Conv1D width (default: the model's own, " + hidden_defaults() + ")")
       ->check(CLI::PositiveNumber);
   add_horizon_options(cmd, args->past, args->future);

@@ -151,6 +151,10 @@ torch::Tensor FutureModel::sample(const WindowBatch& batch, int k, torch::Genera
   return repeat_futures(forward(batch), k);
 }
 
+void FutureModel::set_spread(double) {
+  throw std::logic_error(config().display_name() + " draws no futures: it has no spread to set");
+}
+
 LearnedPredictor::LearnedPredictor(std::shared_ptr<FutureModel> model) : model_(std::move(model)) {
   if (!model_) throw std::invalid_argument("LearnedPredictor: null model");
   model_->eval();  // batch normalisation (Conv1D) uses its running statistics from here on

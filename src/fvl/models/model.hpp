@@ -41,6 +41,11 @@ struct CvaeSettings {
   int latent = 32;          ///< the size of z ("latent")
   double kl_weight = 5e-4;  ///< the weight of KL(q || p) against the reconstruction ("kl_weight")
   int train_samples = 1;    ///< reconstructions per window in training, the best of them counted ("train_samples")
+  /// The sampled futures' spread about the best guess ("spread", absent: 1, as drawn): each
+  /// sample's offsets Y_k become Y_mu + spread (Y_k - Y_mu), Y_mu the decoder at the prior mean.
+  /// fvl train sets it on the held-out videos so the 90% region holds 90% of the true futures
+  /// (eval/calibration.hpp).
+  double spread = 1;
 };
 
 /// A learned box model: its family (models/registry.hpp), that family's settings, its size, and
@@ -89,6 +94,9 @@ class FutureModel : public torch::nn::Module {
   /// K futures, normalised offsets [K, B, delta, 4], drawn with `generator` (the same generator
   /// state gives the same samples). Default: forward() repeated.
   virtual torch::Tensor sample(const WindowBatch& batch, int k, torch::Generator& generator);
+  /// A sampling model's spread of its futures about its best guess (CvaeSettings::spread; its
+  /// config() says it from then on). std::logic_error for a model that does not sample.
+  virtual void set_spread(double spread);
 
   /// Whether forward() runs fvl's fused kernels (default: kernels/gru_kernels.hpp,
   /// kernels/conv_kernels.hpp) or the plain libtorch modules (to compare them; same parameters,

@@ -1,5 +1,7 @@
 #include "fvl/models/rnn_ed_cvae.hpp"
 
+#include <cmath>
+
 #include <fmt/format.h>
 
 #include "fvl/core/error.hpp"
@@ -64,7 +66,16 @@ torch::Tensor RnnEdCvae::decode_samples(const torch::Tensor& H, const torch::Ten
   if (k < 1) throw std::invalid_argument(fmt::format("{}: {} samples", config_.display_name(), k));
   const Gaussian p = prior(H);
   const auto eps = torch::randn({k, H.size(0), config_.cvae.latent}, generator, H.options());
-  return decode_latent(H, p.mean.unsqueeze(0) + (0.5 * p.log_var).exp().unsqueeze(0) * eps, e);
+  const auto samples = decode_latent(H, p.mean.unsqueeze(0) + (0.5 * p.log_var).exp().unsqueeze(0) * eps, e);
+  if (config_.cvae.spread == 1) return samples;
+  const auto best = decode_latent(H, p.mean.unsqueeze(0), e);  // [1, N, delta, 4]
+  return best + config_.cvae.spread * (samples - best);
+}
+
+void RnnEdCvae::set_spread(double spread) {
+  if (!(spread > 0 && std::isfinite(spread)))
+    throw std::invalid_argument(fmt::format("{}: spread {} is not a positive number", config_.display_name(), spread));
+  config_.cvae.spread = spread;
 }
 
 torch::Tensor RnnEdCvae::forward(const WindowBatch& batch) {
@@ -121,6 +132,7 @@ class RnnEdCvaeFamily : public RnnEdVariantFamily {
     j["latent"] = c.cvae.latent;
     j["kl_weight"] = c.cvae.kl_weight;
     j["train_samples"] = c.cvae.train_samples;
+    if (c.cvae.spread != 1) j["spread"] = c.cvae.spread;  // absent: 1 (the files of before it existed)
   }
   void read_keys(ModelConfig& c, const nlohmann::json& j, const std::string& where) const override {
     RnnEdVariantFamily::read_keys(c, j, where);
@@ -135,6 +147,11 @@ class RnnEdCvaeFamily : public RnnEdVariantFamily {
     if (!j.contains("kl_weight") || !j.at("kl_weight").is_number() || !(j.at("kl_weight").get<double>() >= 0))
       throw InputError(where + ":kl_weight", "missing or not a non-negative number");
     c.cvae.kl_weight = j.at("kl_weight").get<double>();
+    if (j.contains("spread")) {
+      if (!j.at("spread").is_number() || !(j.at("spread").get<double>() > 0) || !std::isfinite(j.at("spread").get<double>()))
+        throw InputError(where + ":spread", "not a positive number");
+      c.cvae.spread = j.at("spread").get<double>();
+    }
   }
   std::shared_ptr<FutureModel> make(const ModelConfig& c) const override { return std::make_shared<RnnEdCvae>(c); }
 };

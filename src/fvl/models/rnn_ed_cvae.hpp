@@ -55,6 +55,7 @@ class RnnEdCvae : public FutureModel, public StreamingModel {
   bool stochastic() const override { return true; }
   /// K futures, normalised offsets [K, B, delta, 4].
   torch::Tensor sample(const WindowBatch& batch, int k, torch::Generator& generator) override;
+  void set_spread(double spread) override;
   const ModelConfig& config() const override { return config_; }
   /// RNN-ED's encoders and decoder run at `precision`; the recognition and prior networks (small,
   /// libtorch's own layers) in fp32.

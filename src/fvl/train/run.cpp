@@ -19,6 +19,7 @@
 #include "fvl/core/version.hpp"
 #include "fvl/models/checkpoint.hpp"
 #include "fvl/models/checkpoint_file.hpp"
+#include "fvl/eval/calibration.hpp"
 
 namespace fvl {
 namespace fs = std::filesystem;
@@ -372,6 +373,32 @@ FolderRun train_in_folder(const fs::path& dir, const json& record, std::span<con
   if (control.collective) control.collective->barrier("the barrier at the end of training");
   result.epochs = trainer.epoch();
   return result;
+}
+
+json set_run_spread(const fs::path& dir, const WindowBatch& val, double spread, kernels::Precision precision,
+                    std::uint64_t seed) {
+  const OutputLock lock(dir);
+  const fs::path best = dir / "best.pt";
+  CheckpointFile ck = read_checkpoint(best);
+  const std::shared_ptr<FutureModel> model = make_model(checkpoint_model(ck.header, best));
+  load_model_state(*model, ck);
+  model->set_precision(precision);
+  json chosen;
+  if (spread > 0) {
+    chosen = {{"spread", spread}, {"given", true}};
+  } else {
+    SpreadCalibrationOptions options;
+    options.seed = seed;
+    const SpreadCalibration c = calibrate_spread(*model, val, options);
+    chosen = c.to_json();
+    spread = c.spread;
+  }
+  model->set_spread(spread);
+  json header = ck.header;
+  header.erase("model");  // written anew from the model, with its spread
+  header["calibration"] = chosen;
+  write_checkpoint(best, std::move(header), *model);
+  return chosen;
 }
 
 RunResult train_run(const fs::path& dir, const RunConfig& config, const TrainingData& data, const RunControl& control,

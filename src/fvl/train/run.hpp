@@ -148,4 +148,13 @@ FolderRun train_in_folder(const std::filesystem::path& dir, const nlohmann::json
 RunResult train_run(const std::filesystem::path& dir, const RunConfig& config, const TrainingData& data,
                     const RunControl& control, const ModelFactory& factory = make_model);
 
+/// A sampling model's run, once trained: the spread of its futures about its best guess
+/// (CvaeSettings::spread) written into DIR/best.pt, `spread` itself when > 0, else chosen on
+/// `val` (the run's held-out windows) so that the 90% region holds 90% of their true futures 1 s
+/// ahead (eval/calibration.hpp), the futures drawn with `seed` at `precision`. best.pt's header
+/// then has "calibration": what was chosen and the coverage before and after (returned too;
+/// {"spread", "given": true} for a given spread). Holds DIR's lock while it writes.
+nlohmann::json set_run_spread(const std::filesystem::path& dir, const WindowBatch& val, double spread,
+                              kernels::Precision precision, std::uint64_t seed);
+
 }  // namespace fvl
