@@ -2,11 +2,14 @@
 # Trains the models of models/kitti/ (what `fvl predict` uses when no --model is given) for
 # KITTI's colour camera 2: 1242 x 375, fx = fy = 721.5, 1.65 m above the road.
 #
-#   scripts/train-kitti-models.sh [OUT]          (default OUT: out/kitti-models; about 40 minutes on 2 cores)
+#   scripts/train-kitti-models.sh [OUT]   (default OUT: out/kitti-models; about 40 minutes on 2 cores
+#                                          before CVAE-X joined, whose two trainings took 7 and 3.5 min
+#                                          in bf16 on one thread; the script trains in fp32)
 #
 # 1. The built-in world rendered for that camera, true features only (no frames): 300 videos.
-# 2. RNN-ED-X, -XE, -XO, -XOE and Conv1D (hidden 128) on it, 20 epochs, two trainings at a time.
-# 3. RNN-ED-X fine-tuned on the real KITTI tracking boxes (boxes only; KITTI's tracking set has
+# 2. RNN-ED-X, -XE, -XO, -XOE, Conv1D and the sampling CVAE-X (hidden 128) on it, 20 epochs, two
+#    trainings at a time.
+# 3. RNN-ED-X and CVAE-X fine-tuned on the real KITTI tracking boxes (boxes only; KITTI's tracking set has
 #    no odometry, so the E and O models stay simulator-only): the labels and, when there are
 #    trackers' results in kitti-tracking/trackers/*/ (or TRACKS=DIR,DIR), theirs too, stride 1,
 #    lr 0.0001, 15% held out, mirrored (the recipe chosen on held-out training sequences,
@@ -47,7 +50,7 @@ train() {  # model seed [extra options]
 
 # Two trainings at a time, one thread each: the fastest use of 2 cores (docs/METHODS.md, speed).
 jobs_list=()
-for s in $SEEDS; do for m in x xo xoe xe conv1d; do jobs_list+=("$m $s"); done; done
+for s in $SEEDS; do for m in x xo xoe xe conv1d cvae-x; do jobs_list+=("$m $s"); done; done
 for ((i = 0; i < ${#jobs_list[@]}; i += 2)); do
   train ${jobs_list[i]} &
   if ((i + 1 < ${#jobs_list[@]})); then train ${jobs_list[i + 1]} & fi
@@ -62,6 +65,10 @@ fi
 for s in $SEEDS; do
   $FVL --threads 2 --quiet train --data "$KITTI" --model x --hidden 128 --epochs 20 "${boxes[@]}" \
     --seed "$s" --init "$OUT/runs/x-sim-s$s" --overwrite --out "$OUT/runs/x-kitti-s$s" > "$OUT/logs/x-kitti-s$s.log" 2>&1
+  # The sampling CVAE-X alike; its run ends by choosing the spread of its futures on the held-out videos.
+  $FVL --threads 2 --quiet train --data "$KITTI" --model cvae-x --hidden 128 --epochs 20 "${boxes[@]}" \
+    --seed "$s" --init "$OUT/runs/cvae-x-sim-s$s" --overwrite --out "$OUT/runs/cvae-x-kitti-s$s" \
+    > "$OUT/logs/cvae-x-kitti-s$s.log" 2>&1
 done
 
 # The future ego-motion predictor (fvl predict's E without a planner) on the same drives' poses.
@@ -73,7 +80,8 @@ done
 
 s=${SEEDS%% *}
 cp "$OUT/runs/ego-sim-s$s/best.pt" "$OUT/models/ego.pt"  # already the model alone (no training state)
-for pair in "rnn-ed-x x-kitti" "rnn-ed-xe xe-sim" "rnn-ed-xo xo-sim" "rnn-ed-xoe xoe-sim" "conv1d conv1d-sim"; do
+for pair in "rnn-ed-x x-kitti" "rnn-ed-xe xe-sim" "rnn-ed-xo xo-sim" "rnn-ed-xoe xoe-sim" "conv1d conv1d-sim" \
+  "cvae-x cvae-x-kitti"; do
   set -- $pair
   $FVL checkpoint "$OUT/runs/$2-s$s" --convert "$OUT/models/$1.pt" > /dev/null
 done

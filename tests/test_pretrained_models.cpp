@@ -36,7 +36,8 @@ constexpr Shipped kShipped[] = {{"rnn-ed-x.pt", "x", "RNN-ED-X"},
                                 {"rnn-ed-xe.pt", "xe", "RNN-ED-XE"},
                                 {"rnn-ed-xo.pt", "xo", "RNN-ED-XO"},
                                 {"rnn-ed-xoe.pt", "xoe", "RNN-ED-XOE"},
-                                {"conv1d.pt", "conv1d", "Conv1D"}};
+                                {"conv1d.pt", "conv1d", "Conv1D"},
+                                {"cvae-x.pt", "cvae-x", "CVAE-X"}};
 
 fs::path shipped(const char* file) { return test::source_dir() / "models" / "kitti" / file; }
 
@@ -82,6 +83,11 @@ TEST(PretrainedModels, LoadAsTheModelTheirNameSays) {
     EXPECT_EQ(load_predictor(shipped(s.file), s.model)->name(), s.row);
   }
   EXPECT_LT(bytes, 10u << 20) << "the shipped models should stay under 10 MB in all";
+  // The sampling model ships with the spread chosen on its held-out videos.
+  const nlohmann::json cvae = read_checkpoint_header(shipped("cvae-x.pt"));
+  EXPECT_GT(cvae.at("model").at("spread").get<double>(), 1.0);
+  EXPECT_EQ(cvae.at("calibration").at("spread"), cvae.at("model").at("spread"));
+  EXPECT_NEAR(cvae.at("calibration").at("coverage").get<double>(), 0.9, 0.01);
   // fvl predict finds them beside the build, as an installed fvl finds them beside itself.
   EXPECT_TRUE(fs::equivalent(models_dir(), test::source_dir() / "models"));
   for (const char* f : {"LICENSE.md", "README.md"}) EXPECT_TRUE(fs::exists(test::source_dir() / "models/kitti" / f)) << f;
@@ -114,7 +120,7 @@ TEST(PretrainedModels, PythonModuleMatchesTheCppModels) {
   }
   for (const char* cvae : {"cvae-x", "cvae-xoe"}) {  // the sampling models, untrained; one with a spread
     torch::manual_seed(6);
-    checkpoints.push_back(dir / (std::string(cvae) + ".pt"));
+    checkpoints.push_back(dir / ("untrained-" + std::string(cvae) + ".pt"));  // not the shipped one's name: NPZ by stem
     auto config = ModelConfig::from_cli_name(cvae, 32, 10, 10);
     if (std::string(cvae) == "cvae-xoe") config.cvae.spread = 1.7;
     write_checkpoint(checkpoints.back(), nlohmann::json::object(), *make_model(config));
@@ -162,7 +168,7 @@ TEST(PretrainedModels, PythonModuleMatchesTheCppModels) {
       EXPECT_LT(d_samples, 1e-5) << name << " (" << path << "): the sampled futures over the image size";
     }
   }
-  EXPECT_EQ(sampled, 2u) << "the CVAE checkpoints' sampled futures compared";
+  EXPECT_EQ(sampled, 3u) << "the CVAE checkpoints' sampled futures compared (the shipped one and two made here)";
   EXPECT_EQ(n, checkpoints.size()) << r.output;
 }
 
@@ -176,7 +182,7 @@ TEST(PretrainedModels, BeatConstAccelOnTheirCameraFromAnUnseenSeed) {
   std::string args = fmt::format("eval --data {} --split all --models constaccel", (dir / "sim" / "store").string());
   for (const auto& s : kShipped) args += fmt::format(",{}", s.model);
   for (const auto& s : kShipped) args += fmt::format(" --checkpoint {}={}", s.model, shipped(s.file).string());
-  args += " --json " + (dir / "eval.json").string();
+  args += " --samples 0 --json " + (dir / "eval.json").string();  // the best guesses (the CVAE's too)
   r = test::run_cli(args);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   std::ifstream in(dir / "eval.json");
