@@ -28,7 +28,9 @@
 // forward() is the model's single best guess, the decoder at the prior mean z = mu_p, so
 // validation, the trainer's best epoch and every caller of a deterministic model keep working;
 // sample() draws K futures z_k = mu_p + sigma_p eps_k, eps_k ~ N(0, I) from the caller's generator,
-// decoded in one batch of K x B. The encoders and the decoder run RNN-ED's fused kernels.
+// decoded in one batch of K x B, then spread about the best guess Y_mu: Y_mu + s (Y_k - Y_mu), s
+// the "spread" (1: as drawn; fvl train chooses it on held-out videos, eval/calibration.hpp). The
+// encoders and the decoder run RNN-ED's fused kernels.
 //
 // Online it streams as RNN-ED does (StreamingModel): RNN-ED's encoder steps and fusion to H, then
 // decode() at the prior mean or decode_samples() from the prior, so the online predictor keeps a
