@@ -66,10 +66,12 @@ torch::Tensor RnnEdCvae::decode_samples(const torch::Tensor& H, const torch::Ten
   if (k < 1) throw std::invalid_argument(fmt::format("{}: {} samples", config_.display_name(), k));
   const Gaussian p = prior(H);
   const auto eps = torch::randn({k, H.size(0), config_.cvae.latent}, generator, H.options());
-  const auto samples = decode_latent(H, p.mean.unsqueeze(0) + (0.5 * p.log_var).exp().unsqueeze(0) * eps, e);
-  if (config_.cvae.spread == 1) return samples;
-  const auto best = decode_latent(H, p.mean.unsqueeze(0), e);  // [1, N, delta, 4]
-  return best + config_.cvae.spread * (samples - best);
+  const auto z = p.mean.unsqueeze(0) + (0.5 * p.log_var).exp().unsqueeze(0) * eps;
+  if (config_.cvae.spread == 1) return decode_latent(H, z, e);
+  // The best guess the futures spread about, in the samples' decoder pass rather than a second one.
+  const auto all = decode_latent(H, torch::cat({p.mean.unsqueeze(0), z}), e);  // [1 + k, N, delta, 4]
+  const auto best = all.narrow(0, 0, 1);
+  return best + config_.cvae.spread * (all.narrow(0, 1, k) - best);
 }
 
 void RnnEdCvae::set_spread(double spread) {
