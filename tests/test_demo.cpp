@@ -3,6 +3,7 @@
 // second run skips what is done.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <sstream>
 #include <thread>
@@ -134,4 +135,32 @@ TEST(Demo, JpegFramesBf16AndAnInterruptedStageContinues) {
   EXPECT_NE(r.output.find("ego-seed1: done in an earlier run, skipped"), std::string::npos) << r.output;
   EXPECT_TRUE(fs::exists(out / ".stages" / "train-xoe-seed2.done"));
   EXPECT_NE(fvl::read_file(out / ".stages" / "eval.done").find("seed2"), std::string::npos);
+
+  // A training killed between its epochs (a crash, the machine going down) continues from its
+  // last.pt when the demo runs again, its seconds counted in.
+  std::string two_epochs = cmd;
+  two_epochs.replace(two_epochs.find("--epochs 1"), 10, "--epochs 2");
+  r = fvl::test::run_shell("FVL_KILL_AT='commit last.pt:2' " + fvl::test::quoted(fvl::test::cli_path()) + " " +
+                           two_epochs);
+  ASSERT_NE(r.exit_code, 0) << r.output;
+  std::vector<fs::path> started;
+  for (const auto& e : fs::directory_iterator(out / ".stages"))
+    if (e.path().extension() == ".started") started.push_back(e.path());
+  ASSERT_EQ(started.size(), 1u) << r.output;
+  const std::string stage = started[0].stem().string();
+  ASSERT_EQ(stage.rfind("train-", 0), 0u) << stage;
+  const std::string stopped = fvl::read_file(started[0]);
+  const double before = std::stod(stopped.substr(stopped.find('\n') + 1));
+  EXPECT_GT(before, 0.0) << stopped;
+  r = run_cli(two_epochs);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("continuing the run of this stage that stopped after"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("--resume"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("resumed after epoch 1"), std::string::npos) << r.output;
+  const std::string model = stage.substr(6, stage.rfind("-seed") - 6);
+  const std::string curve = fvl::read_file(out / "runs" / "seed1" / model / "loss.csv");
+  EXPECT_EQ(std::count(curve.begin(), curve.end(), '\n'), 3) << curve;  // header and two epochs
+  const std::string finished = fvl::read_file(out / ".stages" / (stage + ".done"));
+  EXPECT_GE(std::stod(finished.substr(finished.find('\n') + 1)), before) << finished;
+  EXPECT_FALSE(fs::exists(started[0]));
 }

@@ -118,12 +118,24 @@ pid_t spawn_child(const std::string& self, const std::vector<std::string>& args,
 }
 
 /// Waits for child `pid` (-1: any child); returns {its pid, its exit status (128 + signal if killed)}.
-std::pair<pid_t, int> wait_child(pid_t pid) {
+/// With `tick`, polls instead of blocking and calls it every few seconds meanwhile.
+std::pair<pid_t, int> wait_child(pid_t pid, const std::function<void()>& tick = {}) {
+  using namespace std::chrono_literals;
   int status = 0;
-  pid_t done = 0;
-  while ((done = waitpid(pid, &status, 0)) < 0)
-    if (errno != EINTR) throw std::runtime_error("waitpid failed");
-  return {done, WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0)};
+  auto ticked = std::chrono::steady_clock::now();
+  for (;;) {
+    const pid_t done = waitpid(pid, &status, tick ? WNOHANG : 0);
+    if (done > 0)
+      return {done, WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0)};
+    if (done < 0 && errno != EINTR) throw std::runtime_error("waitpid failed");
+    if (done == 0) {
+      std::this_thread::sleep_for(50ms);
+      if (std::chrono::steady_clock::now() - ticked >= 5s) {
+        tick();
+        ticked = std::chrono::steady_clock::now();
+      }
+    }
+  }
 }
 
 /// A stage is done when its stamp holds the same command line: re-running the demo skips it,
@@ -139,9 +151,10 @@ bool stage_done(const DemoPlan& p, const Stage& s) {
   return in && std::getline(in, line) && line == command_line(s.args);
 }
 
-/// A stage that was started and did not finish: its command line, then the seconds it ran before
-/// it was stopped. A re-run with the same command continues it (simulate and extract skip the
-/// videos they finished) and counts those seconds in.
+/// A stage that was started and did not finish: its command line, then the seconds it has run,
+/// rewritten every few seconds while it runs (so even a demo killed with it, by a reboot or
+/// `kill -9`, leaves them). A re-run with the same command continues it (simulate and extract skip
+/// the videos they finished, a training resumes from its last.pt) and counts those seconds in.
 fs::path started_path(const DemoPlan& p, const Stage& s) {
   return fs::path(p.out) / ".stages" / (s.name + ".started");
 }
@@ -154,6 +167,11 @@ std::optional<double> interrupted_seconds(const DemoPlan& p, const Stage& s) {
   double seconds = 0;
   if (!(in >> seconds)) seconds = 0;  // killed before it could say
   return seconds;
+}
+
+void write_started(const DemoPlan& p, const Stage& s, std::optional<double> seconds) {
+  write_file_atomic(started_path(p, s),
+                    command_line(s.args) + "\n" + (seconds ? fmt::format("{:.1f}\n", *seconds) : std::string()));
 }
 
 /// The folder a stage writes as a whole, emptied before the stage (re)runs with another command: a
@@ -269,6 +287,36 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
 bool is_box_training(const Stage& s) { return s.name.rfind("train-", 0) == 0; }
 bool is_training(const Stage& s) { return is_box_training(s) || s.name.rfind("ego-", 0) == 0; }
 
+/// How a stage starts: afresh, or continuing a run of the same command that stopped.
+struct StageStart {
+  std::vector<std::string> args;  ///< what runs: the stage's command, with --resume to continue a training
+  double before = 0;              ///< seconds the earlier run spent
+  bool continued = false;
+};
+
+/// A data stage continues in the folder it writes; a training, from the last.pt of its --out (a
+/// training stopped before its first epoch ended has none and starts over).
+StageStart stage_start(const DemoPlan& p, const Stage& s) {
+  const std::optional<double> before = interrupted_seconds(p, s);
+  if (before && stage_output(p, s)) return {s.args, *before, true};
+  if (before && is_training(s)) {
+    const auto out = std::find(s.args.begin(), s.args.end(), "--out");
+    if (out != s.args.end() && out + 1 != s.args.end() && fs::exists(fs::path(*(out + 1)) / "last.pt"))
+      return {concat(s.args, {"--resume"}), *before, true};
+  }
+  return {s.args, 0, false};
+}
+
+void say_continued(const Stage& s, const StageStart& start, const DemoPlan& p) {
+  if (!start.continued) return;
+  if (const auto dir = stage_output(p, s))
+    std::printf("  continuing the run of this stage that stopped after %s (%s keeps what it finished)\n",
+                format_duration(start.before).c_str(), dir->c_str());
+  else
+    std::printf("  continuing the run of this stage that stopped after %s, from its last.pt: $ %s\n",
+                format_duration(start.before).c_str(), command_line(start.args).c_str());
+}
+
 /// Seconds a finished stage took, from its stamp (0 when there is none).
 double stage_seconds(const fs::path& out, const std::string& stage) {
   std::ifstream in(out / ".stages" / (stage + ".done"));
@@ -339,30 +387,24 @@ void finish_stage(const DemoPlan& plan, const Stage& s, double took) {
 void run_stage(const DemoPlan& plan, const std::string& self, std::vector<Stage>& stages, std::size_t i,
                double elapsed) {
   const Stage& s = stages[i];
-  // Only the stages that write one folder continue where they stopped; a training starts over.
-  const std::optional<fs::path> dir = stage_output(plan, s);
-  const double before = dir ? interrupted_seconds(plan, s).value_or(-1) : -1;  // < 0: a fresh start
-  const bool resume = before >= 0;
+  const StageStart start = stage_start(plan, s);
   std::printf("\n[%zu/%zu] %s (%s so far): %s\n  $ %s\n", i + 1, stages.size(), s.name.c_str(),
               format_duration(elapsed).c_str(), s.what.c_str(), command_line(s.args).c_str());
-  if (resume)
-    std::printf("  continuing the run of this stage that stopped after %s (%s keeps what it finished)\n",
-                format_duration(before).c_str(), dir->c_str());
+  say_continued(s, start, plan);
   std::fflush(stdout);
   std::error_code ec;
   fs::remove(stamp_path(plan, s), ec);
-  if (dir && !resume) fs::remove_all(*dir);
-  write_file_atomic(started_path(plan, s), command_line(s.args) + "\n");
+  if (const auto dir = stage_output(plan, s); dir && !start.continued) fs::remove_all(*dir);
+  write_started(plan, s, start.continued ? std::optional(start.before) : std::nullopt);
   const auto ts = std::chrono::steady_clock::now();
-  const int rc = wait_child(spawn_child(self, s.args)).second;
-  const double took =
-      std::max(before, 0.0) + std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+  auto took = [&] { return start.before + std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count(); };
+  const int rc = wait_child(spawn_child(self, start.args), [&] { write_started(plan, s, took()); }).second;
   if (rc != 0) {
-    write_file_atomic(started_path(plan, s), command_line(s.args) + "\n" + fmt::format("{:.1f}\n", took));
+    write_started(plan, s, took());
     stage_failed(s, rc, "");
   }
-  finish_stage(plan, s, took);
-  std::printf("  %s took %s\n", s.name.c_str(), format_duration(took).c_str());
+  finish_stage(plan, s, took());
+  std::printf("  %s took %s\n", s.name.c_str(), format_duration(took()).c_str());
 }
 
 /// Runs the stages `group` (trainings), plan.train_jobs at a time, each writing its output to
@@ -379,6 +421,10 @@ void run_side_by_side(const DemoPlan& plan, const std::string& self, std::vector
   struct Running {
     std::size_t stage;
     std::chrono::steady_clock::time_point started;
+    double before;  ///< seconds of an earlier run it continues
+    double took() const {
+      return before + std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    }
   };
   std::map<pid_t, Running> running;
   std::size_t next = 0;  // in group
@@ -388,29 +434,35 @@ void run_side_by_side(const DemoPlan& plan, const std::string& self, std::vector
     while (!failed && !stop_requested() && next < group.size() && static_cast<int>(running.size()) < plan.train_jobs) {
       const std::size_t k = group[next];
       const Stage& s = stages[k];
+      const StageStart start = stage_start(plan, s);
       std::error_code ec;
       fs::remove(stamp_path(plan, s), ec);
-      write_file_atomic(started_path(plan, s), command_line(s.args) + "\n");
+      write_started(plan, s, start.continued ? std::optional(start.before) : std::nullopt);
       std::printf("  [%zu/%zu] %s: %s\n    $ %s\n", k + 1, stages.size(), s.name.c_str(), s.what.c_str(),
                   command_line(s.args).c_str());
+      say_continued(s, start, plan);
       std::fflush(stdout);
-      running[spawn_child(self, s.args, logs / (s.name + ".log"))] = {k, std::chrono::steady_clock::now()};
+      running[spawn_child(self, start.args, logs / (s.name + ".log"))] = {k, std::chrono::steady_clock::now(),
+                                                                          start.before};
       ++next;
     }
     if (running.empty()) break;
-    const auto [pid, rc] = wait_child(-1);
+    const auto [pid, rc] = wait_child(-1, [&] {
+      for (const auto& [_, r] : running) write_started(plan, stages[r.stage], r.took());
+    });
     const auto it = running.find(pid);
     if (it == running.end()) continue;
     const Running r = it->second;
     running.erase(it);
     const Stage& s = stages[r.stage];
-    const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - r.started).count();
+    const double took = r.took();
     if (rc == 0) {
       finish_stage(plan, s, took);
       bar.advance(1, s.name);
       std::printf("  %s took %s\n", s.name.c_str(), format_duration(took).c_str());
-    } else if (!failed) {
-      failed = {{r.stage, rc}};
+    } else {
+      write_started(plan, s, took);
+      if (!failed) failed = {{r.stage, rc}};
     }
   }
   bar.finish();
