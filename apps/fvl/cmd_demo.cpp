@@ -545,7 +545,8 @@ RegisterCommand reg(90, [](CLI::App& app) {
       "RNN-ED-X/XE/XO/XOE and the sampling CVAE-X/XOE, evaluate with Linear and ConstAccel (Table II, best-of-20 "
       "for the CVAE), draw predictions. Quick by default (over an hour on 2 cores, most of it the 21 trainings); "
       "--full is the paper-sized run. Stages already "
-      "done with the same settings are skipped.");
+      "done with the same settings are skipped; a stopped one continues where it was (a training from its last "
+      "finished epoch).");
   cmd->add_option("--out", plan->out, "Folder for everything the demo writes (--full: out/demo-full)")
       ->capture_default_str();
   cmd->add_flag("--full", plan->full,
