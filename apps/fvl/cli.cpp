@@ -13,6 +13,7 @@
 #include "fvl/core/stop.hpp"
 #include "fvl/core/threads.hpp"
 #include "fvl/core/version.hpp"
+#include "fvl/kernels/gemm.hpp"
 #include "wording.hpp"
 
 namespace fvl::cli {
@@ -39,6 +40,9 @@ int run(int argc, char** argv) {
   app.parse_complete_callback([&g] {
     fvl::set_progress_sink(g.quiet ? nullptr : terminal_progress());
     fvl::configure_threads(g.threads);
+    // Every command: a training step's tensors freed and allocated again would otherwise be
+    // page-faulted in anew at each step (fvl train: 10% of its time at the paper's shapes).
+    fvl::kernels::keep_freed_memory();
     if (!g.data_dir.empty()) fvl::set_data_dir(g.data_dir);
   });
   auto& commands = registry();

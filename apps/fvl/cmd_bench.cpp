@@ -150,7 +150,6 @@ std::string cell(const json& j, const std::string& key, const char* format = "{:
 }
 
 void run_bench(const BenchOptions& o, bool train, bool predict) {
-  kernels::keep_freed_memory();
   const int threads = compute_threads();
   const auto config = ModelConfig::from_cli_name(o.variant, o.hidden, o.past, o.future);
   if (config.kind != "rnn_ed") throw InputError("--variant", "the benchmark times RNN-ED: " + model_names(rnn_ed_variants()));

@@ -138,7 +138,7 @@ void release_scratch();
 /// (glibc mallopt: no mmap below 32 MB, no trimming). Tensors of a training step (gradients,
 /// optimizer temporaries) are then recycled instead of page-faulted in again: training at the
 /// paper's shapes went from 77 to 155 samples/s on one thread with it (`fvl bench train`).
-/// Process-wide; commands that train or benchmark call it once.
+/// Process-wide; the fvl command line calls it once for every command.
 void keep_freed_memory();
 
 /// The threads the kernels use: torch's intra-op count (fvl::configure_threads), 1 when called
