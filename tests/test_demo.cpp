@@ -67,6 +67,14 @@ TEST(Demo, RunsEveryStageThenSkipsThem) {
     std::stringstream text;
     text << log.rdbuf();
     EXPECT_NE(text.str().find("best epoch"), std::string::npos) << text.str();
+    // The largest models start first (CVAE-XOE holds RNN-ED-X's layers and more), the small ego
+    // predictors last, in the same pool.
+    const auto started = [&r](const std::string& stage) { return r.output.find("] " + stage + ": "); };
+    ASSERT_NE(started("train-x-seed1"), std::string::npos) << r.output;
+    ASSERT_NE(started("ego-seed1"), std::string::npos) << r.output;
+    EXPECT_LT(started("train-cvae-xoe-seed1"), started("train-x-seed1")) << r.output;
+    EXPECT_LT(started("train-x-seed2"), started("ego-seed1")) << r.output;
+    EXPECT_TRUE(fs::exists(dir / "demo" / "logs" / "ego-seed2.log"));
   }
 
   r = run_cli("--quiet " + cmd);

@@ -73,7 +73,20 @@ struct Stage {
   std::string what;               ///< one line for the user
   /// Fills `args` from what earlier stages wrote (the predict stage needs a rendered test video).
   std::function<void(Stage&)> prepare;
+  /// A training's size, to start the largest first when trainings run side by side: its model's
+  /// parameter count (a step's work grows with it; the ego predictor's is small).
+  double cost = 0;
 };
+
+/// Parameters of an untrained `model` at `hidden`.
+double parameter_count(const ModelName& model, int hidden) {
+  torch::NoGradGuard no_grad;
+  ModelConfig c = model.family->defaults(model.member);
+  c.hidden = hidden;
+  double n = 0;
+  for (const auto& t : model.family->make(c)->parameters()) n += static_cast<double>(t.numel());
+  return n;
+}
 
 std::string quote(const std::string& s) {
   if (s.find_first_of(" \t'\"$") == std::string::npos) return s;
@@ -237,7 +250,7 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                     fmt::format("train {}, training seed {} of {} (Adam, lr 0.0005, batch 64; best epoch on held-out "
                                 "videos)",
                                 m, k, p.seeds),
-                    {}});
+                    {}, parameter_count(model, p.hidden)});
       if (!p.precision.empty()) append(st.back().args, {"--precision", p.precision});
     }
   }
@@ -248,8 +261,9 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
     const std::string dir = (fs::path(runs) / fmt::format("seed{}", k) / "ego").string();
     ego_runs += (k > 1 ? "," : "") + dir;
     st.push_back({fmt::format("ego-seed{}", k),
-                  {"train", "--data", train_store, "--model", registered_models({ModelRole::EgoMotion}).at(0).cli(), "--seed", std::to_string(k), "--overwrite",
-                   "--out", dir},
+                  concat(p.train_jobs > 1 ? std::vector<std::string>{"--threads", "1"} : std::vector<std::string>{},
+                         {"train", "--data", train_store, "--model", registered_models({ModelRole::EgoMotion}).at(0).cli(),
+                          "--seed", std::to_string(k), "--overwrite", "--out", dir}),
                   fmt::format("train the future ego-motion predictor (Ego-GRU) on the training drives' poses, seed {} "
                               "of {}",
                               k, p.seeds),
@@ -283,7 +297,7 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
   return st;
 }
 
-/// A box model's training (train-*; side by side with --train-jobs) or the ego predictor's (ego-*).
+/// A box model's training (train-*) or the ego predictor's (ego-*); with --train-jobs, side by side.
 bool is_box_training(const Stage& s) { return s.name.rfind("train-", 0) == 0; }
 bool is_training(const Stage& s) { return is_box_training(s) || s.name.rfind("ego-", 0) == 0; }
 
@@ -418,6 +432,10 @@ void run_side_by_side(const DemoPlan& plan, const std::string& self, std::vector
               group.front() + 1, group.back() + 1, stages.size(), group.size(), format_duration(elapsed).c_str(),
               plan.train_jobs, logs.c_str());
   std::fflush(stdout);
+  // The largest first: the last to start is then a small one, and both cores stay busy to the end.
+  std::vector<std::size_t> order = group;
+  std::stable_sort(order.begin(), order.end(),
+                   [&stages](std::size_t a, std::size_t b) { return stages[a].cost > stages[b].cost; });
   struct Running {
     std::size_t stage;
     std::chrono::steady_clock::time_point started;
@@ -432,7 +450,7 @@ void run_side_by_side(const DemoPlan& plan, const std::string& self, std::vector
   Progress bar("trainings", static_cast<std::int64_t>(group.size()), "runs");
   while (next < group.size() || !running.empty()) {
     while (!failed && !stop_requested() && next < group.size() && static_cast<int>(running.size()) < plan.train_jobs) {
-      const std::size_t k = group[next];
+      const std::size_t k = order[next];
       const Stage& s = stages[k];
       const StageStart start = stage_start(plan, s);
       std::error_code ec;
@@ -504,9 +522,9 @@ void run(const DemoPlan& plan) {
     if (s.prepare) s.prepare(s);
     if (skip(i)) continue;
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (plan.train_jobs > 1 && is_box_training(s)) {  // this training and those right after it, side by side
+    if (plan.train_jobs > 1 && is_training(s)) {  // this training and those right after it, side by side
       std::vector<std::size_t> group{i};
-      while (i + 1 < stages.size() && is_box_training(stages[i + 1]))
+      while (i + 1 < stages.size() && is_training(stages[i + 1]))
         if (!skip(++i)) group.push_back(i);
       if (group.size() > 1)
         run_side_by_side(plan, self, stages, group, elapsed);
