@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <thread>
 
@@ -145,30 +146,37 @@ TEST(Demo, JpegFramesBf16AndAnInterruptedStageContinues) {
   EXPECT_NE(fvl::read_file(out / ".stages" / "eval.done").find("seed2"), std::string::npos);
 
   // A training killed between its epochs (a crash, the machine going down) continues from its
-  // last.pt when the demo runs again, its seconds counted in.
+  // last.pt when the demo runs again, its seconds counted in, its log added to; side by side, the
+  // training beside it finishes.
   std::string two_epochs = cmd;
   two_epochs.replace(two_epochs.find("--epochs 1"), 10, "--epochs 2");
+  two_epochs.replace(two_epochs.find("--train-jobs 1"), 14, "--train-jobs 2");
   r = fvl::test::run_shell("FVL_KILL_AT='commit last.pt:2' " + fvl::test::quoted(fvl::test::cli_path()) + " " +
                            two_epochs);
   ASSERT_NE(r.exit_code, 0) << r.output;
-  std::vector<fs::path> started;
+  // Each of the two trainings running side by side was killed at its second epoch's last.pt.
+  std::map<std::string, double> stopped;  // stage -> the seconds its stamp kept
   for (const auto& e : fs::directory_iterator(out / ".stages"))
-    if (e.path().extension() == ".started") started.push_back(e.path());
-  ASSERT_EQ(started.size(), 1u) << r.output;
-  const std::string stage = started[0].stem().string();
-  ASSERT_EQ(stage.rfind("train-", 0), 0u) << stage;
-  const std::string stopped = fvl::read_file(started[0]);
-  const double before = std::stod(stopped.substr(stopped.find('\n') + 1));
-  EXPECT_GT(before, 0.0) << stopped;
+    if (e.path().extension() == ".started") {
+      const std::string text = fvl::read_file(e.path());
+      stopped[e.path().stem().string()] = std::stod(text.substr(text.find('\n') + 1));
+    }
+  ASSERT_EQ(stopped.size(), 2u) << r.output;
   r = run_cli(two_epochs);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("continuing the run of this stage that stopped after"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("--resume"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("resumed after epoch 1"), std::string::npos) << r.output;
-  const std::string model = stage.substr(6, stage.rfind("-seed") - 6);
-  const std::string curve = fvl::read_file(out / "runs" / "seed1" / model / "loss.csv");
-  EXPECT_EQ(std::count(curve.begin(), curve.end(), '\n'), 3) << curve;  // header and two epochs
-  const std::string finished = fvl::read_file(out / ".stages" / (stage + ".done"));
-  EXPECT_GE(std::stod(finished.substr(finished.find('\n') + 1)), before) << finished;
-  EXPECT_FALSE(fs::exists(started[0]));
+  for (const auto& [stage, before] : stopped) {
+    ASSERT_EQ(stage.rfind("train-", 0), 0u) << stage;
+    EXPECT_GT(before, 0.0) << stage;
+    const std::string log = fvl::read_file(out / "logs" / (stage + ".log"));
+    EXPECT_NE(log.find("epoch 1/2"), std::string::npos) << log;  // before the kill
+    EXPECT_NE(log.find("resumed after epoch 1"), std::string::npos) << log;
+    const std::string model = stage.substr(6, stage.rfind("-seed") - 6);
+    const std::string curve = fvl::read_file(out / "runs" / "seed1" / model / "loss.csv");
+    EXPECT_EQ(std::count(curve.begin(), curve.end(), '\n'), 3) << curve;  // header and two epochs
+    const std::string finished = fvl::read_file(out / ".stages" / (stage + ".done"));
+    EXPECT_GE(std::stod(finished.substr(finished.find('\n') + 1)), before) << finished;
+    EXPECT_FALSE(fs::exists(out / ".stages" / (stage + ".started")));
+  }
 }

@@ -110,9 +110,10 @@ std::string command_line(const std::vector<std::string>& args) {
   return s;
 }
 
-/// Starts `self args...`; its stdout and stderr go to `log` (created anew) or, when `log` is empty,
-/// to ours. Returns its pid.
-pid_t spawn_child(const std::string& self, const std::vector<std::string>& args, const fs::path& log = {}) {
+/// Starts `self args...`; its stdout and stderr go to `log` (created anew, or appended to with
+/// `append`) or, when `log` is empty, to ours. Returns its pid.
+pid_t spawn_child(const std::string& self, const std::vector<std::string>& args, const fs::path& log = {},
+                  bool append = false) {
   std::vector<char*> argv;
   argv.push_back(const_cast<char*>(self.c_str()));
   for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
@@ -120,7 +121,8 @@ pid_t spawn_child(const std::string& self, const std::vector<std::string>& args,
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
   if (!log.empty()) {
-    posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    const int flags = O_WRONLY | O_CREAT | (append ? O_APPEND : O_TRUNC);
+    posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(), flags, 0644);
     posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
   }
   pid_t pid = 0;
@@ -460,8 +462,9 @@ void run_side_by_side(const DemoPlan& plan, const std::string& self, std::vector
                   command_line(s.args).c_str());
       say_continued(s, start, plan);
       std::fflush(stdout);
-      running[spawn_child(self, start.args, logs / (s.name + ".log"))] = {k, std::chrono::steady_clock::now(),
-                                                                          start.before};
+      // A continued training adds to the log of its earlier epochs.
+      running[spawn_child(self, start.args, logs / (s.name + ".log"), start.continued)] = {
+          k, std::chrono::steady_clock::now(), start.before};
       ++next;
     }
     if (running.empty()) break;
