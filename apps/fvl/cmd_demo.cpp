@@ -237,14 +237,15 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
   std::string run_sets;  // runs/seed1,runs/seed2,...: one set of run folders per training seed
   for (int k = 1; k <= p.seeds; ++k) run_sets += (k > 1 ? "," : "") + (fs::path(runs) / fmt::format("seed{}", k)).string();
   // Model by model, seed by seed.
+  // Side by side, each training takes one core: two one-thread trainings do more per second than
+  // one on two threads (docs/RESULTS.md, "The paper-sized run").
+  std::vector<std::string> threads;
+  if (p.train_jobs > 1) threads = {"--threads", "1"};
   for (const ModelName& model : demo_models(registered_models({ModelRole::Learned}))) {
     const std::string m = model.cli();
+    const double cost = parameter_count(model, p.hidden);
     for (int k = 1; k <= p.seeds; ++k) {
       const fs::path set = fs::path(runs) / fmt::format("seed{}", k);
-      // Side by side, each training takes one core: two one-thread trainings do more per second
-      // than one on two threads (docs/RESULTS.md, "The paper-sized run").
-      std::vector<std::string> threads;
-      if (p.train_jobs > 1) threads = {"--threads", "1"};
       st.push_back({fmt::format("train-{}-seed{}", m, k),
                     concat(threads, {"train", "--data", train_store, "--model", m, "--epochs", epochs, "--hidden", hidden,
                      "--stride", std::to_string(p.train_stride), "--seed", std::to_string(k), "--overwrite", "--out",
@@ -252,7 +253,7 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                     fmt::format("train {}, training seed {} of {} (Adam, lr 0.0005, batch 64; best epoch on held-out "
                                 "videos)",
                                 m, k, p.seeds),
-                    {}, parameter_count(model, p.hidden)});
+                    {}, cost});
       if (!p.precision.empty()) append(st.back().args, {"--precision", p.precision});
     }
   }
@@ -263,8 +264,7 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
     const std::string dir = (fs::path(runs) / fmt::format("seed{}", k) / "ego").string();
     ego_runs += (k > 1 ? "," : "") + dir;
     st.push_back({fmt::format("ego-seed{}", k),
-                  concat(p.train_jobs > 1 ? std::vector<std::string>{"--threads", "1"} : std::vector<std::string>{},
-                         {"train", "--data", train_store, "--model", registered_models({ModelRole::EgoMotion}).at(0).cli(),
+                  concat(threads, {"train", "--data", train_store, "--model", registered_models({ModelRole::EgoMotion}).at(0).cli(),
                           "--seed", std::to_string(k), "--overwrite", "--out", dir}),
                   fmt::format("train the future ego-motion predictor (Ego-GRU) on the training drives' poses, seed {} "
                               "of {}",
@@ -308,6 +308,11 @@ struct StageStart {
   std::vector<std::string> args;  ///< what runs: the stage's command, with --resume to continue a training
   double before = 0;              ///< seconds the earlier run spent
   bool continued = false;
+  std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
+  /// Seconds the stage has run, the earlier run's included.
+  double took() const {
+    return before + std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  }
 };
 
 /// A data stage continues in the folder it writes; a training, from the last.pt of its --out (a
@@ -323,14 +328,23 @@ StageStart stage_start(const DemoPlan& p, const Stage& s) {
   return {s.args, 0, false};
 }
 
-void say_continued(const Stage& s, const StageStart& start, const DemoPlan& p) {
-  if (!start.continued) return;
-  if (const auto dir = stage_output(p, s))
+/// Says how stage `s` starts, clears its stamp (and, for a fresh start, its output folder) and
+/// writes its .started stamp: what both the one-at-a-time and the side-by-side runs do first.
+StageStart begin_stage(const DemoPlan& p, const Stage& s) {
+  const StageStart start = stage_start(p, s);
+  const std::optional<fs::path> dir = stage_output(p, s);
+  if (start.continued && dir)
     std::printf("  continuing the run of this stage that stopped after %s (%s keeps what it finished)\n",
                 format_duration(start.before).c_str(), dir->c_str());
-  else
+  else if (start.continued)
     std::printf("  continuing the run of this stage that stopped after %s, from its last.pt: $ %s\n",
                 format_duration(start.before).c_str(), command_line(start.args).c_str());
+  std::fflush(stdout);
+  std::error_code ec;
+  fs::remove(stamp_path(p, s), ec);
+  if (dir && !start.continued) fs::remove_all(*dir);
+  write_started(p, s, start.continued ? std::optional(start.before) : std::nullopt);
+  return start;
 }
 
 /// Seconds a finished stage took, from its stamp (0 when there is none).
@@ -403,24 +417,17 @@ void finish_stage(const DemoPlan& plan, const Stage& s, double took) {
 void run_stage(const DemoPlan& plan, const std::string& self, std::vector<Stage>& stages, std::size_t i,
                double elapsed) {
   const Stage& s = stages[i];
-  const StageStart start = stage_start(plan, s);
   std::printf("\n[%zu/%zu] %s (%s so far): %s\n  $ %s\n", i + 1, stages.size(), s.name.c_str(),
               format_duration(elapsed).c_str(), s.what.c_str(), command_line(s.args).c_str());
-  say_continued(s, start, plan);
-  std::fflush(stdout);
-  std::error_code ec;
-  fs::remove(stamp_path(plan, s), ec);
-  if (const auto dir = stage_output(plan, s); dir && !start.continued) fs::remove_all(*dir);
-  write_started(plan, s, start.continued ? std::optional(start.before) : std::nullopt);
-  const auto ts = std::chrono::steady_clock::now();
-  auto took = [&] { return start.before + std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count(); };
-  const int rc = wait_child(spawn_child(self, start.args), [&] { write_started(plan, s, took()); }).second;
+  const StageStart start = begin_stage(plan, s);
+  const int rc = wait_child(spawn_child(self, start.args), [&] { write_started(plan, s, start.took()); }).second;
+  const double took = start.took();
   if (rc != 0) {
-    write_started(plan, s, took());
+    write_started(plan, s, took);
     stage_failed(s, rc, "");
   }
-  finish_stage(plan, s, took());
-  std::printf("  %s took %s\n", s.name.c_str(), format_duration(took()).c_str());
+  finish_stage(plan, s, took);
+  std::printf("  %s took %s\n", s.name.c_str(), format_duration(took).c_str());
 }
 
 /// Runs the stages `group` (trainings), plan.train_jobs at a time, each writing its output to
@@ -440,11 +447,7 @@ void run_side_by_side(const DemoPlan& plan, const std::string& self, std::vector
                    [&stages](std::size_t a, std::size_t b) { return stages[a].cost > stages[b].cost; });
   struct Running {
     std::size_t stage;
-    std::chrono::steady_clock::time_point started;
-    double before;  ///< seconds of an earlier run it continues
-    double took() const {
-      return before + std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    }
+    StageStart start;
   };
   std::map<pid_t, Running> running;
   std::size_t next = 0;  // in group
@@ -454,29 +457,23 @@ void run_side_by_side(const DemoPlan& plan, const std::string& self, std::vector
     while (!failed && !stop_requested() && next < group.size() && static_cast<int>(running.size()) < plan.train_jobs) {
       const std::size_t k = order[next];
       const Stage& s = stages[k];
-      const StageStart start = stage_start(plan, s);
-      std::error_code ec;
-      fs::remove(stamp_path(plan, s), ec);
-      write_started(plan, s, start.continued ? std::optional(start.before) : std::nullopt);
       std::printf("  [%zu/%zu] %s: %s\n    $ %s\n", k + 1, stages.size(), s.name.c_str(), s.what.c_str(),
                   command_line(s.args).c_str());
-      say_continued(s, start, plan);
-      std::fflush(stdout);
+      const StageStart start = begin_stage(plan, s);
       // A continued training adds to the log of its earlier epochs.
-      running[spawn_child(self, start.args, logs / (s.name + ".log"), start.continued)] = {
-          k, std::chrono::steady_clock::now(), start.before};
+      running[spawn_child(self, start.args, logs / (s.name + ".log"), start.continued)] = {k, start};
       ++next;
     }
     if (running.empty()) break;
     const auto [pid, rc] = wait_child(-1, [&] {
-      for (const auto& [_, r] : running) write_started(plan, stages[r.stage], r.took());
+      for (const auto& [_, r] : running) write_started(plan, stages[r.stage], r.start.took());
     });
     const auto it = running.find(pid);
     if (it == running.end()) continue;
     const Running r = it->second;
     running.erase(it);
     const Stage& s = stages[r.stage];
-    const double took = r.took();
+    const double took = r.start.took();
     if (rc == 0) {
       finish_stage(plan, s, took);
       bar.advance(1, s.name);
