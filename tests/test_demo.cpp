@@ -78,10 +78,23 @@ TEST(Demo, RunsEveryStageThenSkipsThem) {
     EXPECT_TRUE(fs::exists(dir / "demo" / "logs" / "ego-seed2.log"));
   }
 
+  // A re-run lists each stage's time from its stamp, the earlier runs' included.
+  const fs::path stamp = dir / "demo" / ".stages" / "simulate.done";
+  std::string command;
+  {
+    std::ifstream s(stamp);
+    ASSERT_TRUE(std::getline(s, command));
+  }
+  fvl::write_file_atomic(stamp, command + "\n3725.0 s\n");
   r = run_cli("--quiet " + cmd);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("simulate: done in an earlier run, skipped"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("predict: done in an earlier run, skipped"), std::string::npos) << r.output;
+  const auto times = r.output.find("Running time per stage");
+  ASSERT_NE(times, std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("  simulate                     1h02m\n", times), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("  train-xoe-seed2 ", times), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("wall clock ", times), std::string::npos) << "nothing trained in this run: " << r.output;
 
   r = run_cli(fmt::format("--quiet demo --out {} --min-seconds 5 --max-seconds 4", out));
   EXPECT_EQ(r.exit_code, 2) << r.output;
@@ -166,6 +179,8 @@ TEST(Demo, JpegFramesBf16AndAnInterruptedStageContinues) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("continuing the run of this stage that stopped after"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("--resume"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("wall clock                   "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("for the trainings that ran in this run, 2 side by side"), std::string::npos) << r.output;
   for (const auto& [stage, before] : stopped) {
     ASSERT_EQ(stage.rfind("train-", 0), 0u) << stage;
     EXPECT_GT(before, 0.0) << stage;

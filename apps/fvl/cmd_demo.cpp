@@ -490,6 +490,25 @@ void run_side_by_side(const DemoPlan& plan, const std::string& self, std::vector
   }
 }
 
+/// Each stage's running time from its stamp, earlier runs of OUT included (what the paper-sized
+/// run is measured by), and the wall clock of this run's side-by-side trainings, whose own times
+/// overlap.
+void print_stage_times(const DemoPlan& plan, const std::vector<Stage>& stages, double trainings_wall) {
+  std::printf("\nRunning time per stage (wall clock; a stage continued after a stop counts both runs; from %s):\n",
+              (fs::path(plan.out) / ".stages").c_str());
+  double sum = 0;
+  for (const auto& s : stages) {
+    const double t = stage_seconds(plan.out, s.name);
+    sum += t;
+    std::printf("  %-28s %s%s\n", s.name.c_str(), t > 0 ? format_duration(t).c_str() : "-",
+                plan.train_jobs > 1 && is_training(s) ? "  (side by side)" : "");
+  }
+  if (trainings_wall > 0)
+    std::printf("  %-28s %s for the trainings that ran in this run, %d side by side\n", "wall clock",
+                format_duration(trainings_wall).c_str(), plan.train_jobs);
+  std::printf("  %-28s %s\n", plan.train_jobs > 1 ? "sum (trainings overlap)" : "sum", format_duration(sum).c_str());
+}
+
 void run(const DemoPlan& plan) {
   auto stages = make_stages(plan);
   const std::string self = fvl::program_path().string();
@@ -509,6 +528,7 @@ void run(const DemoPlan& plan) {
   fs::create_directories(fs::path(plan.out) / ".stages");
   const auto t0 = std::chrono::steady_clock::now();
   bool data_ran = false, training_ran = false;  // what this run redid: the stages after it depend on it
+  double trainings_wall = 0;  // seconds this run spent in side-by-side trainings
   // Whether stage i is done and need not run again; says so.
   auto skip = [&](std::size_t i) {
     const Stage& s = stages[i];
@@ -526,9 +546,11 @@ void run(const DemoPlan& plan) {
       std::vector<std::size_t> group{i};
       while (i + 1 < stages.size() && is_training(stages[i + 1]))
         if (!skip(++i)) group.push_back(i);
-      if (group.size() > 1)
+      if (group.size() > 1) {
+        const auto started = std::chrono::steady_clock::now();
         run_side_by_side(plan, self, stages, group, elapsed);
-      else
+        trainings_wall += std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+      } else
         run_stage(plan, self, stages, group[0], elapsed);
       training_ran = true;
       continue;
@@ -537,6 +559,7 @@ void run(const DemoPlan& plan) {
     (is_training(s) ? training_ran : data_ran) = true;
   }
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  print_stage_times(plan, stages, trainings_wall);
   const fs::path out = plan.out;
   std::printf(
       "\nfvl demo finished in %s. Where everything went:\n"
