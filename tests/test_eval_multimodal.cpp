@@ -4,6 +4,7 @@
 // NaN, masks, bad input and the reliability diagram.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
@@ -291,6 +292,80 @@ TEST(SampleMetrics, EvaluateAddsSampledFiguresDeterministicModelsAsTheirBestOfOn
   EXPECT_FALSE(plain.to_json().contains("sampling"));
   EXPECT_FALSE(plain.to_json().at("rows")[1].contains("sampled"));
   EXPECT_EQ(plain.format_text().find("minFDE"), std::string::npos);
+}
+
+TEST(SampleMetrics, TheDensityOnASampleOfTheWindowsTheBestOfOnAll) {
+  torch::manual_seed(4);
+  const WindowBatch batch = test::random_batch(300, 10, 10, false, false);
+  CalibratedCloud cloud(8.0);
+  SampleOptions sampling;
+  sampling.best_of = 20;
+  sampling.kde_samples = 200;
+  sampling.max_batch = 5000;
+  // The sample: sorted distinct windows, the same for the same seed, all of them when not fewer.
+  sampling.kde_windows = 100;
+  const auto chosen = kde_window_sample(300, sampling);
+  ASSERT_EQ(chosen.size(), 100u);
+  EXPECT_TRUE(std::is_sorted(chosen.begin(), chosen.end()));
+  EXPECT_EQ(std::adjacent_find(chosen.begin(), chosen.end()), chosen.end());
+  EXPECT_GE(chosen.front(), 0);
+  EXPECT_LT(chosen.back(), 300);
+  EXPECT_EQ(kde_window_sample(300, sampling), chosen);
+  SampleOptions other = sampling;
+  other.seed = 2;
+  EXPECT_NE(kde_window_sample(300, other), chosen);
+  for (std::int64_t all : {0, 300, 1000}) {
+    other.kde_windows = all;
+    EXPECT_EQ(kde_window_sample(300, other).size(), 300u) << all;
+  }
+  // 300 windows x 20 futures, then the 100 sampled ones x 200.
+  EXPECT_EQ(sampled_futures(true, 300, sampling), 300 * 20 + 100 * 200);
+  EXPECT_EQ(sampled_futures(false, 300, sampling), 300);
+  other.kde_windows = 0;
+  EXPECT_EQ(sampled_futures(true, 300, other), 300 * 200);
+
+  std::int64_t heard = 0;
+  const SampleWindowMetrics m =
+      sample_metrics(cloud, batch, 10, sampling, MetricPoint::Centre, [&](std::int64_t n) { heard += n; });
+  EXPECT_EQ(heard, sampled_futures(true, 300, sampling));
+  ASSERT_EQ(m.size(), 300u);
+  EXPECT_EQ(m.samples, 200);
+  ASSERT_EQ(m.log_density.size(), 300u);
+  ASSERT_EQ(m.inside.size(), 300u * 10 * m.levels.size());
+  std::size_t with_density = 0;
+  for (std::size_t w = 0; w < 300; ++w) {
+    const bool in_sample = std::binary_search(chosen.begin(), chosen.end(), static_cast<std::int64_t>(w));
+    EXPECT_EQ(m.log_density[w].size(), in_sample ? 10u : 0u) << w;
+    with_density += !m.log_density[w].empty();
+    if (!in_sample) {
+      for (std::size_t i = 0; i < 10 * m.levels.size(); ++i) ASSERT_EQ(m.inside[w * 10 * m.levels.size() + i], 0) << w;
+    }
+  }
+  EXPECT_EQ(with_density, 100u);
+
+  const std::vector<ModelRuns> rows{{"", {&cloud}}};
+  const EvaluationTable t = evaluate(rows, batch, WindowSpec{10, 10, 1}, "generated", MetricPoint::Centre, 4096, sampling);
+  other = sampling;
+  other.kde_windows = 0;
+  const EvaluationTable full = evaluate(rows, batch, WindowSpec{10, 10, 1}, "generated", MetricPoint::Centre, 4096, other);
+  const SampledResult& s = *t.rows[0].sampled;
+  EXPECT_EQ(s.all.count, 300u);
+  EXPECT_EQ(s.all.density_count, 100u);
+  EXPECT_EQ(s.easy.density_count + s.challenging.density_count, 100u);
+  EXPECT_EQ(full.rows[0].sampled->all.density_count, 300u);
+  // The calibrated cloud's regions hold their levels on the sample too; its best of 20 on all
+  // windows is the full evaluation's within the draw's noise.
+  EXPECT_NEAR(s.all.coverage_at(0.9, -1), 0.9, 0.1);
+  EXPECT_NEAR(s.all.min_fde, full.rows[0].sampled->all.min_fde, 0.1 * full.rows[0].sampled->all.min_fde);
+  EXPECT_NEAR(s.all.kde_nll, full.rows[0].sampled->all.kde_nll, 0.5);
+  const auto j = t.to_json();
+  EXPECT_EQ(j.at("sampling").at("kde_windows"), 100);
+  EXPECT_EQ(j.at("rows")[0].at("sampled").at("all").at("density_count"), 100);
+  const std::string text = t.format_text();
+  EXPECT_NE(text.find("KDE-NLL and the regions on a random 100 of the 300 windows"), std::string::npos) << text;
+  EXPECT_EQ(full.format_text().find("--kde-windows"), std::string::npos);
+  sampling.kde_windows = -1;
+  EXPECT_NE(test::input_error([&] { sample_metrics(cloud, batch, 10, sampling); }).find("kde-windows"), std::string::npos);
 }
 
 namespace {

@@ -46,6 +46,7 @@ struct EvalOptions {
   std::vector<std::string> ego_models;         ///< --ego-model: runs of the ego-motion predictor
   int samples = -1;                            ///< --samples K; -1: 20 when a model is stochastic, else none
   int kde_samples = 2000;
+  std::int64_t kde_windows = 10000;
   std::uint64_t sample_seed = 1;
   std::string precision = "fp32";
   bool precision_diff = false;  ///< also the bf16-against-fp32 difference of every learned run
@@ -213,6 +214,7 @@ void run(const EvalOptions& o) {
   SampleOptions sampling;
   sampling.best_of = o.samples >= 0 ? o.samples : (stochastic ? 20 : 0);
   sampling.kde_samples = o.kde_samples;
+  sampling.kde_windows = o.kde_windows;
   sampling.seed = o.sample_seed;
   EvaluationTable table =
       evaluate(rows, batch, o.spec, label, parse_metric_point(o.point, "--point"), 4096, sampling);
@@ -384,6 +386,12 @@ RegisterCommand reg(40, [](CLI::App& app) {
   cmd->add_option("--kde-samples", opts->kde_samples,
                   "Futures per window of a sampling model for KDE-NLL and the regions (at least --samples are drawn)")
       ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--kde-windows", opts->kde_windows,
+                  "KDE-NLL and the regions on a random sample of this many test windows when there are more (drawn with "
+                  "--sample-seed, the same for every model); the best-of figures still on all, from --samples futures "
+                  "each. The KDE's futures are most of the work: 0 measures the density on every window")
+      ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   cmd->add_option("--sample-seed", opts->sample_seed, "Seed of the sampled futures (the same for every run)")
       ->capture_default_str();

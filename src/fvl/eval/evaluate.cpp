@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <numeric>
 #include <random>
 #include <tuple>
 
@@ -118,18 +119,36 @@ EvaluationTable evaluate(const std::vector<Predictor*>& models, const WindowBatc
   return evaluate(rows, batch, spec, dataset, point, chunk);
 }
 
-SampleWindowMetrics sample_metrics(Predictor& model, const WindowBatch& batch, int future, const SampleOptions& sampling,
-                                   MetricPoint point) {
-  if (sampling.best_of < 1) throw InputError(setting("samples"), fmt::format("the number of samples must be positive, got {}", sampling.best_of));
-  SampleMetricOptions o = sampling.metrics;
-  o.point = point;
+std::vector<std::int64_t> kde_window_sample(std::int64_t windows, const SampleOptions& sampling) {
+  std::vector<std::int64_t> all(static_cast<std::size_t>(std::max<std::int64_t>(windows, 0)));
+  std::iota(all.begin(), all.end(), std::int64_t{0});
+  if (sampling.kde_windows <= 0 || sampling.kde_windows >= windows) return all;
+  // A partial Fisher-Yates shuffle with its own engine: the same windows on every platform.
+  std::mt19937_64 engine(sampling.seed);
+  for (std::int64_t i = 0; i < sampling.kde_windows; ++i) {
+    const auto j = i + static_cast<std::int64_t>(engine() % static_cast<std::uint64_t>(windows - i));
+    std::swap(all[static_cast<std::size_t>(i)], all[static_cast<std::size_t>(j)]);
+  }
+  all.resize(static_cast<std::size_t>(sampling.kde_windows));
+  std::sort(all.begin(), all.end());
+  return all;
+}
+
+std::int64_t sampled_futures(bool stochastic, std::int64_t windows, const SampleOptions& sampling) {
+  if (!stochastic || sampling.best_of < 1) return windows;
+  const std::int64_t kde = std::max(sampling.best_of, sampling.kde_samples);
+  const auto sampled = static_cast<std::int64_t>(kde_window_sample(windows, sampling).size());
+  return sampled == windows ? windows * kde : windows * sampling.best_of + sampled * kde;
+}
+
+namespace {
+// Figures of `k` futures per window of `batch`, drawn in chunks of at most sampling.max_batch.
+SampleWindowMetrics sampled_pass(Predictor& model, const WindowBatch& batch, int future, int k,
+                                 const SampleMetricOptions& o, const SampleOptions& sampling, torch::Generator& generator,
+                                 const std::function<void(std::int64_t)>& progress) {
   const bool stochastic = model.stochastic();
-  const int k = stochastic ? std::max(sampling.best_of, sampling.kde_samples) : 1;
-  o.best_of = stochastic ? sampling.best_of : 1;
-  torch::Generator generator = make_generator(sampling.seed);
   const std::int64_t windows = std::max<std::int64_t>(1, sampling.max_batch / k);
   SampleWindowMetrics all;
-  torch::NoGradGuard no_grad;
   for (std::int64_t b = 0; b < batch.size(); b += windows) {
     const WindowBatch part = batch.slice(b, std::min(batch.size(), b + windows));
     const torch::Tensor samples =
@@ -137,6 +156,7 @@ SampleWindowMetrics sample_metrics(Predictor& model, const WindowBatch& batch, i
     if (!torch::isfinite(samples).all().item<bool>())
       throw InputError(model.name(), "sampled a NaN or infinite box");
     SampleWindowMetrics m = compute_sample_metrics(samples, part.future_boxes, o);
+    if (progress) progress(part.size() * samples.size(0));
     if (b == 0) {
       all = std::move(m);
       continue;
@@ -147,6 +167,41 @@ SampleWindowMetrics sample_metrics(Predictor& model, const WindowBatch& batch, i
       to->insert(to->end(), from->begin(), from->end());
     all.log_density.insert(all.log_density.end(), m.log_density.begin(), m.log_density.end());
     all.inside.insert(all.inside.end(), m.inside.begin(), m.inside.end());
+  }
+  return all;
+}
+}  // namespace
+
+SampleWindowMetrics sample_metrics(Predictor& model, const WindowBatch& batch, int future, const SampleOptions& sampling,
+                                   MetricPoint point, const std::function<void(std::int64_t)>& progress) {
+  if (sampling.best_of < 1) throw InputError(setting("samples"), fmt::format("the number of samples must be positive, got {}", sampling.best_of));
+  if (sampling.kde_windows < 0)
+    throw InputError(setting("kde-windows"), fmt::format("must not be negative, got {}", sampling.kde_windows));
+  SampleMetricOptions o = sampling.metrics;
+  o.point = point;
+  const bool stochastic = model.stochastic();
+  const int k = stochastic ? std::max(sampling.best_of, sampling.kde_samples) : 1;
+  o.best_of = stochastic ? sampling.best_of : 1;
+  torch::Generator generator = make_generator(sampling.seed);
+  torch::NoGradGuard no_grad;
+  const std::vector<std::int64_t> kde = kde_window_sample(batch.size(), sampling);
+  if (!stochastic || static_cast<std::int64_t>(kde.size()) == batch.size())
+    return sampled_pass(model, batch, future, k, o, sampling, generator, progress);
+  // The best-of figures of every window from K futures; the density from the KDE's futures on
+  // the sampled windows only.
+  SampleWindowMetrics all = sampled_pass(model, batch, future, sampling.best_of, o, sampling, generator, progress);
+  const std::size_t D = static_cast<std::size_t>(future), L = o.levels.size();
+  all.samples = k;
+  all.log_density.assign(static_cast<std::size_t>(batch.size()), {});
+  all.inside.assign(static_cast<std::size_t>(batch.size()) * D * L, 0);
+  const auto index = torch::tensor(kde, torch::kLong);
+  const SampleWindowMetrics dense =
+      sampled_pass(model, batch.select(index), future, k, o, sampling, generator, progress);
+  for (std::size_t s = 0; s < kde.size(); ++s) {
+    const auto w = static_cast<std::size_t>(kde[s]);
+    all.log_density[w] = dense.log_density[s];
+    std::copy_n(dense.inside.begin() + static_cast<std::ptrdiff_t>(s * D * L), D * L,
+                all.inside.begin() + static_cast<std::ptrdiff_t>(w * D * L));
   }
   return all;
 }
@@ -165,9 +220,12 @@ EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch
   std::vector<bool> hard(easy.size());
   for (std::size_t i = 0; i < easy.size(); ++i) hard[i] = !easy[i];
   for (bool e : easy) (e ? table.easy_count : table.challenging_count)++;
+  // Counted in futures decoded: a sampling model's KDE draws thousands per window.
   std::int64_t total = 0;
-  for (const auto& m : models) total += static_cast<std::int64_t>(m.runs.size());
-  Progress bar("evaluate", total, "runs");
+  for (const auto& m : models)
+    for (Predictor* p : m.runs)
+      total += batch.size() + (sampling.best_of > 0 ? sampled_futures(p->stochastic(), batch.size(), sampling) : 0);
+  Progress bar("evaluate", total, "futures");
   for (const ModelRuns& group : models) {
     if (group.runs.empty()) throw std::invalid_argument("evaluate: a row without runs");
     ModelResult row;
@@ -180,7 +238,9 @@ EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch
       if (model->uses_ego() && !batch.has_ego())
         throw InputError(dataset, model->name() + " needs ego-motion (E), but the data has none");
       torch::NoGradGuard no_grad;
+      bar.set_status(model->name());
       const auto predicted = predict_in_chunks(*model, batch, spec.future, chunk);
+      bar.advance(batch.size(), model->name());
       if (!torch::isfinite(predicted).all().item<bool>())
         throw InputError(dataset, model->name() + " predicted a NaN or infinite box");
       const auto m = compute_metrics(predicted, batch.future_boxes, point);
@@ -190,12 +250,12 @@ EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch
       row.run_fde.push_back(m.fde);
       if (group.runs.size() > 1) row.runs.push_back({model->name(), e.back(), c.back(), a.back(), {}, {}, {}, {}, {}, {}});
       if (sampling.best_of > 0) {
-        const SampleWindowMetrics sm = sample_metrics(*model, batch, spec.future, sampling, point);
+        const SampleWindowMetrics sm = sample_metrics(*model, batch, spec.future, sampling, point,
+                                                      [&](std::int64_t n) { bar.advance(n, model->name()); });
         se.push_back(summarize(sm, easy));
         sc.push_back(summarize(sm, hard));
         sa.push_back(summarize(sm));
       }
-      bar.advance(1, model->name());
     }
     mean_and_std(e, row.easy, row.easy_std);
     mean_and_std(c, row.challenging, row.challenging_std);
@@ -297,8 +357,14 @@ std::string format_sampled_text(const EvaluationTable& t, std::size_t name_w) {
       "\nSampled futures: best of K = {} (a deterministic model: its one prediction, best of 1), px at the boxes' {};\n"
       "1 sample: the mean FDE of one future drawn at random; KDE-NLL of the true point under a Gaussian KDE of {} "
       "futures\n(Scott's bandwidth, log density clipped at -20; nats); in 50% / 90%: the share of true points inside the "
-      "predicted\nhighest-density regions at the last step ({} frames ahead); sampling seed {}\n\n",
+      "predicted\nhighest-density regions at the last step ({} frames ahead); sampling seed {}\n",
       K, t.point == MetricPoint::TopLeft ? "top-left corners" : "centres", N, t.spec.future, t.sampling.seed);
+  const auto kde = static_cast<std::int64_t>(kde_window_sample(static_cast<std::int64_t>(t.windows), t.sampling).size());
+  if (kde < static_cast<std::int64_t>(t.windows))
+    out += fmt::format("KDE-NLL and the regions on a random {} of the {} windows (--kde-windows); the best-of figures "
+                       "on all of them, from K futures each\n",
+                       kde, t.windows);
+  out += "\n";
   const std::size_t w = std::max<std::size_t>(name_w, 12);
   const int cw = 13;
   out += fmt::format("{:<{}} | {:<11} | {:^{}} | {:^{}} | {:^{}} | {:^{}} | {:^{}} | {:^{}}\n", "Model", w, "Case",
@@ -391,7 +457,7 @@ nlohmann::json EvaluationTable::to_json() const {
     }
     json step_nll = json::array();
     for (double v : s.step_nll) step_nll.push_back(num(v));
-    return json{{"count", s.count},         {"min_ade", num(s.min_ade)},   {"min_fde", num(s.min_fde)},
+    return json{{"count", s.count},         {"density_count", s.density_count}, {"min_ade", num(s.min_ade)},   {"min_fde", num(s.min_fde)},
                 {"mean_ade", num(s.mean_ade)}, {"mean_fde", num(s.mean_fde)}, {"kde_nll", num(s.kde_nll)},
                 {"step_nll", step_nll},     {"levels", s.levels},          {"coverage", coverage},
                 {"coverage_50_last", num(s.coverage_at(0.5, -1))}, {"coverage_90_last", num(s.coverage_at(0.9, -1))}};
@@ -432,7 +498,8 @@ nlohmann::json EvaluationTable::to_json() const {
           {"point", to_string(point)}, {"windows", windows}, {"easy_threshold_px", easy_threshold}, {"easy_windows", easy_count},
           {"challenging_windows", challenging_count}, {"rows", rows_json}, {"comparisons", comparisons_json}};
   if (sampling.best_of > 0)
-    out["sampling"] = {{"best_of", sampling.best_of}, {"kde_samples", sampling.kde_samples}, {"seed", sampling.seed},
+    out["sampling"] = {{"best_of", sampling.best_of}, {"kde_samples", sampling.kde_samples},
+                       {"kde_windows", sampling.kde_windows}, {"seed", sampling.seed},
                        {"hdr_points", sampling.metrics.hdr_points}, {"levels", sampling.metrics.levels}};
   return out;
 }

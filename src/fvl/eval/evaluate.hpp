@@ -15,9 +15,14 @@
 // stochastic()) draws max(K, kde_samples) futures per window from a generator seeded with
 // SampleOptions::seed (the same draw for every run of it); a deterministic model is its one
 // prediction, so its best-of is its ADE / FDE and it has no density (best-of-1, no KDE-NLL, no
-// regions).
+// regions). With more test windows than SampleOptions::kde_windows, the KDE-NLL and the regions
+// are measured on a seeded random sample of that many windows (the same for every model and run)
+// and the best-of figures on all of them from K futures each: the KDE's thousands of futures per
+// window are most of an evaluation's work (a hidden-512 CVAE on 34,456 windows: about 5 hours on
+// 2 cores with all of them).
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -60,6 +65,8 @@ struct SampleOptions {
   int best_of = 0;         ///< K of minADE@K / minFDE@K; 0: no sampled figures
   int kde_samples = 2000;  ///< futures per window for KDE-NLL and the regions (BiTraP's 2,000); at least K are drawn
   std::uint64_t seed = 1;  ///< of the generator of every stochastic run
+  /// At most this many windows, drawn with `seed`, for KDE-NLL and the regions (0: all windows).
+  std::int64_t kde_windows = 0;
   SampleMetricOptions metrics;  ///< levels and the rest; its best_of and point are set by evaluate()
   /// Most futures decoded at once (windows x samples), to bound the memory of a chunk.
   std::int64_t max_batch = 65536;
@@ -118,9 +125,19 @@ EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch
 
 /// The sampled figures of one predictor on `batch`: K = sampling.best_of; a stochastic predictor
 /// draws max(K, kde_samples) futures per window (in chunks of at most sampling.max_batch
-/// futures), a deterministic one is its prediction alone.
+/// futures), a deterministic one is its prediction alone. With sampling.kde_windows below the
+/// batch size, only the windows of kde_window_sample() get the KDE's futures and a density; the
+/// others K futures each. `progress` hears the futures decoded, chunk by chunk.
 SampleWindowMetrics sample_metrics(Predictor& model, const WindowBatch& batch, int future, const SampleOptions& sampling,
-                                   MetricPoint point = MetricPoint::Centre);
+                                   MetricPoint point = MetricPoint::Centre,
+                                   const std::function<void(std::int64_t)>& progress = {});
+
+/// The windows (sorted indices into a batch of `windows`) whose density sample_metrics()
+/// measures: all of them, or a random `sampling.kde_windows` of them drawn with sampling.seed.
+std::vector<std::int64_t> kde_window_sample(std::int64_t windows, const SampleOptions& sampling);
+
+/// Futures sample_metrics() decodes for a predictor on a batch of `windows` (the progress unit).
+std::int64_t sampled_futures(bool stochastic, std::int64_t windows, const SampleOptions& sampling);
 
 /// How far one learned model's boxes move when its matrix products run in bf16 instead of fp32:
 /// the same checkpoint on the same windows.

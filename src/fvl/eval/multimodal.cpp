@@ -172,7 +172,10 @@ SampleSummary summarize(const SampleWindowMetrics& m, const std::vector<bool>& m
   s.samples = m.samples;
   s.best_of = m.best_of;
   s.levels = m.levels;
-  const std::size_t D = m.has_density() ? m.log_density.front().size() : 0, L = m.levels.size();
+  // The horizon of the densities: that of any window which has one.
+  std::size_t D = 0;
+  for (const auto& d : m.log_density) D = std::max(D, d.size());
+  const std::size_t L = m.levels.size();
   s.step_nll.assign(D, 0.0);
   s.coverage.assign(L, std::vector<double>(D, 0.0));
   for (std::size_t b = 0; b < m.size(); ++b) {
@@ -182,6 +185,8 @@ SampleSummary summarize(const SampleWindowMetrics& m, const std::vector<bool>& m
     s.min_fde += m.min_fde[b];
     s.mean_ade += m.mean_ade[b];
     s.mean_fde += m.mean_fde[b];
+    if (D == 0 || m.log_density[b].empty()) continue;
+    ++s.density_count;
     for (std::size_t i = 0; i < D; ++i) {
       s.step_nll[i] -= m.log_density[b][i];
       for (std::size_t l = 0; l < L; ++l) s.coverage[l][i] += m.inside[(b * D + i) * L + l];
@@ -194,16 +199,18 @@ SampleSummary summarize(const SampleWindowMetrics& m, const std::vector<bool>& m
       for (auto& v : level) v = nan();
     return s;
   }
-  const double n = static_cast<double>(s.count);
+  const double n = static_cast<double>(s.count), nd = static_cast<double>(s.density_count);
   s.min_ade /= n;
   s.min_fde /= n;
   s.mean_ade /= n;
   s.mean_fde /= n;
-  s.kde_nll = D ? 0.0 : nan();
+  // A case none of whose windows has a density (a small sample of them): no density figures.
+  const bool density = D > 0 && s.density_count > 0;
+  s.kde_nll = density ? 0.0 : nan();
   for (std::size_t i = 0; i < D; ++i) {
-    s.step_nll[i] /= n;
-    s.kde_nll += s.step_nll[i] / static_cast<double>(D);
-    for (std::size_t l = 0; l < L; ++l) s.coverage[l][i] /= n;
+    s.step_nll[i] = density ? s.step_nll[i] / nd : nan();
+    if (density) s.kde_nll += s.step_nll[i] / static_cast<double>(D);
+    for (std::size_t l = 0; l < L; ++l) s.coverage[l][i] = density ? s.coverage[l][i] / nd : nan();
   }
   if (!D) s.coverage.assign(L, {});
   return s;

@@ -57,10 +57,11 @@ struct SampleWindowMetrics {
   std::vector<double> levels;
   std::vector<double> min_ade, min_fde, mean_ade, mean_fde;  ///< one per window, pixels
   /// [window][i]: the clipped log density of the true point at t0+1+i; empty when samples < 2
-  /// (one sample has no spread to estimate a density from).
+  /// (one sample has no spread to estimate a density from). A window's own vector is empty when
+  /// its density was not measured (evaluate.hpp: SampleOptions::kde_windows).
   std::vector<std::vector<double>> log_density;
   /// inside[(window * delta + i) * levels.size() + l]: the true point at t0+1+i lies in the
-  /// region of levels[l]; empty when samples < 2.
+  /// region of levels[l]; empty when samples < 2; 0 for a window without a density.
   std::vector<std::uint8_t> inside;
   std::size_t size() const { return min_fde.size(); }
   bool has_density() const { return !log_density.empty(); }
@@ -75,7 +76,8 @@ SampleWindowMetrics compute_sample_metrics(const torch::Tensor& samples, const t
 /// for the density figures when the metrics have none.
 struct SampleSummary {
   int samples = 0, best_of = 0;
-  std::size_t count = 0;
+  std::size_t count = 0;          ///< windows of the best-of figures
+  std::size_t density_count = 0;  ///< windows of KDE-NLL and the coverage (those with a density)
   double min_ade = 0, min_fde = 0, mean_ade = 0, mean_fde = 0;
   double kde_nll = 0;
   std::vector<double> step_nll;               ///< KDE-NLL per horizon step

@@ -58,7 +58,7 @@ plot::Figure reliability_figure(const std::vector<ReliabilitySeries>& models, co
   std::size_t drawn = 0;
   for (std::size_t m = 0; m < models.size(); ++m) {
     const SampleSummary& s = models[m].summary;
-    if (s.count == 0 || s.coverage.empty() || s.coverage.front().empty()) continue;
+    if (s.density_count == 0 || s.coverage.empty() || s.coverage.front().empty()) continue;
     const int D = static_cast<int>(s.coverage.front().size());
     for (int step : steps) {
       if (step < 0 || step >= D) throw InputError("reliability diagram", fmt::format("no horizon step {} of {}", step + 1, D));
