@@ -101,6 +101,25 @@ TEST(Demo, RunsEveryStageThenSkipsThem) {
   EXPECT_NE(r.output.find("--max-seconds"), std::string::npos) << r.output;
 }
 
+// The paper-sized run's evaluation measures the CVAEs' densities on 1,000 of its test windows (the
+// KDE's futures on all 34,456 would take hours); the quick run passes fvl eval's default.
+TEST(Demo, FullRunBoundsTheKdeWindows) {
+  fvl::test::TempDir dir;
+  auto r = run_cli(fmt::format("demo --full --dry-run --out {}", (dir / "full").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto eval = r.output.find("fvl eval --data");
+  ASSERT_NE(eval, std::string::npos) << r.output;
+  const std::string line = r.output.substr(eval, r.output.find('\n', eval) - eval);
+  EXPECT_NE(line.find("--kde-windows 1000"), std::string::npos) << line;
+  r = run_cli(fmt::format("demo --full --kde-windows 250 --dry-run --out {}", (dir / "full").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("--kde-windows 250"), std::string::npos) << r.output;
+  r = run_cli(fmt::format("demo --dry-run --out {}", (dir / "quick").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(r.output.find("--kde-windows"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "full"));  // a dry run writes nothing
+}
+
 // JPEG frames, bf16 products and one training at a time; then a stage stopped half-way continues
 // where it was instead of starting over.
 TEST(Demo, JpegFramesBf16AndAnInterruptedStageContinues) {

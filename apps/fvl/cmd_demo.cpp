@@ -64,6 +64,9 @@ struct DemoPlan {
   int train_jobs = 0;     ///< trainings run side by side, one thread each (0: one per core; 1: one at a time)
   int jpeg = 0;           ///< rendered frames as JPEG of this quality; 0: PNG (--full: 95)
   std::string precision;  ///< the learned models' matrix products: empty (fp32, nothing passed) or bf16
+  /// Windows of the CVAEs' KDE-NLL and regions (fvl eval --kde-windows; 0: its default). --full:
+  /// 1,000 of its 34,456, as the KDE's 2,000 futures per window would take the evaluation 5 hours.
+  std::int64_t kde_windows = 0;
   bool dry_run = false;
 };
 
@@ -281,6 +284,7 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                 "predictor's own error; how far the online Streaming mode drifts from the window model",
                 {}});
   if (!p.precision.empty()) append(st.back().args, {"--precision", p.precision});
+  if (p.kde_windows > 0) append(st.back().args, {"--kde-windows", std::to_string(p.kde_windows)});
   Stage predict{"predict", {}, "draw past boxes, the predictions of RNN-ED-XOE and Conv1D and the true future "
                                 "on a test video", {}};
   predict.prepare = [p, runs](Stage& s) {
@@ -624,9 +628,13 @@ RegisterCommand reg(90, [](CLI::App& app) {
                   "Matrix products of the learned models in training, evaluation and drawing: fp32, or bf16 "
                   "(fvl train --precision)")
       ->check(CLI::IsMember({"fp32", "bf16"}));
+  auto* kde = cmd->add_option("--kde-windows", plan->kde_windows,
+                              "Test windows of the sampling models' KDE-NLL and regions (fvl eval --kde-windows; "
+                              "--full: 1000)")
+                  ->check(CLI::PositiveNumber);
   cmd->add_flag("--dry-run", plan->dry_run, "Print the commands and stop");
   auto* out = cmd->get_option("--out");
-  cmd->callback([plan, videos, train_videos, epochs, hidden, out, shortest, longest, jpeg] {
+  cmd->callback([plan, videos, train_videos, epochs, hidden, out, shortest, longest, jpeg, kde] {
     if (plan->full) {  // the paper's sizes, unless given explicitly
       if (!*videos) plan->videos = 230;
       if (!*train_videos) plan->train_videos = 0;  // the paper's 161 training videos are enough
@@ -636,6 +644,7 @@ RegisterCommand reg(90, [](CLI::App& app) {
       if (!*shortest) plan->min_seconds = 10;
       if (!*longest) plan->max_seconds = 60;
       if (!*jpeg) plan->jpeg = 95;
+      if (!*kde) plan->kde_windows = 1000;
     }
     if (plan->precision == "fp32") plan->precision.clear();  // the default: nothing passed, as before
     if (plan->train_jobs == 0) plan->train_jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
