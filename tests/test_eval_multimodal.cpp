@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <csignal>
 #include <numbers>
 
 #include <opencv2/imgcodecs.hpp>
@@ -14,6 +15,7 @@
 #include <nlohmann/json.hpp>
 
 #include "fvl/core/error.hpp"
+#include "fvl/core/stop.hpp"
 #include "fvl/eval/calibration.hpp"
 #include "fvl/eval/evaluate.hpp"
 #include "fvl/eval/metrics.hpp"
@@ -366,6 +368,16 @@ TEST(SampleMetrics, TheDensityOnASampleOfTheWindowsTheBestOfOnAll) {
   EXPECT_EQ(full.format_text().find("--kde-windows"), std::string::npos);
   sampling.kde_windows = -1;
   EXPECT_NE(test::input_error([&] { sample_metrics(cloud, batch, 10, sampling); }).find("kde-windows"), std::string::npos);
+  // Ctrl-C stops a long evaluation between its chunks (it has written nothing yet).
+  sampling.kde_windows = 100;
+  request_stop(SIGINT);
+  try {
+    evaluate(rows, batch, WindowSpec{10, 10, 1}, "generated", MetricPoint::Centre, 4096, sampling);
+    ADD_FAILURE() << "not stopped";
+  } catch (const Stopped& e) {
+    EXPECT_NE(std::string(e.what()).find("nothing written"), std::string::npos) << e.what();
+  }
+  clear_stop_request();
 }
 
 namespace {

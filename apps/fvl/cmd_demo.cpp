@@ -65,7 +65,8 @@ struct DemoPlan {
   int jpeg = 0;           ///< rendered frames as JPEG of this quality; 0: PNG (--full: 95)
   std::string precision;  ///< the learned models' matrix products: empty (fp32, nothing passed) or bf16
   /// Windows of the CVAEs' KDE-NLL and regions (fvl eval --kde-windows; 0: its default). --full:
-  /// 1,000 of its 34,456, as the KDE's 2,000 futures per window would take the evaluation 5 hours.
+  /// 1,000 of its 34,456: the KDE's 2,000 futures on every window would take each CVAE row about
+  /// 1.8 hours on 2 cores.
   std::int64_t kde_windows = 0;
   bool dry_run = false;
 };

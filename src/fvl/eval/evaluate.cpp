@@ -15,6 +15,7 @@
 #include "fvl/core/quantile.hpp"
 #include "fvl/core/setting.hpp"
 #include "fvl/core/progress.hpp"
+#include "fvl/core/stop.hpp"
 #include "fvl/kernels/gemm.hpp"
 #include "fvl/models/baselines.hpp"
 
@@ -150,6 +151,7 @@ SampleWindowMetrics sampled_pass(Predictor& model, const WindowBatch& batch, int
   const std::int64_t windows = std::max<std::int64_t>(1, sampling.max_batch / k);
   SampleWindowMetrics all;
   for (std::int64_t b = 0; b < batch.size(); b += windows) {
+    throw_if_stop_requested(fmt::format("evaluation stopped in {}'s sampled futures; nothing written", model.name()));
     const WindowBatch part = batch.slice(b, std::min(batch.size(), b + windows));
     const torch::Tensor samples =
         stochastic ? model.predict_samples(part, future, k, generator) : model.predict(part, future).unsqueeze(0);
@@ -238,6 +240,7 @@ EvaluationTable evaluate(const std::vector<ModelRuns>& models, const WindowBatch
       if (model->uses_ego() && !batch.has_ego())
         throw InputError(dataset, model->name() + " needs ego-motion (E), but the data has none");
       torch::NoGradGuard no_grad;
+      throw_if_stop_requested(fmt::format("evaluation stopped before {}; nothing written", model->name()));
       bar.set_status(model->name());
       const auto predicted = predict_in_chunks(*model, batch, spec.future, chunk);
       bar.advance(batch.size(), model->name());

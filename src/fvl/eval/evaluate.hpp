@@ -18,8 +18,8 @@
 // regions). With more test windows than SampleOptions::kde_windows, the KDE-NLL and the regions
 // are measured on a seeded random sample of that many windows (the same for every model and run)
 // and the best-of figures on all of them from K futures each: the KDE's thousands of futures per
-// window are most of an evaluation's work (a hidden-512 CVAE on 34,456 windows: about 5 hours on
-// 2 cores with all of them).
+// window are most of an evaluation's work (a hidden-512 CVAE on 34,456 windows: about 1.8 hours
+// a row on 2 cores with all of them, 4 minutes with 1,000).
 
 #include <cstdint>
 #include <functional>
