@@ -102,8 +102,9 @@ TEST(Demo, RunsEveryStageThenSkipsThem) {
 }
 
 // The paper-sized run's evaluation measures the CVAEs' densities on 1,000 of its test windows (the
-// KDE's futures on all 34,456 would take hours); the quick run passes fvl eval's default.
-TEST(Demo, FullRunBoundsTheKdeWindows) {
+// KDE's futures on all 34,456 would take hours); the quick run passes fvl eval's default. --models
+// chooses the learned models.
+TEST(Demo, FullRunBoundsTheKdeWindowsAndModelsAreChosen) {
   fvl::test::TempDir dir;
   auto r = run_cli(fmt::format("demo --full --dry-run --out {}", (dir / "full").string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
@@ -118,6 +119,33 @@ TEST(Demo, FullRunBoundsTheKdeWindows) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_EQ(r.output.find("--kde-windows"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(dir / "full"));  // a dry run writes nothing
+
+  // Only the models asked for (--models): X and Conv1D train and are shown with the baselines;
+  // without a model that reads E, no ego predictor and no E sources; predict draws Conv1D.
+  r = run_cli(fmt::format("demo --dry-run --seeds 1 --models x,conv1d --out {}", (dir / "two").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("--model x "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("--model conv1d "), std::string::npos) << r.output;
+  for (const char* absent : {"--model xoe ", "--model cvae-x ", "--model ego ", "--ego planned"})
+    EXPECT_EQ(r.output.find(absent), std::string::npos) << absent << "\n" << r.output;
+  EXPECT_NE(r.output.find("--models linear,constaccel,cvscale,conv1d,x --checkpoints"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("--compare x "), std::string::npos) << r.output;
+  // The paper's five: the ego predictor for the -E rows, each model against RNN-ED-X.
+  r = run_cli(fmt::format("demo --dry-run --seeds 1 --models xoe,conv1d,x,xe,xo --out {}", (dir / "five").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("--models linear,constaccel,cvscale,conv1d,x,xe,xo,xoe --checkpoints"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("--model ego "), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("cvae"), std::string::npos) << r.output;
+  // Without X the comparison is with the first learned model.
+  r = run_cli(fmt::format("demo --dry-run --seeds 1 --models xo,xe --out {}", (dir / "no-x").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("--compare xe "), std::string::npos) << r.output;
+  r = run_cli(fmt::format("demo --dry-run --models x,bogus --out {}", (dir / "bad").string()));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--models: 'bogus' is not a learned model"), std::string::npos) << r.output;
+  r = run_cli(fmt::format("demo --dry-run --models ego --out {}", (dir / "bad").string()));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
 }
 
 // JPEG frames, bf16 products and one training at a time; then a stage stopped half-way continues

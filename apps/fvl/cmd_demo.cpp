@@ -68,6 +68,8 @@ struct DemoPlan {
   /// 1,000 of its 34,456: the KDE's 2,000 futures on every window would take each CVAE row about
   /// 1.8 hours on 2 cores.
   std::int64_t kde_windows = 0;
+  /// The learned models to train and show (CLI names); empty: the demo's own (ModelFamily::Member::in_demo).
+  std::vector<std::string> models;
   bool dry_run = false;
 };
 
@@ -211,6 +213,25 @@ std::string first_rendered_test_video(const fs::path& sim_dir) {
   throw InputError((sim_dir / "store").string(), "no test video with rendered frames to draw predictions on");
 }
 
+/// The learned models the demo trains and shows, in the registry's order.
+std::vector<ModelName> learned_models(const DemoPlan& p) {
+  const std::vector<ModelName> all = registered_models({ModelRole::Learned});
+  if (p.models.empty()) return demo_models(all);
+  for (const auto& name : p.models) {
+    const auto m = find_model(name);
+    if (!m || std::none_of(all.begin(), all.end(), [&](const ModelName& a) { return a.cli() == m->cli(); }))
+      throw InputError("--models", fmt::format("'{}' is not a learned model ({})", name, model_names(all)));
+  }
+  std::vector<ModelName> chosen;
+  for (const ModelName& m : all)
+    if (std::any_of(p.models.begin(), p.models.end(), [&](const std::string& n) { return find_model(n)->cli() == m.cli(); }))
+      chosen.push_back(m);
+  return chosen;
+}
+
+/// Whether the model reads the planned future ego-motion (its pred-E rows need the ego predictor).
+bool plans_ego(const ModelName& m) { return m.family->inputs(m.family->defaults(m.member)).planned_ego; }
+
 std::vector<Stage> make_stages(const DemoPlan& p) {
   const fs::path out = p.out;
   const std::string sim = (out / "sim").string(), train_sim = (out / "sim-train").string(),
@@ -245,7 +266,8 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
   // one on two threads (docs/RESULTS.md, "The paper-sized run").
   std::vector<std::string> threads;
   if (p.train_jobs > 1) threads = {"--threads", "1"};
-  for (const ModelName& model : demo_models(registered_models({ModelRole::Learned}))) {
+  const std::vector<ModelName> learned = learned_models(p);
+  for (const ModelName& model : learned) {
     const std::string m = model.cli();
     const double cost = parameter_count(model, p.hidden);
     for (int k = 1; k <= p.seeds; ++k) {
@@ -264,7 +286,8 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
   // The future ego-motion predictor, one per seed: what feeds RNN-ED-XE/XOE in a car without a
   // planner (Table II's pred-E rows). After the box models, which do not depend on it.
   std::string ego_runs;
-  for (int k = 1; k <= p.seeds; ++k) {
+  const bool ego = std::any_of(learned.begin(), learned.end(), plans_ego);
+  for (int k = 1; ego && k <= p.seeds; ++k) {
     const std::string dir = (fs::path(runs) / fmt::format("seed{}", k) / "ego").string();
     ego_runs += (k > 1 ? "," : "") + dir;
     st.push_back({fmt::format("ego-seed{}", k),
@@ -275,10 +298,15 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                               k, p.seeds),
                   {}});
   }
-  st.push_back({"eval",
-                {"eval", "--data", store, "--models", model_names(demo_models(registered_models({ModelRole::Baseline, ModelRole::Learned})), ","), "--checkpoints",
-                 run_sets, "--ego", "planned,predicted,none", "--ego-model", ego_runs, "--compare", "x",
-                 "--online-drift", "--json", (out / "eval.json").string(), "--plots", (out / "plots").string()},
+  std::vector<ModelName> shown = demo_models(registered_models({ModelRole::Baseline}));
+  shown.insert(shown.end(), learned.begin(), learned.end());
+  // Each model against RNN-ED-X, or the first learned one when X is not among them.
+  const bool has_x = std::any_of(learned.begin(), learned.end(), [](const ModelName& m) { return m.cli() == "x"; });
+  std::vector<std::string> eval{"eval", "--data", store, "--models", model_names(shown, ","), "--checkpoints", run_sets};
+  if (ego) append(eval, {"--ego", "planned,predicted,none", "--ego-model", ego_runs});
+  append(eval, {"--compare", has_x ? std::string("x") : learned.front().cli(), "--online-drift", "--json",
+                (out / "eval.json").string(), "--plots", (out / "plots").string()});
+  st.push_back({"eval", eval,
                 "Table II on the test videos extracted from frames: Easy / Challenging / All, FDE / ADE / FIOU, mean ± "
                 "std over the training seeds; the -E models with the planned, the predicted (seed k's ego predictor) "
                 "and no future ego-motion; each model against RNN-ED-X with a paired bootstrap interval; the ego "
@@ -286,18 +314,26 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
                 {}});
   if (!p.precision.empty()) append(st.back().args, {"--precision", p.precision});
   if (p.kde_windows > 0) append(st.back().args, {"--kde-windows", std::to_string(p.kde_windows)});
-  Stage predict{"predict", {}, "draw past boxes, the predictions of RNN-ED-XOE and Conv1D and the true future "
-                                "on a test video", {}};
-  predict.prepare = [p, runs](Stage& s) {
+  // Drawn: RNN-ED-XOE and Conv1D (the paper's Fig. 4), those of them that are trained, else the
+  // first learned model.
+  std::vector<std::string> drawn;
+  for (const char* m : {"xoe", "conv1d"})
+    if (std::any_of(learned.begin(), learned.end(), [&](const ModelName& n) { return n.cli() == m; })) drawn.push_back(m);
+  if (drawn.empty()) drawn.push_back(learned.front().cli());
+  std::vector<std::string> drawn_names;
+  for (const auto& m : drawn) drawn_names.push_back(find_model(m)->display());
+  Stage predict{"predict", {}, fmt::format("draw past boxes, the predictions of {} and the true future on a test video",
+                                           fmt::join(drawn_names, " and ")), {}};
+  predict.prepare = [p, runs, drawn](Stage& s) {
     const fs::path sim_dir = fs::path(p.out) / "sim";
     const std::string video = first_rendered_test_video(sim_dir);
     const fs::path v = sim_dir / "videos" / video;
     s.args = {"predict", "--frames", (v / VideoFolder::kFrames).string(), "--detections",
               (v / VideoFolder::kDetections).string(), "--truth", (v / VideoFolder::kTruth).string(), "--poses",
-              (v / VideoFolder::kEgoPoses).string(), "--model",
-              (fs::path(runs) / "seed1" / "xoe").string(), "--model", (fs::path(runs) / "seed1" / "conv1d").string(),
-              "--last", "150", "--best-frames", "3",
-              "--png-every", "10", "--out", (fs::path(p.out) / "predictions" / video).string()};
+              (v / VideoFolder::kEgoPoses).string()};
+    for (const auto& m : drawn) append(s.args, {"--model", (fs::path(runs) / "seed1" / m).string()});
+    append(s.args, {"--last", "150", "--best-frames", "3", "--png-every", "10", "--out",
+                    (fs::path(p.out) / "predictions" / video).string()});
     if (!p.precision.empty()) append(s.args, {"--precision", p.precision});
   };
   st.push_back(predict);
@@ -629,6 +665,11 @@ RegisterCommand reg(90, [](CLI::App& app) {
                   "Matrix products of the learned models in training, evaluation and drawing: fp32, or bf16 "
                   "(fvl train --precision)")
       ->check(CLI::IsMember({"fp32", "bf16"}));
+  cmd->add_option("--models", plan->models,
+                  "The learned models to train and show, with the baselines (default: " +
+                      model_names(demo_models(registered_models({ModelRole::Learned})), ",") +
+                      "; the paper's five: conv1d,x,xe,xo,xoe)")
+      ->delimiter(',');
   auto* kde = cmd->add_option("--kde-windows", plan->kde_windows,
                               "Test windows of the sampling models' KDE-NLL and regions (fvl eval --kde-windows; "
                               "--full: 1000)")
