@@ -366,6 +366,15 @@ TEST(SampleMetrics, TheDensityOnASampleOfTheWindowsTheBestOfOnAll) {
   const std::string text = t.format_text();
   EXPECT_NE(text.find("KDE-NLL and the regions on a random 100 of the 300 windows"), std::string::npos) << text;
   EXPECT_EQ(full.format_text().find("--kde-windows"), std::string::npos);
+  // One future per window has no density: one pass, no subset.
+  SampleOptions single = sampling;
+  single.best_of = 1;
+  single.kde_samples = 1;
+  std::int64_t futures = 0;
+  const SampleWindowMetrics one = sample_metrics(cloud, batch, 10, single, MetricPoint::Centre, [&](std::int64_t n) { futures += n; });
+  EXPECT_FALSE(one.has_density());
+  EXPECT_EQ(futures, 300);
+  EXPECT_EQ(sampled_futures(true, 300, single), 300);
   sampling.kde_windows = -1;
   EXPECT_NE(test::input_error([&] { sample_metrics(cloud, batch, 10, sampling); }).find("kde-windows"), std::string::npos);
   // Ctrl-C stops a long evaluation between its chunks (it has written nothing yet).

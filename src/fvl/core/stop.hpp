@@ -1,8 +1,9 @@
 #pragma once
 // A clean stop on Ctrl-C (SIGINT) or `kill` (SIGTERM): long commands (simulate, extract, train,
 // predict, demo; eval between its chunks) poll stop_requested() between their atomic writes,
-// finish the one in progress, and throw Stopped, which says what is already on disk and how to continue. A second signal
-// kills at once (the handler is one-shot), for a job stuck where it does not poll.
+// finish the one in progress, and throw Stopped, which says what is already on disk and how to
+// continue. A second signal kills at once (the handler is one-shot), for a job stuck where it
+// does not poll.
 
 #include <stdexcept>
 #include <string>

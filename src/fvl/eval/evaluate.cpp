@@ -139,7 +139,7 @@ std::int64_t sampled_futures(bool stochastic, std::int64_t windows, const Sample
   if (!stochastic || sampling.best_of < 1) return windows;
   const std::int64_t kde = std::max(sampling.best_of, sampling.kde_samples);
   const auto sampled = static_cast<std::int64_t>(kde_window_sample(windows, sampling).size());
-  return sampled == windows ? windows * kde : windows * sampling.best_of + sampled * kde;
+  return sampled == windows || kde < 2 ? windows * kde : windows * sampling.best_of + sampled * kde;
 }
 
 namespace {
@@ -187,7 +187,8 @@ SampleWindowMetrics sample_metrics(Predictor& model, const WindowBatch& batch, i
   torch::Generator generator = make_generator(sampling.seed);
   torch::NoGradGuard no_grad;
   const std::vector<std::int64_t> kde = kde_window_sample(batch.size(), sampling);
-  if (!stochastic || static_cast<std::int64_t>(kde.size()) == batch.size())
+  // One pass when every window gets the KDE's futures, or when one future has no density anyway.
+  if (!stochastic || k < 2 || static_cast<std::int64_t>(kde.size()) == batch.size())
     return sampled_pass(model, batch, future, k, o, sampling, generator, progress);
   // The best-of figures of every window from K futures; the density from the KDE's futures on
   // the sampled windows only.
