@@ -14,6 +14,7 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <set>
 #include <memory>
 #include <optional>
 #include <string>
@@ -217,15 +218,16 @@ std::string first_rendered_test_video(const fs::path& sim_dir) {
 std::vector<ModelName> learned_models(const DemoPlan& p) {
   const std::vector<ModelName> all = registered_models({ModelRole::Learned});
   if (p.models.empty()) return demo_models(all);
+  std::set<std::string> wanted;  // CLI names
   for (const auto& name : p.models) {
     const auto m = find_model(name);
     if (!m || std::none_of(all.begin(), all.end(), [&](const ModelName& a) { return a.cli() == m->cli(); }))
       throw InputError("--models", fmt::format("'{}' is not a learned model ({})", name, model_names(all)));
+    wanted.insert(m->cli());
   }
   std::vector<ModelName> chosen;
   for (const ModelName& m : all)
-    if (std::any_of(p.models.begin(), p.models.end(), [&](const std::string& n) { return find_model(n)->cli() == m.cli(); }))
-      chosen.push_back(m);
+    if (wanted.count(m.cli())) chosen.push_back(m);
   return chosen;
 }
 
@@ -267,6 +269,9 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
   std::vector<std::string> threads;
   if (p.train_jobs > 1) threads = {"--threads", "1"};
   const std::vector<ModelName> learned = learned_models(p);
+  const auto trained = [&learned](const std::string& cli) {
+    return std::any_of(learned.begin(), learned.end(), [&](const ModelName& m) { return m.cli() == cli; });
+  };
   for (const ModelName& model : learned) {
     const std::string m = model.cli();
     const double cost = parameter_count(model, p.hidden);
@@ -301,10 +306,9 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
   std::vector<ModelName> shown = demo_models(registered_models({ModelRole::Baseline}));
   shown.insert(shown.end(), learned.begin(), learned.end());
   // Each model against RNN-ED-X, or the first learned one when X is not among them.
-  const bool has_x = std::any_of(learned.begin(), learned.end(), [](const ModelName& m) { return m.cli() == "x"; });
   std::vector<std::string> eval{"eval", "--data", store, "--models", model_names(shown, ","), "--checkpoints", run_sets};
   if (ego) append(eval, {"--ego", "planned,predicted,none", "--ego-model", ego_runs});
-  append(eval, {"--compare", has_x ? std::string("x") : learned.front().cli(), "--online-drift", "--json",
+  append(eval, {"--compare", trained("x") ? std::string("x") : learned.front().cli(), "--online-drift", "--json",
                 (out / "eval.json").string(), "--plots", (out / "plots").string()});
   st.push_back({"eval", eval,
                 "Table II on the test videos extracted from frames: Easy / Challenging / All, FDE / ADE / FIOU, mean ± "
@@ -318,7 +322,7 @@ std::vector<Stage> make_stages(const DemoPlan& p) {
   // first learned model.
   std::vector<std::string> drawn;
   for (const char* m : {"xoe", "conv1d"})
-    if (std::any_of(learned.begin(), learned.end(), [&](const ModelName& n) { return n.cli() == m; })) drawn.push_back(m);
+    if (trained(m)) drawn.push_back(m);
   if (drawn.empty()) drawn.push_back(learned.front().cli());
   std::vector<std::string> drawn_names;
   for (const auto& m : drawn) drawn_names.push_back(find_model(m)->display());
