@@ -34,7 +34,7 @@ fvl_layer(models PUBLIC data kernels PRIVATE core)
 # The KDE of sampled futures (multimodal.cpp) sums its kernels with kernels/fast_math.hpp's exp.
 fvl_layer(eval PUBLIC core data models plot PRIVATE geometry kernels)
 # Training reports the validation FDE with eval's metrics.
-fvl_layer(train PUBLIC data models PRIVATE core eval plot)
+fvl_layer(train PUBLIC data models PRIVATE core eval kernels plot)
 fvl_layer(online PUBLIC core data geometry models plot)
 # The one way from camera frames to predictions: perception, the online predictor, the sinks.
 fvl_layer(pipeline PUBLIC core data geometry perception models online)

@@ -710,6 +710,35 @@ TEST(FusedAdam, FollowsTorchsAdamAndSharesItsState) {
   for (size_t i = 0; i < a.size(); ++i) EXPECT_LT((c[i] - d[i]).abs().max().item<double>(), 2e-6) << i;
 }
 
+// The AVX-512 step and the scalar one give the same bits (no fused multiply-add), over arrays
+// whose sizes leave vector tails and whose sum is split across threads mid-array; so a run does
+// not depend on the CPU it trained on.
+TEST(FusedAdam, VectorAndScalarStepsAgreeBitForBit) {
+  if (!kernels::avx512_supported()) GTEST_SKIP() << "this CPU has no AVX-512: only the scalar step runs";
+  const std::vector<int64_t> sizes{1, 15, 17, 70001, 3, 100000};
+  auto run = [&](bool vector) {
+    torch::manual_seed(7);
+    std::vector<torch::Tensor> p;
+    for (int64_t n : sizes) p.push_back(torch::randn({n}).requires_grad_());
+    FusedAdam opt(p, torch::optim::AdamOptions(0.003));
+    kernels::set_avx512(vector);
+    for (int step = 0; step < 4; ++step) {
+      for (auto& t : p) t.mutable_grad() = torch::randn(t.sizes()) * std::pow(10.0, step - 2);
+      opt.step();
+    }
+    kernels::set_avx512(true);
+    return p;
+  };
+  const auto a = run(true), b = run(false);
+  torch::manual_seed(7);
+  for (size_t i = 0; i < a.size(); ++i) {
+    const torch::Tensor initial = torch::randn({sizes[i]});
+    EXPECT_TRUE(torch::equal(a[i], b[i])) << "parameter " << i << ": largest difference "
+                                          << (a[i] - b[i]).abs().max().item<double>();
+    EXPECT_GT((a[i] - initial).abs().min().item<double>(), 0) << "parameter " << i << " has elements the steps missed";
+  }
+}
+
 // A bf16 run of RNN-ED learns as an fp32 one does and records its precision; on a CPU without
 // AVX512-BF16 it is the fp32 run.
 TEST_F(TrainLoop, Bf16RunLearnsAndRecordsItsPrecision) {

@@ -1,0 +1,82 @@
+#include "fvl/kernels/adam_kernel.hpp"
+
+#include <immintrin.h>
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "fvl/kernels/gemm.hpp"
+
+namespace fvl::kernels {
+
+namespace {
+
+// Below this many elements per thread the step runs on one thread (a region costs more).
+constexpr int64_t kGrain = 1 << 15;
+
+void update_scalar(const AdamArrays& a, int64_t i0, int64_t i1) {
+  float* __restrict p = a.p;
+  const float* __restrict g = a.g;
+  float* __restrict m = a.m;
+  float* __restrict v = a.v;
+  for (int64_t i = i0; i < i1; ++i) {
+    const float gi = g[i];
+    const float mi = m[i] * a.beta1 + (1.0f - a.beta1) * gi;
+    const float vi = v[i] * a.beta2 + (1.0f - a.beta2) * gi * gi;
+    m[i] = mi;
+    v[i] = vi;
+    p[i] -= a.step_size * mi / (std::sqrt(vi) * a.inv_sqrt_bc2 + a.eps);
+  }
+}
+
+// The scalar loop's operations, 16 lanes at a time; fp-contract off keeps the multiplies and adds
+// separate (a fused multiply-add rounds once and would change the bits).
+[[gnu::target("avx512f"), gnu::optimize("fp-contract=off")]] void update_avx512(const AdamArrays& a, int64_t i0,
+                                                                                int64_t i1) {
+  const __m512 b1 = _mm512_set1_ps(a.beta1), c1 = _mm512_set1_ps(1.0f - a.beta1);
+  const __m512 b2 = _mm512_set1_ps(a.beta2), c2 = _mm512_set1_ps(1.0f - a.beta2);
+  const __m512 inv = _mm512_set1_ps(a.inv_sqrt_bc2), eps = _mm512_set1_ps(a.eps), step = _mm512_set1_ps(a.step_size);
+  for (int64_t i = i0; i < i1; i += 16) {
+    const __mmask16 k = i1 - i >= 16 ? __mmask16(0xffff) : __mmask16((1u << (i1 - i)) - 1);
+    const __m512 g = _mm512_maskz_loadu_ps(k, a.g + i);
+    const __m512 m = _mm512_add_ps(_mm512_mul_ps(_mm512_maskz_loadu_ps(k, a.m + i), b1), _mm512_mul_ps(c1, g));
+    const __m512 v =
+        _mm512_add_ps(_mm512_mul_ps(_mm512_maskz_loadu_ps(k, a.v + i), b2), _mm512_mul_ps(_mm512_mul_ps(c2, g), g));
+    _mm512_mask_storeu_ps(a.m + i, k, m);
+    _mm512_mask_storeu_ps(a.v + i, k, v);
+    const __m512 d = _mm512_add_ps(_mm512_mul_ps(_mm512_maskz_sqrt_ps(k, v), inv), eps);
+    const __m512 p = _mm512_sub_ps(_mm512_maskz_loadu_ps(k, a.p + i), _mm512_div_ps(_mm512_mul_ps(step, m), d));
+    _mm512_mask_storeu_ps(a.p + i, k, p);
+  }
+}
+
+// Elements [e0, e1) of all arrays laid end to end.
+void update_range(const std::vector<AdamArrays>& arrays, int64_t e0, int64_t e1, bool vector) {
+  int64_t start = 0;
+  for (const AdamArrays& a : arrays) {
+    const int64_t i0 = std::max<int64_t>(e0 - start, 0), i1 = std::min<int64_t>(e1 - start, a.n);
+    if (i0 < i1) (vector ? update_avx512 : update_scalar)(a, i0, i1);
+    start += a.n;
+    if (start >= e1) break;
+  }
+}
+
+}  // namespace
+
+void adam_update(const std::vector<AdamArrays>& arrays, int threads) {
+  int64_t total = 0;
+  for (const AdamArrays& a : arrays) total += a.n;
+  const bool vector = avx512();
+  const int nt = int(std::clamp<int64_t>(total / kGrain, 1, std::max(1, threads)));
+  if (nt == 1) return update_range(arrays, 0, total, vector);
+#pragma omp parallel num_threads(nt)
+  {
+    const int t = omp_get_thread_num(), n = omp_get_num_threads();
+    // Split at multiples of 16 elements: whole vectors for each thread.
+    const int64_t blocks = (total + 15) / 16;
+    update_range(arrays, std::min(total, blocks * t / n * 16), std::min(total, blocks * (t + 1) / n * 16), vector);
+  }
+}
+
+}  // namespace fvl::kernels
