@@ -40,11 +40,31 @@ inline std::vector<std::pair<int64_t, int64_t>> column_parts(int64_t N, int part
   return out;
 }
 
-/// C = init + A B (gemm()'s arguments) split by columns into jobs.
+/// Row ranges [m0, m1) of M in `parts` pieces at multiples of 8 rows (the micro-kernels' height,
+/// so a row's arithmetic is the same as in one call over all of M).
+inline std::vector<std::pair<int64_t, int64_t>> row_parts(int64_t M, int parts) {
+  const int64_t groups = (M + 7) / 8;
+  parts = int(std::clamp<int64_t>(parts, 1, std::max<int64_t>(groups, 1)));
+  std::vector<std::pair<int64_t, int64_t>> out;
+  for (int p = 0; p < parts; ++p) {
+    const int64_t m0 = std::min(M, groups * p / parts * 8), m1 = std::min(M, groups * (p + 1) / parts * 8);
+    if (m1 > m0) out.push_back({m0, m1});
+  }
+  return out;
+}
+
+/// C = init + A B (gemm()'s arguments) split into jobs: by rows of C when B is bf16 and A tall
+/// (a job then rounds only its own rows of A to bf16; split by columns, every job rounded all of
+/// A), else by columns.
 template <class T>
 void add_gemm_jobs(Jobs& jobs, int parts, int64_t M, const T* a, int64_t ars, int64_t acs,
                    std::shared_ptr<const PackedB<T>> b, T* c, int64_t ldc, bool accumulate = false,
                    const T* bias = nullptr) {
+  if (b->bf16() && M >= 64 * parts) {
+    for (auto [m0, m1] : row_parts(M, parts))
+      jobs.push_back([=] { gemm<T>(m1 - m0, a + m0 * ars, ars, acs, *b, c + m0 * ldc, ldc, accumulate, bias); });
+    return;
+  }
   for (auto [n0, n1] : column_parts(b->N(), parts))
     jobs.push_back([=] { gemm<T>(M, a, ars, acs, *b, c, ldc, accumulate, bias, n0, n1); });
 }
