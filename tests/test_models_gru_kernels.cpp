@@ -5,12 +5,14 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
+#include <limits>
 
 #include <ATen/Parallel.h>
 
 #include "fvl/kernels/fast_math.hpp"
 #include "fvl/kernels/gemm.hpp"
 #include "fvl/kernels/gru_kernels.hpp"
+#include "fvl/kernels/linear_kernels.hpp"
 #include "fvl/models/rnn_ed.hpp"
 
 using namespace fvl;
@@ -328,6 +330,63 @@ TEST(GruKernels, CacheFollowsParameterUpdates) {
 }
 
 // The whole model: fused forward() against forward_reference(), and all parameter gradients.
+// RNN-ED's fused layer against relu(F::linear) and libtorch autograd: leading dimensions, a
+// partial panel (40 outputs), with and without the ReLU, the input with and without a gradient,
+// on both kernel paths and on 1 and 2 threads, in double (to rounding) and in float.
+TEST(LinearKernels, MatchLinearAndReluWithTheirGradients) {
+  for (auto dtype : {torch::kDouble, torch::kFloat})
+  for (bool relu : {true, false})
+  for (bool x_grad : {true, false})
+  for (int path : {0, 1})  // 0: AVX-512 where supported, 1: BLAS
+  for (int threads : {1, 2}) {
+    SCOPED_TRACE(testing::Message() << (dtype == torch::kDouble ? "double" : "float") << " relu " << relu << " x_grad "
+                                    << x_grad << " path " << path << " threads " << threads);
+    torch::manual_seed(31);
+    const auto opt = torch::TensorOptions().dtype(dtype);
+    const Tensor x = torch::randn({3, 70, 50}, opt).requires_grad_(x_grad);
+    const Tensor w = (torch::randn({40, 50}, opt) * 0.2).requires_grad_(), b = torch::randn({40}, opt).requires_grad_();
+    const Tensor ref = relu ? torch::relu(torch::nn::functional::linear(x, w, b)) : torch::nn::functional::linear(x, w, b);
+    kernels::set_avx512(path == 0);
+    const Tensor y = with_threads(threads, [&] { return gru::linear(x, w, b, relu); });
+    ASSERT_EQ(y.sizes(), ref.sizes());
+    const double tol = dtype == torch::kDouble ? 1e-12 : 2e-6;
+    EXPECT_LT(max_rel_diff(y, ref), tol);
+    if (relu) {
+      EXPECT_GT((ref == 0).sum().item<int64_t>(), 0);  // the mask matters
+    }
+    const Tensor g = torch::randn(ref.sizes(), opt);
+    std::vector<Tensor> wrt{w, b};
+    if (x_grad) wrt.push_back(x);
+    const auto gy = with_threads(threads, [&] { return grads_of((y * g).sum(), wrt); });
+    const auto gr = grads_of((ref * g).sum(), wrt);
+    kernels::set_avx512(true);
+    for (size_t i = 0; i < wrt.size(); ++i) EXPECT_LT(max_rel_diff(gy[i], gr[i]), dtype == torch::kDouble ? 1e-12 : 5e-6) << i;
+  }
+}
+
+// A NaN passes the ReLU as through torch::relu; no rows give an empty result and zero gradients;
+// without grad mode nothing is recorded.
+TEST(LinearKernels, NanPassesEmptyInputAndInference) {
+  const Tensor w = torch::randn({40, 50}).requires_grad_(), b = torch::randn({40}).requires_grad_();
+  Tensor x = torch::randn({4, 50});
+  x[2][7] = std::numeric_limits<float>::quiet_NaN();
+  const Tensor y = gru::linear(x, w, b, true);
+  EXPECT_TRUE(torch::isnan(y[2]).all().item<bool>());
+  EXPECT_FALSE(torch::isnan(y.index({torch::tensor({0, 1, 3})})).any().item<bool>());
+  const Tensor empty = gru::linear(torch::randn({0, 50}), w, b, true);
+  EXPECT_EQ(empty.sizes(), (std::vector<int64_t>{0, 40}));
+  const auto g = grads_of(empty.sum(), {w, b});
+  EXPECT_EQ(g[0].abs().sum().item<double>(), 0);
+  EXPECT_EQ(g[1].abs().sum().item<double>(), 0);
+  {
+    torch::NoGradGuard no_grad;
+    const Tensor z = gru::linear(x, w, b, true);
+    EXPECT_FALSE(z.requires_grad());
+    EXPECT_TRUE(torch::allclose(z, y.detach(), 0, 0, true));
+  }
+  EXPECT_THROW(gru::linear(torch::randn({4, 49}), w, b, true), c10::Error);
+}
+
 TEST(RnnEdFused, EveryVariantMatchesTheReferencePath) {
   for (auto arch : {RnnEdArch::Fvl, RnnEdArch::Keras})
   for (const char* v : {"x", "xe", "xo", "xoe"}) {

@@ -5,6 +5,7 @@
 
 #include "fvl/core/error.hpp"
 #include "fvl/data/track.hpp"
+#include "fvl/kernels/linear_kernels.hpp"
 #include "fvl/models/inputs.hpp"
 
 namespace fvl {
@@ -61,6 +62,11 @@ torch::Tensor RnnEd::output(const torch::Tensor& h) {
   return keras() ? torch::tanh(y) : y;
 }
 
+torch::Tensor RnnEd::relu_of(torch::nn::Linear& phi, const torch::Tensor& x, bool fast) {
+  if (!fast) return torch::relu(phi->forward(x));
+  return gru::linear(x, phi->weight, phi->bias, true, cache_.get());
+}
+
 torch::Tensor RnnEd::gru_step_reference(torch::nn::GRUCell& g, const torch::Tensor& x,
                                         const torch::Tensor& h) {
   if (!keras()) return g(x, h);
@@ -80,7 +86,7 @@ torch::Tensor RnnEd::encode_reference(const torch::Tensor& x, const torch::Tenso
     h_o = torch::zeros({o.size(0), hidden()}, o.options());
     for (int64_t t = 0; t < o.size(1); ++t) h_o = gru_step_reference(gru_O, torch::relu(phi_O(o.select(1, t))), h_o);
   }
-  return fuse(h_x, h_o);
+  return fuse_with(h_x, h_o, false);
 }
 
 torch::Tensor RnnEd::decode_reference(const torch::Tensor& H, const torch::Tensor& e) {
@@ -99,10 +105,10 @@ torch::Tensor RnnEd::encode(const torch::Tensor& x, const torch::Tensor& o) {
   if (gru_O && !o.defined()) throw std::logic_error(config_.display_name() + ": encode needs O");
   if (!fused()) return encode_reference(x, o);
   // phi of all steps at once, then both GRU encoders in one fused call.
-  std::vector<torch::Tensor> u{torch::relu(phi_X(x))}, h0{torch::zeros({x.size(0), hidden()}, x.options())};
+  std::vector<torch::Tensor> u{relu_of(phi_X, x, true)}, h0{torch::zeros({x.size(0), hidden()}, x.options())};
   std::vector<gru::Cell> cells{cell(gru_X)};
   if (gru_O) {
-    u.push_back(torch::relu(phi_O(o)));
+    u.push_back(relu_of(phi_O, o, true));
     h0.push_back(h0[0]);
     cells.push_back(cell(gru_O));
   }
@@ -115,19 +121,21 @@ torch::Tensor RnnEd::encode_step(Stream stream, const torch::Tensor& h, const to
   auto& phi = stream == Stream::X ? phi_X : phi_O;
   auto& gru = stream == Stream::X ? gru_X : gru_O;
   if (!fused()) return gru_step_reference(gru, torch::relu(phi(input)), h);
-  return gru::encoders({torch::relu(phi(input)).unsqueeze(1)}, {h}, {cell(gru)}, cache_.get(), activation(), precision())[0];
+  return gru::encoders({relu_of(phi, input, true).unsqueeze(1)}, {h}, {cell(gru)}, cache_.get(), activation(), precision())[0];
 }
 
-torch::Tensor RnnEd::fuse(const torch::Tensor& h_x, const torch::Tensor& h_o) {
+torch::Tensor RnnEd::fuse(const torch::Tensor& h_x, const torch::Tensor& h_o) { return fuse_with(h_x, h_o, fused()); }
+
+torch::Tensor RnnEd::fuse_with(const torch::Tensor& h_x, const torch::Tensor& h_o, bool fast) {
   if (gru_O && !h_o.defined()) throw std::logic_error(config_.display_name() + ": fuse needs h^O");
   auto avg = h_o.defined() ? (h_x + h_o) * 0.5 : h_x;
-  return torch::relu(phi_H(avg));
+  return relu_of(phi_H, avg, fast);
 }
 
 torch::Tensor RnnEd::decode(const torch::Tensor& H, const torch::Tensor& e) {
   if (phi_e && !e.defined()) throw std::logic_error(config_.display_name() + ": decode needs E");
   if (!fused()) return decode_reference(H, e);
-  torch::Tensor ue = phi_e ? torch::relu(phi_e(e)) : torch::Tensor();
+  torch::Tensor ue = phi_e ? relu_of(phi_e, e, true) : torch::Tensor();
   auto hs = gru::decoder(H, ue, phi_Y->weight, phi_Y->bias, cell(gru_Y), config_.future, cache_.get(),
                          activation(), keras(), precision());
   return output(hs);

@@ -108,6 +108,11 @@ class RnnEd : public FutureModel, public StreamingModel {
                                    const torch::Tensor& h);
   /// phi_out, bounded by tanh in the Keras architecture.
   torch::Tensor output(const torch::Tensor& h);
+  /// ReLU(phi(x)): through the fused kernels' layer (linear_kernels.hpp, in fp32) when `fast`,
+  /// else through the module.
+  torch::Tensor relu_of(torch::nn::Linear& phi, const torch::Tensor& x, bool fast);
+  /// fuse() on either path.
+  torch::Tensor fuse_with(const torch::Tensor& h_x, const torch::Tensor& h_o, bool fast);
   static gru::Cell cell(const torch::nn::GRUCell& g);
   bool keras() const { return config_.arch == RnnEdArch::Keras; }
   gru::Activation activation() const;
