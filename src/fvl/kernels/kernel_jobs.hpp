@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -53,14 +54,16 @@ inline std::vector<std::pair<int64_t, int64_t>> row_parts(int64_t M, int parts) 
   return out;
 }
 
-/// C = init + A B (gemm()'s arguments) split into jobs: by rows of C when B is bf16 and A tall
-/// (a job then rounds only its own rows of A to bf16; split by columns, every job rounded all of
-/// A), else by columns.
+/// C = init + A B (gemm()'s arguments) split into jobs: by rows of C when A is tall and gemm()
+/// copies A block by block (rounded to bf16, or read transposed: a job then copies only its own
+/// rows; split by columns, every job copied all of A) or B has fewer panels than `parts`; else by
+/// columns (each job streams only its part of B).
 template <class T>
 void add_gemm_jobs(Jobs& jobs, int parts, int64_t M, const T* a, int64_t ars, int64_t acs,
                    std::shared_ptr<const PackedB<T>> b, T* c, int64_t ldc, bool accumulate = false,
                    const T* bias = nullptr) {
-  if (b->bf16() && M >= 64 * parts) {
+  const bool copies_a = b->bf16() || (b->packed() && acs != 1);
+  if (M >= 64 * parts && (copies_a || (b->N() + kPanel - 1) / kPanel < parts)) {
     for (auto [m0, m1] : row_parts(M, parts))
       jobs.push_back([=] { gemm<T>(m1 - m0, a + m0 * ars, ars, acs, *b, c + m0 * ldc, ldc, accumulate, bias); });
     return;
@@ -69,11 +72,20 @@ void add_gemm_jobs(Jobs& jobs, int parts, int64_t M, const T* a, int64_t ars, in
     jobs.push_back([=] { gemm<T>(M, a, ars, acs, *b, c, ldc, accumulate, bias, n0, n1); });
 }
 
-/// out[j] = sum over rows of x[r * ld + j].
+namespace detail {
+// gemm.cpp: out[j] for j in [c0, c1) with AVX-512, the rows added in the same order as below
+// (so the same bits).
+void colsum_avx512(const float* x, int64_t rows, int64_t ld, int64_t c0, int64_t c1, float* out);
+}  // namespace detail
+
+/// out[j] = sum over rows of x[r * ld + j], the rows added in order.
 template <class T>
 void add_colsum_jobs(Jobs& jobs, int parts, const T* x, int64_t rows, int64_t cols, int64_t ld, T* out) {
   for (auto [c0, c1] : column_parts(cols, parts))
     jobs.push_back([=] {
+      if constexpr (std::is_same_v<T, float>) {
+        if (avx512()) return detail::colsum_avx512(x, rows, ld, c0, c1, out);
+      }
       std::fill(out + c0, out + c1, T(0));
       for (int64_t r = 0; r < rows; ++r) {
         const T* xr = x + r * ld;
