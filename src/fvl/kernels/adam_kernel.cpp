@@ -32,23 +32,32 @@ void update_scalar(const AdamArrays& a, int64_t i0, int64_t i1) {
 
 // The scalar loop's operations, 16 lanes at a time; fp-contract off keeps the multiplies and adds
 // separate (a fused multiply-add rounds once and would change the bits).
+template <bool Tail>
+[[gnu::target("avx512f"), gnu::optimize("fp-contract=off"), gnu::always_inline]] inline void update16(
+    const AdamArrays& a, int64_t i, __mmask16 k, __m512 b1, __m512 c1, __m512 b2, __m512 c2, __m512 inv, __m512 eps,
+    __m512 step) {
+  const auto load = [k](const float* p) { return Tail ? _mm512_maskz_loadu_ps(k, p) : _mm512_loadu_ps(p); };
+  const auto store = [k](float* p, __m512 x) { Tail ? _mm512_mask_storeu_ps(p, k, x) : _mm512_storeu_ps(p, x); };
+  const __m512 g = load(a.g + i);
+  const __m512 m = _mm512_add_ps(_mm512_mul_ps(load(a.m + i), b1), _mm512_mul_ps(c1, g));
+  const __m512 v = _mm512_add_ps(_mm512_mul_ps(load(a.v + i), b2), _mm512_mul_ps(_mm512_mul_ps(c2, g), g));
+  store(a.m + i, m);
+  store(a.v + i, v);
+  // The masked form: GCC 12's unmasked sqrt starts from _mm512_undefined_ps (-Wmaybe-uninitialized).
+  const __m512 d = _mm512_add_ps(_mm512_mul_ps(_mm512_maskz_sqrt_ps(k, v), inv), eps);
+  store(a.p + i, _mm512_sub_ps(load(a.p + i), _mm512_div_ps(_mm512_mul_ps(step, m), d)));
+}
+
+// The scalar loop's operations, 16 lanes at a time; fp-contract off keeps the multiplies and adds
+// separate (a fused multiply-add rounds once and would change the bits).
 [[gnu::target("avx512f"), gnu::optimize("fp-contract=off")]] void update_avx512(const AdamArrays& a, int64_t i0,
                                                                                 int64_t i1) {
   const __m512 b1 = _mm512_set1_ps(a.beta1), c1 = _mm512_set1_ps(1.0f - a.beta1);
   const __m512 b2 = _mm512_set1_ps(a.beta2), c2 = _mm512_set1_ps(1.0f - a.beta2);
   const __m512 inv = _mm512_set1_ps(a.inv_sqrt_bc2), eps = _mm512_set1_ps(a.eps), step = _mm512_set1_ps(a.step_size);
-  for (int64_t i = i0; i < i1; i += 16) {
-    const __mmask16 k = i1 - i >= 16 ? __mmask16(0xffff) : __mmask16((1u << (i1 - i)) - 1);
-    const __m512 g = _mm512_maskz_loadu_ps(k, a.g + i);
-    const __m512 m = _mm512_add_ps(_mm512_mul_ps(_mm512_maskz_loadu_ps(k, a.m + i), b1), _mm512_mul_ps(c1, g));
-    const __m512 v =
-        _mm512_add_ps(_mm512_mul_ps(_mm512_maskz_loadu_ps(k, a.v + i), b2), _mm512_mul_ps(_mm512_mul_ps(c2, g), g));
-    _mm512_mask_storeu_ps(a.m + i, k, m);
-    _mm512_mask_storeu_ps(a.v + i, k, v);
-    const __m512 d = _mm512_add_ps(_mm512_mul_ps(_mm512_maskz_sqrt_ps(k, v), inv), eps);
-    const __m512 p = _mm512_sub_ps(_mm512_maskz_loadu_ps(k, a.p + i), _mm512_div_ps(_mm512_mul_ps(step, m), d));
-    _mm512_mask_storeu_ps(a.p + i, k, p);
-  }
+  int64_t i = i0;
+  for (; i + 16 <= i1; i += 16) update16<false>(a, i, __mmask16(0xFFFF), b1, c1, b2, c2, inv, eps, step);
+  if (i < i1) update16<true>(a, i, __mmask16((1u << (i1 - i)) - 1), b1, c1, b2, c2, inv, eps, step);
 }
 
 // Elements [e0, e1) of all arrays laid end to end.
