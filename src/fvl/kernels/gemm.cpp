@@ -306,23 +306,26 @@ void pack_impl(torch::Tensor& buffer, const Rows<T>& rows, int64_t K, int64_t N,
 
 namespace detail {
 
-// Four vectors of columns per pass over the rows: independent sums, one add each per row.
+// Four vectors of columns per pass over the rows: independent sums, one add each per row. Masked
+// loads only for a partial strip (on every row they cost more than the adds).
 __attribute__((target("avx512f"))) void colsum_avx512(const float* x, int64_t rows, int64_t ld, int64_t c0,
                                                        int64_t c1, float* out) {
-  for (int64_t j = c0; j < c1; j += 64) {
-    __mmask16 m[4];
-    __m512 s[4];
-    for (int v = 0; v < 4; ++v) {
-      const int64_t left = c1 - j - 16 * v;
-      m[v] = left >= 16 ? __mmask16(0xFFFF) : left <= 0 ? __mmask16(0) : __mmask16((1u << left) - 1);
-      s[v] = _mm512_setzero_ps();
-    }
+  int64_t j = c0;
+  for (; j + 64 <= c1; j += 64) {
+    __m512 s[4] = {_mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps()};
     for (int64_t r = 0; r < rows; ++r) {
       const float* xr = x + r * ld + j;
 #pragma GCC unroll 4
-      for (int v = 0; v < 4; ++v) s[v] = _mm512_add_ps(s[v], _mm512_maskz_loadu_ps(m[v], xr + 16 * v));
+      for (int v = 0; v < 4; ++v) s[v] = _mm512_add_ps(s[v], _mm512_loadu_ps(xr + 16 * v));
     }
-    for (int v = 0; v < 4; ++v) _mm512_mask_storeu_ps(out + j + 16 * v, m[v], s[v]);
+    for (int v = 0; v < 4; ++v) _mm512_storeu_ps(out + j + 16 * v, s[v]);
+  }
+  for (; j < c1; j += 16) {
+    const int64_t left = c1 - j;
+    const __mmask16 m = left >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << left) - 1);
+    __m512 s = _mm512_setzero_ps();
+    for (int64_t r = 0; r < rows; ++r) s = _mm512_add_ps(s, _mm512_maskz_loadu_ps(m, x + r * ld + j));
+    _mm512_mask_storeu_ps(out + j, m, s);
   }
 }
 

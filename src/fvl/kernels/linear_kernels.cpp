@@ -40,13 +40,18 @@ std::shared_ptr<const PackedB<T>> pack(const T* data, int64_t ld, int64_t K, int
 
 // out[i] = keep[i] <= 0 ? 0 : x[i] for i in [i0, i1): the ReLU (keep = x) and its backward
 // (keep = y, x = dy); a NaN passes, as through torch::relu. Written out for AVX-512: GCC leaves the plain loop scalar and branching,
-// which mispredicts on half of a ReLU's elements.
+// which mispredicts on half of a ReLU's elements. Masked loads and stores only at the tail.
 [[gnu::target("avx512f")]] void relu_mask_avx512(const float* keep, const float* x, float* out, int64_t i0, int64_t i1) {
   const __m512 zero = _mm512_setzero_ps();
-  for (int64_t i = i0; i < i1; i += 16) {
-    const __mmask16 k = i1 - i >= 16 ? __mmask16(0xffff) : __mmask16((1u << (i1 - i)) - 1);
-    const __mmask16 pos = _mm512_mask_cmp_ps_mask(k, _mm512_maskz_loadu_ps(k, keep + i), zero, _CMP_NLE_UQ);
-    _mm512_mask_storeu_ps(out + i, k, _mm512_maskz_loadu_ps(pos, x + i));
+  int64_t i = i0;
+  for (; i + 16 <= i1; i += 16) {
+    const __mmask16 pass = _mm512_cmp_ps_mask(_mm512_loadu_ps(keep + i), zero, _CMP_NLE_UQ);
+    _mm512_storeu_ps(out + i, _mm512_maskz_mov_ps(pass, _mm512_loadu_ps(x + i)));
+  }
+  if (i < i1) {
+    const __mmask16 k = __mmask16((1u << (i1 - i)) - 1);
+    const __mmask16 pass = _mm512_mask_cmp_ps_mask(k, _mm512_maskz_loadu_ps(k, keep + i), zero, _CMP_NLE_UQ);
+    _mm512_mask_storeu_ps(out + i, k, _mm512_maskz_loadu_ps(pass, x + i));
   }
 }
 
