@@ -30,8 +30,7 @@ void update_scalar(const AdamArrays& a, int64_t i0, int64_t i1) {
   }
 }
 
-// The scalar loop's operations, 16 lanes at a time; fp-contract off keeps the multiplies and adds
-// separate (a fused multiply-add rounds once and would change the bits).
+// 16 elements from i (Tail: only the lanes of k, with masked loads and stores).
 template <bool Tail>
 [[gnu::target("avx512f"), gnu::optimize("fp-contract=off"), gnu::always_inline]] inline void update16(
     const AdamArrays& a, int64_t i, __mmask16 k, __m512 b1, __m512 c1, __m512 b2, __m512 c2, __m512 inv, __m512 eps,
@@ -82,7 +81,7 @@ void adam_update(const std::vector<AdamArrays>& arrays, int threads) {
 #pragma omp parallel num_threads(nt)
   {
     const int t = omp_get_thread_num(), n = omp_get_num_threads();
-    // Split at multiples of 16 elements: whole vectors for each thread.
+    // Even shares, at multiples of 16 elements of the arrays laid end to end.
     const int64_t blocks = (total + 15) / 16;
     update_range(arrays, std::min(total, blocks * t / n * 16), std::min(total, blocks * (t + 1) / n * 16), vector);
   }

@@ -10,7 +10,6 @@ namespace fvl::conv {
 
 using kernels::PackedB;
 using kernels::Precision;
-using kernels::Rows;
 using torch::Tensor;
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
@@ -51,19 +50,6 @@ void col2im(const T* z, int64_t B, int64_t rows, int64_t C, int64_t k, const T* 
   }
 }
 
-template <class T>
-std::shared_ptr<const PackedB<T>> pack(const T* rows_of, int64_t ld, int64_t K, int64_t N, bool transposed, int threads,
-                                       Precision precision) {
-  auto p = std::make_shared<PackedB<T>>();
-  Rows<T> r;
-  r.first = rows_of;
-  r.ld = ld;
-  if (transposed)
-    p->pack_transposed(r, K, N, threads, precision);
-  else
-    p->pack_rows(r, K, N, threads, precision);
-  return p;
-}
 
 // The weight as the rows of the product's B: [Cout][k][Cin] for Conv1d (B = its transpose),
 // [Cin][k][Cout] for ConvTranspose1d; both are torch's layout with the last two axes swapped.
@@ -98,7 +84,7 @@ struct ConvFn : torch::autograd::Function<ConvFn<T>> {
       const int64_t K = s.k * s.Cin, M = s.B * s.Lout;
       Tensor cols = buf({M, K}, x);
       im2col(x.template data_ptr<T>(), s.B, s.L, s.Cin, s.k, cols.template data_ptr<T>(), threads);
-      auto wc = pack<T>(w.template data_ptr<T>(), K, K, s.Cout, true, threads, precision);
+      auto wc = kernels::pack_matrix<T>(w.template data_ptr<T>(), K, K, s.Cout, true, threads, precision);
       kernels::add_gemm_jobs<T>(jobs, threads, M, cols.template data_ptr<T>(), K, 1, wc, y.template data_ptr<T>(),
                                 s.Cout, false, bias_p);
       kernels::run_jobs(jobs, threads);
@@ -106,7 +92,7 @@ struct ConvFn : torch::autograd::Function<ConvFn<T>> {
     } else {
       const int64_t N = s.k * s.Cout, M = s.B * s.L;
       Tensor z = buf({M, N}, x);
-      auto wt = pack<T>(w.template data_ptr<T>(), N, s.Cin, N, false, threads, precision);
+      auto wt = kernels::pack_matrix<T>(w.template data_ptr<T>(), N, s.Cin, N, false, threads, precision);
       kernels::add_gemm_jobs<T>(jobs, threads, M, x.template data_ptr<T>(), s.Cin, 1, wt, z.template data_ptr<T>(), N);
       kernels::run_jobs(jobs, threads);
       col2im(z.template data_ptr<T>(), s.B, s.L, s.Cout, s.k, bias_p, y.template data_ptr<T>(), threads);
@@ -146,8 +132,8 @@ struct ConvFn : torch::autograd::Function<ConvFn<T>> {
       // dX = col2im(dY Wc^T), dWc^T = dY^T im2col(X).
       const int64_t K = k * Cin, M = B * Lout;
       Tensor dcols = buf({M, K}, saved);
-      auto wc = pack<T>(w.template data_ptr<T>(), K, Cout, K, false, threads, precision);
-      auto cols = pack<T>(saved.template data_ptr<T>(), K, M, K, false, threads, precision);
+      auto wc = kernels::pack_matrix<T>(w.template data_ptr<T>(), K, Cout, K, false, threads, precision);
+      auto cols = kernels::pack_matrix<T>(saved.template data_ptr<T>(), K, M, K, false, threads, precision);
       if (need_dx) kernels::add_gemm_jobs<T>(jobs, threads, M, dy_p, Cout, 1, wc, dcols.template data_ptr<T>(), K);
       kernels::add_gemm_jobs<T>(jobs, threads, Cout, dy_p, 1, Cout, cols, dwp.template data_ptr<T>(), K);
       kernels::run_jobs(jobs, threads);
@@ -159,8 +145,8 @@ struct ConvFn : torch::autograd::Function<ConvFn<T>> {
       const int64_t N = k * Cout, M = B * L;
       Tensor dcols = buf({M, N}, saved);
       im2col(dy_p, B, Lout, Cout, k, dcols.template data_ptr<T>(), threads);
-      auto wt = pack<T>(w.template data_ptr<T>(), N, N, Cin, true, threads, precision);
-      auto cols = pack<T>(dcols.template data_ptr<T>(), N, M, N, false, threads, precision);
+      auto wt = kernels::pack_matrix<T>(w.template data_ptr<T>(), N, N, Cin, true, threads, precision);
+      auto cols = kernels::pack_matrix<T>(dcols.template data_ptr<T>(), N, M, N, false, threads, precision);
       if (need_dx)
         kernels::add_gemm_jobs<T>(jobs, threads, M, dcols.template data_ptr<T>(), N, 1, wt, dx.template data_ptr<T>(), Cin);
       kernels::add_gemm_jobs<T>(jobs, threads, Cin, saved.template data_ptr<T>(), 1, Cin, cols, dwp.template data_ptr<T>(),

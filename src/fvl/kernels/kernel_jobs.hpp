@@ -29,6 +29,22 @@ inline void run_jobs(const Jobs& jobs, int threads) {
   for (size_t i = 0; i < jobs.size(); ++i) jobs[i]();
 }
 
+/// B from one matrix stored as rows of `ld` elements at `data`: B(k, n) = row k's n-th
+/// (transposed false) or row n's k-th (true).
+template <class T>
+std::shared_ptr<const PackedB<T>> pack_matrix(const T* data, int64_t ld, int64_t K, int64_t N, bool transposed,
+                                              int threads, Precision precision) {
+  auto p = std::make_shared<PackedB<T>>();
+  Rows<T> r;
+  r.first = data;
+  r.ld = ld;
+  if (transposed)
+    p->pack_transposed(r, K, N, threads, precision);
+  else
+    p->pack_rows(r, K, N, threads, precision);
+  return p;
+}
+
 /// Column ranges [n0, n1) of N in `parts` pieces at panel boundaries.
 inline std::vector<std::pair<int64_t, int64_t>> column_parts(int64_t N, int parts) {
   const int64_t panels = (N + kPanel - 1) / kPanel;

@@ -14,7 +14,6 @@ namespace {
 
 using kernels::PackedB;
 using kernels::Precision;
-using kernels::Rows;
 using torch::Tensor;
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
@@ -24,23 +23,10 @@ constexpr int64_t kGrain = 1 << 15;
 
 Tensor buf(c10::IntArrayRef shape, const Tensor& like) { return kernels::scratch(shape, like.scalar_type()); }
 
-template <class T>
-std::shared_ptr<const PackedB<T>> pack(const T* data, int64_t ld, int64_t K, int64_t N, bool transposed, int threads,
-                                       Precision precision) {
-  auto p = std::make_shared<PackedB<T>>();
-  Rows<T> r;
-  r.first = data;
-  r.ld = ld;
-  if (transposed)
-    p->pack_transposed(r, K, N, threads, precision);
-  else
-    p->pack_rows(r, K, N, threads, precision);
-  return p;
-}
-
 // out[i] = keep[i] <= 0 ? 0 : x[i] for i in [i0, i1): the ReLU (keep = x) and its backward
-// (keep = y, x = dy); a NaN passes, as through torch::relu. Written out for AVX-512: GCC leaves the plain loop scalar and branching,
-// which mispredicts on half of a ReLU's elements. Masked loads and stores only at the tail.
+// (keep = y, x = dy); a NaN passes, as through torch::relu. Written out for AVX-512: GCC leaves
+// the plain loop scalar and branching, which mispredicts on half of a ReLU's elements. Masked
+// loads and stores only at the tail.
 [[gnu::target("avx512f")]] void relu_mask_avx512(const float* keep, const float* x, float* out, int64_t i0, int64_t i1) {
   const __m512 zero = _mm512_setzero_ps();
   int64_t i = i0;
@@ -88,7 +74,7 @@ struct LinearFn : torch::autograd::Function<LinearFn<T>> {
     if constexpr (std::is_same_v<T, float>) {
       if (cache) wt = cache->get(w, {}, true, precision);
     }
-    if (!wt) wt = pack<T>(w.template data_ptr<T>(), in, in, out, true, threads, precision);
+    if (!wt) wt = kernels::pack_matrix<T>(w.template data_ptr<T>(), in, in, out, true, threads, precision);
     kernels::Jobs jobs;
     kernels::add_gemm_jobs<T>(jobs, threads, M, x.template data_ptr<T>(), in, 1, wt, y.template data_ptr<T>(), out,
                               false, b.template data_ptr<T>());
@@ -135,10 +121,10 @@ struct LinearFn : torch::autograd::Function<LinearFn<T>> {
       const T* dz_p = dz.template data_ptr<T>();
       kernels::Jobs jobs;
       if (need_dx) {
-        auto wr = pack<T>(w.template data_ptr<T>(), in, out, in, false, threads, precision);
+        auto wr = kernels::pack_matrix<T>(w.template data_ptr<T>(), in, out, in, false, threads, precision);
         kernels::add_gemm_jobs<T>(jobs, threads, M, dz_p, out, 1, wr, dx.template data_ptr<T>(), in);  // dz W
       }
-      auto xr = pack<T>(x.template data_ptr<T>(), in, M, in, false, threads, precision);
+      auto xr = kernels::pack_matrix<T>(x.template data_ptr<T>(), in, M, in, false, threads, precision);
       kernels::add_gemm_jobs<T>(jobs, threads, out, dz_p, 1, out, xr, dw.template data_ptr<T>(), in);  // dz^T x
       kernels::add_colsum_jobs<T>(jobs, threads, dz_p, M, out, out, db.template data_ptr<T>());
       kernels::run_jobs(jobs, threads);
