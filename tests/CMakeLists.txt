@@ -8,6 +8,9 @@ target_compile_definitions(fvl_test_support PRIVATE FVL_CLI_PATH="$<TARGET_FILE:
                                                     FVL_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
                                                     FVL_BUILD_DIR="${CMAKE_BINARY_DIR}"
                                                     FVL_TEST_DATA_DIR="${FVL_TEST_DATA_DIR}")
+if(FVL_SANITIZE)
+  target_compile_definitions(fvl_test_support PRIVATE FVL_SANITIZED=1)
+endif()
 target_link_libraries(fvl_test_support PUBLIC fvl GTest::gtest)
 
 # The tests that run fvl (run_cli) link its commands, and run them in forks of themselves rather

@@ -36,10 +36,14 @@ TEST(Install, AMovedPrefixFindsItsModelsAndDetector) {
   fs::rename(first, moved);
   const fs::path fvl = moved / "bin" / "fvl";
 
-  // Nothing of this checkout is compiled in: the binary finds share/fvl from its own place.
-  const std::string binary = read_file(fvl);
-  for (const fs::path& tree : {test::source_dir(), test::build_dir()})
-    EXPECT_EQ(binary.find(tree.string() + "/"), std::string::npos) << "the binary holds " << tree;
+  // Nothing of this checkout is compiled in: the binary finds share/fvl from its own place. Not
+  // so under the sanitizers: their reports name the source files, and GCC's prefix maps do not
+  // reach those names.
+  if (!test::sanitized()) {
+    const std::string binary = read_file(fvl);
+    for (const fs::path& tree : {test::source_dir(), test::build_dir()})
+      EXPECT_EQ(binary.find(tree.string() + "/"), std::string::npos) << "the binary holds " << tree;
+  }
 
   r = run_installed(fvl, dir.path(), "--version");
   ASSERT_EQ(r.exit_code, 0) << r.output;

@@ -38,6 +38,14 @@ fs::path data_dir() {
   return fs::path(env && *env ? env : FVL_TEST_DATA_DIR);
 }
 fs::path source_dir() { return fs::path(FVL_SOURCE_DIR); }
+bool sanitized() {
+#ifdef FVL_SANITIZED
+  return true;
+#else
+  return false;
+#endif
+}
+
 fs::path build_dir() { return fs::path(FVL_BUILD_DIR); }
 fs::path kitti_dir() { return data_dir() / "kitti-tracking"; }
 

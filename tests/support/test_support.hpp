@@ -50,6 +50,8 @@ std::filesystem::path data_dir();
 std::filesystem::path source_dir();
 /// The build folder the tests were built in (what `cmake --install` installs from).
 std::filesystem::path build_dir();
+/// Whether the build has the sanitizers (FVL_SANITIZE, make asan).
+bool sanitized();
 /// data_dir()/kitti-tracking (labels, calib, detections).
 std::filesystem::path kitti_dir();
 /// The skip message of a test that needs `what` (a path under data_dir()): where it looked, and
