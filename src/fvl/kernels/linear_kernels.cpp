@@ -86,6 +86,7 @@ struct LinearFn : torch::autograd::Function<LinearFn<T>> {
     if (ctx) {
       ctx->save_for_backward({w, y});  // y is the output: saved as one (no reference cycle)
       ctx->saved_data["x"] = x;
+      ctx->saved_data["x_sizes"] = x_in.sizes().vec();
       ctx->saved_data["relu"] = relu;
       ctx->saved_data["bf16"] = precision == Precision::Bf16;
     }
@@ -129,12 +130,7 @@ struct LinearFn : torch::autograd::Function<LinearFn<T>> {
       kernels::add_colsum_jobs<T>(jobs, threads, dz_p, M, out, out, db.template data_ptr<T>());
       kernels::run_jobs(jobs, threads);
     }
-    if (need_dx) {
-      // Back to the input's shape: [..., in].
-      std::vector<int64_t> shape = grad_out[0].defined() ? grad_out[0].sizes().vec() : std::vector<int64_t>{M, out};
-      shape.back() = in;
-      dx = dx.view(shape);
-    }
+    if (need_dx) dx = dx.view(ctx->saved_data["x_sizes"].toIntVector());  // the input's shape
     return {dx, dw, db, Tensor(), Tensor(), Tensor()};
   }
 };
