@@ -7,6 +7,7 @@
 #include <cmath>
 
 #include "fvl/kernels/gemm.hpp"
+#include "fvl/kernels/tile.hpp"
 
 namespace fvl::kernels {
 
@@ -56,7 +57,7 @@ template <bool Tail>
   const __m512 inv = _mm512_set1_ps(a.inv_sqrt_bc2), eps = _mm512_set1_ps(a.eps), step = _mm512_set1_ps(a.step_size);
   int64_t i = i0;
   for (; i + 16 <= i1; i += 16) update16<false>(a, i, __mmask16(0xFFFF), b1, c1, b2, c2, inv, eps, step);
-  if (i < i1) update16<true>(a, i, __mmask16((1u << (i1 - i)) - 1), b1, c1, b2, c2, inv, eps, step);
+  if (i < i1) update16<true>(a, i, tile::mask16(i1 - i), b1, c1, b2, c2, inv, eps, step);
 }
 
 // Elements [e0, e1) of all arrays laid end to end.

@@ -50,7 +50,6 @@ void col2im(const T* z, int64_t B, int64_t rows, int64_t C, int64_t k, const T* 
   }
 }
 
-
 // The weight as the rows of the product's B: [Cout][k][Cin] for Conv1d (B = its transpose),
 // [Cin][k][Cout] for ConvTranspose1d; both are torch's layout with the last two axes swapped.
 Tensor product_weight(const Tensor& weight) { return weight.permute({0, 2, 1}).contiguous(); }

@@ -321,8 +321,7 @@ __attribute__((target("avx512f"))) void colsum_avx512(const float* x, int64_t ro
     for (int v = 0; v < 4; ++v) _mm512_storeu_ps(out + j + 16 * v, s[v]);
   }
   for (; j < c1; j += 16) {
-    const int64_t left = c1 - j;
-    const __mmask16 m = left >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << left) - 1);
+    const __mmask16 m = tile::mask16(c1 - j);
     __m512 s = _mm512_setzero_ps();
     for (int64_t r = 0; r < rows; ++r) s = _mm512_add_ps(s, _mm512_maskz_loadu_ps(m, x + r * ld + j));
     _mm512_mask_storeu_ps(out + j, m, s);

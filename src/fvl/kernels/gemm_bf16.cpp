@@ -38,7 +38,13 @@ int64_t panel_count(int64_t n) { return (n + kPanel - 1) / kPanel; }
   return _mm512_or_si512(bf16_low(lo), _mm512_maskz_slli_epi32(0xFFFF, bf16_low(hi), 16));
 }
 
-inline __mmask16 mask16(int64_t n) { return n >= 16 ? __mmask16(0xFFFF) : n <= 0 ? __mmask16(0) : __mmask16((1u << n) - 1); }
+using tile::mask16;
+
+// 16 floats at p: a plain load where the vector is whole (masked loads cost more), else the
+// lanes of m.
+[[gnu::target("avx512f")]] inline __m512 load16(bool whole, __mmask16 m, const float* p) {
+  return whole ? _mm512_loadu_ps(p) : _mm512_maskz_loadu_ps(m, p);
+}
 
 // One row of K floats as K2 words of consecutive pairs.
 [[gnu::target("avx512f,avx512bw,avx512vl,avx512bf16")]] void row_to_pairs(const float* src, int64_t K, uint32_t* dst) {
@@ -59,20 +65,14 @@ inline __mmask16 mask16(int64_t n) { return n >= 16 ? __mmask16(0xFFFF) : n <= 0
 [[gnu::target("avx512f,avx512bw,avx512vl,avx512bf16")]] void pack_panel_rows(const Rows<float>& rows, int64_t K,
                                                                               int64_t n0, int64_t nv, uint32_t* dst) {
   const __mmask16 m0 = mask16(nv), m1 = mask16(nv - 16);
-  const int64_t K2 = pairs_of(K), full = nv == kPanel ? K / 2 : 0;  // pairs with plain loads
-  for (int64_t k2 = 0; k2 < full; ++k2) {
-    const float* r0 = rows.row(2 * k2) + n0;
-    const float* r1 = rows.row(2 * k2 + 1) + n0;
-    _mm512_store_si512(dst + k2 * kPanel, interleave(_mm512_loadu_ps(r0), _mm512_loadu_ps(r1)));
-    _mm512_store_si512(dst + k2 * kPanel + 16, interleave(_mm512_loadu_ps(r0 + 16), _mm512_loadu_ps(r1 + 16)));
-  }
-  for (int64_t k2 = full; k2 < K2; ++k2) {
+  const bool whole = nv == kPanel;
+  for (int64_t k2 = 0; k2 < pairs_of(K); ++k2) {
     const float* r0 = rows.row(2 * k2) + n0;
     const bool odd = 2 * k2 + 1 < K;
     const float* r1 = odd ? rows.row(2 * k2 + 1) + n0 : nullptr;
     const __m512 z = _mm512_setzero_ps();
-    const __m512 a0 = _mm512_maskz_loadu_ps(m0, r0), a1 = _mm512_maskz_loadu_ps(m1, r0 + 16);
-    const __m512 b0 = odd ? _mm512_maskz_loadu_ps(m0, r1) : z, b1 = odd ? _mm512_maskz_loadu_ps(m1, r1 + 16) : z;
+    const __m512 a0 = load16(whole, m0, r0), a1 = load16(whole, m1, r0 + 16);
+    const __m512 b0 = odd ? load16(whole, m0, r1) : z, b1 = odd ? load16(whole, m1, r1 + 16) : z;
     _mm512_store_si512(dst + k2 * kPanel, interleave(a0, b0));
     _mm512_store_si512(dst + k2 * kPanel + 16, interleave(a1, b1));
   }
@@ -106,17 +106,10 @@ void convert_rows(const float* a, int64_t ars, int64_t m0, int64_t rows, int64_t
   const int64_t K2 = pairs_of(K);
   for (int64_t g2 = 0; g2 < rows; g2 += 16) {  // two groups of 8 rows per vector
     const __mmask16 m = mask16(rows - g2);
-    int64_t k2 = 0;
-    if (rows - g2 >= 16)  // plain loads (masked ones cost more), all pairs but an odd K's last
-      for (; k2 < K / 2; ++k2) {
-        const __m512i w = interleave(_mm512_loadu_ps(a + 2 * k2 * acs + m0 + g2), _mm512_loadu_ps(a + (2 * k2 + 1) * acs + m0 + g2));
-        uint32_t* d = dst + (g2 / kRows) * K2 * kRows + k2 * kRows;
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(d), _mm512_maskz_extracti64x4_epi64(0xFF, w, 0));
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(d + K2 * kRows), _mm512_maskz_extracti64x4_epi64(0xFF, w, 1));
-      }
-    for (; k2 < K2; ++k2) {
-      const __m512 lo = _mm512_maskz_loadu_ps(m, a + 2 * k2 * acs + m0 + g2);
-      const __m512 hi = 2 * k2 + 1 < K ? _mm512_maskz_loadu_ps(m, a + (2 * k2 + 1) * acs + m0 + g2) : _mm512_setzero_ps();
+    const bool whole = rows - g2 >= 16;
+    for (int64_t k2 = 0; k2 < K2; ++k2) {
+      const __m512 lo = load16(whole, m, a + 2 * k2 * acs + m0 + g2);
+      const __m512 hi = 2 * k2 + 1 < K ? load16(whole, m, a + (2 * k2 + 1) * acs + m0 + g2) : _mm512_setzero_ps();
       const __m512i w = interleave(lo, hi);
       uint32_t* d = dst + (g2 / kRows) * K2 * kRows + k2 * kRows;
       _mm256_storeu_si256(reinterpret_cast<__m256i*>(d), _mm512_maskz_extracti64x4_epi64(0xFF, w, 0));

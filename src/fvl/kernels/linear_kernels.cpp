@@ -7,6 +7,7 @@
 
 #include "fvl/kernels/gemm.hpp"
 #include "fvl/kernels/kernel_jobs.hpp"
+#include "fvl/kernels/tile.hpp"
 
 namespace fvl::gru {
 
@@ -35,7 +36,7 @@ Tensor buf(c10::IntArrayRef shape, const Tensor& like) { return kernels::scratch
     _mm512_storeu_ps(out + i, _mm512_maskz_mov_ps(pass, _mm512_loadu_ps(x + i)));
   }
   if (i < i1) {
-    const __mmask16 k = __mmask16((1u << (i1 - i)) - 1);
+    const __mmask16 k = kernels::tile::mask16(i1 - i);
     const __mmask16 pass = _mm512_mask_cmp_ps_mask(k, _mm512_maskz_loadu_ps(k, keep + i), zero, _CMP_NLE_UQ);
     _mm512_mask_storeu_ps(out + i, k, _mm512_maskz_loadu_ps(pass, x + i));
   }

@@ -1,7 +1,8 @@
 #pragma once
 // The C tile of the micro-kernels (gemm.cpp's fp32 one, gemm_bf16.cpp's bf16 one): R rows of 32
 // columns of fp32, two AVX-512 registers a row, started as gemm()'s `mode` says and stored
-// masked to the panel's nv valid columns. Internal to the kernels.
+// masked to the panel's nv valid columns; and the masks of partial vectors, which the kernels' other
+// loops use at their tails. Internal to the kernels.
 
 #include <immintrin.h>
 
@@ -9,10 +10,13 @@
 
 namespace fvl::kernels::tile {
 
+/// The mask of a vector's first n lanes (n <= 0: none, n >= 16: all).
+inline __mmask16 mask16(int64_t n) { return n >= 16 ? __mmask16(0xFFFF) : n <= 0 ? __mmask16(0) : __mmask16((1u << n) - 1); }
+
 /// The masks of a panel's two halves for nv valid columns (0 .. 32).
-[[gnu::target("avx512f")]] inline void masks(int nv, __mmask16& m0, __mmask16& m1) {
-  m0 = nv >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << nv) - 1);
-  m1 = nv >= 32 ? __mmask16(0xFFFF) : nv > 16 ? __mmask16((1u << (nv - 16)) - 1) : __mmask16(0);
+inline void masks(int nv, __mmask16& m0, __mmask16& m1) {
+  m0 = mask16(nv);
+  m1 = mask16(nv - 16);
 }
 
 /// mode 0: zeros; 1: C itself (accumulate); 2: the bias row in every row.
