@@ -39,6 +39,7 @@ __all__ = ["RnnEd", "RnnEdCvae", "Conv1D", "load", "read_checkpoint", "build_mod
 FLOW_DIM = 5 * 5 * 2  # the 5 x 5 ROI grid, (u, v) per cell (data/track.hpp)
 FLOW_SCALE = 100.0  # normalised image units per frame -> percent (inputs.hpp)
 EGO_METRES = 10.0  # metres of ego translation per unit (inputs.hpp)
+VELOCITY_SCALE = 100.0  # the box velocity input: normalised image units per frame -> percent (inputs.hpp)
 CHECKPOINT_FORMAT, CHECKPOINT_VERSION = "fvl-checkpoint", 2
 
 
@@ -49,6 +50,16 @@ def box_scale(image_size):
 
 def normalise_boxes(boxes, image_size):
     return boxes / box_scale(image_size)
+
+
+def box_features(x, velocity):
+    """RNN-ED's box input from normalised boxes x [B, T, 4]: x, or with `velocity` (config
+    "box_input": "position+velocity") [x, VELOCITY_SCALE * (x_t - x_{t-1})], 0 at the first frame."""
+    if not velocity:
+        return x
+    d = torch.zeros_like(x)
+    d[:, 1:] = (x[:, 1:] - x[:, :-1]) * VELOCITY_SCALE
+    return torch.cat([x, d], 2)
 
 
 def normalise_flow(flow, image_size):
@@ -89,7 +100,8 @@ class RnnEd(_BoxModel):
     output    (Y_{t0+i} - X_t0) / (W, H, W, H) = phi_out(h_{t0+i})
     Every phi is linear + ReLU but phi_out (linear); the streams a variant lacks are not built.
     With config "arch": "keras" (the authors' Keras code): ReLU GRU candidates, a zero first
-    decoder input in place of phi_Y(H), and tanh(phi_out(h)).
+    decoder input in place of phi_Y(H), and tanh(phi_out(h)). With "box_input":
+    "position+velocity", phi_X reads the box and its change since the frame before (box_features).
     """
 
     def __init__(self, config):
@@ -102,10 +114,14 @@ class RnnEd(_BoxModel):
         if arch not in ("fvl", "keras"):
             raise ValueError(f"unknown RNN-ED architecture {arch!r}")
         self.keras = arch == "keras"
+        box_input = config.get("box_input", "position")
+        if box_input not in ("position", "position+velocity"):
+            raise ValueError(f"unknown box input {box_input!r}")
+        self.velocity = box_input == "position+velocity"
         self.uses_flow, self.uses_ego = "o" in variant, "e" in variant
         h = self.hidden
         # Registered in the C++ model's order (rnn_ed.cpp), so the state dicts list alike.
-        self.phi_X = nn.Linear(4, h)
+        self.phi_X = nn.Linear(8 if self.velocity else 4, h)
         self.gru_X = nn.GRUCell(h, h)
         if self.uses_flow:
             self.phi_O = nn.Linear(FLOW_DIM, h)
@@ -131,7 +147,8 @@ class RnnEd(_BoxModel):
         return (1 - z) * n + z * h
 
     def encode(self, x, o=None):
-        """H from the normalised past boxes x [N, T, 4] (and flow o [N, T, 50])."""
+        """H from the normalised past boxes x [N, T, 4] (box_features: [N, T, 8] with the velocity
+        input) and flow o [N, T, 50]."""
         h_x = x.new_zeros(x.shape[0], self.hidden)
         for t in range(x.shape[1]):
             h_x = self._gru(self.gru_X, torch.relu(self.phi_X(x[:, t])), h_x)
@@ -157,7 +174,7 @@ class RnnEd(_BoxModel):
     def inputs(self, past_boxes, image_size, past_flow=None, planned_ego=None):
         """The normalised inputs (x, o, e) of the variant's streams (None for those it lacks)."""
         self._check("past_boxes", past_boxes, self.past, 4)
-        x = normalise_boxes(past_boxes, image_size)
+        x = box_features(normalise_boxes(past_boxes, image_size), self.velocity)
         o = e = None
         if self.uses_flow:
             self._check("past_flow", past_flow, self.past, FLOW_DIM)

@@ -8,7 +8,8 @@
 #
 # 1. The built-in world rendered for that camera, true features only (no frames): 300 videos.
 # 2. RNN-ED-X, -XE, -XO, -XOE, Conv1D and the sampling CVAE-X (hidden 128) on it, 20 epochs, two
-#    trainings at a time.
+#    trainings at a time. RNN-ED-X reads the box velocity too (--box-input position+velocity: the
+#    choice of docs/RESULTS.md, "KITTI tracker output"); the others the boxes as in the paper.
 # 3. RNN-ED-X and CVAE-X fine-tuned on the real KITTI tracking boxes (boxes only; KITTI's tracking set has
 #    no odometry, so the E and O models stay simulator-only): the labels and, when there are
 #    trackers' results in kitti-tracking/trackers/*/ (or TRACKS=DIR,DIR), theirs too, stride 1,
@@ -40,8 +41,10 @@ mkdir -p "$OUT/runs" "$OUT/models" "$OUT/logs"
   $FVL --quiet simulate --camera "$CALIB" --no-render --videos 300 --seed 11 --train-fraction 1 --out "$OUT/sim" \
     > "$OUT/logs/simulate.log"
 
+X_INPUT=(--box-input position+velocity)
 train() {  # model seed [extra options]
   local m=$1 s=$2; shift 2
+  [[ $m == x ]] && set -- "${X_INPUT[@]}" "$@"
   # Done before (a re-run after an interruption): its log ends with the best epoch.
   grep -qs "^best epoch" "$OUT/logs/$m-sim-s$s.log" && return 0
   $FVL --threads 1 --quiet train --data "$OUT/sim/store" --model "$m" --hidden 128 --epochs 20 --stride 2 \
@@ -63,7 +66,7 @@ else
   boxes=(--stride 2 --val-fraction 0.05)
 fi
 for s in $SEEDS; do
-  $FVL --threads 2 --quiet train --data "$KITTI" --model x --hidden 128 --epochs 20 "${boxes[@]}" \
+  $FVL --threads 2 --quiet train --data "$KITTI" --model x --hidden 128 --epochs 20 "${boxes[@]}" "${X_INPUT[@]}" \
     --seed "$s" --init "$OUT/runs/x-sim-s$s" --overwrite --out "$OUT/runs/x-kitti-s$s" > "$OUT/logs/x-kitti-s$s.log" 2>&1
   # The sampling CVAE-X alike; its run ends by choosing the spread of its futures on the held-out videos.
   $FVL --threads 2 --quiet train --data "$KITTI" --model cvae-x --hidden 128 --epochs 20 "${boxes[@]}" \

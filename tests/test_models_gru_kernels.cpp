@@ -388,12 +388,14 @@ TEST(LinearKernels, NanPassesEmptyInputAndInference) {
 }
 
 TEST(RnnEdFused, EveryVariantMatchesTheReferencePath) {
+  for (auto box_input : {BoxInput::Position, BoxInput::PositionVelocity})
   for (auto arch : {RnnEdArch::Fvl, RnnEdArch::Keras})
   for (const char* v : {"x", "xe", "xo", "xoe"}) {
-    SCOPED_TRACE(to_string(arch));
+    SCOPED_TRACE(to_string(arch) + " " + to_string(box_input));
     torch::manual_seed(21);
     auto config = ModelConfig::from_cli_name(v, 24, 5, 4);
     config.arch = arch;
+    config.box_input = box_input;
     auto m = std::make_shared<RnnEd>(config);
     WindowBatch b;
     const int64_t B = 6;

@@ -45,6 +45,52 @@ TEST(RnnEd, ParameterCountsMatchTheHandCountPerVariant) {
   EXPECT_EQ(parameter_count(*make("xoe", 512)), 5285892);
 }
 
+// The velocity input: [X_t, 100 (X_t - X_{t-1})], 0 at the window's first frame; phi_X reads 8
+// values (4H more parameters); the configuration key is written only when it is not the paper's.
+TEST(RnnEd, VelocityInputFeaturesParametersAndKey) {
+  auto x = torch::tensor({{{0.5f, 0.5f, 0.1f, 0.1f}, {0.51f, 0.5f, 0.1f, 0.12f}, {0.51f, 0.5f, 0.1f, 0.12f}}});
+  EXPECT_TRUE(torch::equal(model_inputs::box_features(x, BoxInput::Position), x));
+  auto f = model_inputs::box_features(x, BoxInput::PositionVelocity);
+  ASSERT_EQ(f.sizes(), (std::vector<int64_t>{1, 3, 8}));
+  EXPECT_TRUE(torch::equal(f.narrow(2, 0, 4), x));
+  EXPECT_TRUE(torch::allclose(f[0][0].narrow(0, 4, 4), torch::zeros({4})));  // nothing before the window
+  EXPECT_TRUE(torch::allclose(f[0][1].narrow(0, 4, 4), torch::tensor({1.f, 0.f, 0.f, 2.f}), 1e-4, 1e-4));
+  EXPECT_TRUE(torch::equal(f[0][2].narrow(0, 4, 4), torch::zeros({4})));  // standing still reads exactly 0
+  // One frame at a time: dX where there is a frame before, 0 where not, whatever that row holds.
+  auto before = torch::tensor({{0.5f, 0.5f, 0.1f, 0.1f}, {NAN, NAN, NAN, NAN}});
+  auto now = torch::tensor({{0.51f, 0.5f, 0.1f, 0.12f}, {0.3f, 0.2f, 0.1f, 0.1f}});
+  auto s = model_inputs::box_features_step(now, before, torch::tensor({true, false}));
+  EXPECT_TRUE(torch::allclose(s[0], f[0][1]));
+  EXPECT_TRUE(torch::equal(s[1], torch::cat({now[1], torch::zeros({4})})));
+  EXPECT_EQ(model_inputs::box_feature_dim(BoxInput::Position), 4);
+  EXPECT_EQ(model_inputs::box_feature_dim(BoxInput::PositionVelocity), 8);
+
+  for (const char* v : {"x", "xoe", "cvae-x"}) {
+    ModelConfig c = ModelConfig::from_cli_name(v, 8, 4, 3);
+    EXPECT_FALSE(c.to_json().contains("box_input")) << v;
+    const int64_t paper = parameter_count(*make_model(c));
+    c.box_input = BoxInput::PositionVelocity;
+    auto m = make_model(c);
+    EXPECT_EQ(parameter_count(*m), paper + 4 * 8) << v;
+    EXPECT_EQ(m->named_parameters()[std::string(v) == "cvae-x" ? "rnn_ed.phi_X.weight" : "phi_X.weight"].sizes(),
+              (std::vector<int64_t>{8, 8})) << v;
+    const auto j = c.to_json();
+    EXPECT_EQ(j.at("box_input"), "position+velocity") << v;
+    EXPECT_EQ(ModelConfig::from_json(j, "m.json").box_input, BoxInput::PositionVelocity) << v;
+    auto y = m->forward(random_batch(3, 4, 3));
+    EXPECT_EQ(y.sizes(), (std::vector<int64_t>{3, 3, 4})) << v;
+    auto bad = j;
+    bad["box_input"] = "speed";
+    const std::string e = test::input_error([&] { ModelConfig::from_json(bad, "m.json"); });
+    EXPECT_NE(e.find("m.json:box_input"), std::string::npos) << e;
+    EXPECT_NE(e.find("expected position or position+velocity"), std::string::npos) << e;
+    bad["box_input"] = 3;
+    EXPECT_NE(test::input_error([&] { ModelConfig::from_json(bad, "m.json"); }).find("must be a string"), std::string::npos);
+  }
+  EXPECT_EQ(parse_box_input("Position+Velocity", "--box-input"), BoxInput::PositionVelocity);
+  EXPECT_NE(test::input_error([&] { parse_box_input("velocity", "--box-input"); }).find("--box-input"), std::string::npos);
+}
+
 TEST(RnnEd, OutputShapeAndMakeModel) {
   torch::manual_seed(1);
   for (const char* v : {"x", "xe", "xo", "xoe"}) {

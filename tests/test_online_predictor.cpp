@@ -154,9 +154,17 @@ Comparison compare(OnlinePredictor& online, Predictor& offline_model, const Vide
   return c;
 }
 
-std::shared_ptr<LearnedPredictor> learned(const std::string& name, int hidden, int tau, int delta, int seed = 3) {
+std::shared_ptr<LearnedPredictor> learned(const std::string& name, int hidden, int tau, int delta, int seed = 3,
+                                           BoxInput box_input = BoxInput::Position) {
   torch::manual_seed(seed);
-  return std::make_shared<LearnedPredictor>(make_model(ModelConfig::from_cli_name(name, hidden, tau, delta)));
+  ModelConfig config = ModelConfig::from_cli_name(name, hidden, tau, delta);
+  config.box_input = box_input;
+  return std::make_shared<LearnedPredictor>(make_model(config));
+}
+
+// The same with the box velocity input (BoxInput::PositionVelocity).
+std::shared_ptr<LearnedPredictor> with_velocity(const std::string& name, int hidden, int tau, int delta) {
+  return learned(name, hidden, tau, delta, 3, BoxInput::PositionVelocity);
 }
 
 OnlineOptions options(HistoryMode mode, WarmUp warm = WarmUp::Wait) {
@@ -190,6 +198,14 @@ TEST(OnlinePredictor, WindowModeEqualsTheOfflineModelOnEveryWindow) {
     EXPECT_EQ(c.matched, kWindows5x4) << variant;
     EXPECT_LT(c.max_diff, kTolerancePx) << variant;
   }
+  // With the velocity input each staggered sub-state reads dX = 0 at its window's first frame.
+  for (const char* variant : {"x", "xoe", "cvae-x"}) {
+    auto model = with_velocity(variant, 24, tau, delta);
+    OnlinePredictor online(model, options(HistoryMode::Window));
+    const auto c = compare(online, *model, v, tau, delta);
+    EXPECT_EQ(c.matched, kWindows5x4) << variant << " with velocity";
+    EXPECT_LT(c.max_diff, kTolerancePx) << variant << " with velocity";
+  }
 }
 
 // OnlineOptions::precision goes to the model; bf16 online is the bf16 offline model up to the
@@ -212,20 +228,21 @@ TEST(OnlinePredictor, PrecisionGoesToTheModel) {
 TEST(OnlinePredictor, ReencodedWindowEqualsTheStaggeredStates) {
   const int tau = 5, delta = 4;
   const Video v = make_video(40, delta, 12);
-  auto model = learned("xoe", 16, tau, delta);
-  auto o = options(HistoryMode::Window);
-  o.reencode_window = true;
-  OnlinePredictor online(model, o);
-  const auto c = compare(online, *model, v, tau, delta);
-  EXPECT_EQ(c.matched, kWindows5x4);
-  EXPECT_LT(c.max_diff, kTolerancePx);
+  for (const auto& model : {learned("xoe", 16, tau, delta), with_velocity("x", 16, tau, delta)}) {
+    auto o = options(HistoryMode::Window);
+    o.reencode_window = true;
+    OnlinePredictor online(model, o);
+    const auto c = compare(online, *model, v, tau, delta);
+    EXPECT_EQ(c.matched, kWindows5x4) << model->name();
+    EXPECT_LT(c.max_diff, kTolerancePx) << model->name();
+  }
 }
 
 TEST(OnlinePredictor, StreamingEqualsTheOfflineModelOnEachRunsFirstWindowOnly) {
   const int tau = 5, delta = 4;
   const Video v = make_video(40, delta, 13);
-  for (const char* variant : {"x", "xoe"}) {
-    auto model = learned(variant, 24, tau, delta);
+  for (const auto& model : {learned("x", 24, tau, delta), learned("xoe", 24, tau, delta), with_velocity("x", 24, tau, delta)}) {
+    const std::string variant = model->name() + (model->model()->config().box_input == BoxInput::Position ? "" : " with velocity");
     OnlinePredictor online(model, options(HistoryMode::Streaming));
     const auto c = compare(online, *model, v, tau, delta);
     // Tracks 1, 2, 5 (two runs: the gap restarts it), 7, 11; track 9 is too short for a window.
@@ -306,7 +323,8 @@ TEST(OnlinePredictor, TracksWithAFilledGapGoOnAsTheOfflineWindowsReadThem) {
   std::vector<std::pair<std::shared_ptr<Predictor>, HistoryMode>> models{
       {learned("xoe", 16, tau, delta), HistoryMode::Window},
       {learned("x", 16, tau, delta), HistoryMode::Window},
-      {std::make_shared<LinearBaseline>(), HistoryMode::Window}};
+      {std::make_shared<LinearBaseline>(), HistoryMode::Window},
+      {with_velocity("x", 16, tau, delta), HistoryMode::Window}};
   for (auto& [model, mode] : models) {
     auto opt = options(mode);
     if (!model->trained_past()) opt.horizon = Horizon{tau, delta};

@@ -82,6 +82,19 @@ TEST(Checkpoint, ChangedHiddenSizeIsAnError) {
   EXPECT_NE(msg.find("RNN-ED-X hidden 8 past 4 future 3, but RNN-ED-X hidden 16 past 4 future 3 was asked"), std::string::npos) << msg;
 }
 
+TEST(Checkpoint, OtherBoxInputIsAnError) {
+  // The velocity input widens phi_X: a checkpoint of the other box input is refused by name.
+  TempDir dir("fvl-ckpt");
+  ModelConfig velocity = tiny_config(Variant::X, 8);
+  velocity.box_input = BoxInput::PositionVelocity;
+  const fs::path file = save_tiny(dir / "best.pt", velocity);
+  TinyModel other(tiny_config(Variant::X, 8));
+  CheckpointFile ck = read_checkpoint(file);
+  const std::string msg = input_error([&] { load_model_state(other, ck); });
+  EXPECT_NE(msg.find("RNN-ED-X hidden 8 box input position+velocity past 4 future 3, but RNN-ED-X hidden 8 past 4 future 3 was asked"),
+            std::string::npos) << msg;
+}
+
 TEST(Checkpoint, ChangedLayoutOfTheSameConfigIsAnError) {
   // Same configuration, different tensors (e.g. written by another version of a model).
   TempDir dir("fvl-ckpt");

@@ -118,6 +118,54 @@ TEST(TrainCli, KerasArchitectureIsPartOfTheRun) {
   EXPECT_FALSE(fs::exists(dir / "runs" / "l" / "last.pt"));
 }
 
+// --box-input position+velocity: in the run and its checkpoints (the CVAE's too), kept on a
+// resume; --init from a checkpoint of the other box input, Conv1D and unknown names are refused;
+// fvl eval reads the checkpoint's box input.
+TEST(TrainCli, BoxVelocityInputIsPartOfTheRun) {
+  TempDir dir("fvl-train-cli");
+  write_track_store(dir / "store", store_tracks());
+  const fs::path run = dir / "runs" / "x";
+  const std::string common = " --past 4 --future 3 --stride 3 --batch 16 --seed 1 --hidden 8";
+  auto r = run_cli("train --data " + q(dir / "store") + " --model x --box-input position+velocity --epochs 1 --out " +
+                   q(run) + common);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("RNN-ED-X (hidden 8, box input position+velocity)"), std::string::npos) << r.output;
+  EXPECT_EQ(read_checkpoint_header(run / "best.pt").at("model").at("box_input"), "position+velocity");
+  EXPECT_EQ(load_model(run / "best.pt")->config().box_input, BoxInput::PositionVelocity);
+  r = run_cli("train --resume --out " + q(run) + " --epochs 2");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(read_checkpoint_header(run / "last.pt").at("model").at("box_input"), "position+velocity");
+  r = run_cli("eval --data " + q(dir / "store") + " --models constaccel,x --checkpoint x=" + q(run) + " --past 4 --future 3");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("RNN-ED-X "), std::string::npos) << r.output;
+
+  r = run_cli("train --data " + q(dir / "store") + " --model cvae-x --box-input position+velocity --epochs 1 --out " +
+              q(dir / "runs" / "cvae") + common);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(load_model(dir / "runs" / "cvae" / "best.pt")->config().box_input, BoxInput::PositionVelocity);
+
+  // A position-only start for a velocity model: phi_X has another width.
+  r = run_cli("train --data " + q(dir / "store") + " --model x --epochs 1 --out " + q(dir / "runs" / "p") + common);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  r = run_cli("train --data " + q(dir / "store") + " --model x --box-input position+velocity --epochs 1 --init " +
+              q(dir / "runs" / "p") + " --out " + q(dir / "runs" / "pv") + common);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("checkpoint is RNN-ED-X hidden 8 past 4 future 3, but RNN-ED-X hidden 8 box input "
+                          "position+velocity past 4 future 3 was asked"),
+            std::string::npos) << r.output;
+  r = run_cli("train --data " + q(dir / "store") + " --model conv1d --box-input position+velocity --epochs 1 --out " +
+              q(dir / "runs" / "c") + common);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--box-input: an option of RNN-ED and its sampling models, not of Conv1D"), std::string::npos)
+      << r.output;
+  r = run_cli("train --data " + q(dir / "store") + " --model x --box-input speed --epochs 1 --out " + q(dir / "runs" / "s") +
+              common);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--box-input: unknown box input 'speed'; expected position or position+velocity"), std::string::npos)
+      << r.output;
+  EXPECT_FALSE(fs::exists(dir / "runs" / "s" / "last.pt"));
+}
+
 // --jitter: recorded in the run with its seed (--seed unless --jitter-seed) and --jitter-size as
 // --jitter unless given; a resume keeps it and refuses another; bad values are exit status 2.
 TEST(TrainCli, JitterIsPartOfTheRun) {

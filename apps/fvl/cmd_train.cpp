@@ -38,7 +38,7 @@ std::string ego_model_spec(const std::string& s) {
 
 struct TrainArgs {
   DataOptions data;
-  std::string model, out, select = "rmse", loss = "euclidean", init, ego = "planned", ego_model, arch = "fvl", precision = "fp32";
+  std::string model, out, select = "rmse", loss = "euclidean", init, ego = "planned", ego_model, arch = "fvl", box_input = "position", precision = "fp32";
   int epochs = 40, batch = 64, hidden = 0, past = 10, future = 10, stride = 1;
   double lr = 0.0005, val_fraction = 0.15;
   std::uint64_t seed = 0;
@@ -149,6 +149,12 @@ bool takes_arch(ModelConfig config) {
   return config.to_json().contains("arch");
 }
 
+// Whether `config`'s family has the configuration key "box_input".
+bool takes_box_input(ModelConfig config) {
+  config.box_input = BoxInput::PositionVelocity;
+  return config.to_json().contains("box_input");
+}
+
 // "RNN-ED models (x, xe, xo, xoe)": the models that take --arch.
 std::string arch_models() {
   std::vector<ModelName> models;
@@ -179,7 +185,7 @@ std::string hidden_defaults() {
 // resumed run keeps its settings (options given again must agree), except --epochs.
 void train_ego(const TrainArgs& a, const CLI::App& cmd) {
   const auto given = [&cmd](const char* name) { return cmd.get_option(name)->count() > 0; };
-  for (const char* o : {"--init", "--ego", "--ego-model", "--select", "--loss", "--max-windows", "--arch", "--precision", "--latent",
+  for (const char* o : {"--init", "--ego", "--ego-model", "--select", "--loss", "--max-windows", "--arch", "--box-input", "--precision", "--latent",
                         "--kl-weight", "--train-samples", "--spread", "--jitter", "--jitter-size", "--jitter-outliers",
                         "--jitter-outlier-scale", "--jitter-share", "--jitter-seed"})
     if (given(o)) throw InputError(o, "not an option of --model ego");
@@ -276,16 +282,19 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     config.data_filter = filter_json(given_filters(filter_from_json(config.data_filter, config.data), a.data, cmd));
     if (given("--model") || given("--hidden") || given("--past") || given("--future")) {
       const RnnEdArch arch = config.model.arch;
+      const BoxInput box_input = config.model.box_input;
       const CvaeSettings cvae = config.model.cvae;
       config.model = ModelConfig::from_cli_name(given("--model") ? a.model : config.model.cli_name(),
                                                 given("--hidden") ? a.hidden : config.model.hidden,
                                                 given("--past") ? a.past : config.model.past,
                                                 given("--future") ? a.future : config.model.future);
       config.model.arch = arch;
+      config.model.box_input = box_input;
       config.model.cvae = cvae;
     }
     apply_cvae_options(config.model.cvae, a, given);
     if (given("--arch")) config.model.arch = parse_rnn_ed_arch(a.arch, "--arch");
+    if (given("--box-input")) config.model.box_input = parse_box_input(a.box_input, "--box-input");
     if (given("--epochs")) config.train.epochs = a.epochs;
     if (given("--batch")) config.train.batch = a.batch;
     if (given("--lr")) config.train.lr = a.lr;
@@ -313,6 +322,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
     config.model = ModelConfig::from_cli_name(a.model, given("--hidden") ? a.hidden : ModelConfig::defaults(a.model).hidden,
                                               a.past, a.future);
     config.model.arch = parse_rnn_ed_arch(a.arch, "--arch");
+    config.model.box_input = parse_box_input(a.box_input, "--box-input");
     apply_cvae_options(config.model.cvae, a, given);
     config.train.epochs = a.epochs;
     config.train.batch = a.batch;
@@ -336,6 +346,8 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
   config.train.jitter.check("the box jitter");  // before the data is read
   if (config.model.arch != RnnEdArch::Fvl && !takes_arch(config.model))
     throw InputError("--arch", "an option of the " + arch_models() + ", not of " + config.model.display_name());
+  if (config.model.box_input != BoxInput::Position && !takes_box_input(config.model))
+    throw InputError("--box-input", "an option of RNN-ED and its sampling models, not of " + config.model.display_name());
   if (!config.model.to_json().contains("latent"))
     for (const char* o : {"--latent", "--kl-weight", "--train-samples", "--spread"})
       if (given(o)) throw InputError(o, "an option of the sampling models (" + cvae_models() + "), not of " + config.model.display_name());
@@ -347,6 +359,7 @@ void train(const TrainArgs& a, const CLI::App& cmd, const std::shared_ptr<Collec
   const TrainingData data = prepare_training_data(set, config.data_options, config.train.seed, config.data);
   const std::string name = config.model.display_name();
   std::string arch = config.model.arch == RnnEdArch::Fvl ? "" : ", arch " + to_string(config.model.arch);
+  if (config.model.box_input != BoxInput::Position) arch += ", box input " + to_string(config.model.box_input);
   if (config.model.to_json().contains("latent"))
     arch += fmt::format(", latent {}, KL weight {:g}, {} reconstruction{}", config.model.cvae.latent,
                         config.model.cvae.kl_weight, config.model.cvae.train_samples,
@@ -457,6 +470,10 @@ RegisterCommand reg(40, [](CLI::App& app) {
                   "RNN-ED's architecture: fvl (tanh GRUs, phi_Y(H) as the decoder's first input, a linear output) or "
                   "keras (as the authors' released Keras code: ReLU GRUs, a zero first decoder input, a tanh output; "
                   "docs/METHODS.md)")
+      ->capture_default_str();
+  cmd->add_option("--box-input", args->box_input,
+                  "What RNN-ED's box encoder (and the CVAE's) reads each frame: position (the box, as in the paper) or "
+                  "position+velocity (the box and its change since the frame before; docs/METHODS.md)")
       ->capture_default_str();
   const CvaeSettings cvae_defaults;
   cmd->add_option("--latent", args->cvae.latent,

@@ -216,6 +216,7 @@ torch::jit::Module mirror(const torch::nn::Module& m, const std::shared_ptr<torc
 std::string describe_model(const ModelConfig& c) {
   std::string s = c.display_name() + " hidden " + std::to_string(c.hidden);
   if (c.to_json().contains("arch")) s += " arch " + to_string(c.arch);  // RNN-ED's, when not the default
+  if (c.to_json().contains("box_input")) s += " box input " + to_string(c.box_input);
   if (c.horizon() != Horizon{}) s += ' ' + c.text();
   return s;
 }
@@ -413,10 +414,10 @@ ModelConfig checkpoint_model(const json& header, const fs::path& file) {
 
 void check_model_matches(const ModelConfig& found, const ModelConfig& wanted, const fs::path& file,
                          const std::string& asked) {
-  // The family's member (RNN-ED's variant), size and horizon; not RNN-ED's arch, whose difference
-  // on a resume the run's own check names with the run's settings (train/run.cpp).
+  // The family's member (RNN-ED's variant), size, box input and horizon; not RNN-ED's arch, whose
+  // difference on a resume the run's own check names with the run's settings (train/run.cpp).
   const bool same = found.kind == wanted.kind && found.cli_name() == wanted.cli_name() && found.hidden == wanted.hidden &&
-                    found.horizon() == wanted.horizon();
+                    found.box_input == wanted.box_input && found.horizon() == wanted.horizon();
   if (same) return;
   throw InputError(file.string(), fmt::format("checkpoint is {}, but {} was asked{}", describe_model(found), describe_model(wanted),
                                               asked.empty() ? "" : " (" + asked + ")"));

@@ -15,6 +15,22 @@ torch::Tensor normalise_boxes(const torch::Tensor& boxes, const torch::Tensor& i
   return boxes / box_scale(image_size);
 }
 
+int box_feature_dim(BoxInput input) { return input == BoxInput::PositionVelocity ? 8 : 4; }
+
+torch::Tensor box_features(const torch::Tensor& x, BoxInput input) {
+  if (input == BoxInput::Position) return x;
+  auto d = torch::zeros_like(x);
+  const int64_t t = x.size(1);
+  if (t > 1) d.narrow(1, 1, t - 1).copy_((x.narrow(1, 1, t - 1) - x.narrow(1, 0, t - 1)) * kVelocityScale);
+  return torch::cat({x, d}, 2);
+}
+
+torch::Tensor box_features_step(const torch::Tensor& x, const torch::Tensor& x_before, const torch::Tensor& has_before) {
+  // where(), not a product with the mask: a first frame's x_before may be anything.
+  auto d = torch::where(has_before.unsqueeze(1), (x - x_before) * kVelocityScale, torch::zeros_like(x));
+  return torch::cat({x, d}, 1);
+}
+
 torch::Tensor normalise_flow(const torch::Tensor& flow, const torch::Tensor& image_size) {
   // (u, v) interleaved per cell: divide u by W and v by H.
   auto per_unit = image_size.to(torch::kFloat).repeat({1, flow.size(-1) / 2}).unsqueeze(1);

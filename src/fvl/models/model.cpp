@@ -67,6 +67,15 @@ RnnEdArch parse_rnn_ed_arch(const std::string& s, const std::string& where) {
 
 std::string to_string(RnnEdArch a) { return a == RnnEdArch::Keras ? "keras" : "fvl"; }
 
+BoxInput parse_box_input(const std::string& s, const std::string& where) {
+  const auto l = lowercase(s);
+  if (l == "position") return BoxInput::Position;
+  if (l == "position+velocity") return BoxInput::PositionVelocity;
+  throw InputError(where, fmt::format("unknown box input '{}'; expected position or position+velocity", s));
+}
+
+std::string to_string(BoxInput b) { return b == BoxInput::PositionVelocity ? "position+velocity" : "position"; }
+
 const ModelFamily& ModelConfig::family() const {
   if (const ModelFamily* f = learned_family(kind)) return *f;
   throw std::logic_error("ModelConfig: no learned model family of kind '" + kind + "'");

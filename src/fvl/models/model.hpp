@@ -33,6 +33,15 @@ enum class RnnEdArch { Fvl, Keras };
 RnnEdArch parse_rnn_ed_arch(const std::string& s, const std::string& where);
 std::string to_string(RnnEdArch a);
 
+/// What RNN-ED's box encoder reads each frame. Position: the box X_t, as in the paper.
+/// PositionVelocity: X_t and its per-frame change, [X_t, kVelocityScale * (X_t - X_{t-1})]
+/// (models/inputs.hpp, box_features()), so that a standing or steadily moving car is read
+/// directly rather than as a difference of nearly equal inputs.
+enum class BoxInput { Position, PositionVelocity };
+/// "position", "position+velocity" (any case) <-> BoxInput; errors name `where` and the bad value.
+BoxInput parse_box_input(const std::string& s, const std::string& where);
+std::string to_string(BoxInput b);
+
 class ModelFamily;
 
 /// The sampling model's settings (the rnn_ed_cvae family's keys; models/rnn_ed_cvae.hpp says why
@@ -55,6 +64,7 @@ struct ModelConfig : Horizon {
   Variant variant = Variant::XOE;  ///< RNN-ED's streams (the rnn_ed family's key "variant")
   int hidden = 512;                ///< GRU hidden size (rnn_ed) / channel width (conv1d)
   RnnEdArch arch = RnnEdArch::Fvl; ///< RNN-ED's architecture (the rnn_ed family's key "arch"; absent: Fvl)
+  BoxInput box_input = BoxInput::Position;  ///< RNN-ED's and the CVAE's box input (key "box_input"; absent: Position)
   CvaeSettings cvae;               ///< the sampling model's (the rnn_ed_cvae family's keys)
 
   /// The registered family of `kind`; std::logic_error for a kind no learned family has.

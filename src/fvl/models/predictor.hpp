@@ -23,8 +23,11 @@ class StreamingModel {
   virtual ~StreamingModel() = default;
   /// The size of one stream's state (the GRU hidden size).
   virtual int state_size() const = 0;
-  /// h_t = step(h_{t-1}, input): h [N, state_size()] (zeros for a new track), input [N, 4] (X) or
-  /// [N, 50] (O; only when the model reads O).
+  /// Whether the X stream's input is the box and its change since the frame before, [N, 8]
+  /// (model_inputs::box_features_step), rather than the box alone, [N, 4].
+  virtual bool reads_box_velocity() const { return false; }
+  /// h_t = step(h_{t-1}, input): h [N, state_size()] (zeros for a new track), input [N, 4] or
+  /// [N, 8] (X: reads_box_velocity()) or [N, 50] (O; only when the model reads O).
   virtual torch::Tensor encode_step(Stream stream, const torch::Tensor& h, const torch::Tensor& input) = 0;
   /// The decoder's start from the streams' states (h_o undefined without O).
   virtual torch::Tensor fuse(const torch::Tensor& h_x, const torch::Tensor& h_o) = 0;

@@ -15,7 +15,7 @@ namespace F = torch::nn::functional;
 RnnEd::RnnEd(const ModelConfig& config) : config_(config) {
   const int h = config.hidden;
   const bool o = uses_flow(config.variant), e = uses_ego(config.variant);
-  phi_X = register_module("phi_X", torch::nn::Linear(4, h));
+  phi_X = register_module("phi_X", torch::nn::Linear(model_inputs::box_feature_dim(config.box_input), h));
   gru_X = register_module("gru_X", torch::nn::GRUCell(h, h));
   if (o) {
     phi_O = register_module("phi_O", torch::nn::Linear(kFlowDim, h));
@@ -33,7 +33,7 @@ RnnEd::Inputs RnnEd::normalised_inputs(const WindowBatch& batch) const {
   model_inputs::check_batch(batch, {uses_flow(v), uses_ego(v), false}, config_.past, config_.future,
                             config_.display_name());
   Inputs in;
-  in.x = model_inputs::normalise_boxes(batch.past_boxes, batch.image_size);
+  in.x = model_inputs::box_features(model_inputs::normalise_boxes(batch.past_boxes, batch.image_size), config_.box_input);
   if (uses_flow(v)) in.o = model_inputs::normalise_flow(batch.past_flow, batch.image_size);
   if (uses_ego(v)) in.e = model_inputs::normalise_ego(batch.planned_ego);
   return in;
@@ -161,12 +161,20 @@ int RnnEdVariantFamily::min_past(const ModelConfig& c) const {
   return std::min(c.past, uses_flow(c.variant) ? 2 : 1);
 }
 
-void RnnEdVariantFamily::write_keys(const ModelConfig& c, nlohmann::json& j) const { j["variant"] = to_string(c.variant); }
+void RnnEdVariantFamily::write_keys(const ModelConfig& c, nlohmann::json& j) const {
+  j["variant"] = to_string(c.variant);
+  if (c.box_input != BoxInput::Position) j["box_input"] = to_string(c.box_input);  // earlier checkpoints stay as they were
+}
 
 void RnnEdVariantFamily::read_keys(ModelConfig& c, const nlohmann::json& j, const std::string& where) const {
   if (!j.contains("variant") || !j.at("variant").is_string())
     throw InputError(where + ":variant", "missing or not a string (x, xe, xo or xoe)");
   c.variant = parse_variant(j.at("variant").get<std::string>(), where + ":variant");
+  if (j.contains("box_input")) {
+    if (!j.at("box_input").is_string())
+      throw InputError(where + ":box_input", "must be a string (position or position+velocity)");
+    c.box_input = parse_box_input(j.at("box_input").get<std::string>(), where + ":box_input");
+  }
 }
 
 namespace {

@@ -20,11 +20,13 @@
 // config().arch = RnnEdArch::Keras makes the three choices of the authors' Keras code instead
 // (model.hpp): n = ReLU(...) in every GRU, a zero first decoder input in place of phi_Y(H)
 // (with E: Average(0, phi_e(E_{t0+1}))), and tanh(phi_out(h)).
+// config().box_input = BoxInput::PositionVelocity gives phi_X the box and its per-frame change,
+// phi_X([X_{t-1}, dX_{t-1}]) (inputs.hpp, box_features()), instead of the box alone.
 // Inputs are normalised inside the model (inputs.hpp); the four variants X, XE, XO, XOE are one
 // implementation whose unused streams are simply not built.
 //
 // Parameters, H = hidden (hand-computed in tests/test_models_rnn_ed.cpp):
-//   phi_X 5H, phi_O 51H, each GRU 6H^2 + 6H, phi_H H^2 + H, phi_Y H^2 + H, phi_e 4H, phi_out 4H + 4
+//   phi_X 5H (9H with the velocity input: +4H), phi_O 51H, each GRU 6H^2 + 6H, phi_H H^2 + H, phi_Y H^2 + H, phi_e 4H, phi_out 4H + 4
 //   X   14 H^2 + 23 H + 4   (H = 512: 3,681,796)     XE  14 H^2 + 27 H + 4  (3,683,844)
 //   XO  20 H^2 + 80 H + 4   (H = 512: 5,283,844)     XOE 20 H^2 + 84 H + 4  (5,285,892)
 //
@@ -78,7 +80,8 @@ class RnnEd : public FutureModel, public StreamingModel {
   /// Both encoders over the past, x [N, tau, 4] and o [N, tau, 50] (undefined without O), to H.
   torch::Tensor encode(const torch::Tensor& x, const torch::Tensor& o);
   /// One encoder step h^S_t = GRU_S(phi_S(input), h^S_{t-1}): h [N, hidden] (zeros for a new
-  /// track), input [N, 4] (X) or [N, 50] (O); returns h^S_t [N, hidden].
+  /// track), input [N, 4] (X; with the velocity input [N, 8], model_inputs::box_features_step)
+  /// or [N, 50] (O); returns h^S_t [N, hidden].
   torch::Tensor encode_step(Stream stream, const torch::Tensor& h, const torch::Tensor& input) override;
   /// H = phi_H(Average(h^X, h^O)); h_o undefined for the variants without O.
   torch::Tensor fuse(const torch::Tensor& h_x, const torch::Tensor& h_o) override;
@@ -86,7 +89,8 @@ class RnnEd : public FutureModel, public StreamingModel {
   /// E): normalised offsets [N, delta, 4].
   torch::Tensor decode(const torch::Tensor& H, const torch::Tensor& e) override;
 
-  /// Normalises the batch's inputs: X, O (or undefined), E (or undefined).
+  /// Normalises the batch's inputs: X (box_features() of config().box_input), O (or undefined),
+  /// E (or undefined).
   struct Inputs {
     torch::Tensor x, o, e;
   };
@@ -94,6 +98,7 @@ class RnnEd : public FutureModel, public StreamingModel {
 
   int hidden() const { return config_.hidden; }
   int state_size() const override { return config_.hidden; }
+  bool reads_box_velocity() const override { return config_.box_input == BoxInput::PositionVelocity; }
 
   // The paper's modules; the O and E ones are empty (nullptr) in the variants without them.
   torch::nn::Linear phi_X{nullptr}, phi_O{nullptr}, phi_H{nullptr}, phi_Y{nullptr}, phi_e{nullptr},

@@ -82,6 +82,7 @@ class RnnEdCvae : public FutureModel, public StreamingModel {
 
   // --- StreamingModel: RNN-ED's encoder steps and fusion, then the latent -----------------------
   int state_size() const override { return rnn_ed->state_size(); }
+  bool reads_box_velocity() const override { return rnn_ed->reads_box_velocity(); }
   torch::Tensor encode_step(Stream stream, const torch::Tensor& h, const torch::Tensor& input) override {
     return rnn_ed->encode_step(stream, h, input);
   }

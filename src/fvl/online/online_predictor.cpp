@@ -106,6 +106,8 @@ class OnlinePredictor::Impl {
 
   // RNN state per slot: [capacity, S, hidden], S = 1 (Streaming) or tau (Window).
   torch::Tensor hx_, ho_;
+  // A model reading the box velocity: each slot's last normalised box [capacity, 4].
+  torch::Tensor last_x_;
   std::vector<float> scratch_x_, scratch_o_, scratch_fx_, scratch_fo_;
   std::vector<int64_t> scratch_idx_, scratch_rows_, scratch_fidx_;
   std::vector<int> scratch_fobs_;
@@ -269,6 +271,11 @@ void OnlinePredictor::Impl::grow(int capacity) {
     };
     enlarge(hx_);
     if (need_flow_) enlarge(ho_);
+    if (rnn_->reads_box_velocity()) {
+      auto bigger = torch::zeros({capacity, 4});
+      if (last_x_.defined() && old > 0) bigger.slice(0, 0, old).copy_(last_x_);
+      last_x_ = bigger;
+    }
   }
   for (int s = capacity - 1; s >= old; --s) free_.push_back(s);
 }
@@ -446,20 +453,39 @@ std::pair<torch::Tensor, torch::Tensor> OnlinePredictor::Impl::advance_rnn(int64
   }
   const auto idx = torch::from_blob(const_cast<int64_t*>(slots), {n}, torch::kLong);
   auto x = model_inputs::normalise_boxes(torch::from_blob(const_cast<float*>(boxes), {n, 1, 4}), image_size_).view({n, 4});
-  // One encoder step per stream; in Window mode every sub-state reads the same input.
-  auto advance = [&](torch::Tensor& pool, StreamingModel::Stream stream, const torch::Tensor& input) {
+  // In Window mode every sub-state reads the same input, [n * S, width].
+  auto per_state = [&](const torch::Tensor& input) {
+    return window ? input.unsqueeze(1).expand({n, S, input.size(1)}).reshape({n * S, input.size(1)}) : input;
+  };
+  // One encoder step per stream.
+  auto advance = [&](torch::Tensor& pool, StreamingModel::Stream stream, const torch::Tensor& u) {
     auto h = pool.index_select(0, idx).view({n * S, H});
-    auto u = window ? input.unsqueeze(1).expand({n, S, input.size(1)}).reshape({n * S, input.size(1)}) : input;
     auto h1 = rnn_->encode_step(stream, h, u);
     pool.index_copy_(0, idx, h1.view({n, S, H}));
     return h1;
   };
-  auto h_x = advance(hx_, StreamingModel::Stream::X, x);
+  torch::Tensor u_x = per_state(x);
+  if (last_x_.defined()) {
+    // [x, dX]: dX = 0 at a track's first frame and, in Window mode, for the sub-state whose
+    // window starts at this frame, as at the first frame of a training window.
+    auto has_before = torch::empty({n}, torch::kBool);
+    bool* pb = has_before.data_ptr<bool>();
+    for (int64_t k = 0; k < n; ++k) pb[k] = observed[k] > 1;
+    u_x = model_inputs::box_features_step(x, last_x_.index_select(0, idx), has_before);
+    if (window) {
+      u_x = u_x.unsqueeze(1).expand({n, S, 8}).contiguous();
+      float* pu = u_x.data_ptr<float>();
+      for (int64_t k = 0; k < n; ++k) std::fill_n(pu + (k * S + (observed[k] - 1) % tau_) * 8 + 4, 4, 0.0f);
+      u_x = u_x.view({n * S, 8});
+    }
+    last_x_.index_copy_(0, idx, x);
+  }
+  auto h_x = advance(hx_, StreamingModel::Stream::X, u_x);
   torch::Tensor h_o;
   if (flow) {
     auto o = model_inputs::normalise_flow(torch::from_blob(const_cast<float*>(flow), {n, 1, kFlowDim}), image_size_)
                  .view({n, kFlowDim});
-    h_o = advance(ho_, StreamingModel::Stream::O, o);
+    h_o = advance(ho_, StreamingModel::Stream::O, per_state(o));
   }
   return {h_x, h_o};
 }
