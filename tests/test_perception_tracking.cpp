@@ -7,6 +7,7 @@
 #include <numeric>
 #include <random>
 
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "fvl/core/io.hpp"
@@ -575,8 +576,18 @@ TEST(TrackEval, CliOnAKittiSequence) {
     GTEST_SKIP() << test::missing_data("kitti-tracking");
   test::TempDir dir;
   const auto r = test::run_cli("--quiet track-eval --kitti " + kitti.string() + " --sequences 0001 --json " +
-                               (dir / "e.json").string());
+                               (dir / "e.json").string() + " --write-tracks " + (dir / "sort").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
+  // SORT's tracks, written in KITTI's tracking format, are a track source of fvl eval.
+  const std::string tracks = read_file(dir / "sort/0001.txt");
+  const long lines = static_cast<long>(std::count(tracks.begin(), tracks.end(), '\n'));
+  ASSERT_GT(lines, 0);
+  EXPECT_EQ(tracks.rfind("0 ", 0), 0u) << tracks.substr(0, 80);  // by frame, from KITTI's frame 0
+  const auto e = test::run_cli("eval --data " + kitti.string() + " --tracks " + (dir / "sort").string() +
+                               " --sequences 0001 --models constaccel");
+  ASSERT_EQ(e.exit_code, 0) << e.output;
+  EXPECT_NE(e.output.find(fmt::format("{} lines: kept {} boxes ({} Car)", lines, lines, lines)), std::string::npos)
+      << e.output;
   EXPECT_NE(r.output.find("KITTI Car protocol"), std::string::npos) << r.output;
   const auto j = nlohmann::json::parse(read_file(dir / "e.json"));
   const auto& all = j.at("all");

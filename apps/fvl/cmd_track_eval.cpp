@@ -9,6 +9,7 @@
 
 #include "command.hpp"
 #include "fvl/core/error.hpp"
+#include "fvl/core/io.hpp"
 #include "fvl/plot/plot.hpp"
 #include "fvl/core/progress.hpp"
 #include "fvl/core/version.hpp"
@@ -24,11 +25,28 @@ namespace fs = std::filesystem;
 using namespace fvl::perception;
 
 struct Args {
-  std::string kitti, detections, split = "val", json, table;
+  std::string kitti, detections, split = "val", json, table, write_tracks;
   std::vector<std::string> sequences;
   SortOptions sort;
   KittiMotProtocol protocol;
 };
+
+// SORT's tracks in KITTI's tracking format (17 fields, as label_02: the 3-D fields unknown), by
+// frame then track: what `fvl eval --tracks` and `fvl train --tracks` read.
+std::string kitti_tracks_text(std::vector<Trajectory> tracks) {
+  std::vector<std::pair<int, std::string>> lines;
+  for (const Trajectory& t : tracks)
+    for (std::size_t i = 0; i < t.frames.size(); ++i) {
+      const fvl::Box& b = t.boxes[i];
+      lines.emplace_back(t.frames[i], fmt::format("{} {} Car -1 -1 -10 {:.2f} {:.2f} {:.2f} {:.2f} -1 -1 -1 -1000 -1000 -1000 -10\n",
+                                                  t.frames[i], t.id, b.cx - b.w / 2, b.cy - b.h / 2, b.cx + b.w / 2,
+                                                  b.cy + b.h / 2));
+    }
+  std::stable_sort(lines.begin(), lines.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+  std::string text;
+  for (const auto& l : lines) text += l.second;
+  return text;
+}
 
 std::vector<std::string> sequences_of(const Args& a) {
   if (!a.sequences.empty()) return a.sequences;
@@ -86,6 +104,7 @@ void run(const Args& a) {
   };
   print_row(header);
 
+  if (!a.write_tracks.empty()) fs::create_directories(a.write_tracks);
   MotCounts total;
   std::vector<std::vector<std::string>> rows;
   nlohmann::json per_sequence = nlohmann::json::object();
@@ -100,6 +119,7 @@ void run(const Args& a) {
     for (const auto& l : labels) frames = std::max(frames, l.frame + 1);
     for (const auto& d : dets) frames = std::max(frames, d.frame + 1);
     const auto tracks = track_detections(dets, 0, frames - 1, a.sort, /*backfill=*/false);
+    if (!a.write_tracks.empty()) fvl::write_file_atomic(fs::path(a.write_tracks) / (s + ".txt"), kitti_tracks_text(tracks));
     const MotCounts c = evaluate_sequence(kitti_mot_frames(labels, tracks, frames, p), p.options());
     total += c;
     rows.push_back(row_of(s, c));
@@ -152,6 +172,9 @@ fvl::cli::RegisterCommand reg(45, [](CLI::App& app) {
       ->capture_default_str();
   c->add_option("--json", a->json, "Also write the figures as JSON to this file (with the fvl version and commit)");
   c->add_option("--table", a->table, "Also draw the table as a picture (.png or .svg)");
+  c->add_option("--write-tracks", a->write_tracks,
+                "Also write SORT's tracks here, one <sequence>.txt each in KITTI's tracking format (what fvl eval "
+                "--tracks and fvl train --tracks read)");
   c->callback([a] { run(*a); });
 });
 
