@@ -23,6 +23,13 @@ using test::TempDir;
 
 std::string q(const fs::path& p) { return test::quoted(p); }
 
+// `fvl ARGS` is refused as bad input (exit status 2) with `message` in its output.
+void expect_refused(const std::string& args, const std::string& message) {
+  const auto r = run_cli(args);
+  EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.output;
+  EXPECT_NE(r.output.find(message), std::string::npos) << args << "\n" << r.output;
+}
+
 TrackSet store_tracks() {
   TrackSet set = test::generated_tracks(6, 3, 30, 7, Split::Train, "train");
   const TrackSet t = test::generated_tracks(2, 3, 30, 8, Split::Test, "test");
@@ -106,15 +113,11 @@ TEST(TrainCli, KerasArchitectureIsPartOfTheRun) {
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find(R"(the run was started with model {"arch":"keras",)"), std::string::npos) << r.output;
 
-  r = run_cli("train --data " + q(dir / "store") + " --model conv1d --arch keras --epochs 1 --out " +
-              q(dir / "runs" / "c") + common);
-  EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("--arch: an option of the RNN-ED models (x, xe, xo, xoe), not of Conv1D"), std::string::npos)
-      << r.output;
-  r = run_cli("train --data " + q(dir / "store") + " --model x --arch lstm --epochs 1 --out " + q(dir / "runs" / "l") +
-              common);
-  EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("unknown RNN-ED architecture 'lstm'; expected fvl or keras"), std::string::npos) << r.output;
+  expect_refused("train --data " + q(dir / "store") + " --model conv1d --arch keras --epochs 1 --out " +
+                     q(dir / "runs" / "c") + common,
+                 "--arch: an option of the RNN-ED models (x, xe, xo, xoe), not of Conv1D");
+  expect_refused("train --data " + q(dir / "store") + " --model x --arch lstm --epochs 1 --out " + q(dir / "runs" / "l") + common,
+                 "unknown RNN-ED architecture 'lstm'; expected fvl or keras");
   EXPECT_FALSE(fs::exists(dir / "runs" / "l" / "last.pt"));
 }
 
@@ -147,22 +150,16 @@ TEST(TrainCli, BoxVelocityInputIsPartOfTheRun) {
   // A position-only start for a velocity model: phi_X has another width.
   r = run_cli("train --data " + q(dir / "store") + " --model x --epochs 1 --out " + q(dir / "runs" / "p") + common);
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  r = run_cli("train --data " + q(dir / "store") + " --model x --box-input position+velocity --epochs 1 --init " +
-              q(dir / "runs" / "p") + " --out " + q(dir / "runs" / "pv") + common);
-  EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("checkpoint is RNN-ED-X hidden 8 past 4 future 3, but RNN-ED-X hidden 8 box input "
-                          "position+velocity past 4 future 3 was asked"),
-            std::string::npos) << r.output;
-  r = run_cli("train --data " + q(dir / "store") + " --model conv1d --box-input position+velocity --epochs 1 --out " +
-              q(dir / "runs" / "c") + common);
-  EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("--box-input: an option of RNN-ED and its sampling models, not of Conv1D"), std::string::npos)
-      << r.output;
-  r = run_cli("train --data " + q(dir / "store") + " --model x --box-input speed --epochs 1 --out " + q(dir / "runs" / "s") +
-              common);
-  EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("--box-input: unknown box input 'speed'; expected position or position+velocity"), std::string::npos)
-      << r.output;
+  expect_refused("train --data " + q(dir / "store") + " --model x --box-input position+velocity --epochs 1 --init " +
+                     q(dir / "runs" / "p") + " --out " + q(dir / "runs" / "pv") + common,
+                 "checkpoint is RNN-ED-X hidden 8 past 4 future 3, but RNN-ED-X hidden 8 box input position+velocity "
+                 "past 4 future 3 was asked");
+  expect_refused("train --data " + q(dir / "store") + " --model conv1d --box-input position+velocity --epochs 1 --out " +
+                     q(dir / "runs" / "c") + common,
+                 "--box-input: an option of RNN-ED and its sampling models, not of Conv1D");
+  expect_refused("train --data " + q(dir / "store") + " --model x --box-input speed --epochs 1 --out " + q(dir / "runs" / "s") +
+                     common,
+                 "--box-input: unknown box input 'speed'; expected position or position+velocity");
   EXPECT_FALSE(fs::exists(dir / "runs" / "s" / "last.pt"));
 }
 

@@ -39,42 +39,50 @@ const ModelFamily* learned_family(const std::string& kind) {
 bool uses_flow(Variant v) { return v == Variant::XO || v == Variant::XOE; }
 bool uses_ego(Variant v) { return v == Variant::XE || v == Variant::XOE; }
 
-Variant parse_variant(const std::string& s, const std::string& where) {
+namespace {
+
+// The names of an enum's values, in their order.
+template <class E>
+using Names = std::initializer_list<std::pair<const char*, E>>;
+
+template <class E>
+E parse_name(const std::string& s, const std::string& where, const char* what, Names<E> names) {
   const auto l = lowercase(s);
-  if (l == "x") return Variant::X;
-  if (l == "xe") return Variant::XE;
-  if (l == "xo") return Variant::XO;
-  if (l == "xoe") return Variant::XOE;
-  throw InputError(where, fmt::format("unknown RNN-ED variant '{}'; expected x, xe, xo or xoe", s));
+  std::vector<std::string> all;
+  for (const auto& [name, value] : names) {
+    if (l == name) return value;
+    all.push_back(name);
+  }
+  throw InputError(where, fmt::format("unknown {} '{}'; expected {}", what, s, join_or(all)));
 }
 
-std::string to_string(Variant v) {
-  switch (v) {
-    case Variant::X: return "x";
-    case Variant::XE: return "xe";
-    case Variant::XO: return "xo";
-    case Variant::XOE: return "xoe";
-  }
+template <class E>
+std::string name_of(E e, Names<E> names) {
+  for (const auto& [name, value] : names)
+    if (value == e) return name;
   return "?";
 }
 
-RnnEdArch parse_rnn_ed_arch(const std::string& s, const std::string& where) {
-  const auto l = lowercase(s);
-  if (l == "fvl") return RnnEdArch::Fvl;
-  if (l == "keras") return RnnEdArch::Keras;
-  throw InputError(where, fmt::format("unknown RNN-ED architecture '{}'; expected fvl or keras", s));
-}
+const Names<Variant> kVariantNames = {{"x", Variant::X}, {"xe", Variant::XE}, {"xo", Variant::XO}, {"xoe", Variant::XOE}};
+const Names<RnnEdArch> kArchNames = {{"fvl", RnnEdArch::Fvl}, {"keras", RnnEdArch::Keras}};
+const Names<BoxInput> kBoxInputNames = {{"position", BoxInput::Position}, {"position+velocity", BoxInput::PositionVelocity}};
 
-std::string to_string(RnnEdArch a) { return a == RnnEdArch::Keras ? "keras" : "fvl"; }
+}  // namespace
+
+Variant parse_variant(const std::string& s, const std::string& where) {
+  return parse_name(s, where, "RNN-ED variant", kVariantNames);
+}
+std::string to_string(Variant v) { return name_of(v, kVariantNames); }
+
+RnnEdArch parse_rnn_ed_arch(const std::string& s, const std::string& where) {
+  return parse_name(s, where, "RNN-ED architecture", kArchNames);
+}
+std::string to_string(RnnEdArch a) { return name_of(a, kArchNames); }
 
 BoxInput parse_box_input(const std::string& s, const std::string& where) {
-  const auto l = lowercase(s);
-  if (l == "position") return BoxInput::Position;
-  if (l == "position+velocity") return BoxInput::PositionVelocity;
-  throw InputError(where, fmt::format("unknown box input '{}'; expected position or position+velocity", s));
+  return parse_name(s, where, "box input", kBoxInputNames);
 }
-
-std::string to_string(BoxInput b) { return b == BoxInput::PositionVelocity ? "position+velocity" : "position"; }
+std::string to_string(BoxInput b) { return name_of(b, kBoxInputNames); }
 
 const ModelFamily& ModelConfig::family() const {
   if (const ModelFamily* f = learned_family(kind)) return *f;
