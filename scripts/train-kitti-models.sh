@@ -13,8 +13,9 @@
 # 3. RNN-ED-X and CVAE-X fine-tuned on the real KITTI tracking boxes (boxes only; KITTI's tracking set has
 #    no odometry, so the E and O models stay simulator-only): the labels and, when there are
 #    trackers' results in kitti-tracking/trackers/*/ (or TRACKS=DIR,DIR), theirs too, stride 1,
-#    lr 0.0001, 15% held out, mirrored (the recipe chosen on held-out training sequences,
-#    docs/RESULTS.md "KITTI tracker output"); without them the labels alone (stride 2, lr 0.0005).
+#    lr 0.0001, 15% held out, mirrored, and RNN-ED-X with detector-like jitter on half of its
+#    windows' boxes (the recipe chosen on held-out training sequences, docs/RESULTS.md "KITTI
+#    tracker output"); without them the labels alone (stride 2, lr 0.0005).
 # 4. The future ego-motion predictor (fvl train --model ego with its defaults: hidden 64, 30 epochs,
 #    stride 1) on the same drives' poses, as OUT/models/ego.pt. It is not shipped: on real KITTI
 #    visual odometry it is worse than constant velocity (models/kitti/README.md).
@@ -60,13 +61,15 @@ for ((i = 0; i < ${#jobs_list[@]}; i += 2)); do
   wait
 done
 
+X_TUNE=()
 if [[ -n $TRACKS ]]; then
   boxes=(--tracks "$KITTI/label_02,$TRACKS" --stride 1 --val-fraction 0.15 --lr 0.0001 --flip)
+  X_TUNE=(--jitter 0.013 --jitter-size 0.016 --jitter-outliers 0.05 --jitter-share 0.5)
 else
   boxes=(--stride 2 --val-fraction 0.05)
 fi
 for s in $SEEDS; do
-  $FVL --threads 2 --quiet train --data "$KITTI" --model x --hidden 128 --epochs 20 "${boxes[@]}" "${X_INPUT[@]}" \
+  $FVL --threads 2 --quiet train --data "$KITTI" --model x --hidden 128 --epochs 20 "${boxes[@]}" "${X_INPUT[@]}" "${X_TUNE[@]}" \
     --seed "$s" --init "$OUT/runs/x-sim-s$s" --overwrite --out "$OUT/runs/x-kitti-s$s" > "$OUT/logs/x-kitti-s$s.log" 2>&1
   # The sampling CVAE-X alike; its run ends by choosing the spread of its futures on the held-out videos.
   $FVL --threads 2 --quiet train --data "$KITTI" --model cvae-x --hidden 128 --epochs 20 "${boxes[@]}" \
