@@ -178,6 +178,21 @@ TEST(FuzzRegressions, CheckpointHeadersOfTheWrongTypesAreInputErrors) {
   }
 }
 
+// A header's model of a bad box input (its key of the wrong type, an unknown name) names the file
+// and the key.
+TEST(FuzzRegressions, CheckpointModelsOfABadBoxInputAreInputErrors) {
+  const fs::path file = "best.pt";
+  for (const char* box_input : {"7", R"("speed")", "null", "[]"}) {
+    SCOPED_TRACE(box_input);
+    const auto header = nlohmann::json::parse(
+        std::string(R"({"model": {"kind": "rnn_ed", "variant": "x", "hidden": 8, "past": 4, "future": 3, "box_input": )") +
+        box_input + "}}");
+    const std::string e = input_error([&] { fvl::checkpoint_model(header, file); });
+    EXPECT_EQ(e.rfind("best.pt", 0), 0u) << e;
+    EXPECT_NE(e.find("box_input"), std::string::npos) << e;
+  }
+}
+
 TEST(FuzzRegressions, CorruptCopiesOfAShippedCheckpointLoadOrAreInputErrors) {
   const fs::path shipped = fvl::test::source_dir() / "models/kitti/rnn-ed-x.pt";
   ASSERT_TRUE(fs::exists(shipped)) << shipped;
