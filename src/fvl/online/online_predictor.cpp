@@ -464,8 +464,10 @@ std::pair<torch::Tensor, torch::Tensor> OnlinePredictor::Impl::advance_rnn(int64
     pool.index_copy_(0, idx, h1.view({n, S, H}));
     return h1;
   };
-  torch::Tensor u_x = per_state(x);
-  if (last_x_.defined()) {
+  torch::Tensor u_x;
+  if (!last_x_.defined()) {
+    u_x = per_state(x);
+  } else {
     // [x, dX]: dX = 0 at a track's first frame and, in Window mode, for the sub-state whose
     // window starts at this frame, as at the first frame of a training window.
     auto has_before = torch::empty({n}, torch::kBool);
@@ -473,10 +475,11 @@ std::pair<torch::Tensor, torch::Tensor> OnlinePredictor::Impl::advance_rnn(int64
     for (int64_t k = 0; k < n; ++k) pb[k] = observed[k] > 1;
     u_x = model_inputs::box_features_step(x, last_x_.index_select(0, idx), has_before);
     if (window) {
-      u_x = u_x.unsqueeze(1).expand({n, S, 8}).contiguous();
+      const int64_t w = u_x.size(1);  // 8: the box, then dX
+      u_x = u_x.unsqueeze(1).expand({n, S, w}).contiguous();
       float* pu = u_x.data_ptr<float>();
-      for (int64_t k = 0; k < n; ++k) std::fill_n(pu + (k * S + (observed[k] - 1) % tau_) * 8 + 4, 4, 0.0f);
-      u_x = u_x.view({n * S, 8});
+      for (int64_t k = 0; k < n; ++k) std::fill_n(pu + (k * S + (observed[k] - 1) % tau_) * w + 4, 4, 0.0f);
+      u_x = u_x.view({n * S, w});
     }
     last_x_.index_copy_(0, idx, x);
   }
