@@ -33,7 +33,7 @@ struct Args {
 
 // SORT's tracks in KITTI's tracking format (17 fields, as label_02: the 3-D fields unknown), by
 // frame then track: what `fvl eval --tracks` and `fvl train --tracks` read.
-std::string kitti_tracks_text(std::vector<Trajectory> tracks) {
+std::string kitti_tracks_text(const std::vector<Trajectory>& tracks) {
   std::vector<std::pair<int, std::string>> lines;
   for (const Trajectory& t : tracks)
     for (std::size_t i = 0; i < t.frames.size(); ++i) {
